@@ -1,0 +1,433 @@
+"""The identified Hammerstein-Wiener actuator model (paper Section II.B).
+
+Structure: EHSV command ``u`` -> input nonlinearity (dead zone, eq. 1) -> ``w``
+-> discrete linear block ``G(z)`` (eq. 2) -> ``x`` -> output polynomial (eq. 3)
+-> LVDT position ``y``. Sample time 1e-4 s.
+
+The numeric kernels at the bottom of this module are plain functions over floats and
+arrays, compiled with ``numba.njit(cache=True)``; :class:`HWModel` packs a model into the
+arrays they take.  See ``docs/model.md`` for the equations and the reading of eq. (1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+#: Sample time of the identified model [s] (paper: "0.0001 sec").
+TS = 1e-4
+#: Dead-zone edges of eq. (1).
+DZ_A = 0.6447
+DZ_B = 0.7445
+#: Zone centre: the nominal null-bias command.
+DZ_CENTRE = 0.5 * (DZ_A + DZ_B)
+#: Linear block of eq. (2), coefficients of z^-k, k = 0, 1, ...
+LIN_NUM = (0.0, 0.0, 0.0, -0.9854, 1.0)
+LIN_DEN = (1.0, -1.0104, -0.9678, 0.9782)
+#: Output polynomial of eq. (3), highest power first (numpy.polyval order).
+OUT_POLY = (6.4162e-8, 7.0066e-4, 0.0115)
+
+# Integer codes used inside the compiled kernels.
+
+INPUT_NL = {"none": 0, "deadzone": 1, "deadzone-printed": 2, "saturation": 3, "pwl": 4, "poly": 5}
+OUTPUT_NL = {"none": 0, "poly": 1, "pwl": 2}
+
+
+@dataclass(frozen=True)
+class HWModel:
+    """A discrete Hammerstein-Wiener model.
+
+    Parameters
+    ----------
+    ts : float
+        Sample time [s].
+    num, den : tuple of float
+        Linear block ``G(z) = num(z^-1) / den(z^-1)``, coefficients of ``z^-k``
+        (scipy.signal.lfilter convention); ``den[0]`` must be non-zero.
+    input_nl : str
+        One of ``"deadzone"`` (continuous: ``u - a`` below ``a``, 0 inside, ``u - b``
+        above ``b``; the default), ``"deadzone-printed"`` (eq. 1 as printed: ``u``
+        outside the zone), ``"saturation"``, ``"pwl"``, ``"poly"`` or ``"none"``.
+    input_params : tuple of float
+        ``(a, b)`` for the dead zones and the saturation (lower, upper limit);
+        breakpoints then values ``(x1..xn, y1..yn)`` for ``"pwl"``; coefficients,
+        highest power first, for ``"poly"``; empty for ``"none"``.
+    output_nl : str
+        ``"poly"``, ``"pwl"`` or ``"none"``.
+    output_params : tuple of float
+        Polynomial coefficients (highest power first) or pwl breakpoints and values.
+    """
+
+    ts: float = TS
+    num: tuple = LIN_NUM
+    den: tuple = LIN_DEN
+    input_nl: str = "deadzone"
+    input_params: tuple = (DZ_A, DZ_B)
+    output_nl: str = "poly"
+    output_params: tuple = OUT_POLY
+    name: str = field(default="paper", compare=False)
+
+    def __post_init__(self):
+        if not (np.isfinite(self.ts) and self.ts > 0):
+            raise ValueError(f"plant.ts: sample time must be positive and finite, got {self.ts}")
+        if self.input_nl not in INPUT_NL:
+            raise ValueError(f"plant.input_nl: unknown input nonlinearity {self.input_nl!r}; "
+                             f"expected one of {sorted(INPUT_NL)}")
+        if self.output_nl not in OUTPUT_NL:
+            raise ValueError(f"plant.output_nl: unknown output nonlinearity {self.output_nl!r}; "
+                             f"expected one of {sorted(OUTPUT_NL)}")
+        for key in ("num", "den", "input_params", "output_params"):
+            arr = np.asarray(getattr(self, key), dtype=float)
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"plant.{key}: coefficients must be finite")
+        if len(self.den) == 0 or self.den[0] == 0.0:
+            raise ValueError("plant.den: the leading denominator coefficient must be non-zero")
+        if len(self.num) == 0:
+            raise ValueError("plant.num: empty numerator")
+        p = self.input_params
+        if self.input_nl in ("deadzone", "deadzone-printed", "saturation"):
+            if len(p) != 2:
+                raise ValueError(f"plant.input_params: {self.input_nl} takes (a, b), got {p}")
+            if not p[0] < p[1]:
+                raise ValueError(f"plant.input_params: need a < b, got a = {p[0]}, b = {p[1]}")
+        for key, kind in (("input_params", self.input_nl), ("output_params", self.output_nl)):
+            q = getattr(self, key)
+            if kind == "pwl":
+                if len(q) < 4 or len(q) % 2:
+                    raise ValueError(f"plant.{key}: pwl takes breakpoints then values, 2n >= 4")
+                xs = np.asarray(q[: len(q) // 2])
+                if np.any(np.diff(xs) <= 0):
+                    raise ValueError(f"plant.{key}: pwl breakpoints must increase strictly")
+            if kind == "poly" and len(q) == 0:
+                raise ValueError(f"plant.{key}: empty polynomial")
+
+    # ------------------------------------------------------------------ packing
+    @property
+    def has_deadzone(self) -> bool:
+        return self.input_nl in ("deadzone", "deadzone-printed")
+
+    @property
+    def edges(self) -> tuple[float, float]:
+        """Dead-zone edges ``(a, b)`` (NaN for a model without a dead zone)."""
+        if self.has_deadzone:
+            return float(self.input_params[0]), float(self.input_params[1])
+        return float("nan"), float("nan")
+
+    @property
+    def null_bias(self) -> float:
+        """Nominal null-bias command: the zone centre (0 without a dead zone)."""
+        return 0.5 * sum(self.edges) if self.has_deadzone else 0.0
+
+    def pack(self) -> "PackedPlant":
+        """Arrays for the compiled kernels (numerator and denominator normalised, padded)."""
+        num = np.asarray(self.num, dtype=np.float64)
+        den = np.asarray(self.den, dtype=np.float64)
+        n = max(len(num), len(den))
+        nump = np.zeros(n)
+        denp = np.zeros(n)
+        nump[: len(num)] = num / den[0]
+        denp[: len(den)] = den / den[0]
+        return PackedPlant(
+            in_kind=INPUT_NL[self.input_nl],
+            in_par=np.asarray(self.input_params, dtype=np.float64).reshape(-1),
+            num=nump,
+            den=denp,
+            out_kind=OUTPUT_NL[self.output_nl],
+            out_par=np.asarray(self.output_params, dtype=np.float64).reshape(-1),
+        )
+
+    def initial_state(self) -> np.ndarray:
+        """Zero initial state of the linear block (DF-II transposed, lfilter's ``zi``)."""
+        return np.zeros(max(len(self.num), len(self.den)) - 1)
+
+    # --------------------------------------------------------------- analysis
+    def output_slope(self, x0: float = 0.0) -> float:
+        """dy/dx of the output nonlinearity at ``x0``."""
+        return float(_out_slope(OUTPUT_NL[self.output_nl],
+                                np.asarray(self.output_params, dtype=float), x0))
+
+    def linearize(self, x0: float = 0.0):
+        """The plant linearised at linear-block output ``x0`` as a python-control
+        discrete transfer function: ``dy/dx(x0) * G(z)`` (input-nonlinearity slope 1,
+        i.e. outside the dead zone)."""
+        import control
+
+        num, den = self.tf_z()
+        return control.tf(self.output_slope(x0) * num, den, self.ts)
+
+    def tf_z(self) -> tuple[np.ndarray, np.ndarray]:
+        """``G`` as polynomials in ``z`` (positive powers, highest first)."""
+        pk = self.pack()
+        return pk.num.copy(), pk.den.copy()
+
+    def poles(self) -> np.ndarray:
+        return np.roots(self.tf_z()[1])
+
+    def zeros(self) -> np.ndarray:
+        return np.roots(np.trim_zeros(self.tf_z()[0], "f"))
+
+    def output_turning_point(self) -> float:
+        """Position ``y`` at which a quadratic output polynomial turns over (dy/dx = 0);
+        NaN if the output map is monotonic."""
+        if self.output_nl == "poly" and len(self.output_params) == 3 and self.output_params[0] != 0:
+            c2, c1, c0 = self.output_params
+            x = -c1 / (2 * c2)
+            return float(c2 * x * x + c1 * x + c0)
+        return float("nan")
+
+    def with_edges(self, a: float, b: float) -> "HWModel":
+        from dataclasses import replace
+
+        return replace(self, input_params=(float(a), float(b)))
+
+
+@dataclass(frozen=True)
+class PackedPlant:
+    in_kind: int
+    in_par: np.ndarray
+    num: np.ndarray
+    den: np.ndarray
+    out_kind: int
+    out_par: np.ndarray
+
+
+def paper_model(form: str = "continuous") -> HWModel:
+    """The paper's identified model, eqs. (1)-(3).
+
+    ``form="continuous"`` (default) reads eq. (1) as the identification toolbox's
+    continuous dead zone; ``form="printed"`` takes eq. (1) literally (``w = u`` outside
+    the zone).  See docs/model.md.
+    """
+    if form not in ("continuous", "printed"):
+        raise ValueError(f"plant.deadzone_form: expected 'continuous' or 'printed', got {form!r}")
+    kind = "deadzone" if form == "continuous" else "deadzone-printed"
+    return HWModel(input_nl=kind, name=f"paper-{form}")
+
+
+# ====================================================================== kernels
+@njit(cache=True)
+def _pwl(par, x):
+    n = par.shape[0] // 2
+    if x <= par[0]:
+        i = 0
+    elif x >= par[n - 1]:
+        i = n - 2
+    else:
+        i = 0
+        while par[i + 1] < x:
+            i += 1
+    x0 = par[i]
+    x1 = par[i + 1]
+    y0 = par[n + i]
+    y1 = par[n + i + 1]
+    return y0 + (y1 - y0) * (x - x0) / (x1 - x0)
+
+
+@njit(cache=True)
+def _horner(par, x):
+    acc = 0.0
+    for c in par:
+        acc = acc * x + c
+    return acc
+
+
+@njit(cache=True)
+def input_nl(kind, par, u, a, b):
+    """Input nonlinearity; for the dead zones the edges ``a, b`` are given per call
+    (time-varying edges), ``par`` is used by the other kinds."""
+    if kind == 1:  # continuous dead zone
+        if u < a:
+            return u - a
+        if u > b:
+            return u - b
+        return 0.0
+    if kind == 2:  # eq. (1) as printed
+        if a <= u <= b:
+            return 0.0
+        return u
+    if kind == 3:
+        return min(max(u, par[0]), par[1])
+    if kind == 4:
+        return _pwl(par, u)
+    if kind == 5:
+        return _horner(par, u)
+    return u
+
+
+@njit(cache=True)
+def output_nl(kind, par, x):
+    if kind == 1:
+        return _horner(par, x)
+    if kind == 2:
+        return _pwl(par, x)
+    return x
+
+
+@njit(cache=True)
+def _out_slope(kind, par, x):
+    if kind == 1:
+        acc = 0.0
+        n = par.shape[0]
+        for i in range(n - 1):
+            acc = acc * x + par[i] * (n - 1 - i)
+        return acc
+    if kind == 2:
+        h = 1e-6 * max(1.0, abs(x))
+        return (_pwl(par, x + h) - _pwl(par, x - h)) / (2 * h)
+    return 1.0
+
+
+@njit(cache=True)
+def lin_step(num, den, z, w):
+    """One step of the linear block, scipy.signal.lfilter's DF-II transposed form.
+
+    ``z`` (length ``len(num) - 1``) is updated in place; returns ``x[k]``."""
+    n = z.shape[0]
+    x = num[0] * w + (z[0] if n > 0 else 0.0)
+    for i in range(n - 1):
+        z[i] = num[i + 1] * w + z[i + 1] - den[i + 1] * x
+    if n > 0:
+        z[n - 1] = num[n] * w - den[n] * x
+    return x
+
+
+@njit(cache=True)
+def open_loop_kernel(in_kind, in_par, num, den, out_kind, out_par, z, u, a, b, y, x, w):
+    """Open-loop simulation: fills ``y, x, w`` for the command sequence ``u`` with
+    per-step dead-zone edges ``a, b``; ``z`` is the linear state (in/out)."""
+    for k in range(u.shape[0]):
+        wk = input_nl(in_kind, in_par, u[k], a[k], b[k])
+        xk = lin_step(num, den, z, wk)
+        w[k] = wk
+        x[k] = xk
+        y[k] = output_nl(out_kind, out_par, xk)
+
+
+def simulate_open_loop(model: HWModel, u, a=None, b=None, zi=None):
+    """Simulate the model for the command sequence ``u``.
+
+    Parameters
+    ----------
+    model : HWModel
+    u : array_like
+        EHSV command, one value per sample.
+    a, b : float or array_like, optional
+        Dead-zone edges, constant or per sample (default: the model's).
+    zi : ndarray, optional
+        Initial linear state (default zero); not modified.
+
+    Returns
+    -------
+    y, x, w, zf : ndarray
+        Output, linear-block output, input-nonlinearity output, final state.
+    """
+    u = np.ascontiguousarray(u, dtype=np.float64)
+    if u.ndim != 1:
+        raise ValueError("u: expected a 1-D command sequence")
+    if not np.all(np.isfinite(u)):
+        k = int(np.flatnonzero(~np.isfinite(u))[0])
+        raise ValueError(f"u: non-finite command at sample {k}")
+    n = u.shape[0]
+    a0, b0 = model.edges
+    a = np.broadcast_to(np.asarray(a0 if a is None else a, dtype=np.float64), (n,)).copy()
+    b = np.broadcast_to(np.asarray(b0 if b is None else b, dtype=np.float64), (n,)).copy()
+    pk = model.pack()
+    z = model.initial_state() if zi is None else np.array(zi, dtype=np.float64)
+    y = np.empty(n)
+    x = np.empty(n)
+    w = np.empty(n)
+    open_loop_kernel(pk.in_kind, pk.in_par, pk.num, pk.den, pk.out_kind, pk.out_par,
+                     z, u, a, b, y, x, w)
+    return y, x, w, z
+
+
+# ==================================================================== model files
+MODEL_KEYS = ("ts", "num", "den", "input_nl", "input_params", "output_nl", "output_params", "name")
+
+
+def model_from_dict(d: dict, where: str = "model") -> HWModel:
+    """Build an :class:`HWModel` from a mapping (a model file's ``[model]`` table),
+    rejecting unknown keys and wrong types with a message naming the key."""
+    if not isinstance(d, dict):
+        raise ValueError(f"{where}: expected a table")
+    unknown = sorted(set(d) - set(MODEL_KEYS))
+    if unknown:
+        raise ValueError(f"{where}.{unknown[0]}: unknown key (allowed: {', '.join(MODEL_KEYS)})")
+    kw = {}
+    for key, val in d.items():
+        if key in ("input_nl", "output_nl", "name"):
+            if not isinstance(val, str):
+                raise ValueError(f"{where}.{key}: expected a string, got {val!r}")
+            kw[key] = val
+        elif key == "ts":
+            if isinstance(val, bool) or not isinstance(val, (int, float)):
+                raise ValueError(f"{where}.ts: expected a number, got {val!r}")
+            kw[key] = float(val)
+        else:
+            if not isinstance(val, list) or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in val
+            ):
+                raise ValueError(f"{where}.{key}: expected a list of numbers")
+            kw[key] = tuple(float(v) for v in val)
+    try:
+        return HWModel(**kw)
+    except ValueError as exc:
+        raise ValueError(str(exc).replace("plant.", f"{where}.", 1)) from None
+
+
+def load_model(path) -> HWModel:
+    """Load a model file: TOML with a ``[model]`` table of :class:`HWModel` fields
+    (other top-level tables, e.g. ``[fit]`` written by ``nnbc identify``, are ignored)."""
+    import tomllib
+
+    try:
+        with open(path, "rb") as fh:
+            doc = tomllib.load(fh)
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read model file ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: malformed TOML ({exc})") from None
+    if "model" not in doc:
+        raise ValueError(f"{path}: no [model] table")
+    try:
+        return model_from_dict(doc["model"])
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        f = float(v)
+        if not np.isfinite(f):
+            return "nan" if np.isnan(f) else ("inf" if f > 0 else "-inf")
+        return repr(f)
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def model_to_toml(model: HWModel, extra: dict | None = None) -> str:
+    """Text of a model file for ``model``; ``extra`` maps table names to flat dicts
+    (e.g. ``{"fit": {...}}``) appended after ``[model]``."""
+    lines = ["# Hammerstein-Wiener actuator model (nnbc model file)", "[model]"]
+    for key in MODEL_KEYS:
+        lines.append(f"{key} = {_toml_value(getattr(model, key))}")
+    for table, items in (extra or {}).items():
+        lines += ["", f"[{table}]"]
+        lines += [f"{k} = {_toml_value(v)}" for k, v in items.items()]
+    return "\n".join(lines) + "\n"
+
+
+def save_model(model: HWModel, path, extra: dict | None = None) -> None:
+    """Write a model file atomically (temporary file, then rename)."""
+    from .io import atomic_write_text
+
+    atomic_write_text(path, model_to_toml(model, extra))
