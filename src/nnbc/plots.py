@@ -1,0 +1,79 @@
+"""Figures (matplotlib, Agg backend): the paper-style experiment figure and the Bode plot."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .io import atomic_path  # noqa: E402
+
+COLORS = ["tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown",
+          "tab:pink", "tab:olive", "tab:cyan", "tab:gray"]
+
+
+def color_of(name: str, order: list[str]) -> str:
+    return COLORS[order.index(name) % len(COLORS)] if name in order else "k"
+
+
+def savefig(fig, path) -> None:
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+def experiment_figure(results, path, title: str = "", order=None) -> None:
+    """Reference and positions overlaid, error and command panels (paper Figs. 5-6);
+    one line per compensator (its representative seed); a fourth panel shows the
+    compensation ``u - r`` (for the NN compensators, w_NN)."""
+    order = order or [r.meta["compensator"] for r in results]
+    fig, ax = plt.subplots(4, 1, figsize=(9, 9.5), sharex=True,
+                           gridspec_kw={"height_ratios": [3, 1.5, 1.5, 1.5]})
+    ref = results[0]
+    ax[0].plot(ref.t, ref.ref, "k--", lw=1.2, label="reference")
+    for res in results:
+        name = res.meta["compensator"]
+        c = color_of(name, order)
+        lab = name + (f" (diverged at {res.fault_time:.3g} s)" if res.diverged else "")
+        ax[0].plot(res.t, res.y, color=c, lw=1.1, label=lab)
+        ax[1].plot(res.t, res.error, color=c, lw=0.9)
+        ax[2].plot(res.t, res.u, color=c, lw=0.7)
+        ax[3].plot(res.t, res.diag[:, 0], color=c, lw=0.9)
+    ax[0].set_ylabel("position")
+    ax[0].legend(loc="best", fontsize=8)
+    ax[1].set_ylabel("error")
+    ax[2].set_ylabel("EHSV command u")
+    ax[3].set_ylabel("compensation u - r")
+    ax[3].set_xlabel("time [s]")
+    for a in ax:
+        a.grid(True, alpha=0.3)
+    if title:
+        ax[0].set_title(title)
+    fig.tight_layout()
+    savefig(fig, path)
+
+
+def bode_figure(plant, lead, path, extra=None) -> None:
+    """Bode plot of the plant linearised at x = 0, the lead, and the loop."""
+    P = plant.linearize()
+    C = lead.tf(plant.ts)
+    L = C * P if extra is None else C * P * extra
+    f = np.logspace(-1, np.log10(0.45 / plant.ts), 600)
+    w = 2 * np.pi * f
+    fig, ax = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
+    for sys, lab, ls in ((P, "plant P (x = 0)", "-"), (C, "lead C", "--"), (L, "loop C P", "-")):
+        h = np.array([sys(np.exp(1j * wi * plant.ts)) for wi in w]).ravel()
+        ax[0].semilogx(f, 20 * np.log10(np.abs(h)), ls, label=lab)
+        ax[1].semilogx(f, np.degrees(np.unwrap(np.angle(h))), ls, label=lab)
+    ax[0].axhline(0, color="k", lw=0.6)
+    ax[1].axhline(-180, color="k", lw=0.6)
+    ax[0].set_ylabel("magnitude [dB]")
+    ax[1].set_ylabel("phase [deg]")
+    ax[1].set_xlabel("frequency [Hz]")
+    ax[0].legend(fontsize=8)
+    for a in ax:
+        a.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    savefig(fig, path)

@@ -1,0 +1,141 @@
+"""Tables and the markdown report of a scenario run: metrics.csv, metrics.json, report.md
+and one figure per condition x experiment."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from .io import atomic_write_text
+from .metrics import METRIC_NAMES
+
+RECORD_KEYS = ("scenario", "condition", "reference", "compensator", "seed", "offset",
+               "diverged", "fault_time", "cause") + METRIC_NAMES
+
+
+def _clean(v):
+    if isinstance(v, (float, np.floating)):
+        v = float(v)
+        return v if math.isfinite(v) else None
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.bool_):
+        return bool(v)
+    return v
+
+
+def records(results) -> list[dict]:
+    out = []
+    for res in results:
+        rec = res.record()
+        keys = list(RECORD_KEYS) + [k for k in rec if k not in RECORD_KEYS]
+        out.append({k: _clean(rec.get(k)) for k in keys})
+    return out
+
+
+def metrics_csv(recs) -> str:
+    keys = list(recs[0].keys()) if recs else list(RECORD_KEYS)
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=keys, lineterminator="\n", extrasaction="ignore")
+    w.writeheader()
+    for r in recs:
+        w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in keys})
+    return buf.getvalue()
+
+
+def summarize(recs, metrics=("iae", "rms_error", "sse_mean", "sse_pos", "sse_neg",
+                             "max_abs_error", "tv_command")):
+    """Mean and standard deviation over seeds per (condition, reference, compensator)."""
+    groups = defaultdict(list)
+    for r in recs:
+        groups[(r["condition"], r["reference"], r["compensator"])].append(r)
+    rows = []
+    for (c, e, p), rs in groups.items():
+        row = {"condition": c, "reference": e, "compensator": p, "runs": len(rs),
+               "diverged": sum(bool(r["diverged"]) for r in rs)}
+        for m in metrics:
+            vals = [r[m] for r in rs if r[m] is not None and not r["diverged"]]
+            row[m] = float(np.mean(vals)) if vals else None
+            row[m + "_std"] = float(np.std(vals)) if len(vals) > 1 else (0.0 if vals else None)
+        rows.append(row)
+    return rows
+
+
+def _fmt(v, std=None):
+    if v is None:
+        return "-"
+    s = f"{v:.4g}"
+    if std:
+        s += f" ± {std:.2g}"
+    return s
+
+
+def summary_table(rows, metrics=("iae", "rms_error", "sse_mean", "sse_pos", "sse_neg")) -> str:
+    """Markdown table of :func:`summarize` rows."""
+    head = ["condition", "reference", "compensator", "runs", "diverged"] + list(metrics)
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        cells = [r["condition"], r["reference"], r["compensator"], str(r["runs"]),
+                 str(r["diverged"])]
+        cells += [_fmt(r[m], r.get(m + "_std") if r["runs"] > 1 else None) for m in metrics]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def text_table(rows, metrics=("iae", "rms_error", "sse_mean", "sse_pos", "sse_neg")) -> str:
+    """Plain-text version of the summary for the terminal."""
+    head = ["condition", "reference", "compensator", "runs", "div"] + list(metrics)
+    body = [[r["condition"], r["reference"], r["compensator"], str(r["runs"]),
+             str(r["diverged"])] + [_fmt(r[m]) for m in metrics] for r in rows]
+    widths = [max(len(x) for x in col) for col in zip(head, *body)]
+    fmt = "  ".join("{:<%d}" % w for w in widths)
+    return "\n".join([fmt.format(*head)] + [fmt.format(*b) for b in body])
+
+
+def write_outputs(results, out_dir, scn, extra_sections=None) -> dict:
+    """Write figures, metrics.csv, metrics.json and report.md into ``out_dir``; returns
+    the summary rows.  Every file is written atomically; figures first, the report last."""
+    from .plots import experiment_figure
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    recs = records(results)
+    rows = summarize(recs)
+    order = list(scn.compensators)
+    figs = []
+    for cname in scn.conditions:
+        for ename in scn.experiments:
+            reps = [r for r in results if r.meta["condition"] == cname
+                    and r.meta["reference"] == ename and r.meta["seed"] == 0]
+            if not reps:
+                continue
+            fname = f"{cname}_{ename}.png"
+            cond = scn.conditions[cname]
+            experiment_figure(reps, out / fname, order=order,
+                              title=f"{ename} reference, condition {cname} "
+                                    f"(true zone shifted by {cond.offset:+g})")
+            figs.append((cname, ename, fname))
+    atomic_write_text(out / "metrics.csv", metrics_csv(recs))
+    atomic_write_text(out / "metrics.json", json.dumps(recs, indent=1) + "\n")
+    md = [f"# nnbc report: scenario `{scn.name}`", "",
+          f"Source: `{scn.source}`. Plant: `{scn.plant.name}`, dead zone "
+          f"[{scn.plant.edges[0]:.4f}, {scn.plant.edges[1]:.4f}], Ts = {scn.plant.ts:g} s. "
+          f"Lead: K = {scn.lead.K:.4g}, zero {scn.lead.fz:.3g} Hz, pole {scn.lead.fp:.3g} Hz.",
+          "",
+          "Mean over seeds (± standard deviation where a compensator has several seeds); "
+          "IAE in position·s, errors in position units; sse = mean |error| over the last 10 % "
+          "of each plateau (pos / neg: plateaus at positive / negative reference). "
+          "Every run is in `metrics.csv` / `metrics.json`.", "",
+          summary_table(rows), ""]
+    for section in extra_sections or []:
+        md += [section, ""]
+    for cname, ename, fname in figs:
+        md += [f"## {ename}, condition {cname}", "", f"![{cname} {ename}]({fname})", ""]
+    atomic_write_text(out / "report.md", "\n".join(md))
+    return rows

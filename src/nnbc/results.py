@@ -1,0 +1,84 @@
+"""The result of one closed-loop run, saved and loaded as .npz."""
+
+from __future__ import annotations
+
+import io as _io
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .io import atomic_write_bytes
+
+
+@dataclass
+class SimResult:
+    """One run.
+
+    Attributes
+    ----------
+    t, ref, y, r, u : ndarray
+        Time [s], reference, true position, lead output, EHSV command (logged samples;
+        a diverged run is cut at the sample where it stopped).
+    diag : ndarray, shape (n, 2)
+        Compensator diagnostics; ``diag[:, 0]`` is always the compensation ``u - r``,
+        ``diag_names`` names the columns.
+    metrics : dict
+        See :mod:`nnbc.metrics`.
+    meta : dict
+        Scenario, condition, reference, compensator, seed, options.
+    fault : int
+        0 for a complete run, else the code of the cause (:data:`compensators.FAULT_NAMES`).
+    fault_time : float or None
+        Simulated time at which a diverged run was stopped.
+    """
+
+    t: np.ndarray
+    ref: np.ndarray
+    y: np.ndarray
+    r: np.ndarray
+    u: np.ndarray
+    diag: np.ndarray
+    metrics: dict = field(default_factory=dict)
+    meta: dict = field(default_factory=dict)
+    plateaus: list = field(default_factory=list)
+    diag_names: tuple = ("compensation", "aux")
+    fault: int = 0
+    fault_time: float | None = None
+    cause: str = ""
+
+    @property
+    def diverged(self) -> bool:
+        return self.fault != 0
+
+    @property
+    def error(self) -> np.ndarray:
+        return self.ref - self.y
+
+    def __iter__(self):  # t, y = result  (like python-control's TimeResponseData)
+        return iter((self.t, self.y))
+
+    def record(self) -> dict:
+        """Flat record for metrics tables: meta, divergence, every metric."""
+        rec = {k: v for k, v in self.meta.items() if not isinstance(v, (dict, list))}
+        rec.update(diverged=self.diverged, fault_time=self.fault_time, cause=self.cause)
+        rec.update(self.metrics)
+        return rec
+
+    def save(self, path) -> None:
+        buf = _io.BytesIO()
+        header = {"metrics": self.metrics, "meta": self.meta, "plateaus": self.plateaus,
+                  "diag_names": list(self.diag_names), "fault": self.fault,
+                  "fault_time": self.fault_time, "cause": self.cause}
+        np.savez_compressed(buf, t=self.t, ref=self.ref, y=self.y, r=self.r, u=self.u,
+                            diag=self.diag, header=np.array(json.dumps(header)))
+        atomic_write_bytes(path, buf.getvalue())
+
+    @classmethod
+    def load(cls, path) -> "SimResult":
+        with np.load(path, allow_pickle=False) as f:
+            h = json.loads(str(f["header"]))
+            return cls(t=f["t"], ref=f["ref"], y=f["y"], r=f["r"], u=f["u"], diag=f["diag"],
+                       metrics=h["metrics"], meta=h["meta"], plateaus=h["plateaus"],
+                       diag_names=tuple(h["diag_names"]), fault=h["fault"],
+                       fault_time=h["fault_time"], cause=h["cause"])

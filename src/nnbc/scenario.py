@@ -1,0 +1,315 @@
+"""Scenario files (TOML): what to simulate.
+
+A scenario names the plant, the lead design, the *conditions* (how the true plant differs
+from the identified one), the *experiments* (references) and the *compensators*; a run is
+every condition x experiment x compensator (x seed, for the stochastic compensators).
+``scenarios/paper.toml`` spells out every default below, with comments.
+
+Every key is checked: unknown keys, wrong types, non-finite numbers, ``a >= b``,
+``ts <= 0``, a reference the plant cannot follow and an unstable loop give a
+:class:`ScenarioError` naming the file and the key.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import plant as _plant
+from .compensators import COMPENSATORS, Compensator, make_compensator
+from .controllers import Lead, design_lead, margins
+from .signals import REFERENCES, make_reference, reference_options, time_grid
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be run; the message names the file and the key."""
+
+
+#: The built-in defaults: the paper's experiments.  ``scenarios/paper.toml`` is the same,
+#: commented (a test checks that they agree).
+DEFAULTS: dict = {
+    "name": "paper",
+    "simulation": {"seeds": 20, "decimate": 1},
+    "plant": {"model": "paper", "deadzone_form": "continuous", "ts": _plant.TS,
+              "a": _plant.DZ_A, "b": _plant.DZ_B, "noise_std": 0.0},
+    "controller": {"fc": 5.0, "pm": 60.0},
+    "conditions": {
+        "nominal": {"offset": 0.0},
+        "bias-offset-plus": {"offset": 0.05},
+        "bias-offset-minus": {"offset": -0.05},
+    },
+    "experiments": {
+        "pulse": {"kind": "pulse", "duration": 8.0, "amplitude": 1.0, "pos_start": 1.0,
+                  "pos_end": 3.0, "neg_start": 5.0, "neg_end": 7.0},
+        "sine": {"kind": "sine", "duration": 8.0, "amplitude": 1.0, "frequency": 0.5},
+    },
+    "compensators": {"constant-bias": {}, "lead-integral": {}},
+}
+
+_SECTIONS = {"name", "description", "simulation", "plant", "controller", "conditions",
+             "experiments", "compensators"}
+_SIM_KEYS = {"seeds": int, "decimate": int}
+_PLANT_KEYS = {"model": str, "deadzone_form": str, "ts": float, "a": float, "b": float,
+               "noise_std": float, "u_min": float, "u_max": float}
+_CTRL_KEYS = {"fc": float, "pm": float, "K": float, "fz": float, "fp": float}
+#: Condition keys; drift and fault profiles extend this table.
+CONDITION_KEYS = {"offset": float}
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str
+    kind: str
+    duration: float
+    options: dict
+
+    def reference(self, ts: float, where: str = "") -> tuple[np.ndarray, np.ndarray]:
+        t = time_grid(self.duration, ts)
+        return t, make_reference(t, self.kind, self.options,
+                                 where=where or f"experiments.{self.name}")
+
+
+@dataclass(frozen=True)
+class Condition:
+    name: str
+    offset: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+    def edges(self, plant: _plant.HWModel, t: np.ndarray):
+        """True dead-zone edges per sample under this condition."""
+        a, b = plant.edges
+        return a + self.offset, b + self.offset
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    source: str
+    plant: _plant.HWModel
+    lead: Lead
+    noise_std: float
+    u_limits: tuple | None
+    seeds: int
+    decimate: int
+    conditions: dict
+    experiments: dict
+    compensators: dict
+    doc: dict = field(repr=False, compare=False, default_factory=dict)
+
+    def seeds_for(self, comp: Compensator) -> list[int]:
+        return list(range(self.seeds)) if comp.stochastic else [0]
+
+
+def _check(where: str, key: str, val, typ):
+    if typ is float:
+        if isinstance(val, bool) or not isinstance(val, (int, float)):
+            raise ScenarioError(f"{where}.{key}: expected a number, got {val!r}")
+        if not math.isfinite(val):
+            raise ScenarioError(f"{where}.{key}: must be finite, got {val}")
+        return float(val)
+    if typ is int:
+        if isinstance(val, bool) or not isinstance(val, int):
+            raise ScenarioError(f"{where}.{key}: expected an integer, got {val!r}")
+        return val
+    if typ is str:
+        if not isinstance(val, str):
+            raise ScenarioError(f"{where}.{key}: expected a string, got {val!r}")
+        return val
+    raise AssertionError(typ)
+
+
+def _table(doc: dict, key: str, spec: dict, src: str) -> dict:
+    tab = doc.get(key, {})
+    if not isinstance(tab, dict):
+        raise ScenarioError(f"{src}: {key}: expected a table")
+    out = {}
+    for k, v in tab.items():
+        if k not in spec:
+            raise ScenarioError(f"{src}: {key}.{k}: unknown key (allowed: {', '.join(spec)})")
+        out[k] = _check(f"{src}: {key}", k, v, spec[k])
+    return out
+
+
+def merge_defaults(doc: dict) -> dict:
+    """The scenario document with the defaults filled in.  The three tables of named
+    entries (conditions, experiments, compensators), if given, replace the defaults'."""
+    out = copy.deepcopy(DEFAULTS)
+    for key, val in doc.items():
+        if key in ("conditions", "experiments", "compensators"):
+            out[key] = copy.deepcopy(val)
+        elif isinstance(val, dict) and isinstance(out.get(key), dict):
+            out[key].update(copy.deepcopy(val))
+        else:
+            out[key] = copy.deepcopy(val)
+    return out
+
+
+def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -> Scenario:
+    """Validate a (raw, user-written) scenario document and build the scenario."""
+    src = source
+    if not isinstance(doc, dict):
+        raise ScenarioError(f"{src}: expected a TOML document")
+    for key in doc:
+        if key not in _SECTIONS:
+            raise ScenarioError(f"{src}: {key}: unknown section "
+                                f"(allowed: {', '.join(sorted(_SECTIONS))})")
+    full = merge_defaults(doc)
+    name = _check(src, "name", full.get("name", "scenario"), str)
+    if "description" in full:
+        _check(src, "description", full["description"], str)
+    sim = _table(full, "simulation", _SIM_KEYS, src)
+    if sim["seeds"] < 1:
+        raise ScenarioError(f"{src}: simulation.seeds: must be at least 1, got {sim['seeds']}")
+    if sim["decimate"] < 1:
+        raise ScenarioError(f"{src}: simulation.decimate: must be at least 1")
+    pl = _table(full, "plant", _PLANT_KEYS, src)
+    pl_user = doc.get("plant", {}) if isinstance(doc.get("plant", {}), dict) else {}
+    if pl["ts"] <= 0:
+        raise ScenarioError(f"{src}: plant.ts: must be positive, got {pl['ts']}")
+    if pl["noise_std"] < 0:
+        raise ScenarioError(f"{src}: plant.noise_std: must be >= 0, got {pl['noise_std']}")
+    try:
+        if pl["model"] == "paper":
+            model = _plant.paper_model(pl["deadzone_form"])
+            model = _plant.HWModel(**{**model.__dict__, "ts": pl["ts"],
+                                      "input_params": (pl["a"], pl["b"])})
+        else:
+            path = Path(pl["model"])
+            if not path.is_absolute() and base_dir is not None:
+                path = base_dir / path
+            model = _plant.load_model(path)
+            for k in ("a", "b", "ts", "deadzone_form"):
+                if k in pl_user:
+                    raise ScenarioError(f"{src}: plant.{k}: not allowed with a model file "
+                                        "(the file defines it)")
+    except ScenarioError:
+        raise
+    except ValueError as exc:
+        raise ScenarioError(f"{src}: {exc}") from None
+    u_limits = None
+    if "u_min" in pl or "u_max" in pl:
+        u_limits = (pl.get("u_min", -math.inf), pl.get("u_max", math.inf))
+        if not u_limits[0] < u_limits[1]:
+            raise ScenarioError(f"{src}: plant.u_min: must be below plant.u_max")
+
+    ctrl_user = doc.get("controller", {}) if isinstance(doc.get("controller", {}), dict) else {}
+    ctrl = _table(full, "controller", _CTRL_KEYS, src)
+    explicit = [k for k in ("K", "fz", "fp") if k in ctrl_user]
+    try:
+        if explicit:
+            if len(explicit) != 3:
+                missing = sorted({"K", "fz", "fp"} - set(explicit))[0]
+                raise ScenarioError(f"{src}: controller.{missing}: K, fz and fp go together")
+            lead = Lead(ctrl["K"], 2 * np.pi * ctrl["fz"], 2 * np.pi * ctrl["fp"])
+        else:
+            lead = design_lead(model, ctrl["fc"], ctrl["pm"])
+    except ScenarioError:
+        raise
+    except ValueError as exc:
+        raise ScenarioError(f"{src}: {exc}") from None
+    mg = margins(model, lead)
+    if not mg["closed_loop_stable"]:
+        raise ScenarioError(f"{src}: controller: the linearised closed loop is unstable "
+                            f"(largest pole radius {mg['max_pole_radius']:.4f})")
+
+    conditions = {}
+    conds = full["conditions"]
+    if not isinstance(conds, dict) or not conds:
+        raise ScenarioError(f"{src}: conditions: expected at least one [conditions.NAME] table")
+    for cname, ctab in conds.items():
+        where = f"conditions.{cname}"
+        if not isinstance(ctab, dict):
+            raise ScenarioError(f"{src}: {where}: expected a table")
+        vals = {}
+        for k, v in ctab.items():
+            if k not in CONDITION_KEYS:
+                raise ScenarioError(f"{src}: {where}.{k}: unknown key "
+                                    f"(allowed: {', '.join(CONDITION_KEYS)})")
+            vals[k] = _check(f"{src}: {where}", k, v, CONDITION_KEYS[k])
+        conditions[cname] = Condition(cname, **vals)
+
+    experiments = {}
+    exps = full["experiments"]
+    if not isinstance(exps, dict) or not exps:
+        raise ScenarioError(f"{src}: experiments: expected at least one [experiments.NAME] table")
+    y_turn = model.output_turning_point()
+    for ename, etab in exps.items():
+        where = f"experiments.{ename}"
+        if not isinstance(etab, dict):
+            raise ScenarioError(f"{src}: {where}: expected a table")
+        etab = dict(etab)
+        kind = _check(f"{src}: {where}", "kind", etab.pop("kind", "pulse"), str)
+        if kind not in REFERENCES:
+            raise ScenarioError(f"{src}: {where}.kind: unknown reference {kind!r} "
+                                f"(known: {', '.join(REFERENCES)})")
+        duration = _check(f"{src}: {where}", "duration", etab.pop("duration", 8.0), float)
+        if duration <= 0:
+            raise ScenarioError(f"{src}: {where}.duration: must be positive, got {duration}")
+        if kind == "csv" and "path" in etab and base_dir is not None:
+            p = Path(etab["path"]) if isinstance(etab["path"], str) else None
+            if p is not None and not p.is_absolute():
+                etab["path"] = str(base_dir / p)
+        exp = Experiment(ename, kind, duration, etab)
+        try:
+            t, ref = exp.reference(model.ts)
+        except ValueError as exc:
+            raise ScenarioError(f"{src}: {exc}") from None
+        if math.isfinite(y_turn) and ref.min() <= y_turn:
+            k = int(np.argmin(ref))
+            raise ScenarioError(f"{src}: {where}: reference {ref[k]:.4g} at t = {t[k]:.6g} s "
+                                f"is beyond the plant's valid range (the output polynomial "
+                                f"turns over at y = {y_turn:.3f})")
+        experiments[ename] = exp
+
+    compensators = {}
+    comps = full["compensators"]
+    if not isinstance(comps, dict) or not comps:
+        raise ScenarioError(f"{src}: compensators: expected at least one [compensators.NAME]")
+    for cname, opts in comps.items():
+        if not isinstance(opts, dict):
+            raise ScenarioError(f"{src}: compensators.{cname}: expected a table")
+        try:
+            compensators[cname] = make_compensator(cname, opts)
+        except ValueError as exc:
+            raise ScenarioError(f"{src}: {exc}") from None
+
+    return Scenario(name=name, source=src, plant=model, lead=lead, noise_std=pl["noise_std"],
+                    u_limits=u_limits, seeds=sim["seeds"], decimate=sim["decimate"],
+                    conditions=conditions, experiments=experiments,
+                    compensators=compensators, doc=full)
+
+
+def load(path) -> Scenario:
+    """Read and validate a scenario file."""
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read scenario ({exc.strerror})") from None
+    if not raw.strip():
+        raise ScenarioError(f"{path}: empty scenario file")
+    try:
+        doc = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{path}: not UTF-8 text") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: malformed TOML: {exc}") from None
+    return build(doc, source=str(path), base_dir=path.parent)
+
+
+def default() -> Scenario:
+    """The built-in paper scenario (what ``nnbc reproduce`` runs)."""
+    return build({}, source="<built-in paper scenario>")
+
+
+def known_compensators() -> list[str]:
+    return sorted(COMPENSATORS)
+
+
+def known_reference_options() -> dict:
+    return {k: reference_options(k) for k in REFERENCES}

@@ -1,0 +1,140 @@
+"""Position references: pulse (paper Fig. 5), sine (Fig. 6), step, chirp, and CSV.
+
+The paper gives no amplitudes or timings; the defaults here are ours and documented in
+docs/model.md: pulse +1 from 1 s to 3 s and -1 from 5 s to 7 s, sine of amplitude 1 at
+0.5 Hz, both 8 s long.  Each generator is a function of the time grid; :func:`make_reference`
+builds one from a scenario table, checking every key.
+"""
+
+from __future__ import annotations
+
+import inspect
+
+import numpy as np
+from scipy import signal as _sig
+
+
+def time_grid(duration: float, ts: float) -> np.ndarray:
+    """``n = round(duration / ts)`` samples ``k * ts``."""
+    if not (np.isfinite(ts) and ts > 0):
+        raise ValueError(f"simulation.ts: must be positive and finite, got {ts}")
+    if not (np.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration: must be positive and finite, got {duration}")
+    n = int(round(duration / ts))
+    if n < 2:
+        raise ValueError(f"duration: {duration} s is shorter than two samples")
+    return np.arange(n) * ts
+
+
+def pulse(t, amplitude=1.0, pos_start=1.0, pos_end=3.0, neg_start=5.0, neg_end=7.0,
+          period=0.0, offset=0.0):
+    """``+amplitude`` on ``[pos_start, pos_end)``, ``-amplitude`` on ``[neg_start,
+    neg_end)``, ``offset`` elsewhere; repeated every ``period`` s if ``period > 0``."""
+    if not (pos_start < pos_end and neg_start < neg_end):
+        raise ValueError("pulse: each pulse must start before it ends")
+    if period < 0 or (period > 0 and max(pos_end, neg_end) > period):
+        raise ValueError("pulse.period: must be 0 (no repetition) or cover both pulses")
+    tt = np.mod(t, period) if period > 0 else np.asarray(t)
+    # Compare on the sample index to avoid floating-point jitter at the edges.
+    out = np.full(len(tt), float(offset))
+    out[(tt >= pos_start - 1e-12) & (tt < pos_end - 1e-12)] = offset + amplitude
+    out[(tt >= neg_start - 1e-12) & (tt < neg_end - 1e-12)] = offset - amplitude
+    return out
+
+
+def sine(t, amplitude=1.0, frequency=0.5, phase_deg=0.0, offset=0.0):
+    return offset + amplitude * np.sin(2 * np.pi * frequency * np.asarray(t)
+                                       + np.radians(phase_deg))
+
+
+def step(t, amplitude=1.0, start=1.0, offset=0.0):
+    t = np.asarray(t)
+    return np.where(t >= start - 1e-12, offset + amplitude, offset).astype(float)
+
+
+def chirp(t, amplitude=0.5, f0=0.1, f1=10.0, t1=0.0, method="linear", offset=0.0):
+    """scipy.signal.chirp from ``f0`` to ``f1`` Hz at ``t1`` (default: the end)."""
+    t = np.asarray(t)
+    t1 = float(t[-1]) if t1 <= 0 else t1
+    return offset + amplitude * _sig.chirp(t, f0=f0, t1=t1, f1=f1, method=method, phi=-90)
+
+
+def from_csv(t, path="", time_column="t", value_column="ref"):
+    """A reference read from a CSV file with a header, linearly interpolated onto ``t``
+    (held constant beyond its ends)."""
+    import csv
+
+    if not path:
+        raise ValueError("reference.path: a CSV file is required for kind 'csv'")
+    try:
+        with open(path, newline="") as fh:
+            rows = list(csv.reader(fh))
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read reference ({exc.strerror})") from None
+    if not rows:
+        raise ValueError(f"{path}: empty file")
+    header = [h.strip() for h in rows[0]]
+    for col, key in ((time_column, "time_column"), (value_column, "value_column")):
+        if col not in header:
+            raise ValueError(f"{path}: no column {col!r} (reference.{key}); header is {header}")
+    it, iv = header.index(time_column), header.index(value_column)
+    if len(rows) < 3:
+        raise ValueError(f"{path}: need at least two data rows")
+    tv = np.empty(len(rows) - 1)
+    vv = np.empty(len(rows) - 1)
+    for i, row in enumerate(rows[1:]):
+        line = i + 2
+        try:
+            tv[i] = float(row[it])
+            vv[i] = float(row[iv])
+        except (ValueError, IndexError):
+            raise ValueError(f"{path}:{line}: not a number in column "
+                             f"{time_column!r} or {value_column!r}") from None
+        if not (np.isfinite(tv[i]) and np.isfinite(vv[i])):
+            raise ValueError(f"{path}:{line}: non-finite value (sample {i})")
+    if np.any(np.diff(tv) <= 0):
+        i = int(np.flatnonzero(np.diff(tv) <= 0)[0]) + 1
+        raise ValueError(f"{path}:{i + 2}: time column must increase strictly (sample {i})")
+    return np.interp(t, tv, vv)
+
+
+REFERENCES = {"pulse": pulse, "sine": sine, "step": step, "chirp": chirp, "csv": from_csv}
+
+
+def reference_options(kind: str) -> dict:
+    """Option names and defaults of the reference ``kind``."""
+    sig = inspect.signature(REFERENCES[kind])
+    return {k: p.default for k, p in list(sig.parameters.items())[1:]}
+
+
+def make_reference(t, kind: str, options: dict | None = None, where: str = "reference"):
+    """Evaluate the reference ``kind`` with ``options`` on ``t``, naming the bad key on error."""
+    if kind not in REFERENCES:
+        raise ValueError(f"{where}.kind: unknown reference {kind!r} "
+                         f"(known: {', '.join(REFERENCES)})")
+    allowed = reference_options(kind)
+    kw = {}
+    for key, val in (options or {}).items():
+        if key not in allowed:
+            raise ValueError(f"{where}.{key}: unknown option for {kind} "
+                             f"(allowed: {', '.join(allowed)})")
+        default = allowed[key]
+        if isinstance(default, str):
+            if not isinstance(val, str):
+                raise ValueError(f"{where}.{key}: expected a string, got {val!r}")
+        else:
+            if isinstance(val, bool) or not isinstance(val, (int, float)):
+                raise ValueError(f"{where}.{key}: expected a number, got {val!r}")
+            if not np.isfinite(val):
+                raise ValueError(f"{where}.{key}: must be finite, got {val}")
+            val = float(val)
+        kw[key] = val
+    try:
+        out = REFERENCES[kind](t, **kw)
+    except ValueError as exc:
+        raise ValueError(f"{where}: {exc}") from None
+    out = np.ascontiguousarray(out, dtype=np.float64)
+    if not np.all(np.isfinite(out)):
+        k = int(np.flatnonzero(~np.isfinite(out))[0])
+        raise ValueError(f"{where}: non-finite reference at t = {t[k]:.6g} s")
+    return out

@@ -1,0 +1,152 @@
+"""Run one closed loop: validation and bookkeeping around the compiled kernel."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .compensators import FAULT_NAMES, Compensator, ConstantBias, Context
+from .kernel import closed_loop, new_accumulator, new_sensor_state
+from .metrics import compute_metrics
+from .plant import HWModel
+from .results import SimResult
+
+
+def rngs(seed: int):
+    """Independent generators for the compensator's initial weights and the sensor noise,
+    both derived from one seed (same seed, same run, bit for bit)."""
+    comp_ss, noise_ss = np.random.SeedSequence(int(seed)).spawn(2)
+    return np.random.default_rng(comp_ss), np.random.default_rng(noise_ss)
+
+
+def _per_sample(v, n, name):
+    arr = np.asarray(v, dtype=np.float64)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise ValueError(f"{name}: expected a scalar or {n} samples, got shape {arr.shape}")
+    return np.ascontiguousarray(arr)
+
+
+def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, model=None,
+             edges=None, noise_std: float = 0.0, u_limits=None, seed: int = 0,
+             decim: int = 1, chunk: int = 0, meta: dict | None = None,
+             extra_noise=None, hold=None, quant: float = 0.0,
+             hysteresis: float = 0.0) -> SimResult:
+    """Simulate the loop lead + compensator + plant for the position reference ``ref``.
+
+    Parameters
+    ----------
+    plant : HWModel
+        The true plant that is simulated.
+    lead : controllers.Lead
+    compensator : Compensator or None
+        Default: :class:`ConstantBias` at the identified zone centre.
+    ref : ndarray
+        Position reference, one value per sample of ``plant.ts``.
+    model : HWModel, optional
+        The identified model the compensator is built from (default: ``plant``); the
+        true plant may differ from it (drifted zone, identified model).
+    edges : (a, b), optional
+        True dead-zone edges, scalars or one value per sample (default: the plant's).
+    noise_std : float
+        Standard deviation of white Gaussian noise added to the measured position.
+    u_limits : (lo, hi), optional
+        Command saturation (default: none).
+    seed : int
+        Seeds the compensator's random initial weights and the noise.
+    decim : int
+        Keep every ``decim``-th sample in the logs (integral metrics stay exact).
+    extra_noise : array, optional
+        Further additive measurement disturbance per sample (e.g. spikes).
+    hold : bool array, optional
+        Where True the measured position is held at its previous value (sensor dropout).
+    quant : float
+        LVDT quantisation step of the measured position (0: none).
+    hysteresis : float
+        Width of the valve's play-operator hysteresis on the command (0: none).
+    chunk : int
+        If positive, run the kernel in chunks of this many samples (a multiple of
+        ``decim``); the result is identical to one call.
+    """
+    compensator = compensator if compensator is not None else ConstantBias()
+    model = model if model is not None else plant
+    ref = np.ascontiguousarray(ref, dtype=np.float64)
+    if ref.ndim != 1 or len(ref) < 2:
+        raise ValueError("reference: expected a 1-D array of at least two samples")
+    if not np.all(np.isfinite(ref)):
+        k = int(np.flatnonzero(~np.isfinite(ref))[0])
+        raise ValueError(f"reference: non-finite value at t = {k * plant.ts:.6g} s")
+    n = len(ref)
+    pk = plant.pack()
+    if pk.num[0] != 0.0:
+        raise ValueError("plant.num: the closed loop needs at least one sample of delay "
+                         "(num[0] = 0)")
+    if not (isinstance(decim, (int, np.integer)) and decim >= 1):
+        raise ValueError(f"simulation.decimate: must be a positive integer, got {decim}")
+    if chunk and chunk % decim:
+        raise ValueError("simulation.chunk: must be a multiple of decimate")
+    if not (np.isfinite(noise_std) and noise_std >= 0):
+        raise ValueError(f"plant.noise_std: must be >= 0, got {noise_std}")
+    a0, b0 = plant.edges
+    if edges is None:
+        edges = (a0, b0)
+    a = _per_sample(edges[0], n, "plant.a")
+    b = _per_sample(edges[1], n, "plant.b")
+    if plant.has_deadzone:
+        bad = np.flatnonzero(~(np.isfinite(a) & np.isfinite(b) & (a < b)))
+        if len(bad):
+            raise ValueError(f"plant: dead-zone edges need a < b, violated at "
+                             f"t = {bad[0] * plant.ts:.6g} s")
+    lo, hi = (-np.inf, np.inf) if u_limits is None else (float(u_limits[0]), float(u_limits[1]))
+    if not lo < hi:
+        raise ValueError(f"plant.u_limits: need lower < upper, got {u_limits}")
+    rng_comp, rng_noise = rngs(seed)
+    noise = (rng_noise.standard_normal(n) * noise_std) if noise_std > 0 else np.zeros(n)
+    if extra_noise is not None:
+        noise = noise + _per_sample(extra_noise, n, "sensor.spike")
+    hold = (np.zeros(n, dtype=np.bool_) if hold is None
+            else np.ascontiguousarray(np.broadcast_to(np.asarray(hold, dtype=np.bool_), (n,))))
+    for name, v in (("sensor.quantization", quant), ("plant.hysteresis", hysteresis)):
+        if not (np.isfinite(v) and v >= 0):
+            raise ValueError(f"{name}: must be >= 0 and finite, got {v}")
+    hs = new_sensor_state()
+    ctx = Context(plant=model, lead=lead, ts=plant.ts)
+    cp, cs = compensator.pack(ctx, rng_comp)
+    cp = np.ascontiguousarray(cp, dtype=np.float64)
+    cs = np.ascontiguousarray(cs, dtype=np.float64)
+    (lb0, lb1), (_, la1) = lead.discrete(plant.ts)
+    z = plant.initial_state()
+    lz = np.zeros(1)
+    m = (n + decim - 1) // decim
+    log_y, log_r, log_u = np.empty(m), np.empty(m), np.empty(m)
+    log_d = np.empty((m, 2))
+    acc = new_accumulator()
+    step = chunk if chunk else n
+    fault, k_stop = 0, n
+    for k0 in range(0, n, step):
+        k1 = min(n, k0 + step)
+        j0, j1 = k0 // decim, (k1 + decim - 1) // decim
+        fault, k = closed_loop(ref[k0:k1], a[k0:k1], b[k0:k1], noise[k0:k1], hold[k0:k1],
+                               float(quant), float(hysteresis), hs,
+                               pk.in_kind, pk.in_par, pk.num, pk.den, pk.out_kind, pk.out_par,
+                               z, lb0, lb1, la1, lz, compensator.kind, cp, cs, lo, hi, decim,
+                               log_y[j0:j1], log_r[j0:j1], log_u[j0:j1], log_d[j0:j1], acc)
+        if fault:
+            k_stop = k0 + k
+            break
+    mlog = (k_stop + decim - 1) // decim
+    t = np.arange(mlog) * (plant.ts * decim)
+    ref_log = ref[::decim][:mlog]
+    result = SimResult(t=t, ref=ref_log, y=log_y[:mlog], r=log_r[:mlog], u=log_u[:mlog],
+                       diag=log_d[:mlog], meta=dict(meta or {}),
+                       diag_names=("compensation", (compensator.diag_names or ("aux",))[0]))
+    result.meta.setdefault("compensator", compensator.name)
+    result.meta.setdefault("seed", int(seed))
+    result.fault = int(fault)
+    if fault:
+        result.fault_time = float(k_stop * plant.ts)
+        result.cause = FAULT_NAMES.get(int(fault), f"fault {fault}")
+    if acc[6] > 0:
+        result.metrics, result.plateaus = compute_metrics(t, ref_log, result.y, acc, plant.ts)
+    result.final_state = {"plant": z, "lead": lz, "compensator": cs, "sensor": hs}
+    return result
