@@ -117,7 +117,7 @@ def _plugins():
     mods = []
     import importlib
 
-    for name in ("identify",):
+    for name in ("identify", "sweep", "robustness"):
         try:
             mods.append(importlib.import_module(f"nnbc.{name}"))
         except ModuleNotFoundError as exc:

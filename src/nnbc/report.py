@@ -93,7 +93,7 @@ def text_table(rows, metrics=("iae", "rms_error", "sse_mean", "sse_pos", "sse_ne
     head = ["condition", "reference", "compensator", "runs", "div"] + list(metrics)
     body = [[r["condition"], r["reference"], r["compensator"], str(r["runs"]),
              str(r["diverged"])] + [_fmt(r[m]) for m in metrics] for r in rows]
-    widths = [max(len(x) for x in col) for col in zip(head, *body)]
+    widths = [max(len(x) for x in col) for col in zip(head, *body, strict=True)]
     fmt = "  ".join("{:<%d}" % w for w in widths)
     return "\n".join([fmt.format(*head)] + [fmt.format(*b) for b in body])
 
