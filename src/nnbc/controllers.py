@@ -76,7 +76,8 @@ def design_lead(plant, fc: float = 5.0, pm: float = 60.0, x0: float = 0.0) -> Le
     The phase lead needed at ``fc`` is ``phi = pm - 180 - arg P``; the zero and pole
     sit at ``fc / sqrt(alpha)`` and ``fc * sqrt(alpha)`` so that the maximum lead is at
     ``fc``; ``alpha`` is solved so that the *discretised* lead gives exactly ``phi`` at
-    ``fc``, and ``K`` so that ``|C P| = 1`` there.
+    ``fc``, and ``K`` so that ``|C P| = 1`` there.  When the plant already has more phase
+    than asked for (``phi < 0``), ``alpha < 1`` and the same form is a lag.
     """
     if not (np.isfinite(fc) and fc > 0):
         raise ValueError(f"controller.fc: crossover must be positive, got {fc}")
@@ -103,10 +104,11 @@ def design_lead(plant, fc: float = 5.0, pm: float = 60.0, x0: float = 0.0) -> Le
         bd, ad = lead_of(alpha).discrete(ts)
         return np.angle(_freq(bd, ad, wc, ts)) - phi
 
-    if phi <= 0:
-        alpha = 1.0 + 1e-9  # no lead needed: (almost) pure gain
-    else:
-        alpha = optimize.brentq(phase_err, 1.0 + 1e-12, 1e4, xtol=1e-14)
+    if phi <= np.radians(-75):
+        raise ValueError(f"controller.pm: {pm} deg at {fc} Hz needs {np.degrees(phi):.0f} deg "
+                         "of lag; a single lag gives at most 75")
+    # alpha > 1: lead; alpha < 1 (more phase than asked for): the same form acts as a lag.
+    alpha = optimize.brentq(phase_err, 1e-4, 1e4, xtol=1e-14)
     base = lead_of(alpha)
     bd, ad = base.discrete(ts)
     K = 1.0 / abs(_freq(bd, ad, wc, ts) * p)

@@ -1,0 +1,153 @@
+"""The compiled closed loop against an independent loop built from scipy.signal.lfilter,
+and its invariants: chunking, decimation, JIT-free agreement, steady-state bounds."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from nnbc import plant as P
+from nnbc.compensators import ConstantBias, LeadIntegral
+from nnbc.signals import pulse, time_grid
+from nnbc.simulate import simulate
+
+
+def independent_loop(lead, bias, ref, a, b, noise=None):
+    """Sample by sample with scipy.signal.lfilter states; same ordering as the kernel
+    (y[k] from past commands only, then e, r, u)."""
+    bd, ad, _ = signal.cont2discrete(([lead.K / lead.wz, lead.K], [1 / lead.wp, 1]),
+                                     P.TS, method="bilinear")
+    bd = np.ravel(bd)
+    zl = np.zeros(1)
+    zp = np.zeros(4)
+    x_next = 0.0  # x[k] = output of the strictly proper block before w[k]
+    ys, us = [], []
+    for k in range(len(ref)):
+        y = np.polyval(P.OUT_POLY, x_next)
+        e = ref[k] - y - (0.0 if noise is None else noise[k])
+        r, zl = signal.lfilter(bd, ad, [e], zi=zl)
+        u = r[0] + bias
+        w = u - a if u < a else (u - b if u > b else 0.0)
+        _, zp = signal.lfilter(P.LIN_NUM, P.LIN_DEN, [w], zi=zp)
+        x_next = zp[0]
+        ys.append(y)
+        us.append(u)
+    return np.array(ys), np.array(us)
+
+
+def test_closed_loop_equals_independent_loop(model, lead):
+    t = time_grid(0.3, P.TS)
+    ref = pulse(t, 0.8, 0.01, 0.12, 0.18, 0.26)
+    res = simulate(model, lead, ConstantBias(), ref)
+    y, u = independent_loop(lead, P.DZ_CENTRE, ref, P.DZ_A, P.DZ_B)
+    np.testing.assert_allclose(res.y, y, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(res.u, u, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("comp", [ConstantBias(), LeadIntegral()])
+def test_chunked_equals_single_bit_for_bit(model, lead, comp):
+    t = time_grid(2.0, P.TS)
+    ref = pulse(t, 1.0, 0.2, 0.8, 1.1, 1.6)
+    one = simulate(model, lead, comp, ref, noise_std=1e-3, seed=3)
+    many = simulate(model, lead, comp, ref, noise_std=1e-3, seed=3, chunk=3000)
+    for key in ("y", "u", "r", "diag"):
+        np.testing.assert_array_equal(getattr(one, key), getattr(many, key))
+    assert one.metrics == many.metrics
+
+
+def test_decimation_keeps_integral_metrics_exact(model, lead):
+    t = time_grid(2.0, P.TS)
+    ref = pulse(t, 1.0, 0.2, 0.8, 1.1, 1.6)
+    full = simulate(model, lead, None, ref)
+    dec = simulate(model, lead, None, ref, decim=10)
+    np.testing.assert_array_equal(dec.y, full.y[::10])
+    for k in ("iae", "ise", "rms_error", "max_abs_error", "rms_command", "tv_command"):
+        assert dec.metrics[k] == full.metrics[k]
+    # IAE from the logs, independently of the accumulator
+    assert full.metrics["iae"] == pytest.approx(np.sum(np.abs(ref - full.y)) * P.TS, rel=1e-12)
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.05, -0.05])
+def test_constant_bias_steady_state_bound(model, lead, offset):
+    """With u = r + centre, the plant stops once the command is inside the true zone:
+    |r| <= half width + |offset|, hence |e| <= (half width + |offset|) / K."""
+    t = time_grid(8.0, P.TS)
+    res = simulate(model, lead, None, pulse(t), edges=(P.DZ_A + offset, P.DZ_B + offset))
+    bound = (0.0499 + abs(offset)) / lead.K
+    sse = [p["sse"] for p in res.plateaus]
+    assert len(sse) == 4 and max(sse) <= bound * 1.02
+    # and the error is real: a dead zone the bias does not match leaves an error
+    assert max(sse) > 0.1 * bound
+
+
+def test_integral_action_removes_offset(model, lead):
+    t = time_grid(8.0, P.TS)
+    res = simulate(model, lead, LeadIntegral(), pulse(t), edges=(P.DZ_A + 0.05, P.DZ_B + 0.05))
+    assert res.metrics["sse_pos"] < 1e-4
+
+
+def test_uncompiled_run_agrees(model, lead):
+    """NUMBA_DISABLE_JIT=1 runs the same kernels as Python: same numbers, bit for bit."""
+    code = (
+        "import json, numpy as np\n"
+        "from nnbc.plant import paper_model\n"
+        "from nnbc.controllers import design_lead\n"
+        "from nnbc.compensators import LeadIntegral\n"
+        "from nnbc.signals import pulse, time_grid\n"
+        "from nnbc.simulate import simulate\n"
+        "m = paper_model(); L = design_lead(m)\n"
+        "t = time_grid(0.2, m.ts)\n"
+        "r = simulate(m, L, LeadIntegral(wi=8.0), pulse(t, 1, 0.01, 0.1, 0.12, 0.18),"
+        " noise_std=1e-3, seed=7)\n"
+        "print(json.dumps([r.y.tolist(), r.u.tolist()]))\n"
+    )
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                         text=True, check=True)
+    y_py, u_py = json.loads(out.stdout)
+    t = time_grid(0.2, model.ts)
+    res = simulate(model, lead, LeadIntegral(wi=8.0), pulse(t, 1, 0.01, 0.1, 0.12, 0.18),
+                   noise_std=1e-3, seed=7)
+    np.testing.assert_array_equal(res.y, np.array(y_py))
+    np.testing.assert_array_equal(res.u, np.array(u_py))
+
+
+def test_same_seed_same_noise_different_seed_differs(model, lead):
+    t = time_grid(0.5, P.TS)
+    ref = pulse(t, 1.0, 0.1, 0.3, 0.35, 0.45)
+    a = simulate(model, lead, None, ref, noise_std=1e-2, seed=1)
+    b = simulate(model, lead, None, ref, noise_std=1e-2, seed=1)
+    c = simulate(model, lead, None, ref, noise_std=1e-2, seed=2)
+    np.testing.assert_array_equal(a.y, b.y)
+    assert not np.array_equal(a.y, c.y)
+
+
+def test_result_save_load(tmp_path, model, lead):
+    t = time_grid(0.5, P.TS)
+    res = simulate(model, lead, None, pulse(t, 1.0, 0.1, 0.3, 0.35, 0.45), meta={"x": 1})
+    res.save(tmp_path / "r.npz")
+    back = type(res).load(tmp_path / "r.npz")
+    np.testing.assert_array_equal(back.u, res.u)
+    assert back.metrics == res.metrics and back.meta == res.meta
+
+
+@pytest.mark.parametrize("kw,match", [
+    ({"edges": (0.8, 0.7)}, "a < b"),
+    ({"noise_std": -1.0}, "noise_std"),
+    ({"u_limits": (1.0, 0.0)}, "u_limits"),
+    ({"decim": 0}, "decimate"),
+])
+def test_bad_simulation_arguments(model, lead, kw, match):
+    with pytest.raises(ValueError, match=match):
+        simulate(model, lead, None, np.zeros(100), **kw)
+
+
+def test_nan_reference_names_the_time(model, lead):
+    ref = np.zeros(100)
+    ref[50] = np.nan
+    with pytest.raises(ValueError, match="t = 0.005"):
+        simulate(model, lead, None, ref)
