@@ -5,8 +5,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from nnbc.controllers import (Lead, design_integral, design_lead, integral_tf, lead_step,
-                              margins)
+from nnbc.controllers import Lead, design_integral, design_lead, integral_tf, lead_step, margins
 
 
 def test_design_meets_specification(model):
