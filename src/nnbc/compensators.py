@@ -136,6 +136,19 @@ def lead_integral_step(p, s, r, e, a, b, diag):
     return u, FAULT_NONE
 
 
+# The NN compensators and the oracle / adaptive baselines live in their own modules
+# (they import the base class above, hence the late import).
+from .baselines import (  # noqa: E402
+    KIND_ADAPTIVE,
+    KIND_ORACLE,
+    AdaptiveInverse,
+    OracleInverse,
+    adaptive_step,
+    oracle_step,
+)
+from .nn import KIND_NN, NN_VARIANTS, nn_step  # noqa: E402
+
+
 @njit(cache=True)
 def comp_step(kind, p, s, r, e, a, b, diag):
     """Dispatch to the compensator step of ``kind``."""
@@ -143,12 +156,19 @@ def comp_step(kind, p, s, r, e, a, b, diag):
         return constant_bias_step(p, s, r, e, a, b, diag)
     if kind == KIND_LEAD_INTEGRAL:
         return lead_integral_step(p, s, r, e, a, b, diag)
+    if kind == KIND_NN:
+        return nn_step(p, s, r, e, a, b, diag)
+    if kind == KIND_ORACLE:
+        return oracle_step(p, s, r, e, a, b, diag)
+    if kind == KIND_ADAPTIVE:
+        return adaptive_step(p, s, r, e, a, b, diag)
     return np.nan, FAULT_COMMAND
 
 
 #: Registry: name -> class.  ``make_compensator`` builds from a scenario table.
 COMPENSATORS: dict[str, type[Compensator]] = {
-    cls.name: cls for cls in (ConstantBias, LeadIntegral)
+    cls.name: cls for cls in (ConstantBias, LeadIntegral, OracleInverse, AdaptiveInverse,
+                              *NN_VARIANTS)
 }
 
 

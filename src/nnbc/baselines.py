@@ -1,0 +1,113 @@
+"""Baseline compensators: the oracle inverse (upper bound) and an adaptive dead-zone
+inverse.  (``constant-bias`` and ``lead-integral`` are in :mod:`nnbc.compensators`.)
+
+Both use the smooth switch of Zhou, Wen & Zhang (2006):
+``phi_r = (1 + tanh(r / delta)) / 2``, ``phi_l = 1 - phi_r``, and the dead-zone inverse
+for unit slopes, ``u = phi_r (r + b) + phi_l (r + a) = r + (a + b)/2 + (b - a)/2 tanh(r/delta)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+from numba import njit
+
+from .compensators import FAULT_NONE, FAULT_STATE, Compensator
+
+KIND_ORACLE = 3
+KIND_ADAPTIVE = 4
+
+
+@dataclass(frozen=True)
+class OracleInverse(Compensator):
+    """Smoothed exact inverse of the *true* dead zone of each sample (not realisable: it
+    reads the true edges; the upper bound of any compensator on this plant).
+    ``delta``: width of the smooth switch (composes with the dead zone to the identity for
+    ``|r| >> delta``)."""
+
+    name: ClassVar[str] = "oracle-inverse"
+    kind: ClassVar[int] = KIND_ORACLE
+    diag_names: ClassVar[tuple] = ("valve_flow",)
+    delta: float = 1e-3
+
+    def __post_init__(self):
+        if not (math.isfinite(self.delta) and self.delta > 0):
+            raise ValueError(f"compensator.delta: must be positive, got {self.delta}")
+
+    def pack(self, ctx, rng):
+        return np.array([self.delta]), np.zeros(1)
+
+
+@njit(cache=True)
+def oracle_step(p, s, r, e, a, b, diag):
+    u = r + 0.5 * (a + b) + 0.5 * (b - a) * math.tanh(r / p[0])
+    diag[0] = u - r
+    diag[1] = u - a if u < a else (u - b if u > b else 0.0)
+    return u, FAULT_NONE
+
+
+@dataclass(frozen=True)
+class AdaptiveInverse(Compensator):
+    """Adaptive dead-zone inverse (Tao & Kokotovic 1994, unit slopes, in the smooth form
+    of Zhou, Wen & Zhang 2006): ``u = r + phi_r b_hat + phi_l a_hat``; both edges are
+    adapted online from the tracking error, ``db_hat/dt = gamma phi_r e``,
+    ``da_hat/dt = gamma phi_l e`` (forward Euler), with projection onto
+    ``[a0 - span, b0 + span]`` and ``a_hat <= b_hat``.  The edges start at the identified
+    ones.  ``gamma`` defaults to the integral gain of ``lead-integral`` on ``e``
+    (``K wi``, 45 deg phase margin), so the two integral-type baselines adapt equally fast.
+    """
+
+    name: ClassVar[str] = "adaptive-inverse"
+    kind: ClassVar[int] = KIND_ADAPTIVE
+    diag_names: ClassVar[tuple] = ("b_hat",)
+    gamma: float | None = None
+    delta: float = 1e-3
+    span: float = 0.3
+    min_pm: float = 45.0
+
+    def __post_init__(self):
+        for key in ("delta", "span"):
+            v = getattr(self, key)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"compensator.{key}: must be positive, got {v}")
+        if self.gamma is not None and not (math.isfinite(self.gamma) and self.gamma > 0):
+            raise ValueError(f"compensator.gamma: must be positive, got {self.gamma}")
+
+    def resolved_gamma(self, ctx) -> float:
+        if self.gamma is not None:
+            return float(self.gamma)
+        from .controllers import design_integral
+
+        return float(ctx.lead.K * design_integral(ctx.plant, ctx.lead, self.min_pm))
+
+    def pack(self, ctx, rng):
+        a0, b0 = ctx.plant.edges
+        p = np.array([self.resolved_gamma(ctx) * ctx.ts, self.delta, a0 - self.span,
+                      b0 + self.span])
+        return p, np.array([a0, b0])
+
+
+@njit(cache=True)
+def adaptive_step(p, s, r, e, a, b, diag):
+    rho = math.tanh(r / p[1])
+    phr = 0.5 * (1.0 + rho)
+    phl = 1.0 - phr
+    ah = s[0]
+    bh = s[1]
+    u = r + phr * bh + phl * ah
+    ah = min(max(ah + p[0] * phl * e, p[2]), p[3])
+    bh = min(max(bh + p[0] * phr * e, p[2]), p[3])
+    if ah > bh:
+        m = 0.5 * (ah + bh)
+        ah = m
+        bh = m
+    s[0] = ah
+    s[1] = bh
+    diag[0] = u - r
+    diag[1] = bh
+    if not (math.isfinite(ah) and math.isfinite(bh)):
+        return u, FAULT_STATE
+    return u, FAULT_NONE

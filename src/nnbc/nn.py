@@ -1,0 +1,320 @@
+"""The neural-network bias compensators (paper Section III, eqs. 8-16) and their variants.
+
+All NN variants share one compiled step, :func:`nn_step`, selected by the integer
+``law`` in the parameter array (one compiled function for every variant keeps numba's
+compile time modest).  See docs/compensator.md for the equations as implemented and the
+reasoning behind every option.
+
+Per sample, in this order (``x`` is the command without the constant bias, ``c`` the
+constant bias kept in the command, 0 if ``keep_bias`` is false):
+
+1. ``de/dt``: backward difference ``(e - e_prev)/Ts``, optionally low-passed
+   (first order, backward Euler, corner ``de_cutoff`` Hz; 0 = raw difference);
+2. NN2 input, eq. (12): ``w = [r + w_NN_prev, de/dt]`` (``self_ref`` = previous sample's
+   ``w_NN``; or ``[r, de/dt]``), each component normalised ``w / (|w| + eps)``;
+3. NN2, eq. (11): ``sigma_i = tanh(Vi^T w + v0i)``, ``w_NN = Wi^T sigma_i``;
+4. command, eq. (14): ``u = r + c + w_NN``;
+5. NN1, eq. (9): input ``x = r + w_NN`` (``nn1_input = "deviation"``) or ``u``
+   (``"command"``), normalised by its running maximum, ``x / (max_t |x| + eps1)``;
+   ``sigma = tanh(V x_n + v0)``; ``tau_hat = W^T sigma`` (``nn-paper``) or
+   ``x - W^T sigma`` (NN1 models the saturation part);
+6. the tuning laws, integrated by forward Euler at Ts with this sample's
+   ``sigma, sigma_i, E`` (the weights used at sample k are those of sample k).
+
+State layout ``s`` (flat): ``W[n1], Wi[n2], w_NN_prev, e_prev, de/dt, running max,
+started flag``.  Parameters ``p``: a header of ``HDR`` scalars, then ``V[n1], v0[n1],
+Vi[2, n2]`` (row 0 multiplies the first NN2 input, row 1 de/dt) ``, v0i[n2]``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+from numba import njit
+
+from .compensators import FAULT_NONE, FAULT_STATE, FAULT_WEIGHTS, Compensator
+
+KIND_NN = 2
+
+LAW_PAPER = 0       # (15), (16) as printed, tau_hat = W^T sigma
+LAW_SAT = 1         # (15), (16) as printed, tau_hat = x - W^T sigma (NN1: saturation part)
+LAW_SELMIC = 2      # Selmic & Lewis (2000) laws with the filtered tracking error
+LAW_TRACKING = 3    # NN2 driven by the filtered tracking error, NN1 as in LAW_SAT
+
+# Header of the parameter array.
+(P_LAW, P_N1, P_N2, P_S, P_T, P_K1, P_K2, P_TS, P_EPS1, P_EPSW, P_EPSDE, P_BIAS, P_SELF,
+ P_DALPHA, P_LAM, P_WMAX, P_IN1) = range(17)
+HDR = 20
+
+# State after the weights (offsets relative to n1 + n2).
+S_WNN, S_EPREV, S_DEDT, S_RMAX, S_STARTED = range(5)
+S_EXTRA = 5
+
+
+def layout(n1: int, n2: int) -> dict:
+    """Offsets of the arrays inside ``p`` and ``s`` (for tests and plots)."""
+    o = HDR
+    return {"V": o, "v0": o + n1, "Vi0": o + 2 * n1, "Vi1": o + 2 * n1 + n2,
+            "v0i": o + 2 * n1 + 2 * n2, "p_size": o + 2 * n1 + 3 * n2,
+            "W": 0, "Wi": n1, "tail": n1 + n2, "s_size": n1 + n2 + S_EXTRA}
+
+
+@dataclass(frozen=True)
+class NNPaper(Compensator):
+    """The paper's NN bias compensator, eqs. (8)-(16), tuning laws as printed.
+
+    Options (defaults = the paper's parameters where it gives them, see
+    docs/compensator.md for the others): hidden units ``n1, n2``; gains ``S, T`` (the
+    diagonal of S, T), leakage ``k1, k2``; init ranges ``v_range`` (V, Vi),
+    ``v0_range`` (v0, v0i), ``w_range`` (W), ``wi_range`` (Wi); ``eps1`` (NN1
+    normalisation), ``eps_w`` and ``eps_de`` (NN2 normalisation of ``r + w_NN`` and of
+    de/dt); ``self_ref`` (NN2 input uses the previous ``w_NN``); ``de_cutoff`` [Hz]
+    (low-pass of de/dt; 0 = raw difference); ``keep_bias`` (the constant nominal bias
+    stays in the command); ``bias`` (its value, default the identified zone centre);
+    ``nn1_input`` ("deviation": ``r + w_NN``, "command": ``u``); ``lam`` [1/s] (Lambda
+    of the filtered tracking error, Selmic-type laws only); ``w_bound`` (a run stops,
+    diverged, when the Euclidean norm of W or Wi exceeds it)."""
+
+    name: ClassVar[str] = "nn-paper"
+    kind: ClassVar[int] = KIND_NN
+    law: ClassVar[int] = LAW_PAPER
+    diag_names: ClassVar[tuple] = ("tau_hat",)
+    stochastic: ClassVar[bool] = True
+    n1: int = 20
+    n2: int = 24
+    S: float = 1.5
+    T: float = 7.0
+    k1: float = 0.001
+    k2: float = 0.001
+    v_range: float = 0.1
+    v0_range: float = 0.2
+    w_range: float = 1.0
+    wi_range: float = 0.1
+    eps1: float = 1e-3
+    eps_w: float = 5e-3
+    eps_de: float = 1e-2
+    self_ref: bool = True
+    de_cutoff: float = 50.0
+    keep_bias: bool = True
+    bias: float | None = None
+    nn1_input: str = "deviation"
+    lam: float = 10.0
+    w_bound: float = 1e3
+
+    def __post_init__(self):
+        for key in ("n1", "n2"):
+            if getattr(self, key) < 1:
+                raise ValueError(f"compensator.{key}: must be at least 1")
+        for key in ("S", "T", "eps1", "eps_w", "eps_de", "w_bound"):
+            v = getattr(self, key)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"compensator.{key}: must be positive, got {v}")
+        for key in ("k1", "k2", "v_range", "v0_range", "w_range", "wi_range", "de_cutoff",
+                    "lam"):
+            v = getattr(self, key)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"compensator.{key}: must be >= 0, got {v}")
+        if self.nn1_input not in ("deviation", "command"):
+            raise ValueError(f"compensator.nn1_input: 'deviation' or 'command', "
+                             f"got {self.nn1_input!r}")
+
+    def init_weights(self, rng: np.random.Generator) -> dict:
+        """Random initial weights, drawn in a fixed order: V, v0, Vi, v0i, W, Wi."""
+        n1, n2 = self.n1, self.n2
+        return {
+            "V": rng.uniform(-self.v_range, self.v_range, n1),
+            "v0": rng.uniform(-self.v0_range, self.v0_range, n1),
+            "Vi": rng.uniform(-self.v_range, self.v_range, (2, n2)),
+            "v0i": rng.uniform(-self.v0_range, self.v0_range, n2),
+            "W": rng.uniform(-self.w_range, self.w_range, n1),
+            "Wi": rng.uniform(-self.wi_range, self.wi_range, n2),
+        }
+
+    def bias_value(self, ctx) -> float:
+        if not self.keep_bias:
+            return 0.0
+        return float(ctx.plant.null_bias if self.bias is None else self.bias)
+
+    def pack(self, ctx, rng):
+        n1, n2 = self.n1, self.n2
+        lay = layout(n1, n2)
+        wts = self.init_weights(rng)
+        p = np.zeros(lay["p_size"])
+        ts = ctx.ts
+        if self.de_cutoff > 0:
+            wc = 2 * np.pi * self.de_cutoff * ts
+            dalpha = wc / (1.0 + wc)
+        else:
+            dalpha = 1.0
+        p[P_LAW], p[P_N1], p[P_N2] = self.law, n1, n2
+        p[P_S], p[P_T], p[P_K1], p[P_K2], p[P_TS] = self.S, self.T, self.k1, self.k2, ts
+        p[P_EPS1], p[P_EPSW], p[P_EPSDE] = self.eps1, self.eps_w, self.eps_de
+        p[P_BIAS] = self.bias_value(ctx)
+        p[P_SELF] = 1.0 if self.self_ref else 0.0
+        p[P_DALPHA], p[P_LAM], p[P_WMAX] = dalpha, self.lam, self.w_bound
+        p[P_IN1] = 0.0 if self.nn1_input == "deviation" else 1.0
+        p[lay["V"]:lay["v0"]] = wts["V"]
+        p[lay["v0"]:lay["Vi0"]] = wts["v0"]
+        p[lay["Vi0"]:lay["Vi1"]] = wts["Vi"][0]
+        p[lay["Vi1"]:lay["v0i"]] = wts["Vi"][1]
+        p[lay["v0i"]:] = wts["v0i"]
+        s = np.zeros(lay["s_size"])
+        s[:n1] = wts["W"]
+        s[n1:n1 + n2] = wts["Wi"]
+        return p, s
+
+
+@dataclass(frozen=True)
+class NNSat(NNPaper):
+    """Minimal correction 1: NN1 models the saturation part of the dead zone,
+    ``tau_hat = x - W^T sigma`` (Selmic's D(u) = u - sat_d(u)); laws (15)-(16) unchanged,
+    which makes (15) gradient descent on E^2/2."""
+
+    name: ClassVar[str] = "nn-sat"
+    law: ClassVar[int] = LAW_SAT
+
+
+@dataclass(frozen=True)
+class NNSelmicLewis(NNPaper):
+    """The tuning laws of Selmic & Lewis (2000), the paper's ref. [10], with the
+    filtered tracking error ``rf = de/dt + lam e`` as the learning signal:
+    ``dW = -S sigma' V (Wi^T sigma_i) rf - k1 S |rf| W``,
+    ``dWi = T sigma_i rf (W^T sigma' V)/scale - k1 T |rf| Wi - k2 T |rf| ||Wi|| Wi``;
+    NN1 models the saturation part as in ``nn-sat``."""
+
+    name: ClassVar[str] = "nn-selmic-lewis"
+    law: ClassVar[int] = LAW_SELMIC
+
+
+@dataclass(frozen=True)
+class NNTracking(NNPaper):
+    """Minimal correction 2: NN2's learning signal is the filtered tracking error,
+    ``dWi = T sigma_i rf - k2 T |rf| Wi`` (Selmic's NN2 law with NN1's slope estimate
+    replaced by the known sign of the dead zone's slope, D' >= 0); NN1 and tau_hat as
+    in ``nn-sat`` (a diagnostic; it no longer enters the control)."""
+
+    name: ClassVar[str] = "nn-tracking"
+    law: ClassVar[int] = LAW_TRACKING
+
+
+NN_VARIANTS = (NNPaper, NNSat, NNSelmicLewis, NNTracking)
+
+
+@njit(cache=True)
+def nn_step(p, s, r, e, a, b, diag):
+    law = int(p[P_LAW])
+    n1 = int(p[P_N1])
+    n2 = int(p[P_N2])
+    ts = p[P_TS]
+    oV = HDR
+    ov0 = HDR + n1
+    oVi0 = HDR + 2 * n1
+    oVi1 = oVi0 + n2
+    ov0i = oVi1 + n2
+    t0 = n1 + n2
+    # 1. de/dt
+    if s[t0 + S_STARTED] == 0.0:
+        raw = 0.0
+        s[t0 + S_STARTED] = 1.0
+    else:
+        raw = (e - s[t0 + S_EPREV]) / ts
+    s[t0 + S_EPREV] = e
+    dedt = s[t0 + S_DEDT] + p[P_DALPHA] * (raw - s[t0 + S_DEDT])
+    s[t0 + S_DEDT] = dedt
+    # 2. NN2 input, eq. (12), normalised
+    x1 = r + s[t0 + S_WNN] if p[P_SELF] != 0.0 else r
+    x1n = x1 / (abs(x1) + p[P_EPSW])
+    x2n = dedt / (abs(dedt) + p[P_EPSDE])
+    # 3. NN2 forward, eq. (11)
+    wnn = 0.0
+    for j in range(n2):
+        wnn += s[n1 + j] * math.tanh(p[oVi0 + j] * x1n + p[oVi1 + j] * x2n + p[ov0i + j])
+    s[t0 + S_WNN] = wnn
+    # 4. command, eq. (14)
+    c = p[P_BIAS]
+    u = r + c + wnn
+    # 5. NN1 forward, eq. (9)
+    x = r + wnn if p[P_IN1] == 0.0 else u
+    rmax = max(s[t0 + S_RMAX], abs(x))
+    s[t0 + S_RMAX] = rmax
+    scale = rmax + p[P_EPS1]
+    xn = x / scale
+    nn1 = 0.0
+    slope = 0.0
+    for j in range(n1):
+        sg = math.tanh(p[oV + j] * xn + p[ov0 + j])
+        nn1 += s[j] * sg
+        slope += s[j] * (1.0 - sg * sg) * p[oV + j]
+    slope /= scale
+    tau_hat = nn1 if law == LAW_PAPER else x - nn1
+    E = r - tau_hat
+    rf = dedt + p[P_LAM] * e
+    arf = abs(rf)
+    # 6. tuning laws, forward Euler
+    S = p[P_S]
+    T = p[P_T]
+    k1 = p[P_K1]
+    k2 = p[P_K2]
+    nw = 0.0
+    nwi = 0.0
+    if law == LAW_SELMIC:
+        wi_norm = 0.0
+        for j in range(n2):
+            wi_norm += s[n1 + j] * s[n1 + j]
+        wi_norm = math.sqrt(wi_norm)
+        for j in range(n1):
+            sg = math.tanh(p[oV + j] * xn + p[ov0 + j])
+            dsg = (1.0 - sg * sg) * p[oV + j] / scale
+            wj = s[j] + ts * (-S * dsg * wnn * rf - k1 * S * arf * s[j])
+            s[j] = wj
+            nw += wj * wj
+        for j in range(n2):
+            si = math.tanh(p[oVi0 + j] * x1n + p[oVi1 + j] * x2n + p[ov0i + j])
+            wij = s[n1 + j]
+            wij += ts * (T * si * rf * slope - k1 * T * arf * wij - k2 * T * arf * wi_norm * wij)
+            s[n1 + j] = wij
+            nwi += wij * wij
+    else:
+        for j in range(n1):
+            sg = math.tanh(p[oV + j] * xn + p[ov0 + j])
+            wj = s[j] + ts * (-S * sg * E - k1 * S * s[j])
+            s[j] = wj
+            nw += wj * wj
+        for j in range(n2):
+            si = math.tanh(p[oVi0 + j] * x1n + p[oVi1 + j] * x2n + p[ov0i + j])
+            wij = s[n1 + j]
+            if law == LAW_TRACKING:
+                wij += ts * (T * si * rf - k2 * T * arf * wij)
+            else:
+                wij += ts * (T * si * E - k2 * T * wij)
+            s[n1 + j] = wij
+            nwi += wij * wij
+    diag[0] = u - r
+    diag[1] = tau_hat
+    if not (math.isfinite(nw) and math.isfinite(nwi) and math.isfinite(u)
+            and math.isfinite(dedt)):
+        return u, FAULT_STATE
+    wmax2 = p[P_WMAX] * p[P_WMAX]
+    if nw > wmax2 or nwi > wmax2:
+        return u, FAULT_WEIGHTS
+    return u, FAULT_NONE
+
+
+def forward_numpy(comp: NNPaper, wts: dict, r: float, e_prev_dedt: float, wnn_prev: float,
+                  rmax_prev: float, bias: float):
+    """Independent numpy forward pass of one sample given de/dt (for tests):
+    returns ``(w_NN, u, tau_hat, sigma, sigma_i, E, x_n)``."""
+    x1 = r + wnn_prev if comp.self_ref else r
+    w = np.array([x1 / (abs(x1) + comp.eps_w), e_prev_dedt / (abs(e_prev_dedt) + comp.eps_de)])
+    sig_i = np.tanh(wts["Vi"].T @ w + wts["v0i"])
+    wnn = float(wts["Wi"] @ sig_i)
+    u = r + bias + wnn
+    x = r + wnn if comp.nn1_input == "deviation" else u
+    xn = x / (max(rmax_prev, abs(x)) + comp.eps1)
+    sig = np.tanh(wts["V"] * xn + wts["v0"])
+    nn1 = float(wts["W"] @ sig)
+    tau_hat = nn1 if comp.law == LAW_PAPER else x - nn1
+    return wnn, u, tau_hat, sig, sig_i, r - tau_hat, xn
