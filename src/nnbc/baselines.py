@@ -53,8 +53,11 @@ def oracle_step(p, s, r, e, a, b, diag):
 class AdaptiveInverse(Compensator):
     """Adaptive dead-zone inverse (Tao & Kokotovic 1994, unit slopes, in the smooth form
     of Zhou, Wen & Zhang 2006): ``u = r + phi_r b_hat + phi_l a_hat``; both edges are
-    adapted online from the tracking error, ``db_hat/dt = gamma phi_r e``,
-    ``da_hat/dt = gamma phi_l e`` (forward Euler), with projection onto
+    adapted online from the normalised tracking error ``en = e / (1 + (e/e0)^2)``,
+    ``db_hat/dt = gamma phi_r en``, ``da_hat/dt = gamma phi_l en`` (forward Euler; the
+    normalisation, in the spirit of Tao & Kokotovic's normalised gradient, keeps large
+    transient errors from winding the edges up; ``e0`` defaults to the constant-bias
+    loop's worst steady-state error, ``(b - a)/2 / K``), with projection onto
     ``[a0 - span, b0 + span]`` and ``a_hat <= b_hat``.  The edges start at the identified
     ones.  ``gamma`` defaults to the integral gain of ``lead-integral`` on ``e``
     (``K wi``, 45 deg phase margin), so the two integral-type baselines adapt equally fast.
@@ -64,6 +67,7 @@ class AdaptiveInverse(Compensator):
     kind: ClassVar[int] = KIND_ADAPTIVE
     diag_names: ClassVar[tuple] = ("b_hat",)
     gamma: float | None = None
+    e0: float | None = None
     delta: float = 1e-3
     span: float = 0.3
     min_pm: float = 45.0
@@ -73,6 +77,8 @@ class AdaptiveInverse(Compensator):
             v = getattr(self, key)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"compensator.{key}: must be positive, got {v}")
+        if self.e0 is not None and not (math.isfinite(self.e0) and self.e0 > 0):
+            raise ValueError(f"compensator.e0: must be positive, got {self.e0}")
         if self.gamma is not None and not (math.isfinite(self.gamma) and self.gamma > 0):
             raise ValueError(f"compensator.gamma: must be positive, got {self.gamma}")
 
@@ -85,8 +91,9 @@ class AdaptiveInverse(Compensator):
 
     def pack(self, ctx, rng):
         a0, b0 = ctx.plant.edges
+        e0 = float(self.e0) if self.e0 is not None else 0.5 * (b0 - a0) / ctx.lead.K
         p = np.array([self.resolved_gamma(ctx) * ctx.ts, self.delta, a0 - self.span,
-                      b0 + self.span])
+                      b0 + self.span, e0])
         return p, np.array([a0, b0])
 
 
@@ -98,6 +105,8 @@ def adaptive_step(p, s, r, e, a, b, diag):
     ah = s[0]
     bh = s[1]
     u = r + phr * bh + phl * ah
+    ee = e / p[4]
+    e = e / (1.0 + ee * ee)
     ah = min(max(ah + p[0] * phl * e, p[2]), p[3])
     bh = min(max(bh + p[0] * phr * e, p[2]), p[3])
     if ah > bh:

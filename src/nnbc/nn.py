@@ -46,8 +46,8 @@ LAW_TRACKING = 3    # NN2 driven by the filtered tracking error, NN1 as in LAW_S
 
 # Header of the parameter array.
 (P_LAW, P_N1, P_N2, P_S, P_T, P_K1, P_K2, P_TS, P_EPS1, P_EPSW, P_EPSDE, P_BIAS, P_SELF,
- P_DALPHA, P_LAM, P_WMAX, P_IN1) = range(17)
-HDR = 20
+ P_DALPHA, P_LAM, P_WMAX, P_IN1, P_GAMMA, P_E0, P_DEW, P_MU) = range(21)
+HDR = 24
 
 # State after the weights (offsets relative to n1 + n2).
 S_WNN, S_EPREV, S_DEDT, S_RMAX, S_STARTED = range(5)
@@ -103,6 +103,10 @@ class NNPaper(Compensator):
     nn1_input: str = "deviation"
     lam: float = 10.0
     w_bound: float = 1e3
+    gamma: float | None = None
+    e0: float | None = None
+    de_weight: float = 0.0
+    mu: float = 1e-3
 
     def __post_init__(self):
         for key in ("n1", "n2"):
@@ -117,6 +121,12 @@ class NNPaper(Compensator):
             v = getattr(self, key)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"compensator.{key}: must be >= 0, got {v}")
+        for key in ("gamma", "e0"):
+            v = getattr(self, key)
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ValueError(f"compensator.{key}: must be positive, got {v}")
+        if not (math.isfinite(self.mu) and self.mu > 0):
+            raise ValueError(f"compensator.mu: must be positive, got {self.mu}")
         if self.nn1_input not in ("deviation", "command"):
             raise ValueError(f"compensator.nn1_input: 'deviation' or 'command', "
                              f"got {self.nn1_input!r}")
@@ -138,6 +148,23 @@ class NNPaper(Compensator):
             return 0.0
         return float(ctx.plant.null_bias if self.bias is None else self.bias)
 
+    def resolved_gamma(self, ctx) -> float:
+        """Learning rate of ``nn-tracking``: default ``K wi``, the integral gain on ``e``
+        of ``lead-integral`` (45 deg phase margin)."""
+        if self.gamma is not None:
+            return float(self.gamma)
+        from .controllers import design_integral
+
+        return float(ctx.lead.K * design_integral(ctx.plant, ctx.lead, 45.0))
+
+    def resolved_e0(self, ctx) -> float:
+        """Error scale of the normalisation: default the constant-bias loop's worst
+        steady-state error, half the identified zone width over the lead gain."""
+        if self.e0 is not None:
+            return float(self.e0)
+        a, b = ctx.plant.edges
+        return float(0.5 * (b - a) / ctx.lead.K)
+
     def pack(self, ctx, rng):
         n1, n2 = self.n1, self.n2
         lay = layout(n1, n2)
@@ -156,6 +183,9 @@ class NNPaper(Compensator):
         p[P_SELF] = 1.0 if self.self_ref else 0.0
         p[P_DALPHA], p[P_LAM], p[P_WMAX] = dalpha, self.lam, self.w_bound
         p[P_IN1] = 0.0 if self.nn1_input == "deviation" else 1.0
+        if self.law == LAW_TRACKING:
+            p[P_GAMMA], p[P_E0] = self.resolved_gamma(ctx), self.resolved_e0(ctx)
+        p[P_DEW], p[P_MU] = self.de_weight, self.mu
         p[lay["V"]:lay["v0"]] = wts["V"]
         p[lay["v0"]:lay["Vi0"]] = wts["v0"]
         p[lay["Vi0"]:lay["Vi1"]] = wts["Vi"][0]
@@ -191,10 +221,14 @@ class NNSelmicLewis(NNPaper):
 
 @dataclass(frozen=True)
 class NNTracking(NNPaper):
-    """Minimal correction 2: NN2's learning signal is the filtered tracking error,
-    ``dWi = T sigma_i rf - k2 T |rf| Wi`` (Selmic's NN2 law with NN1's slope estimate
-    replaced by the known sign of the dead zone's slope, D' >= 0); NN1 and tau_hat as
-    in ``nn-sat`` (a diagnostic; it no longer enters the control)."""
+    """Minimal correction 2: NN2 learns from the tracking error (the only signal here that
+    carries plant information), by a normalised gradient law:
+    ``dWi = gamma sigma_i eps / (|sigma_i|^2 + mu) - k2 T |eps| Wi`` with
+    ``eps = (de_weight de/dt + e) / (1 + (e / e0)^2)`` (Selmic's NN2 law with NN1's
+    slope replaced by the known sign of the dead zone's slope, D' >= 0; normalised so that
+    w_NN moves at ``gamma eps`` whatever the random basis; the factor ``1/(1 + (e/e0)^2)``
+    keeps large transient errors, where the dead zone does not matter, from winding the
+    weights up).  NN1 and tau_hat as in ``nn-sat`` (a diagnostic only)."""
 
     name: ClassVar[str] = "nn-tracking"
     law: ClassVar[int] = LAW_TRACKING
@@ -251,7 +285,11 @@ def nn_step(p, s, r, e, a, b, diag):
     slope /= scale
     tau_hat = nn1 if law == LAW_PAPER else x - nn1
     E = r - tau_hat
-    rf = dedt + p[P_LAM] * e
+    if law == LAW_TRACKING:
+        ee = e / p[P_E0]
+        rf = (p[P_DEW] * dedt + e) / (1.0 + ee * ee)
+    else:
+        rf = dedt + p[P_LAM] * e
     arf = abs(rf)
     # 6. tuning laws, forward Euler
     S = p[P_S]
@@ -278,6 +316,12 @@ def nn_step(p, s, r, e, a, b, diag):
             s[n1 + j] = wij
             nwi += wij * wij
     else:
+        gnorm = 0.0
+        if law == LAW_TRACKING:
+            for j in range(n2):
+                si = math.tanh(p[oVi0 + j] * x1n + p[oVi1 + j] * x2n + p[ov0i + j])
+                gnorm += si * si
+            gnorm = p[P_GAMMA] / (gnorm + p[P_MU])
         for j in range(n1):
             sg = math.tanh(p[oV + j] * xn + p[ov0 + j])
             wj = s[j] + ts * (-S * sg * E - k1 * S * s[j])
@@ -287,7 +331,7 @@ def nn_step(p, s, r, e, a, b, diag):
             si = math.tanh(p[oVi0 + j] * x1n + p[oVi1 + j] * x2n + p[ov0i + j])
             wij = s[n1 + j]
             if law == LAW_TRACKING:
-                wij += ts * (T * si * rf - k2 * T * arf * wij)
+                wij += ts * (gnorm * si * rf - k2 * T * arf * wij)
             else:
                 wij += ts * (T * si * E - k2 * T * wij)
             s[n1 + j] = wij
