@@ -68,7 +68,7 @@ class AdaptiveInverse(Compensator):
     diag_names: ClassVar[tuple] = ("b_hat",)
     gamma: float | None = None
     e0: float | None = None
-    delta: float = 1e-3
+    delta: float = 0.02
     span: float = 0.3
     min_pm: float = 45.0
 

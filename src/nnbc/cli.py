@@ -18,13 +18,15 @@ class UsageError(ValueError):
     pass
 
 
-def _run_and_report(scn, out: Path, quiet: bool) -> int:
+def _run_and_report(scn, out: Path, quiet: bool, long: bool = True) -> int:
     from .experiments import run_scenario
+    from .nnreport import nn_sections
     from .report import text_table, write_outputs
 
     t0 = time.perf_counter()
     results = run_scenario(scn, progress=not quiet)
-    rows = write_outputs(results, out, scn)
+    extra = nn_sections(results, scn, out, long=long)
+    rows = write_outputs(results, out, scn, extra_sections=extra)
     print(text_table(rows))
     n_div = sum(r.diverged for r in results)
     print(f"\n{len(results)} runs in {time.perf_counter() - t0:.1f} s"
@@ -36,7 +38,8 @@ def _run_and_report(scn, out: Path, quiet: bool) -> int:
 def cmd_reproduce(args) -> int:
     from .scenario import default
 
-    return _run_and_report(default(), Path(args.out), args.quiet)
+    return _run_and_report(default(), Path(args.out), args.quiet,
+                           long=not getattr(args, "no_long", False))
 
 
 def cmd_run(args) -> int:
@@ -85,6 +88,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "figures, metrics.csv, metrics.json and report.md.")
     r.add_argument("--out", default="nnbc-results", help="output folder (default: %(default)s)")
     r.add_argument("--quiet", action="store_true", help="no progress line")
+    r.add_argument("--no-long", action="store_true",
+                   help="skip the 60 s repeated-pulse divergence check of the NN variants")
     r.set_defaults(func=cmd_reproduce)
 
     r = sub.add_parser("run", help="run a scenario file",

@@ -52,6 +52,7 @@ HDR = 24
 # State after the weights (offsets relative to n1 + n2).
 S_WNN, S_EPREV, S_DEDT, S_RMAX, S_STARTED = range(5)
 S_EXTRA = 5
+# After these: work arrays sigma[n1], sigma_i[n2] (overwritten every sample).
 
 
 def layout(n1: int, n2: int) -> dict:
@@ -59,7 +60,8 @@ def layout(n1: int, n2: int) -> dict:
     o = HDR
     return {"V": o, "v0": o + n1, "Vi0": o + 2 * n1, "Vi1": o + 2 * n1 + n2,
             "v0i": o + 2 * n1 + 2 * n2, "p_size": o + 2 * n1 + 3 * n2,
-            "W": 0, "Wi": n1, "tail": n1 + n2, "s_size": n1 + n2 + S_EXTRA}
+            "W": 0, "Wi": n1, "tail": n1 + n2, "sig": n1 + n2 + S_EXTRA,
+            "sig_i": 2 * n1 + n2 + S_EXTRA, "s_size": 2 * (n1 + n2) + S_EXTRA}
 
 
 @dataclass(frozen=True)
@@ -249,6 +251,8 @@ def nn_step(p, s, r, e, a, b, diag):
     oVi1 = oVi0 + n2
     ov0i = oVi1 + n2
     t0 = n1 + n2
+    osg = t0 + S_EXTRA
+    osi = osg + n1
     # 1. de/dt
     if s[t0 + S_STARTED] == 0.0:
         raw = 0.0
@@ -265,7 +269,9 @@ def nn_step(p, s, r, e, a, b, diag):
     # 3. NN2 forward, eq. (11)
     wnn = 0.0
     for j in range(n2):
-        wnn += s[n1 + j] * math.tanh(p[oVi0 + j] * x1n + p[oVi1 + j] * x2n + p[ov0i + j])
+        si = math.tanh(p[oVi0 + j] * x1n + p[oVi1 + j] * x2n + p[ov0i + j])
+        s[osi + j] = si
+        wnn += s[n1 + j] * si
     s[t0 + S_WNN] = wnn
     # 4. command, eq. (14)
     c = p[P_BIAS]
@@ -280,6 +286,7 @@ def nn_step(p, s, r, e, a, b, diag):
     slope = 0.0
     for j in range(n1):
         sg = math.tanh(p[oV + j] * xn + p[ov0 + j])
+        s[osg + j] = sg
         nn1 += s[j] * sg
         slope += s[j] * (1.0 - sg * sg) * p[oV + j]
     slope /= scale
@@ -304,13 +311,13 @@ def nn_step(p, s, r, e, a, b, diag):
             wi_norm += s[n1 + j] * s[n1 + j]
         wi_norm = math.sqrt(wi_norm)
         for j in range(n1):
-            sg = math.tanh(p[oV + j] * xn + p[ov0 + j])
+            sg = s[osg + j]
             dsg = (1.0 - sg * sg) * p[oV + j] / scale
             wj = s[j] + ts * (-S * dsg * wnn * rf - k1 * S * arf * s[j])
             s[j] = wj
             nw += wj * wj
         for j in range(n2):
-            si = math.tanh(p[oVi0 + j] * x1n + p[oVi1 + j] * x2n + p[ov0i + j])
+            si = s[osi + j]
             wij = s[n1 + j]
             wij += ts * (T * si * rf * slope - k1 * T * arf * wij - k2 * T * arf * wi_norm * wij)
             s[n1 + j] = wij
@@ -319,16 +326,15 @@ def nn_step(p, s, r, e, a, b, diag):
         gnorm = 0.0
         if law == LAW_TRACKING:
             for j in range(n2):
-                si = math.tanh(p[oVi0 + j] * x1n + p[oVi1 + j] * x2n + p[ov0i + j])
-                gnorm += si * si
+                gnorm += s[osi + j] * s[osi + j]
             gnorm = p[P_GAMMA] / (gnorm + p[P_MU])
         for j in range(n1):
-            sg = math.tanh(p[oV + j] * xn + p[ov0 + j])
+            sg = s[osg + j]
             wj = s[j] + ts * (-S * sg * E - k1 * S * s[j])
             s[j] = wj
             nw += wj * wj
         for j in range(n2):
-            si = math.tanh(p[oVi0 + j] * x1n + p[oVi1 + j] * x2n + p[ov0i + j])
+            si = s[osi + j]
             wij = s[n1 + j]
             if law == LAW_TRACKING:
                 wij += ts * (gnorm * si * rf - k2 * T * arf * wij)

@@ -77,3 +77,59 @@ def bode_figure(plant, lead, path, extra=None) -> None:
         a.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     savefig(fig, path)
+
+
+def learned_compensation_figure(entries, path, title: str = "") -> None:
+    """Learned compensation ``w_NN`` against NN2's input ``w = r + w_NN`` (one panel per
+    entry), next to the true modified inverse of the (possibly shifted) zone relative to
+    the constant bias, eq. (7): ``b - c`` for ``w > 0``, ``a - c`` for ``w < 0``.
+
+    ``entries``: list of dicts with keys ``label, w, wnn, a, b, c``."""
+    fig, axs = plt.subplots(1, len(entries), figsize=(4.2 * len(entries), 3.8), squeeze=False)
+    for ax, ent in zip(axs[0], entries, strict=True):
+        ax.plot(ent["w"], ent["wnn"], ".", ms=1.5, alpha=0.4, color="tab:blue",
+                label="learned w_NN (last 4 s)")
+        lim = max(0.2, float(np.max(np.abs(ent["w"]))) if len(ent["w"]) else 0.2)
+        ww = np.linspace(-lim, lim, 401)
+        true = np.where(ww > 0, ent["b"] - ent["c"], ent["a"] - ent["c"])
+        ax.plot(ww, true, "k-", lw=1.5, label="true modified inverse (7)")
+        ax.set_xlim(-lim, lim)
+        ax.set_xlabel("NN2 input w = r + w_NN")
+        ax.set_ylabel("w_NN = u - r - c")
+        ax.set_title(ent["label"], fontsize=9)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    savefig(fig, path)
+
+
+def weight_trace_figure(traces, path, title: str = "") -> None:
+    """Sign diagnosis: lead output r vs NN1's tau_hat, E = r - tau_hat, and the norms of
+    the output weights over time, one column per variant.
+
+    ``traces``: list of dicts with keys ``label, t, r, tau_hat, tw, W, Wi`` (``tw`` the
+    times of the weight samples)."""
+    fig, axs = plt.subplots(3, len(traces), figsize=(5.5 * len(traces), 7.5), sharex="col",
+                            squeeze=False)
+    for j, tr in enumerate(traces):
+        ax = axs[:, j]
+        ax[0].plot(tr["t"], tr["r"], "k", lw=0.7, label="r (lead output)")
+        ax[0].plot(tr["t"], tr["tau_hat"], "tab:red", lw=0.9, label="tau_hat (NN1)")
+        ax[0].set_ylabel("r, tau_hat")
+        ax[0].set_title(tr["label"], fontsize=9)
+        ax[0].legend(fontsize=7)
+        ax[1].semilogy(tr["t"], np.abs(tr["r"] - tr["tau_hat"]) + 1e-12, "tab:purple", lw=0.7)
+        ax[1].set_ylabel("|E| = |r - tau_hat|")
+        ax[2].semilogy(tr["tw"], tr["W"], "tab:red", label="||W|| (NN1)")
+        ax[2].semilogy(tr["tw"], tr["Wi"], "tab:blue", label="||Wi|| (NN2)")
+        ax[2].set_ylabel("weight norm")
+        ax[2].set_xlabel("time [s]")
+        ax[2].legend(fontsize=7)
+        for a in ax:
+            a.grid(True, alpha=0.3)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    savefig(fig, path)

@@ -31,7 +31,7 @@ def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, mode
              edges=None, noise_std: float = 0.0, u_limits=None, seed: int = 0,
              decim: int = 1, chunk: int = 0, meta: dict | None = None,
              extra_noise=None, hold=None, quant: float = 0.0,
-             hysteresis: float = 0.0) -> SimResult:
+             hysteresis: float = 0.0, on_chunk=None) -> SimResult:
     """Simulate the loop lead + compensator + plant for the position reference ``ref``.
 
     Parameters
@@ -67,6 +67,9 @@ def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, mode
     chunk : int
         If positive, run the kernel in chunks of this many samples (a multiple of
         ``decim``); the result is identical to one call.
+    on_chunk : callable, optional
+        Called as ``on_chunk(k_end, compensator_state)`` after every chunk (e.g. to trace
+        the NN weights).
     """
     compensator = compensator if compensator is not None else ConstantBias()
     model = model if model is not None else plant
@@ -131,6 +134,8 @@ def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, mode
                                pk.in_kind, pk.in_par, pk.num, pk.den, pk.out_kind, pk.out_par,
                                z, lb0, lb1, la1, lz, compensator.kind, cp, cs, lo, hi, decim,
                                log_y[j0:j1], log_r[j0:j1], log_u[j0:j1], log_d[j0:j1], acc)
+        if on_chunk is not None:
+            on_chunk(k0 + k, cs)
         if fault:
             k_stop = k0 + k
             break

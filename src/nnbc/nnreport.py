@@ -1,0 +1,235 @@
+"""NN-specific parts of the report: the paper's Fig. 5 / Fig. 6 comparisons, the learned
+compensation against the true modified inverse, the sign diagnosis of law (15), the
+targets table and the 60 s repeated-pulse divergence check.
+
+:func:`nn_sections` writes the figures into the output folder and returns markdown
+sections for :func:`report.write_outputs` (``extra_sections``).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .compensators import Context
+from .nn import NNPaper, layout
+from .signals import make_reference, time_grid
+from .simulate import simulate
+
+BEST = "nn-tracking"
+PAPER = "nn-paper"
+BASE = "constant-bias"
+ORACLE = "oracle-inverse"
+
+
+def _pick(results, cond, ref, comp, seed=0):
+    for r in results:
+        m = r.meta
+        if (m["condition"] == cond and m["reference"] == ref and m["compensator"] == comp
+                and m["seed"] == seed):
+            return r
+    return None
+
+
+def _mean(results, cond, ref, comp, key):
+    vals = [r.metrics.get(key) for r in results
+            if r.meta["condition"] == cond and r.meta["reference"] == ref
+            and r.meta["compensator"] == comp and not r.diverged]
+    vals = [v for v in vals if v is not None]
+    return (float(np.mean(vals)), len(vals)) if vals else (None, 0)
+
+
+def paper_figures(results, scn, out: Path) -> list[str]:
+    """Fig. 5 (pulse) and Fig. 6 (sine): constant bias vs the NN compensators."""
+    from .plots import experiment_figure
+
+    md = ["## Paper Fig. 5 / Fig. 6: constant bias vs NN bias compensator", "",
+          "Reference and positions, error, EHSV command and compensation u - r (for the NN "
+          "variants c + w_NN, c = 0.6946 the kept constant bias); representative seed 0.", ""]
+    order = [BASE, PAPER, BEST]
+    for ename, fig in (("pulse", "fig5"), ("sine", "fig6")):
+        if ename not in scn.experiments:
+            continue
+        for cname in scn.conditions:
+            reps = [r for r in (_pick(results, cname, ename, c) for c in order) if r]
+            if len(reps) < 2:
+                continue
+            fname = f"{fig}_{ename}_{cname}.png"
+            experiment_figure(reps, out / fname, order=order,
+                              title=f"{fig.upper()}-style: {ename}, condition {cname}")
+            md += [f"![{fig} {cname}]({fname})", ""]
+    return md
+
+
+def learned_figure(results, scn, out: Path) -> list[str]:
+    from .plots import learned_compensation_figure
+
+    if "pulse" not in scn.experiments:
+        return []
+    entries = []
+    a0, b0 = scn.plant.edges
+    for comp, cname in [(BEST, c) for c in scn.conditions] + [(PAPER, "nominal")]:
+        res = _pick(results, cname, "pulse", comp)
+        if res is None or cname not in scn.conditions:
+            continue
+        c = scn.compensators[comp].bias_value(Context(scn.plant, scn.lead, scn.plant.ts))
+        keep = res.t >= res.t[-1] - 4.0
+        wnn = res.diag[keep, 0] - c
+        w = res.r[keep] + wnn
+        off = scn.conditions[cname].offset
+        entries.append({"label": f"{comp}, {cname}", "w": w, "wnn": wnn, "a": a0 + off,
+                        "b": b0 + off, "c": c})
+    if not entries:
+        return []
+    learned_compensation_figure(entries, out / "learned_compensation.png",
+                                title="Learned compensation vs the true modified inverse "
+                                      "(pulse, seed 0)")
+    return ["## Learned compensation w_NN against w", "",
+            "w_NN (relative to the kept constant bias) against NN2's input w = r + w_NN over "
+            "the last 4 s of the pulse run, with the true modified inverse of eq. (7) for "
+            "the shifted zone. Only the neighbourhood of w = 0 matters for the steady state: "
+            "there the learned value must equal b - c (w > 0) or a - c (w < 0).", "",
+            "![learned compensation](learned_compensation.png)", ""]
+
+
+def pulse_train(duration: float, ts: float, period: float = 8.0):
+    t = time_grid(duration, ts)
+    return t, make_reference(t, "pulse", {"amplitude": 1.0, "period": period})
+
+
+def trace_run(scn, comp, ref, edges, seed=0, chunk=1000):
+    """Run with the weight norms sampled every ``chunk`` samples."""
+    lay = layout(comp.n1, comp.n2)
+    tw, nW, nWi = [], [], []
+
+    def hook(k, cs):
+        tw.append(k * scn.plant.ts)
+        nW.append(float(np.linalg.norm(cs[lay["W"]:lay["Wi"]])))
+        nWi.append(float(np.linalg.norm(cs[lay["Wi"]:lay["tail"]])))
+
+    res = simulate(scn.plant, scn.lead, comp, ref, edges=edges, seed=seed, chunk=chunk,
+                   on_chunk=hook, decim=10)
+    return res, np.array(tw), np.array(nW), np.array(nWi)
+
+
+def diagnosis(scn, out: Path, duration: float = 60.0) -> list[str]:
+    """Sign diagnosis of law (15): nn-paper (tau_hat = W^T sigma) vs nn-sat."""
+    from .nn import NNSat
+    from .plots import weight_trace_figure
+
+    t, ref = pulse_train(duration, scn.plant.ts)
+    a0, b0 = scn.plant.edges
+    traces, rows = [], []
+    for comp in (NNPaper(), NNSat()):
+        res, tw, nW, nWi = trace_run(scn, comp, ref, (a0, b0))
+        E = res.r - res.diag[:, 1]
+        first = np.abs(E[res.t < 8.0])
+        last = np.abs(E[res.t >= res.t[-1] - 8.0])
+        rows.append(f"| {comp.name} | {float(np.sqrt(np.mean(first**2))):.4g} | "
+                    f"{float(np.sqrt(np.mean(last**2))):.4g} | {nW[0]:.3g} | {nW.max():.3g} | "
+                    f"{nWi.max():.3g} | "
+                    f"{'diverged at %.3g s (%s)' % (res.fault_time, res.cause) if res.diverged else 'no'} |")
+        traces.append({"label": f"{comp.name}, nominal, seed 0", "t": res.t, "r": res.r,
+                       "tau_hat": res.diag[:, 1], "tw": tw, "W": nW, "Wi": nWi})
+    weight_trace_figure(traces, out / "diagnosis_weights.png",
+                        title=f"Law (15) sign diagnosis, {duration:g} s repeated pulse")
+    return ["## Diagnosis of the printed tuning laws", "",
+            "With tau_hat = W^T sigma, law (15) dW/dt = -S sigma E - k1 S W with "
+            "E = r - tau_hat is gradient *ascent* on E^2/2 (dE/dW = -sigma): along the "
+            "law dE/dt = +S |sigma|^2 E + ..., so |E| grows and tau_hat runs away from r. "
+            "With NN1 modelling the saturation part, tau_hat = x - W^T sigma (`nn-sat`), "
+            "the same law is gradient descent and E is driven to zero. Neither E carries "
+            "information about the true dead zone (tau is never measured), so neither "
+            "variant can learn the inverse: see the table of results.", "",
+            f"| variant | RMS E, first 8 s | RMS E, last 8 s | ‖W‖ at start | max ‖W‖ | "
+            f"max ‖Wi‖ | diverged |", "|---|---|---|---|---|---|---|", *rows, "",
+            "![diagnosis](diagnosis_weights.png)", ""]
+
+
+def targets_table(results, scn) -> list[str]:
+    """The issue's targets for the best NN variant, against the baselines."""
+    if "pulse" not in scn.experiments:
+        return []
+    lines = ["## Targets (best NN variant: `%s`)" % BEST, "",
+             "Mean over seeds of the pulse steady-state error (sse_mean) and IAE; target: "
+             "sse at most 1/5 of constant-bias, IAE within 1.5x of oracle-inverse.", "",
+             "| condition | compensator | seeds | sse_mean | sse / constant-bias | IAE | "
+             "IAE / oracle |", "|---|---|---|---|---|---|---|"]
+    for cname in scn.conditions:
+        base, _ = _mean(results, cname, "pulse", BASE, "sse_mean")
+        orc, _ = _mean(results, cname, "pulse", ORACLE, "iae")
+        for comp in scn.compensators:
+            sse, n = _mean(results, cname, "pulse", comp, "sse_mean")
+            iae, _ = _mean(results, cname, "pulse", comp, "iae")
+            if sse is None:
+                lines.append(f"| {cname} | {comp} | 0 | - | - | - | - |")
+                continue
+            rs = f"{sse / base:.3g}" if base else "-"
+            ri = f"{iae / orc:.3g}" if orc else "-"
+            mark = " **(best NN)**" if comp == BEST else ""
+            lines.append(f"| {cname} | {comp}{mark} | {n} | {sse:.3g} | {rs} | {iae:.4g} | "
+                         f"{ri} |")
+    return lines + [""]
+
+
+def long_check(scn, seeds: int | None = None, duration: float = 60.0,
+               plan=None) -> tuple[list[str], list[dict]]:
+    """Divergence check on a ``duration`` s repeated pulse train (period 8 s)."""
+    seeds = scn.seeds if seeds is None else seeds
+    plan = plan or ([(BEST, c) for c in scn.conditions] + [(PAPER, "nominal")])
+    t, ref = pulse_train(duration, scn.plant.ts)
+    recs = []
+    t0 = time.perf_counter()
+    lines = [f"## Divergence check: {duration:g} s repeated pulse train, {seeds} seeds", "",
+             "| compensator | condition | runs | diverged | causes (first times) | "
+             "mean sse_mean | max sse_mean | mean IAE |", "|---|---|---|---|---|---|---|---|"]
+    for comp_name, cname in plan:
+        if comp_name not in scn.compensators or cname not in scn.conditions:
+            continue
+        comp = scn.compensators[comp_name]
+        cond = scn.conditions[cname]
+        res_list = [simulate(scn.plant, scn.lead, comp, ref, edges=cond.edges(scn.plant, t),
+                             seed=s, decim=50) for s in range(seeds)]
+        div = [r for r in res_list if r.diverged]
+        ok = [r for r in res_list if not r.diverged]
+        sse = [r.metrics["sse_mean"] for r in ok if r.metrics.get("sse_mean") is not None]
+        iae = [r.metrics["iae"] for r in ok]
+        causes = ", ".join(sorted({f"{r.cause} ({r.fault_time:.3g} s)" for r in div})[:3])
+        lines.append(f"| {comp_name} | {cname} | {len(res_list)} | {len(div)} | "
+                     f"{causes or '-'} | {np.mean(sse) if sse else float('nan'):.3g} | "
+                     f"{np.max(sse) if sse else float('nan'):.3g} | "
+                     f"{np.mean(iae) if iae else float('nan'):.4g} |")
+        for r in res_list:
+            recs.append({"compensator": comp_name, "condition": cname, "seed": r.meta["seed"],
+                         "diverged": r.diverged, "fault_time": r.fault_time,
+                         "cause": r.cause, **r.metrics})
+    lines += ["", f"({len(recs)} runs of {duration:g} s in {time.perf_counter() - t0:.1f} s.)",
+              ""]
+    return lines, recs
+
+
+def nn_sections(results, scn, out_dir, long: bool = True) -> list[str]:
+    """Figures and markdown of the NN comparison (only if the scenario has NN variants)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if not any(isinstance(c, NNPaper) for c in scn.compensators.values()):
+        return []
+    md = targets_table(results, scn)
+    if PAPER in scn.compensators and BASE in scn.compensators:
+        md += paper_figures(results, scn, out)
+    if BEST in scn.compensators and PAPER in scn.compensators:
+        md += learned_figure(results, scn, out)
+    md += diagnosis(scn, out)
+    if long:
+        lines, recs = long_check(scn)
+        md += lines
+        import json
+
+        from .io import atomic_write_text
+        from .report import _clean
+
+        atomic_write_text(out / "long_check.json", json.dumps(
+            [{k: _clean(v) for k, v in r.items()} for r in recs], indent=1) + "\n")
+    return ["\n".join(md)]
