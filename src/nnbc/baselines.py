@@ -54,12 +54,16 @@ class AdaptiveInverse(Compensator):
     """Adaptive dead-zone inverse (Tao & Kokotovic 1994, unit slopes, in the smooth form
     of Zhou, Wen & Zhang 2006): ``u = r + phi_r b_hat + phi_l a_hat``; both edges are
     adapted online from the normalised tracking error ``en = e / (1 + (e/e0)^2)``,
-    ``db_hat/dt = gamma phi_r en``, ``da_hat/dt = gamma phi_l en`` (forward Euler; the
+    ``db_hat/dt = gamma phi_r en g``, ``da_hat/dt = gamma phi_l en g`` with the gate
+    ``g = 1 / (1 + (r / h)^2)``, ``h`` the identified half width (the edges matter, and are
+    adapted, only near rest) (forward Euler; the
     normalisation, in the spirit of Tao & Kokotovic's normalised gradient, keeps large
     transient errors from winding the edges up; ``e0`` defaults to the constant-bias
     loop's worst steady-state error, ``(b - a)/2 / K``), with projection onto
     ``[a0 - span, b0 + span]`` and ``a_hat <= b_hat``.  The edges start at the identified
-    ones.  ``gamma`` defaults to the integral gain of ``lead-integral`` on ``e``
+    ones.  Known limitation (docs/compensator.md): the edge *difference* is not
+    identifiable from the tracking error in this loop and drifts towards the projection
+    bounds; the centre estimate does move to the shifted zone centre.  ``gamma`` defaults to the integral gain of ``lead-integral`` on ``e``
     (``K wi``, 45 deg phase margin), so the two integral-type baselines adapt equally fast.
     """
 
@@ -93,7 +97,7 @@ class AdaptiveInverse(Compensator):
         a0, b0 = ctx.plant.edges
         e0 = float(self.e0) if self.e0 is not None else 0.5 * (b0 - a0) / ctx.lead.K
         p = np.array([self.resolved_gamma(ctx) * ctx.ts, self.delta, a0 - self.span,
-                      b0 + self.span, e0])
+                      b0 + self.span, e0, 0.5 * (b0 - a0)])
         return p, np.array([a0, b0])
 
 
@@ -106,7 +110,8 @@ def adaptive_step(p, s, r, e, a, b, diag):
     bh = s[1]
     u = r + phr * bh + phl * ah
     ee = e / p[4]
-    e = e / (1.0 + ee * ee)
+    rr = r / p[5]
+    e = e / (1.0 + ee * ee) / (1.0 + rr * rr)
     ah = min(max(ah + p[0] * phl * e, p[2]), p[3])
     bh = min(max(bh + p[0] * phr * e, p[2]), p[3])
     if ah > bh:
