@@ -1,3 +1,7 @@
 """nnbc: neural-network null-bias compensation for electro-hydraulic flight-control actuators."""
 
 __version__ = "0.1.0"
+
+# The compensator registry first: nnbc.nn and nnbc.baselines build on its base class and
+# it imports them back for the dispatch (importing either module first stays safe).
+from . import compensators as _compensators  # noqa: E402,F401

@@ -63,7 +63,8 @@ class AdaptiveInverse(Compensator):
     ``[a0 - span, b0 + span]`` and ``a_hat <= b_hat``.  The edges start at the identified
     ones.  Known limitation (docs/compensator.md): the edge *difference* is not
     identifiable from the tracking error in this loop and drifts towards the projection
-    bounds; the centre estimate does move to the shifted zone centre.  ``gamma`` defaults to the integral gain of ``lead-integral`` on ``e``
+    bounds; the centre estimate does move to the shifted zone centre.
+    ``gamma`` defaults to the integral gain of ``lead-integral`` on ``e``
     (``K wi``, 45 deg phase margin), so the two integral-type baselines adapt equally fast.
     """
 

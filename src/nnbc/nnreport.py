@@ -127,10 +127,12 @@ def diagnosis(scn, out: Path, duration: float = 60.0) -> list[str]:
         E = res.r - res.diag[:, 1]
         first = np.abs(E[res.t < 8.0])
         last = np.abs(E[res.t >= res.t[-1] - 8.0])
+        dv = (f"diverged at {res.fault_time:.3g} s ({res.cause})" if res.diverged
+              else "no")
         rows.append(f"| {comp.name} | {float(np.sqrt(np.mean(first**2))):.4g} | "
                     f"{float(np.sqrt(np.mean(last**2))):.4g} | {nW[0]:.3g} | {nW.max():.3g} | "
                     f"{nWi.max():.3g} | "
-                    f"{'diverged at %.3g s (%s)' % (res.fault_time, res.cause) if res.diverged else 'no'} |")
+                    f"{dv} |")
         traces.append({"label": f"{comp.name}, nominal, seed 0", "t": res.t, "r": res.r,
                        "tau_hat": res.diag[:, 1], "tw": tw, "W": nW, "Wi": nWi})
     weight_trace_figure(traces, out / "diagnosis_weights.png",
@@ -143,8 +145,8 @@ def diagnosis(scn, out: Path, duration: float = 60.0) -> list[str]:
             "the same law is gradient descent and E is driven to zero. Neither E carries "
             "information about the true dead zone (tau is never measured), so neither "
             "variant can learn the inverse: see the table of results.", "",
-            f"| variant | RMS E, first 8 s | RMS E, last 8 s | ‖W‖ at start | max ‖W‖ | "
-            f"max ‖Wi‖ | diverged |", "|---|---|---|---|---|---|---|", *rows, "",
+            "| variant | RMS E, first 8 s | RMS E, last 8 s | ‖W‖ at start | max ‖W‖ | "
+            "max ‖Wi‖ | diverged |", "|---|---|---|---|---|---|---|", *rows, "",
             "![diagnosis](diagnosis_weights.png)", ""]
 
 
