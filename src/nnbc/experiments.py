@@ -26,9 +26,10 @@ def run_case(scn: Scenario, cname: str, ename: str, pname: str, seed: int, decim
     meta = {"scenario": scn.name, "condition": cname, "reference": ename,
             "reference_kind": exp.kind, "compensator": pname, "seed": int(seed),
             "offset": cond.offset}
-    return simulate(scn.plant, scn.lead, comp, ref, edges=cond.edges(scn.plant, t),
-                    noise_std=scn.noise_std, u_limits=scn.u_limits, seed=seed,
-                    decim=decim or scn.decimate, meta=meta)
+    kw, events = cond.inputs(scn.plant, t, scn.noise_std, scn.u_limits)
+    meta["events"] = events
+    return simulate(scn.plant, scn.lead, comp, ref, seed=seed, decim=decim or scn.decimate,
+                    meta=meta, **kw)
 
 
 def run_scenario(scn: Scenario, progress: bool = True):

@@ -117,9 +117,10 @@ def write_outputs(results, out_dir, scn, extra_sections=None) -> dict:
                 continue
             fname = f"{cname}_{ename}.png"
             cond = scn.conditions[cname]
+            extra = "".join(f", {k} = {v:g}" for k, v in getattr(cond, "extra", {}).items())
             experiment_figure(reps, out / fname, order=order,
                               title=f"{ename} reference, condition {cname} "
-                                    f"(true zone shifted by {cond.offset:+g})")
+                                    f"(true zone shifted by {cond.offset:+g}{extra})")
             figs.append((cname, ename, fname))
     atomic_write_text(out / "metrics.csv", metrics_csv(recs))
     atomic_write_text(out / "metrics.json", json.dumps(recs, indent=1) + "\n")

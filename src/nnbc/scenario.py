@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import environment as _env
 from . import plant as _plant
 from .compensators import COMPENSATORS, Compensator, make_compensator
 from .controllers import Lead, design_lead, margins
@@ -57,8 +58,8 @@ _SIM_KEYS = {"seeds": int, "decimate": int}
 _PLANT_KEYS = {"model": str, "deadzone_form": str, "ts": float, "a": float, "b": float,
                "noise_std": float, "u_min": float, "u_max": float}
 _CTRL_KEYS = {"fc": float, "pm": float, "K": float, "fz": float, "fp": float}
-#: Condition keys; drift and fault profiles extend this table.
-CONDITION_KEYS = {"offset": float}
+#: Condition keys: the environment and fault models of :mod:`nnbc.environment`.
+CONDITION_KEYS = {k: typ for k, (typ, _) in _env.KEYS.items()}
 
 
 @dataclass(frozen=True)
@@ -80,10 +81,21 @@ class Condition:
     offset: float = 0.0
     extra: dict = field(default_factory=dict)
 
+    @property
+    def values(self) -> dict:
+        """Every key given in the scenario (offset included)."""
+        return {"offset": self.offset, **self.extra}
+
     def edges(self, plant: _plant.HWModel, t: np.ndarray):
         """True dead-zone edges per sample under this condition."""
         a, b = plant.edges
-        return a + self.offset, b + self.offset
+        shift = _env.zone_shift(self.values, t)
+        return a + shift, b + shift
+
+    def inputs(self, plant: _plant.HWModel, t: np.ndarray, noise_std: float = 0.0,
+               u_limits=None):
+        """``(simulate keyword arguments, injected events)`` on the time grid ``t``."""
+        return _env.condition_inputs(self.values, plant, t, noise_std, u_limits)
 
 
 @dataclass(frozen=True)
@@ -231,7 +243,18 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
                 raise ScenarioError(f"{src}: {where}.{k}: unknown key "
                                     f"(allowed: {', '.join(CONDITION_KEYS)})")
             vals[k] = _check(f"{src}: {where}", k, v, CONDITION_KEYS[k])
-        conditions[cname] = Condition(cname, **vals)
+        try:
+            _env.validate(vals)
+        except ValueError as exc:
+            raise ScenarioError(f"{src}: {where}.{exc}") from None
+        if u_limits is not None and ("u_min" in vals) != ("u_max" in vals):
+            lo = vals.get("u_min", u_limits[0])
+            hi = vals.get("u_max", u_limits[1])
+            if not lo < hi:
+                key = "u_min" if "u_min" in vals else "u_max"
+                raise ScenarioError(f"{src}: {where}.{key}: the limits would be "
+                                    f"[{lo}, {hi}] with plant.u_min/u_max")
+        conditions[cname] = Condition(cname, offset=vals.pop("offset", 0.0), extra=vals)
 
     experiments = {}
     exps = full["experiments"]
