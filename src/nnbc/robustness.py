@@ -203,12 +203,13 @@ def flight_reference(duration: float, ts: float, seed: int = 0):
         length = float(rng.uniform(2.0, 8.0))
         k1 = min(n, k + int(round(length / ts)))
         tt = (np.arange(k, k1) - k) * ts
+        base = float(ref[k - 1]) if k else 0.0
+        base = base if abs(base) <= 0.6 else 0.0
         if kind == "hold":
             ref[k:k1] = rng.uniform(-0.8, 0.8)
             holds.append((k, k1))
         elif kind == "pulse":
             amp = rng.uniform(0.3, 1.0) * rng.choice([-1.0, 1.0])
-            base = float(ref[k - 1]) if k else 0.0
             kp = k + (k1 - k) // 2
             ref[k:kp] = base + amp if abs(base + amp) < 1.2 else base - amp
             ref[kp:k1] = base
@@ -216,7 +217,6 @@ def flight_reference(duration: float, ts: float, seed: int = 0):
         else:
             amp = rng.uniform(0.1, 0.6)
             f = rng.uniform(0.1, 2.0)
-            base = float(ref[k - 1]) if k else 0.0
             ref[k:k1] = base + amp * np.sin(2 * np.pi * f * tt)
         k = k1
     t = np.arange(n) * ts
@@ -234,7 +234,8 @@ def flight(comps, seeds: int, duration: float, prog: Progress):
     scn = base_scenario(seeds, {"flight": FLIGHT_CONDITION}, {"pulse": {"kind": "pulse"}})
     t, ref, holds = flight_reference(duration, scn.plant.ts)
     ymin = scn.plant.output_turning_point()
-    assert not math.isfinite(ymin) or ref.min() > ymin
+    if math.isfinite(ymin) and ref.min() <= ymin:  # pragma: no cover - by construction
+        raise ValueError(f"flight profile: reference {ref.min():.3f} beyond y = {ymin:.3f}")
     vals = dict(FLIGHT_CONDITION, temperature_ramp_end=0.75 * duration)
     env.validate(vals)
     cond = Condition("flight", extra=vals)

@@ -1,0 +1,71 @@
+"""Same seed, same results bit for bit: repeated, chunked, and compiled vs uncompiled."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from nnbc.experiments import run_case
+from nnbc.scenario import build
+
+HERE = Path(__file__).parent
+sys.path.insert(0, str(HERE))
+import _bitexact_run  # noqa: E402
+
+
+def _scn():
+    return build({"conditions": {"drift": {"temperature": 30.0, "temperature_end": 110.0,
+                                            "noise_std": 0.002, "hysteresis": 0.02,
+                                            "dropout_start": 0.5, "dropout_ms": 10.0,
+                                            "spike_time": 0.7, "spike_amplitude": 0.2}},
+                  "experiments": {"pulse": {"kind": "pulse", "duration": 1.5,
+                                            "pos_start": 0.2, "pos_end": 0.8,
+                                            "neg_start": 0.9, "neg_end": 1.4}}})
+
+
+def test_same_seed_same_result_bit_for_bit():
+    scn = _scn()
+    for comp in scn.compensators:
+        r1 = run_case(scn, "drift", "pulse", comp, 3)
+        r2 = run_case(scn, "drift", "pulse", comp, 3)
+        r3 = run_case(scn, "drift", "pulse", comp, 4)
+        for k in ("y", "r", "u", "diag"):
+            assert np.array_equal(getattr(r1, k), getattr(r2, k)), k
+        assert r1.metrics == r2.metrics
+        assert not np.array_equal(r1.y, r3.y)  # the seed drives the LVDT noise
+
+
+def test_chunked_equals_one_call():
+    from nnbc.simulate import simulate
+
+    scn = _scn()
+    cond = scn.conditions["drift"]
+    t, ref = scn.experiments["pulse"].reference(scn.plant.ts)
+    kw, _ = cond.inputs(scn.plant, t)
+    comp = scn.compensators["lead-integral"]
+    a = simulate(scn.plant, scn.lead, comp, ref, seed=1, decim=5, **kw)
+    b = simulate(scn.plant, scn.lead, comp, ref, seed=1, decim=5, chunk=1000, **kw)
+    for k in ("y", "r", "u", "diag"):
+        assert np.array_equal(getattr(a, k), getattr(b, k)), k
+    assert a.metrics == b.metrics
+
+
+def test_compiled_equals_uncompiled(tmp_path):
+    out = tmp_path / "nojit.npz"
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    src = str(HERE.parent / "src")
+    env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
+    subprocess.run([sys.executable, str(HERE / "_bitexact_run.py"), str(out)], env=env,
+                   check=True, timeout=120)
+    compiled = _bitexact_run.runs()
+    assert _bitexact_run.compiled()
+    with np.load(out) as ref:
+        assert not bool(ref["jit"]), "the subprocess ran compiled code"
+        files = [k for k in ref.files if k != "jit"]
+        assert sorted(files) == sorted(compiled)
+        for k in files:
+            assert compiled[k].dtype == ref[k].dtype, k
+            assert np.array_equal(compiled[k], ref[k]), (
+                f"{k}: max |diff| {np.max(np.abs(compiled[k] - ref[k]))}")
