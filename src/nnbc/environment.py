@@ -148,9 +148,11 @@ def deadzone_inverse(w, a: float, b: float, form: str = "continuous"):
     ``w = 0``.  ``printed``: ``u = w`` where ``w`` is in the range of ``D`` (``w < a``,
     ``w > b`` or ``w = 0``, then the centre); ``ValueError`` for values ``D`` never takes.
 
-    In floating point ``D(D^-1(w))`` equals ``w`` up to the rounding of ``b + w`` (at most
-    half an ulp of the command); it is exact when ``b + w`` is representable, e.g. for
-    dyadic ``w, a, b`` of moderate size."""
+    In floating point ``D(D^-1(w)) = fl(fl(b + w) - b)`` equals ``w`` up to two roundings
+    (at most half an ulp of the command plus half an ulp of ``w``); it is exact when
+    ``b + w`` is representable, e.g. for dyadic ``w, a, b`` of moderate size.  Exact
+    equality for every float cannot hold: ``w`` below half an ulp of ``b`` is lost in
+    ``b + w``."""
     if not a < b:
         raise ValueError(f"deadzone_inverse: need a < b, got a = {a}, b = {b}")
     w = np.asarray(w, dtype=float)
