@@ -71,3 +71,23 @@ def test_cli_quick(tmp_path, capsys):
     assert main(["robustness", "--quick", "--quiet", "--seeds", "1", "--out", str(out)]) == 0
     assert (out / "robustness.md").exists()
     assert "results in" in capsys.readouterr().out
+
+
+def test_streamed_flight_run_equals_simulate():
+    from nnbc.environment import condition_inputs
+    from nnbc.scenario import default
+    from nnbc.simulate import simulate
+
+    scn = default()
+    t, ref, _ = robustness.flight_reference(0.8, scn.plant.ts, seed=3)
+    vals = dict(robustness.FLIGHT_CONDITION, temperature_ramp_end=0.6, hysteresis=0.02,
+                quantization=0.001, u_min=0.0, u_max=1.4, creep_rate=0.01)
+    for comp in ("constant-bias", "lead-integral"):
+        c = compensators.make_compensator(comp)
+        kw, _ = condition_inputs(vals, scn.plant, t)
+        a = simulate(scn.plant, scn.lead, c, ref, seed=5, decim=10, **kw)
+        b = robustness.simulate_streamed(scn.plant, scn.lead, c, ref, vals, seed=5, decim=10,
+                                         chunk=1234)
+        for k in ("y", "r", "u", "diag"):
+            assert np.array_equal(getattr(a, k), getattr(b, k)), (comp, k)
+        assert a.metrics == b.metrics

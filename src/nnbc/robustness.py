@@ -219,8 +219,76 @@ def flight_reference(duration: float, ts: float, seed: int = 0):
             f = rng.uniform(0.1, 2.0)
             ref[k:k1] = base + amp * np.sin(2 * np.pi * f * tt)
         k = k1
-    t = np.arange(n) * ts
+    t = np.arange(n, dtype=np.float64)
+    t *= ts
     return t, ref, [(a * ts, b * ts) for a, b in holds]
+
+
+def simulate_streamed(plant, lead, comp, ref, vals: dict, *, seed: int = 0, decim: int = 1,
+                      chunk: int = 500_000, meta=None):
+    """:func:`nnbc.simulate.simulate` for condition values ``vals`` (no dropout or spike),
+    with the per-sample zone edges and LVDT noise generated chunk by chunk, so a long run
+    needs the reference and the decimated logs only.  Bit for bit the same result as
+    ``simulate(..., **condition_inputs(vals, ...))`` (the noise generator is drawn in
+    order; a test checks it)."""
+    from .compensators import FAULT_NAMES, Context
+    from .kernel import closed_loop, new_accumulator, new_sensor_state
+    from .metrics import compute_metrics
+    from .results import SimResult
+    from .simulate import rngs
+
+    if "dropout_ms" in vals or "spike_amplitude" in vals:
+        raise ValueError("simulate_streamed: dropout and spikes are not streamed")
+    chunk = max(decim, chunk - chunk % decim)
+    ref = np.ascontiguousarray(ref, dtype=np.float64)
+    n = len(ref)
+    ts = plant.ts
+    pk = plant.pack()
+    a0, b0 = plant.edges
+    probe, _ = env.condition_inputs(vals, plant, np.arange(2) * ts)
+    lo, hi = probe["u_limits"] or (-math.inf, math.inf)
+    noise_std, quant, hyst = probe["noise_std"], probe["quant"], probe["hysteresis"]
+    rng_comp, rng_noise = rngs(seed)
+    cp, cs = comp.pack(Context(plant=plant, lead=lead, ts=ts), rng_comp)
+    cp = np.ascontiguousarray(cp, dtype=np.float64)
+    cs = np.ascontiguousarray(cs, dtype=np.float64)
+    (lb0, lb1), (_, la1) = lead.discrete(ts)
+    z, lz, hs, acc = plant.initial_state(), np.zeros(1), new_sensor_state(), new_accumulator()
+    m = (n + decim - 1) // decim
+    log_y, log_r, log_u, log_d = np.empty(m), np.empty(m), np.empty(m), np.empty((m, 2))
+    t_end = (n - 1) * ts
+    fault, k_stop = 0, n
+    for k0 in range(0, n, chunk):
+        k1 = min(n, k0 + chunk)
+        t = np.arange(k0, k1) * ts
+        shift = env.zone_shift(vals, np.concatenate([t, [t_end]]))
+        shift = shift[:-1] if np.ndim(shift) else shift
+        a = np.ascontiguousarray(np.broadcast_to(a0 + shift, t.shape))
+        b = np.ascontiguousarray(np.broadcast_to(b0 + shift, t.shape))
+        noise = (rng_noise.standard_normal(k1 - k0) * noise_std if noise_std > 0
+                 else np.zeros(k1 - k0))
+        hold = np.zeros(k1 - k0, dtype=np.bool_)
+        j0, j1 = k0 // decim, (k1 + decim - 1) // decim
+        fault, k = closed_loop(ref[k0:k1], a, b, noise, hold, float(quant), float(hyst), hs,
+                               pk.in_kind, pk.in_par, pk.num, pk.den, pk.out_kind, pk.out_par,
+                               z, lb0, lb1, la1, lz, comp.kind, cp, cs, float(lo), float(hi),
+                               decim, log_y[j0:j1], log_r[j0:j1], log_u[j0:j1],
+                               log_d[j0:j1], acc)
+        if fault:
+            k_stop = k0 + k
+            break
+    mlog = (k_stop + decim - 1) // decim
+    tl = np.arange(mlog) * (ts * decim)
+    res = SimResult(t=tl, ref=ref[::decim][:mlog], y=log_y[:mlog], r=log_r[:mlog],
+                    u=log_u[:mlog], diag=log_d[:mlog], meta=dict(meta or {}),
+                    diag_names=("compensation", (comp.diag_names or ("aux",))[0]))
+    res.fault = int(fault)
+    if fault:
+        res.fault_time = float(k_stop * ts)
+        res.cause = FAULT_NAMES.get(int(fault), f"fault {fault}")
+    if acc[6] > 0:
+        res.metrics, res.plateaus = compute_metrics(tl, res.ref, res.y, acc, ts)
+    return res
 
 
 FLIGHT_CONDITION = {"temperature": 20.0, "temperature_end": 110.0,
@@ -229,23 +297,26 @@ FLIGHT_CONDITION = {"temperature": 20.0, "temperature_end": 110.0,
 
 def flight(comps, seeds: int, duration: float, prog: Progress):
     from .scenario import Condition
-    from .simulate import simulate
 
     scn = base_scenario(seeds, {"flight": FLIGHT_CONDITION}, {"pulse": {"kind": "pulse"}})
     t, ref, holds = flight_reference(duration, scn.plant.ts)
+    t_log = t[::FLIGHT_DECIM].copy()
+    t_first = t[:2].copy()
+    del t  # keep memory modest: the loop needs the reference only
     ymin = scn.plant.output_turning_point()
     if math.isfinite(ymin) and ref.min() <= ymin:  # pragma: no cover - by construction
         raise ValueError(f"flight profile: reference {ref.min():.3f} beyond y = {ymin:.3f}")
     vals = dict(FLIGHT_CONDITION, temperature_ramp_end=0.75 * duration)
     env.validate(vals)
     cond = Condition("flight", extra=vals)
-    kw, events = cond.inputs(scn.plant, t, scn.noise_std, scn.u_limits)
-    shift = kw["edges"][0] - scn.plant.edges[0]
+    _, events = cond.inputs(scn.plant, t_first, scn.noise_std, scn.u_limits)
+    shift = np.broadcast_to(env.zone_shift(vals, t_log), t_log.shape)
     rows, traces = [], {}
     for pname, comp in comps.items():
         for seed in scn.seeds_for(comp):
-            res = simulate(scn.plant, scn.lead, comp, ref, seed=seed, decim=FLIGHT_DECIM,
-                           meta={"compensator": pname, "events": events}, **kw)
+            res = simulate_streamed(scn.plant, scn.lead, comp, ref, vals, seed=seed,
+                                    decim=FLIGHT_DECIM,
+                                    meta={"compensator": pname, "events": events})
             prog.tick(f"flight {duration:g} s, {pname}, seed {seed}")
             row = {"compensator": pname, "seed": seed, "diverged": res.diverged,
                    "cause": res.cause, "fault_time": res.fault_time}
@@ -269,7 +340,7 @@ def flight(comps, seeds: int, duration: float, prog: Progress):
             if seed == 0:
                 traces[pname] = (res.t, res.y, res.error)
             del res
-    return rows, (t[::FLIGHT_DECIM], ref[::FLIGHT_DECIM], shift[::FLIGHT_DECIM]), traces
+    return rows, (t_log, ref[::FLIGHT_DECIM], shift), traces
 
 
 # ------------------------------------------------------------------------ figures
@@ -340,8 +411,9 @@ def _flight_figure(base, traces, order, path):
     from .plots import color_of, savefig
 
     t, ref, shift = base
+    st = max(1, len(t) // 60000)  # full-flight panels: at most 60k points per line
     fig, ax = plt.subplots(4, 1, figsize=(11, 10), gridspec_kw={"height_ratios": [2, 2, 2, 1]})
-    ax[0].plot(t, ref, "k-", lw=0.5, label="reference")
+    ax[0].plot(t[::st], ref[::st], "k-", lw=0.5, label="reference")
     zoom = (t >= t[-1] * 0.8) & (t <= t[-1] * 0.8 + min(30.0, 0.1 * t[-1]))
     ax[1].plot(t[zoom], ref[zoom], "k--", lw=1.0, label="reference")
     for pname in order:
@@ -349,11 +421,11 @@ def _flight_figure(base, traces, order, path):
             continue
         tt, y, e = traces[pname]
         c = color_of(pname, order)
-        ax[0].plot(tt, y, color=c, lw=0.4, label=pname)
+        ax[0].plot(tt[::st], y[::st], color=c, lw=0.4, label=pname)
         z = zoom[: len(tt)]
         ax[1].plot(tt[z], y[z], color=c, lw=0.9)
-        ax[2].plot(tt, e, color=c, lw=0.3)
-    ax[3].plot(t, shift, "k-")
+        ax[2].plot(tt[::st], e[::st], color=c, lw=0.3)
+    ax[3].plot(t[::st], shift[::st], "k-")
     ax[0].set_ylabel("position")
     ax[0].legend(fontsize=7, loc="upper right")
     ax[1].set_ylabel("position (zoom)")
