@@ -139,6 +139,8 @@ BAD = [
     ({"spike_time": 1.0, "spike_amplitude": 1.0, "spike_samples": 0},
      "spike_samples: must be at least 1"),
     ({"temprature": 20.0}, "temprature: unknown key"),
+    ({"offset": 1125899906842624.0}, "offset: |offset| must be at most 1"),
+    ({"creep_rate": -5.0}, "creep_rate: |creep_rate| must be at most 1"),
 ]
 
 

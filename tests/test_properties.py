@@ -6,7 +6,7 @@ import tomllib
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 from nnbc import environment as env
@@ -28,6 +28,7 @@ cond_keys = st.sampled_from(sorted(CONDITION_KEYS) + ["bogus", "offst"])
 
 @LOADER
 @given(st.dictionaries(cond_keys, any_value, max_size=5))
+@example({"offset": 1125899906842624.0})  # found by hypothesis: the zone collapsed to a == b
 def test_condition_tables_load_or_raise_scenario_error(cond):
     """Any condition table either builds a scenario whose conditions give finite edges
     and inputs, or raises ScenarioError naming the file and the condition -- nothing

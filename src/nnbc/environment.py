@@ -60,6 +60,8 @@ HYSTERESIS_TYPICAL = 0.03 * U_RATED
 T_RANGE = (-60.0, 200.0)
 #: Plausible relative supply pressures.
 P_RANGE = (0.05, 2.0)
+#: Largest constant offset [command units] and creep rate [command units per s] accepted.
+MAX_SHIFT = 1.0 * U_RATED
 
 
 def null_shift(temperature=T_REF, pressure=1.0):
@@ -207,6 +209,11 @@ def validate(vals: dict) -> None:
     for k in _NONNEG:
         if k in vals and vals[k] < 0:
             raise ValueError(f"{k}: must be >= 0, got {vals[k]}")
+    for k in ("offset", "creep_rate"):
+        if k in vals and abs(vals[k]) > MAX_SHIFT:
+            raise ValueError(f"{k}: |{k}| must be at most {MAX_SHIFT:g} (the rated current, "
+                             f"in command units{' per s' if k == 'creep_rate' else ''}), "
+                             f"got {vals[k]}")
     for k in ("temperature", "temperature_end"):
         if k in vals and not T_RANGE[0] <= vals[k] <= T_RANGE[1]:
             raise ValueError(f"{k}: {vals[k]} degC is outside the modelled range "
