@@ -9,7 +9,7 @@ from nnbc.cli import main
 
 def test_reproduce_writes_report(tmp_path, capsys):
     out = tmp_path / "res"
-    assert main(["reproduce", "--out", str(out), "--quiet"]) == 0
+    assert main(["reproduce", "--out", str(out), "--quiet", "--seeds", "2", "--no-long"]) == 0
     names = {p.name for p in out.iterdir()}
     assert {"report.md", "metrics.csv", "metrics.json", "nominal_pulse.png",
             "nominal_sine.png"} <= names
@@ -19,7 +19,8 @@ def test_reproduce_writes_report(tmp_path, capsys):
             "ise", "rms_error", "max_abs_error", "sse_mean", "rise_time", "overshoot_pct",
             "settling_time", "rms_command", "tv_command"}
     assert recs and all(keys <= set(r) for r in recs)
-    assert {r["compensator"] for r in recs} >= {"constant-bias"}
+    assert {r["compensator"] for r in recs} >= {"constant-bias", "nn-paper", "oracle-inverse"}
+    assert sorted({r["seed"] for r in recs if r["compensator"] == "nn-paper"}) == [0, 1]
     report = (out / "report.md").read_text()
     assert "![nominal pulse](nominal_pulse.png)" in report
     assert "constant-bias" in capsys.readouterr().out

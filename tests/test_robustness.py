@@ -61,7 +61,11 @@ def test_study_uses_every_registered_compensator(tmp_path, monkeypatch, capsys):
     offs = sorted({r["offset"] for r in runs})
     assert offs[0] == pytest.approx(-0.1) and offs[-1] == pytest.approx(0.1)
     assert len([r for r in res["flight"] if r["compensator"] == "noisy-bias"]) == 2
-    assert not any(r["diverged"] for r in res["flight"])
+    stable = {"constant-bias", "lead-integral", "noisy-bias"}
+    assert not any(r["diverged"] for r in res["flight"] if r["compensator"] in stable)
+    # a diverged run (nn-paper's printed laws do diverge) carries its time and cause
+    assert all(r["fault_time"] is not None and r["cause"] for r in res["flight"]
+               if r["diverged"])
     md = (out / "robustness.md").read_text()
     assert "noisy-bias" in md and "Recovery" in md
 

@@ -38,8 +38,19 @@ def _run_and_report(scn, out: Path, quiet: bool, long: bool = True) -> int:
 def cmd_reproduce(args) -> int:
     from .scenario import default
 
-    return _run_and_report(default(), Path(args.out), args.quiet,
+    scn = default()
+    if args.seeds is not None:
+        scn = _with_seeds(scn, args.seeds)
+    return _run_and_report(scn, Path(args.out), args.quiet,
                            long=not getattr(args, "no_long", False))
+
+
+def _with_seeds(scn, seeds: int):
+    import dataclasses
+
+    if seeds < 1:
+        raise ValueError(f"--seeds: must be at least 1, got {seeds}")
+    return dataclasses.replace(scn, seeds=seeds)
 
 
 def cmd_run(args) -> int:
@@ -88,6 +99,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "figures, metrics.csv, metrics.json and report.md.")
     r.add_argument("--out", default="nnbc-results", help="output folder (default: %(default)s)")
     r.add_argument("--quiet", action="store_true", help="no progress line")
+    r.add_argument("--seeds", type=int, default=None,
+                   help="seeds per stochastic compensator (default: the scenario's, 20)")
     r.add_argument("--no-long", action="store_true",
                    help="skip the 60 s repeated-pulse divergence check of the NN variants")
     r.set_defaults(func=cmd_reproduce)
