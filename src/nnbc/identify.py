@@ -695,34 +695,38 @@ def identify(u, y, ts: float, orders=(2, 3, 3), input_nl: str = "deadzone",
     lin_cands = []
     for _, fr in dens[: max(3, n_starts)]:
         lin_cands.append(lin_oe(w_ref, fr, 2 * probe_nfev))
+    # the raw equation-error (ARX) start is always kept: it is exact for noise-free data
+    b_arx, f_arx = _arx(w_ref, ye, nb, nf, nk, st.integrator)
     lin_cands.sort(key=lambda t: t[0])
-    f_ref = np.concatenate([[1.0], lin_cands[0][1][nb:-1]]) if lin_cands else np.ones(1)
-    F_ref = np.convolve([1.0, -1.0], f_ref) if st.integrator else f_ref
+    arx_c = lin_oe(w_ref, f_arx, 2 * probe_nfev)
+    refs = [lin_cands[0], arx_c] if lin_cands else [arx_c]
+    f_refs = [np.concatenate([[1.0], c[1][nb:-1]]) for c in refs]
 
-    # --- starts: (edges, linear parameters)
+    # --- starts: (edges, linear parameters), for each reference denominator
     inits = []
-    if has_edges:
-        qs = np.linspace(0.05, 0.95, 13)
-        qv = np.quantile(ue, qs)
-        pairs = [(float(qv[i]), float(qv[j])) for i in range(qs.size)
-                 for j in range(i + 1, qs.size)] + [tuple(e) for e in edge_starts]
-        scored = []
-        for e in pairs:
-            r = _separable_b(w_of(e), ye, F_ref, nb, nk)
-            if r is not None:
-                scored.append((r[2], e))
-        scored.sort(key=lambda t: t[0])
-        chosen = [e_ref]
-        for _, e in scored:
-            if len(chosen) >= max(n_starts, 1):
-                break
-            if all(abs(e[0] - c[0]) + abs(e[1] - c[1]) > 1e-9 for c in chosen):
-                chosen.append(e)
-        for e in chosen:
-            w = w_of(e)
-            inits.append((e, lin_oe(w, f_ref, probe_nfev)[1]))
-    else:
-        for _, th in lin_cands[: max(n_starts, 1)]:
+    for f_ref in f_refs:
+        F_ref = np.convolve([1.0, -1.0], f_ref) if st.integrator else f_ref
+        if has_edges:
+            qs = np.linspace(0.05, 0.95, 13)
+            qv = np.quantile(ue, qs)
+            pairs = [(float(qv[i]), float(qv[j])) for i in range(qs.size)
+                     for j in range(i + 1, qs.size)] + [tuple(e) for e in edge_starts]
+            scored = []
+            for e in pairs:
+                r = _separable_b(w_of(e), ye, F_ref, nb, nk)
+                if r is not None:
+                    scored.append((r[2], e))
+            scored.sort(key=lambda t: t[0])
+            chosen = [e_ref]
+            for _, e in scored:
+                if len(chosen) >= max(n_starts, 1):
+                    break
+                if all(abs(e[0] - c[0]) + abs(e[1] - c[1]) > 1e-9 for c in chosen):
+                    chosen.append(e)
+            for e in chosen:
+                inits.append((e, lin_oe(w_of(e), f_ref, probe_nfev)[1]))
+    if not has_edges:
+        for _, th in (lin_cands[: max(n_starts, 1)] + [arx_c]):
             inits.append((None, th))
 
     probes = []
@@ -917,3 +921,136 @@ def loop_metrics(model: HWModel, ts: float | None = None) -> dict:
         m = (t >= t2 - 0.1 * (t2 - t1)) & (t < t2)
         out[name] = float(np.mean(np.abs(e[m])))
     return out
+
+
+# ============================================================================ figure
+def plot_fit(result: IdentResult, path=None, title: str | None = None):
+    """Fig.-2-style figure: measured and simulated output (estimation | validation),
+    residuals below.  Returns the PNG bytes; writes them atomically to ``path`` if given."""
+    import io as _io
+
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from matplotlib.figure import Figure
+
+    y, yh = result.y, result.yhat
+    ts = result.model.ts
+    t = np.arange(y.size) * ts
+    fig = Figure(figsize=(8, 5.5), constrained_layout=True)
+    ax1, ax2 = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+    ax1.plot(t, y, color="0.3", lw=0.8, label="measured")
+    ax1.plot(t, yh, color="C3", lw=0.8, ls="--", label="simulated model")
+    ax2.plot(t, y - yh, color="C0", lw=0.6)
+    if result.n_est < y.size:
+        for ax in (ax1, ax2):
+            ax.axvline(t[result.n_est], color="k", lw=0.6, ls=":")
+    ax1.set_ylabel("output")
+    ax2.set_ylabel("residual")
+    ax2.set_xlabel("time [s]" if ts != 1.0 else "sample")
+    fv = result.fit_val
+    ax1.set_title(title or (f"{result.structure.label()}: fit {result.fit_est:.1f} % (est.)"
+                            + (f", {fv:.1f} % (val.)" if math.isfinite(fv) else "")))
+    ax1.legend(loc="best", fontsize=8)
+    buf = _io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    data = buf.getvalue()
+    if path is not None:
+        from .io import atomic_write_bytes
+
+        atomic_write_bytes(path, data)
+    return data
+
+
+# ====================================================================== command line
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Add the ``identify`` subcommand to an argparse ``subparsers`` object."""
+    p = subparsers.add_parser(
+        "identify", help="identify a Hammerstein-Wiener actuator model from test data",
+        description="Fit input nonlinearity -> OE(nb, nf, nk) -> output nonlinearity by "
+                    "minimising the simulation error; write a model file nnbc run loads.")
+    p.add_argument("data", help="data file: .csv (with header), .mat or .npz")
+    p.add_argument("--input", required=True, metavar="COL", help="input column/variable")
+    p.add_argument("--output", required=True, metavar="COL", help="output column/variable")
+    p.add_argument("--ts", required=True, type=float, metavar="SECONDS", help="sample time")
+    p.add_argument("--split", type=float, default=0.5, metavar="FRACTION",
+                   help="fraction of samples (from the start) for estimation (default 0.5)")
+    p.add_argument("--input-nl", default="deadzone",
+                   help="none, deadzone, saturation, pwlN, polyN (default deadzone)")
+    p.add_argument("--orders", type=int, nargs=3, default=(2, 3, 3),
+                   metavar=("NB", "NF", "NK"), help="linear block orders (default 2 3 3)")
+    p.add_argument("--output-nl", default="poly2",
+                   help="none, polyN, pwlN (default poly2)")
+    p.add_argument("--integrator", action="store_true",
+                   help="constrain the linear block to contain a pole at z = 1")
+    p.add_argument("--starts", type=int, default=4, help="number of starts (default 4)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--out", default="identify-out", metavar="DIR",
+                   help="output directory (default identify-out)")
+    p.set_defaults(func=run_cli)
+    return p
+
+
+def _summary_md(s: dict, cmd: str) -> str:
+    lines = [f"# Identification: {s['structure']}", "", f"Command: `{cmd}`", "",
+             "| measure | estimation | validation |", "|---|---|---|",
+             f"| fit % | {s['fit_est_percent']:.3f} | {s['fit_val_percent']:.3f} |",
+             f"| RMS error | {s['rms_est']:.6g} | {s['rms_val']:.6g} |", ""]
+    if s["edges"]:
+        lines.append(f"Dead-zone edges: a = {s['edges'][0]:.6g}, b = {s['edges'][1]:.6g}")
+    lines.append(f"Largest pole modulus: {s['max_pole_modulus']:.6g}; converged: "
+                 f"{s['converged']} ({s['message']}, {s['nfev']} evaluations)")
+    return "\n".join(lines) + "\n"
+
+
+def run_cli(args) -> int:
+    """Run ``nnbc identify``; returns the exit status (2 on any error, nothing written)."""
+    from contextlib import ExitStack
+
+    from .io import atomic_path
+    from .plant import model_to_toml
+
+    try:
+        if not (math.isfinite(args.ts) and args.ts > 0):
+            raise ValueError(f"--ts: sample time must be positive, got {args.ts}")
+        if not 0.0 < args.split <= 1.0:
+            raise ValueError(f"--split: fraction must be in (0, 1], got {args.split}")
+        parse_nl(args.input_nl, "input")
+        parse_nl(args.output_nl, "output")
+        Structure(*args.orders, args.input_nl, args.output_nl, args.integrator)
+        u, y = load_data(args.data, args.input, args.output)
+        res = identify(u, y, args.ts, orders=tuple(args.orders), input_nl=args.input_nl,
+                       output_nl=args.output_nl, split=args.split, n_starts=args.starts,
+                       seed=args.seed, integrator=args.integrator,
+                       name=f"identified-{Path(args.data).stem}")
+        s = res.summary()
+        cmd = (f"nnbc identify {args.data} --input {args.input} --output {args.output} "
+               f"--ts {args.ts:g} --split {args.split:g} --input-nl {args.input_nl} "
+               f"--orders {' '.join(map(str, args.orders))} --output-nl {args.output_nl}"
+               + (" --integrator" if args.integrator else "")
+               + f" --starts {args.starts} --seed {args.seed}")
+        fit_table = {k: (v if v is not None else "") for k, v in s.items()
+                     if k not in ("starts", "edges", "orders") and not isinstance(v, list)}
+        fit_table["data"] = str(args.data)
+        toml = model_to_toml(res.model, extra={"fit": fit_table})
+        png = plot_fit(res)
+        js = json.dumps({**s, "data": str(args.data), "command": cmd}, indent=2,
+                        default=float, allow_nan=True)
+        md = _summary_md(s, cmd)
+        out = Path(args.out)
+        files = {"model.toml": toml, "fit.png": png, "summary.json": js, "summary.md": md}
+        with ExitStack() as stack:  # all four files or none
+            for name, content in files.items():
+                tmp = stack.enter_context(atomic_path(out / name))
+                if isinstance(content, bytes):
+                    tmp.write_bytes(content)
+                else:
+                    tmp.write_text(content, encoding="utf-8")
+    except (ValueError, OSError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"nnbc identify: {msg}", file=sys.stderr)
+        return 2
+    print(f"nnbc identify: {s['structure']}: fit {s['fit_est_percent']:.2f} % (estimation), "
+          f"{s['fit_val_percent']:.2f} % (validation); wrote {out}/model.toml, fit.png, "
+          f"summary.json, summary.md")
+    return 0
