@@ -546,7 +546,8 @@ class IdentResult:
 def _least_squares(sim: _Simulator, y, th0, bounds, max_nfev, scale):
     def resid(th):
         yh = sim.run(th)
-        r = (yh - y) / scale
+        with np.errstate(all="ignore"):
+            r = (yh - y) / scale
         if not np.all(np.isfinite(r)):
             r = np.where(np.isfinite(r), r, _BIG)
         return np.clip(r, -_BIG, _BIG)
