@@ -40,7 +40,15 @@ def records(results) -> list[dict]:
 
 
 def metrics_csv(recs) -> str:
-    keys = list(recs[0].keys()) if recs else list(RECORD_KEYS)
+    return table_csv(recs, None if recs else list(RECORD_KEYS))
+
+
+def table_csv(recs, keys=None) -> str:
+    """CSV text of a list of flat records (None as an empty cell); columns: ``keys`` or
+    those of the first record."""
+    keys = keys or (list(recs[0].keys()) if recs else [])
+    if not keys:
+        return ""
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=keys, lineterminator="\n", extrasaction="ignore")
     w.writeheader()

@@ -442,18 +442,9 @@ def _flight_figure(base, traces, order, path):
 
 # ------------------------------------------------------------------------- tables
 def _csv(rows) -> str:
-    import csv
-    import io
+    from .report import table_csv
 
-    if not rows:
-        return ""
-    keys = list(rows[0])
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=keys, lineterminator="\n", extrasaction="ignore")
-    w.writeheader()
-    for r in rows:
-        w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in keys})
-    return buf.getvalue()
+    return table_csv(rows)
 
 
 def _f(v, std=None, fmt="{:.3g}"):
