@@ -25,7 +25,6 @@ import numpy as np
 from numba import njit
 
 from .compensators import FAULT_COMMAND, FAULT_NONE, FAULT_POSITION, comp_step
-from .controllers import lead_step
 from .plant import input_nl, lin_step, output_nl
 
 # Layout of the running-metrics accumulator.
@@ -53,54 +52,137 @@ def closed_loop(ref, a, b, noise, hold, quant, hyst, hs,
                 log_y, log_r, log_u, log_d, acc):
     """Run the loop over ``ref``; returns ``(fault, k)``: ``fault`` 0 and ``k = len(ref)``
     on success, otherwise the fault code and the sample at which the run stopped (the
-    logs before it are valid)."""
+    logs before it are valid).
+
+    Speed (see docs/performance.md): the running sums, the sensor and lead states live in
+    local scalars for the whole call and are written back to ``acc``, ``hs``, ``lz`` once
+    at the end (also on a fault); logging uses a countdown instead of ``k % decim`` (an
+    integer division per sample); the paper's plant structure (continuous dead zone,
+    linear block of order four, quadratic output polynomial) runs with its coefficients and
+    states in scalars.  Every floating-point operation is the one of the generic path, in
+    the same order, so the results are bit for bit those of the plain-Python execution
+    (``NUMBA_DISABLE_JIT=1``) and of the generic path."""
     n = ref.shape[0]
     diag = np.zeros(2)
+    nz = z.shape[0]
+    # The paper's structure: continuous dead zone, linear block of order 4 (num and den
+    # padded to five coefficients), quadratic output polynomial.
+    fast = (nz == 4 and num.shape[0] == 5 and den.shape[0] == 5 and in_kind == 1
+            and out_kind == 1 and out_par.shape[0] == 3)
+    n0 = n1 = n2 = n3 = n4 = d1 = d2 = d3 = d4 = c0 = c1 = c2 = 0.0
+    z0 = z1 = z2 = z3 = 0.0
+    if fast:
+        n0, n1, n2, n3, n4 = num[0], num[1], num[2], num[3], num[4]
+        d1, d2, d3, d4 = den[1], den[2], den[3], den[4]
+        c0, c1, c2 = out_par[0], out_par[1], out_par[2]
+        z0, z1, z2, z3 = z[0], z[1], z[2], z[3]
+    # Running sums, sensor and lead states as locals.
+    s_abs = acc[0]
+    s_sq = acc[1]
+    s_max = acc[2]
+    s_u2 = acc[3]
+    s_tv = acc[4]
+    u_prev = acc[5]
+    cnt = acc[6]
+    h_play = hs[0]
+    h_last = hs[1]
+    lzs = lz[0]
+    fault = FAULT_NONE
+    k_stop = n
+    left = 0  # samples until the next logged one
+    j = 0
     for k in range(n):
-        y = output_nl(out_kind, out_par, z[0])
+        if fast:
+            xk = z0
+            # _horner(out_par, x) for three coefficients is (0*x + c0)*x + c1)*x + c2;
+            # 0*x + c0 == c0 for every finite x, and a non-finite x faults either way.
+            y = (c0 * xk + c1) * xk + c2
+        else:
+            y = output_nl(out_kind, out_par, z[0])
         if not np.isfinite(y):
-            return FAULT_POSITION, k
-        if hold[k] and hs[1] == hs[1]:
-            ym = hs[1]
+            fault = FAULT_POSITION
+            k_stop = k
+            break
+        if hold[k] and h_last == h_last:
+            ym = h_last
         else:
             ym = y + noise[k]
             if quant > 0.0:
                 ym = quant * np.floor(ym / quant + 0.5)
-        hs[1] = ym
+        h_last = ym
         e = ref[k] - ym
-        r = lead_step(lb0, lb1, la1, lz, e)
-        u, fault = comp_step(kind, cp, cs, r, e, a[k], b[k], diag)
-        if fault != FAULT_NONE:
-            return fault, k
+        # lead_step, inlined on the local state
+        r = lb0 * e + lzs
+        lzs = lb1 * e - la1 * r
+        ak = a[k]
+        bk = b[k]
+        u, cf = comp_step(kind, cp, cs, r, e, ak, bk, diag)
+        if cf != FAULT_NONE:
+            fault = cf
+            k_stop = k
+            break
         if not np.isfinite(u):
-            return FAULT_COMMAND, k
+            fault = FAULT_COMMAND
+            k_stop = k
+            break
         if u < u_lo:
             u = u_lo
         elif u > u_hi:
             u = u_hi
         uh = u
         if hyst > 0.0:
-            if hs[0] == hs[0]:
-                uh = min(max(hs[0], u - 0.5 * hyst), u + 0.5 * hyst)
-            hs[0] = uh
-        w = input_nl(in_kind, in_par, uh, a[k], b[k])
-        lin_step(num, den, z, w)
+            if h_play == h_play:
+                uh = min(max(h_play, u - 0.5 * hyst), u + 0.5 * hyst)
+            h_play = uh
+        if fast:
+            if uh < ak:
+                w = uh - ak
+            elif uh > bk:
+                w = uh - bk
+            else:
+                w = 0.0
+            # lin_step for four states: x = num[0]*w + z[0], then the updates
+            xl = n0 * w + z0
+            z0 = n1 * w + z1 - d1 * xl
+            z1 = n2 * w + z2 - d2 * xl
+            z2 = n3 * w + z3 - d3 * xl
+            z3 = n4 * w - d4 * xl
+        else:
+            w = input_nl(in_kind, in_par, uh, ak, bk)
+            lin_step(num, den, z, w)
         et = ref[k] - y
         ae = abs(et)
-        acc[0] += ae
-        acc[1] += et * et
-        if ae > acc[2]:
-            acc[2] = ae
-        acc[3] += u * u
-        if acc[5] == acc[5]:  # not NaN: a previous command exists
-            acc[4] += abs(u - acc[5])
-        acc[5] = u
-        acc[6] += 1.0
-        if k % decim == 0:
-            j = k // decim
+        s_abs += ae
+        s_sq += et * et
+        if ae > s_max:
+            s_max = ae
+        s_u2 += u * u
+        if u_prev == u_prev:  # not NaN: a previous command exists
+            s_tv += abs(u - u_prev)
+        u_prev = u
+        cnt += 1.0
+        if left == 0:
             log_y[j] = y
             log_r[j] = r
             log_u[j] = u
             log_d[j, 0] = diag[0]
             log_d[j, 1] = diag[1]
-    return FAULT_NONE, n
+            j += 1
+            left = decim
+        left -= 1
+    if fast:
+        z[0] = z0
+        z[1] = z1
+        z[2] = z2
+        z[3] = z3
+    acc[0] = s_abs
+    acc[1] = s_sq
+    acc[2] = s_max
+    acc[3] = s_u2
+    acc[4] = s_tv
+    acc[5] = u_prev
+    acc[6] = cnt
+    hs[0] = h_play
+    hs[1] = h_last
+    lz[0] = lzs
+    return fault, k_stop
