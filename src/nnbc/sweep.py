@@ -1,0 +1,757 @@
+"""Parameter sweeps: ``nnbc sweep SWEEP.toml [--out DIR] [--workers N] [--scheduler ADDR]``.
+
+A sweep file names a base scenario and the scenario parameters to vary::
+
+    base = "paper"                 # the built-in scenario, or a scenario file (relative
+                                   # to the sweep file)
+    sampling = "grid"              # every combination; or "random" (seeded, see below)
+    # samples = 50                 # random: number of parameter samples
+    # sampling_seed = 0            # random: seed of the sampler
+    # metrics = ["iae", "rms_error", "sse_mean"]   # plotted metrics
+
+    [parameters]                   # dotted paths into the scenario document, and "seed"
+    "conditions.nominal.offset" = [-0.05, 0.0, 0.05]
+    "experiments.pulse.amplitude" = {start = 0.5, stop = 1.5, num = 3}   # linspace
+    "plant.noise_std" = [0.0, 0.005]
+    seed = [0, 1, 2]               # the run's seed (compensator weights and noise)
+
+    [select]                       # optional: which cases of the scenario to run
+    conditions = ["nominal"]
+    experiments = ["pulse"]
+    compensators = ["constant-bias", "lead-integral"]
+
+Random sampling draws ``samples`` points; a parameter is then a list (uniform choice) or
+``{low = .., high = ..}`` (uniform; ``log = true`` for log-uniform; ``integer = true``
+for integers in ``[low, high]``); a ``seed`` list is crossed with the samples, not
+sampled, so every sample is run over every seed.
+
+Every point of the sweep is one scenario document variant, built and validated by
+:func:`scenario.build`; a *run* is one condition x experiment x compensator x seed of
+it (without a swept ``seed``, the scenario's seeds: ``simulation.seeds`` for the
+stochastic compensators, seed 0 for the others) and gives one row: the run id, the swept
+values, and the run's metrics record (:meth:`SimResult.record`).
+
+Output in ``--out`` (default ``nnbc-results/sweep-<file stem>``): ``runs.csv`` and
+``runs.parquet`` (one row per run, in plan order), ``plots/<parameter>.png`` (metric
+against the swept parameter, one line per compensator, mean and band of +-1 standard
+deviation over everything else, seeds included), ``sweep.json`` (spec, counts, timing)
+and ``parts/`` (finished rows, one small JSON-lines file per batch, each written
+atomically).  Run ids hash the base scenario, the swept values and the case, so an
+interrupted sweep (Ctrl-C) keeps the finished batches and the same command resumes,
+skipping them.
+
+Parallelism: ``--workers N`` runs the points on N local processes (spawned; the compiled
+kernels come from numba's on-disk cache); ``--scheduler ADDRESS`` sends them to an
+existing Dask distributed scheduler instead.  The numbers are the same either way.
+"""
+
+from __future__ import annotations
+
+import copy
+import functools
+import hashlib
+import itertools
+import json
+import math
+import os
+import signal
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from .io import atomic_path, atomic_write_text
+from .scenario import ScenarioError
+
+SPEC_KEYS = {"base", "sampling", "samples", "sampling_seed", "parameters", "select",
+             "metrics", "decimate", "description"}
+SELECT_KEYS = ("conditions", "experiments", "compensators")
+DEFAULT_METRICS = ("iae", "rms_error", "sse_mean")
+#: Rows are flushed to a part file at least this often [s] and every this many rows.
+FLUSH_SECONDS = 2.0
+FLUSH_ROWS = 200
+
+
+class SweepError(ScenarioError):
+    """A sweep file that cannot be run; the message names the file and the key."""
+
+
+# ===================================================================== the spec
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _param_values(src, path, val, sampling):
+    where = f"{src}: parameters.{path}"
+    if isinstance(val, list):
+        if not val:
+            raise SweepError(f"{where}: empty list of values")
+        for v in val:
+            if isinstance(v, (dict, list)):
+                raise SweepError(f"{where}: values must be numbers, strings or booleans")
+            if _number(v) and not math.isfinite(v):
+                raise SweepError(f"{where}: values must be finite, got {v}")
+        if len(set(map(json.dumps, val))) != len(val):
+            raise SweepError(f"{where}: repeated values")
+        return {"choice": list(val)}
+    if isinstance(val, dict):
+        if sampling == "grid":
+            if set(val) != {"start", "stop", "num"}:
+                raise SweepError(f"{where}: a grid range is {{start, stop, num}}, "
+                                 f"got keys {sorted(val)}")
+            if not (_number(val["start"]) and _number(val["stop"])
+                    and math.isfinite(val["start"]) and math.isfinite(val["stop"])):
+                raise SweepError(f"{where}: start and stop must be finite numbers")
+            if not (isinstance(val["num"], int) and not isinstance(val["num"], bool)
+                    and val["num"] >= 1):
+                raise SweepError(f"{where}.num: must be a positive integer")
+            xs = np.linspace(val["start"], val["stop"], val["num"])
+            return {"choice": [float(x) for x in xs]}
+        allowed = {"low", "high", "log", "integer"}
+        if not {"low", "high"} <= set(val) or set(val) - allowed:
+            raise SweepError(f"{where}: a random range is {{low, high[, log][, integer]}}, "
+                             f"got keys {sorted(val)}")
+        lo, hi = val["low"], val["high"]
+        if not (_number(lo) and _number(hi) and math.isfinite(lo) and math.isfinite(hi)):
+            raise SweepError(f"{where}: low and high must be finite numbers")
+        if not lo < hi:
+            raise SweepError(f"{where}: need low < high, got {lo}, {hi}")
+        log, integer = val.get("log", False), val.get("integer", False)
+        if not isinstance(log, bool) or not isinstance(integer, bool):
+            raise SweepError(f"{where}: log and integer are true or false")
+        if log and lo <= 0:
+            raise SweepError(f"{where}: log sampling needs low > 0")
+        if integer and not (isinstance(lo, int) and isinstance(hi, int)):
+            raise SweepError(f"{where}: integer sampling needs integer low and high")
+        return {"low": lo, "high": hi, "log": log, "integer": integer}
+    raise SweepError(f"{where}: expected a list of values or a range table, got {val!r}")
+
+
+def _get(doc, parts):
+    cur = doc
+    for p in parts:
+        if not isinstance(cur, dict) or p not in cur:
+            return False, None
+        cur = cur[p]
+    return True, cur
+
+
+def set_path(doc: dict, path: str, value) -> None:
+    """Set the dotted ``path`` of a scenario document (the parent table must exist)."""
+    parts = path.split(".")
+    cur = doc
+    for p in parts[:-1]:
+        cur = cur[p]
+    cur[parts[-1]] = value
+
+
+class Sweep:
+    """A validated sweep: the base scenario document and the list of points."""
+
+    def __init__(self, spec: dict, source: str = "<sweep>", base_dir: Path | None = None):
+        from . import scenario as _scn
+
+        src = self.source = source
+        if not isinstance(spec, dict):
+            raise SweepError(f"{src}: expected a TOML document")
+        for key in spec:
+            if key not in SPEC_KEYS:
+                raise SweepError(f"{src}: {key}: unknown key (allowed: "
+                                 f"{', '.join(sorted(SPEC_KEYS))})")
+        base = spec.get("base", "paper")
+        if not isinstance(base, str) or not base:
+            raise SweepError(f"{src}: base: expected 'paper' or a scenario file path")
+        self.base_dir = None
+        if base == "paper":
+            raw, self.base_name = {}, "paper"
+        else:
+            path = Path(base)
+            if not path.is_absolute() and base_dir is not None:
+                path = base_dir / path
+            try:
+                raw = tomllib.loads(path.read_text(encoding="utf-8"))
+            except OSError as exc:
+                raise SweepError(f"{src}: base: cannot read {path} ({exc.strerror})") from None
+            except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+                raise SweepError(f"{src}: base: {path}: malformed TOML: {exc}") from None
+            self.base_dir = str(path.parent.resolve())
+            self.base_name = str(path)
+        try:
+            base_scn = _scn.build(raw, source=self.base_name,
+                                  base_dir=Path(self.base_dir) if self.base_dir else None)
+        except ScenarioError as exc:
+            raise SweepError(f"{src}: base: {exc}") from None
+        self.doc = base_scn.doc  # defaults filled in
+        self.sampling = spec.get("sampling", "grid")
+        if self.sampling not in ("grid", "random"):
+            raise SweepError(f"{src}: sampling: expected 'grid' or 'random', "
+                             f"got {self.sampling!r}")
+        self.samples = spec.get("samples", 0)
+        self.sampling_seed = spec.get("sampling_seed", 0)
+        for key in ("samples", "sampling_seed"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise SweepError(f"{src}: {key}: expected a non-negative integer, got {v!r}")
+        if self.sampling == "random" and self.samples < 1:
+            raise SweepError(f"{src}: samples: random sampling needs samples >= 1")
+        if self.sampling == "grid" and "samples" in spec:
+            raise SweepError(f"{src}: samples: only for sampling = 'random'")
+        self.decimate = spec.get("decimate")
+        if self.decimate is not None and (isinstance(self.decimate, bool) or not
+                                          isinstance(self.decimate, int)
+                                          or self.decimate < 1):
+            raise SweepError(f"{src}: decimate: expected a positive integer")
+        self.metrics = spec.get("metrics", list(DEFAULT_METRICS))
+        from .metrics import METRIC_NAMES
+
+        if not (isinstance(self.metrics, list) and self.metrics
+                and all(m in METRIC_NAMES for m in self.metrics)):
+            raise SweepError(f"{src}: metrics: expected a list of metric names "
+                             f"({', '.join(METRIC_NAMES)})")
+
+        params = spec.get("parameters")
+        if not isinstance(params, dict) or not params:
+            raise SweepError(f"{src}: parameters: expected a table of at least one "
+                             "parameter to sweep")
+        self.params = {}
+        for path, val in params.items():
+            if path != "seed":
+                parts = path.split(".")
+                found, cur = _get(self.doc, parts)
+                pfound, parent = _get(self.doc, parts[:-1])
+                if not pfound or not isinstance(parent, dict):
+                    raise SweepError(f"{src}: parameters.{path}: no such table in the base "
+                                     f"scenario ({'.'.join(parts[:-1]) or path})")
+                if found and isinstance(cur, dict):
+                    raise SweepError(f"{src}: parameters.{path}: is a table, not a value")
+            self.params[path] = _param_values(src, path, val, self.sampling)
+        if "seed" in self.params:
+            sv = self.params["seed"].get("choice")
+            if sv is None or not all(isinstance(s, int) and not isinstance(s, bool)
+                                     and s >= 0 for s in sv):
+                raise SweepError(f"{src}: parameters.seed: expected a list of "
+                                 "non-negative integers")
+
+        sel = spec.get("select", {})
+        if not isinstance(sel, dict):
+            raise SweepError(f"{src}: select: expected a table")
+        self.select = {}
+        for key, val in sel.items():
+            if key not in SELECT_KEYS:
+                raise SweepError(f"{src}: select.{key}: unknown key "
+                                 f"(allowed: {', '.join(SELECT_KEYS)})")
+            if not (isinstance(val, list) and val and all(isinstance(v, str) for v in val)):
+                raise SweepError(f"{src}: select.{key}: expected a list of names")
+            known = self.doc[key]
+            for v in val:
+                if v not in known:
+                    raise SweepError(f"{src}: select.{key}: {v!r} is not in the base "
+                                     f"scenario (known: {', '.join(known)})")
+            self.select[key] = list(val)
+        self.points = self._expand()
+        self._validate_values()
+        self.fingerprint = hashlib.sha256(json.dumps(
+            {"base": self.doc, "select": self.select, "decimate": self.decimate},
+            sort_keys=True).encode()).hexdigest()[:16]
+
+    # ----------------------------------------------------------------- points
+    def _expand(self) -> list[dict]:
+        names = list(self.params)
+        if self.sampling == "grid":
+            lists = [self.params[n]["choice"] for n in names]
+            return [dict(zip(names, combo, strict=True)) for combo in itertools.product(*lists)]
+        rng = np.random.default_rng(self.sampling_seed)
+        sampled = [n for n in names if n != "seed"]
+        points = []
+        for _ in range(self.samples):
+            pt = {}
+            for n in sampled:
+                p = self.params[n]
+                if "choice" in p:
+                    v = p["choice"][int(rng.integers(len(p["choice"])))]
+                elif p["integer"]:
+                    v = int(rng.integers(p["low"], p["high"] + 1))
+                elif p["log"]:
+                    v = float(np.exp(rng.uniform(np.log(p["low"]), np.log(p["high"]))))
+                else:
+                    v = float(rng.uniform(p["low"], p["high"]))
+                pt[n] = v
+            points.append(pt)
+        if "seed" in self.params:
+            points = [{**pt, "seed": s} for pt in points for s in self.params["seed"]["choice"]]
+        return points
+
+    def variant(self, point: dict) -> dict:
+        """The scenario document of a point (``seed`` is not a document key)."""
+        doc = copy.deepcopy(self.doc)
+        for path, v in point.items():
+            if path != "seed":
+                set_path(doc, path, v)
+        return doc
+
+    def _validate_values(self):
+        """Build the base with every single swept value (catches bad values before any
+        output); combinations that only fail together fail as rows with an error."""
+        from . import scenario as _scn
+
+        seen = set()
+        for path, p in self.params.items():
+            if path == "seed":
+                continue
+            vals = p["choice"] if "choice" in p else [p["low"], p["high"]]
+            for v in vals:
+                key = (path, json.dumps(v))
+                if key in seen:
+                    continue
+                seen.add(key)
+                doc = copy.deepcopy(self.doc)
+                set_path(doc, path, v)
+                try:
+                    _scn.build(doc, source=self.base_name,
+                               base_dir=Path(self.base_dir) if self.base_dir else None)
+                except ScenarioError as exc:
+                    raise SweepError(f"{self.source}: parameters.{path} = {v!r}: {exc}") from None
+
+    def run_id(self, point: dict, case: tuple) -> str:
+        key = json.dumps({"f": self.fingerprint, "p": point, "c": list(case)}, sort_keys=True)
+        return hashlib.sha256(key.encode()).hexdigest()[:20]
+
+    def tasks(self) -> list[dict]:
+        """One task per point: what a worker needs (plain data, picklable)."""
+        out = []
+        for i, pt in enumerate(self.points):
+            doc = self.variant(pt)
+            out.append({"index": i, "point": pt, "doc": doc, "base_dir": self.base_dir,
+                        "source": f"{self.base_name} (sweep point {i})",
+                        "decimate": self.decimate, "select": self.select})
+        return out
+
+
+def load_spec(path) -> Sweep:
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise SweepError(f"{path}: cannot read sweep file ({exc.strerror})") from None
+    try:
+        spec = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise SweepError(f"{path}: not UTF-8 text") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise SweepError(f"{path}: malformed TOML: {exc}") from None
+    return Sweep(spec, source=str(path), base_dir=path.parent)
+
+
+# ===================================================================== workers
+@functools.lru_cache(maxsize=32)
+def _build_cached(doc_json: str, base_dir, source):
+    from . import scenario as _scn
+
+    return _scn.build(json.loads(doc_json), source=source,
+                      base_dir=Path(base_dir) if base_dir else None)
+
+
+def _clean(v):
+    from .report import _clean as clean
+
+    return clean(v)
+
+
+def run_task(task: dict) -> list[dict]:
+    """Run every case of one sweep point; returns its rows (without run ids, in case
+    order).  A point whose scenario does not build gives rows with ``error`` set."""
+    from .experiments import run_case
+
+    point = task["point"]
+    sel = task["select"]
+    params = {f"param:{k}": v for k, v in point.items()}
+    try:
+        scn = _build_cached(json.dumps(task["doc"], sort_keys=True), task["base_dir"],
+                            task["source"])
+    except ScenarioError as exc:
+        return [{"point": task["index"], "case": None, **params,
+                 "error": " ".join(str(exc).split())}]
+    # same case enumeration as Sweep.cases
+    conds = sel.get("conditions", list(scn.conditions))
+    exps = sel.get("experiments", list(scn.experiments))
+    comps = sel.get("compensators", list(scn.compensators))
+    rows = []
+    for c in conds:
+        for e in exps:
+            for p in comps:
+                seeds = [point["seed"]] if "seed" in point else scn.seeds_for(
+                    scn.compensators[p])
+                for s in seeds:
+                    res = run_case(scn, c, e, p, int(s), decim=task["decimate"])
+                    rec = {k: _clean(v) for k, v in res.record().items()}
+                    rows.append({"point": task["index"], "case": [c, e, p, int(s)],
+                                 **params, **rec, "error": None})
+    return rows
+
+
+def _worker_init():
+    """Process-pool initializer: leave Ctrl-C to the parent, load the compiled kernels."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    warm_up()
+
+
+def warm_up():
+    """Load (or compile) the kernels once, so the first task does not pay for it."""
+    from .compensators import ConstantBias
+    from .scenario import default
+    from .simulate import simulate
+
+    scn = default()
+    simulate(scn.plant, scn.lead, ConstantBias(), np.zeros(16))
+
+
+# ===================================================================== storage
+class PartStore:
+    """Finished rows, one JSON-lines file per flushed batch in ``out/parts``."""
+
+    def __init__(self, out: Path):
+        self.dir = Path(out) / "parts"
+
+    def load(self) -> dict:
+        rows = {}
+        if not self.dir.is_dir():
+            return rows
+        for f in sorted(self.dir.glob("part-*.jsonl")):
+            for line in f.read_text(encoding="utf-8").splitlines():
+                if line.strip():
+                    r = json.loads(line)
+                    rows[r["run_id"]] = r
+        return rows
+
+    def write(self, rows: list[dict]) -> None:
+        if not rows:
+            return
+        self.dir.mkdir(parents=True, exist_ok=True)
+        name = f"part-{time.time_ns():020d}-{os.getpid()}.jsonl"
+        atomic_write_text(self.dir / name,
+                          "".join(json.dumps(r, allow_nan=False) + "\n" for r in rows))
+
+
+def _finalize_rows(sw: Sweep, task: dict, rows: list[dict]) -> list[dict]:
+    out = []
+    for r in rows:
+        case = tuple(r["case"]) if r["case"] is not None else ("", "", "", -1)
+        out.append({"run_id": sw.run_id(task["point"], case), **r})
+    return out
+
+
+# ===================================================================== running
+def _iter_local(tasks, workers):
+    if workers <= 1:
+        for t in tasks:
+            yield t, run_task(t)
+        return
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    ctx = mp.get_context("spawn")
+    ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
+    finished = False
+    try:
+        pending = {}
+        it = iter(tasks)
+        # a bounded number of tasks in flight: little memory, quick interrupt
+        for t in itertools.islice(it, 4 * workers):
+            pending[ex.submit(run_task, t)] = t
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for f in done:
+                t = pending.pop(f)
+                yield t, f.result()
+                for nt in itertools.islice(it, 1):
+                    pending[ex.submit(run_task, nt)] = nt
+        finished = True
+    finally:
+        if finished:
+            ex.shutdown(wait=True)
+        else:  # interrupted or failed: drop the queue, stop the workers now
+            procs = list((getattr(ex, "_processes", None) or {}).values())
+            ex.shutdown(wait=False, cancel_futures=True)
+            for proc in procs:
+                if proc.is_alive():
+                    proc.terminate()
+
+
+def _iter_dask(tasks, address):
+    from distributed import Client, as_completed
+
+    with Client(address, timeout="20s") as client:
+        futs = client.map(run_task, tasks, pure=False)
+        by_key = {f.key: t for f, t in zip(futs, tasks, strict=True)}
+        try:
+            for fut in as_completed(futs):
+                yield by_key[fut.key], fut.result()
+        finally:
+            client.cancel(futs)
+
+
+def run_sweep(sw: Sweep, out, workers: int = 1, scheduler: str | None = None,
+              progress: bool = True, max_tasks: int | None = None) -> dict:
+    """Run the sweep (resuming from ``out/parts``) and write the tables and plots.
+
+    ``max_tasks`` stops after that many new points (used to simulate an interruption);
+    the tables are then not written.  Returns a summary dict."""
+    out = Path(out)
+    store = PartStore(out)
+    done = store.load()
+    tasks = sw.tasks()
+    todo = []
+    n_skipped = 0
+    for t in tasks:
+        ids = _task_ids(sw, t)
+        if ids is not None and all(i in done for i in ids):
+            n_skipped += len(ids)
+        else:
+            todo.append(t)
+    if max_tasks is not None:
+        todo = todo[:max_tasks]
+    total_runs = sum(_task_runs(sw, t) for t in todo)
+    bar = _progress(total_runs, progress)
+    buf, last = [], time.perf_counter()
+    t0 = time.perf_counter()
+    n_new = 0
+    it = (_iter_dask(todo, scheduler) if scheduler else _iter_local(todo, workers))
+    try:
+        for task, rows in it:
+            rows = _finalize_rows(sw, task, rows)
+            buf.extend(rows)
+            n_new += len(rows)
+            if bar is not None:
+                bar.update(len(rows))
+            now = time.perf_counter()
+            if len(buf) >= FLUSH_ROWS or now - last > FLUSH_SECONDS:
+                store.write(buf)
+                buf, last = [], now
+    finally:
+        store.write(buf)  # keep every finished row, also on Ctrl-C
+        if bar is not None:
+            bar.close()
+        close = getattr(it, "close", None)
+        if close:
+            close()
+    elapsed = time.perf_counter() - t0
+    summary = {"sweep": sw.source, "points": len(tasks), "new_runs": n_new,
+               "skipped_runs": n_skipped, "seconds": elapsed,
+               "runs_per_second": n_new / elapsed if elapsed > 0 and n_new else None,
+               "workers": workers if not scheduler else None, "scheduler": scheduler}
+    rows = _ordered_rows(sw, tasks, store.load())
+    complete = rows is not None
+    summary["complete"] = complete
+    if complete:
+        write_outputs(sw, rows, out, summary)
+        summary["runs"] = len(rows)
+    return summary
+
+
+def _task_runs(sw: Sweep, task) -> int:
+    return len(_task_cases(sw, task))
+
+
+def _task_cases(sw: Sweep, task) -> list[tuple]:
+    """Cases of a point from the base document's tables (the swept parameters change
+    values, not the set of conditions, experiments and compensators)."""
+    doc = task["doc"]
+    point = task["point"]
+    conds = sw.select.get("conditions", list(doc["conditions"]))
+    exps = sw.select.get("experiments", list(doc["experiments"]))
+    comps = sw.select.get("compensators", list(doc["compensators"]))
+    seeds_n = doc["simulation"]["seeds"]
+    out = []
+    from .compensators import COMPENSATORS
+
+    for c in conds:
+        for e in exps:
+            for p in comps:
+                if "seed" in point:
+                    seeds = [point["seed"]]
+                else:
+                    cls = COMPENSATORS.get(p)
+                    seeds = list(range(seeds_n)) if cls is not None and cls.stochastic else [0]
+                out.extend((c, e, p, int(s)) for s in seeds)
+    return out
+
+
+def _task_ids(sw: Sweep, task) -> list[str]:
+    return [sw.run_id(task["point"], c) for c in _task_cases(sw, task)]
+
+
+def _ordered_rows(sw: Sweep, tasks, done: dict) -> list[dict] | None:
+    """All rows in plan order, or None if some are missing.  A point that failed to
+    build has a single error row."""
+    rows = []
+    for t in tasks:
+        ids = _task_ids(sw, t)
+        if all(i in done for i in ids):
+            rows.extend(done[i] for i in ids)
+            continue
+        err_id = sw.run_id(t["point"], ("", "", "", -1))
+        if err_id in done:
+            rows.append(done[err_id])
+            continue
+        return None
+    return rows
+
+
+def _progress(total, enabled):
+    if not enabled or total == 0:
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover - tqdm is a dependency
+        return None
+    return tqdm(total=total, unit="run", desc="sweep", file=sys.stderr, dynamic_ncols=True,
+                smoothing=0.1)
+
+
+# ===================================================================== outputs
+def table_rows(sw: Sweep, rows: list[dict]) -> list[dict]:
+    """Flat rows for the tables: run_id, swept values (by their dotted path), record."""
+    from .report import RECORD_KEYS
+
+    keys = ["run_id"] + [p for p in sw.params if p != "seed"] + list(RECORD_KEYS) + ["error"]
+    out = []
+    for r in rows:
+        flat = {k: None for k in keys}
+        flat["run_id"] = r["run_id"]
+        for p in sw.params:
+            if p != "seed":
+                flat[p] = r.get(f"param:{p}")
+        for k, v in r.items():
+            if k in ("run_id", "point", "case") or k.startswith("param:"):
+                continue
+            flat[k] = v
+        if flat.get("seed") is None and "param:seed" in r:
+            flat["seed"] = r["param:seed"]
+        out.append(flat)
+    return out
+
+
+def write_outputs(sw: Sweep, rows: list[dict], out: Path, summary: dict) -> None:
+    from .report import metrics_csv
+
+    flat = table_rows(sw, rows)
+    atomic_write_text(out / "runs.csv", metrics_csv(flat))
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:  # pragma: no cover
+        summary["parquet"] = "pyarrow not installed"
+    else:
+        cols = list(flat[0]) if flat else []
+        table = pa.Table.from_pylist(flat, schema=None) if flat else pa.table({})
+        if cols:
+            table = table.select(cols)
+        with atomic_path(out / "runs.parquet") as tmp:
+            pq.write_table(table, tmp)
+    plot_summary(sw, flat, out / "plots")
+    info = {**summary, "spec": {"base": sw.base_name, "sampling": sw.sampling,
+                                "parameters": sw.params, "select": sw.select}}
+    atomic_write_text(out / "sweep.json", json.dumps(info, indent=2, default=str) + "\n")
+
+
+def plot_summary(sw: Sweep, flat: list[dict], folder: Path) -> list[Path]:
+    """One figure per swept parameter (not the seed): rows = metrics, columns =
+    experiments; x = parameter value, one line per compensator, mean and +-1 std band
+    over every other swept value, condition and seed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    ok = [r for r in flat if not r.get("error")]
+    exps = list(dict.fromkeys(r["reference"] for r in ok))
+    comps = list(dict.fromkeys(r["compensator"] for r in ok))
+    for p in sw.params:
+        if p == "seed":
+            continue
+        xs_all = [r[p] for r in ok]
+        if not xs_all or not all(_number(x) for x in xs_all):
+            continue
+        fig, axes = plt.subplots(len(sw.metrics), len(exps), squeeze=False,
+                                 figsize=(4.2 * len(exps), 2.8 * len(sw.metrics)))
+        for j, e in enumerate(exps):
+            for i, m in enumerate(sw.metrics):
+                ax = axes[i, j]
+                for c in comps:
+                    groups: dict = {}
+                    for r in ok:
+                        if r["reference"] == e and r["compensator"] == c and \
+                                r.get(m) is not None and not r["diverged"]:
+                            groups.setdefault(r[p], []).append(r[m])
+                    if not groups:
+                        continue
+                    x = np.array(sorted(groups))
+                    mean = np.array([np.mean(groups[v]) for v in x])
+                    std = np.array([np.std(groups[v]) for v in x])
+                    (line,) = ax.plot(x, mean, marker="o", ms=3, label=c)
+                    ax.fill_between(x, mean - std, mean + std, color=line.get_color(),
+                                    alpha=0.2, lw=0)
+                ax.set_xlabel(p)
+                ax.set_ylabel(m)
+                if i == 0:
+                    ax.set_title(e)
+                ax.grid(alpha=0.3)
+        axes[0, 0].legend(fontsize=7)
+        fig.suptitle(f"{Path(sw.source).name}: mean and ±1 std over seeds and other "
+                     "parameters", fontsize=9)
+        fig.tight_layout()
+        path = folder / f"{p.replace('/', '_')}.png"
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=90, format="png")
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+# ===================================================================== CLI
+def cmd_sweep(args) -> int:
+    try:
+        sw = load_spec(args.spec)
+        if args.workers is not None and args.workers < 1:
+            raise SweepError(f"--workers: must be at least 1, got {args.workers}")
+        if args.scheduler is not None and args.workers is not None:
+            raise SweepError("--workers and --scheduler exclude each other")
+    except ValueError as exc:
+        print(f"nnbc sweep: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    out = Path(args.out) if args.out else Path("nnbc-results") / f"sweep-{Path(args.spec).stem}"
+    workers = args.workers if args.workers is not None else 1
+    try:
+        s = run_sweep(sw, out, workers=workers, scheduler=args.scheduler,
+                      progress=not args.quiet)
+    except KeyboardInterrupt:
+        n = len(PartStore(out).load())
+        print(f"nnbc sweep: interrupted; {n} finished rows kept in {out}/parts "
+              "(rerun the same command to resume)", file=sys.stderr)
+        return 130
+    rate = f", {s['runs_per_second']:.1f} runs/s" if s["runs_per_second"] else ""
+    print(f"{s['new_runs']} runs in {s['seconds']:.1f} s{rate} "
+          f"({s['skipped_runs']} already done); {s.get('runs', 0)} rows in {out}/ "
+          "(runs.csv, runs.parquet, plots/, sweep.json)")
+    return 0
+
+
+def add_parser(subparsers) -> None:
+    r = subparsers.add_parser(
+        "sweep", help="run a parameter sweep (grid or random) over scenario parameters",
+        description="Run every point of a sweep file (see nnbc.sweep) over local processes "
+                    "or a Dask scheduler; one row per run in runs.csv / runs.parquet, "
+                    "summary plots; interrupted sweeps resume.")
+    r.add_argument("spec", help="sweep TOML file")
+    r.add_argument("--out", default=None, help="output folder "
+                   "(default: nnbc-results/sweep-<file stem>)")
+    r.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default 1: in this process)")
+    r.add_argument("--scheduler", default=None,
+                   help="address of a running Dask distributed scheduler "
+                        "(e.g. tcp://127.0.0.1:8786)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=cmd_sweep)
