@@ -516,6 +516,7 @@ def run_sweep(sw: Sweep, out, workers: int = 1, scheduler: str | None = None,
     bar = _progress(total_runs, progress)
     buf, last = [], time.perf_counter()
     t0 = time.perf_counter()
+    t_first, n_first = None, 0
     n_new = 0
     it = (_iter_dask(todo, scheduler) if scheduler else _iter_local(todo, workers))
     try:
@@ -523,6 +524,8 @@ def run_sweep(sw: Sweep, out, workers: int = 1, scheduler: str | None = None,
             rows = _finalize_rows(sw, task, rows)
             buf.extend(rows)
             n_new += len(rows)
+            if t_first is None:
+                t_first, n_first = time.perf_counter(), n_new
             if bar is not None:
                 bar.update(len(rows))
             now = time.perf_counter()
@@ -540,6 +543,10 @@ def run_sweep(sw: Sweep, out, workers: int = 1, scheduler: str | None = None,
     summary = {"sweep": sw.source, "points": len(tasks), "new_runs": n_new,
                "skipped_runs": n_skipped, "seconds": elapsed,
                "runs_per_second": n_new / elapsed if elapsed > 0 and n_new else None,
+               # after the first finished point: without worker start-up
+               "steady_runs_per_second": ((n_new - n_first) / (t0 + elapsed - t_first)
+                                          if t_first is not None and n_new > n_first
+                                          else None),
                "workers": workers if not scheduler else None, "scheduler": scheduler}
     rows = _ordered_rows(sw, tasks, store.load())
     complete = rows is not None
