@@ -1,0 +1,124 @@
+"""Shared helpers of the benchmarks: time one closed loop in the compiled kernel."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "src"
+if str(SRC) not in sys.path:
+    sys.path.insert(0, str(SRC))
+
+
+def paper_reference(n: int, ts: float = 1e-4) -> np.ndarray:
+    """A pulse train with a small sine on top, the paper's amplitude: every loop leaves
+    and re-enters the dead zone."""
+    t = np.arange(n) * ts
+    return (np.where((t % 4.0) < 2.0, 1.0, -1.0) * ((t % 2.0) > 0.5)
+            + 0.05 * np.sin(2 * np.pi * 0.7 * t))
+
+
+def kernel_args(scn, comp, ref, decim=1000, noise_std=0.0, seed=0):
+    """Everything closed_loop takes, freshly initialised (simulate()'s setup)."""
+    from nnbc.compensators import Context
+    from nnbc.kernel import new_accumulator, new_sensor_state
+    from nnbc.simulate import rngs
+
+    n = len(ref)
+    pk = scn.plant.pack()
+    a0, b0 = scn.plant.edges
+    rng_comp, rng_noise = rngs(seed)
+    cp, cs = comp.pack(Context(plant=scn.plant, lead=scn.lead, ts=scn.plant.ts), rng_comp)
+    (lb0, lb1), (_, la1) = scn.lead.discrete(scn.plant.ts)
+    m = (n + decim - 1) // decim
+    noise = rng_noise.standard_normal(n) * noise_std if noise_std else np.zeros(n)
+    return (ref, np.full(n, a0), np.full(n, b0), noise + 0.0, np.zeros(n, dtype=np.bool_),
+            0.0, 0.0, new_sensor_state(), pk.in_kind, pk.in_par, pk.num, pk.den,
+            pk.out_kind, pk.out_par, scn.plant.initial_state(), lb0, lb1, la1, np.zeros(1),
+            comp.kind, np.ascontiguousarray(cp, dtype=float),
+            np.ascontiguousarray(cs, dtype=float), -np.inf, np.inf, decim,
+            np.empty(m), np.empty(m), np.empty(m), np.empty((m, 2)), new_accumulator())
+
+
+def time_kernel(scn, comp, n: int, repeats: int, decim: int = 1000) -> list[float]:
+    """Seconds per step of ``kernel.closed_loop`` for each repeat (fresh state each)."""
+    from nnbc.kernel import closed_loop
+
+    ref = paper_reference(n, scn.plant.ts)
+    closed_loop(*kernel_args(scn, comp, ref[:100], decim))  # load / compile
+    out = []
+    for _ in range(repeats):
+        args = kernel_args(scn, comp, ref, decim)
+        t0 = time.perf_counter()
+        fault, k = closed_loop(*args)
+        dt = time.perf_counter() - t0
+        if fault:
+            raise RuntimeError(f"{comp.name}: the benchmark run diverged at sample {k}")
+        out.append(dt / n)
+    return out
+
+
+_UNCOMPILED = r"""
+import json, sys
+sys.path.insert(0, sys.argv[3])
+sys.path.insert(0, sys.argv[4])
+import _loops
+from nnbc import scenario
+scn = scenario.default()
+comp = scn.compensators[sys.argv[1]]
+print(json.dumps(_loops.time_kernel(scn, comp, int(sys.argv[2]), 3)))
+"""
+
+
+def time_uncompiled(name: str, n: int) -> list[float]:
+    """Seconds per step of the same kernel in plain Python (NUMBA_DISABLE_JIT=1)."""
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    p = subprocess.run([sys.executable, "-c", _UNCOMPILED, name, str(n), str(SRC),
+                        str(Path(__file__).parent)], env=env, capture_output=True,
+                       text=True, check=True, timeout=1800)
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def time_python_control(scn, n: int, repeats: int = 1) -> list[float]:
+    """Seconds per step of the classical loop built from python-control blocks."""
+    from nnbc.pyctrl import python_control_loop
+
+    ref = paper_reference(n, scn.plant.ts)
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        python_control_loop(scn.plant, scn.lead, scn.plant.null_bias, ref)
+        out.append((time.perf_counter() - t0) / n)
+    return out
+
+
+def machine() -> dict:
+    import platform
+
+    import numba
+
+    info = {"python": platform.python_version(), "numpy": np.__version__,
+            "numba": numba.__version__, "cpus": os.cpu_count(), "platform": platform.platform()}
+    try:
+        info["cpu"] = next(line.split(":", 1)[1].strip()
+                           for line in open("/proc/cpuinfo") if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    try:
+        info["load_average"] = os.getloadavg()
+    except OSError:
+        pass
+    return info
+
+
+def write_json(path: Path, data: dict) -> None:
+    from nnbc.io import atomic_write_text
+
+    atomic_write_text(path, json.dumps(data, indent=2) + "\n")
