@@ -13,7 +13,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "src"
-if str(SRC) not in sys.path:
+try:  # PYTHONPATH=src, or an installed nnbc
+    import nnbc  # noqa: F401
+except ImportError:
     sys.path.insert(0, str(SRC))
 
 
