@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
 # Cephes tanh.c, |x| < 0.625
@@ -44,7 +43,7 @@ _YMAX = 44.0  # 2|x| beyond which tanh(x) rounds to +-1
 _F = tuple(1.0 / math.factorial(k) for k in range(14))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def tanh(x):
     """``tanh(x)``, branch-free; see the module docstring for accuracy."""
     ax = abs(x)
@@ -98,3 +97,19 @@ def tanh_array(x, out):
     for i in range(x.shape[0]):
         out[i] = tanh(x[i])
     return out
+
+
+@njit(cache=True, error_model="numpy")
+def layer1(p, ow, ob, x, out, oo, n):
+    """``out[oo + j] = tanh(p[ow + j] * x + p[ob + j])``, ``j < n``: a hidden layer with
+    one input (vectorised)."""
+    for j in range(n):
+        out[oo + j] = tanh(p[ow + j] * x + p[ob + j])
+
+
+@njit(cache=True, error_model="numpy")
+def layer2(p, ow1, ow2, ob, x1, x2, out, oo, n):
+    """``out[oo + j] = tanh(p[ow1 + j] * x1 + p[ow2 + j] * x2 + p[ob + j])``, ``j < n``: a
+    hidden layer with two inputs (vectorised)."""
+    for j in range(n):
+        out[oo + j] = tanh(p[ow1 + j] * x1 + p[ow2 + j] * x2 + p[ob + j])

@@ -24,7 +24,16 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .compensators import FAULT_COMMAND, FAULT_NONE, FAULT_POSITION, comp_step
+from .compensators import (
+    FAULT_COMMAND,
+    FAULT_NONE,
+    FAULT_POSITION,
+    KIND_CONSTANT_BIAS,
+    KIND_LEAD_INTEGRAL,
+    comp_step,
+    constant_bias_step,
+    lead_integral_step,
+)
 from .plant import input_nl, lin_step, output_nl
 
 # Layout of the running-metrics accumulator.
@@ -57,10 +66,12 @@ def closed_loop(ref, a, b, noise, hold, quant, hyst, hs,
     Speed (see docs/performance.md): the running sums, the sensor and lead states live in
     local scalars for the whole call and are written back to ``acc``, ``hs``, ``lz`` once
     at the end (also on a fault); logging uses a countdown instead of ``k % decim`` (an
-    integer division per sample); the paper's plant structure (continuous dead zone,
-    linear block of order four, quadratic output polynomial) runs with its coefficients and
-    states in scalars.  Every floating-point operation is the one of the generic path, in
-    the same order, so the results are bit for bit those of the plain-Python execution
+    integer division per sample); the classical compensator steps are called directly
+    (inlined into the loop; a predictable branch on ``kind``), the others through
+    :func:`compensators.comp_step`; the paper's plant structure (continuous dead zone,
+    linear block of order four, quadratic output polynomial) runs with its coefficients
+    and states in scalars.  Every floating-point operation is the one of the generic path,
+    in the same order, so the results are bit for bit those of the plain-Python execution
     (``NUMBA_DISABLE_JIT=1``) and of the generic path."""
     n = ref.shape[0]
     diag = np.zeros(2)
@@ -116,7 +127,12 @@ def closed_loop(ref, a, b, noise, hold, quant, hyst, hs,
         lzs = lb1 * e - la1 * r
         ak = a[k]
         bk = b[k]
-        u, cf = comp_step(kind, cp, cs, r, e, ak, bk, diag)
+        if kind == KIND_CONSTANT_BIAS:
+            u, cf = constant_bias_step(cp, cs, r, e, ak, bk, diag)
+        elif kind == KIND_LEAD_INTEGRAL:
+            u, cf = lead_integral_step(cp, cs, r, e, ak, bk, diag)
+        else:
+            u, cf = comp_step(kind, cp, cs, r, e, ak, bk, diag)
         if cf != FAULT_NONE:
             fault = cf
             k_stop = k
