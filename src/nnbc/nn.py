@@ -36,6 +36,7 @@ import numpy as np
 from numba import njit
 
 from .compensators import FAULT_NONE, FAULT_STATE, FAULT_WEIGHTS, Compensator
+from .fasttanh import layer1, layer2
 
 KIND_NN = 2
 
@@ -46,8 +47,10 @@ LAW_TRACKING = 3    # NN2 driven by the filtered tracking error, NN1 as in LAW_S
 
 # Header of the parameter array.
 (P_LAW, P_N1, P_N2, P_S, P_T, P_K1, P_K2, P_TS, P_EPS1, P_EPSW, P_EPSDE, P_BIAS, P_SELF,
- P_DALPHA, P_LAM, P_WMAX, P_IN1, P_GAMMA, P_E0, P_DEW, P_MU) = range(21)
+ P_DALPHA, P_LAM, P_WMAX, P_IN1, P_GAMMA, P_E0, P_DEW, P_MU, P_TANH) = range(22)
 HDR = 24
+#: ``tanh`` option -> P_TANH code
+TANH_MODES = {"fast": 0.0, "libm": 1.0}
 
 # State after the weights (offsets relative to n1 + n2).
 S_WNN, S_EPREV, S_DEDT, S_RMAX, S_STARTED = range(5)
@@ -109,6 +112,7 @@ class NNPaper(Compensator):
     e0: float | None = None
     de_weight: float = 0.0
     mu: float = 1e-3
+    tanh: str = "fast"
 
     def __post_init__(self):
         for key in ("n1", "n2"):
@@ -129,6 +133,8 @@ class NNPaper(Compensator):
                 raise ValueError(f"compensator.{key}: must be positive, got {v}")
         if not (math.isfinite(self.mu) and self.mu > 0):
             raise ValueError(f"compensator.mu: must be positive, got {self.mu}")
+        if self.tanh not in TANH_MODES:
+            raise ValueError(f"compensator.tanh: 'fast' or 'libm', got {self.tanh!r}")
         if self.nn1_input not in ("deviation", "command"):
             raise ValueError(f"compensator.nn1_input: 'deviation' or 'command', "
                              f"got {self.nn1_input!r}")
@@ -188,6 +194,7 @@ class NNPaper(Compensator):
         if self.law == LAW_TRACKING:
             p[P_GAMMA], p[P_E0] = self.resolved_gamma(ctx), self.resolved_e0(ctx)
         p[P_DEW], p[P_MU] = self.de_weight, self.mu
+        p[P_TANH] = TANH_MODES[self.tanh]
         p[lay["V"]:lay["v0"]] = wts["V"]
         p[lay["v0"]:lay["Vi0"]] = wts["v0"]
         p[lay["Vi0"]:lay["Vi1"]] = wts["Vi"][0]
@@ -267,11 +274,15 @@ def nn_step(p, s, r, e, a, b, diag):
     x1n = x1 / (abs(x1) + p[P_EPSW])
     x2n = dedt / (abs(dedt) + p[P_EPSDE])
     # 3. NN2 forward, eq. (11)
+    fast = p[P_TANH] == 0.0
+    if fast:  # nnbc.fasttanh, vectorised (see docs/performance.md)
+        layer2(p, oVi0, oVi1, ov0i, x1n, x2n, s, osi, n2)
+    else:  # the C library's tanh
+        for j in range(n2):
+            s[osi + j] = math.tanh(p[oVi0 + j] * x1n + p[oVi1 + j] * x2n + p[ov0i + j])
     wnn = 0.0
     for j in range(n2):
-        si = math.tanh(p[oVi0 + j] * x1n + p[oVi1 + j] * x2n + p[ov0i + j])
-        s[osi + j] = si
-        wnn += s[n1 + j] * si
+        wnn += s[n1 + j] * s[osi + j]
     s[t0 + S_WNN] = wnn
     # 4. command, eq. (14)
     c = p[P_BIAS]
@@ -284,9 +295,13 @@ def nn_step(p, s, r, e, a, b, diag):
     xn = x / scale
     nn1 = 0.0
     slope = 0.0
+    if fast:
+        layer1(p, oV, ov0, xn, s, osg, n1)
+    else:
+        for j in range(n1):
+            s[osg + j] = math.tanh(p[oV + j] * xn + p[ov0 + j])
     for j in range(n1):
-        sg = math.tanh(p[oV + j] * xn + p[ov0 + j])
-        s[osg + j] = sg
+        sg = s[osg + j]
         nn1 += s[j] * sg
         slope += s[j] * (1.0 - sg * sg) * p[oV + j]
     slope /= scale
