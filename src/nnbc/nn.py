@@ -112,7 +112,7 @@ class NNPaper(Compensator):
     e0: float | None = None
     de_weight: float = 0.0
     mu: float = 1e-3
-    tanh: str = "fast"
+    tanh: str = "libm"
 
     def __post_init__(self):
         for key in ("n1", "n2"):
