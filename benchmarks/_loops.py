@@ -74,17 +74,33 @@ sys.path.insert(0, sys.argv[4])
 import _loops
 from nnbc import scenario
 scn = scenario.default()
-comp = scn.compensators[sys.argv[1]]
-print(json.dumps(_loops.time_kernel(scn, comp, int(sys.argv[2]), 3)))
+out = {}
+for name in sys.argv[1].split(","):
+    comp = _loops.make_loop(scn, name)
+    out[name] = _loops.time_kernel(scn, comp, int(sys.argv[2]), 3)
+print(json.dumps(out))
 """
 
 
-def time_uncompiled(name: str, n: int) -> list[float]:
-    """Seconds per step of the same kernel in plain Python (NUMBA_DISABLE_JIT=1)."""
+def make_loop(scn, name: str):
+    """The compensator of loop ``name``: a scenario compensator, or ``NAME+fast`` for an
+    NN compensator with ``tanh = "fast"``."""
+    import dataclasses
+
+    base, _, variant = name.partition("+")
+    comp = scn.compensators[base]
+    if variant == "fast":
+        comp = dataclasses.replace(comp, tanh="fast")
+    return comp
+
+
+def time_uncompiled(names, n: int) -> dict:
+    """Seconds per step of the same kernel in plain Python (NUMBA_DISABLE_JIT=1), per
+    loop name (one subprocess)."""
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
-    p = subprocess.run([sys.executable, "-c", _UNCOMPILED, name, str(n), str(SRC),
+    p = subprocess.run([sys.executable, "-c", _UNCOMPILED, ",".join(names), str(n), str(SRC),
                         str(Path(__file__).parent)], env=env, capture_output=True,
-                       text=True, check=True, timeout=1800)
+                       text=True, check=True, timeout=3600)
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 

@@ -29,7 +29,8 @@ def main(argv=None) -> int:
     comp = scn.compensators["constant-bias"]
     n, reps = (200_000, 5) if args.quick else (800_000, 15)
     compiled = statistics.median(_loops.time_kernel(scn, comp, n, reps))
-    py = statistics.median(_loops.time_uncompiled("constant-bias", 2000 if args.quick else 5000))
+    py = statistics.median(_loops.time_uncompiled(["constant-bias"],
+                                                  2000 if args.quick else 5000)["constant-bias"])
     pc = statistics.median(_loops.time_python_control(scn, 300 if args.quick else 1000,
                                                       1 if args.quick else 3))
     rows = [("compiled kernel (numba)", compiled), ("uncompiled (NUMBA_DISABLE_JIT=1)", py),
