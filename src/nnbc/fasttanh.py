@@ -91,6 +91,35 @@ def tanh(x):
     return out
 
 
+#: Below this |x| :func:`tanh` is the rational approximation alone (:func:`tanh_small`).
+SMALL = 0.625
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def tanh_small(x):
+    """:func:`tanh` for ``|x| < SMALL`` (and NaN, +-0): the same bits, a tenth of the work
+    (Cephes' rational approximation only).  Wrong for larger ``|x|``: callers must know
+    their arguments are in range."""
+    z = x * x
+    num = (_P0 * z + _P1) * z + _P2
+    den = ((z + _Q0) * z + _Q1) * z + _Q2
+    return x + x * z * (num / den)
+
+
+@njit(cache=True, error_model="numpy")
+def layer1_small(p, ow, ob, x, out, oo, n):
+    """:func:`layer1` when every pre-activation is known to be below ``SMALL``."""
+    for j in range(n):
+        out[oo + j] = tanh_small(p[ow + j] * x + p[ob + j])
+
+
+@njit(cache=True, error_model="numpy")
+def layer2_small(p, ow1, ow2, ob, x1, x2, out, oo, n):
+    """:func:`layer2` when every pre-activation is known to be below ``SMALL``."""
+    for j in range(n):
+        out[oo + j] = tanh_small(p[ow1 + j] * x1 + p[ow2 + j] * x2 + p[ob + j])
+
+
 @njit(cache=True, error_model="numpy")
 def tanh_array(x, out):
     """``out[i] = tanh(x[i])`` (a vectorised loop; for tests and benchmarks)."""

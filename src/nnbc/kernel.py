@@ -24,7 +24,6 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from . import _jitcache  # noqa: F401  (drops numba caches of older sources)
 from .compensators import (
     FAULT_COMMAND,
     FAULT_NONE,

@@ -36,7 +36,7 @@ import numpy as np
 from numba import njit
 
 from .compensators import FAULT_NONE, FAULT_STATE, FAULT_WEIGHTS, Compensator
-from .fasttanh import layer1, layer2
+from .fasttanh import SMALL, layer1, layer1_small, layer2, layer2_small
 
 KIND_NN = 2
 
@@ -47,7 +47,7 @@ LAW_TRACKING = 3    # NN2 driven by the filtered tracking error, NN1 as in LAW_S
 
 # Header of the parameter array.
 (P_LAW, P_N1, P_N2, P_S, P_T, P_K1, P_K2, P_TS, P_EPS1, P_EPSW, P_EPSDE, P_BIAS, P_SELF,
- P_DALPHA, P_LAM, P_WMAX, P_IN1, P_GAMMA, P_E0, P_DEW, P_MU, P_TANH) = range(22)
+ P_DALPHA, P_LAM, P_WMAX, P_IN1, P_GAMMA, P_E0, P_DEW, P_MU, P_TANH, P_SMALL) = range(23)
 HDR = 24
 #: ``tanh`` option -> P_TANH code
 TANH_MODES = {"fast": 0.0, "libm": 1.0}
@@ -112,7 +112,7 @@ class NNPaper(Compensator):
     e0: float | None = None
     de_weight: float = 0.0
     mu: float = 1e-3
-    tanh: str = "libm"
+    tanh: str = "fast"
 
     def __post_init__(self):
         for key in ("n1", "n2"):
@@ -195,6 +195,12 @@ class NNPaper(Compensator):
             p[P_GAMMA], p[P_E0] = self.resolved_gamma(ctx), self.resolved_e0(ctx)
         p[P_DEW], p[P_MU] = self.de_weight, self.mu
         p[P_TANH] = TANH_MODES[self.tanh]
+        # The normalised inputs are below 1 in magnitude (x / (max|x| + eps1),
+        # w / (|w| + eps)), so the pre-activations are bounded by these sums: with the
+        # paper's ranges (0.1, 0.2) by 0.3 and 0.4, where tanh is its rational branch.
+        b1 = float(np.max(np.abs(wts["V"]) + np.abs(wts["v0"])))
+        b2 = float(np.max(np.abs(wts["Vi"][0]) + np.abs(wts["Vi"][1]) + np.abs(wts["v0i"])))
+        p[P_SMALL] = 1.0 if max(b1, b2) < SMALL * (1 - 1e-12) else 0.0
         p[lay["V"]:lay["v0"]] = wts["V"]
         p[lay["v0"]:lay["Vi0"]] = wts["v0"]
         p[lay["Vi0"]:lay["Vi1"]] = wts["Vi"][0]
@@ -246,7 +252,27 @@ class NNTracking(NNPaper):
 NN_VARIANTS = (NNPaper, NNSat, NNSelmicLewis, NNTracking)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
+def _dot(x, ox, y, oy, n):
+    """``sum_j x[ox + j] * y[oy + j]`` with four interleaved partial sums, combined as
+    ``(s0 + s1) + (s2 + s3)``: a fixed order of IEEE operations (identical compiled and
+    uncompiled) with four independent dependency chains instead of one."""
+    a0 = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    a3 = 0.0
+    m = n - n % 4
+    for j in range(0, m, 4):
+        a0 += x[ox + j] * y[oy + j]
+        a1 += x[ox + j + 1] * y[oy + j + 1]
+        a2 += x[ox + j + 2] * y[oy + j + 2]
+        a3 += x[ox + j + 3] * y[oy + j + 3]
+    for j in range(m, n):
+        a0 += x[ox + j] * y[oy + j]
+    return (a0 + a1) + (a2 + a3)
+
+
+@njit(cache=True, error_model="numpy")
 def nn_step(p, s, r, e, a, b, diag):
     law = int(p[P_LAW])
     n1 = int(p[P_N1])
@@ -275,14 +301,15 @@ def nn_step(p, s, r, e, a, b, diag):
     x2n = dedt / (abs(dedt) + p[P_EPSDE])
     # 3. NN2 forward, eq. (11)
     fast = p[P_TANH] == 0.0
-    if fast:  # nnbc.fasttanh, vectorised (see docs/performance.md)
+    small = p[P_SMALL] != 0.0
+    if fast and small:  # every pre-activation below fasttanh.SMALL: same bits, less work
+        layer2_small(p, oVi0, oVi1, ov0i, x1n, x2n, s, osi, n2)
+    elif fast:  # nnbc.fasttanh, vectorised (see docs/performance.md)
         layer2(p, oVi0, oVi1, ov0i, x1n, x2n, s, osi, n2)
     else:  # the C library's tanh
         for j in range(n2):
             s[osi + j] = math.tanh(p[oVi0 + j] * x1n + p[oVi1 + j] * x2n + p[ov0i + j])
-    wnn = 0.0
-    for j in range(n2):
-        wnn += s[n1 + j] * s[osi + j]
+    wnn = _dot(s, n1, s, osi, n2)
     s[t0 + S_WNN] = wnn
     # 4. command, eq. (14)
     c = p[P_BIAS]
@@ -293,18 +320,14 @@ def nn_step(p, s, r, e, a, b, diag):
     s[t0 + S_RMAX] = rmax
     scale = rmax + p[P_EPS1]
     xn = x / scale
-    nn1 = 0.0
-    slope = 0.0
-    if fast:
+    if fast and small:
+        layer1_small(p, oV, ov0, xn, s, osg, n1)
+    elif fast:
         layer1(p, oV, ov0, xn, s, osg, n1)
     else:
         for j in range(n1):
             s[osg + j] = math.tanh(p[oV + j] * xn + p[ov0 + j])
-    for j in range(n1):
-        sg = s[osg + j]
-        nn1 += s[j] * sg
-        slope += s[j] * (1.0 - sg * sg) * p[oV + j]
-    slope /= scale
+    nn1 = _dot(s, 0, s, osg, n1)
     tau_hat = nn1 if law == LAW_PAPER else x - nn1
     E = r - tau_hat
     if law == LAW_TRACKING:
@@ -313,50 +336,46 @@ def nn_step(p, s, r, e, a, b, diag):
     else:
         rf = dedt + p[P_LAM] * e
     arf = abs(rf)
-    # 6. tuning laws, forward Euler
+    # 6. tuning laws, forward Euler (elementwise updates: one loop per law, no branch
+    #    inside, so they vectorise)
     S = p[P_S]
     T = p[P_T]
     k1 = p[P_K1]
     k2 = p[P_K2]
-    nw = 0.0
-    nwi = 0.0
     if law == LAW_SELMIC:
-        wi_norm = 0.0
-        for j in range(n2):
-            wi_norm += s[n1 + j] * s[n1 + j]
-        wi_norm = math.sqrt(wi_norm)
+        # NN1's slope estimate d tau_hat / dx (uses the weights before the update)
+        slope = 0.0
         for j in range(n1):
             sg = s[osg + j]
-            dsg = (1.0 - sg * sg) * p[oV + j] / scale
-            wj = s[j] + ts * (-S * dsg * wnn * rf - k1 * S * arf * s[j])
-            s[j] = wj
-            nw += wj * wj
+            slope += s[j] * (1.0 - sg * sg) * p[oV + j]
+        slope /= scale
+        wi_norm = math.sqrt(_dot(s, n1, s, n1, n2))
+        cw = -S * wnn * rf / scale
+        lw = k1 * S * arf
+        for j in range(n1):
+            sg = s[osg + j]
+            s[j] = s[j] + ts * (cw * ((1.0 - sg * sg) * p[oV + j]) - lw * s[j])
+        ci = T * rf * slope
+        li = k1 * T * arf + k2 * T * arf * wi_norm
         for j in range(n2):
-            si = s[osi + j]
             wij = s[n1 + j]
-            wij += ts * (T * si * rf * slope - k1 * T * arf * wij - k2 * T * arf * wi_norm * wij)
-            s[n1 + j] = wij
-            nwi += wij * wij
+            s[n1 + j] = wij + ts * (ci * s[osi + j] - li * wij)
     else:
-        gnorm = 0.0
-        if law == LAW_TRACKING:
-            for j in range(n2):
-                gnorm += s[osi + j] * s[osi + j]
-            gnorm = p[P_GAMMA] / (gnorm + p[P_MU])
+        cw = -S * E
+        lw = k1 * S
         for j in range(n1):
-            sg = s[osg + j]
-            wj = s[j] + ts * (-S * sg * E - k1 * S * s[j])
-            s[j] = wj
-            nw += wj * wj
+            s[j] = s[j] + ts * (cw * s[osg + j] - lw * s[j])
+        if law == LAW_TRACKING:
+            ci = p[P_GAMMA] / (_dot(s, osi, s, osi, n2) + p[P_MU]) * rf
+            li = k2 * T * arf
+        else:
+            ci = T * E
+            li = k2 * T
         for j in range(n2):
-            si = s[osi + j]
             wij = s[n1 + j]
-            if law == LAW_TRACKING:
-                wij += ts * (gnorm * si * rf - k2 * T * arf * wij)
-            else:
-                wij += ts * (T * si * E - k2 * T * wij)
-            s[n1 + j] = wij
-            nwi += wij * wij
+            s[n1 + j] = wij + ts * (ci * s[osi + j] - li * wij)
+    nw = _dot(s, 0, s, 0, n1)
+    nwi = _dot(s, n1, s, n1, n2)
     diag[0] = u - r
     diag[1] = tau_hat
     if not (math.isfinite(nw) and math.isfinite(nwi) and math.isfinite(u)
