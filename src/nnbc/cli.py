@@ -18,14 +18,27 @@ class UsageError(ValueError):
     pass
 
 
-def _run_and_report(scn, out: Path, quiet: bool, long: bool = True) -> int:
-    from .experiments import run_scenario
+def _workers(args) -> int:
+    from .parallel import default_workers
+
+    w = getattr(args, "workers", None)
+    if w is None:
+        return default_workers()
+    if w < 1:
+        raise ValueError(f"--workers: must be at least 1, got {w}")
+    return w
+
+
+def _run_and_report(scn, out: Path, quiet: bool, long: bool = True, workers: int = 1) -> int:
+    from .experiments import init_worker, run_scenario
     from .nnreport import nn_sections
+    from .parallel import Pool
     from .report import text_table, write_outputs
 
     t0 = time.perf_counter()
-    results = run_scenario(scn, progress=not quiet)
-    extra = nn_sections(results, scn, out, long=long)
+    with Pool(workers, init_worker, (scn,)) as pool:
+        results = run_scenario(scn, progress=not quiet, traces="seed0", pool=pool)
+        extra = nn_sections(results, scn, out, long=long, pool=pool)
     rows = write_outputs(results, out, scn, extra_sections=extra)
     print(text_table(rows))
     n_div = sum(r.diverged for r in results)
@@ -42,7 +55,7 @@ def cmd_reproduce(args) -> int:
     if args.seeds is not None:
         scn = _with_seeds(scn, args.seeds)
     return _run_and_report(scn, Path(args.out), args.quiet,
-                           long=not getattr(args, "no_long", False))
+                           long=not getattr(args, "no_long", False), workers=_workers(args))
 
 
 def _with_seeds(scn, seeds: int):
@@ -58,7 +71,7 @@ def cmd_run(args) -> int:
 
     scn = load(args.scenario)
     out = Path(args.out) if args.out else Path("nnbc-results") / scn.name
-    return _run_and_report(scn, out, args.quiet)
+    return _run_and_report(scn, out, args.quiet, workers=_workers(args))
 
 
 def cmd_design_lead(args) -> int:
@@ -99,6 +112,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "figures, metrics.csv, metrics.json and report.md.")
     r.add_argument("--out", default="nnbc-results", help="output folder (default: %(default)s)")
     r.add_argument("--quiet", action="store_true", help="no progress line")
+    r.add_argument("--workers", type=int, default=None,
+                   help="local processes (default: all cores)")
     r.add_argument("--seeds", type=int, default=None,
                    help="seeds per stochastic compensator (default: the scenario's, 20)")
     r.add_argument("--no-long", action="store_true",
@@ -109,6 +124,8 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Run every condition x experiment x compensator of a "
                                    "scenario TOML file (see scenarios/paper.toml).")
     r.add_argument("scenario", help="scenario TOML file")
+    r.add_argument("--workers", type=int, default=None,
+                   help="local processes (default: all cores)")
     r.add_argument("--out", default=None,
                    help="output folder (default: nnbc-results/<scenario name>)")
     r.add_argument("--quiet", action="store_true", help="no progress line")

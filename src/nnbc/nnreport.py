@@ -176,24 +176,44 @@ def targets_table(results, scn) -> list[str]:
     return lines + [""]
 
 
+def _long_task(task):
+    """One run of the divergence check, in a worker initialised by
+    :func:`experiments.init_worker` (the pulse train is built once per worker)."""
+    from .parallel import get_state, set_state
+
+    comp_name, cname, seed, duration = task
+    scn = get_state("scenario")
+    key = f"pulse_train_{duration!r}"
+    if get_state(key) is None:
+        set_state(**{key: pulse_train(duration, scn.plant.ts)})
+    t, ref = get_state(key)
+    cond = scn.conditions[cname]
+    return simulate(scn.plant, scn.lead, scn.compensators[comp_name], ref,
+                    edges=cond.edges(scn.plant, t), seed=seed, decim=50,
+                    meta={"seed": seed}).summary()
+
+
 def long_check(scn, seeds: int | None = None, duration: float = 60.0,
-               plan=None) -> tuple[list[str], list[dict]]:
-    """Divergence check on a ``duration`` s repeated pulse train (period 8 s)."""
+               plan=None, pool=None) -> tuple[list[str], list[dict]]:
+    """Divergence check on a ``duration`` s repeated pulse train (period 8 s), on an open
+    :class:`parallel.Pool` initialised with :func:`experiments.init_worker` (default:
+    this process)."""
+    from .experiments import init_worker
+    from .parallel import Pool
+
     seeds = scn.seeds if seeds is None else seeds
     plan = plan or ([(BEST, c) for c in scn.conditions] + [(PAPER, "nominal")])
-    t, ref = pulse_train(duration, scn.plant.ts)
     recs = []
     t0 = time.perf_counter()
+    plan = [(c, n) for c, n in plan if c in scn.compensators and n in scn.conditions]
+    tasks = [(c, n, s, duration) for c, n in plan for s in range(seeds)]
+    pool = pool or Pool(1, init_worker, (scn,))
+    done = {t[:3]: r for t, r in pool.imap(_long_task, tasks)}
     lines = [f"## Divergence check: {duration:g} s repeated pulse train, {seeds} seeds", "",
              "| compensator | condition | runs | diverged | causes (first times) | "
              "mean sse_mean | max sse_mean | mean IAE |", "|---|---|---|---|---|---|---|---|"]
     for comp_name, cname in plan:
-        if comp_name not in scn.compensators or cname not in scn.conditions:
-            continue
-        comp = scn.compensators[comp_name]
-        cond = scn.conditions[cname]
-        res_list = [simulate(scn.plant, scn.lead, comp, ref, edges=cond.edges(scn.plant, t),
-                             seed=s, decim=50) for s in range(seeds)]
+        res_list = [done[(comp_name, cname, s)] for s in range(seeds)]
         div = [r for r in res_list if r.diverged]
         ok = [r for r in res_list if not r.diverged]
         sse = [r.metrics["sse_mean"] for r in ok if r.metrics.get("sse_mean") is not None]
@@ -212,7 +232,7 @@ def long_check(scn, seeds: int | None = None, duration: float = 60.0,
     return lines, recs
 
 
-def nn_sections(results, scn, out_dir, long: bool = True) -> list[str]:
+def nn_sections(results, scn, out_dir, long: bool = True, pool=None) -> list[str]:
     """Figures and markdown of the NN comparison (only if the scenario has NN variants)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -225,7 +245,7 @@ def nn_sections(results, scn, out_dir, long: bool = True) -> list[str]:
         md += learned_figure(results, scn, out)
     md += diagnosis(scn, out)
     if long:
-        lines, recs = long_check(scn)
+        lines, recs = long_check(scn, pool=pool)
         md += lines
         import json
 

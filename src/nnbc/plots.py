@@ -18,6 +18,25 @@ def color_of(name: str, order: list[str]) -> str:
     return COLORS[order.index(name) % len(COLORS)] if name in order else "k"
 
 
+def envelope(t, y, n: int = 2500):
+    """At most ``2 n`` points of ``(t, y)`` that keep what a plot shows: the minimum and
+    the maximum of each of ``n`` equal buckets, in time order (a 5 kHz chatter stays
+    visible as a band; stride decimation would alias it away)."""
+    t = np.asarray(t)
+    y = np.asarray(y)
+    m = len(y)
+    if m <= 2 * n:
+        return t, y
+    size = m // n
+    k = size * n
+    yb = y[:k].reshape(n, size)
+    base = np.arange(n) * size
+    imin = base + np.argmin(yb, axis=1)
+    imax = base + np.argmax(yb, axis=1)
+    idx = np.sort(np.concatenate([imin, imax, np.arange(k, m)]))
+    return t[idx], y[idx]
+
+
 def savefig(fig, path) -> None:
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
@@ -32,17 +51,17 @@ def experiment_figure(results, path, title: str = "", order=None) -> None:
     fig, ax = plt.subplots(4, 1, figsize=(9, 9.5), sharex=True,
                            gridspec_kw={"height_ratios": [3, 1.5, 1.5, 1.5]})
     ref = results[0]
-    ax[0].plot(ref.t, ref.ref, "k--", lw=1.2, label="reference")
+    ax[0].plot(*envelope(ref.t, ref.ref), "k--", lw=1.2, label="reference")
     for res in results:
         name = res.meta["compensator"]
         c = color_of(name, order)
         lab = name + (f" (diverged at {res.fault_time:.3g} s)" if res.diverged else "")
-        ax[0].plot(res.t, res.y, color=c, lw=1.1, label=lab)
-        ax[1].plot(res.t, res.error, color=c, lw=0.9)
-        ax[2].plot(res.t, res.u, color=c, lw=0.7)
-        ax[3].plot(res.t, res.diag[:, 0], color=c, lw=0.9)
+        ax[0].plot(*envelope(res.t, res.y), color=c, lw=1.1, label=lab)
+        ax[1].plot(*envelope(res.t, res.error), color=c, lw=0.9)
+        ax[2].plot(*envelope(res.t, res.u), color=c, lw=0.7)
+        ax[3].plot(*envelope(res.t, res.diag[:, 0]), color=c, lw=0.9)
     ax[0].set_ylabel("position")
-    ax[0].legend(loc="best", fontsize=8)
+    ax[0].legend(loc="upper right", fontsize=8)
     ax[1].set_ylabel("error")
     ax[2].set_ylabel("EHSV command u")
     ax[3].set_ylabel("compensation u - r")
@@ -98,7 +117,7 @@ def learned_compensation_figure(entries, path, title: str = "") -> None:
         ax.set_ylabel("w_NN = u - r - c")
         ax.set_title(ent["label"], fontsize=9)
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, loc="upper left")
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
@@ -115,18 +134,20 @@ def weight_trace_figure(traces, path, title: str = "") -> None:
                             squeeze=False)
     for j, tr in enumerate(traces):
         ax = axs[:, j]
-        ax[0].plot(tr["t"], tr["r"], "k", lw=0.7, label="r (lead output)")
-        ax[0].plot(tr["t"], tr["tau_hat"], "tab:red", lw=0.9, label="tau_hat (NN1)")
+        ax[0].plot(*envelope(tr["t"], tr["r"]), "k", lw=0.7, label="r (lead output)")
+        ax[0].plot(*envelope(tr["t"], tr["tau_hat"]), "tab:red", lw=0.9,
+                   label="tau_hat (NN1)")
         ax[0].set_ylabel("r, tau_hat")
         ax[0].set_title(tr["label"], fontsize=9)
-        ax[0].legend(fontsize=7)
-        ax[1].semilogy(tr["t"], np.abs(tr["r"] - tr["tau_hat"]) + 1e-12, "tab:purple", lw=0.7)
+        ax[0].legend(fontsize=7, loc="lower left")
+        ax[1].semilogy(*envelope(tr["t"], np.abs(tr["r"] - tr["tau_hat"]) + 1e-12),
+                       "tab:purple", lw=0.7)
         ax[1].set_ylabel("|E| = |r - tau_hat|")
         ax[2].semilogy(tr["tw"], tr["W"], "tab:red", label="||W|| (NN1)")
         ax[2].semilogy(tr["tw"], tr["Wi"], "tab:blue", label="||Wi|| (NN2)")
         ax[2].set_ylabel("weight norm")
         ax[2].set_xlabel("time [s]")
-        ax[2].legend(fontsize=7)
+        ax[2].legend(fontsize=7, loc="upper left")
         for a in ax:
             a.grid(True, alpha=0.3)
     if title:

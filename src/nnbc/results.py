@@ -65,6 +65,14 @@ class SimResult:
         rec.update(self.metrics)
         return rec
 
+    def summary(self) -> "SimResult":
+        """The same run without its time series (metrics, meta, plateaus, fault kept)."""
+        empty = np.empty(0)
+        return SimResult(t=empty, ref=empty, y=empty, r=empty, u=empty,
+                         diag=np.empty((0, 2)), metrics=self.metrics, meta=self.meta,
+                         plateaus=self.plateaus, diag_names=self.diag_names,
+                         fault=self.fault, fault_time=self.fault_time, cause=self.cause)
+
     def save(self, path) -> None:
         buf = _io.BytesIO()
         header = {"metrics": self.metrics, "meta": self.meta, "plateaus": self.plateaus,

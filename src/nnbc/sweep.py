@@ -54,7 +54,6 @@ import itertools
 import json
 import math
 import os
-import signal
 import sys
 import time
 import tomllib
@@ -391,12 +390,6 @@ def run_task(task: dict) -> list[dict]:
     return rows
 
 
-def _worker_init():
-    """Process-pool initializer: leave Ctrl-C to the parent, load the compiled kernels."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    warm_up()
-
-
 def warm_up():
     """Load (or compile) the kernels once, so the first task does not pay for it."""
     from .compensators import ConstantBias
@@ -444,39 +437,9 @@ def _finalize_rows(sw: Sweep, task: dict, rows: list[dict]) -> list[dict]:
 
 # ===================================================================== running
 def _iter_local(tasks, workers):
-    if workers <= 1:
-        for t in tasks:
-            yield t, run_task(t)
-        return
-    import multiprocessing as mp
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from .parallel import imap
 
-    ctx = mp.get_context("spawn")
-    ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
-    finished = False
-    try:
-        pending = {}
-        it = iter(tasks)
-        # a bounded number of tasks in flight: little memory, quick interrupt
-        for t in itertools.islice(it, 4 * workers):
-            pending[ex.submit(run_task, t)] = t
-        while pending:
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for f in done:
-                t = pending.pop(f)
-                yield t, f.result()
-                for nt in itertools.islice(it, 1):
-                    pending[ex.submit(run_task, nt)] = nt
-        finished = True
-    finally:
-        if finished:
-            ex.shutdown(wait=True)
-        else:  # interrupted or failed: drop the queue, stop the workers now
-            procs = list((getattr(ex, "_processes", None) or {}).values())
-            ex.shutdown(wait=False, cancel_futures=True)
-            for proc in procs:
-                if proc.is_alive():
-                    proc.terminate()
+    yield from imap(run_task, tasks, workers, initializer=warm_up)
 
 
 def _iter_dask(tasks, address):
