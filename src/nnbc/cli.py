@@ -39,7 +39,7 @@ def _run_and_report(scn, out: Path, quiet: bool, long: bool = True, workers: int
     with Pool(workers, init_worker, (scn,)) as pool:
         results = run_scenario(scn, progress=not quiet, traces="seed0", pool=pool)
         extra = nn_sections(results, scn, out, long=long, pool=pool)
-    rows = write_outputs(results, out, scn, extra_sections=extra)
+        rows = write_outputs(results, out, scn, extra_sections=extra, pool=pool)
     print(text_table(rows))
     n_div = sum(r.diverged for r in results)
     print(f"\n{len(results)} runs in {time.perf_counter() - t0:.1f} s"

@@ -41,10 +41,9 @@ def _mean(results, cond, ref, comp, key):
     return (float(np.mean(vals)), len(vals)) if vals else (None, 0)
 
 
-def paper_figures(results, scn, out: Path) -> list[str]:
-    """Fig. 5 (pulse) and Fig. 6 (sine): constant bias vs the NN compensators."""
-    from .plots import experiment_figure
-
+def paper_figures(results, scn, out: Path, jobs: list) -> list[str]:
+    """Fig. 5 (pulse) and Fig. 6 (sine): constant bias vs the NN compensators (the
+    drawing is appended to ``jobs``, see :func:`parallel.run_jobs`)."""
     md = ["## Paper Fig. 5 / Fig. 6: constant bias vs NN bias compensator", "",
           "Reference and positions, error, EHSV command and compensation u - r (for the NN "
           "variants c + w_NN, c = 0.6946 the kept constant bias); representative seed 0.", ""]
@@ -57,15 +56,14 @@ def paper_figures(results, scn, out: Path) -> list[str]:
             if len(reps) < 2:
                 continue
             fname = f"{fig}_{ename}_{cname}.png"
-            experiment_figure(reps, out / fname, order=order,
-                              title=f"{fig.upper()}-style: {ename}, condition {cname}")
+            jobs.append(("nnbc.plots", "experiment_figure", (reps, out / fname),
+                         {"order": order,
+                          "title": f"{fig.upper()}-style: {ename}, condition {cname}"}))
             md += [f"![{fig} {cname}]({fname})", ""]
     return md
 
 
-def learned_figure(results, scn, out: Path) -> list[str]:
-    from .plots import learned_compensation_figure
-
+def learned_figure(results, scn, out: Path, jobs: list) -> list[str]:
     if "pulse" not in scn.experiments:
         return []
     entries = []
@@ -83,9 +81,9 @@ def learned_figure(results, scn, out: Path) -> list[str]:
                         "b": b0 + off, "c": c})
     if not entries:
         return []
-    learned_compensation_figure(entries, out / "learned_compensation.png",
-                                title="Learned compensation vs the true modified inverse "
-                                      "(pulse, seed 0)")
+    jobs.append(("nnbc.plots", "learned_compensation_figure",
+                 (entries, out / "learned_compensation.png"),
+                 {"title": "Learned compensation vs the true modified inverse (pulse, seed 0)"}))
     return ["## Learned compensation w_NN against w", "",
             "w_NN (relative to the kept constant bias) against NN2's input w = r + w_NN over "
             "the last 4 s of the pulse run, with the true modified inverse of eq. (7) for "
@@ -193,27 +191,27 @@ def _long_task(task):
                     meta={"seed": seed}).summary()
 
 
-def long_check(scn, seeds: int | None = None, duration: float = 60.0,
-               plan=None, pool=None) -> tuple[list[str], list[dict]]:
-    """Divergence check on a ``duration`` s repeated pulse train (period 8 s), on an open
-    :class:`parallel.Pool` initialised with :func:`experiments.init_worker` (default:
-    this process)."""
-    from .experiments import init_worker
-    from .parallel import Pool
-
+def long_plan(scn, seeds: int | None = None, duration: float = 60.0, plan=None):
+    """``(plan, seeds, jobs)`` of the divergence check on a ``duration`` s repeated pulse
+    train (period 8 s): one deferred call per run, for :func:`parallel.run_jobs` on a
+    pool initialised with :func:`experiments.init_worker`."""
     seeds = scn.seeds if seeds is None else seeds
     plan = plan or ([(BEST, c) for c in scn.conditions] + [(PAPER, "nominal")])
-    recs = []
-    t0 = time.perf_counter()
     plan = [(c, n) for c, n in plan if c in scn.compensators and n in scn.conditions]
-    tasks = [(c, n, s, duration) for c, n in plan for s in range(seeds)]
-    pool = pool or Pool(1, init_worker, (scn,))
-    done = {t[:3]: r for t, r in pool.imap(_long_task, tasks)}
+    jobs = [("nnbc.nnreport", "_long_task", ((c, n, s, duration),), {})
+            for c, n in plan for s in range(seeds)]
+    return plan, seeds, jobs
+
+
+def long_summary(plan, seeds, duration, results, elapsed) -> tuple[list[str], list[dict]]:
+    """Markdown table and records of the divergence check from its runs (plan order)."""
+    done = iter(results)
+    recs = []
     lines = [f"## Divergence check: {duration:g} s repeated pulse train, {seeds} seeds", "",
              "| compensator | condition | runs | diverged | causes (first times) | "
              "mean sse_mean | max sse_mean | mean IAE |", "|---|---|---|---|---|---|---|---|"]
     for comp_name, cname in plan:
-        res_list = [done[(comp_name, cname, s)] for s in range(seeds)]
+        res_list = [next(done) for _ in range(seeds)]
         div = [r for r in res_list if r.diverged]
         ok = [r for r in res_list if not r.diverged]
         sse = [r.metrics["sse_mean"] for r in ok if r.metrics.get("sse_mean") is not None]
@@ -227,9 +225,20 @@ def long_check(scn, seeds: int | None = None, duration: float = 60.0,
             recs.append({"compensator": comp_name, "condition": cname, "seed": r.meta["seed"],
                          "diverged": r.diverged, "fault_time": r.fault_time,
                          "cause": r.cause, **r.metrics})
-    lines += ["", f"({len(recs)} runs of {duration:g} s in {time.perf_counter() - t0:.1f} s.)",
-              ""]
+    lines += ["", f"({len(recs)} runs of {duration:g} s, {elapsed:.1f} s wall time with the "
+                  "figures drawn alongside.)", ""]
     return lines, recs
+
+
+def long_check(scn, seeds: int | None = None, duration: float = 60.0, plan=None, pool=None):
+    """The divergence check on its own: ``(markdown lines, records)``."""
+    from .experiments import init_worker
+    from .parallel import Pool, run_jobs
+
+    plan, seeds, jobs = long_plan(scn, seeds, duration, plan)
+    t0 = time.perf_counter()
+    res = run_jobs(jobs, pool or Pool(1, init_worker, (scn,)))
+    return long_summary(plan, seeds, duration, res, time.perf_counter() - t0)
 
 
 def nn_sections(results, scn, out_dir, long: bool = True, pool=None) -> list[str]:
@@ -238,14 +247,24 @@ def nn_sections(results, scn, out_dir, long: bool = True, pool=None) -> list[str
     out.mkdir(parents=True, exist_ok=True)
     if not any(isinstance(c, NNPaper) for c in scn.compensators.values()):
         return []
+    from .parallel import run_jobs
+
+    jobs = []
     md = targets_table(results, scn)
     if PAPER in scn.compensators and BASE in scn.compensators:
-        md += paper_figures(results, scn, out)
+        md += paper_figures(results, scn, out, jobs)
     if BEST in scn.compensators and PAPER in scn.compensators:
-        md += learned_figure(results, scn, out)
-    md += diagnosis(scn, out)
+        md += learned_figure(results, scn, out, jobs)
+    i_diag = len(jobs)
+    jobs.append(("nnbc.nnreport", "diagnosis", (scn, out), {}))
+    plan, seeds, long_jobs = long_plan(scn) if long else ([], 0, [])
+    t0 = time.perf_counter()
+    # everything at once: the pool draws figures while it runs the long check
+    done = run_jobs(long_jobs + jobs, pool)
+    md += done[len(long_jobs) + i_diag]
     if long:
-        lines, recs = long_check(scn, pool=pool)
+        lines, recs = long_summary(plan, seeds, 60.0, done[:len(long_jobs)],
+                                   time.perf_counter() - t0)
         md += lines
         import json
 

@@ -105,6 +105,28 @@ class Pool:
             self.terminate()
 
 
+def call(job):
+    """Run a deferred call ``(module, function, args, kwargs)`` (a picklable task for
+    :meth:`Pool.imap`: figures, studies)."""
+    import importlib
+
+    mod, name, args, kwargs = job
+    return getattr(importlib.import_module(mod), name)(*args, **kwargs)
+
+
+def run_jobs(jobs, pool: Pool | None = None) -> list:
+    """Results of the deferred calls ``jobs``, in their order, on ``pool`` (default:
+    this process)."""
+    indexed = list(enumerate(jobs))
+    pairs = (pool or Pool(1)).imap(_indexed_call, indexed)
+    out = dict((i, r) for (i, _), r in pairs)
+    return [out[i] for i in range(len(indexed))]
+
+
+def _indexed_call(item):
+    return call(item[1])
+
+
 def imap(func, tasks, workers: int = 1, initializer=None, initargs=()):
     """Yield ``(task, func(task))`` for every task, using a pool of ``workers`` processes."""
     with Pool(workers, initializer, initargs) as pool:

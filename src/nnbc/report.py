@@ -106,17 +106,18 @@ def text_table(rows, metrics=("iae", "rms_error", "sse_mean", "sse_pos", "sse_ne
     return "\n".join([fmt.format(*head)] + [fmt.format(*b) for b in body])
 
 
-def write_outputs(results, out_dir, scn, extra_sections=None) -> dict:
+def write_outputs(results, out_dir, scn, extra_sections=None, pool=None) -> dict:
     """Write figures, metrics.csv, metrics.json and report.md into ``out_dir``; returns
-    the summary rows.  Every file is written atomically; figures first, the report last."""
-    from .plots import experiment_figure
+    the summary rows.  Every file is written atomically; figures first (drawn on ``pool``
+    if given), the report last."""
+    from .parallel import run_jobs
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     recs = records(results)
     rows = summarize(recs)
     order = list(scn.compensators)
-    figs = []
+    figs, jobs = [], []
     for cname in scn.conditions:
         for ename in scn.experiments:
             reps = [r for r in results if r.meta["condition"] == cname
@@ -126,10 +127,12 @@ def write_outputs(results, out_dir, scn, extra_sections=None) -> dict:
             fname = f"{cname}_{ename}.png"
             cond = scn.conditions[cname]
             extra = "".join(f", {k} = {v:g}" for k, v in getattr(cond, "extra", {}).items())
-            experiment_figure(reps, out / fname, order=order,
-                              title=f"{ename} reference, condition {cname} "
-                                    f"(true zone shifted by {cond.offset:+g}{extra})")
+            jobs.append(("nnbc.plots", "experiment_figure", (reps, out / fname),
+                         {"order": order, "title": f"{ename} reference, condition {cname} "
+                                                   f"(true zone shifted by {cond.offset:+g}"
+                                                   f"{extra})"}))
             figs.append((cname, ename, fname))
+    run_jobs(jobs, pool)
     atomic_write_text(out / "metrics.csv", metrics_csv(recs))
     atomic_write_text(out / "metrics.json", json.dumps(recs, indent=1) + "\n")
     md = [f"# nnbc report: scenario `{scn.name}`", "",
