@@ -83,14 +83,14 @@ print(json.dumps(out))
 
 
 def make_loop(scn, name: str):
-    """The compensator of loop ``name``: a scenario compensator, or ``NAME+fast`` for an
-    NN compensator with ``tanh = "fast"``."""
+    """The compensator of loop ``name``: a scenario compensator, or ``NAME+libm`` for an
+    NN compensator with ``tanh = "libm"`` (the C library's tanh; the default is "fast")."""
     import dataclasses
 
     base, _, variant = name.partition("+")
     comp = scn.compensators[base]
-    if variant == "fast":
-        comp = dataclasses.replace(comp, tanh="fast")
+    if variant == "libm":
+        comp = dataclasses.replace(comp, tanh="libm")
     return comp
 
 

@@ -3,7 +3,7 @@
     PYTHONPATH=src python benchmarks/bench.py [--quick]
 
 Prints one table and writes benchmarks/results.json.  Per loop (every compensator of the
-built-in scenario, plus the NN compensators with ``tanh = "fast"``): nanoseconds per
+built-in scenario, plus the NN compensators with ``tanh = "libm"``): nanoseconds per
 simulated step of the compiled kernel (median of repeats of an 8 s run, logging every
 1000th sample), the real-time factor, the ratio to the same kernel uncompiled
 (NUMBA_DISABLE_JIT=1, short run, in a subprocess) and, for the classical loop, to
@@ -64,7 +64,7 @@ print(json.dumps({"steps": n, "seconds": dt, "rss_before_mb": base, "peak_rss_mb
 def bench_loops(scn, quick):
     names = list(scn.compensators)
     nn = [n for n in names if hasattr(scn.compensators[n], "tanh")]
-    names += [f"{n}+fast" for n in nn]
+    names += [f"{n}+libm" for n in nn]
     reps = 5 if quick else 15
     # round robin over the loops, so that the machine's load hits them all alike
     comps = {name: _loops.make_loop(scn, name) for name in names}
@@ -98,11 +98,16 @@ def bench_sweep(quick):
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         spec = Path(tmp) / "bench_sweep.toml"
-        spec.write_text(SWEEP_SPEC.replace("NPOINTS", "4" if quick else "10"))
+        spec.write_text(SWEEP_SPEC.replace("NPOINTS", "4" if quick else "25"))
         sw = sweep.load_spec(spec)
         sweep.warm_up()
         for workers in (1, 2):
-            # 1 worker in this process; 2 workers as spawned processes
+            # 1 worker in this process; 2 workers as processes (forked on Linux: they
+            # would inherit this process's caches, so clear them for a fair start)
+            from nnbc.controllers import design_integral
+
+            sweep._build_cached.cache_clear()
+            design_integral.cache_clear()
             s = sweep.run_sweep(sw, Path(tmp) / f"w{workers}", workers=workers,
                                 progress=False)
             out[f"workers_{workers}"] = {

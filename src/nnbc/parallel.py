@@ -1,6 +1,8 @@
-"""Running independent simulations on local cores (processes, spawn start method).
+"""Running independent simulations on local cores (processes).
 
-Every worker loads the compiled kernels from numba's on-disk cache once; results come
+Workers start by ``fork`` on Linux (they inherit the loaded modules and compiled kernels:
+no start-up cost) and by ``spawn`` elsewhere (then every worker imports nnbc and loads
+the kernels from numba's on-disk cache once); ``NNBC_START_METHOD`` overrides.  Results come
 back in completion order with their task, so callers can keep a fixed order themselves.
 ``workers <= 1`` runs in this process (no pickling, no start-up cost).  A :class:`Pool`
 can serve several batches, so a command pays the workers' start-up once.
@@ -18,6 +20,13 @@ _STATE: dict = {}
 def default_workers() -> int:
     """All local cores (these machines have 2)."""
     return max(1, os.cpu_count() or 1)
+
+
+def start_method() -> str:
+    import sys
+
+    default = "fork" if sys.platform.startswith("linux") else "spawn"
+    return os.environ.get("NNBC_START_METHOD", default)
 
 
 def _init(initializer, initargs):
@@ -49,7 +58,7 @@ class Pool:
         from concurrent.futures import ProcessPoolExecutor
 
         self._ex = ProcessPoolExecutor(max_workers=self.workers,
-                                       mp_context=mp.get_context("spawn"),
+                                       mp_context=mp.get_context(start_method()),
                                        initializer=_init, initargs=(initializer, initargs))
 
     def imap(self, func, tasks):
