@@ -40,8 +40,8 @@ atomically).  Run ids hash the base scenario, the swept values and the case, so 
 interrupted sweep (Ctrl-C) keeps the finished batches and the same command resumes,
 skipping them.
 
-Parallelism: ``--workers N`` runs the points on N local processes (spawned; the compiled
-kernels come from numba's on-disk cache); ``--scheduler ADDRESS`` sends them to an
+Parallelism: ``--workers N`` runs the points on N local processes (:class:`parallel.Pool`:
+forked on Linux, spawned elsewhere); ``--scheduler ADDRESS`` sends them to an
 existing Dask distributed scheduler instead.  The numbers are the same either way.
 """
 
