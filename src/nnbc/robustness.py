@@ -338,7 +338,7 @@ def flight(comps, seeds: int, duration: float, prog: Progress):
             row["hold_error_last_third"] = float(np.mean(late)) if late else None
             rows.append(row)
             if seed == 0:
-                traces[pname] = (res.t, res.y, res.error)
+                traces[pname] = (res.t, res.y, res.error, res.u)
             del res
     return rows, (t_log, ref[::FLIGHT_DECIM], shift), traces
 
@@ -408,31 +408,40 @@ def _recovery_figure(traces, order, path):
 def _flight_figure(base, traces, order, path):
     import matplotlib.pyplot as plt
 
-    from .plots import color_of, savefig
+    from .plots import color_of, envelope, savefig
 
     t, ref, shift = base
-    st = max(1, len(t) // 60000)  # full-flight panels: at most 60k points per line
-    fig, ax = plt.subplots(4, 1, figsize=(11, 10), gridspec_kw={"height_ratios": [2, 2, 2, 1]})
-    ax[0].plot(t[::st], ref[::st], "k-", lw=0.5, label="reference")
+    fig, ax = plt.subplots(5, 1, figsize=(11, 12),
+                           gridspec_kw={"height_ratios": [2, 2, 2, 2, 1]})
+    ax[0].plot(*envelope(t, ref, 20000), "k-", lw=0.5, label="reference")
     zoom = (t >= t[-1] * 0.8) & (t <= t[-1] * 0.8 + min(30.0, 0.1 * t[-1]))
     ax[1].plot(t[zoom], ref[zoom], "k--", lw=1.0, label="reference")
     for pname in order:
         if pname not in traces:
             continue
-        tt, y, e = traces[pname]
+        tt, y, e, u = traces[pname]
         c = color_of(pname, order)
-        ax[0].plot(tt[::st], y[::st], color=c, lw=0.4, label=pname)
+        lab = pname if len(tt) == len(t) else f"{pname} (diverged at {tt[-1]:.3g} s)"
+        ax[0].plot(*envelope(tt, y, 20000), color=c, lw=0.4, label=lab)
         z = zoom[: len(tt)]
         ax[1].plot(tt[z], y[z], color=c, lw=0.9)
-        ax[2].plot(tt[::st], e[::st], color=c, lw=0.3)
-    ax[3].plot(t[::st], shift[::st], "k-")
+        ax[2].plot(*envelope(tt, e, 20000), color=c, lw=0.3)
+        ax[3].plot(*envelope(tt, u, 20000), color=c, lw=0.3)
+    ax[4].plot(t, shift, "k-")
+    # a diverged run (nn-paper) must not hide the others: limits from the reference
+    lo, hi = float(np.min(ref)), float(np.max(ref))
+    pad = 0.25 * (hi - lo) + 0.1
+    ax[0].set_ylim(lo - pad, hi + pad)
+    ax[1].set_ylim(lo - pad, hi + pad)
     ax[0].set_ylabel("position")
     ax[0].legend(fontsize=7, loc="upper right")
     ax[1].set_ylabel("position (zoom)")
     ax[2].set_ylabel("error")
     ax[2].set_ylim(-0.1, 0.1)
-    ax[3].set_ylabel("zone shift")
-    ax[3].set_xlabel("time [s]")
+    ax[3].set_ylabel("EHSV command u")
+    ax[3].set_ylim(-4.0, 5.0)
+    ax[4].set_ylabel("zone shift")
+    ax[4].set_xlabel("time [s]")
     for a in ax:
         a.grid(True, alpha=0.3)
     fig.suptitle("Flight-like profile, fluid 20 -> 110 degC, LVDT noise 0.001")
