@@ -47,7 +47,8 @@ LAW_TRACKING = 3    # NN2 driven by the filtered tracking error, NN1 as in LAW_S
 
 # Header of the parameter array.
 (P_LAW, P_N1, P_N2, P_S, P_T, P_K1, P_K2, P_TS, P_EPS1, P_EPSW, P_EPSDE, P_BIAS, P_SELF,
- P_DALPHA, P_LAM, P_WMAX, P_IN1, P_GAMMA, P_E0, P_DEW, P_MU, P_TANH, P_SMALL) = range(23)
+ P_DALPHA, P_LAM, P_WMAX, P_IN1, P_GAMMA, P_E0, P_DEW, P_MU, P_TANH, P_SMALL,
+ P_SIGMA) = range(24)
 HDR = 24
 #: ``tanh`` option -> P_TANH code
 TANH_MODES = {"fast": 0.0, "libm": 1.0}
@@ -113,6 +114,7 @@ class NNPaper(Compensator):
     de_weight: float = 0.0
     mu: float = 1e-3
     tanh: str = "fast"
+    sigma: float = 0.0
 
     def __post_init__(self):
         for key in ("n1", "n2"):
@@ -131,6 +133,8 @@ class NNPaper(Compensator):
             v = getattr(self, key)
             if v is not None and not (math.isfinite(v) and v > 0):
                 raise ValueError(f"compensator.{key}: must be positive, got {v}")
+        if not (math.isfinite(self.sigma) and self.sigma >= 0):
+            raise ValueError(f"compensator.sigma: must be >= 0, got {self.sigma}")
         if not (math.isfinite(self.mu) and self.mu > 0):
             raise ValueError(f"compensator.mu: must be positive, got {self.mu}")
         if self.tanh not in TANH_MODES:
@@ -201,6 +205,7 @@ class NNPaper(Compensator):
         b1 = float(np.max(np.abs(wts["V"]) + np.abs(wts["v0"])))
         b2 = float(np.max(np.abs(wts["Vi"][0]) + np.abs(wts["Vi"][1]) + np.abs(wts["v0i"])))
         p[P_SMALL] = 1.0 if max(b1, b2) < SMALL * (1 - 1e-12) else 0.0
+        p[P_SIGMA] = self.sigma
         p[lay["V"]:lay["v0"]] = wts["V"]
         p[lay["v0"]:lay["Vi0"]] = wts["v0"]
         p[lay["Vi0"]:lay["Vi1"]] = wts["Vi"][0]
@@ -249,7 +254,21 @@ class NNTracking(NNPaper):
     law: ClassVar[int] = LAW_TRACKING
 
 
-NN_VARIANTS = (NNPaper, NNSat, NNSelmicLewis, NNTracking)
+@dataclass(frozen=True)
+class NNTrackingSigma(NNTracking):
+    """``nn-tracking`` with a constant leakage (Ioannou's sigma-modification):
+    ``dWi = ... - (k2 T |eps| + sigma) Wi``, ``sigma = 0.1 /s``.  Why: ``nn-tracking``'s
+    leakage vanishes with the error, so the weight directions the tracking error does
+    not see drift on long, rich references (docs/robustness.md).  ``sigma`` is set by
+    time scales, not fitted: 1/sigma = 10 s is five times the 2 s plateaus of the pulse
+    experiments, so a learned bias survives a hold, and the steady error it costs is
+    ``sigma |w_NN| / gamma``, about 2e-4 for |w_NN| = 0.05."""
+
+    name: ClassVar[str] = "nn-tracking-sigma"
+    sigma: float = 0.1
+
+
+NN_VARIANTS = (NNPaper, NNSat, NNSelmicLewis, NNTracking, NNTrackingSigma)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -367,7 +386,7 @@ def nn_step(p, s, r, e, a, b, diag):
             s[j] = s[j] + ts * (cw * s[osg + j] - lw * s[j])
         if law == LAW_TRACKING:
             ci = p[P_GAMMA] / (_dot(s, osi, s, osi, n2) + p[P_MU]) * rf
-            li = k2 * T * arf
+            li = k2 * T * arf + p[P_SIGMA]  # + 0.0 (default): the same bits
         else:
             ci = T * E
             li = k2 * T

@@ -19,6 +19,8 @@ from .signals import make_reference, time_grid
 from .simulate import simulate
 
 BEST = "nn-tracking"
+#: nn-tracking with constant leakage: the long-horizon fix (docs/robustness.md)
+SIGMA = "nn-tracking-sigma"
 PAPER = "nn-paper"
 BASE = "constant-bias"
 ORACLE = "oracle-inverse"
@@ -168,7 +170,8 @@ def targets_table(results, scn) -> list[str]:
                 continue
             rs = f"{sse / base:.3g}" if base else "-"
             ri = f"{iae / orc:.3g}" if orc else "-"
-            mark = " **(best NN)**" if comp == BEST else ""
+            mark = (" **(best NN)**" if comp == BEST
+                    else " (with leakage)" if comp == SIGMA else "")
             lines.append(f"| {cname} | {comp}{mark} | {n} | {sse:.3g} | {rs} | {iae:.4g} | "
                          f"{ri} |")
     return lines + [""]
@@ -196,7 +199,8 @@ def long_plan(scn, seeds: int | None = None, duration: float = 60.0, plan=None):
     train (period 8 s): one deferred call per run, for :func:`parallel.run_jobs` on a
     pool initialised with :func:`experiments.init_worker`."""
     seeds = scn.seeds if seeds is None else seeds
-    plan = plan or ([(BEST, c) for c in scn.conditions] + [(PAPER, "nominal")])
+    plan = plan or ([(BEST, c) for c in scn.conditions] + [(SIGMA, c) for c in scn.conditions]
+                    + [(PAPER, "nominal")])
     plan = [(c, n) for c, n in plan if c in scn.compensators and n in scn.conditions]
     jobs = [("nnbc.nnreport", "_long_task", ((c, n, s, duration),), {})
             for c, n in plan for s in range(seeds)]

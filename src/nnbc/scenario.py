@@ -51,7 +51,7 @@ DEFAULTS: dict = {
     },
     "compensators": {"constant-bias": {}, "lead-integral": {}, "oracle-inverse": {},
                      "adaptive-inverse": {}, "nn-paper": {}, "nn-sat": {},
-                     "nn-selmic-lewis": {}, "nn-tracking": {}},
+                     "nn-selmic-lewis": {}, "nn-tracking": {}, "nn-tracking-sigma": {}},
 }
 
 _SECTIONS = {"name", "description", "simulation", "plant", "controller", "conditions",
