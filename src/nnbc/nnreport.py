@@ -21,6 +21,19 @@ from .simulate import simulate
 BEST = "nn-tracking"
 #: nn-tracking with constant leakage: the long-horizon fix (docs/robustness.md)
 SIGMA = "nn-tracking-sigma"
+
+
+def best_nn(results, scn) -> str:
+    """The NN variant with the lowest pulse steady-state error, mean over conditions
+    and seeds (the figures and the targets table show it; ``BEST`` if none ran)."""
+    scores = {}
+    for name, comp in scn.compensators.items():
+        if not isinstance(comp, NNPaper):
+            continue
+        vals = [_mean(results, c, "pulse", name, "sse_mean")[0] for c in scn.conditions]
+        if vals and all(v is not None for v in vals):
+            scores[name] = float(np.mean(vals))
+    return min(scores, key=scores.get) if scores else BEST
 PAPER = "nn-paper"
 BASE = "constant-bias"
 ORACLE = "oracle-inverse"
@@ -49,7 +62,7 @@ def paper_figures(results, scn, out: Path, jobs: list) -> list[str]:
     md = ["## Paper Fig. 5 / Fig. 6: constant bias vs NN bias compensator", "",
           "Reference and positions, error, EHSV command and compensation u - r (for the NN "
           "variants c + w_NN, c = 0.6946 the kept constant bias); representative seed 0.", ""]
-    order = [BASE, PAPER, BEST]
+    order = list(dict.fromkeys([BASE, PAPER, best_nn(results, scn)]))
     for ename, fig in (("pulse", "fig5"), ("sine", "fig6")):
         if ename not in scn.experiments:
             continue
@@ -70,7 +83,8 @@ def learned_figure(results, scn, out: Path, jobs: list) -> list[str]:
         return []
     entries = []
     a0, b0 = scn.plant.edges
-    for comp, cname in [(BEST, c) for c in scn.conditions] + [(PAPER, "nominal")]:
+    best = best_nn(results, scn)
+    for comp, cname in [(best, c) for c in scn.conditions] + [(PAPER, "nominal")]:
         res = _pick(results, cname, "pulse", comp)
         if res is None or cname not in scn.conditions:
             continue
@@ -154,7 +168,8 @@ def targets_table(results, scn) -> list[str]:
     """The issue's targets for the best NN variant, against the baselines."""
     if "pulse" not in scn.experiments:
         return []
-    lines = ["## Targets (best NN variant: `%s`)" % BEST, "",
+    best = best_nn(results, scn)
+    lines = ["## Targets (best NN variant: `%s`, lowest mean pulse sse)" % best, "",
              "Mean over seeds of the pulse steady-state error (sse_mean) and IAE; target: "
              "sse at most 1/5 of constant-bias, IAE within 1.5x of oracle-inverse.", "",
              "| condition | compensator | seeds | sse_mean | sse / constant-bias | IAE | "
@@ -170,8 +185,7 @@ def targets_table(results, scn) -> list[str]:
                 continue
             rs = f"{sse / base:.3g}" if base else "-"
             ri = f"{iae / orc:.3g}" if orc else "-"
-            mark = (" **(best NN)**" if comp == BEST
-                    else " (with leakage)" if comp == SIGMA else "")
+            mark = " **(best NN)**" if comp == best else ""
             lines.append(f"| {cname} | {comp}{mark} | {n} | {sse:.3g} | {rs} | {iae:.4g} | "
                          f"{ri} |")
     return lines + [""]
@@ -257,7 +271,7 @@ def nn_sections(results, scn, out_dir, long: bool = True, pool=None) -> list[str
     md = targets_table(results, scn)
     if PAPER in scn.compensators and BASE in scn.compensators:
         md += paper_figures(results, scn, out, jobs)
-    if BEST in scn.compensators and PAPER in scn.compensators:
+    if PAPER in scn.compensators:
         md += learned_figure(results, scn, out, jobs)
     i_diag = len(jobs)
     jobs.append(("nnbc.nnreport", "diagnosis", (scn, out), {}))
