@@ -37,3 +37,24 @@ def atomic_write_text(path, text: str) -> None:
 def atomic_write_bytes(path, data: bytes) -> None:
     with atomic_path(path) as tmp:
         tmp.write_bytes(data)
+
+
+def read_toml(path, what: str, error=ValueError, allow_empty: bool = True) -> dict:
+    """Parse the TOML file ``path`` (a ``what``: "scenario", "sweep file"); every failure
+    is one ``error`` naming the file: unreadable, empty (unless ``allow_empty``), not
+    UTF-8, malformed."""
+    import tomllib
+
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise error(f"{path}: cannot read {what} ({exc.strerror})") from None
+    if not allow_empty and not raw.strip():
+        raise error(f"{path}: empty {what}")
+    try:
+        return tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise error(f"{path}: not UTF-8 text") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{path}: malformed TOML: {exc}") from None

@@ -231,11 +231,7 @@ def simulate_streamed(plant, lead, comp, ref, vals: dict, *, seed: int = 0, deci
     needs the reference and the decimated logs only.  Bit for bit the same result as
     ``simulate(..., **condition_inputs(vals, ...))`` (the noise generator is drawn in
     order; a test checks it)."""
-    from .compensators import FAULT_NAMES, Context
-    from .kernel import closed_loop, new_accumulator, new_sensor_state
-    from .metrics import compute_metrics
-    from .results import SimResult
-    from .simulate import rngs
+    from .simulate import Loop
 
     if "dropout_ms" in vals or "spike_amplitude" in vals:
         raise ValueError("simulate_streamed: dropout and spikes are not streamed")
@@ -243,21 +239,11 @@ def simulate_streamed(plant, lead, comp, ref, vals: dict, *, seed: int = 0, deci
     ref = np.ascontiguousarray(ref, dtype=np.float64)
     n = len(ref)
     ts = plant.ts
-    pk = plant.pack()
     a0, b0 = plant.edges
     probe, _ = env.condition_inputs(vals, plant, np.arange(2) * ts)
-    lo, hi = probe["u_limits"] or (-math.inf, math.inf)
     noise_std, quant, hyst = probe["noise_std"], probe["quant"], probe["hysteresis"]
-    rng_comp, rng_noise = rngs(seed)
-    cp, cs = comp.pack(Context(plant=plant, lead=lead, ts=ts), rng_comp)
-    cp = np.ascontiguousarray(cp, dtype=np.float64)
-    cs = np.ascontiguousarray(cs, dtype=np.float64)
-    (lb0, lb1), (_, la1) = lead.discrete(ts)
-    z, lz, hs, acc = plant.initial_state(), np.zeros(1), new_sensor_state(), new_accumulator()
-    m = (n + decim - 1) // decim
-    log_y, log_r, log_u, log_d = np.empty(m), np.empty(m), np.empty(m), np.empty((m, 2))
+    loop = Loop(plant, lead, comp, n, seed=seed, decim=decim, u_limits=probe["u_limits"])
     t_end = (n - 1) * ts
-    fault, k_stop = 0, n
     for k0 in range(0, n, chunk):
         k1 = min(n, k0 + chunk)
         t = np.arange(k0, k1) * ts
@@ -265,30 +251,12 @@ def simulate_streamed(plant, lead, comp, ref, vals: dict, *, seed: int = 0, deci
         shift = shift[:-1] if np.ndim(shift) else shift
         a = np.ascontiguousarray(np.broadcast_to(a0 + shift, t.shape))
         b = np.ascontiguousarray(np.broadcast_to(b0 + shift, t.shape))
-        noise = (rng_noise.standard_normal(k1 - k0) * noise_std if noise_std > 0
+        noise = (loop.rng_noise.standard_normal(k1 - k0) * noise_std if noise_std > 0
                  else np.zeros(k1 - k0))
         hold = np.zeros(k1 - k0, dtype=np.bool_)
-        j0, j1 = k0 // decim, (k1 + decim - 1) // decim
-        fault, k = closed_loop(ref[k0:k1], a, b, noise, hold, float(quant), float(hyst), hs,
-                               pk.in_kind, pk.in_par, pk.num, pk.den, pk.out_kind, pk.out_par,
-                               z, lb0, lb1, la1, lz, comp.kind, cp, cs, float(lo), float(hi),
-                               decim, log_y[j0:j1], log_r[j0:j1], log_u[j0:j1],
-                               log_d[j0:j1], acc)
-        if fault:
-            k_stop = k0 + k
+        if not loop.advance(k0, ref[k0:k1], a, b, noise, hold, quant, hyst):
             break
-    mlog = (k_stop + decim - 1) // decim
-    tl = np.arange(mlog) * (ts * decim)
-    res = SimResult(t=tl, ref=ref[::decim][:mlog], y=log_y[:mlog], r=log_r[:mlog],
-                    u=log_u[:mlog], diag=log_d[:mlog], meta=dict(meta or {}),
-                    diag_names=("compensation", (comp.diag_names or ("aux",))[0]))
-    res.fault = int(fault)
-    if fault:
-        res.fault_time = float(k_stop * ts)
-        res.cause = FAULT_NAMES.get(int(fault), f"fault {fault}")
-    if acc[6] > 0:
-        res.metrics, res.plateaus = compute_metrics(tl, res.ref, res.y, acc, ts)
-    return res
+    return loop.result(ref[::decim], meta)
 
 
 FLIGHT_CONDITION = {"temperature": 20.0, "temperature_end": 110.0,

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import copy
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -311,19 +310,10 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
 
 def load(path) -> Scenario:
     """Read and validate a scenario file."""
+    from .io import read_toml
+
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read scenario ({exc.strerror})") from None
-    if not raw.strip():
-        raise ScenarioError(f"{path}: empty scenario file")
-    try:
-        doc = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise ScenarioError(f"{path}: not UTF-8 text") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: malformed TOML: {exc}") from None
+    doc = read_toml(path, "scenario file", ScenarioError, allow_empty=False)
     return build(doc, source=str(path), base_dir=path.parent)
 
 

@@ -27,6 +27,89 @@ def _per_sample(v, n, name):
     return np.ascontiguousarray(arr)
 
 
+class Loop:
+    """The state of one closed-loop run, advanced chunk by chunk by the compiled kernel.
+
+    Every driver (:func:`simulate`, :func:`nnbc.longrun.run_long`,
+    :func:`nnbc.robustness.simulate_streamed`) builds one, feeds it consecutive chunks of
+    the per-sample inputs with :meth:`advance` and asks for the :meth:`result`; the
+    compensator's weights come from the seed's first generator, :attr:`rng_noise` is the
+    second (for the sensor noise).  ``model`` is the identified plant the compensator is
+    built from (default: ``plant``)."""
+
+    def __init__(self, plant: HWModel, lead, compensator: Compensator | None, n: int, *,
+                 model=None, seed: int = 0, decim: int = 1, u_limits=None):
+        self.plant = plant
+        self.comp = compensator if compensator is not None else ConstantBias()
+        self.seed = int(seed)
+        self.decim = int(decim)
+        self.n = int(n)
+        self.pk = plant.pack()
+        if self.pk.num[0] != 0.0:
+            raise ValueError("plant.num: the closed loop needs at least one sample of delay "
+                             "(num[0] = 0)")
+        lo, hi = ((-np.inf, np.inf) if u_limits is None
+                  else (float(u_limits[0]), float(u_limits[1])))
+        if not lo < hi:
+            raise ValueError(f"plant.u_limits: need lower < upper, got {u_limits}")
+        self.lo, self.hi = lo, hi
+        rng_comp, self.rng_noise = rngs(seed)
+        ctx = Context(plant=model if model is not None else plant, lead=lead, ts=plant.ts)
+        cp, cs = self.comp.pack(ctx, rng_comp)
+        self.cp = np.ascontiguousarray(cp, dtype=np.float64)
+        self.cs = np.ascontiguousarray(cs, dtype=np.float64)
+        (self.lb0, self.lb1), (_, self.la1) = lead.discrete(plant.ts)
+        self.z = plant.initial_state()
+        self.lz = np.zeros(1)
+        self.hs = new_sensor_state()
+        self.acc = new_accumulator()
+        m = (self.n + self.decim - 1) // self.decim
+        self.log_y, self.log_r, self.log_u = np.empty(m), np.empty(m), np.empty(m)
+        self.log_d = np.empty((m, 2))
+        self.fault, self.k_stop = 0, self.n
+
+    def advance(self, k0: int, ref, a, b, noise, hold, quant: float = 0.0,
+                hysteresis: float = 0.0) -> bool:
+        """Run samples ``k0 .. k0 + len(ref)`` (``k0`` a multiple of ``decim``); False
+        once the run has stopped on a fault."""
+        d = self.decim
+        j0, j1 = k0 // d, (k0 + len(ref) + d - 1) // d
+        pk = self.pk
+        fault, k = closed_loop(ref, a, b, noise, hold, float(quant), float(hysteresis),
+                               self.hs, pk.in_kind, pk.in_par, pk.num, pk.den, pk.out_kind,
+                               pk.out_par, self.z, self.lb0, self.lb1, self.la1, self.lz,
+                               self.comp.kind, self.cp, self.cs, self.lo, self.hi, d,
+                               self.log_y[j0:j1], self.log_r[j0:j1], self.log_u[j0:j1],
+                               self.log_d[j0:j1], self.acc)
+        self.k_done = k0 + k
+        if fault:
+            self.fault, self.k_stop = int(fault), k0 + k
+            return False
+        return True
+
+    def result(self, ref_log, meta: dict | None = None) -> SimResult:
+        """The run so far as a :class:`SimResult` (``ref_log``: the reference at the logged
+        samples), cut at the fault if there was one."""
+        d, ts = self.decim, self.plant.ts
+        mlog = (self.k_stop + d - 1) // d
+        t = np.arange(mlog) * (ts * d)
+        ref_log = np.asarray(ref_log)[:mlog]
+        res = SimResult(t=t, ref=ref_log, y=self.log_y[:mlog], r=self.log_r[:mlog],
+                        u=self.log_u[:mlog], diag=self.log_d[:mlog], meta=dict(meta or {}),
+                        diag_names=("compensation", (self.comp.diag_names or ("aux",))[0]))
+        res.meta.setdefault("compensator", self.comp.name)
+        res.meta.setdefault("seed", self.seed)
+        res.fault = self.fault
+        if self.fault:
+            res.fault_time = float(self.k_stop * ts)
+            res.cause = FAULT_NAMES.get(self.fault, f"fault {self.fault}")
+        if self.acc[6] > 0:
+            res.metrics, res.plateaus = compute_metrics(t, ref_log, res.y, self.acc, ts)
+        res.final_state = {"plant": self.z, "lead": self.lz, "compensator": self.cs,
+                           "sensor": self.hs}
+        return res
+
+
 def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, model=None,
              edges=None, noise_std: float = 0.0, u_limits=None, seed: int = 0,
              decim: int = 1, chunk: int = 0, meta: dict | None = None,
@@ -71,8 +154,6 @@ def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, mode
         Called as ``on_chunk(k_end, compensator_state)`` after every chunk (e.g. to trace
         the NN weights).
     """
-    compensator = compensator if compensator is not None else ConstantBias()
-    model = model if model is not None else plant
     ref = np.ascontiguousarray(ref, dtype=np.float64)
     if ref.ndim != 1 or len(ref) < 2:
         raise ValueError("reference: expected a 1-D array of at least two samples")
@@ -80,10 +161,6 @@ def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, mode
         k = int(np.flatnonzero(~np.isfinite(ref))[0])
         raise ValueError(f"reference: non-finite value at t = {k * plant.ts:.6g} s")
     n = len(ref)
-    pk = plant.pack()
-    if pk.num[0] != 0.0:
-        raise ValueError("plant.num: the closed loop needs at least one sample of delay "
-                         "(num[0] = 0)")
     if not (isinstance(decim, (int, np.integer)) and decim >= 1):
         raise ValueError(f"simulation.decimate: must be a positive integer, got {decim}")
     if chunk and chunk % decim:
@@ -100,11 +177,9 @@ def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, mode
         if len(bad):
             raise ValueError(f"plant: dead-zone edges need a < b, violated at "
                              f"t = {bad[0] * plant.ts:.6g} s")
-    lo, hi = (-np.inf, np.inf) if u_limits is None else (float(u_limits[0]), float(u_limits[1]))
-    if not lo < hi:
-        raise ValueError(f"plant.u_limits: need lower < upper, got {u_limits}")
-    rng_comp, rng_noise = rngs(seed)
-    noise = (rng_noise.standard_normal(n) * noise_std) if noise_std > 0 else np.zeros(n)
+    loop = Loop(plant, lead, compensator, n, model=model, seed=seed, decim=decim,
+                u_limits=u_limits)
+    noise = (loop.rng_noise.standard_normal(n) * noise_std) if noise_std > 0 else np.zeros(n)
     if extra_noise is not None:
         noise = noise + _per_sample(extra_noise, n, "sensor.spike")
     hold = (np.zeros(n, dtype=np.bool_) if hold is None
@@ -112,46 +187,13 @@ def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, mode
     for name, v in (("sensor.quantization", quant), ("plant.hysteresis", hysteresis)):
         if not (np.isfinite(v) and v >= 0):
             raise ValueError(f"{name}: must be >= 0 and finite, got {v}")
-    hs = new_sensor_state()
-    ctx = Context(plant=model, lead=lead, ts=plant.ts)
-    cp, cs = compensator.pack(ctx, rng_comp)
-    cp = np.ascontiguousarray(cp, dtype=np.float64)
-    cs = np.ascontiguousarray(cs, dtype=np.float64)
-    (lb0, lb1), (_, la1) = lead.discrete(plant.ts)
-    z = plant.initial_state()
-    lz = np.zeros(1)
-    m = (n + decim - 1) // decim
-    log_y, log_r, log_u = np.empty(m), np.empty(m), np.empty(m)
-    log_d = np.empty((m, 2))
-    acc = new_accumulator()
     step = chunk if chunk else n
-    fault, k_stop = 0, n
     for k0 in range(0, n, step):
         k1 = min(n, k0 + step)
-        j0, j1 = k0 // decim, (k1 + decim - 1) // decim
-        fault, k = closed_loop(ref[k0:k1], a[k0:k1], b[k0:k1], noise[k0:k1], hold[k0:k1],
-                               float(quant), float(hysteresis), hs,
-                               pk.in_kind, pk.in_par, pk.num, pk.den, pk.out_kind, pk.out_par,
-                               z, lb0, lb1, la1, lz, compensator.kind, cp, cs, lo, hi, decim,
-                               log_y[j0:j1], log_r[j0:j1], log_u[j0:j1], log_d[j0:j1], acc)
+        ok = loop.advance(k0, ref[k0:k1], a[k0:k1], b[k0:k1], noise[k0:k1], hold[k0:k1],
+                          quant, hysteresis)
         if on_chunk is not None:
-            on_chunk(k0 + k, cs)
-        if fault:
-            k_stop = k0 + k
+            on_chunk(loop.k_done, loop.cs)
+        if not ok:
             break
-    mlog = (k_stop + decim - 1) // decim
-    t = np.arange(mlog) * (plant.ts * decim)
-    ref_log = ref[::decim][:mlog]
-    result = SimResult(t=t, ref=ref_log, y=log_y[:mlog], r=log_r[:mlog], u=log_u[:mlog],
-                       diag=log_d[:mlog], meta=dict(meta or {}),
-                       diag_names=("compensation", (compensator.diag_names or ("aux",))[0]))
-    result.meta.setdefault("compensator", compensator.name)
-    result.meta.setdefault("seed", int(seed))
-    result.fault = int(fault)
-    if fault:
-        result.fault_time = float(k_stop * plant.ts)
-        result.cause = FAULT_NAMES.get(int(fault), f"fault {fault}")
-    if acc[6] > 0:
-        result.metrics, result.plateaus = compute_metrics(t, ref_log, result.y, acc, plant.ts)
-    result.final_state = {"plant": z, "lead": lz, "compensator": cs, "sensor": hs}
-    return result
+    return loop.result(ref[::decim], meta)

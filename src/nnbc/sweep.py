@@ -329,17 +329,10 @@ class Sweep:
 
 
 def load_spec(path) -> Sweep:
+    from .io import read_toml
+
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise SweepError(f"{path}: cannot read sweep file ({exc.strerror})") from None
-    try:
-        spec = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise SweepError(f"{path}: not UTF-8 text") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(f"{path}: malformed TOML: {exc}") from None
+    spec = read_toml(path, "sweep file", SweepError)
     return Sweep(spec, source=str(path), base_dir=path.parent)
 
 
