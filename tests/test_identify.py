@@ -95,12 +95,26 @@ def test_recovery_with_measurement_noise(truth, loop_data):
     assert r.fit_val >= 95.0
 
 
-def test_identified_model_reproduces_closed_loop_metrics(truth, fit_clean):
-    """Identified model as the plant: pulse-reference loop metrics within 5 %."""
-    m_true = ident.loop_metrics(truth)
-    m_id = ident.loop_metrics(fit_clean.model)
-    for key, v in m_true.items():
-        assert m_id[key] == pytest.approx(v, rel=0.05), key
+def test_identified_model_reproduces_closed_loop_metrics(tmp_path, fit_clean):
+    """The identified model, written as a model file and loaded back as the plant of a
+    scenario (lead designed on it, constant bias at its identified zone centre, as
+    ``nnbc run`` does), gives the pulse metrics of the true model within 5 %."""
+    from nnbc import scenario
+    from nnbc.experiments import run_case
+    from nnbc.plant import save_model
+
+    save_model(fit_clean.model, tmp_path / "identified.toml")
+    tables = {"conditions": {"nominal": {}}, "experiments": {"pulse": {"kind": "pulse"}},
+              "compensators": {"constant-bias": {}}}
+    true_scn = scenario.build(tables)
+    (tmp_path / "s.toml").write_text(
+        '[plant]\nmodel = "identified.toml"\n[conditions.nominal]\n'
+        '[experiments.pulse]\nkind = "pulse"\n[compensators.constant-bias]\n')
+    id_scn = scenario.load(tmp_path / "s.toml")
+    m_true = run_case(true_scn, "nominal", "pulse", "constant-bias", 0).metrics
+    m_id = run_case(id_scn, "nominal", "pulse", "constant-bias", 0).metrics
+    for key in ("iae", "rms_error", "sse_pos", "sse_neg", "sse_zero", "max_abs_error"):
+        assert m_id[key] == pytest.approx(m_true[key], rel=0.05), key
 
 
 def test_model_file_round_trip(tmp_path, fit_clean):

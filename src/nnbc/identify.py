@@ -31,11 +31,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from numba import njit
 from scipy.optimize import least_squares
 from scipy.signal import lfilter
 
-from .plant import HWModel, input_nl, lin_step, output_nl
+from .plant import HWModel
 
 
 class IdentificationError(ValueError):
@@ -821,71 +820,30 @@ def identify(u, y, ts: float, orders=(2, 3, 3), input_nl: str = "deadzone",
 
 
 # ================================================================ closed-loop data
-#: Lead controller of the paper's loop: C(s) = K (1 + s/wz) / (1 + s/wp), plus the
-#: constant null-bias command added to its output.
-LEAD_K = 2.9
-LEAD_WZ = 2 * np.pi * 3.8
-LEAD_WP = 2 * np.pi * 6.6
-LEAD_BIAS = 0.6946
-
-
-def lead_tustin(ts: float, k: float = LEAD_K, wz: float = LEAD_WZ, wp: float = LEAD_WP):
-    """Tustin (bilinear) discretisation of the lead: ``(c_num, c_den)`` in z^-1."""
-    from scipy.signal import cont2discrete
-
-    num, den, _ = cont2discrete(([k / wz, k], [1.0 / wp, 1.0]), ts, method="bilinear")
-    return np.asarray(num, dtype=float).ravel(), np.asarray(den, dtype=float).ravel()
-
-
-@njit(cache=True)
-def _closed_loop_kernel(in_kind, in_par, num, den, out_kind, out_par, z, ref, noise,
-                        cn, cd, bias, a, b, ym, u, yt):
-    e1 = 0.0
-    r1 = 0.0
-    for k in range(ref.shape[0]):
-        # y[k] depends on past inputs only (num[0] == 0): x[k] = z[0]
-        xk = z[0] if z.shape[0] > 0 else 0.0
-        yk = output_nl(out_kind, out_par, xk)
-        yt[k] = yk
-        ym[k] = yk + noise[k]
-        e = ref[k] - ym[k]
-        r = cn[0] * e + cn[1] * e1 - cd[1] * r1
-        e1 = e
-        r1 = r
-        uk = r + bias
-        u[k] = uk
-        wk = input_nl(in_kind, in_par, uk, a, b)
-        lin_step(num, den, z, wk)
-
-
 def closed_loop_data(model: HWModel, ref, noise_std: float = 0.0, seed: int = 0,
-                     bias: float = LEAD_BIAS, lead=None):
-    """Simulate ``model`` under the paper's loop (Tustin lead + constant bias).
+                     bias: float | None = None, lead=None):
+    """Test data from the package's classical loop (:func:`nnbc.simulate.simulate`):
+    ``model`` under the lead (default: :func:`controllers.design_lead` on ``model``, the
+    loop of ``nnbc reproduce``) plus a constant bias (default: the zone centre), with
+    white noise of std ``noise_std`` on the measurement the controller sees.
 
-    Per step ``k``: measure ``y[k]`` (plus white noise of std ``noise_std``; the
-    controller sees the noisy measurement), ``e = ref - y``, ``u = C e + bias``, advance
-    the plant.  Needs a strictly proper plant (``num[0] == 0``).
-
-    Returns ``(u, y_measured, y_true)``.
+    Returns ``(u, y_measured, y_true)``: the EHSV command, the measured and the true
+    position (the measurement noise is the loop's own, drawn from the seed's noise
+    generator).
     """
+    from .compensators import ConstantBias
+    from .controllers import design_lead
+    from .simulate import rngs, simulate
+
     ref = np.ascontiguousarray(ref, dtype=np.float64)
-    pk = model.pack()
-    if pk.num[0] != 0.0:
-        raise ValueError("closed_loop_data: the plant must have at least one sample of delay")
-    cn, cd = lead_tustin(model.ts) if lead is None else lead
-    rng = np.random.default_rng(seed)
-    noise = noise_std * rng.standard_normal(ref.size) if noise_std > 0 else np.zeros(ref.size)
-    a, b = model.edges
-    a = 0.0 if math.isnan(a) else a
-    b = 0.0 if math.isnan(b) else b
-    z = model.initial_state()
-    ym = np.empty(ref.size)
-    yt = np.empty(ref.size)
-    u = np.empty(ref.size)
-    _closed_loop_kernel(pk.in_kind, pk.in_par, pk.num, pk.den, pk.out_kind, pk.out_par, z,
-                        ref, noise, np.asarray(cn, dtype=float), np.asarray(cd, dtype=float),
-                        float(bias), float(a), float(b), ym, u, yt)
-    return u, ym, yt
+    lead = design_lead(model) if lead is None else lead
+    res = simulate(model, lead, ConstantBias(bias=bias), ref, noise_std=noise_std, seed=seed)
+    if res.diverged:
+        raise ValueError(f"closed_loop_data: the loop stopped at t = {res.fault_time} s "
+                         f"({res.cause})")
+    noise = (rngs(seed)[1].standard_normal(ref.size) * noise_std if noise_std > 0
+             else np.zeros(ref.size))
+    return res.u.copy(), res.y + noise, res.y.copy()
 
 
 def random_pulse_train(n: int, ts: float, levels: float = 0.9, hold=(0.3, 0.8),
@@ -906,22 +864,6 @@ def pulse_reference(ts: float, t_end: float = 8.0) -> np.ndarray:
     """+1 from 1 s to 3 s, -1 from 5 s to 7 s, 0 otherwise."""
     t = np.arange(int(round(t_end / ts))) * ts
     return np.where((t >= 1) & (t < 3), 1.0, 0.0) + np.where((t >= 5) & (t < 7), -1.0, 0.0)
-
-
-def loop_metrics(model: HWModel, ts: float | None = None) -> dict:
-    """Closed-loop metrics on the pulse reference: IAE, RMS error and the steady-state
-    error of each plateau (mean |e| over the last 10 % of the plateau)."""
-    ts = model.ts if ts is None else ts
-    ref = pulse_reference(ts)
-    _, y, _ = closed_loop_data(model, ref)
-    e = ref - y
-    t = np.arange(ref.size) * ts
-    out = {"iae": float(np.sum(np.abs(e)) * ts), "rms_error": rms(e)}
-    for name, (t1, t2) in {"ss_plus": (1, 3), "ss_zero_mid": (3, 5), "ss_minus": (5, 7),
-                           "ss_zero_end": (7, 8)}.items():
-        m = (t >= t2 - 0.1 * (t2 - t1)) & (t < t2)
-        out[name] = float(np.mean(np.abs(e[m])))
-    return out
 
 
 # ============================================================================ figure
