@@ -14,10 +14,6 @@ from pathlib import Path
 from . import __version__
 
 
-class UsageError(ValueError):
-    pass
-
-
 def _workers(args) -> int:
     from .parallel import default_workers
 
