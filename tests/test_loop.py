@@ -151,3 +151,24 @@ def test_nan_reference_names_the_time(model, lead):
     ref[50] = np.nan
     with pytest.raises(ValueError, match="t = 0.005"):
         simulate(model, lead, None, ref)
+
+
+def test_gated_integral_step_against_hand_computation(model, lead):
+    """lead-integral-gated: I_k = I_{k-1} + (wi Ts / 2) g(e_k) (r_k + r_{k-1}),
+    g = 1 / (1 + (e / e0)^2); with the gate off (e0 = 0) g is exactly 1."""
+    from nnbc.compensators import Context, LeadIntegralGated, lead_integral_step
+
+    ctx = Context(model, lead, model.ts)
+    comp = LeadIntegralGated(wi=8.0, e0=0.01)
+    p, s = comp.pack(ctx, np.random.default_rng(0))
+    assert p[3] == 0.01 and LeadIntegral().pack(ctx, None)[0][3] == 0.0
+    rng = np.random.default_rng(1)
+    integ, r_prev = 0.0, 0.0
+    diag = np.zeros(2)
+    for _ in range(200):
+        r, e = rng.standard_normal() * 0.1, rng.standard_normal() * 0.02
+        integ = integ + 8.0 * model.ts / 2 / (1 + (e / 0.01) ** 2) * (r + r_prev)
+        r_prev = r
+        u, _ = lead_integral_step(p, s, r, e, 0.6, 0.7, diag)
+        assert diag[1] == pytest.approx(integ, rel=1e-12, abs=1e-15)
+        assert u == pytest.approx(r + p[0] + integ, rel=1e-12)

@@ -96,7 +96,10 @@ class LeadIntegral(Compensator):
     """Lead plus integral action: ``u = r + bias + I``, ``I`` the Tustin integral of
     ``wi * r``, i.e. the controller ``C(s) (1 + wi/s)``.  ``wi`` [rad/s] defaults to the
     largest value keeping ``min_pm`` deg of phase margin (:func:`controllers.design_integral`).
-    ``i_limit`` clamps ``|I|`` (anti-windup)."""
+    ``i_limit`` clamps ``|I|`` (anti-windup).  ``gate = true`` integrates ``g wi r`` with
+    ``g = 1 / (1 + (e / e0)^2)`` instead, the error gate of ``nn-tracking`` (``e0``
+    default: half the identified zone width over the lead gain, 0.0155): the integral
+    then acts near rest only, where the null bias matters, and not during large steps."""
 
     name: ClassVar[str] = "lead-integral"
     kind: ClassVar[int] = KIND_LEAD_INTEGRAL
@@ -105,8 +108,12 @@ class LeadIntegral(Compensator):
     wi: float | None = None
     min_pm: float = 45.0
     i_limit: float = 1.0
+    gate: bool = False
+    e0: float | None = None
 
     def __post_init__(self):
+        if self.e0 is not None and not (np.isfinite(self.e0) and self.e0 > 0):
+            raise ValueError(f"compensator.e0: must be positive, got {self.e0}")
         if self.wi is not None and not (np.isfinite(self.wi) and self.wi > 0):
             raise ValueError(f"compensator.wi: must be positive, got {self.wi}")
         if not (np.isfinite(self.i_limit) and self.i_limit > 0):
@@ -118,15 +125,37 @@ class LeadIntegral(Compensator):
         return float(self.wi) if self.wi is not None else design_integral(
             ctx.plant, ctx.lead, self.min_pm)
 
+    def resolved_e0(self, ctx) -> float:
+        """0 (no gate) or the gate's error scale."""
+        if not self.gate:
+            return 0.0
+        if self.e0 is not None:
+            return float(self.e0)
+        a, b = ctx.plant.edges
+        return float(0.5 * (b - a) / ctx.lead.K)
+
     def pack(self, ctx, rng):
         p = np.array([_bias_or_default(self.bias, ctx), self.resolved_wi(ctx) * ctx.ts / 2,
-                      self.i_limit])
+                      self.i_limit, self.resolved_e0(ctx)])
         return p, np.zeros(2)  # integral, previous r
+
+
+@dataclass(frozen=True)
+class LeadIntegralGated(LeadIntegral):
+    """``lead-integral`` with the error gate of ``nn-tracking`` (``gate = true``): the
+    classical counterpart of the corrected NN, to tell what the network adds."""
+
+    name: ClassVar[str] = "lead-integral-gated"
+    gate: bool = True
 
 
 @njit(cache=True)
 def lead_integral_step(p, s, r, e, a, b, diag):
-    integ = s[0] + p[1] * (r + s[1])
+    g = 1.0
+    if p[3] > 0.0:
+        q = e / p[3]
+        g = 1.0 / (1.0 + q * q)
+    integ = s[0] + p[1] * g * (r + s[1])
     integ = min(max(integ, -p[2]), p[2])
     s[0] = integ
     s[1] = r
@@ -167,7 +196,8 @@ def comp_step(kind, p, s, r, e, a, b, diag):
 
 #: Registry: name -> class.  ``make_compensator`` builds from a scenario table.
 COMPENSATORS: dict[str, type[Compensator]] = {
-    cls.name: cls for cls in (ConstantBias, LeadIntegral, OracleInverse, AdaptiveInverse,
+    cls.name: cls for cls in (ConstantBias, LeadIntegral, LeadIntegralGated, OracleInverse,
+                              AdaptiveInverse,
                               *NN_VARIANTS)
 }
 

@@ -48,7 +48,8 @@ DEFAULTS: dict = {
                   "pos_end": 3.0, "neg_start": 5.0, "neg_end": 7.0},
         "sine": {"kind": "sine", "duration": 8.0, "amplitude": 1.0, "frequency": 0.5},
     },
-    "compensators": {"constant-bias": {}, "lead-integral": {}, "oracle-inverse": {},
+    "compensators": {"constant-bias": {}, "lead-integral": {}, "lead-integral-gated": {},
+                     "oracle-inverse": {},
                      "adaptive-inverse": {}, "nn-paper": {}, "nn-sat": {},
                      "nn-selmic-lewis": {}, "nn-tracking": {}, "nn-tracking-sigma": {}},
 }
