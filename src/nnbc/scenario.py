@@ -21,9 +21,9 @@ import numpy as np
 
 from . import environment as _env
 from . import plant as _plant
-from .compensators import COMPENSATORS, Compensator, make_compensator
+from .compensators import Compensator, make_compensator
 from .controllers import Lead, design_lead, margins
-from .signals import REFERENCES, make_reference, reference_options, time_grid
+from .signals import REFERENCES, make_reference, time_grid
 
 
 class ScenarioError(ValueError):
@@ -321,11 +321,3 @@ def load(path) -> Scenario:
 def default() -> Scenario:
     """The built-in paper scenario (what ``nnbc reproduce`` runs)."""
     return build({}, source="<built-in paper scenario>")
-
-
-def known_compensators() -> list[str]:
-    return sorted(COMPENSATORS)
-
-
-def known_reference_options() -> dict:
-    return {k: reference_options(k) for k in REFERENCES}
