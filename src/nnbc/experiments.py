@@ -7,6 +7,7 @@ import time
 
 from .parallel import Pool, get_state, set_state
 from .scenario import Scenario
+from .lanes import simulate_lanes
 from .simulate import simulate
 
 
@@ -20,17 +21,28 @@ def run_cases(scn: Scenario):
 
 
 def run_case(scn: Scenario, cname: str, ename: str, pname: str, seed: int, decim=None):
+    """One run of the scenario."""
+    return run_seeds(scn, cname, ename, pname, [seed], decim)[0]
+
+
+def run_seeds(scn: Scenario, cname: str, ename: str, pname: str, seeds, decim=None):
+    """The runs of one condition x experiment x compensator for every seed in ``seeds``
+    (NN compensators advance in lanes, :mod:`nnbc.lanes`: the same results as one run
+    per seed)."""
     cond = scn.conditions[cname]
     exp = scn.experiments[ename]
     comp = scn.compensators[pname]
     t, ref = exp.reference(scn.plant.ts)
-    meta = {"scenario": scn.name, "condition": cname, "reference": ename,
-            "reference_kind": exp.kind, "compensator": pname, "seed": int(seed),
-            "offset": cond.offset}
     kw, events = cond.inputs(scn.plant, t, scn.noise_std, scn.u_limits)
-    meta["events"] = events
-    return simulate(scn.plant, scn.lead, comp, ref, seed=seed, decim=decim or scn.decimate,
-                    meta=meta, **kw)
+    metas = [{"scenario": scn.name, "condition": cname, "reference": ename,
+              "reference_kind": exp.kind, "compensator": pname, "seed": int(seed),
+              "offset": cond.offset, "events": events} for seed in seeds]
+    decim = decim or scn.decimate
+    if len(seeds) == 1:
+        return [simulate(scn.plant, scn.lead, comp, ref, seed=seeds[0], decim=decim,
+                         meta=metas[0], **kw)]
+    return simulate_lanes(scn.plant, scn.lead, comp, ref, seeds, decim=decim, metas=metas,
+                          **kw)
 
 
 def init_worker(scn):
@@ -41,9 +53,12 @@ def init_worker(scn):
 
 
 def _run_task(task):
-    case, keep_traces = task
-    res = run_case(get_state("scenario"), *case)
-    return res if keep_traces else res.summary()
+    """One group of runs (a condition x experiment x compensator and its seeds):
+    ``[(case, result)]``, the time series kept where ``keep`` says so."""
+    cname, ename, pname, seeds, keep = task
+    res = run_seeds(get_state("scenario"), cname, ename, pname, seeds)
+    return [((cname, ename, pname, s), r if k else r.summary())
+            for s, r, k in zip(seeds, res, keep)]
 
 
 def run_scenario(scn: Scenario, progress: bool = True, workers: int = 1,
@@ -57,7 +72,11 @@ def run_scenario(scn: Scenario, progress: bool = True, workers: int = 1,
     initialised with :func:`init_worker` (else one is made for this call).
     """
     cases = list(run_cases(scn))
-    tasks = [(c, traces == "all" or c[3] == 0) for c in cases]
+    groups: dict = {}
+    for c in cases:
+        groups.setdefault(c[:3], []).append(c[3])
+    tasks = [(*g, seeds, [traces == "all" or s == 0 for s in seeds])
+             for g, seeds in groups.items()]
     own = pool is None
     pool = pool or Pool(workers, init_worker, (scn,))
     try:
@@ -65,18 +84,21 @@ def run_scenario(scn: Scenario, progress: bool = True, workers: int = 1,
     finally:
         if own:
             pool.close()
-    done = {task[0]: res for task, res in results}
+    done = dict(results)
     return [done[c] for c in cases]
 
 
-def _collect(pairs, total, progress):
+def _collect(groups, total, progress):
     t0 = time.perf_counter()
-    for i, pair in enumerate(pairs):
-        yield pair
+    i = 0
+    for _task, group in groups:
+        for pair in group:
+            yield pair
+        i += len(group)
         if progress:
             el = time.perf_counter() - t0
-            eta = el / (i + 1) * (total - i - 1)
-            sys.stderr.write(f"\r  run {i + 1}/{total}  {el:5.1f} s elapsed, "
+            eta = el / i * (total - i)
+            sys.stderr.write(f"\r  run {i}/{total}  {el:5.1f} s elapsed, "
                              f"ETA {eta:5.1f} s ")
             sys.stderr.flush()
     if progress and total:

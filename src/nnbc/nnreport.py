@@ -192,38 +192,42 @@ def targets_table(results, scn) -> list[str]:
 
 
 def _long_task(task):
-    """One run of the divergence check, in a worker initialised by
-    :func:`experiments.init_worker` (the pulse train is built once per worker)."""
+    """The runs of one compensator x condition of the divergence check, every seed in
+    lanes (:mod:`nnbc.lanes`), in a worker initialised by :func:`experiments.init_worker`
+    (the pulse train is built once per worker)."""
+    from .lanes import simulate_lanes
     from .parallel import get_state, set_state
 
-    comp_name, cname, seed, duration = task
+    comp_name, cname, seeds, duration = task
     scn = get_state("scenario")
     key = f"pulse_train_{duration!r}"
     if get_state(key) is None:
         set_state(**{key: pulse_train(duration, scn.plant.ts)})
     t, ref = get_state(key)
     cond = scn.conditions[cname]
-    return simulate(scn.plant, scn.lead, scn.compensators[comp_name], ref,
-                    edges=cond.edges(scn.plant, t), seed=seed, decim=50,
-                    meta={"seed": seed}).summary()
+    res = simulate_lanes(scn.plant, scn.lead, scn.compensators[comp_name], ref, seeds,
+                         edges=cond.edges(scn.plant, t), decim=50,
+                         metas=[{"seed": s} for s in seeds])
+    return [r.summary() for r in res]
 
 
 def long_plan(scn, seeds: int | None = None, duration: float = 60.0, plan=None):
     """``(plan, seeds, jobs)`` of the divergence check on a ``duration`` s repeated pulse
-    train (period 8 s): one deferred call per run, for :func:`parallel.run_jobs` on a
-    pool initialised with :func:`experiments.init_worker`."""
+    train (period 8 s): one deferred call per compensator x condition (all its seeds),
+    for :func:`parallel.run_jobs` on a pool initialised with
+    :func:`experiments.init_worker`."""
     seeds = scn.seeds if seeds is None else seeds
     plan = plan or ([(BEST, c) for c in scn.conditions] + [(SIGMA, c) for c in scn.conditions]
                     + [(PAPER, "nominal")])
     plan = [(c, n) for c, n in plan if c in scn.compensators and n in scn.conditions]
-    jobs = [("nnbc.nnreport", "_long_task", ((c, n, s, duration),), {})
-            for c, n in plan for s in range(seeds)]
+    jobs = [("nnbc.nnreport", "_long_task", ((c, n, list(range(seeds)), duration),), {})
+            for c, n in plan]
     return plan, seeds, jobs
 
 
 def long_summary(plan, seeds, duration, results, elapsed) -> tuple[list[str], list[dict]]:
     """Markdown table and records of the divergence check from its runs (plan order)."""
-    done = iter(results)
+    done = iter([r for group in results for r in group])
     recs = []
     lines = [f"## Divergence check: {duration:g} s repeated pulse train, {seeds} seeds", "",
              "| compensator | condition | runs | diverged | causes (first times) | "

@@ -110,6 +110,52 @@ class Loop:
         return res
 
 
+def prepare_inputs(plant: HWModel, ref, *, edges=None, noise_std: float = 0.0,
+                   decim: int = 1, chunk: int = 0, extra_noise=None, hold=None,
+                   quant: float = 0.0, hysteresis: float = 0.0):
+    """Validate :func:`simulate`'s inputs; returns the per-sample arrays
+    ``(ref, a, b, extra_noise or None, hold)``."""
+    ref = np.ascontiguousarray(ref, dtype=np.float64)
+    if ref.ndim != 1 or len(ref) < 2:
+        raise ValueError("reference: expected a 1-D array of at least two samples")
+    if not np.all(np.isfinite(ref)):
+        k = int(np.flatnonzero(~np.isfinite(ref))[0])
+        raise ValueError(f"reference: non-finite value at t = {k * plant.ts:.6g} s")
+    n = len(ref)
+    if not (isinstance(decim, (int, np.integer)) and decim >= 1):
+        raise ValueError(f"simulation.decimate: must be a positive integer, got {decim}")
+    if chunk and chunk % decim:
+        raise ValueError("simulation.chunk: must be a multiple of decimate")
+    if not (np.isfinite(noise_std) and noise_std >= 0):
+        raise ValueError(f"plant.noise_std: must be >= 0, got {noise_std}")
+    a0, b0 = plant.edges
+    if edges is None:
+        edges = (a0, b0)
+    a = _per_sample(edges[0], n, "plant.a")
+    b = _per_sample(edges[1], n, "plant.b")
+    if plant.has_deadzone:
+        bad = np.flatnonzero(~(np.isfinite(a) & np.isfinite(b) & (a < b)))
+        if len(bad):
+            raise ValueError(f"plant: dead-zone edges need a < b, violated at "
+                             f"t = {bad[0] * plant.ts:.6g} s")
+    extra = None if extra_noise is None else _per_sample(extra_noise, n, "sensor.spike")
+    hold = (np.zeros(n, dtype=np.bool_) if hold is None
+            else np.ascontiguousarray(np.broadcast_to(np.asarray(hold, dtype=np.bool_), (n,))))
+    for name, v in (("sensor.quantization", quant), ("plant.hysteresis", hysteresis)):
+        if not (np.isfinite(v) and v >= 0):
+            raise ValueError(f"{name}: must be >= 0 and finite, got {v}")
+    return ref, a, b, extra, hold
+
+
+def loop_noise(loop: Loop, n: int, noise_std: float, extra=None) -> np.ndarray:
+    """The measurement disturbance of a run: white noise from the loop's noise generator
+    (none if ``noise_std`` is 0) plus ``extra``."""
+    noise = (loop.rng_noise.standard_normal(n) * noise_std) if noise_std > 0 else np.zeros(n)
+    if extra is not None:
+        noise = noise + extra
+    return noise
+
+
 def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, model=None,
              edges=None, noise_std: float = 0.0, u_limits=None, seed: int = 0,
              decim: int = 1, chunk: int = 0, meta: dict | None = None,
@@ -154,39 +200,13 @@ def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, mode
         Called as ``on_chunk(k_end, compensator_state)`` after every chunk (e.g. to trace
         the NN weights).
     """
-    ref = np.ascontiguousarray(ref, dtype=np.float64)
-    if ref.ndim != 1 or len(ref) < 2:
-        raise ValueError("reference: expected a 1-D array of at least two samples")
-    if not np.all(np.isfinite(ref)):
-        k = int(np.flatnonzero(~np.isfinite(ref))[0])
-        raise ValueError(f"reference: non-finite value at t = {k * plant.ts:.6g} s")
+    ref, a, b, extra, hold = prepare_inputs(plant, ref, edges=edges, noise_std=noise_std,
+                                            decim=decim, chunk=chunk, extra_noise=extra_noise,
+                                            hold=hold, quant=quant, hysteresis=hysteresis)
     n = len(ref)
-    if not (isinstance(decim, (int, np.integer)) and decim >= 1):
-        raise ValueError(f"simulation.decimate: must be a positive integer, got {decim}")
-    if chunk and chunk % decim:
-        raise ValueError("simulation.chunk: must be a multiple of decimate")
-    if not (np.isfinite(noise_std) and noise_std >= 0):
-        raise ValueError(f"plant.noise_std: must be >= 0, got {noise_std}")
-    a0, b0 = plant.edges
-    if edges is None:
-        edges = (a0, b0)
-    a = _per_sample(edges[0], n, "plant.a")
-    b = _per_sample(edges[1], n, "plant.b")
-    if plant.has_deadzone:
-        bad = np.flatnonzero(~(np.isfinite(a) & np.isfinite(b) & (a < b)))
-        if len(bad):
-            raise ValueError(f"plant: dead-zone edges need a < b, violated at "
-                             f"t = {bad[0] * plant.ts:.6g} s")
     loop = Loop(plant, lead, compensator, n, model=model, seed=seed, decim=decim,
                 u_limits=u_limits)
-    noise = (loop.rng_noise.standard_normal(n) * noise_std) if noise_std > 0 else np.zeros(n)
-    if extra_noise is not None:
-        noise = noise + _per_sample(extra_noise, n, "sensor.spike")
-    hold = (np.zeros(n, dtype=np.bool_) if hold is None
-            else np.ascontiguousarray(np.broadcast_to(np.asarray(hold, dtype=np.bool_), (n,))))
-    for name, v in (("sensor.quantization", quant), ("plant.hysteresis", hysteresis)):
-        if not (np.isfinite(v) and v >= 0):
-            raise ValueError(f"{name}: must be >= 0 and finite, got {v}")
+    noise = loop_noise(loop, n, noise_std, extra)
     step = chunk if chunk else n
     for k0 in range(0, n, step):
         k1 = min(n, k0 + step)

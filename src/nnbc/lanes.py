@@ -1,0 +1,755 @@
+"""Many NN runs in lockstep: one compiled loop over ``B`` lanes (seeds), SIMD across them.
+
+Why: a single NN trajectory is a chain of short dependent steps (20 + 24 hidden units,
+then a dot product, then the other network, then the updates); the CPU's vector units
+stay half idle.  Runs that differ only in their seed (random initial weights, noise)
+share the reference, the dead-zone edges, the lead and the NN's options, so ``B`` of
+them can advance together: every per-sample operation becomes a loop over the lanes,
+which LLVM vectorises (4 or 8 lanes per instruction) without reductions across lanes.
+
+Bit for bit: every lane performs exactly the floating-point operations of
+:func:`kernel.closed_loop` with :func:`nn.nn_step`, in the same order, so each lane's
+result equals the single run of its seed (tests/test_lanes.py checks every field).  The
+one intended difference in the instruction stream: if any lane's initial weights are
+outside ``fasttanh.SMALL`` the lanes all use the general fast tanh, which gives the same
+bits as the rational branch where that applies.
+
+A lane that faults (diverged weights, non-finite command) is frozen: its states at the
+fault are stored (the same states the single run returns) and its working copy is reset
+to zeros, so it computes harmless numbers until the call ends; it never restarts.
+
+Only the NN compensators with the paper's plant structure (continuous dead zone, order-4
+linear block, quadratic output) run in lanes; :func:`simulate_lanes` runs anything else
+seed by seed with :func:`simulate.simulate` (same results, no speed-up).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .compensators import FAULT_COMMAND, FAULT_NONE, FAULT_POSITION, FAULT_STATE, FAULT_WEIGHTS
+from .fasttanh import tanh, tanh_small
+from .nn import (
+    HDR,
+    KIND_NN,
+    LAW_PAPER,
+    LAW_SELMIC,
+    LAW_TRACKING,
+    P_BIAS,
+    P_DALPHA,
+    P_DEW,
+    P_E0,
+    P_EPS1,
+    P_EPSDE,
+    P_EPSW,
+    P_GAMMA,
+    P_IN1,
+    P_K1,
+    P_K2,
+    P_LAM,
+    P_LAW,
+    P_MU,
+    P_N1,
+    P_N2,
+    P_S,
+    P_SELF,
+    P_SIGMA,
+    P_SMALL,
+    P_T,
+    P_TANH,
+    P_TS,
+    P_WMAX,
+    S_DEDT,
+    S_EPREV,
+    S_EXTRA,
+    S_RMAX,
+    S_STARTED,
+    S_WNN,
+)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _zero4(ac):
+    for q in range(4):
+        for i in range(ac.shape[1]):
+            ac[q, i] = 0.0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _combine4(ac, out):
+    """``out = (s0 + s1) + (s2 + s3)``, the combination of ``nn._dot``'s partial sums."""
+    for i in range(out.shape[0]):
+        out[i] = (ac[0, i] + ac[1, i]) + (ac[2, i] + ac[3, i])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _layer1_dot(p, ow, ob, xn, out, w, n, mode, ac, res):
+    """``out[j] = tanh(p[ow + j] xn + p[ob + j])`` for every lane and, in the same pass,
+    ``res = nn._dot(w, out)`` (row ``j`` goes to partial sum ``j % 4``, the rows after
+    the last multiple of four to sum 0, in order)."""
+    nb = xn.shape[0]
+    _zero4(ac)
+    m = n - n % 4
+    for j in range(n):
+        q = j & 3 if j < m else 0
+        if mode == 0:
+            for i in range(nb):
+                v = tanh_small(p[ow + j, i] * xn[i] + p[ob + j, i])
+                out[j, i] = v
+                ac[q, i] += w[j, i] * v
+        elif mode == 1:
+            for i in range(nb):
+                v = tanh(p[ow + j, i] * xn[i] + p[ob + j, i])
+                out[j, i] = v
+                ac[q, i] += w[j, i] * v
+        else:
+            for i in range(nb):
+                v = math.tanh(p[ow + j, i] * xn[i] + p[ob + j, i])
+                out[j, i] = v
+                ac[q, i] += w[j, i] * v
+    _combine4(ac, res)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _layer2_dot(p, ow1, ow2, ob, x1, x2, out, w, n, mode, ac, res):
+    """:func:`_layer1_dot` for the two-input layer of NN2."""
+    nb = x1.shape[0]
+    _zero4(ac)
+    m = n - n % 4
+    for j in range(n):
+        q = j & 3 if j < m else 0
+        if mode == 0:
+            for i in range(nb):
+                v = tanh_small(p[ow1 + j, i] * x1[i] + p[ow2 + j, i] * x2[i] + p[ob + j, i])
+                out[j, i] = v
+                ac[q, i] += w[j, i] * v
+        elif mode == 1:
+            for i in range(nb):
+                v = tanh(p[ow1 + j, i] * x1[i] + p[ow2 + j, i] * x2[i] + p[ob + j, i])
+                out[j, i] = v
+                ac[q, i] += w[j, i] * v
+        else:
+            for i in range(nb):
+                v = math.tanh(p[ow1 + j, i] * x1[i] + p[ow2 + j, i] * x2[i] + p[ob + j, i])
+                out[j, i] = v
+                ac[q, i] += w[j, i] * v
+    _combine4(ac, res)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _sq_dot(x, n, ac, res):
+    """``res = nn._dot(x, x)`` over rows ``j < n`` (per lane)."""
+    nb = res.shape[0]
+    _zero4(ac)
+    m = n - n % 4
+    for j in range(n):
+        q = j & 3 if j < m else 0
+        for i in range(nb):
+            v = x[j, i]
+            ac[q, i] += v * v
+    _combine4(ac, res)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _update_norm(w, sig, c, lk, lconst, ts, n, ac, res):
+    """The elementwise law ``w[j] <- w[j] + ts (c sig[j] - l w[j])`` (``l = lk`` per lane,
+    or the constant ``lconst`` if ``lk`` is empty) and, in the same pass, the squared
+    norm ``res = nn._dot(w, w)`` of the updated weights."""
+    nb = res.shape[0]
+    _zero4(ac)
+    m = n - n % 4
+    if lk.shape[0] == 0:
+        for j in range(n):
+            q = j & 3 if j < m else 0
+            for i in range(nb):
+                v = w[j, i] + ts * (c[i] * sig[j, i] - lconst * w[j, i])
+                w[j, i] = v
+                ac[q, i] += v * v
+    else:
+        for j in range(n):
+            q = j & 3 if j < m else 0
+            for i in range(nb):
+                v = w[j, i] + ts * (c[i] * sig[j, i] - lk[i] * w[j, i])
+                w[j, i] = v
+                ac[q, i] += v * v
+    _combine4(ac, res)
+
+
+#: Rows of the work array of :func:`nn_step_lanes`.
+N_WORK = 17
+
+
+@njit(cache=True, error_model="numpy")
+def nn_step_lanes(p, mode, started, W, Wi, sg, sgi, eprev, dedt, wnn, rmax,
+                  r, e, u, cf, d0, d1,
+                  x1n, x2n, xs, xn, scale, nn1, ee, rf, cw, ci, li, q, nw, nwi, ac, none):
+    """:func:`nn.nn_step` for every lane ``i`` (the same operations in the same order).
+
+    ``p`` (p_size, B): column ``i`` is lane ``i``'s parameter vector (the header rows are
+    equal across lanes); ``mode``: 0 rational tanh only (every lane's pre-activations
+    are small), 1 the general fast tanh, 2 the C library's; ``started``: whether a
+    previous sample exists (the same for every lane).  State, updated in place: ``W``
+    (n1, B), ``Wi`` (n2, B), ``sg`` (n1, B), ``sgi`` (n2, B) (hidden outputs), ``eprev``,
+    ``dedt``, ``wnn`` (the previous, then this sample's NN2 output), ``rmax`` (B,).
+    In: ``r, e``; out: ``u``, ``cf`` (fault code), ``d0 = u - r``, ``d1 = tau_hat``.  The
+    rest is work space, one array each (so that every loop over the lanes touches few
+    arrays and vectorises); ``ac`` (4, B) holds the partial sums of the dot products,
+    which are accumulated in the passes that produce their operands; ``none`` is an
+    empty array."""
+    nb = r.shape[0]
+    law = int(p[P_LAW, 0])
+    n1 = int(p[P_N1, 0])
+    n2 = int(p[P_N2, 0])
+    ts = p[P_TS, 0]
+    oV = HDR
+    ov0 = HDR + n1
+    oVi0 = HDR + 2 * n1
+    oVi1 = oVi0 + n2
+    ov0i = oVi1 + n2
+    dalpha = p[P_DALPHA, 0]
+    epsw = p[P_EPSW, 0]
+    epsde = p[P_EPSDE, 0]
+    selfref = p[P_SELF, 0] != 0.0
+    c = p[P_BIAS, 0]
+    in1 = p[P_IN1, 0]
+    eps1 = p[P_EPS1, 0]
+    # 1. de/dt
+    if started:
+        for i in range(nb):
+            raw = (e[i] - eprev[i]) / ts
+            dedt[i] = dedt[i] + dalpha * (raw - dedt[i])
+    else:
+        for i in range(nb):
+            dedt[i] = dedt[i] + dalpha * (0.0 - dedt[i])
+    for i in range(nb):
+        eprev[i] = e[i]
+    # 2. NN2 input, normalised
+    if selfref:
+        for i in range(nb):
+            x1 = r[i] + wnn[i]
+            x1n[i] = x1 / (abs(x1) + epsw)
+    else:
+        for i in range(nb):
+            x1n[i] = r[i] / (abs(r[i]) + epsw)
+    for i in range(nb):
+        x2n[i] = dedt[i] / (abs(dedt[i]) + epsde)
+    # 3. NN2 forward and w_NN
+    _layer2_dot(p, oVi0, oVi1, ov0i, x1n, x2n, sgi, Wi, n2, mode, ac, wnn)
+    # 4. command; 5. NN1 forward
+    for i in range(nb):
+        u[i] = r[i] + c + wnn[i]
+    if in1 == 0.0:
+        for i in range(nb):
+            xs[i] = r[i] + wnn[i]
+    else:
+        for i in range(nb):
+            xs[i] = u[i]
+    for i in range(nb):
+        rmax[i] = max(rmax[i], abs(xs[i]))
+    for i in range(nb):
+        scale[i] = rmax[i] + eps1
+    for i in range(nb):
+        xn[i] = xs[i] / scale[i]
+    _layer1_dot(p, oV, ov0, xn, sg, W, n1, mode, ac, nn1)
+    if law == LAW_PAPER:
+        for i in range(nb):
+            d1[i] = nn1[i]
+    else:
+        for i in range(nb):
+            d1[i] = xs[i] - nn1[i]
+    for i in range(nb):
+        ee[i] = r[i] - d1[i]          # E
+    for i in range(nb):
+        d0[i] = u[i] - r[i]
+    if law == LAW_TRACKING:
+        e0 = p[P_E0, 0]
+        dew = p[P_DEW, 0]
+        for i in range(nb):
+            qq = e[i] / e0
+            rf[i] = (dew * dedt[i] + e[i]) / (1.0 + qq * qq)
+    else:
+        lam = p[P_LAM, 0]
+        for i in range(nb):
+            rf[i] = dedt[i] + lam * e[i]
+    # 6. tuning laws (each weight update also accumulates the new squared norm)
+    S = p[P_S, 0]
+    T = p[P_T, 0]
+    k1 = p[P_K1, 0]
+    k2 = p[P_K2, 0]
+    if law == LAW_SELMIC:
+        for i in range(nb):
+            q[i] = 0.0
+        for j in range(n1):
+            for i in range(nb):
+                sj = sg[j, i]
+                q[i] += W[j, i] * (1.0 - sj * sj) * p[oV + j, i]
+        for i in range(nb):
+            q[i] /= scale[i]          # slope
+        _sq_dot(Wi, n2, ac, nwi)      # ||Wi||^2 before the update
+        for i in range(nb):
+            cw[i] = -S * wnn[i] * rf[i] / scale[i]
+        for i in range(nb):
+            li[i] = k1 * S * abs(rf[i])   # lw
+        _zero4(ac)
+        m1 = n1 - n1 % 4
+        for j in range(n1):
+            qj = j & 3 if j < m1 else 0
+            for i in range(nb):
+                sj = sg[j, i]
+                v = W[j, i] + ts * (cw[i] * ((1.0 - sj * sj) * p[oV + j, i]) - li[i] * W[j, i])
+                W[j, i] = v
+                ac[qj, i] += v * v
+        _combine4(ac, nw)
+        for i in range(nb):
+            ci[i] = T * rf[i] * q[i]
+        for i in range(nb):
+            arf = abs(rf[i])
+            li[i] = k1 * T * arf + k2 * T * arf * math.sqrt(nwi[i])
+        _update_norm(Wi, sgi, ci, li, 0.0, ts, n2, ac, nwi)
+    else:
+        for i in range(nb):
+            cw[i] = -S * ee[i]
+        _update_norm(W, sg, cw, none, k1 * S, ts, n1, ac, nw)
+        if law == LAW_TRACKING:
+            gamma = p[P_GAMMA, 0]
+            mu = p[P_MU, 0]
+            sigma = p[P_SIGMA, 0]
+            _sq_dot(sgi, n2, ac, q)
+            for i in range(nb):
+                ci[i] = gamma / (q[i] + mu) * rf[i]
+            for i in range(nb):
+                li[i] = k2 * T * abs(rf[i]) + sigma
+            _update_norm(Wi, sgi, ci, li, 0.0, ts, n2, ac, nwi)
+        else:
+            for i in range(nb):
+                ci[i] = T * ee[i]
+            _update_norm(Wi, sgi, ci, none, k2 * T, ts, n2, ac, nwi)
+    wmax2 = p[P_WMAX, 0] * p[P_WMAX, 0]
+    for i in range(nb):
+        f = FAULT_NONE
+        if not (math.isfinite(nw[i]) and math.isfinite(nwi[i]) and math.isfinite(u[i])
+                and math.isfinite(dedt[i])):
+            f = FAULT_STATE
+        elif nw[i] > wmax2 or nwi[i] > wmax2:
+            f = FAULT_WEIGHTS
+        cf[i] = f
+
+
+# The per-lane state of the loop (working copies, one 1-D array each).
+(L_Z0, L_Z1, L_Z2, L_Z3, L_LZ, L_HP, L_HL, L_ABS, L_SQ, L_MAX, L_U2, L_TV, L_UP, L_CNT,
+ L_EPREV, L_DEDT, L_WNN, L_RMAX) = range(18)
+N_LANE_STATE = 18
+
+
+@njit(cache=True, error_model="numpy")
+def _store(i, ls, W, Wi, sg, sgi, z, lz, hs, acc, cs, n1, n2, started):
+    """Write lane ``i``'s working state into the loop's state arrays (``cs`` in the
+    layout of :func:`nn.layout`)."""
+    z[0, i] = ls[L_Z0, i]
+    z[1, i] = ls[L_Z1, i]
+    z[2, i] = ls[L_Z2, i]
+    z[3, i] = ls[L_Z3, i]
+    lz[i] = ls[L_LZ, i]
+    hs[0, i] = ls[L_HP, i]
+    hs[1, i] = ls[L_HL, i]
+    for q in range(7):
+        acc[q, i] = ls[L_ABS + q, i]
+    for j in range(n1):
+        cs[j, i] = W[j, i]
+        cs[n1 + n2 + S_EXTRA + j, i] = sg[j, i]
+    for j in range(n2):
+        cs[n1 + j, i] = Wi[j, i]
+        cs[2 * n1 + n2 + S_EXTRA + j, i] = sgi[j, i]
+    t0 = n1 + n2
+    cs[t0 + S_WNN, i] = ls[L_WNN, i]
+    cs[t0 + S_EPREV, i] = ls[L_EPREV, i]
+    cs[t0 + S_DEDT, i] = ls[L_DEDT, i]
+    cs[t0 + S_RMAX, i] = ls[L_RMAX, i]
+    cs[t0 + S_STARTED, i] = 1.0 if started else 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def _reset(i, ls, W, Wi):
+    """Make a stopped lane's working state harmless (zeros; it is never stored again)."""
+    for q in range(ls.shape[0]):
+        ls[q, i] = 0.0
+    ls[L_UP, i] = np.nan
+    for j in range(W.shape[0]):
+        W[j, i] = 0.0
+    for j in range(Wi.shape[0]):
+        Wi[j, i] = 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def closed_loop_lanes(ref, a, b, noise, hold, quant, hyst, hs,
+                      num, den, out_par, z,
+                      lb0, lb1, la1, lz,
+                      cp, cs, started,
+                      u_lo, u_hi, decim, j0,
+                      log_y, log_r, log_u, log_d, acc, fault, kstop):
+    """:func:`kernel.closed_loop` (paper plant structure, NN compensator) for ``B`` lanes.
+
+    Shared per sample: ``ref, a, b, hold`` (n,).  Per lane: ``noise`` (n, B); states ``hs``
+    (2, B), ``z`` (4, B), ``lz`` (B,), ``cs`` (s_size, B), ``acc`` (7, B); parameters
+    ``cp`` (p_size, B); ``started``: whether the lanes have run before (all alike); logs
+    ``log_y, log_r, log_u`` (B, m), ``log_d`` (B, m, 2) (lane-major: row ``i`` is lane
+    ``i``'s log), written from column ``j0`` on.  ``fault``, ``kstop`` (B,) int64 in/out: a lane with ``fault != 0`` on
+    entry is skipped; one that faults here gets its code and the sample (within this call)
+    at which it stopped, and its states are those at the fault, as the single run's.
+    Lanes that run through keep ``fault = 0`` and get ``kstop = n``."""
+    n = ref.shape[0]
+    nb = z.shape[1]
+    n0, n1_, n2_, n3, n4 = num[0], num[1], num[2], num[3], num[4]
+    d1_, d2_, d3, d4 = den[1], den[2], den[3], den[4]
+    c0, c1, c2 = out_par[0], out_par[1], out_par[2]
+    n1 = int(cp[P_N1, 0])
+    n2 = int(cp[P_N2, 0])
+    t0 = n1 + n2
+    mode = 2
+    if cp[P_TANH, 0] == 0.0:
+        mode = 0
+        for i in range(nb):
+            if cp[P_SMALL, i] == 0.0:
+                mode = 1
+    # working copies, split so that each loop over the lanes touches few arrays
+    W = np.empty((n1, nb))
+    Wi = np.empty((n2, nb))
+    sg = np.empty((n1, nb))
+    sgi = np.empty((n2, nb))
+    ls = np.empty((N_LANE_STATE, nb))
+    for i in range(nb):
+        for j in range(n1):
+            W[j, i] = cs[j, i]
+            sg[j, i] = cs[t0 + S_EXTRA + j, i]
+        for j in range(n2):
+            Wi[j, i] = cs[n1 + j, i]
+            sgi[j, i] = cs[2 * n1 + n2 + S_EXTRA + j, i]
+        ls[L_Z0, i] = z[0, i]
+        ls[L_Z1, i] = z[1, i]
+        ls[L_Z2, i] = z[2, i]
+        ls[L_Z3, i] = z[3, i]
+        ls[L_LZ, i] = lz[i]
+        ls[L_HP, i] = hs[0, i]
+        ls[L_HL, i] = hs[1, i]
+        for q in range(7):
+            ls[L_ABS + q, i] = acc[q, i]
+        ls[L_EPREV, i] = cs[t0 + S_EPREV, i]
+        ls[L_DEDT, i] = cs[t0 + S_DEDT, i]
+        ls[L_WNN, i] = cs[t0 + S_WNN, i]
+        ls[L_RMAX, i] = cs[t0 + S_RMAX, i]
+    alive = np.ones(nb, dtype=np.bool_)
+    n_alive = nb
+    for i in range(nb):
+        if fault[i] != FAULT_NONE:
+            alive[i] = False
+            n_alive -= 1
+            _reset(i, ls, W, Wi)
+        else:
+            kstop[i] = n
+    z0 = ls[L_Z0]
+    z1 = ls[L_Z1]
+    z2 = ls[L_Z2]
+    z3 = ls[L_Z3]
+    lzw = ls[L_LZ]
+    hpw = ls[L_HP]
+    hlw = ls[L_HL]
+    sabs = ls[L_ABS]
+    ssq = ls[L_SQ]
+    smax = ls[L_MAX]
+    su2 = ls[L_U2]
+    stv = ls[L_TV]
+    uprev = ls[L_UP]
+    cnt = ls[L_CNT]
+    eprev = ls[L_EPREV]
+    dedt = ls[L_DEDT]
+    wnn = ls[L_WNN]
+    rmax = ls[L_RMAX]
+    y = np.empty(nb)
+    e = np.empty(nb)
+    r = np.empty(nb)
+    u = np.empty(nb)
+    wv = np.empty(nb)
+    xl = np.empty(nb)
+    cf = np.zeros(nb, dtype=np.int64)
+    dg0 = np.empty(nb)
+    dg1 = np.empty(nb)
+    wk = [np.empty(nb) for _ in range(N_WORK)]
+    x1n, x2n, xs, xn, scale, nn1 = wk[0], wk[1], wk[2], wk[3], wk[4], wk[5]
+    ee, rf, cw, ci, li, qv = wk[6], wk[7], wk[8], wk[9], wk[10], wk[11]
+    nw, nwi = wk[12], wk[13]
+    ac = np.empty((4, nb))
+    none = np.empty(0)
+    left = 0
+    j = j0
+    for k in range(n):
+        if n_alive == 0:
+            break
+        for i in range(nb):
+            y[i] = (c0 * z0[i] + c1) * z0[i] + c2
+        nbad = 0
+        for i in range(nb):
+            nbad += 0 if abs(y[i]) <= 1.7976931348623157e308 else 1
+        if nbad:
+            for i in range(nb):
+                if not np.isfinite(y[i]):
+                    if alive[i]:
+                        fault[i] = FAULT_POSITION
+                        kstop[i] = k
+                        _store(i, ls, W, Wi, sg, sgi, z, lz, hs, acc, cs, n1, n2, started)
+                        alive[i] = False
+                        n_alive -= 1
+                    _reset(i, ls, W, Wi)
+                    y[i] = 0.0
+            if n_alive == 0:
+                break
+        rk = ref[k]
+        if hold[k]:
+            for i in range(nb):
+                hl = hlw[i]
+                if hl == hl:
+                    ym = hl
+                else:
+                    ym = y[i] + noise[k, i]
+                    if quant > 0.0:
+                        ym = quant * np.floor(ym / quant + 0.5)
+                hlw[i] = ym
+        elif quant > 0.0:
+            for i in range(nb):
+                hlw[i] = quant * np.floor((y[i] + noise[k, i]) / quant + 0.5)
+        else:
+            for i in range(nb):
+                hlw[i] = y[i] + noise[k, i]
+        for i in range(nb):
+            e[i] = rk - hlw[i]
+        for i in range(nb):
+            r[i] = lb0 * e[i] + lzw[i]
+        for i in range(nb):
+            lzw[i] = lb1 * e[i] - la1 * r[i]
+        nn_step_lanes(cp, mode, started, W, Wi, sg, sgi, eprev, dedt, wnn, rmax, r, e, u,
+                      cf, dg0, dg1, x1n, x2n, xs, xn, scale, nn1, ee, rf, cw, ci, li, qv,
+                      nw, nwi, ac, none)
+        started = True
+        nbad = 0
+        for i in range(nb):
+            nbad += 0 if (cf[i] == FAULT_NONE and abs(u[i]) <= 1.7976931348623157e308) else 1
+        if nbad:
+            for i in range(nb):
+                if cf[i] != FAULT_NONE or not np.isfinite(u[i]):
+                    if alive[i]:
+                        fault[i] = cf[i] if cf[i] != FAULT_NONE else FAULT_COMMAND
+                        kstop[i] = k
+                        _store(i, ls, W, Wi, sg, sgi, z, lz, hs, acc, cs, n1, n2, started)
+                        alive[i] = False
+                        n_alive -= 1
+                    _reset(i, ls, W, Wi)
+                    u[i] = 0.0
+            if n_alive == 0:
+                break
+        ak = a[k]
+        bk = b[k]
+        for i in range(nb):
+            ui = u[i]
+            if ui < u_lo:
+                ui = u_lo
+            elif ui > u_hi:
+                ui = u_hi
+            u[i] = ui
+        if hyst > 0.0:
+            for i in range(nb):
+                uh = u[i]
+                hp = hpw[i]
+                if hp == hp:
+                    uh = min(max(hp, u[i] - 0.5 * hyst), u[i] + 0.5 * hyst)
+                hpw[i] = uh
+                wv[i] = uh
+        else:
+            for i in range(nb):
+                wv[i] = u[i]
+        for i in range(nb):
+            uh = wv[i]
+            if uh < ak:
+                wv[i] = uh - ak
+            elif uh > bk:
+                wv[i] = uh - bk
+            else:
+                wv[i] = 0.0
+        for i in range(nb):
+            xl[i] = n0 * wv[i] + z0[i]
+        for i in range(nb):
+            z0[i] = n1_ * wv[i] + z1[i] - d1_ * xl[i]
+        for i in range(nb):
+            z1[i] = n2_ * wv[i] + z2[i] - d2_ * xl[i]
+        for i in range(nb):
+            z2[i] = n3 * wv[i] + z3[i] - d3 * xl[i]
+        for i in range(nb):
+            z3[i] = n4 * wv[i] - d4 * xl[i]
+        for i in range(nb):
+            et = rk - y[i]
+            ae = abs(et)
+            sabs[i] += ae
+            ssq[i] += et * et
+            if ae > smax[i]:
+                smax[i] = ae
+        for i in range(nb):
+            su2[i] += u[i] * u[i]
+        for i in range(nb):
+            up = uprev[i]
+            if up == up:
+                stv[i] += abs(u[i] - up)
+        for i in range(nb):
+            uprev[i] = u[i]
+        for i in range(nb):
+            cnt[i] += 1.0
+        if left == 0:
+            for i in range(nb):
+                log_y[i, j] = y[i]
+                log_r[i, j] = r[i]
+                log_u[i, j] = u[i]
+                log_d[i, j, 0] = dg0[i]
+                log_d[i, j, 1] = dg1[i]
+            j += 1
+            left = decim
+        left -= 1
+    for i in range(nb):
+        if alive[i]:
+            _store(i, ls, W, Wi, sg, sgi, z, lz, hs, acc, cs, n1, n2, started)
+    return started
+
+
+def lanes_supported(loop) -> bool:
+    """Whether a :class:`simulate.Loop` can run in lanes (NN compensator, paper plant
+    structure)."""
+    pk = loop.pk
+    return (loop.comp.kind == KIND_NN and loop.z.shape[0] == 4 and pk.num.shape[0] == 5
+            and pk.den.shape[0] == 5 and pk.in_kind == 1 and pk.out_kind == 1
+            and pk.out_par.shape[0] == 3)
+
+
+class Lanes:
+    """``B`` :class:`simulate.Loop` objects advanced together by :func:`closed_loop_lanes`.
+
+    The loops must share the plant, the lead, the compensator's options (all but the
+    random weights), the command limits, ``n``, ``decim`` and their progress (all fresh,
+    or all advanced alike).  Each loop's logs become rows of the lanes' lane-major logs
+    (views: nothing is copied back); :meth:`advance` runs a chunk for every lane and
+    :meth:`finish` writes the states, metric sums and faults back into the loops (then
+    ``loop.result(...)`` as usual)."""
+
+    def __init__(self, loops):
+        if not loops:
+            raise ValueError("lanes: need at least one run")
+        l0 = loops[0]
+        t0 = int(l0.cp[P_N1]) + int(l0.cp[P_N2])
+        for lp in loops:
+            if not lanes_supported(lp):
+                raise ValueError("lanes: only NN compensators on the paper's plant structure")
+            if (lp.n, lp.decim, lp.lo, lp.hi, lp.lb0, lp.lb1, lp.la1) != (
+                    l0.n, l0.decim, l0.lo, l0.hi, l0.lb0, l0.lb1, l0.la1):
+                raise ValueError("lanes: the runs differ in length, logging, limits or lead")
+            if lp.cp.shape != l0.cp.shape or lp.cs.shape != l0.cs.shape:
+                raise ValueError("lanes: the runs differ in network size")
+            h0, h = l0.cp[:HDR].copy(), lp.cp[:HDR].copy()
+            h0[P_SMALL] = h[P_SMALL] = 0.0
+            if not np.array_equal(h0, h):
+                raise ValueError("lanes: the runs differ in compensator options")
+            for name in ("num", "den", "out_par"):
+                if not np.array_equal(getattr(lp.pk, name), getattr(l0.pk, name)):
+                    raise ValueError("lanes: the runs differ in the plant")
+            if lp.cs[t0 + S_STARTED] != l0.cs[t0 + S_STARTED] or lp.fault:
+                raise ValueError("lanes: the runs must start alike (fresh or equally advanced)")
+        self.loops = list(loops)
+        nb = len(loops)
+        self.started = bool(l0.cs[t0 + S_STARTED] != 0.0)
+
+        def st(f):
+            return np.ascontiguousarray(np.stack([f(lp) for lp in loops], axis=-1))
+
+        self.cp = st(lambda lp: lp.cp)
+        self.cs = st(lambda lp: lp.cs)
+        self.z = st(lambda lp: lp.z)
+        self.lz = st(lambda lp: lp.lz[0])
+        self.hs = st(lambda lp: lp.hs)
+        self.acc = st(lambda lp: lp.acc)
+        self.fault = np.zeros(nb, dtype=np.int64)
+        self.kstop = np.zeros(nb, dtype=np.int64)
+        m = l0.log_y.shape[0]
+        self.log_y, self.log_r, self.log_u = (np.empty((nb, m)) for _ in range(3))
+        self.log_d = np.empty((nb, m, 2))
+        for i, lp in enumerate(loops):
+            lp.log_y, lp.log_r, lp.log_u = self.log_y[i], self.log_r[i], self.log_u[i]
+            lp.log_d = self.log_d[i]
+
+    def advance(self, k0: int, ref, a, b, noise, hold, quant: float = 0.0,
+                hysteresis: float = 0.0) -> bool:
+        """Run samples ``k0 .. k0 + len(ref)`` (``k0`` a multiple of ``decim``) for every
+        lane (``noise``: (len(ref), B)); False once every lane has stopped."""
+        l0 = self.loops[0]
+        before = self.fault.copy()
+        self.started = closed_loop_lanes(
+            ref, a, b, noise, hold, float(quant), float(hysteresis), self.hs, l0.pk.num,
+            l0.pk.den, l0.pk.out_par, self.z, l0.lb0, l0.lb1, l0.la1, self.lz, self.cp,
+            self.cs, self.started, l0.lo, l0.hi, l0.decim, k0 // l0.decim, self.log_y,
+            self.log_r, self.log_u, self.log_d, self.acc, self.fault, self.kstop)
+        for i, lp in enumerate(self.loops):
+            if before[i] == FAULT_NONE:
+                lp.k_done = k0 + int(self.kstop[i])
+                if self.fault[i] != FAULT_NONE:
+                    lp.fault, lp.k_stop = int(self.fault[i]), k0 + int(self.kstop[i])
+        return bool(np.any(self.fault == FAULT_NONE))
+
+    def finish(self):
+        """Write every lane's states and metric sums back into its loop; returns the
+        loops."""
+        for i, lp in enumerate(self.loops):
+            lp.cs[:] = self.cs[:, i]
+            lp.z[:] = self.z[:, i]
+            lp.lz[0] = self.lz[i]
+            lp.hs[:] = self.hs[:, i]
+            lp.acc[:] = self.acc[:, i]
+        return self.loops
+
+
+def simulate_lanes(plant, lead, compensator, ref, seeds, *, model=None, edges=None,
+                   noise_std: float = 0.0, u_limits=None, decim: int = 1, chunk: int = 0,
+                   metas=None, extra_noise=None, hold=None, quant: float = 0.0,
+                   hysteresis: float = 0.0, lanes: int = 0) -> list:
+    """``[simulate(..., seed=s) for s in seeds]``, the same results bit for bit, with the
+    runs advanced together in lanes when the compensator allows it (see the module
+    docstring).  ``metas``: one meta dict per seed (optional); ``lanes``: the most runs
+    per lane group (0: all seeds at once)."""
+    from .simulate import Loop, loop_noise, prepare_inputs, simulate
+
+    seeds = [int(s) for s in seeds]
+    metas = list(metas) if metas is not None else [None] * len(seeds)
+    if len(metas) != len(seeds):
+        raise ValueError("simulate_lanes: one meta per seed")
+    ref, a, b, extra, hold = prepare_inputs(plant, ref, edges=edges, noise_std=noise_std,
+                                            decim=decim, chunk=chunk, extra_noise=extra_noise,
+                                            hold=hold, quant=quant, hysteresis=hysteresis)
+    n = len(ref)
+    loops = [Loop(plant, lead, compensator, n, model=model, seed=s, decim=decim,
+                  u_limits=u_limits) for s in seeds]
+    if not loops or not lanes_supported(loops[0]):
+        return [simulate(plant, lead, compensator, ref, model=model, edges=(a, b),
+                         noise_std=noise_std, u_limits=u_limits, seed=s, decim=decim,
+                         chunk=chunk, meta=m, extra_noise=extra, hold=hold, quant=quant,
+                         hysteresis=hysteresis) for s, m in zip(seeds, metas)]
+    width = lanes if lanes > 0 else len(loops)
+    step = chunk if chunk else n
+    out = []
+    for g0 in range(0, len(loops), width):
+        group = loops[g0:g0 + width]
+        noise = np.ascontiguousarray(np.stack([loop_noise(lp, n, noise_std, extra)
+                                               for lp in group], axis=1))
+        lanes_ = Lanes(group)
+        for k0 in range(0, n, step):
+            k1 = min(n, k0 + step)
+            if not lanes_.advance(k0, ref[k0:k1], a[k0:k1], b[k0:k1], noise[k0:k1],
+                                  hold[k0:k1], quant, hysteresis):
+                break
+        for lp, m in zip(lanes_.finish(), metas[g0:g0 + width]):
+            out.append(lp.result(ref[::decim], m))
+    return out
