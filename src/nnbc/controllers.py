@@ -5,6 +5,11 @@
 ``x = 0``; :func:`margins` reports them with python-control.  The compiled step
 :func:`lead_step` is scipy.signal.lfilter's DF-II transposed form with a one-element state,
 so a loop can run in chunks and resume exactly.
+
+scipy and python-control are imported only where they are used: the design, the
+stability check of a scenario and :func:`design_integral` go through the numpy replicas
+of :mod:`nnbc._lti` (the same numbers, bit for bit), so that building a scenario and
+running it does not load them (about 140 MB of modules).
 """
 
 from __future__ import annotations
@@ -14,7 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from scipy import optimize, signal
+
+from . import _lti
 
 
 @dataclass(frozen=True)
@@ -45,7 +51,7 @@ class Lead:
     def discrete(self, ts: float) -> tuple[np.ndarray, np.ndarray]:
         """Tustin coefficients ``(b0, b1), (1, a1)`` in ``z^-1``."""
         b, a = self.continuous()
-        bd, ad = signal.bilinear(b, a, fs=1.0 / ts)
+        bd, ad = _bilinear(b, a, ts)
         return bd / ad[0], ad / ad[0]
 
     def tf(self, ts: float):
@@ -54,6 +60,16 @@ class Lead:
 
         bd, ad = self.discrete(ts)
         return control.tf(bd, ad, ts)
+
+
+def _bilinear(b, a, ts):
+    """scipy.signal.bilinear(b, a, fs=1/ts), through the numpy replica when it applies."""
+    out = _lti.tustin1(b, a, ts)
+    if out is None:
+        from scipy import signal
+
+        out = signal.bilinear(b, a, fs=1.0 / ts)
+    return out
 
 
 @njit(cache=True)
@@ -108,7 +124,7 @@ def design_lead(plant, fc: float = 5.0, pm: float = 60.0, x0: float = 0.0) -> Le
         raise ValueError(f"controller.pm: {pm} deg at {fc} Hz needs {np.degrees(phi):.0f} deg "
                          "of lag; a single lag gives at most 75")
     # alpha > 1: lead; alpha < 1 (more phase than asked for): the same form acts as a lag.
-    alpha = optimize.brentq(phase_err, 1e-4, 1e4, xtol=1e-14)
+    alpha = _lti.brentq(phase_err, 1e-4, 1e4, xtol=1e-14)  # = scipy.optimize.brentq
     base = lead_of(alpha)
     bd, ad = base.discrete(ts)
     K = 1.0 / abs(_freq(bd, ad, wc, ts) * p)
@@ -145,26 +161,57 @@ def margins(plant, lead: Lead, x0: float = 0.0, extra=None) -> dict:
     }
 
 
+def _integral_z(wi: float, ts: float):
+    bd, ad = _bilinear([1.0, wi], [1.0, 0.0], ts)
+    return bd / ad[0], ad / ad[0]
+
+
 def integral_tf(wi: float, ts: float):
     """``(1 + wi/s)`` discretised by Tustin, as python-control system (for margins)."""
     import control
 
-    bd, ad = signal.bilinear([1.0, wi], [1.0, 0.0], fs=1.0 / ts)
-    return control.tf(bd / ad[0], ad / ad[0], ts)
+    return control.tf(*_integral_z(wi, ts), ts)
+
+
+def loop_check(plant, lead: Lead, x0: float = 0.0, wi: float | None = None) -> dict:
+    """The part of :func:`margins` (with ``extra = integral_tf(wi, ts)`` if ``wi`` is
+    given) that the scenario check and :func:`design_integral` use: phase margin,
+    crossover, closed-loop stability and largest pole radius, the same numbers bit for
+    bit; computed with numpy (:func:`nnbc._lti.loop_margins`) unless python-control
+    would take another path, then with :func:`margins`."""
+    ts = plant.ts
+    num, den = plant.tf_z()
+    factors = [lead.discrete(ts), (plant.output_slope(x0) * num, den)]
+    if wi is not None:
+        factors.append(_integral_z(wi, ts))
+    r = _lti.loop_margins(factors, ts)
+    if r is None:
+        m = margins(plant, lead, x0, extra=None if wi is None else integral_tf(wi, ts))
+        return {k: m[k] for k in ("phase_margin_deg", "crossover_hz", "closed_loop_stable",
+                                  "max_pole_radius")}
+    poles = r["poles"]
+    return {
+        "phase_margin_deg": float(r["phase_margin_deg"]),
+        "crossover_hz": float(r["wgc"] / (2 * np.pi)),
+        "closed_loop_stable": bool(np.all(np.abs(poles) < 1.0)),
+        "max_pole_radius": float(np.max(np.abs(poles))),
+    }
 
 
 @functools.lru_cache(maxsize=64)
 def design_integral(plant, lead: Lead, min_pm: float = 45.0, x0: float = 0.0) -> float:
     """Largest integral corner ``wi`` [rad/s] of ``C(s) (1 + wi/s)`` that keeps the phase
     margin at or above ``min_pm`` deg (root of python-control's phase margin minus
-    ``min_pm``, relative tolerance 1e-6; cached per plant and lead)."""
-    base = margins(plant, lead, x0)
+    ``min_pm``, relative tolerance 1e-6; cached per plant and lead).  Computed with
+    :func:`loop_check` and :func:`nnbc._lti.brentq`, which give python-control's and
+    scipy's numbers bit for bit."""
+    base = loop_check(plant, lead, x0)
     if base["phase_margin_deg"] < min_pm:
         raise ValueError(f"controller: the lead alone has {base['phase_margin_deg']:.1f} deg "
                          f"phase margin, below the {min_pm} deg asked of the integral design")
 
     def pm_of(wi):
-        m = margins(plant, lead, x0, extra=integral_tf(wi, plant.ts))
+        m = loop_check(plant, lead, x0, wi=wi)
         return m["phase_margin_deg"] if m["closed_loop_stable"] else -1.0
 
     wc = 2 * np.pi * base["crossover_hz"]
@@ -172,7 +219,7 @@ def design_integral(plant, lead: Lead, min_pm: float = 45.0, x0: float = 0.0) ->
     if pm_of(hi) >= min_pm:
         return float(hi)
     # Solve in log(wi); step back to the safe side of the root.
-    x = optimize.brentq(lambda lw: pm_of(np.exp(lw)) - min_pm, np.log(lo), np.log(hi),
+    x = _lti.brentq(lambda lw: pm_of(np.exp(lw)) - min_pm, np.log(lo), np.log(hi),
                         xtol=1e-6)
     wi = float(np.exp(x))
     while pm_of(wi) < min_pm:

@@ -22,7 +22,7 @@ import numpy as np
 from . import environment as _env
 from . import plant as _plant
 from .compensators import Compensator, make_compensator
-from .controllers import Lead, design_lead, margins
+from .controllers import Lead, design_lead, loop_check
 from .signals import REFERENCES, make_reference, time_grid
 
 
@@ -226,7 +226,7 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
         raise
     except ValueError as exc:
         raise ScenarioError(f"{src}: {exc}") from None
-    mg = margins(model, lead)
+    mg = loop_check(model, lead)
     if not mg["closed_loop_stable"]:
         raise ScenarioError(f"{src}: controller: the linearised closed loop is unstable "
                             f"(largest pole radius {mg['max_pole_radius']:.4f})")

@@ -11,7 +11,6 @@ from __future__ import annotations
 import inspect
 
 import numpy as np
-from scipy import signal as _sig
 
 
 def time_grid(duration: float, ts: float) -> np.ndarray:
@@ -54,6 +53,8 @@ def step(t, amplitude=1.0, start=1.0, offset=0.0):
 
 def chirp(t, amplitude=0.5, f0=0.1, f1=10.0, t1=0.0, method="linear", offset=0.0):
     """scipy.signal.chirp from ``f0`` to ``f1`` Hz at ``t1`` (default: the end)."""
+    from scipy import signal as _sig
+
     t = np.asarray(t)
     t1 = float(t[-1]) if t1 <= 0 else t1
     return offset + amplitude * _sig.chirp(t, f0=f0, t1=t1, f1=f1, method=method, phi=-90)
