@@ -11,9 +11,11 @@ order, with the same numpy primitives, so that their results are bit for bit tho
 * :func:`tustin1`: ``scipy.signal.bilinear`` for a first-order ``b, a``,
 * :func:`brentq`: ``scipy.optimize.brentq`` (scipy's C ``brentq``, ported line by line),
 * :func:`loop_margins`: the phase margin and gain crossover of
-  ``control.stability_margins`` (the polynomial method for discrete-time systems) and the
-  closed-loop poles of ``control.poles(control.feedback(L, 1))``, for
-  ``L = C(z) P(z) [I(z)]``.
+  ``control.stability_margins`` (the polynomial method for discrete-time systems, and its
+  fallback to frequency-response data interpolated by ``scipy.interpolate.splprep``,
+  which python-control takes for the paper plant; that spline is scipy's own, so
+  scipy.interpolate is still imported there) and the closed-loop poles of
+  ``control.poles(control.feedback(L, 1))``, for ``L = C(z) P(z) [I(z)]``.
 
 ``tests/test_lti.py`` compares each against the library function it replaces on the
 default scenario and on random parameter sets.  Where python-control would take another

@@ -9,7 +9,8 @@ so a loop can run in chunks and resume exactly.
 scipy and python-control are imported only where they are used: the design, the
 stability check of a scenario and :func:`design_integral` go through the numpy replicas
 of :mod:`nnbc._lti` (the same numbers, bit for bit), so that building a scenario and
-running it does not load them (about 140 MB of modules).
+running it loads neither scipy.signal nor python-control (with matplotlib, about 140 MB
+of modules); only scipy.interpolate, for python-control's spline fallback.
 """
 
 from __future__ import annotations

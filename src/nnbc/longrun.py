@@ -6,7 +6,7 @@ about 1.4 GB of inputs alone.  :func:`run_long` instead generates the reference 
 noise chunk by chunk, runs the same compiled kernel (:func:`kernel.closed_loop`) on each
 chunk with the states carried over, and keeps only every ``decim``-th logged sample and
 the running metric sums.  Memory is then ``O(chunk + n / decim)``: with the defaults
-(``chunk = 2**18``, ``decim = 1000``) a one-hour run needs a few megabytes on top of the
+(``chunk = 2**16``, ``decim = 1000``) a one-hour run needs a few megabytes on top of the
 interpreter and the compiled code.
 
 The numbers are those of ``simulate(..., decim=decim)`` bit for bit (same kernel, same
@@ -36,7 +36,7 @@ def experiment_reference(exp, ts: float, n: int | None = None):
 
 def run_long(plant, lead, compensator, ref_fn, n: int, *, model=None, noise_std=0.0,
              edges=None, u_limits=None, seed: int = 0, decim: int = 1000,
-             chunk: int = 1 << 18, meta: dict | None = None) -> SimResult:
+             chunk: int = 1 << 16, meta: dict | None = None) -> SimResult:
     """Run ``n`` samples of the loop with the reference ``ref_fn(t)`` (called on chunks
     of the time grid ``k * ts``).  ``edges`` are constant ``(a, b)`` (default: the
     plant's).  Returns a :class:`SimResult` with the decimated logs and the metrics."""
