@@ -46,24 +46,6 @@ def test_tustin_equals_bilinear(lead, model):
     assert _lti.tustin1([1.0, 2.0, 3.0], [1.0, 1.0], 1e-4) is None  # not first order
 
 
-def test_brentq_equals_scipy():
-    rng = np.random.default_rng(2)
-    fns = [lambda x, c=c: np.tanh(x - c) + 0.1 * np.sin(5 * x) for c in rng.uniform(-1, 1, 40)]
-    fns += [lambda x, c=c: x ** 3 - c for c in rng.uniform(-5, 5, 40)]
-    fns += [lambda x, c=c: np.exp(x) - c for c in 10 ** rng.uniform(-1, 1, 40)]
-    for f in fns:
-        for xtol in (2e-12, 1e-14, 1e-6):
-            got = _lti.brentq(f, -3.0, 3.0, xtol=xtol)
-            ref = optimize.brentq(f, -3.0, 3.0, xtol=xtol)
-            assert same(got, ref)
-    with pytest.raises(ValueError):
-        _lti.brentq(lambda x: x * x + 1, -1.0, 1.0)
-    with pytest.raises(ValueError):
-        _lti.brentq(lambda x: np.nan, -1.0, 1.0)
-    with pytest.raises(RuntimeError):
-        _lti.brentq(lambda x: np.tanh(x - 0.3), -1e6, 1e6, maxiter=3)
-
-
 def _reference_check(plant, lead, x0=0.0, wi=None):
     m = margins(plant, lead, x0, extra=None if wi is None else integral_tf(wi, plant.ts))
     return {k: m[k] for k in ("phase_margin_deg", "crossover_hz", "closed_loop_stable",

@@ -9,7 +9,6 @@ floating-point operations.  The functions here repeat the *same* operations, in 
 order, with the same numpy primitives, so that their results are bit for bit those of
 
 * :func:`tustin1`: ``scipy.signal.bilinear`` for a first-order ``b, a``,
-* :func:`brentq`: ``scipy.optimize.brentq`` (scipy's C ``brentq``, ported line by line),
 * :func:`loop_margins`: the phase margin and gain crossover of
   ``control.stability_margins`` (the polynomial method for discrete-time systems, and its
   fallback to frequency-response data interpolated by ``scipy.interpolate.splprep``,
@@ -30,8 +29,6 @@ import math
 
 import numpy as np
 
-#: scipy.optimize.brentq's default (and smallest allowed) relative tolerance.
-RTOL = 4 * np.finfo(float).eps
 _EPS = np.finfo(float).eps
 
 
@@ -61,72 +58,6 @@ def tustin1(b, a, ts: float):
     return num, den
 
 
-def brentq(f, a: float, b: float, xtol: float = 2e-12, rtol: float = RTOL,
-           maxiter: int = 100) -> float:
-    """``scipy.optimize.brentq(f, a, b, xtol=xtol, rtol=rtol, maxiter=maxiter)``: the
-    same iterates, hence the same root, bit for bit; the same errors (``ValueError`` on a
-    bracket without a sign change or a NaN, ``RuntimeError`` without convergence)."""
-    if xtol <= 0:
-        raise ValueError(f"xtol too small ({xtol:g} <= 0)")
-    if rtol < RTOL:
-        raise ValueError(f"rtol too small ({rtol:g} < {RTOL:g})")
-
-    def call(x):
-        fx = f(x)
-        if np.isnan(fx):
-            raise ValueError(f"The function value at x={x} is NaN; solver cannot continue.")
-        return float(fx)
-
-    xpre, xcur = float(a), float(b)
-    xblk = fblk = spre = scur = 0.0
-    fpre = call(xpre)
-    fcur = call(xcur)
-    if fpre * fcur > 0:
-        raise ValueError("f(a) and f(b) must have different signs")
-    if fpre == 0:
-        return xpre
-    if fcur == 0:
-        return xcur
-    for _ in range(maxiter):
-        if fpre * fcur < 0:
-            xblk = xpre
-            fblk = fpre
-            spre = scur = xcur - xpre
-        if abs(fblk) < abs(fcur):
-            xpre, xcur, xblk = xcur, xblk, xcur
-            fpre, fcur, fblk = fcur, fblk, fcur
-        delta = (xtol + rtol * abs(xcur)) / 2
-        sbis = (xblk - xcur) / 2
-        if fcur == 0 or abs(sbis) < delta:
-            return xcur
-        if abs(spre) > delta and abs(fcur) < abs(fpre):
-            if xpre == xblk:  # interpolate
-                stry = -fcur * (xcur - xpre) / (fcur - fpre)
-            else:  # extrapolate
-                dpre = (fpre - fcur) / (xpre - xcur)
-                dblk = (fblk - fcur) / (xblk - xcur)
-                stry = -fcur * (fblk * dblk - fpre * dpre) / (dblk * dpre * (fblk - fpre))
-            lim = abs(spre) if abs(spre) < 3 * abs(sbis) - delta else 3 * abs(sbis) - delta
-            if 2 * abs(stry) < lim:  # good short step
-                spre = scur
-                scur = stry
-            else:  # bisect
-                spre = sbis
-                scur = sbis
-        else:  # bisect
-            spre = sbis
-            scur = sbis
-        xpre = xcur
-        fpre = fcur
-        if abs(scur) > delta:
-            xcur += scur
-        else:
-            xcur += delta if sbis > 0 else -delta
-        fcur = call(xcur)
-    raise RuntimeError(f"Failed to converge after {maxiter} iterations, value is {xcur}")
-
-
-# ---------------------------------------------------------------- transfer functions
 def _tf(num, den):
     """python-control's TransferFunction(num, den) for SISO float coefficients: copies,
     a zero numerator gets the denominator 1, leading zeros are cut."""
@@ -206,6 +137,7 @@ def _pm_frd(num, den, ts):
     """Phase margin and gain crossover of stability_margins' FRD fallback: the response
     on the default frequency grid, interpolated by splprep (s = 0, weights
     1 / (|L| + 0.001)), crossings of |L| = 1 between grid points solved by brentq."""
+    from scipy import optimize
     from scipy.interpolate import splev, splprep
 
     omega = _frequency_range(num, den, ts)
@@ -232,7 +164,7 @@ def _pm_frd(num, den, ts):
         return np.abs(resp(np.array(w, ndmin=1))[0]) - 1
 
     widx = np.where(np.diff(np.sign(np.abs(resp(omega)) - 1)))[0]
-    wc = np.array([brentq(mod, omega[i], omega[i + 1]) for i in widx])
+    wc = np.array([optimize.brentq(mod, omega[i], omega[i + 1]) for i in widx])
     pm_all = np.remainder(np.angle(resp(np.array(wc, ndmin=1)), deg=True), 360.) - 180.
     return pm_all, wc
 

@@ -10,7 +10,8 @@ scipy and python-control are imported only where they are used: the design, the
 stability check of a scenario and :func:`design_integral` go through the numpy replicas
 of :mod:`nnbc._lti` (the same numbers, bit for bit), so that building a scenario and
 running it loads neither scipy.signal nor python-control (with matplotlib, about 140 MB
-of modules); only scipy.interpolate, for python-control's spline fallback.
+of modules); only scipy.optimize (brentq) and scipy.interpolate (python-control's spline
+fallback, replicated with scipy's own splines).
 """
 
 from __future__ import annotations
@@ -125,7 +126,9 @@ def design_lead(plant, fc: float = 5.0, pm: float = 60.0, x0: float = 0.0) -> Le
         raise ValueError(f"controller.pm: {pm} deg at {fc} Hz needs {np.degrees(phi):.0f} deg "
                          "of lag; a single lag gives at most 75")
     # alpha > 1: lead; alpha < 1 (more phase than asked for): the same form acts as a lag.
-    alpha = _lti.brentq(phase_err, 1e-4, 1e4, xtol=1e-14)  # = scipy.optimize.brentq
+    from scipy import optimize
+
+    alpha = optimize.brentq(phase_err, 1e-4, 1e4, xtol=1e-14)
     base = lead_of(alpha)
     bd, ad = base.discrete(ts)
     K = 1.0 / abs(_freq(bd, ad, wc, ts) * p)
@@ -204,8 +207,7 @@ def design_integral(plant, lead: Lead, min_pm: float = 45.0, x0: float = 0.0) ->
     """Largest integral corner ``wi`` [rad/s] of ``C(s) (1 + wi/s)`` that keeps the phase
     margin at or above ``min_pm`` deg (root of python-control's phase margin minus
     ``min_pm``, relative tolerance 1e-6; cached per plant and lead).  Computed with
-    :func:`loop_check` and :func:`nnbc._lti.brentq`, which give python-control's and
-    scipy's numbers bit for bit."""
+    :func:`loop_check` (python-control's numbers bit for bit) and scipy's brentq."""
     base = loop_check(plant, lead, x0)
     if base["phase_margin_deg"] < min_pm:
         raise ValueError(f"controller: the lead alone has {base['phase_margin_deg']:.1f} deg "
@@ -220,7 +222,9 @@ def design_integral(plant, lead: Lead, min_pm: float = 45.0, x0: float = 0.0) ->
     if pm_of(hi) >= min_pm:
         return float(hi)
     # Solve in log(wi); step back to the safe side of the root.
-    x = _lti.brentq(lambda lw: pm_of(np.exp(lw)) - min_pm, np.log(lo), np.log(hi),
+    from scipy import optimize
+
+    x = optimize.brentq(lambda lw: pm_of(np.exp(lw)) - min_pm, np.log(lo), np.log(hi),
                         xtol=1e-6)
     wi = float(np.exp(x))
     while pm_of(wi) < min_pm:

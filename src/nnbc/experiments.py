@@ -5,9 +5,9 @@ from __future__ import annotations
 import sys
 import time
 
+from .lanes import simulate_lanes
 from .parallel import Pool, get_state, set_state
 from .scenario import Scenario
-from .lanes import simulate_lanes
 from .simulate import simulate
 
 
@@ -58,7 +58,7 @@ def _run_task(task):
     cname, ename, pname, seeds, keep = task
     res = run_seeds(get_state("scenario"), cname, ename, pname, seeds)
     return [((cname, ename, pname, s), r if k else r.summary())
-            for s, r, k in zip(seeds, res, keep)]
+            for s, r, k in zip(seeds, res, keep, strict=True)]
 
 
 def run_scenario(scn: Scenario, progress: bool = True, workers: int = 1,

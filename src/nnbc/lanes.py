@@ -396,9 +396,10 @@ def closed_loop_lanes(ref, a, b, noise, hold, quant, hyst, hs,
     (2, B), ``z`` (4, B), ``lz`` (B,), ``cs`` (s_size, B), ``acc`` (7, B); parameters
     ``cp`` (p_size, B); ``started``: whether the lanes have run before (all alike); logs
     ``log_y, log_r, log_u`` (B, m), ``log_d`` (B, m, 2) (lane-major: row ``i`` is lane
-    ``i``'s log), written from column ``j0`` on.  ``fault``, ``kstop`` (B,) int64 in/out: a lane with ``fault != 0`` on
-    entry is skipped; one that faults here gets its code and the sample (within this call)
-    at which it stopped, and its states are those at the fault, as the single run's.
+    ``i``'s log), written from column ``j0`` on.  ``fault``, ``kstop`` (B,) int64
+    in/out: a lane with ``fault != 0`` on entry is skipped; one that faults here gets its
+    code and the sample (within this call) at which it stopped, and its states are those
+    at the fault, as the single run's.
     Lanes that run through keep ``fault = 0`` and get ``kstop = n``."""
     n = ref.shape[0]
     nb = z.shape[1]
@@ -736,7 +737,7 @@ def simulate_lanes(plant, lead, compensator, ref, seeds, *, model=None, edges=No
         return [simulate(plant, lead, compensator, ref, model=model, edges=(a, b),
                          noise_std=noise_std, u_limits=u_limits, seed=s, decim=decim,
                          chunk=chunk, meta=m, extra_noise=extra, hold=hold, quant=quant,
-                         hysteresis=hysteresis) for s, m in zip(seeds, metas)]
+                         hysteresis=hysteresis) for s, m in zip(seeds, metas, strict=True)]
     width = lanes if lanes > 0 else len(loops)
     step = chunk if chunk else n
     out = []
@@ -750,6 +751,6 @@ def simulate_lanes(plant, lead, compensator, ref, seeds, *, model=None, edges=No
             if not lanes_.advance(k0, ref[k0:k1], a[k0:k1], b[k0:k1], noise[k0:k1],
                                   hold[k0:k1], quant, hysteresis):
                 break
-        for lp, m in zip(lanes_.finish(), metas[g0:g0 + width]):
+        for lp, m in zip(lanes_.finish(), metas[g0:g0 + width], strict=True):
             out.append(lp.result(ref[::decim], m))
     return out
