@@ -643,10 +643,11 @@ class Lanes:
         if not loops:
             raise ValueError("lanes: need at least one run")
         l0 = loops[0]
-        t0 = int(l0.cp[P_N1]) + int(l0.cp[P_N2])
         for lp in loops:
             if not lanes_supported(lp):
                 raise ValueError("lanes: only NN compensators on the paper's plant structure")
+        t0 = int(l0.cp[P_N1]) + int(l0.cp[P_N2])
+        for lp in loops:
             if (lp.n, lp.decim, lp.lo, lp.hi, lp.lb0, lp.lb1, lp.la1) != (
                     l0.n, l0.decim, l0.lo, l0.hi, l0.lb0, l0.lb1, l0.la1):
                 raise ValueError("lanes: the runs differ in length, logging, limits or lead")

@@ -1,0 +1,170 @@
+"""Lanes (nnbc.lanes): many seeds of one NN run advanced together must give, lane by
+lane, exactly the single runs of nnbc.simulate (every logged sample, metric, final state
+and fault), whatever the options, conditions, faults and chunking."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from nnbc import environment as env
+from nnbc.baselines import AdaptiveInverse
+from nnbc.compensators import ConstantBias
+from nnbc.lanes import Lanes, simulate_lanes
+from nnbc.nn import NN_VARIANTS, NNPaper, NNTracking
+from nnbc.scenario import default
+from nnbc.signals import make_reference, time_grid
+from nnbc.simulate import Loop, simulate
+
+SRC = os.path.join(os.path.dirname(__file__), "..", "src")
+
+
+@pytest.fixture(scope="module")
+def scn():
+    return default()
+
+
+def _ref(duration, ts):
+    t = time_grid(duration, ts)
+    return t, make_reference(t, "pulse", {"amplitude": 1.0, "period": 0.8, "pos_start": 0.05,
+                                          "pos_end": 0.3, "neg_start": 0.45, "neg_end": 0.7})
+
+
+def assert_same(a, b):
+    """Two SimResults equal bit for bit (NaN == NaN)."""
+    for k in ("t", "ref", "y", "r", "u", "diag"):
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k), err_msg=k)
+    assert (a.fault, a.fault_time, a.cause) == (b.fault, b.fault_time, b.cause)
+    assert json.dumps(a.metrics, sort_keys=True) == json.dumps(b.metrics, sort_keys=True)
+    assert json.dumps(a.plateaus) == json.dumps(b.plateaus)
+    assert a.meta == b.meta
+    for k in a.final_state:
+        np.testing.assert_array_equal(a.final_state[k], b.final_state[k], err_msg=k)
+
+
+@pytest.mark.parametrize("cls", NN_VARIANTS, ids=lambda c: c.name)
+def test_lanes_equal_single_runs_with_every_disturbance(scn, cls):
+    """Noise, quantisation, dropout, hysteresis, saturation, a drifting zone: each lane is
+    its seed's single run."""
+    ts = scn.plant.ts
+    t, ref = _ref(1.2, ts)
+    vals = {"offset": 0.02, "creep_rate": 0.05, "noise_std": 2e-3, "quantization": 1e-3,
+            "hysteresis": 0.01, "dropout_start": 0.3, "dropout_ms": 20.0,
+            "dropout_period": 0.4, "u_min": -2.0, "u_max": 2.5}
+    kw, _ = env.condition_inputs(vals, scn.plant, t, 0.0, None)
+    comp = cls()
+    seeds = [0, 3, 5, 11, 12]
+    metas = [{"seed": s, "k": i} for i, s in enumerate(seeds)]
+    lanes = simulate_lanes(scn.plant, scn.lead, comp, ref, seeds, metas=metas, decim=7, **kw)
+    for s, m, got in zip(seeds, metas, lanes, strict=True):
+        assert_same(got, simulate(scn.plant, scn.lead, comp, ref, seed=s, meta=m, decim=7,
+                                  **kw))
+
+
+def test_lanes_faults_freeze_each_lane_at_its_own_sample(scn):
+    """A weight bound that the seeds cross at different times (and one never): each
+    faulted lane stops where its single run stops, with the same final state."""
+    ts = scn.plant.ts
+    t, ref = _ref(3.0, ts)
+    comp = NNPaper(w_bound=2.6)
+    seeds = list(range(8))
+    single = [simulate(scn.plant, scn.lead, comp, ref, seed=s) for s in seeds]
+    times = {r.fault_time for r in single}
+    assert len(times) >= 3 and any(r.fault for r in single)  # the test exercises the freeze
+    lanes = simulate_lanes(scn.plant, scn.lead, comp, ref, seeds, chunk=2500)
+    for a, b in zip(lanes, single, strict=True):
+        assert_same(a, b)
+
+
+def test_lanes_chunked_and_grouped_equal_one_call(scn):
+    ts = scn.plant.ts
+    t, ref = _ref(0.9, ts)
+    comp = NNTracking()
+    one = simulate_lanes(scn.plant, scn.lead, comp, ref, range(6))
+    for chunk, width in ((1000, 0), (3000, 4), (0, 1)):
+        other = simulate_lanes(scn.plant, scn.lead, comp, ref, range(6), chunk=chunk,
+                               lanes=width)
+        for a, b in zip(one, other, strict=True):
+            assert_same(a, b)
+
+
+def test_lanes_tanh_paths(scn):
+    """Lanes whose initial weights leave the small-argument range make every lane take
+    the general fast tanh (same bits); the C library's tanh too."""
+    ts = scn.plant.ts
+    t, ref = _ref(0.5, ts)
+    wide = NNTracking(v_range=0.25, v0_range=0.25)
+    lp = [Loop(scn.plant, scn.lead, wide, len(ref), seed=s) for s in range(8)]
+    flags = {lp_.cp[22] for lp_ in lp}  # nn.P_SMALL
+    assert flags == {0.0, 1.0}          # a mix: the lanes must fall back to the general tanh
+    for comp in (wide, NNTracking(tanh="libm")):
+        got = simulate_lanes(scn.plant, scn.lead, comp, ref, range(8))
+        for s, g in enumerate(got):
+            assert_same(g, simulate(scn.plant, scn.lead, comp, ref, seed=s))
+
+
+def test_lanes_fallback_for_other_compensators(scn):
+    ts = scn.plant.ts
+    t, ref = _ref(0.3, ts)
+    for comp in (ConstantBias(), AdaptiveInverse()):
+        got = simulate_lanes(scn.plant, scn.lead, comp, ref, [0, 1])
+        for s, g in enumerate(got):
+            assert_same(g, simulate(scn.plant, scn.lead, comp, ref, seed=s))
+
+
+def test_lanes_reject_mixed_runs(scn):
+    n = 100
+    a = Loop(scn.plant, scn.lead, NNTracking(), n, seed=0)
+    with pytest.raises(ValueError, match="options"):
+        Lanes([a, Loop(scn.plant, scn.lead, NNTracking(S=2.0), n, seed=1)])
+    with pytest.raises(ValueError, match="length"):
+        Lanes([a, Loop(scn.plant, scn.lead, NNTracking(), n + 1, seed=1)])
+    with pytest.raises(ValueError, match="NN"):
+        Lanes([Loop(scn.plant, scn.lead, ConstantBias(), n)])
+    with pytest.raises(ValueError, match="at least one"):
+        Lanes([])
+    with pytest.raises(ValueError, match="one meta per seed"):
+        simulate_lanes(scn.plant, scn.lead, NNTracking(), np.zeros(n), [0, 1], metas=[{}])
+
+
+def test_lanes_uncompiled_agree(scn, tmp_path):
+    """NUMBA_DISABLE_JIT=1: the plain-Python lanes give the compiled single runs' bits."""
+    code = (
+        "import numpy as np, sys\n"
+        "from nnbc.scenario import default\n"
+        "from nnbc.nn import NNSelmicLewis, NNTrackingSigma\n"
+        "from nnbc.lanes import simulate_lanes\n"
+        "s = default(); ref = np.r_[np.zeros(50), np.ones(250)]\n"
+        "out = [r.u for c in (NNSelmicLewis(), NNTrackingSigma())\n"
+        "       for r in simulate_lanes(s.plant, s.lead, c, ref, [0, 1, 2])]\n"
+        "np.save(sys.argv[1], np.array(out))\n")
+    f = tmp_path / "u.npy"
+    subprocess.run([sys.executable, "-c", code, str(f)], check=True,
+                   env=dict(os.environ, PYTHONPATH=SRC, NUMBA_DISABLE_JIT="1"), timeout=600)
+    from nnbc.nn import NNSelmicLewis, NNTrackingSigma
+
+    ref = np.r_[np.zeros(50), np.ones(250)]
+    want = [simulate(scn.plant, scn.lead, c, ref, seed=s).u
+            for c in (NNSelmicLewis(), NNTrackingSigma()) for s in (0, 1, 2)]
+    np.testing.assert_array_equal(np.load(f), np.array(want))
+
+
+def test_run_scenario_groups_equal_run_case(scn):
+    """The scenario runner's seed groups (lanes) give what run_case gives run by run."""
+    import dataclasses
+
+    from nnbc.experiments import run_case, run_scenario
+
+    small = dataclasses.replace(
+        scn, seeds=3, conditions={"bias-offset-plus": scn.conditions["bias-offset-plus"]},
+        experiments={"pulse": dataclasses.replace(scn.experiments["pulse"], duration=0.6)},
+        compensators={k: scn.compensators[k] for k in ("constant-bias", "nn-tracking")})
+    got = run_scenario(small, progress=False)
+    cases = [(c, e, p, s) for c in small.conditions for e in small.experiments
+             for p, comp in small.compensators.items() for s in small.seeds_for(comp)]
+    assert len(got) == len(cases) == 4
+    for case, g in zip(cases, got, strict=True):
+        assert_same(g, run_case(small, *case))
