@@ -67,6 +67,36 @@ def time_kernel(scn, comp, n: int, repeats: int, decim: int = 1000) -> list[floa
     return out
 
 
+def time_lanes(scn, comp, n: int, repeats: int, lanes: int = 20,
+               decim: int = 1000) -> list[float]:
+    """Seconds per lane-step of ``lanes.closed_loop_lanes`` (``lanes`` seeds of one NN
+    loop advanced together) for each repeat (fresh state each)."""
+    from nnbc.lanes import Lanes
+    from nnbc.simulate import Loop
+
+    ref = paper_reference(n, scn.plant.ts)
+    a0, b0 = scn.plant.edges
+    a, b = np.full(n, a0), np.full(n, b0)
+    hold = np.zeros(n, dtype=np.bool_)
+    noise = np.zeros((n, lanes))
+
+    def fresh(m):
+        return Lanes([Loop(scn.plant, scn.lead, comp, m, seed=s, decim=decim)
+                      for s in range(lanes)])
+
+    fresh(100).advance(0, ref[:100], a[:100], b[:100], noise[:100], hold[:100])  # load
+    out = []
+    for _ in range(repeats):
+        ln = fresh(n)
+        t0 = time.perf_counter()
+        ln.advance(0, ref, a, b, noise, hold)
+        dt = time.perf_counter() - t0
+        if np.any(ln.fault):
+            raise RuntimeError(f"{comp.name}: a lane of the benchmark run diverged")
+        out.append(dt / (n * lanes))
+    return out
+
+
 _UNCOMPILED = r"""
 import json, sys
 sys.path.insert(0, sys.argv[3])

@@ -354,7 +354,7 @@ def _clean(v):
 def run_task(task: dict) -> list[dict]:
     """Run every case of one sweep point; returns its rows (without run ids, in case
     order).  A point whose scenario does not build gives rows with ``error`` set."""
-    from .experiments import run_case
+    from .experiments import run_seeds
 
     point = task["point"]
     sel = task["select"]
@@ -375,8 +375,10 @@ def run_task(task: dict) -> list[dict]:
             for p in comps:
                 seeds = [point["seed"]] if "seed" in point else scn.seeds_for(
                     scn.compensators[p])
-                for s in seeds:
-                    res = run_case(scn, c, e, p, int(s), decim=task["decimate"])
+                seeds = [int(s) for s in seeds]
+                # a point's seeds run together (NN compensators in lanes, same numbers)
+                for s, res in zip(seeds, run_seeds(scn, c, e, p, seeds,
+                                                   decim=task["decimate"]), strict=True):
                     rec = {k: _clean(v) for k, v in res.record().items()}
                     rows.append({"point": task["index"], "case": [c, e, p, int(s)],
                                  **params, **rec, "error": None})
