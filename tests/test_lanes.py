@@ -158,13 +158,42 @@ def test_run_scenario_groups_equal_run_case(scn):
 
     from nnbc.experiments import run_case, run_scenario
 
+    from nnbc.scenario import Condition
+
+    conds = {"nominal": scn.conditions["nominal"],
+             "bias-offset-plus": scn.conditions["bias-offset-plus"],
+             "noisy": Condition("noisy", 0.01, {"noise_std": 1e-3})}  # cannot share lanes
     small = dataclasses.replace(
-        scn, seeds=3, conditions={"bias-offset-plus": scn.conditions["bias-offset-plus"]},
+        scn, seeds=3, conditions=conds,
         experiments={"pulse": dataclasses.replace(scn.experiments["pulse"], duration=0.6)},
         compensators={k: scn.compensators[k] for k in ("constant-bias", "nn-tracking")})
     got = run_scenario(small, progress=False)
     cases = [(c, e, p, s) for c in small.conditions for e in small.experiments
              for p, comp in small.compensators.items() for s in small.seeds_for(comp)]
-    assert len(got) == len(cases) == 4
+    assert len(got) == len(cases) == 12
     for case, g in zip(cases, got, strict=True):
         assert_same(g, run_case(small, *case))
+
+
+def test_sets_with_their_own_edges_share_lanes(scn):
+    """simulate_sets: runs of several zone conditions (and references) in one call, each
+    equal to its single run."""
+    from nnbc.lanes import simulate_sets
+
+    ts = scn.plant.ts
+    t, ref = _ref(0.8, ts)
+    a0, b0 = scn.plant.edges
+    ramp = np.linspace(0.0, 0.04, len(t))
+    sets = [{"ref": ref, "edges": None, "seeds": [0, 1]},
+            {"ref": ref, "edges": (a0 + 0.05, b0 + 0.05), "seeds": [2], "metas": [{"x": 1}]},
+            {"ref": 0.5 * ref, "edges": (a0 - ramp, b0 - ramp), "seeds": [0, 4, 5]}]
+    comp = NNTracking()
+    got = simulate_sets(scn.plant, scn.lead, comp, sets, decim=3, noise_std=1e-3, lanes=4)
+    assert [len(g) for g in got] == [2, 1, 3]
+    for st, res in zip(sets, got, strict=True):
+        metas = st.get("metas") or [None] * len(st["seeds"])
+        for s, m, g in zip(st["seeds"], metas, res, strict=True):
+            assert_same(g, simulate(scn.plant, scn.lead, comp, st["ref"], edges=st["edges"],
+                                    seed=s, meta=m, decim=3, noise_std=1e-3))
+    with pytest.raises(ValueError, match="one length"):
+        simulate_sets(scn.plant, scn.lead, comp, [sets[0], {"ref": ref[:-5], "seeds": [0]}])

@@ -5,7 +5,9 @@ from __future__ import annotations
 import sys
 import time
 
-from .lanes import simulate_lanes
+import numpy as np
+
+from .lanes import simulate_sets
 from .parallel import Pool, get_state, set_state
 from .scenario import Scenario
 from .simulate import simulate
@@ -29,20 +31,62 @@ def run_seeds(scn: Scenario, cname: str, ename: str, pname: str, seeds, decim=No
     """The runs of one condition x experiment x compensator for every seed in ``seeds``
     (NN compensators advance in lanes, :mod:`nnbc.lanes`: the same results as one run
     per seed)."""
-    cond = scn.conditions[cname]
+    return run_conditions(scn, ename, pname, [(cname, seeds)], decim)[0]
+
+
+def _same_inputs(kw1: dict, kw2: dict) -> bool:
+    """Whether two conditions' simulate() inputs agree in everything but the zone edges
+    (then their runs can share lanes)."""
+    if kw1.keys() != kw2.keys():
+        return False
+    for k in kw1:
+        if k == "edges":
+            continue
+        x, y = kw1[k], kw2[k]
+        if x is None or y is None or isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+            if not (x is None and y is None) and not (
+                    x is not None and y is not None and np.array_equal(x, y)):
+                return False
+        elif x != y:
+            return False
+    return True
+
+
+def run_conditions(scn: Scenario, ename: str, pname: str, cond_seeds, decim=None):
+    """The runs of one experiment x compensator for several ``(condition, seeds)``: one
+    list of results per entry, in order.  Conditions that differ only in the true zone
+    edges share lanes (one compiled call for all their seeds)."""
     exp = scn.experiments[ename]
     comp = scn.compensators[pname]
     t, ref = exp.reference(scn.plant.ts)
-    kw, events = cond.inputs(scn.plant, t, scn.noise_std, scn.u_limits)
-    metas = [{"scenario": scn.name, "condition": cname, "reference": ename,
-              "reference_kind": exp.kind, "compensator": pname, "seed": int(seed),
-              "offset": cond.offset, "events": events} for seed in seeds]
     decim = decim or scn.decimate
-    if len(seeds) == 1:
-        return [simulate(scn.plant, scn.lead, comp, ref, seed=seeds[0], decim=decim,
-                         meta=metas[0], **kw)]
-    return simulate_lanes(scn.plant, scn.lead, comp, ref, seeds, decim=decim, metas=metas,
-                          **kw)
+    entries = []
+    for cname, seeds in cond_seeds:
+        cond = scn.conditions[cname]
+        kw, events = cond.inputs(scn.plant, t, scn.noise_std, scn.u_limits)
+        metas = [{"scenario": scn.name, "condition": cname, "reference": ename,
+                  "reference_kind": exp.kind, "compensator": pname, "seed": int(seed),
+                  "offset": cond.offset, "events": events} for seed in seeds]
+        entries.append((list(seeds), metas, kw))
+    out = [None] * len(entries)
+    todo = list(range(len(entries)))
+    while todo:
+        first = todo[0]
+        batch = [i for i in todo if _same_inputs(entries[first][2], entries[i][2])]
+        todo = [i for i in todo if i not in batch]
+        kw = dict(entries[first][2])
+        kw.pop("edges", None)
+        if len(batch) == 1 and len(entries[first][0]) == 1:
+            seeds, metas, kw1 = entries[first]
+            out[first] = [simulate(scn.plant, scn.lead, comp, ref, seed=seeds[0],
+                                   decim=decim, meta=metas[0], **kw1)]
+            continue
+        sets = [{"ref": ref, "edges": entries[i][2].get("edges"), "seeds": entries[i][0],
+                 "metas": entries[i][1]} for i in batch]
+        for i, res in zip(batch, simulate_sets(scn.plant, scn.lead, comp, sets, decim=decim,
+                                               **kw), strict=True):
+            out[i] = res
+    return out
 
 
 def init_worker(scn):
@@ -53,12 +97,13 @@ def init_worker(scn):
 
 
 def _run_task(task):
-    """One group of runs (a condition x experiment x compensator and its seeds):
+    """One group of runs (an experiment x compensator, its conditions and their seeds):
     ``[(case, result)]``, the time series kept where ``keep`` says so."""
-    cname, ename, pname, seeds, keep = task
-    res = run_seeds(get_state("scenario"), cname, ename, pname, seeds)
+    ename, pname, cond_seeds, keep = task
+    res = run_conditions(get_state("scenario"), ename, pname, cond_seeds)
     return [((cname, ename, pname, s), r if k else r.summary())
-            for s, r, k in zip(seeds, res, keep, strict=True)]
+            for (cname, seeds), rs, ks in zip(cond_seeds, res, keep, strict=True)
+            for s, r, k in zip(seeds, rs, ks, strict=True)]
 
 
 def run_scenario(scn: Scenario, progress: bool = True, workers: int = 1,
@@ -72,11 +117,13 @@ def run_scenario(scn: Scenario, progress: bool = True, workers: int = 1,
     initialised with :func:`init_worker` (else one is made for this call).
     """
     cases = list(run_cases(scn))
+    # one task per experiment x compensator: its conditions' runs share lanes
     groups: dict = {}
-    for c in cases:
-        groups.setdefault(c[:3], []).append(c[3])
-    tasks = [(*g, seeds, [traces == "all" or s == 0 for s in seeds])
-             for g, seeds in groups.items()]
+    for c, e, p, s in cases:
+        groups.setdefault((e, p), {}).setdefault(c, []).append(s)
+    tasks = [(e, p, list(cs.items()),
+              [[traces == "all" or s == 0 for s in seeds] for seeds in cs.values()])
+             for (e, p), cs in groups.items()]
     own = pool is None
     pool = pool or Pool(workers, init_worker, (scn,))
     try:

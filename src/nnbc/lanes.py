@@ -384,7 +384,7 @@ def _reset(i, ls, W, Wi):
 
 
 @njit(cache=True, error_model="numpy")
-def closed_loop_lanes(ref, a, b, noise, hold, quant, hyst, hs,
+def closed_loop_lanes(ref, a, b, col, noise, hold, quant, hyst, hs,
                       num, den, out_par, z,
                       lb0, lb1, la1, lz,
                       cp, cs, started,
@@ -392,7 +392,9 @@ def closed_loop_lanes(ref, a, b, noise, hold, quant, hyst, hs,
                       log_y, log_r, log_u, log_d, acc, fault, kstop):
     """:func:`kernel.closed_loop` (paper plant structure, NN compensator) for ``B`` lanes.
 
-    Shared per sample: ``ref, a, b, hold`` (n,).  Per lane: ``noise`` (n, B); states ``hs``
+    Per sample: ``ref, a, b`` (n, R): the reference and the true zone edges, lane ``i``
+    uses column ``col[i]``; ``hold`` (n,), shared.  Per lane: ``noise`` (n, B) (or
+    (0, B): none); states ``hs``
     (2, B), ``z`` (4, B), ``lz`` (B,), ``cs`` (s_size, B), ``acc`` (7, B); parameters
     ``cp`` (p_size, B); ``started``: whether the lanes have run before (all alike); logs
     ``log_y, log_r, log_u`` (B, m), ``log_d`` (B, m, 2) (lane-major: row ``i`` is lane
@@ -403,6 +405,7 @@ def closed_loop_lanes(ref, a, b, noise, hold, quant, hyst, hs,
     Lanes that run through keep ``fault = 0`` and get ``kstop = n``."""
     n = ref.shape[0]
     nb = z.shape[1]
+    noisy = noise.shape[0] > 0  # (0, B): no measurement noise (adds 0.0, as the single run)
     n0, n1_, n2_, n3, n4 = num[0], num[1], num[2], num[3], num[4]
     d1_, d2_, d3, d4 = den[1], den[2], den[3], den[4]
     c0, c1, c2 = out_par[0], out_par[1], out_par[2]
@@ -470,6 +473,9 @@ def closed_loop_lanes(ref, a, b, noise, hold, quant, hyst, hs,
     rmax = ls[L_RMAX]
     y = np.empty(nb)
     e = np.empty(nb)
+    rl = np.empty(nb)
+    al = np.empty(nb)
+    bl = np.empty(nb)
     r = np.empty(nb)
     u = np.empty(nb)
     wv = np.empty(nb)
@@ -506,25 +512,29 @@ def closed_loop_lanes(ref, a, b, noise, hold, quant, hyst, hs,
                     y[i] = 0.0
             if n_alive == 0:
                 break
-        rk = ref[k]
+        for i in range(nb):
+            c = col[i]
+            rl[i] = ref[k, c]
+            al[i] = a[k, c]
+            bl[i] = b[k, c]
         if hold[k]:
             for i in range(nb):
                 hl = hlw[i]
                 if hl == hl:
                     ym = hl
                 else:
-                    ym = y[i] + noise[k, i]
+                    ym = y[i] + (noise[k, i] if noisy else 0.0)
                     if quant > 0.0:
                         ym = quant * np.floor(ym / quant + 0.5)
                 hlw[i] = ym
         elif quant > 0.0:
             for i in range(nb):
-                hlw[i] = quant * np.floor((y[i] + noise[k, i]) / quant + 0.5)
+                hlw[i] = quant * np.floor((y[i] + (noise[k, i] if noisy else 0.0)) / quant + 0.5)
         else:
             for i in range(nb):
-                hlw[i] = y[i] + noise[k, i]
+                hlw[i] = y[i] + (noise[k, i] if noisy else 0.0)
         for i in range(nb):
-            e[i] = rk - hlw[i]
+            e[i] = rl[i] - hlw[i]
         for i in range(nb):
             r[i] = lb0 * e[i] + lzw[i]
         for i in range(nb):
@@ -549,8 +559,6 @@ def closed_loop_lanes(ref, a, b, noise, hold, quant, hyst, hs,
                     u[i] = 0.0
             if n_alive == 0:
                 break
-        ak = a[k]
-        bk = b[k]
         for i in range(nb):
             ui = u[i]
             if ui < u_lo:
@@ -571,10 +579,10 @@ def closed_loop_lanes(ref, a, b, noise, hold, quant, hyst, hs,
                 wv[i] = u[i]
         for i in range(nb):
             uh = wv[i]
-            if uh < ak:
-                wv[i] = uh - ak
-            elif uh > bk:
-                wv[i] = uh - bk
+            if uh < al[i]:
+                wv[i] = uh - al[i]
+            elif uh > bl[i]:
+                wv[i] = uh - bl[i]
             else:
                 wv[i] = 0.0
         for i in range(nb):
@@ -588,7 +596,7 @@ def closed_loop_lanes(ref, a, b, noise, hold, quant, hyst, hs,
         for i in range(nb):
             z3[i] = n4 * wv[i] - d4 * xl[i]
         for i in range(nb):
-            et = rk - y[i]
+            et = rl[i] - y[i]
             ae = abs(et)
             sabs[i] += ae
             ssq[i] += et * et
@@ -639,9 +647,13 @@ class Lanes:
     :meth:`finish` writes the states, metric sums and faults back into the loops (then
     ``loop.result(...)`` as usual)."""
 
-    def __init__(self, loops):
+    def __init__(self, loops, cols=None):
         if not loops:
             raise ValueError("lanes: need at least one run")
+        self.col = (np.zeros(len(loops), dtype=np.int64) if cols is None
+                    else np.asarray(cols, dtype=np.int64))
+        if self.col.shape != (len(loops),) or np.any(self.col < 0):
+            raise ValueError("lanes: cols needs one non-negative column per run")
         l0 = loops[0]
         for lp in loops:
             if not lanes_supported(lp):
@@ -687,11 +699,17 @@ class Lanes:
     def advance(self, k0: int, ref, a, b, noise, hold, quant: float = 0.0,
                 hysteresis: float = 0.0) -> bool:
         """Run samples ``k0 .. k0 + len(ref)`` (``k0`` a multiple of ``decim``) for every
-        lane (``noise``: (len(ref), B)); False once every lane has stopped."""
+        lane.  ``ref, a, b``: (len,) shared, or (len, R), lane ``i`` reading column
+        ``cols[i]``; ``noise``: (len, B), or (0, B) for none.  False once every lane has
+        stopped."""
+        ref, a, b = (np.ascontiguousarray(x[:, None] if x.ndim == 1 else x, dtype=np.float64)
+                     for x in (ref, a, b))
+        if ref.shape[1] <= self.col.max():
+            raise ValueError("lanes: a lane's column is beyond the inputs given")
         l0 = self.loops[0]
         before = self.fault.copy()
         self.started = closed_loop_lanes(
-            ref, a, b, noise, hold, float(quant), float(hysteresis), self.hs, l0.pk.num,
+            ref, a, b, self.col, noise, hold, float(quant), float(hysteresis), self.hs, l0.pk.num,
             l0.pk.den, l0.pk.out_par, self.z, l0.lb0, l0.lb1, l0.la1, self.lz, self.cp,
             self.cs, self.started, l0.lo, l0.hi, l0.decim, k0 // l0.decim, self.log_y,
             self.log_r, self.log_u, self.log_d, self.acc, self.fault, self.kstop)
@@ -722,36 +740,74 @@ def simulate_lanes(plant, lead, compensator, ref, seeds, *, model=None, edges=No
     runs advanced together in lanes when the compensator allows it (see the module
     docstring).  ``metas``: one meta dict per seed (optional); ``lanes``: the most runs
     per lane group (0: all seeds at once)."""
+    return simulate_sets(plant, lead, compensator,
+                         [{"ref": ref, "edges": edges, "seeds": seeds, "metas": metas}],
+                         model=model, noise_std=noise_std, u_limits=u_limits, decim=decim,
+                         chunk=chunk, extra_noise=extra_noise, hold=hold, quant=quant,
+                         hysteresis=hysteresis, lanes=lanes)[0]
+
+
+def simulate_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0.0,
+                  u_limits=None, decim: int = 1, chunk: int = 0, extra_noise=None,
+                  hold=None, quant: float = 0.0, hysteresis: float = 0.0,
+                  lanes: int = 0) -> list:
+    """Several :func:`simulate_lanes` at once, in the same lanes: ``sets`` is a list of
+    ``{"ref": ..., "edges": ..., "seeds": [...], "metas": [...] or None}`` (references of
+    one length; each set its own reference and true zone edges, e.g. the conditions of a
+    scenario), everything else shared.  Returns one list of results per set, each equal
+    to ``simulate(..., seed=s)`` of its set bit for bit.  More lanes per call amortise
+    the per-sample overhead of the lane loops (docs/performance.md)."""
     from .simulate import Loop, loop_noise, prepare_inputs, simulate
 
-    seeds = [int(s) for s in seeds]
-    metas = list(metas) if metas is not None else [None] * len(seeds)
-    if len(metas) != len(seeds):
-        raise ValueError("simulate_lanes: one meta per seed")
-    ref, a, b, extra, hold = prepare_inputs(plant, ref, edges=edges, noise_std=noise_std,
-                                            decim=decim, chunk=chunk, extra_noise=extra_noise,
-                                            hold=hold, quant=quant, hysteresis=hysteresis)
-    n = len(ref)
-    loops = [Loop(plant, lead, compensator, n, model=model, seed=s, decim=decim,
-                  u_limits=u_limits) for s in seeds]
-    if not loops or not lanes_supported(loops[0]):
-        return [simulate(plant, lead, compensator, ref, model=model, edges=(a, b),
-                         noise_std=noise_std, u_limits=u_limits, seed=s, decim=decim,
-                         chunk=chunk, meta=m, extra_noise=extra, hold=hold, quant=quant,
-                         hysteresis=hysteresis) for s, m in zip(seeds, metas, strict=True)]
+    if not sets:
+        return []
+    prepared, runs = [], []  # runs: (set index, seed, meta)
+    for si, st in enumerate(sets):
+        seeds = [int(x) for x in st["seeds"]]
+        metas = st.get("metas")
+        metas = list(metas) if metas is not None else [None] * len(seeds)
+        if len(metas) != len(seeds):
+            raise ValueError("simulate_lanes: one meta per seed")
+        r, a, b, extra, hold_ = prepare_inputs(
+            plant, st["ref"], edges=st.get("edges"), noise_std=noise_std, decim=decim,
+            chunk=chunk, extra_noise=extra_noise, hold=hold, quant=quant,
+            hysteresis=hysteresis)
+        if prepared and len(r) != len(prepared[0][0]):
+            raise ValueError("simulate_lanes: the references of a call need one length")
+        prepared.append((r, a, b))
+        runs += [(si, sd, m) for sd, m in zip(seeds, metas, strict=True)]
+    n = len(prepared[0][0])
+    out = [[] for _ in sets]
+    if not runs:
+        return out
+    loops = [Loop(plant, lead, compensator, n, model=model, seed=sd, decim=decim,
+                  u_limits=u_limits) for _, sd, _ in runs]
+    if not lanes_supported(loops[0]):
+        for si, sd, m in runs:
+            r, a, b = prepared[si]
+            out[si].append(simulate(plant, lead, compensator, r, model=model, edges=(a, b),
+                                    noise_std=noise_std, u_limits=u_limits, seed=sd,
+                                    decim=decim, chunk=chunk, meta=m, extra_noise=extra,
+                                    hold=hold_, quant=quant, hysteresis=hysteresis))
+        return out
+    REF, A, B = (np.ascontiguousarray(np.stack([p[q] for p in prepared], axis=1))
+                 for q in range(3))
     width = lanes if lanes > 0 else len(loops)
     step = chunk if chunk else n
-    out = []
     for g0 in range(0, len(loops), width):
         group = loops[g0:g0 + width]
-        noise = np.ascontiguousarray(np.stack([loop_noise(lp, n, noise_std, extra)
-                                               for lp in group], axis=1))
-        lanes_ = Lanes(group)
+        grun = runs[g0:g0 + width]
+        if noise_std > 0 or extra is not None:
+            noise = np.ascontiguousarray(np.stack([loop_noise(lp, n, noise_std, extra)
+                                                   for lp in group], axis=1))
+        else:
+            noise = np.empty((0, len(group)))
+        lanes_ = Lanes(group, cols=[si for si, _, _ in grun])
         for k0 in range(0, n, step):
             k1 = min(n, k0 + step)
-            if not lanes_.advance(k0, ref[k0:k1], a[k0:k1], b[k0:k1], noise[k0:k1],
-                                  hold[k0:k1], quant, hysteresis):
+            if not lanes_.advance(k0, REF[k0:k1], A[k0:k1], B[k0:k1], noise[k0:k1],
+                                  hold_[k0:k1], quant, hysteresis):
                 break
-        for lp, m in zip(lanes_.finish(), metas[g0:g0 + width], strict=True):
-            out.append(lp.result(ref[::decim], m))
+        for lp, (si, _, m) in zip(lanes_.finish(), grun, strict=True):
+            out[si].append(lp.result(prepared[si][0][::decim], m))
     return out

@@ -192,36 +192,41 @@ def targets_table(results, scn) -> list[str]:
 
 
 def _long_task(task):
-    """The runs of one compensator x condition of the divergence check, every seed in
-    lanes (:mod:`nnbc.lanes`), in a worker initialised by :func:`experiments.init_worker`
-    (the pulse train is built once per worker)."""
-    from .lanes import simulate_lanes
+    """The runs of one compensator of the divergence check, for its conditions and every
+    seed, in lanes (:mod:`nnbc.lanes`; the conditions differ only in the zone edges), in a
+    worker initialised by :func:`experiments.init_worker` (the pulse train is built once
+    per worker).  Returns the runs' summaries, condition by condition."""
+    from .lanes import simulate_sets
     from .parallel import get_state, set_state
 
-    comp_name, cname, seeds, duration = task
+    comp_name, cnames, seeds, duration = task
     scn = get_state("scenario")
     key = f"pulse_train_{duration!r}"
     if get_state(key) is None:
         set_state(**{key: pulse_train(duration, scn.plant.ts)})
     t, ref = get_state(key)
-    cond = scn.conditions[cname]
-    res = simulate_lanes(scn.plant, scn.lead, scn.compensators[comp_name], ref, seeds,
-                         edges=cond.edges(scn.plant, t), decim=50,
-                         metas=[{"seed": s} for s in seeds])
-    return [r.summary() for r in res]
+    sets = [{"ref": ref, "edges": scn.conditions[c].edges(scn.plant, t), "seeds": seeds,
+             "metas": [{"seed": s} for s in seeds]} for c in cnames]
+    res = simulate_sets(scn.plant, scn.lead, scn.compensators[comp_name], sets, decim=50)
+    return [r.summary() for rs in res for r in rs]
 
 
 def long_plan(scn, seeds: int | None = None, duration: float = 60.0, plan=None):
     """``(plan, seeds, jobs)`` of the divergence check on a ``duration`` s repeated pulse
-    train (period 8 s): one deferred call per compensator x condition (all its seeds),
-    for :func:`parallel.run_jobs` on a pool initialised with
-    :func:`experiments.init_worker`."""
+    train (period 8 s): one deferred call per compensator (consecutive entries of the
+    plan; all their conditions and seeds), for :func:`parallel.run_jobs` on a pool
+    initialised with :func:`experiments.init_worker`."""
     seeds = scn.seeds if seeds is None else seeds
     plan = plan or ([(BEST, c) for c in scn.conditions] + [(SIGMA, c) for c in scn.conditions]
                     + [(PAPER, "nominal")])
     plan = [(c, n) for c, n in plan if c in scn.compensators and n in scn.conditions]
-    jobs = [("nnbc.nnreport", "_long_task", ((c, n, list(range(seeds)), duration),), {})
-            for c, n in plan]
+    jobs = []
+    for comp, cname in plan:
+        if jobs and jobs[-1][2][0][0] == comp:
+            jobs[-1][2][0][1].append(cname)
+        else:
+            jobs.append(("nnbc.nnreport", "_long_task",
+                         ((comp, [cname], list(range(seeds)), duration),), {}))
     return plan, seeds, jobs
 
 
