@@ -383,6 +383,23 @@ def _reset(i, ls, W, Wi):
         Wi[j, i] = 0.0
 
 
+#: Logged samples per block of :func:`closed_loop_lanes` (see :func:`_flush`).
+LOG_BLOCK = 256
+
+
+@njit(cache=True, error_model="numpy")
+def _flush(blk, m, j, log_y, log_r, log_u, log_d):
+    """Copy ``m`` samples of the sample-major block into columns ``j ..`` of the
+    lane-major logs."""
+    for i in range(blk.shape[2]):
+        for t in range(m):
+            log_y[i, j + t] = blk[t, 0, i]
+            log_r[i, j + t] = blk[t, 1, i]
+            log_u[i, j + t] = blk[t, 2, i]
+            log_d[i, j + t, 0] = blk[t, 3, i]
+            log_d[i, j + t, 1] = blk[t, 4, i]
+
+
 @njit(cache=True, error_model="numpy")
 def closed_loop_lanes(ref, a, b, col, noise, hold, quant, hyst, hs,
                       num, den, out_par, z,
@@ -490,7 +507,9 @@ def closed_loop_lanes(ref, a, b, col, noise, hold, quant, hyst, hs,
     ac = np.empty((4, nb))
     none = np.empty(0)
     left = 0
-    j = j0
+    j = j0   # next column of the logs
+    jb = 0   # samples in the block
+    blk = np.empty((LOG_BLOCK, 5, nb))
     for k in range(n):
         if n_alive == 0:
             break
@@ -613,15 +632,22 @@ def closed_loop_lanes(ref, a, b, col, noise, hold, quant, hyst, hs,
         for i in range(nb):
             cnt[i] += 1.0
         if left == 0:
+            # logged samples go to a sample-major block first (contiguous stores), which
+            # is copied into the lane-major logs every LOG_BLOCK samples
             for i in range(nb):
-                log_y[i, j] = y[i]
-                log_r[i, j] = r[i]
-                log_u[i, j] = u[i]
-                log_d[i, j, 0] = dg0[i]
-                log_d[i, j, 1] = dg1[i]
-            j += 1
+                blk[jb, 0, i] = y[i]
+                blk[jb, 1, i] = r[i]
+                blk[jb, 2, i] = u[i]
+                blk[jb, 3, i] = dg0[i]
+                blk[jb, 4, i] = dg1[i]
+            jb += 1
+            if jb == LOG_BLOCK:
+                _flush(blk, jb, j, log_y, log_r, log_u, log_d)
+                j += jb
+                jb = 0
             left = decim
         left -= 1
+    _flush(blk, jb, j, log_y, log_r, log_u, log_d)
     for i in range(nb):
         if alive[i]:
             _store(i, ls, W, Wi, sg, sgi, z, lz, hs, acc, cs, n1, n2, started)
