@@ -85,7 +85,7 @@ def _combine4(ac, out):
         out[i] = (ac[0, i] + ac[1, i]) + (ac[2, i] + ac[3, i])
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
 def _layer1_dot(p, ow, ob, xn, out, w, n, mode, ac, res):
     """``out[j] = tanh(p[ow + j] xn + p[ob + j])`` for every lane and, in the same pass,
     ``res = nn._dot(w, out)`` (row ``j`` goes to partial sum ``j % 4``, the rows after
@@ -113,7 +113,7 @@ def _layer1_dot(p, ow, ob, xn, out, w, n, mode, ac, res):
     _combine4(ac, res)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
 def _layer2_dot(p, ow1, ow2, ob, x1, x2, out, w, n, mode, ac, res):
     """:func:`_layer1_dot` for the two-input layer of NN2."""
     nb = x1.shape[0]
@@ -139,7 +139,7 @@ def _layer2_dot(p, ow1, ow2, ob, x1, x2, out, w, n, mode, ac, res):
     _combine4(ac, res)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
 def _sq_dot(x, n, ac, res):
     """``res = nn._dot(x, x)`` over rows ``j < n`` (per lane)."""
     nb = res.shape[0]
@@ -153,7 +153,7 @@ def _sq_dot(x, n, ac, res):
     _combine4(ac, res)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
 def _update_norm(w, sig, c, lk, lconst, ts, n, ac, res):
     """The elementwise law ``w[j] <- w[j] + ts (c sig[j] - l w[j])`` (``l = lk`` per lane,
     or the constant ``lconst`` if ``lk`` is empty) and, in the same pass, the squared
