@@ -29,8 +29,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _loops  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
-#: seeds per lane group in the lanes timing (the built-in scenario's seed count)
-LANES = 20
+#: lanes per call in the lanes timing: the built-in scenario's 20 seeds, and its 3
+#: conditions x 20 seeds (what the scenario runner puts in one call)
+LANES = (20, 60)
 
 SWEEP_SPEC = """
 base = "paper"
@@ -74,22 +75,22 @@ def bench_loops(scn, quick):
              for name in names}
     times = {name: [] for name in names}
     lane_names = [n for n in nn if scn.compensators[n].tanh == "fast"]
-    ltimes = {name: [] for name in lane_names}
+    ltimes = {(name, w): [] for name in lane_names for w in LANES}
     for _ in range(reps):
         for name in names:
             times[name] += _loops.time_kernel(scn, comps[name], steps[name], 1)
-        for name in lane_names:
-            ltimes[name] += _loops.time_lanes(scn, comps[name], steps[name], 1, LANES)
+        for name, w in ltimes:
+            ltimes[name, w] += _loops.time_lanes(scn, comps[name], steps[name], 1, w)
     rows = {}
     for name, ts in times.items():
         rows[name] = {"ns_per_step": statistics.median(ts) * 1e9,
                       "ns_per_step_min": min(ts) * 1e9, "repeats": reps,
                       "steps_per_repeat": steps[name]}
-    for name, ts in ltimes.items():
+    for (name, w), ts in ltimes.items():
         lns = statistics.median(ts) * 1e9
-        rows[name].update({"lanes": LANES, "lanes_ns_per_lane_step": lns,
-                           "lanes_ns_per_lane_step_min": min(ts) * 1e9,
-                           "ratio_lanes": rows[name]["ns_per_step"] / lns})
+        rows[name].setdefault("lanes", {})[str(w)] = {
+            "ns_per_lane_step": lns, "ns_per_lane_step_min": min(ts) * 1e9,
+            "ratio_single": rows[name]["ns_per_step"] / lns}
     unc = _loops.time_uncompiled(names, 300 if quick else 1000)
     for name, ts in unc.items():
         u = statistics.median(ts) * 1e9
@@ -200,13 +201,14 @@ def print_table(res):
             print(f"{name:24s} {r['ns_per_step']:9.1f} {r['ns_per_step_min']:8.1f} "
                   f"{r['real_time_factor']:12.0f} {r.get('ratio_uncompiled', float('nan')):13.0f} "
                   f"{(f'{pc:.0f}' if pc else '-'):>17s}")
-        lanes = {k: r for k, r in res["loops"].items() if "lanes_ns_per_lane_step" in r}
+        lanes = {k: r["lanes"] for k, r in res["loops"].items() if "lanes" in r}
         if lanes:
-            print(f"\n{'lanes (seeds together)':24s} {'ns/lane-step':>12s} {'min':>8s} "
-                  f"{'x single run':>13s}")
-            for name, r in lanes.items():
-                print(f"{name + ' x' + str(r['lanes']):24s} {r['lanes_ns_per_lane_step']:12.1f} "
-                      f"{r['lanes_ns_per_lane_step_min']:8.1f} {r['ratio_lanes']:13.2f}")
+            print(f"\n{'lanes (runs together)':24s} {'lanes':>5s} {'ns/lane-step':>12s} "
+                  f"{'min':>8s} {'x single run':>13s}")
+            for name, by_w in lanes.items():
+                for w, r in by_w.items():
+                    print(f"{name:24s} {w:>5s} {r['ns_per_lane_step']:12.1f} "
+                          f"{r['ns_per_lane_step_min']:8.1f} {r['ratio_single']:13.2f}")
     if "sweep" in res:
         s = res["sweep"]
         print(f"\nsweep: 1 worker {s['workers_1']['runs_per_second']:.2f} runs/s, "
