@@ -156,6 +156,11 @@ def bench_memory(names, steps):
 
     out = {}
     for name in names:
+        # first a short run in its own process, so that the kernels are in the on-disk
+        # cache: compiling them (LLVM) would add ~120 MB to the measured process's peak
+        subprocess.run([sys.executable, "-c", _MEMORY, name, "20000"],
+                       env=dict(os.environ, PYTHONPATH=str(_loops.SRC)),
+                       capture_output=True, text=True, check=True, timeout=3600)
         p = subprocess.run([sys.executable, "-c", _MEMORY, name, str(steps)],
                            env=dict(os.environ, PYTHONPATH=str(_loops.SRC)),
                            capture_output=True, text=True, check=True, timeout=3600)

@@ -58,7 +58,8 @@ def test_lanes_equal_single_runs_with_every_disturbance(scn, cls):
     comp = cls()
     seeds = [0, 3, 5, 11, 12]
     metas = [{"seed": s, "k": i} for i, s in enumerate(seeds)]
-    lanes = simulate_lanes(scn.plant, scn.lead, comp, ref, seeds, metas=metas, decim=7, **kw)
+    lanes = simulate_lanes(scn.plant, scn.lead, comp, ref, seeds, metas=metas, decim=7,
+                           min_lanes=1, **kw)
     for s, m, got in zip(seeds, metas, lanes, strict=True):
         assert_same(got, simulate(scn.plant, scn.lead, comp, ref, seed=s, meta=m, decim=7,
                                   **kw))
@@ -74,7 +75,7 @@ def test_lanes_faults_freeze_each_lane_at_its_own_sample(scn):
     single = [simulate(scn.plant, scn.lead, comp, ref, seed=s) for s in seeds]
     times = {r.fault_time for r in single}
     assert len(times) >= 3 and any(r.fault for r in single)  # the test exercises the freeze
-    lanes = simulate_lanes(scn.plant, scn.lead, comp, ref, seeds, chunk=2500)
+    lanes = simulate_lanes(scn.plant, scn.lead, comp, ref, seeds, chunk=2500, min_lanes=1)
     for a, b in zip(lanes, single, strict=True):
         assert_same(a, b)
 
@@ -83,10 +84,10 @@ def test_lanes_chunked_and_grouped_equal_one_call(scn):
     ts = scn.plant.ts
     t, ref = _ref(0.9, ts)
     comp = NNTracking()
-    one = simulate_lanes(scn.plant, scn.lead, comp, ref, range(6))
+    one = simulate_lanes(scn.plant, scn.lead, comp, ref, range(6), min_lanes=1)
     for chunk, width in ((1000, 0), (3000, 4), (0, 1)):
         other = simulate_lanes(scn.plant, scn.lead, comp, ref, range(6), chunk=chunk,
-                               lanes=width)
+                               lanes=width, min_lanes=1)
         for a, b in zip(one, other, strict=True):
             assert_same(a, b)
 
@@ -101,7 +102,7 @@ def test_lanes_tanh_paths(scn):
     flags = {lp_.cp[22] for lp_ in lp}  # nn.P_SMALL
     assert flags == {0.0, 1.0}          # a mix: the lanes must fall back to the general tanh
     for comp in (wide, NNTracking(tanh="libm")):
-        got = simulate_lanes(scn.plant, scn.lead, comp, ref, range(8))
+        got = simulate_lanes(scn.plant, scn.lead, comp, ref, range(8), min_lanes=1)
         for s, g in enumerate(got):
             assert_same(g, simulate(scn.plant, scn.lead, comp, ref, seed=s))
 
@@ -110,7 +111,7 @@ def test_lanes_fallback_for_other_compensators(scn):
     ts = scn.plant.ts
     t, ref = _ref(0.3, ts)
     for comp in (ConstantBias(), AdaptiveInverse()):
-        got = simulate_lanes(scn.plant, scn.lead, comp, ref, [0, 1])
+        got = simulate_lanes(scn.plant, scn.lead, comp, ref, [0, 1], min_lanes=1)
         for s, g in enumerate(got):
             assert_same(g, simulate(scn.plant, scn.lead, comp, ref, seed=s))
 
@@ -139,7 +140,7 @@ def test_lanes_uncompiled_agree(scn, tmp_path):
         "from nnbc.lanes import simulate_lanes\n"
         "s = default(); ref = np.r_[np.zeros(50), np.ones(250)]\n"
         "out = [r.u for c in (NNSelmicLewis(), NNTrackingSigma())\n"
-        "       for r in simulate_lanes(s.plant, s.lead, c, ref, [0, 1, 2])]\n"
+        "       for r in simulate_lanes(s.plant, s.lead, c, ref, [0, 1, 2], min_lanes=1)]\n"
         "np.save(sys.argv[1], np.array(out))\n")
     f = tmp_path / "u.npy"
     subprocess.run([sys.executable, "-c", code, str(f)], check=True,
@@ -157,20 +158,19 @@ def test_run_scenario_groups_equal_run_case(scn):
     import dataclasses
 
     from nnbc.experiments import run_case, run_scenario
-
     from nnbc.scenario import Condition
 
     conds = {"nominal": scn.conditions["nominal"],
              "bias-offset-plus": scn.conditions["bias-offset-plus"],
              "noisy": Condition("noisy", 0.01, {"noise_std": 1e-3})}  # cannot share lanes
     small = dataclasses.replace(
-        scn, seeds=3, conditions=conds,
+        scn, seeds=6, conditions=conds,
         experiments={"pulse": dataclasses.replace(scn.experiments["pulse"], duration=0.6)},
         compensators={k: scn.compensators[k] for k in ("constant-bias", "nn-tracking")})
     got = run_scenario(small, progress=False)
     cases = [(c, e, p, s) for c in small.conditions for e in small.experiments
              for p, comp in small.compensators.items() for s in small.seeds_for(comp)]
-    assert len(got) == len(cases) == 12
+    assert len(got) == len(cases) == 21  # nominal + plus: 12 NN lanes; noisy: one by one
     for case, g in zip(cases, got, strict=True):
         assert_same(g, run_case(small, *case))
 
@@ -188,7 +188,8 @@ def test_sets_with_their_own_edges_share_lanes(scn):
             {"ref": ref, "edges": (a0 + 0.05, b0 + 0.05), "seeds": [2], "metas": [{"x": 1}]},
             {"ref": 0.5 * ref, "edges": (a0 - ramp, b0 - ramp), "seeds": [0, 4, 5]}]
     comp = NNTracking()
-    got = simulate_sets(scn.plant, scn.lead, comp, sets, decim=3, noise_std=1e-3, lanes=4)
+    got = simulate_sets(scn.plant, scn.lead, comp, sets, decim=3, noise_std=1e-3, lanes=4,
+                        min_lanes=1)
     assert [len(g) for g in got] == [2, 1, 3]
     for st, res in zip(sets, got, strict=True):
         metas = st.get("metas") or [None] * len(st["seeds"])
@@ -197,3 +198,16 @@ def test_sets_with_their_own_edges_share_lanes(scn):
                                     seed=s, meta=m, decim=3, noise_std=1e-3))
     with pytest.raises(ValueError, match="one length"):
         simulate_sets(scn.plant, scn.lead, comp, [sets[0], {"ref": ref[:-5], "seeds": [0]}])
+
+
+def test_few_runs_go_one_by_one(scn, monkeypatch):
+    """Below MIN_LANES runs the lanes kernel is not used (it would be slower)."""
+    import nnbc.lanes as lanes_mod
+
+    calls = []
+    monkeypatch.setattr(lanes_mod, "Lanes", lambda *a, **k: calls.append(1) or 1 / 0)
+    t, ref = _ref(0.2, scn.plant.ts)
+    got = simulate_lanes(scn.plant, scn.lead, NNTracking(), ref, range(lanes_mod.MIN_LANES - 1))
+    assert not calls and len(got) == lanes_mod.MIN_LANES - 1
+    with pytest.raises(ZeroDivisionError):
+        simulate_lanes(scn.plant, scn.lead, NNTracking(), ref, range(lanes_mod.MIN_LANES))

@@ -95,3 +95,24 @@ def test_streamed_flight_run_equals_simulate():
         for k in ("y", "r", "u", "diag"):
             assert np.array_equal(getattr(a, k), getattr(b, k)), (comp, k)
         assert a.metrics == b.metrics
+
+
+def test_streamed_flight_seeds_in_lanes_equal_single_streamed_runs():
+    """The flight study's NN seeds run in lanes: each equals its own streamed run (and
+    the classical compensators fall back to one run per seed)."""
+    from nnbc.scenario import default
+
+    scn = default()
+    t, ref, _ = robustness.flight_reference(0.8, scn.plant.ts, seed=3)
+    vals = dict(robustness.FLIGHT_CONDITION, temperature_ramp_end=0.6, hysteresis=0.02,
+                quantization=0.001, u_min=-1.0, u_max=2.4, creep_rate=0.01)
+    for comp in ("nn-tracking-sigma", "nn-selmic-lewis", "constant-bias"):
+        c = compensators.make_compensator(comp)
+        got = robustness.simulate_streamed_seeds(scn.plant, scn.lead, c, ref, vals, [0, 2, 7],
+                                                 decim=10, chunk=1234, min_lanes=1)
+        for s, g in zip([0, 2, 7], got, strict=True):
+            w = robustness.simulate_streamed(scn.plant, scn.lead, c, ref, vals, seed=s,
+                                             decim=10, chunk=1234)
+            for k in ("y", "r", "u", "diag"):
+                assert np.array_equal(getattr(g, k), getattr(w, k)), (comp, s, k)
+            assert (g.metrics, g.fault) == (w.metrics, w.fault)

@@ -1,26 +1,36 @@
-"""Many NN runs in lockstep: one compiled loop over ``B`` lanes (seeds), SIMD across them.
+"""Many NN runs in lockstep: one compiled loop over ``B`` lanes (runs), SIMD across them.
 
-Why: a single NN trajectory is a chain of short dependent steps (20 + 24 hidden units,
-then a dot product, then the other network, then the updates); the CPU's vector units
-stay half idle.  Runs that differ only in their seed (random initial weights, noise)
-share the reference, the dead-zone edges, the lead and the NN's options, so ``B`` of
-them can advance together: every per-sample operation becomes a loop over the lanes,
-which LLVM vectorises (4 or 8 lanes per instruction) without reductions across lanes.
+Why: a single NN trajectory is latency-bound, a chain of short dependent steps per
+sample (20 + 24 hidden units, a dot product, the other network, the updates, the
+plant); the CPU's vector units stay mostly idle (docs/performance.md).  Runs that differ
+only in their seed (random initial weights, noise), and possibly in their reference and
+true zone edges, share everything else, so ``B`` of them can advance together: every
+per-sample operation becomes a loop over the lanes, which LLVM vectorises without
+reductions across lanes.  :func:`simulate_lanes` runs the seeds of one run,
+:func:`simulate_sets` several references / zone conditions at once (the scenario runner
+puts a compensator's conditions in one call).
 
 Bit for bit: every lane performs exactly the floating-point operations of
-:func:`kernel.closed_loop` with :func:`nn.nn_step`, in the same order, so each lane's
-result equals the single run of its seed (tests/test_lanes.py checks every field).  The
-one intended difference in the instruction stream: if any lane's initial weights are
-outside ``fasttanh.SMALL`` the lanes all use the general fast tanh, which gives the same
-bits as the rational branch where that applies.
+:func:`kernel.closed_loop` with :func:`nn.nn_step`, in the same order (the dot products
+keep ``nn._dot``'s four partial sums), so each lane's result equals the single run of its
+seed (tests/test_lanes.py checks every field).  The one intended difference in the
+instruction stream: if any lane's initial weights are outside ``fasttanh.SMALL`` the
+lanes all use the general fast tanh, which gives the same bits as the rational branch
+where that applies.
 
 A lane that faults (diverged weights, non-finite command) is frozen: its states at the
 fault are stored (the same states the single run returns) and its working copy is reset
 to zeros, so it computes harmless numbers until the call ends; it never restarts.
 
+How the loops are written so that they vectorise: every per-lane state component is its
+own array (LLVM does not vectorise a loop that writes one row of a 2-D array and reads
+another at a run-time offset), each inner loop touches few arrays (each pair needs a
+run-time overlap check), and each dot product is accumulated in the pass that produces
+its operands.
+
 Only the NN compensators with the paper's plant structure (continuous dead zone, order-4
-linear block, quadratic output) run in lanes; :func:`simulate_lanes` runs anything else
-seed by seed with :func:`simulate.simulate` (same results, no speed-up).
+linear block, quadratic output) run in lanes; anything else runs run by run with
+:func:`simulate.simulate` (same results, no speed-up).
 """
 
 from __future__ import annotations
@@ -383,6 +393,23 @@ def _reset(i, ls, W, Wi):
         Wi[j, i] = 0.0
 
 
+@njit(cache=True, error_model="numpy")
+def _stop(i, code, k, alive, fault, kstop, ls, W, Wi, sg, sgi, z, lz, hs, acc, cs, n1, n2,
+          started):
+    """Lane ``i`` stopped at sample ``k`` with fault ``code``: if it was running, store its
+    states (those at the fault) and mark it; in any case make its working state harmless.
+    Returns 1 if it was running, else 0."""
+    lost = 0
+    if alive[i]:
+        fault[i] = code
+        kstop[i] = k
+        _store(i, ls, W, Wi, sg, sgi, z, lz, hs, acc, cs, n1, n2, started)
+        alive[i] = False
+        lost = 1
+    _reset(i, ls, W, Wi)
+    return lost
+
+
 #: Logged samples per block of :func:`closed_loop_lanes` (see :func:`_flush`).
 LOG_BLOCK = 256
 
@@ -521,13 +548,8 @@ def closed_loop_lanes(ref, a, b, col, noise, hold, quant, hyst, hs,
         if nbad:
             for i in range(nb):
                 if not np.isfinite(y[i]):
-                    if alive[i]:
-                        fault[i] = FAULT_POSITION
-                        kstop[i] = k
-                        _store(i, ls, W, Wi, sg, sgi, z, lz, hs, acc, cs, n1, n2, started)
-                        alive[i] = False
-                        n_alive -= 1
-                    _reset(i, ls, W, Wi)
+                    n_alive -= _stop(i, FAULT_POSITION, k, alive, fault, kstop, ls, W, Wi, sg,
+                                     sgi, z, lz, hs, acc, cs, n1, n2, started)
                     y[i] = 0.0
             if n_alive == 0:
                 break
@@ -568,13 +590,9 @@ def closed_loop_lanes(ref, a, b, col, noise, hold, quant, hyst, hs,
         if nbad:
             for i in range(nb):
                 if cf[i] != FAULT_NONE or not np.isfinite(u[i]):
-                    if alive[i]:
-                        fault[i] = cf[i] if cf[i] != FAULT_NONE else FAULT_COMMAND
-                        kstop[i] = k
-                        _store(i, ls, W, Wi, sg, sgi, z, lz, hs, acc, cs, n1, n2, started)
-                        alive[i] = False
-                        n_alive -= 1
-                    _reset(i, ls, W, Wi)
+                    code = cf[i] if cf[i] != FAULT_NONE else FAULT_COMMAND
+                    n_alive -= _stop(i, code, k, alive, fault, kstop, ls, W, Wi, sg, sgi, z,
+                                     lz, hs, acc, cs, n1, n2, started)
                     u[i] = 0.0
             if n_alive == 0:
                 break
@@ -652,6 +670,11 @@ def closed_loop_lanes(ref, a, b, col, noise, hold, quant, hyst, hs,
         if alive[i]:
             _store(i, ls, W, Wi, sg, sgi, z, lz, hs, acc, cs, n1, n2, started)
     return started
+
+
+#: Fewer runs than this go one by one: the lane loops' per-sample overhead (~1 us) makes
+#: lanes slower than the single-run kernel below about a dozen lanes (docs/performance.md).
+MIN_LANES = 12
 
 
 def lanes_supported(loop) -> bool:
@@ -761,22 +784,24 @@ class Lanes:
 def simulate_lanes(plant, lead, compensator, ref, seeds, *, model=None, edges=None,
                    noise_std: float = 0.0, u_limits=None, decim: int = 1, chunk: int = 0,
                    metas=None, extra_noise=None, hold=None, quant: float = 0.0,
-                   hysteresis: float = 0.0, lanes: int = 0) -> list:
+                   hysteresis: float = 0.0, lanes: int = 0,
+                   min_lanes: int = MIN_LANES) -> list:
     """``[simulate(..., seed=s) for s in seeds]``, the same results bit for bit, with the
     runs advanced together in lanes when the compensator allows it (see the module
     docstring).  ``metas``: one meta dict per seed (optional); ``lanes``: the most runs
-    per lane group (0: all seeds at once)."""
+    per lane group (0: all seeds at once).  Fewer than ``min_lanes`` runs (per group) run
+    one by one."""
     return simulate_sets(plant, lead, compensator,
                          [{"ref": ref, "edges": edges, "seeds": seeds, "metas": metas}],
                          model=model, noise_std=noise_std, u_limits=u_limits, decim=decim,
                          chunk=chunk, extra_noise=extra_noise, hold=hold, quant=quant,
-                         hysteresis=hysteresis, lanes=lanes)[0]
+                         hysteresis=hysteresis, lanes=lanes, min_lanes=min_lanes)[0]
 
 
 def simulate_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0.0,
                   u_limits=None, decim: int = 1, chunk: int = 0, extra_noise=None,
                   hold=None, quant: float = 0.0, hysteresis: float = 0.0,
-                  lanes: int = 0) -> list:
+                  lanes: int = 0, min_lanes: int = MIN_LANES) -> list:
     """Several :func:`simulate_lanes` at once, in the same lanes: ``sets`` is a list of
     ``{"ref": ..., "edges": ..., "seeds": [...], "metas": [...] or None}`` (references of
     one length; each set its own reference and true zone edges, e.g. the conditions of a
@@ -808,7 +833,8 @@ def simulate_sets(plant, lead, compensator, sets, *, model=None, noise_std: floa
         return out
     loops = [Loop(plant, lead, compensator, n, model=model, seed=sd, decim=decim,
                   u_limits=u_limits) for _, sd, _ in runs]
-    if not lanes_supported(loops[0]):
+    width = lanes if lanes > 0 else len(loops)
+    if not lanes_supported(loops[0]) or min(width, len(loops)) < min_lanes:
         for si, sd, m in runs:
             r, a, b = prepared[si]
             out[si].append(simulate(plant, lead, compensator, r, model=model, edges=(a, b),
@@ -818,7 +844,6 @@ def simulate_sets(plant, lead, compensator, sets, *, model=None, noise_std: floa
         return out
     REF, A, B = (np.ascontiguousarray(np.stack([p[q] for p in prepared], axis=1))
                  for q in range(3))
-    width = lanes if lanes > 0 else len(loops)
     step = chunk if chunk else n
     for g0 in range(0, len(loops), width):
         group = loops[g0:g0 + width]

@@ -86,15 +86,17 @@ def base_scenario(seeds: int, conditions: dict, experiments: dict):
                  source="<robustness study>")
 
 
-def _run(scn, comps, cname, ename, pname, seed, decim=1):
-    """One case of ``scn`` with compensator ``comps[pname]`` (it need not be in the
-    scenario's own table)."""
+def _run_conditions(scn, comps, ename, pname, cond_seeds, decim=1):
+    """The runs of ``scn`` with compensator ``comps[pname]`` (it need not be in the
+    scenario's own table) for each ``(condition, seeds)``: one list per entry
+    (:func:`experiments.run_conditions`: conditions that differ only in the zone edges
+    share lanes)."""
     from dataclasses import replace
 
-    from .experiments import run_case
+    from .experiments import run_conditions
 
     scn2 = replace(scn, compensators={pname: comps[pname]})
-    return run_case(scn2, cname, ename, pname, seed, decim=decim)
+    return run_conditions(scn2, ename, pname, cond_seeds, decim=decim)
 
 
 def _stats(vals):
@@ -110,10 +112,13 @@ def offset_sweep(comps, seeds: int, offsets, prog: Progress):
     scn = base_scenario(seeds, conds, {"pulse": {"kind": "pulse"}})
     runs, rows = [], []
     for pname, comp in comps.items():
+        seeds = scn.seeds_for(comp)
+        # every offset and seed of a compensator in one call (NN: in lanes)
+        grouped = _run_conditions(scn, comps, "pulse", pname,
+                                  [(f"offset{i}", seeds) for i in range(len(offsets))])
         for i, off in enumerate(offsets):
             recs = []
-            for seed in scn.seeds_for(comp):
-                res = _run(scn, comps, f"offset{i}", "pulse", pname, seed)
+            for seed, res in zip(seeds, grouped[i], strict=True):
                 prog.tick(f"offset {off:+.3f}, {pname}, seed {seed}")
                 rec = {"compensator": pname, "offset": float(off), "seed": seed,
                        "diverged": res.diverged, "cause": res.cause,
@@ -159,11 +164,15 @@ def pressure_recovery(comps, seeds: int, prog: Progress):
     scn = base_scenario(seeds, conds, exps)
     rows, traces = [], {}
     for pname, comp in comps.items():
+        seeds = scn.seeds_for(comp)
+        # every pressure condition and seed of a compensator and step in one call
+        grouped = {ename: dict(zip(PRESSURE_STEPS, _run_conditions(
+            scn, comps, ename, pname, [(c, seeds) for c in PRESSURE_STEPS]), strict=True))
+            for ename in exps}
         for cname, p in PRESSURE_STEPS.items():
             for ename in exps:
                 recs = []
-                for seed in scn.seeds_for(comp):
-                    res = _run(scn, comps, cname, ename, pname, seed)
+                for seed, res in zip(seeds, grouped[ename][cname], strict=True):
                     prog.tick(f"pressure {p:.0%}, {ename}, {pname}, seed {seed}")
                     if res.diverged:
                         recs.append({"diverged": True})
@@ -259,6 +268,52 @@ def simulate_streamed(plant, lead, comp, ref, vals: dict, *, seed: int = 0, deci
     return loop.result(ref[::decim], meta)
 
 
+def simulate_streamed_seeds(plant, lead, comp, ref, vals: dict, seeds, *, decim: int = 1,
+                            chunk: int = 500_000, metas=None, min_lanes=None) -> list:
+    """``[simulate_streamed(..., seed=s) for s in seeds]``, bit for bit, with the seeds in
+    lanes (:mod:`nnbc.lanes`) when the compensator allows it and there are at least
+    ``min_lanes`` (default ``lanes.MIN_LANES``) of them."""
+    from .lanes import MIN_LANES, Lanes, lanes_supported
+    from .simulate import Loop
+
+    seeds = [int(x) for x in seeds]
+    metas = list(metas) if metas is not None else [None] * len(seeds)
+    if "dropout_ms" in vals or "spike_amplitude" in vals:
+        raise ValueError("simulate_streamed: dropout and spikes are not streamed")
+    ref = np.ascontiguousarray(ref, dtype=np.float64)
+    n = len(ref)
+    ts = plant.ts
+    probe, _ = env.condition_inputs(vals, plant, np.arange(2) * ts)
+    loops = [Loop(plant, lead, comp, n, seed=sd, decim=decim, u_limits=probe["u_limits"])
+             for sd in seeds]
+    if len(loops) < (MIN_LANES if min_lanes is None else min_lanes) or not lanes_supported(
+            loops[0]):
+        return [simulate_streamed(plant, lead, comp, ref, vals, seed=sd, decim=decim,
+                                  chunk=chunk, meta=m) for sd, m in zip(seeds, metas,
+                                                                        strict=True)]
+    chunk = max(decim, chunk - chunk % decim)
+    noise_std, quant, hyst = probe["noise_std"], probe["quant"], probe["hysteresis"]
+    a0, b0 = plant.edges
+    lanes = Lanes(loops)
+    t_end = (n - 1) * ts
+    for k0 in range(0, n, chunk):
+        k1 = min(n, k0 + chunk)
+        t = np.arange(k0, k1) * ts
+        shift = env.zone_shift(vals, np.concatenate([t, [t_end]]))
+        shift = shift[:-1] if np.ndim(shift) else shift
+        a = np.ascontiguousarray(np.broadcast_to(a0 + shift, t.shape))
+        b = np.ascontiguousarray(np.broadcast_to(b0 + shift, t.shape))
+        if noise_std > 0:
+            noise = np.ascontiguousarray(np.stack(
+                [lp.rng_noise.standard_normal(k1 - k0) * noise_std for lp in loops], axis=1))
+        else:
+            noise = np.empty((0, len(loops)))
+        hold = np.zeros(k1 - k0, dtype=np.bool_)
+        if not lanes.advance(k0, ref[k0:k1], a, b, noise, hold, quant, hyst):
+            break
+    return [lp.result(ref[::decim], m) for lp, m in zip(lanes.finish(), metas, strict=True)]
+
+
 FLIGHT_CONDITION = {"temperature": 20.0, "temperature_end": 110.0,
                     "temperature_ramp_start": 0.0, "noise_std": 0.001}
 
@@ -281,10 +336,12 @@ def flight(comps, seeds: int, duration: float, prog: Progress):
     shift = np.broadcast_to(env.zone_shift(vals, t_log), t_log.shape)
     rows, traces = [], {}
     for pname, comp in comps.items():
-        for seed in scn.seeds_for(comp):
-            res = simulate_streamed(scn.plant, scn.lead, comp, ref, vals, seed=seed,
-                                    decim=FLIGHT_DECIM,
-                                    meta={"compensator": pname, "events": events})
+        seeds = scn.seeds_for(comp)
+        results = simulate_streamed_seeds(
+            scn.plant, scn.lead, comp, ref, vals, seeds, decim=FLIGHT_DECIM,
+            metas=[{"compensator": pname, "events": events} for _ in seeds])
+        for i, seed in enumerate(seeds):
+            res, results[i] = results[i], None  # free each run's traces once read
             prog.tick(f"flight {duration:g} s, {pname}, seed {seed}")
             row = {"compensator": pname, "seed": seed, "diverged": res.diverged,
                    "cause": res.cause, "fault_time": res.fault_time}
