@@ -139,6 +139,9 @@ def time_python_control(scn, n: int, repeats: int = 1) -> list[float]:
     from nnbc.pyctrl import python_control_loop
 
     ref = paper_reference(n, scn.plant.ts)
+    # import python-control and build its objects once outside the timing (nnbc imports
+    # it lazily, so the first call would include the import)
+    python_control_loop(scn.plant, scn.lead, scn.plant.null_bias, ref[:20])
     out = []
     for _ in range(repeats):
         t0 = time.perf_counter()

@@ -52,12 +52,22 @@ scn = scenario.default()
 comp = scn.compensators[sys.argv[1]]
 n = int(sys.argv[2])
 f = lambda t: np.where((t % 4.0) < 2.0, 1.0, -1.0) * ((t % 2.0) > 0.5)
+def hwm():
+    # peak RSS of this process: VmHWM (Linux); ru_maxrss survives exec, so a child of a
+    # large parent (the benchmark itself) would report the parent's peak
+    try:
+        for line in open("/proc/self/status"):
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 run_long(scn.plant, scn.lead, comp, f, 20000, decim=1000)  # load the kernels
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+base = hwm()
 t0 = time.perf_counter()
 r = run_long(scn.plant, scn.lead, comp, f, n, decim=1000)
 dt = time.perf_counter() - t0
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+peak = hwm()
 print(json.dumps({"steps": n, "seconds": dt, "rss_before_mb": base, "peak_rss_mb": peak,
                   "run_mb": peak - base, "diverged": bool(r.diverged),
                   "iae": r.metrics.get("iae")}))
