@@ -92,17 +92,25 @@ def test_lanes_chunked_and_grouped_equal_one_call(scn):
             assert_same(a, b)
 
 
-def test_lanes_tanh_paths(scn):
-    """Lanes whose initial weights leave the small-argument range make every lane take
-    the general fast tanh (same bits); the C library's tanh too."""
+def test_lanes_tanh_paths(scn, monkeypatch):
+    """Runs whose initial weights leave the rational tanh's range, or that use the C
+    library's tanh, go through the single-run kernel; in a mix the others still share
+    lanes, and every result lands in its place."""
+    import nnbc.lanes as lanes_mod
+
     ts = scn.plant.ts
     t, ref = _ref(0.5, ts)
     wide = NNTracking(v_range=0.25, v0_range=0.25)
     lp = [Loop(scn.plant, scn.lead, wide, len(ref), seed=s) for s in range(8)]
-    flags = {lp_.cp[22] for lp_ in lp}  # nn.P_SMALL
-    assert flags == {0.0, 1.0}          # a mix: the lanes must fall back to the general tanh
-    for comp in (wide, NNTracking(tanh="libm")):
+    small = [bool(x.cp[22]) for x in lp]  # nn.P_SMALL
+    assert any(small) and not all(small)  # a mix
+    sizes = []
+    real = lanes_mod.Lanes
+    monkeypatch.setattr(lanes_mod, "Lanes", lambda g, **k: sizes.append(len(g)) or real(g, **k))
+    for comp, want in ((wide, [sum(small)]), (NNTracking(tanh="libm"), [])):
+        sizes.clear()
         got = simulate_lanes(scn.plant, scn.lead, comp, ref, range(8), min_lanes=1)
+        assert sizes == want
         for s, g in enumerate(got):
             assert_same(g, simulate(scn.plant, scn.lead, comp, ref, seed=s))
 
@@ -211,3 +219,26 @@ def test_few_runs_go_one_by_one(scn, monkeypatch):
     assert not calls and len(got) == lanes_mod.MIN_LANES - 1
     with pytest.raises(ZeroDivisionError):
         simulate_lanes(scn.plant, scn.lead, NNTracking(), ref, range(lanes_mod.MIN_LANES))
+
+
+def test_read_only_inputs_reuse_the_compiled_loops(scn):
+    """Read-only arrays (np.broadcast_to views, frozen user arrays) must not make numba
+    compile a second specialisation of the loops (~7 s each on a cold cache)."""
+    from nnbc.kernel import closed_loop
+    from nnbc.lanes import closed_loop_lanes
+
+    t, ref = _ref(0.05, scn.plant.ts)
+    simulate(scn.plant, scn.lead, NNTracking(), ref)
+    simulate_lanes(scn.plant, scn.lead, NNTracking(), ref, range(2), min_lanes=1)
+    if not hasattr(closed_loop, "signatures"):  # NUMBA_DISABLE_JIT=1: nothing is compiled
+        return
+    n1, n2 = len(closed_loop.signatures), len(closed_loop_lanes.signatures)
+    ro = ref.copy()
+    ro.flags.writeable = False
+    a0, b0 = scn.plant.edges
+    edges = (np.broadcast_to(a0, ro.shape), np.broadcast_to(b0, ro.shape))
+    hold = np.broadcast_to(False, ro.shape)
+    simulate(scn.plant, scn.lead, NNTracking(), ro, edges=edges, hold=hold)
+    simulate_lanes(scn.plant, scn.lead, NNTracking(), ro, range(2), edges=edges, hold=hold,
+                   min_lanes=1)
+    assert (len(closed_loop.signatures), len(closed_loop_lanes.signatures)) == (n1, n2)

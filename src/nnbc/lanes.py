@@ -13,10 +13,7 @@ puts a compensator's conditions in one call).
 Bit for bit: every lane performs exactly the floating-point operations of
 :func:`kernel.closed_loop` with :func:`nn.nn_step`, in the same order (the dot products
 keep ``nn._dot``'s four partial sums), so each lane's result equals the single run of its
-seed (tests/test_lanes.py checks every field).  The one intended difference in the
-instruction stream: if any lane's initial weights are outside ``fasttanh.SMALL`` the
-lanes all use the general fast tanh, which gives the same bits as the rational branch
-where that applies.
+seed (tests/test_lanes.py checks every field).
 
 A lane that faults (diverged weights, non-finite command) is frozen: its states at the
 fault are stored (the same states the single run returns) and its working copy is reset
@@ -28,9 +25,11 @@ another at a run-time offset), each inner loop touches few arrays (each pair nee
 run-time overlap check), and each dot product is accumulated in the pass that produces
 its operands.
 
-Only the NN compensators with the paper's plant structure (continuous dead zone, order-4
-linear block, quadratic output) run in lanes; anything else runs run by run with
-:func:`simulate.simulate` (same results, no speed-up).
+Only the NN compensators with the fast tanh whose initial weights keep the hidden layers
+in the rational branch (``fasttanh.tanh_small``; always so with the default ranges), on
+the paper's plant structure (continuous dead zone, order-4 linear block, quadratic
+output), run in lanes: anything else, and groups of fewer than :data:`MIN_LANES` runs,
+run one by one with :func:`simulate.simulate` (same results, no speed-up).
 """
 
 from __future__ import annotations
@@ -41,7 +40,7 @@ import numpy as np
 from numba import njit
 
 from .compensators import FAULT_COMMAND, FAULT_NONE, FAULT_POSITION, FAULT_STATE, FAULT_WEIGHTS
-from .fasttanh import tanh, tanh_small
+from .fasttanh import tanh_small
 from .nn import (
     HDR,
     KIND_NN,
@@ -96,56 +95,35 @@ def _combine4(ac, out):
 
 
 @njit(cache=True, error_model="numpy")
-def _layer1_dot(p, ow, ob, xn, out, w, n, mode, ac, res):
-    """``out[j] = tanh(p[ow + j] xn + p[ob + j])`` for every lane and, in the same pass,
-    ``res = nn._dot(w, out)`` (row ``j`` goes to partial sum ``j % 4``, the rows after
-    the last multiple of four to sum 0, in order)."""
+def _layer1_dot(p, ow, ob, xn, out, w, n, ac, res):
+    """``out[j] = tanh(p[ow + j] xn + p[ob + j])`` for every lane (the rational branch,
+    ``fasttanh.tanh_small``: every pre-activation is known to be small) and, in the same
+    pass, ``res = nn._dot(w, out)`` (row ``j`` goes to partial sum ``j % 4``, the rows
+    after the last multiple of four to sum 0, in order)."""
     nb = xn.shape[0]
     _zero4(ac)
     m = n - n % 4
     for j in range(n):
         q = j & 3 if j < m else 0
-        if mode == 0:
-            for i in range(nb):
-                v = tanh_small(p[ow + j, i] * xn[i] + p[ob + j, i])
-                out[j, i] = v
-                ac[q, i] += w[j, i] * v
-        elif mode == 1:
-            for i in range(nb):
-                v = tanh(p[ow + j, i] * xn[i] + p[ob + j, i])
-                out[j, i] = v
-                ac[q, i] += w[j, i] * v
-        else:
-            for i in range(nb):
-                v = math.tanh(p[ow + j, i] * xn[i] + p[ob + j, i])
-                out[j, i] = v
-                ac[q, i] += w[j, i] * v
+        for i in range(nb):
+            v = tanh_small(p[ow + j, i] * xn[i] + p[ob + j, i])
+            out[j, i] = v
+            ac[q, i] += w[j, i] * v
     _combine4(ac, res)
 
 
 @njit(cache=True, error_model="numpy")
-def _layer2_dot(p, ow1, ow2, ob, x1, x2, out, w, n, mode, ac, res):
+def _layer2_dot(p, ow1, ow2, ob, x1, x2, out, w, n, ac, res):
     """:func:`_layer1_dot` for the two-input layer of NN2."""
     nb = x1.shape[0]
     _zero4(ac)
     m = n - n % 4
     for j in range(n):
         q = j & 3 if j < m else 0
-        if mode == 0:
-            for i in range(nb):
-                v = tanh_small(p[ow1 + j, i] * x1[i] + p[ow2 + j, i] * x2[i] + p[ob + j, i])
-                out[j, i] = v
-                ac[q, i] += w[j, i] * v
-        elif mode == 1:
-            for i in range(nb):
-                v = tanh(p[ow1 + j, i] * x1[i] + p[ow2 + j, i] * x2[i] + p[ob + j, i])
-                out[j, i] = v
-                ac[q, i] += w[j, i] * v
-        else:
-            for i in range(nb):
-                v = math.tanh(p[ow1 + j, i] * x1[i] + p[ow2 + j, i] * x2[i] + p[ob + j, i])
-                out[j, i] = v
-                ac[q, i] += w[j, i] * v
+        for i in range(nb):
+            v = tanh_small(p[ow1 + j, i] * x1[i] + p[ow2 + j, i] * x2[i] + p[ob + j, i])
+            out[j, i] = v
+            ac[q, i] += w[j, i] * v
     _combine4(ac, res)
 
 
@@ -193,14 +171,14 @@ N_WORK = 17
 
 
 @njit(cache=True, error_model="numpy")
-def nn_step_lanes(p, mode, started, W, Wi, sg, sgi, eprev, dedt, wnn, rmax,
+def nn_step_lanes(p, started, W, Wi, sg, sgi, eprev, dedt, wnn, rmax,
                   r, e, u, cf, d0, d1,
                   x1n, x2n, xs, xn, scale, nn1, ee, rf, cw, ci, li, q, nw, nwi, ac, none):
     """:func:`nn.nn_step` for every lane ``i`` (the same operations in the same order).
 
     ``p`` (p_size, B): column ``i`` is lane ``i``'s parameter vector (the header rows are
-    equal across lanes); ``mode``: 0 rational tanh only (every lane's pre-activations
-    are small), 1 the general fast tanh, 2 the C library's; ``started``: whether a
+    equal across lanes; every lane uses the fast tanh and its pre-activations are known to
+    be small, so the hidden layers take ``fasttanh.tanh_small``); ``started``: whether a
     previous sample exists (the same for every lane).  State, updated in place: ``W``
     (n1, B), ``Wi`` (n2, B), ``sg`` (n1, B), ``sgi`` (n2, B) (hidden outputs), ``eprev``,
     ``dedt``, ``wnn`` (the previous, then this sample's NN2 output), ``rmax`` (B,).
@@ -247,7 +225,7 @@ def nn_step_lanes(p, mode, started, W, Wi, sg, sgi, eprev, dedt, wnn, rmax,
     for i in range(nb):
         x2n[i] = dedt[i] / (abs(dedt[i]) + epsde)
     # 3. NN2 forward and w_NN
-    _layer2_dot(p, oVi0, oVi1, ov0i, x1n, x2n, sgi, Wi, n2, mode, ac, wnn)
+    _layer2_dot(p, oVi0, oVi1, ov0i, x1n, x2n, sgi, Wi, n2, ac, wnn)
     # 4. command; 5. NN1 forward
     for i in range(nb):
         u[i] = r[i] + c + wnn[i]
@@ -263,7 +241,7 @@ def nn_step_lanes(p, mode, started, W, Wi, sg, sgi, eprev, dedt, wnn, rmax,
         scale[i] = rmax[i] + eps1
     for i in range(nb):
         xn[i] = xs[i] / scale[i]
-    _layer1_dot(p, oV, ov0, xn, sg, W, n1, mode, ac, nn1)
+    _layer1_dot(p, oV, ov0, xn, sg, W, n1, ac, nn1)
     if law == LAW_PAPER:
         for i in range(nb):
             d1[i] = nn1[i]
@@ -456,12 +434,6 @@ def closed_loop_lanes(ref, a, b, col, noise, hold, quant, hyst, hs,
     n1 = int(cp[P_N1, 0])
     n2 = int(cp[P_N2, 0])
     t0 = n1 + n2
-    mode = 2
-    if cp[P_TANH, 0] == 0.0:
-        mode = 0
-        for i in range(nb):
-            if cp[P_SMALL, i] == 0.0:
-                mode = 1
     # working copies, split so that each loop over the lanes touches few arrays
     W = np.empty((n1, nb))
     Wi = np.empty((n2, nb))
@@ -580,7 +552,7 @@ def closed_loop_lanes(ref, a, b, col, noise, hold, quant, hyst, hs,
             r[i] = lb0 * e[i] + lzw[i]
         for i in range(nb):
             lzw[i] = lb1 * e[i] - la1 * r[i]
-        nn_step_lanes(cp, mode, started, W, Wi, sg, sgi, eprev, dedt, wnn, rmax, r, e, u,
+        nn_step_lanes(cp, started, W, Wi, sg, sgi, eprev, dedt, wnn, rmax, r, e, u,
                       cf, dg0, dg1, x1n, x2n, xs, xn, scale, nn1, ee, rf, cw, ci, li, qv,
                       nw, nwi, ac, none)
         started = True
@@ -678,12 +650,16 @@ MIN_LANES = 12
 
 
 def lanes_supported(loop) -> bool:
-    """Whether a :class:`simulate.Loop` can run in lanes (NN compensator, paper plant
-    structure)."""
+    """Whether a :class:`simulate.Loop` can run in lanes: an NN compensator with the fast
+    tanh whose initial weights keep every pre-activation in the rational branch
+    (``nn.P_SMALL``: the default ranges always do), on the paper's plant structure.
+    (The lanes kernel has only that tanh: vectorising the general one across lanes cost
+    ~9 s of compilation; the rare other runs go through the single-run kernel, with the
+    same results.)"""
     pk = loop.pk
-    return (loop.comp.kind == KIND_NN and loop.z.shape[0] == 4 and pk.num.shape[0] == 5
-            and pk.den.shape[0] == 5 and pk.in_kind == 1 and pk.out_kind == 1
-            and pk.out_par.shape[0] == 3)
+    return (loop.comp.kind == KIND_NN and loop.cp[P_TANH] == 0.0 and loop.cp[P_SMALL] != 0.0
+            and loop.z.shape[0] == 4 and pk.num.shape[0] == 5 and pk.den.shape[0] == 5
+            and pk.in_kind == 1 and pk.out_kind == 1 and pk.out_par.shape[0] == 3)
 
 
 class Lanes:
@@ -706,7 +682,8 @@ class Lanes:
         l0 = loops[0]
         for lp in loops:
             if not lanes_supported(lp):
-                raise ValueError("lanes: only NN compensators on the paper's plant structure")
+                raise ValueError("lanes: only NN compensators (fast tanh, small initial "
+                                 "weights) on the paper's plant structure")
         t0 = int(l0.cp[P_N1]) + int(l0.cp[P_N2])
         for lp in loops:
             if (lp.n, lp.decim, lp.lo, lp.hi, lp.lb0, lp.lb1, lp.la1) != (
@@ -714,9 +691,7 @@ class Lanes:
                 raise ValueError("lanes: the runs differ in length, logging, limits or lead")
             if lp.cp.shape != l0.cp.shape or lp.cs.shape != l0.cs.shape:
                 raise ValueError("lanes: the runs differ in network size")
-            h0, h = l0.cp[:HDR].copy(), lp.cp[:HDR].copy()
-            h0[P_SMALL] = h[P_SMALL] = 0.0
-            if not np.array_equal(h0, h):
+            if not np.array_equal(l0.cp[:HDR], lp.cp[:HDR]):
                 raise ValueError("lanes: the runs differ in compensator options")
             for name in ("num", "den", "out_par"):
                 if not np.array_equal(getattr(lp.pk, name), getattr(l0.pk, name)):
@@ -751,8 +726,11 @@ class Lanes:
         lane.  ``ref, a, b``: (len,) shared, or (len, R), lane ``i`` reading column
         ``cols[i]``; ``noise``: (len, B), or (0, B) for none.  False once every lane has
         stopped."""
-        ref, a, b = (np.ascontiguousarray(x[:, None] if x.ndim == 1 else x, dtype=np.float64)
-                     for x in (ref, a, b))
+        from .simulate import writable
+
+        ref, a, b = (writable(np.ascontiguousarray(x[:, None] if x.ndim == 1 else x,
+                                                   dtype=np.float64)) for x in (ref, a, b))
+        noise, hold = writable(noise), writable(hold)
         if ref.shape[1] <= self.col.max():
             raise ValueError("lanes: a lane's column is beyond the inputs given")
         l0 = self.loops[0]
@@ -833,15 +811,44 @@ def simulate_sets(plant, lead, compensator, sets, *, model=None, noise_std: floa
         return out
     loops = [Loop(plant, lead, compensator, n, model=model, seed=sd, decim=decim,
                   u_limits=u_limits) for _, sd, _ in runs]
+    # runs the lanes kernel supports go in groups of ``width``; the others, and groups
+    # smaller than ``min_lanes``, run one by one (the same results either way)
     width = lanes if lanes > 0 else len(loops)
-    if not lanes_supported(loops[0]) or min(width, len(loops)) < min_lanes:
-        for si, sd, m in runs:
+    ok = [i for i, lp in enumerate(loops) if lanes_supported(lp)]
+    groups = [g for g in (ok[g0:g0 + width] for g0 in range(0, len(ok), width))
+              if len(g) >= max(1, min_lanes)]
+    laned = {i for g in groups for i in g}
+    res = [None] * len(runs)
+    for i, (si, sd, m) in enumerate(runs):
+        if i not in laned:
             r, a, b = prepared[si]
-            out[si].append(simulate(plant, lead, compensator, r, model=model, edges=(a, b),
-                                    noise_std=noise_std, u_limits=u_limits, seed=sd,
-                                    decim=decim, chunk=chunk, meta=m, extra_noise=extra,
-                                    hold=hold_, quant=quant, hysteresis=hysteresis))
-        return out
+            res[i] = simulate(plant, lead, compensator, r, model=model, edges=(a, b),
+                              noise_std=noise_std, u_limits=u_limits, seed=sd, decim=decim,
+                              chunk=chunk, meta=m, extra_noise=extra, hold=hold_, quant=quant,
+                              hysteresis=hysteresis)
+    if groups:
+        REF, A, B = (np.ascontiguousarray(np.stack([p[q] for p in prepared], axis=1))
+                     for q in range(3))
+    step = chunk if chunk else n
+    for g in groups:
+        group = [loops[i] for i in g]
+        if noise_std > 0 or extra is not None:
+            noise = np.ascontiguousarray(np.stack([loop_noise(lp, n, noise_std, extra)
+                                                   for lp in group], axis=1))
+        else:
+            noise = np.empty((0, len(group)))
+        lanes_ = Lanes(group, cols=[runs[i][0] for i in g])
+        for k0 in range(0, n, step):
+            k1 = min(n, k0 + step)
+            if not lanes_.advance(k0, REF[k0:k1], A[k0:k1], B[k0:k1], noise[k0:k1],
+                                  hold_[k0:k1], quant, hysteresis):
+                break
+        for i, lp in zip(g, lanes_.finish(), strict=True):
+            si, _, m = runs[i]
+            res[i] = lp.result(prepared[si][0][::decim], m)
+    for (si, _, _), r in zip(runs, res, strict=True):
+        out[si].append(r)
+    return out
     REF, A, B = (np.ascontiguousarray(np.stack([p[q] for p in prepared], axis=1))
                  for q in range(3))
     step = chunk if chunk else n

@@ -18,6 +18,13 @@ def rngs(seed: int):
     return np.random.default_rng(comp_ss), np.random.default_rng(noise_ss)
 
 
+def writable(x: np.ndarray) -> np.ndarray:
+    """``x``, or a copy if it is read-only (``np.broadcast_to`` views, for example): numba
+    compiles a separate specialisation of a kernel for read-only arrays, which for the
+    closed loop costs ~7 s of compilation on a cold cache."""
+    return x if x.flags.writeable else x.copy()
+
+
 def _per_sample(v, n, name):
     arr = np.asarray(v, dtype=np.float64)
     if arr.ndim == 0:
@@ -75,6 +82,7 @@ class Loop:
         d = self.decim
         j0, j1 = k0 // d, (k0 + len(ref) + d - 1) // d
         pk = self.pk
+        ref, a, b, noise, hold = (writable(x) for x in (ref, a, b, noise, hold))
         fault, k = closed_loop(ref, a, b, noise, hold, float(quant), float(hysteresis),
                                self.hs, pk.in_kind, pk.in_par, pk.num, pk.den, pk.out_kind,
                                pk.out_par, self.z, self.lb0, self.lb1, self.la1, self.lz,
