@@ -233,6 +233,22 @@ def flight_reference(duration: float, ts: float, seed: int = 0):
     return t, ref, [(a * ts, b * ts) for a, b in holds]
 
 
+def _edge_chunks(plant, vals: dict, n: int, chunk: int):
+    """``(k0, k1, a, b)`` for consecutive chunks of ``n`` samples: the true zone edges of
+    condition ``vals`` on samples ``k0 .. k1`` (a time-dependent shift is evaluated with
+    the run's end time appended, as on the whole grid)."""
+    ts = plant.ts
+    a0, b0 = plant.edges
+    t_end = (n - 1) * ts
+    for k0 in range(0, n, chunk):
+        k1 = min(n, k0 + chunk)
+        t = np.arange(k0, k1) * ts
+        shift = env.zone_shift(vals, np.concatenate([t, [t_end]]))
+        shift = shift[:-1] if np.ndim(shift) else shift
+        yield (k0, k1, np.ascontiguousarray(np.broadcast_to(a0 + shift, t.shape)),
+               np.ascontiguousarray(np.broadcast_to(b0 + shift, t.shape)))
+
+
 def simulate_streamed(plant, lead, comp, ref, vals: dict, *, seed: int = 0, decim: int = 1,
                       chunk: int = 500_000, meta=None):
     """:func:`nnbc.simulate.simulate` for condition values ``vals`` (no dropout or spike),
@@ -247,19 +263,10 @@ def simulate_streamed(plant, lead, comp, ref, vals: dict, *, seed: int = 0, deci
     chunk = max(decim, chunk - chunk % decim)
     ref = np.ascontiguousarray(ref, dtype=np.float64)
     n = len(ref)
-    ts = plant.ts
-    a0, b0 = plant.edges
-    probe, _ = env.condition_inputs(vals, plant, np.arange(2) * ts)
+    probe, _ = env.condition_inputs(vals, plant, np.arange(2) * plant.ts)
     noise_std, quant, hyst = probe["noise_std"], probe["quant"], probe["hysteresis"]
     loop = Loop(plant, lead, comp, n, seed=seed, decim=decim, u_limits=probe["u_limits"])
-    t_end = (n - 1) * ts
-    for k0 in range(0, n, chunk):
-        k1 = min(n, k0 + chunk)
-        t = np.arange(k0, k1) * ts
-        shift = env.zone_shift(vals, np.concatenate([t, [t_end]]))
-        shift = shift[:-1] if np.ndim(shift) else shift
-        a = np.ascontiguousarray(np.broadcast_to(a0 + shift, t.shape))
-        b = np.ascontiguousarray(np.broadcast_to(b0 + shift, t.shape))
+    for k0, k1, a, b in _edge_chunks(plant, vals, n, chunk):
         noise = (loop.rng_noise.standard_normal(k1 - k0) * noise_std if noise_std > 0
                  else np.zeros(k1 - k0))
         hold = np.zeros(k1 - k0, dtype=np.bool_)
@@ -293,16 +300,8 @@ def simulate_streamed_seeds(plant, lead, comp, ref, vals: dict, seeds, *, decim:
                                                                         strict=True)]
     chunk = max(decim, chunk - chunk % decim)
     noise_std, quant, hyst = probe["noise_std"], probe["quant"], probe["hysteresis"]
-    a0, b0 = plant.edges
     lanes = Lanes(loops)
-    t_end = (n - 1) * ts
-    for k0 in range(0, n, chunk):
-        k1 = min(n, k0 + chunk)
-        t = np.arange(k0, k1) * ts
-        shift = env.zone_shift(vals, np.concatenate([t, [t_end]]))
-        shift = shift[:-1] if np.ndim(shift) else shift
-        a = np.ascontiguousarray(np.broadcast_to(a0 + shift, t.shape))
-        b = np.ascontiguousarray(np.broadcast_to(b0 + shift, t.shape))
+    for k0, k1, a, b in _edge_chunks(plant, vals, n, chunk):
         if noise_std > 0:
             noise = np.ascontiguousarray(np.stack(
                 [lp.rng_noise.standard_normal(k1 - k0) * noise_std for lp in loops], axis=1))
