@@ -166,8 +166,8 @@ def _update_norm(w, sig, c, lk, lconst, ts, n, ac, res):
     _combine4(ac, res)
 
 
-#: Rows of the work array of :func:`nn_step_lanes`.
-N_WORK = 17
+#: Work arrays (one per lane each) of :func:`nn_step_lanes`.
+N_WORK = 14
 
 
 @njit(cache=True, error_model="numpy")
