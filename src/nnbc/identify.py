@@ -84,6 +84,17 @@ def _read_csv(path: Path, cols: list[str]) -> dict:
     return out
 
 
+def _pick(path, d, names, cols, what: str) -> dict:
+    """``{col: d[col]}`` for the named columns of a loaded file; a missing one is a
+    one-line error listing the ``what``s (variables, arrays) the file has."""
+    raw = {}
+    for col in cols:
+        if col not in d:
+            raise ValueError(f"{path}: no {what} {col!r} ({what}s: {', '.join(names)})")
+        raw[col] = d[col]
+    return raw
+
+
 def load_data(path, input_col: str, output_col: str) -> tuple[np.ndarray, np.ndarray]:
     """Read input and output columns from a CSV file with a header row, a MATLAB
     ``.mat`` file (``scipy.io.loadmat``) or a NumPy ``.npz`` archive.
@@ -104,22 +115,10 @@ def load_data(path, input_col: str, output_col: str) -> tuple[np.ndarray, np.nda
             import scipy.io
 
             d = scipy.io.loadmat(path)
-            names = [k for k in d if not k.startswith("__")]
-            raw = {}
-            for col in cols:
-                if col not in d:
-                    raise ValueError(f"{path}: no variable {col!r} "
-                                     f"(variables: {', '.join(names)})")
-                raw[col] = d[col]
+            raw = _pick(path, d, [k for k in d if not k.startswith("__")], cols, "variable")
         elif ext == ".npz":
             with np.load(path, allow_pickle=False) as d:
-                names = list(d.files)
-                raw = {}
-                for col in cols:
-                    if col not in names:
-                        raise ValueError(f"{path}: no array {col!r} "
-                                         f"(arrays: {', '.join(names)})")
-                    raw[col] = d[col]
+                raw = _pick(path, d, list(d.files), cols, "array")
         else:
             raise ValueError(f"{path}: unknown data format {ext!r} (expected .csv, .mat, .npz)")
     except ValueError:
