@@ -43,11 +43,11 @@ def _same_inputs(kw1: dict, kw2: dict) -> bool:
         if k == "edges":
             continue
         x, y = kw1[k], kw2[k]
-        if x is None or y is None or isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
-            if not (x is None and y is None) and not (
-                    x is not None and y is not None and np.array_equal(x, y)):
-                return False
-        elif x != y:
+        if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+            same = x is not None and y is not None and np.array_equal(x, y)
+        else:
+            same = x == y
+        if not same:
             return False
     return True
 
@@ -76,11 +76,6 @@ def run_conditions(scn: Scenario, ename: str, pname: str, cond_seeds, decim=None
         todo = [i for i in todo if i not in batch]
         kw = dict(entries[first][2])
         kw.pop("edges", None)
-        if len(batch) == 1 and len(entries[first][0]) == 1:
-            seeds, metas, kw1 = entries[first]
-            out[first] = [simulate(scn.plant, scn.lead, comp, ref, seed=seeds[0],
-                                   decim=decim, meta=metas[0], **kw1)]
-            continue
         sets = [{"ref": ref, "edges": entries[i][2].get("edges"), "seeds": entries[i][0],
                  "metas": entries[i][1]} for i in batch]
         for i, res in zip(batch, simulate_sets(scn.plant, scn.lead, comp, sets, decim=decim,

@@ -786,7 +786,7 @@ def simulate_sets(plant, lead, compensator, sets, *, model=None, noise_std: floa
     scenario), everything else shared.  Returns one list of results per set, each equal
     to ``simulate(..., seed=s)`` of its set bit for bit.  More lanes per call amortise
     the per-sample overhead of the lane loops (docs/performance.md)."""
-    from .simulate import Loop, loop_noise, prepare_inputs, simulate
+    from .simulate import Loop, loop_noise, prepare_inputs, run_chunks
 
     if not sets:
         return []
@@ -819,13 +819,12 @@ def simulate_sets(plant, lead, compensator, sets, *, model=None, noise_std: floa
               if len(g) >= max(1, min_lanes)]
     laned = {i for g in groups for i in g}
     res = [None] * len(runs)
-    for i, (si, sd, m) in enumerate(runs):
-        if i not in laned:
+    for i, (si, _, m) in enumerate(runs):
+        if i not in laned:  # what simulate() does, on the loop already built
             r, a, b = prepared[si]
-            res[i] = simulate(plant, lead, compensator, r, model=model, edges=(a, b),
-                              noise_std=noise_std, u_limits=u_limits, seed=sd, decim=decim,
-                              chunk=chunk, meta=m, extra_noise=extra, hold=hold_, quant=quant,
-                              hysteresis=hysteresis)
+            lp = run_chunks(loops[i], r, a, b, loop_noise(loops[i], n, noise_std, extra),
+                            hold_, quant, hysteresis, chunk=chunk)
+            res[i] = lp.result(r[::decim], m)
     if groups:
         REF, A, B = (np.ascontiguousarray(np.stack([p[q] for p in prepared], axis=1))
                      for q in range(3))

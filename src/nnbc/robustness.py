@@ -256,30 +256,15 @@ def simulate_streamed(plant, lead, comp, ref, vals: dict, *, seed: int = 0, deci
     needs the reference and the decimated logs only.  Bit for bit the same result as
     ``simulate(..., **condition_inputs(vals, ...))`` (the noise generator is drawn in
     order; a test checks it)."""
-    from .simulate import Loop
-
-    if "dropout_ms" in vals or "spike_amplitude" in vals:
-        raise ValueError("simulate_streamed: dropout and spikes are not streamed")
-    chunk = max(decim, chunk - chunk % decim)
-    ref = np.ascontiguousarray(ref, dtype=np.float64)
-    n = len(ref)
-    probe, _ = env.condition_inputs(vals, plant, np.arange(2) * plant.ts)
-    noise_std, quant, hyst = probe["noise_std"], probe["quant"], probe["hysteresis"]
-    loop = Loop(plant, lead, comp, n, seed=seed, decim=decim, u_limits=probe["u_limits"])
-    for k0, k1, a, b in _edge_chunks(plant, vals, n, chunk):
-        noise = (loop.rng_noise.standard_normal(k1 - k0) * noise_std if noise_std > 0
-                 else np.zeros(k1 - k0))
-        hold = np.zeros(k1 - k0, dtype=np.bool_)
-        if not loop.advance(k0, ref[k0:k1], a, b, noise, hold, quant, hyst):
-            break
-    return loop.result(ref[::decim], meta)
+    return simulate_streamed_seeds(plant, lead, comp, ref, vals, [seed], decim=decim,
+                                   chunk=chunk, metas=[meta])[0]
 
 
 def simulate_streamed_seeds(plant, lead, comp, ref, vals: dict, seeds, *, decim: int = 1,
                             chunk: int = 500_000, metas=None, min_lanes=None) -> list:
     """``[simulate_streamed(..., seed=s) for s in seeds]``, bit for bit, with the seeds in
     lanes (:mod:`nnbc.lanes`) when the compensator allows it and there are at least
-    ``min_lanes`` (default ``lanes.MIN_LANES``) of them."""
+    ``min_lanes`` (default ``lanes.MIN_LANES``) of them, else one after the other."""
     from .lanes import MIN_LANES, Lanes, lanes_supported
     from .simulate import Loop
 
@@ -287,30 +272,36 @@ def simulate_streamed_seeds(plant, lead, comp, ref, vals: dict, seeds, *, decim:
     metas = list(metas) if metas is not None else [None] * len(seeds)
     if "dropout_ms" in vals or "spike_amplitude" in vals:
         raise ValueError("simulate_streamed: dropout and spikes are not streamed")
+    chunk = max(decim, chunk - chunk % decim)
     ref = np.ascontiguousarray(ref, dtype=np.float64)
     n = len(ref)
-    ts = plant.ts
-    probe, _ = env.condition_inputs(vals, plant, np.arange(2) * ts)
+    probe, _ = env.condition_inputs(vals, plant, np.arange(2) * plant.ts)
+    noise_std, quant, hyst = probe["noise_std"], probe["quant"], probe["hysteresis"]
     loops = [Loop(plant, lead, comp, n, seed=sd, decim=decim, u_limits=probe["u_limits"])
              for sd in seeds]
-    if len(loops) < (MIN_LANES if min_lanes is None else min_lanes) or not lanes_supported(
+
+    def noise_of(lp, m):
+        return lp.rng_noise.standard_normal(m) * noise_std if noise_std > 0 else np.zeros(m)
+
+    if len(loops) >= (MIN_LANES if min_lanes is None else min_lanes) and lanes_supported(
             loops[0]):
-        return [simulate_streamed(plant, lead, comp, ref, vals, seed=sd, decim=decim,
-                                  chunk=chunk, meta=m) for sd, m in zip(seeds, metas,
-                                                                        strict=True)]
-    chunk = max(decim, chunk - chunk % decim)
-    noise_std, quant, hyst = probe["noise_std"], probe["quant"], probe["hysteresis"]
-    lanes = Lanes(loops)
-    for k0, k1, a, b in _edge_chunks(plant, vals, n, chunk):
-        if noise_std > 0:
-            noise = np.ascontiguousarray(np.stack(
-                [lp.rng_noise.standard_normal(k1 - k0) * noise_std for lp in loops], axis=1))
-        else:
-            noise = np.empty((0, len(loops)))
-        hold = np.zeros(k1 - k0, dtype=np.bool_)
-        if not lanes.advance(k0, ref[k0:k1], a, b, noise, hold, quant, hyst):
-            break
-    return [lp.result(ref[::decim], m) for lp, m in zip(lanes.finish(), metas, strict=True)]
+        lanes = Lanes(loops)
+        for k0, k1, a, b in _edge_chunks(plant, vals, n, chunk):
+            noise = (np.ascontiguousarray(np.stack([noise_of(lp, k1 - k0) for lp in loops],
+                                                   axis=1))
+                     if noise_std > 0 else np.empty((0, len(loops))))
+            hold = np.zeros(k1 - k0, dtype=np.bool_)
+            if not lanes.advance(k0, ref[k0:k1], a, b, noise, hold, quant, hyst):
+                break
+        lanes.finish()
+    else:
+        for lp in loops:
+            for k0, k1, a, b in _edge_chunks(plant, vals, n, chunk):
+                hold = np.zeros(k1 - k0, dtype=np.bool_)
+                if not lp.advance(k0, ref[k0:k1], a, b, noise_of(lp, k1 - k0), hold, quant,
+                                  hyst):
+                    break
+    return [lp.result(ref[::decim], m) for lp, m in zip(loops, metas, strict=True)]
 
 
 FLIGHT_CONDITION = {"temperature": 20.0, "temperature_end": 110.0,

@@ -214,7 +214,17 @@ def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, mode
     n = len(ref)
     loop = Loop(plant, lead, compensator, n, model=model, seed=seed, decim=decim,
                 u_limits=u_limits)
-    noise = loop_noise(loop, n, noise_std, extra)
+    run_chunks(loop, ref, a, b, loop_noise(loop, n, noise_std, extra), hold, quant,
+               hysteresis, chunk=chunk, on_chunk=on_chunk)
+    return loop.result(ref[::decim], meta)
+
+
+def run_chunks(loop: Loop, ref, a, b, noise, hold, quant: float = 0.0,
+               hysteresis: float = 0.0, chunk: int = 0, on_chunk=None) -> Loop:
+    """Advance a fresh ``loop`` over whole per-sample inputs (validated, e.g. by
+    :func:`prepare_inputs`), ``chunk`` samples per kernel call (0: one call), until the
+    end or a fault; ``on_chunk`` as in :func:`simulate`."""
+    n = len(ref)
     step = chunk if chunk else n
     for k0 in range(0, n, step):
         k1 = min(n, k0 + step)
@@ -224,4 +234,4 @@ def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, mode
             on_chunk(loop.k_done, loop.cs)
         if not ok:
             break
-    return loop.result(ref[::decim], meta)
+    return loop
