@@ -29,9 +29,9 @@ def paper_reference(n: int, ts: float = 1e-4) -> np.ndarray:
 
 def kernel_args(scn, comp, ref, decim=1000, noise_std=0.0, seed=0):
     """Everything closed_loop takes, freshly initialised (simulate()'s setup)."""
-    from nnbc.compensators import Context
-    from nnbc.kernel import new_accumulator, new_sensor_state
-    from nnbc.simulate import rngs
+    from nnbc.compensators.base import Context
+    from nnbc.kernels.loop import new_accumulator, new_sensor_state
+    from nnbc.sim.simulate import rngs
 
     n = len(ref)
     pk = scn.plant.pack()
@@ -51,7 +51,7 @@ def kernel_args(scn, comp, ref, decim=1000, noise_std=0.0, seed=0):
 
 def time_kernel(scn, comp, n: int, repeats: int, decim: int = 1000) -> list[float]:
     """Seconds per step of ``kernel.closed_loop`` for each repeat (fresh state each)."""
-    from nnbc.kernel import closed_loop
+    from nnbc.kernels.loop import closed_loop
 
     ref = paper_reference(n, scn.plant.ts)
     closed_loop(*kernel_args(scn, comp, ref[:100], decim))  # load / compile
@@ -71,8 +71,8 @@ def time_lanes(scn, comp, n: int, repeats: int, lanes: int = 20,
                decim: int = 1000) -> list[float]:
     """Seconds per lane-step of ``lanes.closed_loop_lanes`` (``lanes`` seeds of one NN
     loop advanced together) for each repeat (fresh state each)."""
-    from nnbc.lanes import Lanes
-    from nnbc.simulate import Loop
+    from nnbc.sim.lanes import Lanes
+    from nnbc.sim.simulate import Loop
 
     ref = paper_reference(n, scn.plant.ts)
     a0, b0 = scn.plant.edges
@@ -102,7 +102,7 @@ import json, sys
 sys.path.insert(0, sys.argv[3])
 sys.path.insert(0, sys.argv[4])
 import _loops
-from nnbc import scenario
+from nnbc.studies import scenario
 scn = scenario.default()
 out = {}
 for name in sys.argv[1].split(","):
@@ -136,7 +136,7 @@ def time_uncompiled(names, n: int) -> dict:
 
 def time_python_control(scn, n: int, repeats: int = 1) -> list[float]:
     """Seconds per step of the classical loop built from python-control blocks."""
-    from nnbc.pyctrl import python_control_loop
+    from nnbc.model.pyctrl import python_control_loop
 
     ref = paper_reference(n, scn.plant.ts)
     # import python-control and build its objects once outside the timing (nnbc imports

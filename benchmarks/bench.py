@@ -46,8 +46,8 @@ experiments = ["pulse"]
 _MEMORY = r"""
 import json, resource, sys, time
 import numpy as np
-from nnbc import scenario
-from nnbc.longrun import run_long
+from nnbc.studies import scenario
+from nnbc.sim.longrun import run_long
 scn = scenario.default()
 comp = scn.compensators[sys.argv[1]]
 n = int(sys.argv[2])
@@ -115,7 +115,7 @@ def bench_loops(scn, quick):
 
 
 def bench_sweep(quick):
-    from nnbc import sweep
+    from nnbc.studies import sweep
 
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -126,7 +126,7 @@ def bench_sweep(quick):
         for workers in (1, 2):
             # 1 worker in this process; 2 workers as processes (forked on Linux: they
             # would inherit this process's caches, so clear them for a fair start)
-            from nnbc.controllers import design_integral
+            from nnbc.model.lead import design_integral
 
             sweep._build_cached.cache_clear()
             design_integral.cache_clear()
@@ -154,7 +154,7 @@ def bench_reproduce():
         env["NUMBA_CACHE_DIR"] = str(Path(tmp) / "numba-cache")  # empty: a cold start
         for label in ("cold", "warm"):
             t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "nnbc.cli", "reproduce", "--quiet",
+            subprocess.run([sys.executable, "-m", "nnbc", "reproduce", "--quiet",
                             "--out", str(Path(tmp) / label)], env=env, check=True,
                            capture_output=True, timeout=3600)
             out[f"{label}_seconds"] = time.perf_counter() - t0
@@ -187,7 +187,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(HERE / "results.json"))
     args = ap.parse_args(argv)
     skip = set(filter(None, args.skip.split(",")))
-    from nnbc import scenario
+    from nnbc.studies import scenario
 
     scn = scenario.default()
     res = {"machine": _loops.machine(), "quick": args.quick}

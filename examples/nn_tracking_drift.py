@@ -13,9 +13,9 @@ import sys
 
 import numpy as np
 
-from nnbc import scenario
-from nnbc.robustness import flight_reference, simulate_streamed
-from nnbc.signals import make_reference, time_grid
+from nnbc.sim.signals import make_reference, time_grid
+from nnbc.studies import scenario
+from nnbc.studies.robustness import flight_reference, simulate_streamed
 
 NAME = sys.argv[1] if len(sys.argv) > 1 else "nn-tracking"
 

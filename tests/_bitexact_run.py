@@ -7,10 +7,10 @@ import sys
 
 import numpy as np
 
-from nnbc.compensators import ConstantBias, LeadIntegral
-from nnbc.environment import condition_inputs
-from nnbc.scenario import default
-from nnbc.simulate import simulate
+from nnbc.compensators.classical import ConstantBias, LeadIntegral
+from nnbc.model.environment import condition_inputs
+from nnbc.sim.simulate import simulate
+from nnbc.studies.scenario import default
 
 N = 3000
 VALS = {"temperature": 40.0, "temperature_end": 120.0, "pressure": 1.0,
@@ -39,7 +39,7 @@ def runs():
 
 
 def compiled() -> bool:
-    from nnbc.kernel import closed_loop
+    from nnbc.kernels.loop import closed_loop
 
     return hasattr(closed_loop, "py_func")  # a numba dispatcher, not the Python function
 

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from nnbc.controllers import design_lead
-from nnbc.plant import paper_model
+from nnbc.model.lead import design_lead
+from nnbc.model.plant import paper_model
 
 
 @pytest.fixture(scope="session")

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from nnbc.experiments import run_case
-from nnbc.scenario import build
+from nnbc.studies.experiments import run_case
+from nnbc.studies.scenario import build
 
 HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE))
@@ -38,7 +38,7 @@ def test_same_seed_same_result_bit_for_bit():
 
 
 def test_chunked_equals_one_call():
-    from nnbc.simulate import simulate
+    from nnbc.sim.simulate import simulate
 
     scn = _scn()
     cond = scn.conditions["drift"]

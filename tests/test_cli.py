@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from nnbc.cli import main
+from nnbc.cli.main import main
 
 
 def test_reproduce_writes_report(tmp_path, capsys):

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from nnbc.cli import main
+from nnbc.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -125,7 +125,7 @@ def test_good_scenario_writes_outputs(tmp_path, capsys):
 @pytest.mark.parametrize("path", sorted((ROOT / "scenarios").glob("*.toml")),
                          ids=lambda p: p.name)
 def test_shipped_scenarios_load(path):
-    from nnbc.scenario import load
+    from nnbc.studies.scenario import load
 
     scn = load(path)
     assert scn.conditions and scn.experiments

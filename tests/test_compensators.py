@@ -9,19 +9,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nnbc.baselines import AdaptiveInverse, oracle_step
-from nnbc.compensators import (
-    COMPENSATORS,
-    FAULT_NONE,
-    FAULT_WEIGHTS,
-    Context,
-    make_compensator,
-)
-from nnbc.nn import LAW_PAPER, NNPaper, NNSat, NNTracking, forward_numpy, layout, nn_step
-from nnbc.plant import paper_model
-from nnbc.scenario import DEFAULTS, default
-from nnbc.signals import make_reference, time_grid
-from nnbc.simulate import simulate
+from nnbc.compensators import COMPENSATORS, make_compensator
+from nnbc.compensators.base import Context
+from nnbc.compensators.baselines import AdaptiveInverse
+from nnbc.compensators.nn import NNPaper, NNSat, NNTracking, forward_numpy
+from nnbc.kernels.baselines import oracle_step
+from nnbc.kernels.classical import FAULT_NONE, FAULT_WEIGHTS
+from nnbc.kernels.nn import LAW_PAPER, layout, nn_step
+from nnbc.model.plant import paper_model
+from nnbc.sim.signals import make_reference, time_grid
+from nnbc.sim.simulate import simulate
+from nnbc.studies.scenario import DEFAULTS, default
 
 SRC = str(Path(__file__).resolve().parents[1] / "src")
 
@@ -175,9 +173,9 @@ def test_defaults_list_every_compensator():
 def test_no_jit_agreement(scn, tmp_path):
     code = (
         "import numpy as np, json, sys\n"
-        "from nnbc.scenario import default\n"
-        "from nnbc.nn import NNTracking, NNPaper\n"
-        "from nnbc.simulate import simulate\n"
+        "from nnbc.studies.scenario import default\n"
+        "from nnbc.compensators.nn import NNTracking, NNPaper\n"
+        "from nnbc.sim.simulate import simulate\n"
         "s = default(); ref = np.r_[np.zeros(200), np.ones(1800)]\n"
         "out = {}\n"
         "for c in (NNTracking(), NNPaper()):\n"

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from nnbc.controllers import Lead, design_integral, design_lead, integral_tf, lead_step, margins
+from nnbc.kernels.lead import lead_step
+from nnbc.model.lead import Lead, design_integral, design_lead, integral_tf, margins
 
 
 def test_design_meets_specification(model):

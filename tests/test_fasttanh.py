@@ -6,10 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from nnbc.compensators import Context
-from nnbc.fasttanh import SMALL, tanh_array
-from nnbc.fasttanh import tanh_small as _tanh_small
-from nnbc.nn import P_SMALL, NNPaper, NNTracking, nn_step
+from nnbc.compensators.base import Context
+from nnbc.compensators.nn import NNPaper, NNTracking
+from nnbc.kernels.fasttanh import SMALL, tanh_array
+from nnbc.kernels.fasttanh import tanh_small as _tanh_small
+from nnbc.kernels.nn import P_SMALL, nn_step
 
 
 def ulps(a, b):

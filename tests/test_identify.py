@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nnbc import identify as ident
-from nnbc.plant import load_model, paper_model, simulate_open_loop
+from nnbc.identify import core as ident
+from nnbc.model.plant import load_model, paper_model, simulate_open_loop
 
 REPO = Path(__file__).resolve().parents[1]
 SJOBERG = REPO.parent / "shared" / "data" / "hydraulic_actuator_sjoberg1995.mat"
@@ -99,9 +99,9 @@ def test_identified_model_reproduces_closed_loop_metrics(tmp_path, fit_clean):
     """The identified model, written as a model file and loaded back as the plant of a
     scenario (lead designed on it, constant bias at its identified zone centre, as
     ``nnbc run`` does), gives the pulse metrics of the true model within 5 %."""
-    from nnbc import scenario
-    from nnbc.experiments import run_case
-    from nnbc.plant import save_model
+    from nnbc.model.plant import save_model
+    from nnbc.studies import scenario
+    from nnbc.studies.experiments import run_case
 
     save_model(fit_clean.model, tmp_path / "identified.toml")
     tables = {"conditions": {"nominal": {}}, "experiments": {"pulse": {"kind": "pulse"}},
@@ -118,7 +118,7 @@ def test_identified_model_reproduces_closed_loop_metrics(tmp_path, fit_clean):
 
 
 def test_model_file_round_trip(tmp_path, fit_clean):
-    from nnbc.plant import save_model
+    from nnbc.model.plant import save_model
 
     p = tmp_path / "m.toml"
     save_model(fit_clean.model, p, extra={"fit": {"fit_val_percent": fit_clean.fit_val}})

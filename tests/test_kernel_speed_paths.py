@@ -10,20 +10,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nnbc import scenario
-from nnbc.compensators import COMPENSATORS, ConstantBias, LeadIntegral
-from nnbc.longrun import experiment_reference, run_long
-from nnbc.plant import HWModel
-from nnbc.simulate import simulate
+from nnbc.compensators import COMPENSATORS
+from nnbc.compensators.classical import ConstantBias, LeadIntegral
+from nnbc.model.plant import HWModel
+from nnbc.sim.longrun import experiment_reference, run_long
+from nnbc.sim.simulate import simulate
+from nnbc.studies import scenario
 
 SRC = str(Path(__file__).resolve().parents[1] / "src")
 
 _SCRIPT = r"""
 import json, sys
 import numpy as np
-from nnbc import scenario
+from nnbc.studies import scenario
 from nnbc.compensators import COMPENSATORS
-from nnbc.simulate import simulate
+from nnbc.sim.simulate import simulate
 scn = scenario.default()
 n = int(sys.argv[1])
 t = np.arange(n) * 1e-4

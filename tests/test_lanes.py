@@ -10,14 +10,14 @@ import sys
 import numpy as np
 import pytest
 
-from nnbc import environment as env
-from nnbc.baselines import AdaptiveInverse
-from nnbc.compensators import ConstantBias
-from nnbc.lanes import Lanes, simulate_lanes
-from nnbc.nn import NN_VARIANTS, NNPaper, NNTracking
-from nnbc.scenario import default
-from nnbc.signals import make_reference, time_grid
-from nnbc.simulate import Loop, simulate
+from nnbc.compensators.baselines import AdaptiveInverse
+from nnbc.compensators.classical import ConstantBias
+from nnbc.compensators.nn import NN_VARIANTS, NNPaper, NNTracking
+from nnbc.model import environment as env
+from nnbc.sim.lanes import Lanes, simulate_lanes
+from nnbc.sim.signals import make_reference, time_grid
+from nnbc.sim.simulate import Loop, simulate
+from nnbc.studies.scenario import default
 
 SRC = os.path.join(os.path.dirname(__file__), "..", "src")
 
@@ -96,7 +96,7 @@ def test_lanes_tanh_paths(scn, monkeypatch):
     """Runs whose initial weights leave the rational tanh's range, or that use the C
     library's tanh, go through the single-run kernel; in a mix the others still share
     lanes, and every result lands in its place."""
-    import nnbc.lanes as lanes_mod
+    import nnbc.sim.lanes as lanes_mod
 
     ts = scn.plant.ts
     t, ref = _ref(0.5, ts)
@@ -143,9 +143,9 @@ def test_lanes_uncompiled_agree(scn, tmp_path):
     """NUMBA_DISABLE_JIT=1: the plain-Python lanes give the compiled single runs' bits."""
     code = (
         "import numpy as np, sys\n"
-        "from nnbc.scenario import default\n"
-        "from nnbc.nn import NNSelmicLewis, NNTrackingSigma\n"
-        "from nnbc.lanes import simulate_lanes\n"
+        "from nnbc.studies.scenario import default\n"
+        "from nnbc.compensators.nn import NNSelmicLewis, NNTrackingSigma\n"
+        "from nnbc.sim.lanes import simulate_lanes\n"
         "s = default(); ref = np.r_[np.zeros(50), np.ones(250)]\n"
         "out = [r.u for c in (NNSelmicLewis(), NNTrackingSigma())\n"
         "       for r in simulate_lanes(s.plant, s.lead, c, ref, [0, 1, 2], min_lanes=1)]\n"
@@ -153,7 +153,7 @@ def test_lanes_uncompiled_agree(scn, tmp_path):
     f = tmp_path / "u.npy"
     subprocess.run([sys.executable, "-c", code, str(f)], check=True,
                    env=dict(os.environ, PYTHONPATH=SRC, NUMBA_DISABLE_JIT="1"), timeout=600)
-    from nnbc.nn import NNSelmicLewis, NNTrackingSigma
+    from nnbc.compensators.nn import NNSelmicLewis, NNTrackingSigma
 
     ref = np.r_[np.zeros(50), np.ones(250)]
     want = [simulate(scn.plant, scn.lead, c, ref, seed=s).u
@@ -165,8 +165,8 @@ def test_run_scenario_groups_equal_run_case(scn):
     """The scenario runner's seed groups (lanes) give what run_case gives run by run."""
     import dataclasses
 
-    from nnbc.experiments import run_case, run_scenario
-    from nnbc.scenario import Condition
+    from nnbc.studies.experiments import run_case, run_scenario
+    from nnbc.studies.scenario import Condition
 
     conds = {"nominal": scn.conditions["nominal"],
              "bias-offset-plus": scn.conditions["bias-offset-plus"],
@@ -186,7 +186,7 @@ def test_run_scenario_groups_equal_run_case(scn):
 def test_sets_with_their_own_edges_share_lanes(scn):
     """simulate_sets: runs of several zone conditions (and references) in one call, each
     equal to its single run."""
-    from nnbc.lanes import simulate_sets
+    from nnbc.sim.lanes import simulate_sets
 
     ts = scn.plant.ts
     t, ref = _ref(0.8, ts)
@@ -210,7 +210,7 @@ def test_sets_with_their_own_edges_share_lanes(scn):
 
 def test_few_runs_go_one_by_one(scn, monkeypatch):
     """Below MIN_LANES runs the lanes kernel is not used (it would be slower)."""
-    import nnbc.lanes as lanes_mod
+    import nnbc.sim.lanes as lanes_mod
 
     calls = []
     monkeypatch.setattr(lanes_mod, "Lanes", lambda *a, **k: calls.append(1) or 1 / 0)
@@ -224,8 +224,8 @@ def test_few_runs_go_one_by_one(scn, monkeypatch):
 def test_read_only_inputs_reuse_the_compiled_loops(scn):
     """Read-only arrays (np.broadcast_to views, frozen user arrays) must not make numba
     compile a second specialisation of the loops (~7 s each on a cold cache)."""
-    from nnbc.kernel import closed_loop
-    from nnbc.lanes import closed_loop_lanes
+    from nnbc.kernels.lanes import closed_loop_lanes
+    from nnbc.kernels.loop import closed_loop
 
     t, ref = _ref(0.05, scn.plant.ts)
     simulate(scn.plant, scn.lead, NNTracking(), ref)

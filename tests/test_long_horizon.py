@@ -4,10 +4,11 @@ it (docs/robustness.md, "Flight-like profile")."""
 import numpy as np
 import pytest
 
-from nnbc import scenario
-from nnbc.compensators import Context
-from nnbc.nn import NNTrackingSigma, layout, nn_step
-from nnbc.robustness import flight_reference, simulate_streamed
+from nnbc.compensators.base import Context
+from nnbc.compensators.nn import NNTrackingSigma
+from nnbc.kernels.nn import layout, nn_step
+from nnbc.studies import scenario
+from nnbc.studies.robustness import flight_reference, simulate_streamed
 
 
 def test_sigma_leakage_decays_weights_without_error(model, lead):

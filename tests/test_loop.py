@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from nnbc import plant as P
-from nnbc.compensators import ConstantBias, LeadIntegral
-from nnbc.signals import pulse, time_grid
-from nnbc.simulate import simulate
+from nnbc.compensators.classical import ConstantBias, LeadIntegral
+from nnbc.model import plant as P
+from nnbc.sim.signals import pulse, time_grid
+from nnbc.sim.simulate import simulate
 
 
 def independent_loop(lead, bias, ref, a, b, noise=None):
@@ -94,11 +94,11 @@ def test_uncompiled_run_agrees(model, lead):
     """NUMBA_DISABLE_JIT=1 runs the same kernels as Python: same numbers, bit for bit."""
     code = (
         "import json, numpy as np\n"
-        "from nnbc.plant import paper_model\n"
-        "from nnbc.controllers import design_lead\n"
-        "from nnbc.compensators import LeadIntegral\n"
-        "from nnbc.signals import pulse, time_grid\n"
-        "from nnbc.simulate import simulate\n"
+        "from nnbc.model.plant import paper_model\n"
+        "from nnbc.model.lead import design_lead\n"
+        "from nnbc.compensators.classical import LeadIntegral\n"
+        "from nnbc.sim.signals import pulse, time_grid\n"
+        "from nnbc.sim.simulate import simulate\n"
         "m = paper_model(); L = design_lead(m)\n"
         "t = time_grid(0.2, m.ts)\n"
         "r = simulate(m, L, LeadIntegral(wi=8.0), pulse(t, 1, 0.01, 0.1, 0.12, 0.18),"
@@ -156,7 +156,9 @@ def test_nan_reference_names_the_time(model, lead):
 def test_gated_integral_step_against_hand_computation(model, lead):
     """lead-integral-gated: I_k = I_{k-1} + (wi Ts / 2) g(e_k) (r_k + r_{k-1}),
     g = 1 / (1 + (e / e0)^2); with the gate off (e0 = 0) g is exactly 1."""
-    from nnbc.compensators import Context, LeadIntegralGated, lead_integral_step
+    from nnbc.compensators.base import Context
+    from nnbc.compensators.classical import LeadIntegralGated
+    from nnbc.kernels.classical import lead_integral_step
 
     ctx = Context(model, lead, model.ts)
     comp = LeadIntegralGated(wi=8.0, e0=0.01)

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from scipy import optimize, signal
 
-from nnbc import _lti
-from nnbc.controllers import Lead, design_integral, design_lead, integral_tf, loop_check, margins
-from nnbc.plant import HWModel, paper_model
+from nnbc.model import _lti
+from nnbc.model.lead import Lead, design_integral, design_lead, integral_tf, loop_check, margins
+from nnbc.model.plant import HWModel, paper_model
 
 
 def same(a, b):
@@ -97,7 +97,7 @@ def test_loop_check_equals_python_control_random():
 
 def _design_lead_reference(plant, fc=5.0, pm=60.0):
     """nnbc's design_lead as it was, with scipy.signal.bilinear and scipy's brentq."""
-    from nnbc.controllers import _freq
+    from nnbc.model.lead import _freq
 
     ts = plant.ts
     wc = 2 * np.pi * fc
@@ -160,7 +160,7 @@ def test_run_path_does_not_import_scipy_signal_or_control():
     """Building the default scenario and running a loop loads neither scipy.signal nor
     python-control (nor matplotlib, which python-control imports)."""
     code = ("import sys, numpy as np\n"
-            "from nnbc import scenario\nfrom nnbc.longrun import run_long\n"
+            "from nnbc.studies import scenario\nfrom nnbc.sim.longrun import run_long\n"
             "scn = scenario.default()\n"
             "for name in ('lead-integral', 'nn-tracking'):\n"
             "    run_long(scn.plant, scn.lead, scn.compensators[name], np.sin, 2000, decim=100)\n"

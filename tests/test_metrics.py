@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from nnbc.kernel import new_accumulator
-from nnbc.metrics import compute_metrics, plateaus, step_metrics
-from nnbc.signals import pulse, sine, time_grid
+from nnbc.kernels.loop import new_accumulator
+from nnbc.sim.metrics import compute_metrics, plateaus, step_metrics
+from nnbc.sim.signals import pulse, sine, time_grid
 
 
 def acc_of(ref, y, u, ts):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from nnbc import plant as P
+from nnbc.model import plant as P
 
 
 def reference_deadzone(u, a, b, form="continuous"):

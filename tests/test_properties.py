@@ -9,10 +9,10 @@ import pytest
 from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
-from nnbc import environment as env
-from nnbc.plant import input_nl
-from nnbc.scenario import CONDITION_KEYS, ScenarioError, build, load
-from nnbc.signals import REFERENCES, make_reference, reference_options, time_grid
+from nnbc.kernels.plant import input_nl
+from nnbc.model import environment as env
+from nnbc.sim.signals import REFERENCES, make_reference, reference_options, time_grid
+from nnbc.studies.scenario import CONDITION_KEYS, ScenarioError, build, load
 
 FAST = settings(max_examples=60, deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from nnbc import scenario
-from nnbc.compensators import ConstantBias
-from nnbc.pyctrl import python_control_loop
-from nnbc.simulate import simulate
+from nnbc.compensators.classical import ConstantBias
+from nnbc.model.pyctrl import python_control_loop
+from nnbc.sim.simulate import simulate
+from nnbc.studies import scenario
 
 
 @pytest.fixture(scope="module")

@@ -6,8 +6,9 @@ import json
 import numpy as np
 import pytest
 
-from nnbc import compensators, robustness
-from nnbc.cli import main
+from nnbc import compensators
+from nnbc.cli.main import main
+from nnbc.studies import robustness
 
 
 def test_recovery_metric():
@@ -78,9 +79,9 @@ def test_cli_quick(tmp_path, capsys):
 
 
 def test_streamed_flight_run_equals_simulate():
-    from nnbc.environment import condition_inputs
-    from nnbc.scenario import default
-    from nnbc.simulate import simulate
+    from nnbc.model.environment import condition_inputs
+    from nnbc.sim.simulate import simulate
+    from nnbc.studies.scenario import default
 
     scn = default()
     t, ref, _ = robustness.flight_reference(0.8, scn.plant.ts, seed=3)
@@ -100,7 +101,7 @@ def test_streamed_flight_run_equals_simulate():
 def test_streamed_flight_seeds_in_lanes_equal_single_streamed_runs():
     """The flight study's NN seeds run in lanes: each equals its own streamed run (and
     the classical compensators fall back to one run per seed)."""
-    from nnbc.scenario import default
+    from nnbc.studies.scenario import default
 
     scn = default()
     t, ref, _ = robustness.flight_reference(0.8, scn.plant.ts, seed=3)

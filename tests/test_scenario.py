@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from nnbc import scenario as S
+from nnbc.studies import scenario as S
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -66,7 +66,7 @@ def test_missing_file(tmp_path):
 
 
 def test_model_file_as_plant(tmp_path):
-    from nnbc.plant import paper_model, save_model
+    from nnbc.model.plant import paper_model, save_model
 
     save_model(paper_model().with_edges(0.6, 0.7), tmp_path / "m.toml")
     f = tmp_path / "s.toml"

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from nnbc import cli, sweep
+from nnbc import cli
+from nnbc.studies import sweep
 
 BASE = """
 name = "tiny"

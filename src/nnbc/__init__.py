@@ -1,10 +1,77 @@
-"""nnbc: neural-network null-bias compensation for electro-hydraulic flight-control actuators."""
+"""nnbc: neural-network null-bias compensation for electro-hydraulic flight-control actuators.
+
+The public API, for scripts and notebooks::
+
+    import nnbc
+    model = nnbc.paper_model()
+    lead = nnbc.design_lead(model, fc=5.0, pm=60.0)
+    comp = nnbc.make_compensator("nn-tracking-sigma")
+    t = nnbc.time_grid(8.0, model.ts)
+    ref = nnbc.make_reference(t, "pulse")
+    res = nnbc.simulate(model, lead, comp, ref, seed=0)
+    res.metrics["sse_mean"]
+
+Layers (docs/architecture.md): ``kernels`` (compiled) <- ``model``, ``compensators`` <-
+``sim`` <- ``studies``, ``identify`` <- ``report`` <- ``cli``.  The names below are loaded
+on first use, so ``import nnbc`` stays cheap (the command line's start-up imports
+neither numba's kernels nor scipy nor matplotlib).
+"""
+
+from __future__ import annotations
+
+import importlib
 
 __version__ = "0.1.0"
 
 # Before any compiled kernel is loaded: drop numba caches built from older sources.
-from . import _jitcache  # noqa: E402,F401
+from nnbc import _jitcache  # noqa: E402,F401
 
-# The compensator registry first: nnbc.nn and nnbc.baselines build on its base class and
-# it imports them back for the dispatch (importing either module first stays safe).
-from . import compensators as _compensators  # noqa: E402,F401
+#: public name -> (module, attribute)
+_API = {
+    # model
+    "HWModel": ("nnbc.model.plant", "HWModel"),
+    "paper_model": ("nnbc.model.plant", "paper_model"),
+    "load_model": ("nnbc.model.plant", "load_model"),
+    "save_model": ("nnbc.model.plant", "save_model"),
+    "simulate_open_loop": ("nnbc.model.plant", "simulate_open_loop"),
+    "Lead": ("nnbc.model.lead", "Lead"),
+    "design_lead": ("nnbc.model.lead", "design_lead"),
+    "margins": ("nnbc.model.lead", "margins"),
+    # compensators
+    "COMPENSATORS": ("nnbc.compensators", "COMPENSATORS"),
+    "Compensator": ("nnbc.compensators", "Compensator"),
+    "make_compensator": ("nnbc.compensators", "make_compensator"),
+    # simulation
+    "simulate": ("nnbc.sim.simulate", "simulate"),
+    "SimResult": ("nnbc.sim.results", "SimResult"),
+    "time_grid": ("nnbc.sim.signals", "time_grid"),
+    "make_reference": ("nnbc.sim.signals", "make_reference"),
+    # studies
+    "Scenario": ("nnbc.studies.scenario", "Scenario"),
+    "load_scenario": ("nnbc.studies.scenario", "load"),
+    "paper_scenario": ("nnbc.studies.scenario", "default"),
+    "run_scenario": ("nnbc.studies.experiments", "run_scenario"),
+    # identification
+    "identify": ("nnbc.identify.core", "identify"),
+    # errors
+    "NnbcError": ("nnbc.errors", "NnbcError"),
+    "InputError": ("nnbc.errors", "InputError"),
+    "FaultCause": ("nnbc.errors", "FaultCause"),
+    "ScenarioError": ("nnbc.studies.scenario", "ScenarioError"),
+}
+
+__all__ = sorted(_API)
+
+
+def __getattr__(name: str):
+    try:
+        mod, attr = _API[name]
+    except KeyError:
+        raise AttributeError(f"module 'nnbc' has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(mod), attr)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

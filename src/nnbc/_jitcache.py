@@ -1,13 +1,14 @@
 """Keep numba's on-disk cache of nnbc consistent with the sources.
 
 numba invalidates a cached function only when *its own* source file changes; a compiled
-caller keeps an inlined copy of its callees (``kernel.closed_loop`` inlines
-``compensators.comp_step`` and the steps), so after editing, pulling or merging a
-compensator module the cached loop would silently run the old compensators.  At import,
-:func:`check` hashes every ``nnbc/*.py`` and, if the hash differs from the one stamped
-in the cache folder, deletes nnbc's cache files there (``*.nbi``, ``*.nbc``): the next
-call recompiles (cold start) and the stamp is renewed.  Unwritable folders are left
-alone.
+caller keeps an inlined copy of its callees (``kernels.loop.closed_loop`` inlines
+``kernels.dispatch.comp_step`` and the steps), so after editing, pulling or merging a
+kernel module the cached loop would silently run the old stages.  At import,
+:func:`check` hashes every ``nnbc/kernels/*.py`` (every compiled function lives there,
+and nothing else: editing a docstring elsewhere costs no recompilation) and, if the hash
+differs from the one stamped in the cache folder, deletes the kernels' cache files there
+(``*.nbi``, ``*.nbc``): the next call recompiles (cold start) and the stamp is renewed.
+Unwritable folders are left alone.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ def _cache_dirs(pkg: Path) -> list[Path]:
 
 
 def check() -> None:
-    pkg = Path(__file__).resolve().parent
+    pkg = Path(__file__).resolve().parent / "kernels"
     try:
         digest = _source_hash(pkg)
     except OSError:

@@ -18,14 +18,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from .results import SimResult
-from .simulate import Loop
+from nnbc.sim.results import SimResult
+from nnbc.sim.simulate import Loop
 
 
 def experiment_reference(exp, ts: float, n: int | None = None):
     """``ref_fn(t)`` for a scenario experiment, usable chunk by chunk (a chirp without
     ``t1`` ends at the end of the run), and its number of samples."""
-    from .signals import make_reference
+    from nnbc.sim.signals import make_reference
 
     n = int(round(exp.duration / ts)) if n is None else int(n)
     opts = dict(exp.options)

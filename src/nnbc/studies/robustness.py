@@ -32,8 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import environment as env
-from .io import atomic_write_text
+from nnbc.io import atomic_write_text
+from nnbc.model import environment as env
 
 RECOVERY_TOL = 0.002
 FLIGHT_DECIM = 10
@@ -66,7 +66,7 @@ class Progress:
 def registered_compensators():
     """``(name -> Compensator, name -> reason skipped)`` for every registered compensator
     that builds with its default options."""
-    from .compensators import COMPENSATORS, make_compensator
+    from nnbc.compensators import COMPENSATORS, make_compensator
 
     comps, skipped = {}, {}
     for name in COMPENSATORS:
@@ -78,7 +78,7 @@ def registered_compensators():
 
 
 def base_scenario(seeds: int, conditions: dict, experiments: dict):
-    from .scenario import build
+    from nnbc.studies.scenario import build
 
     return build({"name": "robustness", "simulation": {"seeds": int(seeds)},
                   "conditions": conditions, "experiments": experiments,
@@ -93,7 +93,7 @@ def _run_conditions(scn, comps, ename, pname, cond_seeds, decim=1):
     share lanes)."""
     from dataclasses import replace
 
-    from .experiments import run_conditions
+    from nnbc.studies.experiments import run_conditions
 
     scn2 = replace(scn, compensators={pname: comps[pname]})
     return run_conditions(scn2, ename, pname, cond_seeds, decim=decim)
@@ -265,8 +265,8 @@ def simulate_streamed_seeds(plant, lead, comp, ref, vals: dict, seeds, *, decim:
     """``[simulate_streamed(..., seed=s) for s in seeds]``, bit for bit, with the seeds in
     lanes (:mod:`nnbc.lanes`) when the compensator allows it and there are at least
     ``min_lanes`` (default ``lanes.MIN_LANES``) of them, else one after the other."""
-    from .lanes import MIN_LANES, Lanes, lanes_supported
-    from .simulate import Loop
+    from nnbc.sim.lanes import MIN_LANES, Lanes, lanes_supported
+    from nnbc.sim.simulate import Loop
 
     seeds = [int(x) for x in seeds]
     metas = list(metas) if metas is not None else [None] * len(seeds)
@@ -309,7 +309,7 @@ FLIGHT_CONDITION = {"temperature": 20.0, "temperature_end": 110.0,
 
 
 def flight(comps, seeds: int, duration: float, prog: Progress):
-    from .scenario import Condition
+    from nnbc.studies.scenario import Condition
 
     scn = base_scenario(seeds, {"flight": FLIGHT_CONDITION}, {"pulse": {"kind": "pulse"}})
     t, ref, holds = flight_reference(duration, scn.plant.ts)
@@ -362,7 +362,7 @@ def flight(comps, seeds: int, duration: float, prog: Progress):
 def _sweep_figure(rows, order, path):
     import matplotlib.pyplot as plt
 
-    from .plots import color_of, savefig
+    from nnbc.report.plots import color_of, savefig
 
     fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
     for pname in order:
@@ -393,7 +393,7 @@ def _sweep_figure(rows, order, path):
 def _recovery_figure(traces, order, path):
     import matplotlib.pyplot as plt
 
-    from .plots import color_of, savefig
+    from nnbc.report.plots import color_of, savefig
 
     keys = [(c, e) for c in PRESSURE_STEPS for e in ("step+", "step-")]
     fig, ax = plt.subplots(len(PRESSURE_STEPS), 2, figsize=(11, 2.6 * len(PRESSURE_STEPS)),
@@ -423,7 +423,7 @@ def _recovery_figure(traces, order, path):
 def _flight_figure(base, traces, order, path):
     import matplotlib.pyplot as plt
 
-    from .plots import color_of, envelope, savefig
+    from nnbc.report.plots import color_of, envelope, savefig
 
     t, ref, shift = base
     fig, ax = plt.subplots(5, 1, figsize=(11, 12),
@@ -466,7 +466,7 @@ def _flight_figure(base, traces, order, path):
 
 # ------------------------------------------------------------------------- tables
 def _csv(rows) -> str:
-    from .report import table_csv
+    from nnbc.report.tables import table_csv
 
     return table_csv(rows)
 

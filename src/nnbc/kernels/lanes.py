@@ -1,36 +1,4 @@
-"""Many NN runs in lockstep: one compiled loop over ``B`` lanes (runs), SIMD across them.
-
-Why: a single NN trajectory is latency-bound, a chain of short dependent steps per
-sample (20 + 24 hidden units, a dot product, the other network, the updates, the
-plant); the CPU's vector units stay mostly idle (docs/performance.md).  Runs that differ
-only in their seed (random initial weights, noise), and possibly in their reference and
-true zone edges, share everything else, so ``B`` of them can advance together: every
-per-sample operation becomes a loop over the lanes, which LLVM vectorises without
-reductions across lanes.  :func:`simulate_lanes` runs the seeds of one run,
-:func:`simulate_sets` several references / zone conditions at once (the scenario runner
-puts a compensator's conditions in one call).
-
-Bit for bit: every lane performs exactly the floating-point operations of
-:func:`kernel.closed_loop` with :func:`nn.nn_step`, in the same order (the dot products
-keep ``nn._dot``'s four partial sums), so each lane's result equals the single run of its
-seed (tests/test_lanes.py checks every field).
-
-A lane that faults (diverged weights, non-finite command) is frozen: its states at the
-fault are stored (the same states the single run returns) and its working copy is reset
-to zeros, so it computes harmless numbers until the call ends; it never restarts.
-
-How the loops are written so that they vectorise: every per-lane state component is its
-own array (LLVM does not vectorise a loop that writes one row of a 2-D array and reads
-another at a run-time offset), each inner loop touches few arrays (each pair needs a
-run-time overlap check), and each dot product is accumulated in the pass that produces
-its operands.
-
-Only the NN compensators with the fast tanh whose initial weights keep the hidden layers
-in the rational branch (``fasttanh.tanh_small``; always so with the default ranges), on
-the paper's plant structure (continuous dead zone, order-4 linear block, quadratic
-output), run in lanes: anything else, and groups of fewer than :data:`MIN_LANES` runs,
-run one by one with :func:`simulate.simulate` (same results, no speed-up).
-"""
+"""Compiled lanes loop: many NN runs in lockstep, SIMD across runs."""
 
 from __future__ import annotations
 
@@ -39,11 +7,16 @@ import math
 import numpy as np
 from numba import njit
 
-from .compensators import FAULT_COMMAND, FAULT_NONE, FAULT_POSITION, FAULT_STATE, FAULT_WEIGHTS
-from .fasttanh import tanh_small
-from .nn import (
+from nnbc.kernels.classical import (
+    FAULT_COMMAND,
+    FAULT_NONE,
+    FAULT_POSITION,
+    FAULT_STATE,
+    FAULT_WEIGHTS,
+)
+from nnbc.kernels.fasttanh import tanh_small
+from nnbc.kernels.nn import (
     HDR,
-    KIND_NN,
     LAW_PAPER,
     LAW_SELMIC,
     LAW_TRACKING,
@@ -66,9 +39,7 @@ from .nn import (
     P_S,
     P_SELF,
     P_SIGMA,
-    P_SMALL,
     P_T,
-    P_TANH,
     P_TS,
     P_WMAX,
     S_DEDT,
@@ -329,6 +300,8 @@ def nn_step_lanes(p, started, W, Wi, sg, sgi, eprev, dedt, wnn, rmax,
 # The per-lane state of the loop (working copies, one 1-D array each).
 (L_Z0, L_Z1, L_Z2, L_Z3, L_LZ, L_HP, L_HL, L_ABS, L_SQ, L_MAX, L_U2, L_TV, L_UP, L_CNT,
  L_EPREV, L_DEDT, L_WNN, L_RMAX) = range(18)
+
+
 N_LANE_STATE = 18
 
 
@@ -642,229 +615,3 @@ def closed_loop_lanes(ref, a, b, col, noise, hold, quant, hyst, hs,
         if alive[i]:
             _store(i, ls, W, Wi, sg, sgi, z, lz, hs, acc, cs, n1, n2, started)
     return started
-
-
-#: Fewer runs than this go one by one: the lane loops' per-sample overhead (~1 us) makes
-#: lanes slower than the single-run kernel below about a dozen lanes (docs/performance.md).
-MIN_LANES = 12
-
-
-def lanes_supported(loop) -> bool:
-    """Whether a :class:`simulate.Loop` can run in lanes: an NN compensator with the fast
-    tanh whose initial weights keep every pre-activation in the rational branch
-    (``nn.P_SMALL``: the default ranges always do), on the paper's plant structure.
-    (The lanes kernel has only that tanh: vectorising the general one across lanes cost
-    ~9 s of compilation; the rare other runs go through the single-run kernel, with the
-    same results.)"""
-    pk = loop.pk
-    return (loop.comp.kind == KIND_NN and loop.cp[P_TANH] == 0.0 and loop.cp[P_SMALL] != 0.0
-            and loop.z.shape[0] == 4 and pk.num.shape[0] == 5 and pk.den.shape[0] == 5
-            and pk.in_kind == 1 and pk.out_kind == 1 and pk.out_par.shape[0] == 3)
-
-
-class Lanes:
-    """``B`` :class:`simulate.Loop` objects advanced together by :func:`closed_loop_lanes`.
-
-    The loops must share the plant, the lead, the compensator's options (all but the
-    random weights), the command limits, ``n``, ``decim`` and their progress (all fresh,
-    or all advanced alike).  Each loop's logs become rows of the lanes' lane-major logs
-    (views: nothing is copied back); :meth:`advance` runs a chunk for every lane and
-    :meth:`finish` writes the states, metric sums and faults back into the loops (then
-    ``loop.result(...)`` as usual)."""
-
-    def __init__(self, loops, cols=None):
-        if not loops:
-            raise ValueError("lanes: need at least one run")
-        self.col = (np.zeros(len(loops), dtype=np.int64) if cols is None
-                    else np.asarray(cols, dtype=np.int64))
-        if self.col.shape != (len(loops),) or np.any(self.col < 0):
-            raise ValueError("lanes: cols needs one non-negative column per run")
-        l0 = loops[0]
-        for lp in loops:
-            if not lanes_supported(lp):
-                raise ValueError("lanes: only NN compensators (fast tanh, small initial "
-                                 "weights) on the paper's plant structure")
-        t0 = int(l0.cp[P_N1]) + int(l0.cp[P_N2])
-        for lp in loops:
-            if (lp.n, lp.decim, lp.lo, lp.hi, lp.lb0, lp.lb1, lp.la1) != (
-                    l0.n, l0.decim, l0.lo, l0.hi, l0.lb0, l0.lb1, l0.la1):
-                raise ValueError("lanes: the runs differ in length, logging, limits or lead")
-            if lp.cp.shape != l0.cp.shape or lp.cs.shape != l0.cs.shape:
-                raise ValueError("lanes: the runs differ in network size")
-            if not np.array_equal(l0.cp[:HDR], lp.cp[:HDR]):
-                raise ValueError("lanes: the runs differ in compensator options")
-            for name in ("num", "den", "out_par"):
-                if not np.array_equal(getattr(lp.pk, name), getattr(l0.pk, name)):
-                    raise ValueError("lanes: the runs differ in the plant")
-            if lp.cs[t0 + S_STARTED] != l0.cs[t0 + S_STARTED] or lp.fault:
-                raise ValueError("lanes: the runs must start alike (fresh or equally advanced)")
-        self.loops = list(loops)
-        nb = len(loops)
-        self.started = bool(l0.cs[t0 + S_STARTED] != 0.0)
-
-        def st(f):
-            return np.ascontiguousarray(np.stack([f(lp) for lp in loops], axis=-1))
-
-        self.cp = st(lambda lp: lp.cp)
-        self.cs = st(lambda lp: lp.cs)
-        self.z = st(lambda lp: lp.z)
-        self.lz = st(lambda lp: lp.lz[0])
-        self.hs = st(lambda lp: lp.hs)
-        self.acc = st(lambda lp: lp.acc)
-        self.fault = np.zeros(nb, dtype=np.int64)
-        self.kstop = np.zeros(nb, dtype=np.int64)
-        m = l0.log_y.shape[0]
-        self.log_y, self.log_r, self.log_u = (np.empty((nb, m)) for _ in range(3))
-        self.log_d = np.empty((nb, m, 2))
-        for i, lp in enumerate(loops):
-            lp.log_y, lp.log_r, lp.log_u = self.log_y[i], self.log_r[i], self.log_u[i]
-            lp.log_d = self.log_d[i]
-
-    def advance(self, k0: int, ref, a, b, noise, hold, quant: float = 0.0,
-                hysteresis: float = 0.0) -> bool:
-        """Run samples ``k0 .. k0 + len(ref)`` (``k0`` a multiple of ``decim``) for every
-        lane.  ``ref, a, b``: (len,) shared, or (len, R), lane ``i`` reading column
-        ``cols[i]``; ``noise``: (len, B), or (0, B) for none.  False once every lane has
-        stopped."""
-        from .simulate import writable
-
-        ref, a, b = (writable(np.ascontiguousarray(x[:, None] if x.ndim == 1 else x,
-                                                   dtype=np.float64)) for x in (ref, a, b))
-        noise, hold = writable(noise), writable(hold)
-        if ref.shape[1] <= self.col.max():
-            raise ValueError("lanes: a lane's column is beyond the inputs given")
-        l0 = self.loops[0]
-        before = self.fault.copy()
-        self.started = closed_loop_lanes(
-            ref, a, b, self.col, noise, hold, float(quant), float(hysteresis), self.hs, l0.pk.num,
-            l0.pk.den, l0.pk.out_par, self.z, l0.lb0, l0.lb1, l0.la1, self.lz, self.cp,
-            self.cs, self.started, l0.lo, l0.hi, l0.decim, k0 // l0.decim, self.log_y,
-            self.log_r, self.log_u, self.log_d, self.acc, self.fault, self.kstop)
-        for i, lp in enumerate(self.loops):
-            if before[i] == FAULT_NONE:
-                lp.k_done = k0 + int(self.kstop[i])
-                if self.fault[i] != FAULT_NONE:
-                    lp.fault, lp.k_stop = int(self.fault[i]), k0 + int(self.kstop[i])
-        return bool(np.any(self.fault == FAULT_NONE))
-
-    def finish(self):
-        """Write every lane's states and metric sums back into its loop; returns the
-        loops."""
-        for i, lp in enumerate(self.loops):
-            lp.cs[:] = self.cs[:, i]
-            lp.z[:] = self.z[:, i]
-            lp.lz[0] = self.lz[i]
-            lp.hs[:] = self.hs[:, i]
-            lp.acc[:] = self.acc[:, i]
-        return self.loops
-
-
-def simulate_lanes(plant, lead, compensator, ref, seeds, *, model=None, edges=None,
-                   noise_std: float = 0.0, u_limits=None, decim: int = 1, chunk: int = 0,
-                   metas=None, extra_noise=None, hold=None, quant: float = 0.0,
-                   hysteresis: float = 0.0, lanes: int = 0,
-                   min_lanes: int = MIN_LANES) -> list:
-    """``[simulate(..., seed=s) for s in seeds]``, the same results bit for bit, with the
-    runs advanced together in lanes when the compensator allows it (see the module
-    docstring).  ``metas``: one meta dict per seed (optional); ``lanes``: the most runs
-    per lane group (0: all seeds at once).  Fewer than ``min_lanes`` runs (per group) run
-    one by one."""
-    return simulate_sets(plant, lead, compensator,
-                         [{"ref": ref, "edges": edges, "seeds": seeds, "metas": metas}],
-                         model=model, noise_std=noise_std, u_limits=u_limits, decim=decim,
-                         chunk=chunk, extra_noise=extra_noise, hold=hold, quant=quant,
-                         hysteresis=hysteresis, lanes=lanes, min_lanes=min_lanes)[0]
-
-
-def simulate_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0.0,
-                  u_limits=None, decim: int = 1, chunk: int = 0, extra_noise=None,
-                  hold=None, quant: float = 0.0, hysteresis: float = 0.0,
-                  lanes: int = 0, min_lanes: int = MIN_LANES) -> list:
-    """Several :func:`simulate_lanes` at once, in the same lanes: ``sets`` is a list of
-    ``{"ref": ..., "edges": ..., "seeds": [...], "metas": [...] or None}`` (references of
-    one length; each set its own reference and true zone edges, e.g. the conditions of a
-    scenario), everything else shared.  Returns one list of results per set, each equal
-    to ``simulate(..., seed=s)`` of its set bit for bit.  More lanes per call amortise
-    the per-sample overhead of the lane loops (docs/performance.md)."""
-    from .simulate import Loop, loop_noise, prepare_inputs, run_chunks
-
-    if not sets:
-        return []
-    prepared, runs = [], []  # runs: (set index, seed, meta)
-    for si, st in enumerate(sets):
-        seeds = [int(x) for x in st["seeds"]]
-        metas = st.get("metas")
-        metas = list(metas) if metas is not None else [None] * len(seeds)
-        if len(metas) != len(seeds):
-            raise ValueError("simulate_lanes: one meta per seed")
-        r, a, b, extra, hold_ = prepare_inputs(
-            plant, st["ref"], edges=st.get("edges"), noise_std=noise_std, decim=decim,
-            chunk=chunk, extra_noise=extra_noise, hold=hold, quant=quant,
-            hysteresis=hysteresis)
-        if prepared and len(r) != len(prepared[0][0]):
-            raise ValueError("simulate_lanes: the references of a call need one length")
-        prepared.append((r, a, b))
-        runs += [(si, sd, m) for sd, m in zip(seeds, metas, strict=True)]
-    n = len(prepared[0][0])
-    out = [[] for _ in sets]
-    if not runs:
-        return out
-    loops = [Loop(plant, lead, compensator, n, model=model, seed=sd, decim=decim,
-                  u_limits=u_limits) for _, sd, _ in runs]
-    # runs the lanes kernel supports go in groups of ``width``; the others, and groups
-    # smaller than ``min_lanes``, run one by one (the same results either way)
-    width = lanes if lanes > 0 else len(loops)
-    ok = [i for i, lp in enumerate(loops) if lanes_supported(lp)]
-    groups = [g for g in (ok[g0:g0 + width] for g0 in range(0, len(ok), width))
-              if len(g) >= max(1, min_lanes)]
-    laned = {i for g in groups for i in g}
-    res = [None] * len(runs)
-    for i, (si, _, m) in enumerate(runs):
-        if i not in laned:  # what simulate() does, on the loop already built
-            r, a, b = prepared[si]
-            lp = run_chunks(loops[i], r, a, b, loop_noise(loops[i], n, noise_std, extra),
-                            hold_, quant, hysteresis, chunk=chunk)
-            res[i] = lp.result(r[::decim], m)
-    if groups:
-        REF, A, B = (np.ascontiguousarray(np.stack([p[q] for p in prepared], axis=1))
-                     for q in range(3))
-    step = chunk if chunk else n
-    for g in groups:
-        group = [loops[i] for i in g]
-        if noise_std > 0 or extra is not None:
-            noise = np.ascontiguousarray(np.stack([loop_noise(lp, n, noise_std, extra)
-                                                   for lp in group], axis=1))
-        else:
-            noise = np.empty((0, len(group)))
-        lanes_ = Lanes(group, cols=[runs[i][0] for i in g])
-        for k0 in range(0, n, step):
-            k1 = min(n, k0 + step)
-            if not lanes_.advance(k0, REF[k0:k1], A[k0:k1], B[k0:k1], noise[k0:k1],
-                                  hold_[k0:k1], quant, hysteresis):
-                break
-        for i, lp in zip(g, lanes_.finish(), strict=True):
-            si, _, m = runs[i]
-            res[i] = lp.result(prepared[si][0][::decim], m)
-    for (si, _, _), r in zip(runs, res, strict=True):
-        out[si].append(r)
-    return out
-    REF, A, B = (np.ascontiguousarray(np.stack([p[q] for p in prepared], axis=1))
-                 for q in range(3))
-    step = chunk if chunk else n
-    for g0 in range(0, len(loops), width):
-        group = loops[g0:g0 + width]
-        grun = runs[g0:g0 + width]
-        if noise_std > 0 or extra is not None:
-            noise = np.ascontiguousarray(np.stack([loop_noise(lp, n, noise_std, extra)
-                                                   for lp in group], axis=1))
-        else:
-            noise = np.empty((0, len(group)))
-        lanes_ = Lanes(group, cols=[si for si, _, _ in grun])
-        for k0 in range(0, n, step):
-            k1 = min(n, k0 + step)
-            if not lanes_.advance(k0, REF[k0:k1], A[k0:k1], B[k0:k1], noise[k0:k1],
-                                  hold_[k0:k1], quant, hysteresis):
-                break
-        for lp, (si, _, m) in zip(lanes_.finish(), grun, strict=True):
-            out[si].append(lp.result(prepared[si][0][::decim], m))
-    return out

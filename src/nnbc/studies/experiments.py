@@ -7,10 +7,10 @@ import time
 
 import numpy as np
 
-from .lanes import simulate_sets
-from .parallel import Pool, get_state, set_state
-from .scenario import Scenario
-from .simulate import simulate
+from nnbc.parallel import Pool, get_state, set_state
+from nnbc.sim.lanes import simulate_sets
+from nnbc.sim.simulate import simulate
+from nnbc.studies.scenario import Scenario
 
 
 def run_cases(scn: Scenario):

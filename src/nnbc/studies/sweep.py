@@ -61,8 +61,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .io import atomic_path, atomic_write_text
-from .scenario import ScenarioError
+from nnbc.io import atomic_path, atomic_write_text
+from nnbc.studies.scenario import ScenarioError
 
 SPEC_KEYS = {"base", "sampling", "samples", "sampling_seed", "parameters", "select",
              "metrics", "decimate", "description"}
@@ -150,7 +150,7 @@ class Sweep:
     """A validated sweep: the base scenario document and the list of points."""
 
     def __init__(self, spec: dict, source: str = "<sweep>", base_dir: Path | None = None):
-        from . import scenario as _scn
+        from nnbc.studies import scenario as _scn
 
         src = self.source = source
         if not isinstance(spec, dict):
@@ -203,7 +203,7 @@ class Sweep:
                                           or self.decimate < 1):
             raise SweepError(f"{src}: decimate: expected a positive integer")
         self.metrics = spec.get("metrics", list(DEFAULT_METRICS))
-        from .metrics import METRIC_NAMES
+        from nnbc.sim.metrics import METRIC_NAMES
 
         if not (isinstance(self.metrics, list) and self.metrics
                 and all(m in METRIC_NAMES for m in self.metrics)):
@@ -293,7 +293,7 @@ class Sweep:
     def _validate_values(self):
         """Build the base with every single swept value (catches bad values before any
         output); combinations that only fail together fail as rows with an error."""
-        from . import scenario as _scn
+        from nnbc.studies import scenario as _scn
 
         seen = set()
         for path, p in self.params.items():
@@ -329,7 +329,7 @@ class Sweep:
 
 
 def load_spec(path) -> Sweep:
-    from .io import read_toml
+    from nnbc.io import read_toml
 
     path = Path(path)
     spec = read_toml(path, "sweep file", SweepError)
@@ -339,14 +339,14 @@ def load_spec(path) -> Sweep:
 # ===================================================================== workers
 @functools.lru_cache(maxsize=32)
 def _build_cached(doc_json: str, base_dir, source):
-    from . import scenario as _scn
+    from nnbc.studies import scenario as _scn
 
     return _scn.build(json.loads(doc_json), source=source,
                       base_dir=Path(base_dir) if base_dir else None)
 
 
 def _clean(v):
-    from .report import _clean as clean
+    from nnbc.report.tables import _clean as clean
 
     return clean(v)
 
@@ -354,7 +354,7 @@ def _clean(v):
 def run_task(task: dict) -> list[dict]:
     """Run every case of one sweep point; returns its rows (without run ids, in case
     order).  A point whose scenario does not build gives rows with ``error`` set."""
-    from .experiments import run_seeds
+    from nnbc.studies.experiments import run_seeds
 
     point = task["point"]
     sel = task["select"]
@@ -387,9 +387,9 @@ def run_task(task: dict) -> list[dict]:
 
 def warm_up():
     """Load (or compile) the kernels once, so the first task does not pay for it."""
-    from .compensators import ConstantBias
-    from .scenario import default
-    from .simulate import simulate
+    from nnbc.compensators.classical import ConstantBias
+    from nnbc.sim.simulate import simulate
+    from nnbc.studies.scenario import default
 
     scn = default()
     simulate(scn.plant, scn.lead, ConstantBias(), np.zeros(16))
@@ -432,7 +432,7 @@ def _finalize_rows(sw: Sweep, task: dict, rows: list[dict]) -> list[dict]:
 
 # ===================================================================== running
 def _iter_local(tasks, workers):
-    from .parallel import imap
+    from nnbc.parallel import imap
 
     yield from imap(run_task, tasks, workers, initializer=warm_up)
 
@@ -529,7 +529,7 @@ def _task_cases(sw: Sweep, task) -> list[tuple]:
     comps = sw.select.get("compensators", list(doc["compensators"]))
     seeds_n = doc["simulation"]["seeds"]
     out = []
-    from .compensators import COMPENSATORS
+    from nnbc.compensators import COMPENSATORS
 
     for c in conds:
         for e in exps:
@@ -578,7 +578,7 @@ def _progress(total, enabled):
 # ===================================================================== outputs
 def table_rows(sw: Sweep, rows: list[dict]) -> list[dict]:
     """Flat rows for the tables: run_id, swept values (by their dotted path), record."""
-    from .report import RECORD_KEYS
+    from nnbc.report.tables import RECORD_KEYS
 
     keys = ["run_id"] + [p for p in sw.params if p != "seed"] + list(RECORD_KEYS) + ["error"]
     out = []
@@ -599,7 +599,7 @@ def table_rows(sw: Sweep, rows: list[dict]) -> list[dict]:
 
 
 def write_outputs(sw: Sweep, rows: list[dict], out: Path, summary: dict) -> None:
-    from .report import metrics_csv
+    from nnbc.report.tables import metrics_csv
 
     flat = table_rows(sw, rows)
     atomic_write_text(out / "runs.csv", metrics_csv(flat))

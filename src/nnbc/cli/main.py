@@ -11,11 +11,11 @@ import sys
 import time
 from pathlib import Path
 
-from . import __version__
+from nnbc import __version__
 
 
 def _workers(args) -> int:
-    from .parallel import default_workers
+    from nnbc.parallel import default_workers
 
     w = getattr(args, "workers", None)
     if w is None:
@@ -26,10 +26,10 @@ def _workers(args) -> int:
 
 
 def _run_and_report(scn, out: Path, quiet: bool, long: bool = True, workers: int = 1) -> int:
-    from .experiments import init_worker, run_scenario
-    from .nnreport import nn_sections
-    from .parallel import Pool
-    from .report import text_table, write_outputs
+    from nnbc.parallel import Pool
+    from nnbc.report.nn import nn_sections
+    from nnbc.report.tables import text_table, write_outputs
+    from nnbc.studies.experiments import init_worker, run_scenario
 
     t0 = time.perf_counter()
     with Pool(workers, init_worker, (scn,)) as pool:
@@ -45,7 +45,7 @@ def _run_and_report(scn, out: Path, quiet: bool, long: bool = True, workers: int
 
 
 def cmd_reproduce(args) -> int:
-    from .scenario import default
+    from nnbc.studies.scenario import default
 
     scn = default()
     if args.seeds is not None:
@@ -63,7 +63,7 @@ def _with_seeds(scn, seeds: int):
 
 
 def cmd_run(args) -> int:
-    from .scenario import load
+    from nnbc.studies.scenario import load
 
     scn = load(args.scenario)
     out = Path(args.out) if args.out else Path("nnbc-results") / scn.name
@@ -71,9 +71,9 @@ def cmd_run(args) -> int:
 
 
 def cmd_design_lead(args) -> int:
-    from .controllers import design_lead, margins
-    from .plant import load_model, paper_model
-    from .plots import bode_figure
+    from nnbc.model.lead import design_lead, margins
+    from nnbc.model.plant import load_model, paper_model
+    from nnbc.report.plots import bode_figure
 
     model = paper_model() if args.model == "paper" else load_model(args.model)
     lead = design_lead(model, args.fc, args.pm)
@@ -148,7 +148,7 @@ def _plugins():
     mods = []
     import importlib
 
-    for name in ("identify", "sweep", "robustness"):
+    for name in ("identify.core", "studies.sweep", "studies.robustness"):
         try:
             mods.append(importlib.import_module(f"nnbc.{name}"))
         except ModuleNotFoundError as exc:

@@ -13,10 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .compensators import Context
-from .nn import NNPaper, layout
-from .signals import make_reference, time_grid
-from .simulate import simulate
+from nnbc.compensators.base import Context
+from nnbc.compensators.nn import NNPaper
+from nnbc.kernels.nn import layout
+from nnbc.sim.signals import make_reference, time_grid
+from nnbc.sim.simulate import simulate
 
 BEST = "nn-tracking"
 #: nn-tracking with constant leakage: the long-horizon fix (docs/robustness.md)
@@ -71,7 +72,7 @@ def paper_figures(results, scn, out: Path, jobs: list) -> list[str]:
             if len(reps) < 2:
                 continue
             fname = f"{fig}_{ename}_{cname}.png"
-            jobs.append(("nnbc.plots", "experiment_figure", (reps, out / fname),
+            jobs.append(("nnbc.report.plots", "experiment_figure", (reps, out / fname),
                          {"order": order,
                           "title": f"{fig.upper()}-style: {ename}, condition {cname}"}))
             md += [f"![{fig} {cname}]({fname})", ""]
@@ -97,7 +98,7 @@ def learned_figure(results, scn, out: Path, jobs: list) -> list[str]:
                         "b": b0 + off, "c": c})
     if not entries:
         return []
-    jobs.append(("nnbc.plots", "learned_compensation_figure",
+    jobs.append(("nnbc.report.plots", "learned_compensation_figure",
                  (entries, out / "learned_compensation.png"),
                  {"title": "Learned compensation vs the true modified inverse (pulse, seed 0)"}))
     return ["## Learned compensation w_NN against w", "",
@@ -130,8 +131,8 @@ def trace_run(scn, comp, ref, edges, seed=0, chunk=1000):
 
 def diagnosis(scn, out: Path, duration: float = 60.0) -> list[str]:
     """Sign diagnosis of law (15): nn-paper (tau_hat = W^T sigma) vs nn-sat."""
-    from .nn import NNSat
-    from .plots import weight_trace_figure
+    from nnbc.compensators.nn import NNSat
+    from nnbc.report.plots import weight_trace_figure
 
     t, ref = pulse_train(duration, scn.plant.ts)
     a0, b0 = scn.plant.edges
@@ -196,8 +197,8 @@ def _long_task(task):
     seed, in lanes (:mod:`nnbc.lanes`; the conditions differ only in the zone edges), in a
     worker initialised by :func:`experiments.init_worker` (the pulse train is built once
     per worker).  Returns the runs' summaries, condition by condition."""
-    from .lanes import simulate_sets
-    from .parallel import get_state, set_state
+    from nnbc.parallel import get_state, set_state
+    from nnbc.sim.lanes import simulate_sets
 
     comp_name, cnames, seeds, duration = task
     scn = get_state("scenario")
@@ -225,7 +226,7 @@ def long_plan(scn, seeds: int | None = None, duration: float = 60.0, plan=None):
         if jobs and jobs[-1][2][0][0] == comp:
             jobs[-1][2][0][1].append(cname)
         else:
-            jobs.append(("nnbc.nnreport", "_long_task",
+            jobs.append(("nnbc.report.nn", "_long_task",
                          ((comp, [cname], list(range(seeds)), duration),), {}))
     return plan, seeds, jobs
 
@@ -259,8 +260,8 @@ def long_summary(plan, seeds, duration, results, elapsed) -> tuple[list[str], li
 
 def long_check(scn, seeds: int | None = None, duration: float = 60.0, plan=None, pool=None):
     """The divergence check on its own: ``(markdown lines, records)``."""
-    from .experiments import init_worker
-    from .parallel import Pool, run_jobs
+    from nnbc.parallel import Pool, run_jobs
+    from nnbc.studies.experiments import init_worker
 
     plan, seeds, jobs = long_plan(scn, seeds, duration, plan)
     t0 = time.perf_counter()
@@ -274,7 +275,7 @@ def nn_sections(results, scn, out_dir, long: bool = True, pool=None) -> list[str
     out.mkdir(parents=True, exist_ok=True)
     if not any(isinstance(c, NNPaper) for c in scn.compensators.values()):
         return []
-    from .parallel import run_jobs
+    from nnbc.parallel import run_jobs
 
     jobs = []
     md = targets_table(results, scn)
@@ -283,7 +284,7 @@ def nn_sections(results, scn, out_dir, long: bool = True, pool=None) -> list[str
     if PAPER in scn.compensators:
         md += learned_figure(results, scn, out, jobs)
     i_diag = len(jobs)
-    jobs.append(("nnbc.nnreport", "diagnosis", (scn, out), {}))
+    jobs.append(("nnbc.report.nn", "diagnosis", (scn, out), {}))
     plan, seeds, long_jobs = long_plan(scn) if long else ([], 0, [])
     t0 = time.perf_counter()
     # everything at once: the pool draws figures while it runs the long check
@@ -295,8 +296,8 @@ def nn_sections(results, scn, out_dir, long: bool = True, pool=None) -> list[str
         md += lines
         import json
 
-        from .io import atomic_write_text
-        from .report import _clean
+        from nnbc.io import atomic_write_text
+        from nnbc.report.tables import _clean
 
         atomic_write_text(out / "long_check.json", json.dumps(
             [{k: _clean(v) for k, v in r.items()} for r in recs], indent=1) + "\n")

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kernel import ACC_ABS_E, ACC_MAX_E, ACC_N, ACC_SQ_E, ACC_SQ_U, ACC_TV_U
+from nnbc.kernels.loop import ACC_ABS_E, ACC_MAX_E, ACC_N, ACC_SQ_E, ACC_SQ_U, ACC_TV_U
 
 METRIC_NAMES = ("iae", "ise", "rms_error", "max_abs_error", "sse_mean", "sse_pos", "sse_neg",
                 "sse_zero", "rise_time", "overshoot_pct", "settling_time", "rms_command",

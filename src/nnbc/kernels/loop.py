@@ -24,17 +24,17 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .compensators import (
+from nnbc.kernels.classical import (
     FAULT_COMMAND,
     FAULT_NONE,
     FAULT_POSITION,
     KIND_CONSTANT_BIAS,
     KIND_LEAD_INTEGRAL,
-    comp_step,
     constant_bias_step,
     lead_integral_step,
 )
-from .plant import input_nl, lin_step, output_nl
+from nnbc.kernels.dispatch import comp_step
+from nnbc.kernels.plant import input_nl, lin_step, output_nl
 
 # Layout of the running-metrics accumulator.
 ACC_ABS_E, ACC_SQ_E, ACC_MAX_E, ACC_SQ_U, ACC_TV_U, ACC_U_PREV, ACC_N = range(7)

@@ -13,12 +13,9 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-from numba import njit
 
-from .compensators import FAULT_NONE, FAULT_STATE, Compensator
-
-KIND_ORACLE = 3
-KIND_ADAPTIVE = 4
+from nnbc.compensators.base import Compensator
+from nnbc.kernels.baselines import KIND_ADAPTIVE, KIND_ORACLE
 
 
 @dataclass(frozen=True)
@@ -41,12 +38,6 @@ class OracleInverse(Compensator):
         return np.array([self.delta]), np.zeros(1)
 
 
-@njit(cache=True)
-def oracle_step(p, s, r, e, a, b, diag):
-    u = r + 0.5 * (a + b) + 0.5 * (b - a) * math.tanh(r / p[0])
-    diag[0] = u - r
-    diag[1] = u - a if u < a else (u - b if u > b else 0.0)
-    return u, FAULT_NONE
 
 
 @dataclass(frozen=True)
@@ -90,7 +81,7 @@ class AdaptiveInverse(Compensator):
     def resolved_gamma(self, ctx) -> float:
         if self.gamma is not None:
             return float(self.gamma)
-        from .controllers import design_integral
+        from nnbc.model.lead import design_integral
 
         return float(ctx.lead.K * design_integral(ctx.plant, ctx.lead, self.min_pm))
 
@@ -102,27 +93,3 @@ class AdaptiveInverse(Compensator):
         return p, np.array([a0, b0])
 
 
-@njit(cache=True)
-def adaptive_step(p, s, r, e, a, b, diag):
-    rho = math.tanh(r / p[1])
-    phr = 0.5 * (1.0 + rho)
-    phl = 1.0 - phr
-    ah = s[0]
-    bh = s[1]
-    u = r + phr * bh + phl * ah
-    ee = e / p[4]
-    rr = r / p[5]
-    e = e / (1.0 + ee * ee) / (1.0 + rr * rr)
-    ah = min(max(ah + p[0] * phl * e, p[2]), p[3])
-    bh = min(max(bh + p[0] * phr * e, p[2]), p[3])
-    if ah > bh:
-        m = 0.5 * (ah + bh)
-        ah = m
-        bh = m
-    s[0] = ah
-    s[1] = bh
-    diag[0] = u - r
-    diag[1] = bh
-    if not (math.isfinite(ah) and math.isfinite(bh)):
-        return u, FAULT_STATE
-    return u, FAULT_NONE

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .plant import HWModel
+from nnbc.model.plant import HWModel
 
 
 def _check_plant(plant: HWModel):

@@ -34,7 +34,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.signal import lfilter
 
-from .plant import HWModel
+from nnbc.model.plant import HWModel
 
 
 class IdentificationError(ValueError):
@@ -830,9 +830,9 @@ def closed_loop_data(model: HWModel, ref, noise_std: float = 0.0, seed: int = 0,
     position (the measurement noise is the loop's own, drawn from the seed's noise
     generator).
     """
-    from .compensators import ConstantBias
-    from .controllers import design_lead
-    from .simulate import rngs, simulate
+    from nnbc.compensators.classical import ConstantBias
+    from nnbc.model.lead import design_lead
+    from nnbc.sim.simulate import rngs, simulate
 
     ref = np.ascontiguousarray(ref, dtype=np.float64)
     lead = design_lead(model) if lead is None else lead
@@ -898,7 +898,7 @@ def plot_fit(result: IdentResult, path=None, title: str | None = None):
     fig.savefig(buf, format="png", dpi=110)
     data = buf.getvalue()
     if path is not None:
-        from .io import atomic_write_bytes
+        from nnbc.io import atomic_write_bytes
 
         atomic_write_bytes(path, data)
     return data
@@ -949,8 +949,8 @@ def run_cli(args) -> int:
     """Run ``nnbc identify``; returns the exit status (2 on any error, nothing written)."""
     from contextlib import ExitStack
 
-    from .io import atomic_path
-    from .plant import model_to_toml
+    from nnbc.io import atomic_path
+    from nnbc.model.plant import model_to_toml
 
     try:
         if not (math.isfinite(args.ts) and args.ts > 0):

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .compensators import FAULT_NAMES, Compensator, ConstantBias, Context
-from .kernel import closed_loop, new_accumulator, new_sensor_state
-from .metrics import compute_metrics
-from .plant import HWModel
-from .results import SimResult
+from nnbc.compensators.base import FAULT_NAMES, Compensator, Context
+from nnbc.compensators.classical import ConstantBias
+from nnbc.kernels.loop import closed_loop, new_accumulator, new_sensor_state
+from nnbc.model.plant import HWModel
+from nnbc.sim.metrics import compute_metrics
+from nnbc.sim.results import SimResult
 
 
 def rngs(seed: int):

@@ -20,9 +20,8 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
-from . import _lti
+from nnbc.model import _lti
 
 
 @dataclass(frozen=True)
@@ -74,12 +73,6 @@ def _bilinear(b, a, ts):
     return out
 
 
-@njit(cache=True)
-def lead_step(b0, b1, a1, z, e):
-    """One step of the discrete lead; ``z`` (length 1) updated in place; returns ``r``."""
-    r = b0 * e + z[0]
-    z[0] = b1 * e - a1 * r
-    return r
 
 
 def _freq(sys_num, sys_den, w, ts):

@@ -19,11 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-from . import environment as _env
-from . import plant as _plant
-from .compensators import Compensator, make_compensator
-from .controllers import Lead, design_lead, loop_check
-from .signals import REFERENCES, make_reference, time_grid
+from nnbc.compensators import make_compensator
+from nnbc.compensators.base import Compensator
+from nnbc.model import environment as _env
+from nnbc.model import plant as _plant
+from nnbc.model.lead import Lead, design_lead, loop_check
+from nnbc.sim.signals import REFERENCES, make_reference, time_grid
 
 
 class ScenarioError(ValueError):
@@ -311,7 +312,7 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
 
 def load(path) -> Scenario:
     """Read and validate a scenario file."""
-    from .io import read_toml
+    from nnbc.io import read_toml
 
     path = Path(path)
     doc = read_toml(path, "scenario file", ScenarioError, allow_empty=False)

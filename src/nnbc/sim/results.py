@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .io import atomic_write_bytes
+from nnbc.io import atomic_write_bytes
 
 
 @dataclass

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .io import atomic_write_text
-from .metrics import METRIC_NAMES
+from nnbc.io import atomic_write_text
+from nnbc.sim.metrics import METRIC_NAMES
 
 RECORD_KEYS = ("scenario", "condition", "reference", "compensator", "seed", "offset",
                "diverged", "fault_time", "cause") + METRIC_NAMES
@@ -110,7 +110,7 @@ def write_outputs(results, out_dir, scn, extra_sections=None, pool=None) -> dict
     """Write figures, metrics.csv, metrics.json and report.md into ``out_dir``; returns
     the summary rows.  Every file is written atomically; figures first (drawn on ``pool``
     if given), the report last."""
-    from .parallel import run_jobs
+    from nnbc.parallel import run_jobs
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -127,7 +127,7 @@ def write_outputs(results, out_dir, scn, extra_sections=None, pool=None) -> dict
             fname = f"{cname}_{ename}.png"
             cond = scn.conditions[cname]
             extra = "".join(f", {k} = {v:g}" for k, v in getattr(cond, "extra", {}).items())
-            jobs.append(("nnbc.plots", "experiment_figure", (reps, out / fname),
+            jobs.append(("nnbc.report.plots", "experiment_figure", (reps, out / fname),
                          {"order": order, "title": f"{ename} reference, condition {cname} "
                                                    f"(true zone shifted by {cond.offset:+g}"
                                                    f"{extra})"}))

@@ -1,0 +1,5 @@
+import sys
+
+from nnbc.cli import main
+
+sys.exit(main())

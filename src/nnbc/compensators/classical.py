@@ -1,0 +1,87 @@
+"""Classical compensators: constant bias (the paper's Fig. 3) and lead + integral."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from nnbc.compensators.base import Compensator
+from nnbc.kernels.classical import KIND_CONSTANT_BIAS, KIND_LEAD_INTEGRAL
+
+
+def _bias_or_default(bias, ctx):
+    return float(ctx.plant.null_bias if bias is None else bias)
+
+
+@dataclass(frozen=True)
+class ConstantBias(Compensator):
+    """The paper's classical approach (Fig. 3): ``u = r + bias``.
+
+    ``bias`` defaults to the identified zone centre (0.6946 for the paper's model)."""
+
+    name: ClassVar[str] = "constant-bias"
+    kind: ClassVar[int] = KIND_CONSTANT_BIAS
+    bias: float | None = None
+
+    def pack(self, ctx, rng):
+        return np.array([_bias_or_default(self.bias, ctx)]), np.zeros(1)
+
+
+@dataclass(frozen=True)
+class LeadIntegral(Compensator):
+    """Lead plus integral action: ``u = r + bias + I``, ``I`` the Tustin integral of
+    ``wi * r``, i.e. the controller ``C(s) (1 + wi/s)``.  ``wi`` [rad/s] defaults to the
+    largest value keeping ``min_pm`` deg of phase margin (:func:`controllers.design_integral`).
+    ``i_limit`` clamps ``|I|`` (anti-windup).  ``gate = true`` integrates ``g wi r`` with
+    ``g = 1 / (1 + (e / e0)^2)`` instead, the error gate of ``nn-tracking`` (``e0``
+    default: half the identified zone width over the lead gain, 0.0155): the integral
+    then acts near rest only, where the null bias matters, and not during large steps."""
+
+    name: ClassVar[str] = "lead-integral"
+    kind: ClassVar[int] = KIND_LEAD_INTEGRAL
+    diag_names: ClassVar[tuple] = ("integral",)
+    bias: float | None = None
+    wi: float | None = None
+    min_pm: float = 45.0
+    i_limit: float = 1.0
+    gate: bool = False
+    e0: float | None = None
+
+    def __post_init__(self):
+        if self.e0 is not None and not (np.isfinite(self.e0) and self.e0 > 0):
+            raise ValueError(f"compensator.e0: must be positive, got {self.e0}")
+        if self.wi is not None and not (np.isfinite(self.wi) and self.wi > 0):
+            raise ValueError(f"compensator.wi: must be positive, got {self.wi}")
+        if not (np.isfinite(self.i_limit) and self.i_limit > 0):
+            raise ValueError(f"compensator.i_limit: must be positive, got {self.i_limit}")
+
+    def resolved_wi(self, ctx) -> float:
+        from nnbc.model.lead import design_integral
+
+        return float(self.wi) if self.wi is not None else design_integral(
+            ctx.plant, ctx.lead, self.min_pm)
+
+    def resolved_e0(self, ctx) -> float:
+        """0 (no gate) or the gate's error scale."""
+        if not self.gate:
+            return 0.0
+        if self.e0 is not None:
+            return float(self.e0)
+        a, b = ctx.plant.edges
+        return float(0.5 * (b - a) / ctx.lead.K)
+
+    def pack(self, ctx, rng):
+        p = np.array([_bias_or_default(self.bias, ctx), self.resolved_wi(ctx) * ctx.ts / 2,
+                      self.i_limit, self.resolved_e0(ctx)])
+        return p, np.zeros(2)  # integral, previous r
+
+
+@dataclass(frozen=True)
+class LeadIntegralGated(LeadIntegral):
+    """``lead-integral`` with the error gate of ``nn-tracking`` (``gate = true``): the
+    classical counterpart of the corrected NN, to tell what the network adds."""
+
+    name: ClassVar[str] = "lead-integral-gated"
+    gate: bool = True

@@ -1,0 +1,70 @@
+"""nnbc's error types and fault causes (importable from every layer).
+
+Every error nnbc raises on bad input is an :class:`NnbcError`, a ``ValueError``, so
+``except ValueError`` keeps working; :class:`InputError` carries the file and the key
+path it is about as attributes, and its message reads ``"<source>: <key>: <reason>"``.
+"""
+
+from __future__ import annotations
+
+import enum
+
+__all__ = ["NnbcError", "InputError", "FaultCause"]
+
+
+class NnbcError(ValueError):
+    """Base of every error nnbc raises on bad input or impossible settings."""
+
+
+class InputError(NnbcError):
+    """Bad input: a file, a key in it, and why.
+
+    Parameters
+    ----------
+    reason : str
+        What is wrong, in one line.
+    source : str, optional
+        The file (or ``"<defaults>"``, ``"--flag"``) the value came from.
+    key : str, optional
+        The dotted key path inside it, e.g. ``"compensators.nn-tracking.gamma"``.
+    """
+
+    def __init__(self, reason: str, *, source: str | None = None, key: str | None = None):
+        self.reason = str(reason)
+        self.source = None if source is None else str(source)
+        self.key = None if key is None else str(key)
+        super().__init__(self.__str__())
+
+    def __str__(self) -> str:
+        parts = [p for p in (self.source, self.key) if p]
+        return ": ".join(parts + [self.reason])
+
+    def located(self, source: str | None = None, key_prefix: str | None = None) -> "InputError":
+        """A copy with ``source`` set (if given) and ``key_prefix`` prepended to the key."""
+        key = self.key
+        if key_prefix:
+            key = f"{key_prefix}.{key}" if key else key_prefix
+        return type(self)(self.reason, source=source or self.source, key=key)
+
+
+class FaultCause(enum.IntEnum):
+    """Why a run stopped early (the codes the compiled loops return)."""
+
+    NONE = 0
+    COMMAND = 1    #: non-finite EHSV command
+    POSITION = 2   #: non-finite position
+    WEIGHTS = 3    #: weight norm beyond bound
+    STATE = 4      #: non-finite compensator state
+
+    @property
+    def description(self) -> str:
+        return _FAULT_TEXT[self]
+
+
+_FAULT_TEXT = {
+    FaultCause.NONE: "",
+    FaultCause.COMMAND: "non-finite EHSV command",
+    FaultCause.POSITION: "non-finite position",
+    FaultCause.WEIGHTS: "weight norm beyond bound",
+    FaultCause.STATE: "non-finite compensator state",
+}
