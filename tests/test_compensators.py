@@ -16,6 +16,7 @@ from nnbc.compensators.nn import NNPaper, NNSat, NNTracking, forward_numpy
 from nnbc.kernels.baselines import oracle_step
 from nnbc.kernels.classical import FAULT_NONE, FAULT_WEIGHTS
 from nnbc.kernels.nn import LAW_PAPER, layout, nn_step
+from nnbc.kernels.records import nn_settings
 from nnbc.model.plant import paper_model
 from nnbc.sim.signals import make_reference, time_grid
 from nnbc.sim.simulate import simulate
@@ -45,7 +46,7 @@ def test_forward_and_one_euler_step_match_numpy(scn, cls):
     c = scn.plant.null_bias
     r, e = 0.03, 0.01
     diag = np.zeros(2)
-    u, fault = nn_step(p, s, r, e, 0.6447, 0.7445, diag)
+    u, fault = nn_step(nn_settings(p), p, s, r, e, diag)
     wnn, u_np, tau_np, sig, sig_i, E, _ = forward_numpy(comp, w, r, 0.0, 0.0, 0.0, c)
     assert fault == FAULT_NONE
     assert u == pytest.approx(u_np, rel=1e-13, abs=1e-15)
@@ -87,7 +88,7 @@ def test_sign_diagnosis_compiled_step(scn):
         diag = np.zeros(2)
         Es = []
         for _ in range(30000):
-            nn_step(p, s, 0.02, 0.0, 0.6447, 0.7445, diag)
+            nn_step(nn_settings(p), p, s, 0.02, 0.0, diag)
             Es.append(0.02 - diag[1])
         out[comp.name] = (abs(Es[100]), abs(Es[-1]))
     assert out["nn-paper"][1] > 1.5 * out["nn-paper"][0]

@@ -11,6 +11,7 @@ from nnbc.compensators.nn import NNPaper, NNTracking
 from nnbc.kernels.fasttanh import SMALL, tanh_array
 from nnbc.kernels.fasttanh import tanh_small as _tanh_small
 from nnbc.kernels.nn import P_SMALL, nn_step
+from nnbc.kernels.records import nn_settings
 
 
 def ulps(a, b):
@@ -56,8 +57,8 @@ def test_nn_step_small_path_equals_general_path(model, lead, cls):
     rng = np.random.default_rng(5)
     for _ in range(3000):
         r, e = rng.standard_normal() * 0.5, rng.standard_normal() * 0.01
-        u1, f1 = nn_step(p, s, r, e, 0.6, 0.7, d1)
-        u2, f2 = nn_step(p_gen, s_gen, r, e, 0.6, 0.7, d2)
+        u1, f1 = nn_step(nn_settings(p), p, s, r, e, d1)
+        u2, f2 = nn_step(nn_settings(p_gen), p_gen, s_gen, r, e, d2)
         assert u1 == u2 and f1 == f2
     np.testing.assert_array_equal(s, s_gen)
 

@@ -7,6 +7,7 @@ import pytest
 from nnbc.compensators.base import Context
 from nnbc.compensators.nn import NNTrackingSigma
 from nnbc.kernels.nn import layout, nn_step
+from nnbc.kernels.records import nn_settings
 from nnbc.studies import scenario
 from nnbc.studies.robustness import flight_reference, simulate_streamed
 
@@ -21,7 +22,7 @@ def test_sigma_leakage_decays_weights_without_error(model, lead):
     diag = np.zeros(2)
     n = 2000
     for _ in range(n):
-        nn_step(p, s, 0.3, 0.0, 0.6, 0.7, diag)
+        nn_step(nn_settings(p), p, s, 0.3, 0.0, diag)
     expected = wi0 * (1 - model.ts * 0.5) ** n
     np.testing.assert_allclose(s[lay["Wi"]:lay["tail"]], expected, rtol=1e-10)
 

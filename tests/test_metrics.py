@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from nnbc.kernels.loop import new_accumulator
 from nnbc.sim.metrics import compute_metrics, plateaus, step_metrics
 from nnbc.sim.signals import pulse, sine, time_grid
+from nnbc.sim.simulate import new_accumulator
 
 
 def acc_of(ref, y, u, ts):

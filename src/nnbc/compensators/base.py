@@ -27,6 +27,7 @@ from nnbc.kernels.classical import (
     FAULT_STATE,
     FAULT_WEIGHTS,
 )
+from nnbc.kernels.records import NO_NN
 
 FAULT_NAMES = {
     FAULT_NONE: "",
@@ -66,7 +67,15 @@ class Compensator:
             COMPENSATORS[cls.name] = cls
 
     def pack(self, ctx: Context, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """The compiled step's flat parameter array and initial state, for the context
+        ``ctx`` (random initial weights from ``rng``)."""
         raise NotImplementedError
+
+    def kernel_settings(self, cp: np.ndarray):
+        """The named settings record the compiled loops take besides ``cp``
+        (:class:`~nnbc.kernels.records.NNSettings`; compensators without one get
+        :data:`~nnbc.kernels.records.NO_NN`)."""
+        return NO_NN
 
 
 def _coerce(where, key, ftype, val):

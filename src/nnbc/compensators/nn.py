@@ -37,6 +37,7 @@ import numpy as np
 from nnbc.compensators.base import Compensator
 from nnbc.kernels.fasttanh import SMALL
 from nnbc.kernels.nn import (
+    HDR,
     KIND_NN,
     LAW_PAPER,
     LAW_SAT,
@@ -69,6 +70,7 @@ from nnbc.kernels.nn import (
     TANH_MODES,
     layout,
 )
+from nnbc.kernels.records import nn_settings
 
 # After these: work arrays sigma[n1], sigma_i[n2] (overwritten every sample).
 
@@ -183,6 +185,9 @@ class NNPaper(Compensator):
             return float(self.e0)
         a, b = ctx.plant.edges
         return float(0.5 * (b - a) / ctx.lead.K)
+
+    def kernel_settings(self, cp):
+        return nn_settings(cp[:HDR])
 
     def pack(self, ctx, rng):
         n1, n2 = self.n1, self.n2

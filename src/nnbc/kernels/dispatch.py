@@ -13,18 +13,17 @@ from nnbc.kernels.classical import (
     constant_bias_step,
     lead_integral_step,
 )
-from nnbc.kernels.nn import KIND_NN, nn_step
 
 
 @njit(cache=True)
 def comp_step(kind, p, s, r, e, a, b, diag):
-    """Dispatch to the compensator step of ``kind``."""
+    """Dispatch to the compensator step of ``kind`` (every kind but the NN one, which the
+    loop calls directly with its settings record: a record passed through one more call
+    costs ~15 % of the NN loop's time)."""
     if kind == KIND_CONSTANT_BIAS:
         return constant_bias_step(p, s, r, e, a, b, diag)
     if kind == KIND_LEAD_INTEGRAL:
         return lead_integral_step(p, s, r, e, a, b, diag)
-    if kind == KIND_NN:
-        return nn_step(p, s, r, e, a, b, diag)
     if kind == KIND_ORACLE:
         return oracle_step(p, s, r, e, a, b, diag)
     if kind == KIND_ADAPTIVE:

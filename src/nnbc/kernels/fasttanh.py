@@ -107,38 +107,8 @@ def tanh_small(x):
 
 
 @njit(cache=True, error_model="numpy")
-def layer1_small(p, ow, ob, x, out, oo, n):
-    """:func:`layer1` when every pre-activation is known to be below ``SMALL``."""
-    for j in range(n):
-        out[oo + j] = tanh_small(p[ow + j] * x + p[ob + j])
-
-
-@njit(cache=True, error_model="numpy")
-def layer2_small(p, ow1, ow2, ob, x1, x2, out, oo, n):
-    """:func:`layer2` when every pre-activation is known to be below ``SMALL``."""
-    for j in range(n):
-        out[oo + j] = tanh_small(p[ow1 + j] * x1 + p[ow2 + j] * x2 + p[ob + j])
-
-
-@njit(cache=True, error_model="numpy")
 def tanh_array(x, out):
     """``out[i] = tanh(x[i])`` (a vectorised loop; for tests and benchmarks)."""
     for i in range(x.shape[0]):
         out[i] = tanh(x[i])
     return out
-
-
-@njit(cache=True, error_model="numpy")
-def layer1(p, ow, ob, x, out, oo, n):
-    """``out[oo + j] = tanh(p[ow + j] * x + p[ob + j])``, ``j < n``: a hidden layer with
-    one input (vectorised)."""
-    for j in range(n):
-        out[oo + j] = tanh(p[ow + j] * x + p[ob + j])
-
-
-@njit(cache=True, error_model="numpy")
-def layer2(p, ow1, ow2, ob, x1, x2, out, oo, n):
-    """``out[oo + j] = tanh(p[ow1 + j] * x1 + p[ow2 + j] * x2 + p[ob + j])``, ``j < n``: a
-    hidden layer with two inputs (vectorised)."""
-    for j in range(n):
-        out[oo + j] = tanh(p[ow1 + j] * x1 + p[ow2 + j] * x2 + p[ob + j])

@@ -13,8 +13,10 @@ One sample ``k`` (Ts = 1e-4 s), in this order:
    ``u_h = clip(u_h_prev, u - hyst/2, u + hyst/2)``, state ``hs[0]``; then the dead zone
    with this sample's true edges ``a[k], b[k]``, and the linear block advances with ``w[k]``.
 
-Every array is local to the call; the states ``z`` (plant), ``lz`` (lead) and ``cs``
-(compensator) are updated in place, so consecutive calls continue a run exactly.
+Each step is a stage defined once (``kernels.plant``: eqs. 1-3; ``kernels.sensor``;
+``kernels.lead``; the compensator steps), composed here and, for many runs at once, in
+``kernels.lanes``.  The arguments are named records (``kernels.records``); the states
+(``LoopState``) are updated in place, so consecutive calls continue a run exactly.
 Logging keeps every ``decim``-th sample; the running sums in ``acc`` are updated at every
 sample, so the integral metrics are exact under decimation.
 """
@@ -34,52 +36,62 @@ from nnbc.kernels.classical import (
     lead_integral_step,
 )
 from nnbc.kernels.dispatch import comp_step
-from nnbc.kernels.plant import input_nl, lin_step, output_nl
+from nnbc.kernels.lead import lead_tustin
+from nnbc.kernels.nn import KIND_NN, nn_step
+from nnbc.kernels.plant import (
+    eq1_dead_zone,
+    eq2_last_row,
+    eq2_output,
+    eq2_row,
+    eq3_quadratic,
+    input_nl,
+    lin_step,
+    output_nl,
+)
+from nnbc.kernels.sensor import (
+    accumulate_command,
+    accumulate_error,
+    clip_command,
+    hysteresis_play,
+    measure,
+)
 
-# Layout of the running-metrics accumulator.
+#: Layout of the running-metrics accumulator ``LoopState.acc``.
 ACC_ABS_E, ACC_SQ_E, ACC_MAX_E, ACC_SQ_U, ACC_TV_U, ACC_U_PREV, ACC_N = range(7)
 ACC_SIZE = 7
 
 
-def new_accumulator() -> np.ndarray:
-    acc = np.zeros(ACC_SIZE)
-    acc[ACC_U_PREV] = np.nan
-    return acc
-
-
-def new_sensor_state() -> np.ndarray:
-    """``hs``: [hysteresis play-operator output, last measurement]; NaN = none yet."""
-    return np.full(2, np.nan)
-
-
 @njit(cache=True)
-def closed_loop(ref, a, b, noise, hold, quant, hyst, hs,
-                in_kind, in_par, num, den, out_kind, out_par, z,
-                lb0, lb1, la1, lz,
-                kind, cp, cs,
-                u_lo, u_hi, decim,
-                log_y, log_r, log_u, log_d, acc):
-    """Run the loop over ``ref``; returns ``(fault, k)``: ``fault`` 0 and ``k = len(ref)``
-    on success, otherwise the fault code and the sample at which the run stopped (the
-    logs before it are valid).
+def closed_loop(inp, plant, ls, cp, nn, st, logs):
+    """Run the loop over the chunk ``inp`` (:class:`~nnbc.kernels.records.Inputs`);
+    returns ``(fault, k)``: ``fault`` 0 and ``k = n`` on success, otherwise the fault code
+    and the sample at which the run stopped (the logs before it are valid).
 
-    Speed (see docs/performance.md): the running sums, the sensor and lead states live in
-    local scalars for the whole call and are written back to ``acc``, ``hs``, ``lz`` once
-    at the end (also on a fault); logging uses a countdown instead of ``k % decim`` (an
-    integer division per sample); the classical compensator steps are called directly
-    (inlined into the loop; a predictable branch on ``kind``), the others through
-    :func:`compensators.comp_step`; the paper's plant structure (continuous dead zone,
-    linear block of order four, quadratic output polynomial) runs with its coefficients
-    and states in scalars.  Every floating-point operation is the one of the generic path,
-    in the same order, so the results are bit for bit those of the plain-Python execution
-    (``NUMBA_DISABLE_JIT=1``) and of the generic path."""
+    ``plant``: :class:`~nnbc.kernels.records.PlantArrays`; ``ls``:
+    :class:`~nnbc.kernels.records.LoopSettings`; ``cp``: the compensator's flat
+    parameters; ``nn``: :class:`~nnbc.kernels.records.NNSettings` (read by the NN step
+    only); ``st``: :class:`~nnbc.kernels.records.LoopState`; ``logs``:
+    :class:`~nnbc.kernels.records.Logs` of this chunk.
+
+    Speed (docs/performance.md): the running sums, the sensor and lead states live in
+    local scalars for the whole call and are written back once at the end (also on a
+    fault); logging uses a countdown instead of ``k % decim``; the classical compensator
+    steps and the NN step are called directly (a predictable branch on ``kind``), the
+    others through :func:`~nnbc.kernels.dispatch.comp_step`; the paper's plant structure
+    (continuous dead zone, linear block of order four, quadratic output polynomial) runs with its
+    coefficients and states in scalars, through the same stages as the general path, so
+    the results are bit for bit those of the general path and of the plain-Python
+    execution (``NUMBA_DISABLE_JIT=1``)."""
+    ref = inp.ref
     n = ref.shape[0]
     diag = np.zeros(2)
+    z = st.z
+    num = plant.num
+    den = plant.den
+    out_par = plant.out_par
     nz = z.shape[0]
-    # The paper's structure: continuous dead zone, linear block of order 4 (num and den
-    # padded to five coefficients), quadratic output polynomial.
-    fast = (nz == 4 and num.shape[0] == 5 and den.shape[0] == 5 and in_kind == 1
-            and out_kind == 1 and out_par.shape[0] == 3)
+    fast = (nz == 4 and num.shape[0] == 5 and den.shape[0] == 5 and plant.in_kind == 1
+            and plant.out_kind == 1 and out_par.shape[0] == 3)
     n0 = n1 = n2 = n3 = n4 = d1 = d2 = d3 = d4 = c0 = c1 = c2 = 0.0
     z0 = z1 = z2 = z3 = 0.0
     if fast:
@@ -87,50 +99,50 @@ def closed_loop(ref, a, b, noise, hold, quant, hyst, hs,
         d1, d2, d3, d4 = den[1], den[2], den[3], den[4]
         c0, c1, c2 = out_par[0], out_par[1], out_par[2]
         z0, z1, z2, z3 = z[0], z[1], z[2], z[3]
-    # Running sums, sensor and lead states as locals.
-    s_abs = acc[0]
-    s_sq = acc[1]
-    s_max = acc[2]
-    s_u2 = acc[3]
-    s_tv = acc[4]
-    u_prev = acc[5]
-    cnt = acc[6]
-    h_play = hs[0]
-    h_last = hs[1]
-    lzs = lz[0]
+    acc = st.acc
+    s_abs = acc[ACC_ABS_E]
+    s_sq = acc[ACC_SQ_E]
+    s_max = acc[ACC_MAX_E]
+    s_u2 = acc[ACC_SQ_U]
+    s_tv = acc[ACC_TV_U]
+    u_prev = acc[ACC_U_PREV]
+    cnt = acc[ACC_N]
+    h_play = st.hs[0]
+    h_last = st.hs[1]
+    lzs = st.lz[0]
+    kind = ls.kind
+    cs = st.cs
+    quant = ls.quant
+    hyst = ls.hyst
     fault = FAULT_NONE
     k_stop = n
     left = 0  # samples until the next logged one
     j = 0
     for k in range(n):
+        # 1. plant output, eq. (3)
         if fast:
-            xk = z0
-            # _horner(out_par, x) for three coefficients is (0*x + c0)*x + c1)*x + c2;
-            # 0*x + c0 == c0 for every finite x, and a non-finite x faults either way.
-            y = (c0 * xk + c1) * xk + c2
+            y = eq3_quadratic(c0, c1, c2, z0)
         else:
-            y = output_nl(out_kind, out_par, z[0])
+            y = output_nl(plant.out_kind, out_par, z[0])
         if not np.isfinite(y):
             fault = FAULT_POSITION
             k_stop = k
             break
-        if hold[k] and h_last == h_last:
-            ym = h_last
-        else:
-            ym = y + noise[k]
-            if quant > 0.0:
-                ym = quant * np.floor(ym / quant + 0.5)
+        # 2. measurement and error
+        ym = measure(y, inp.noise[k], quant, inp.hold[k], h_last)
         h_last = ym
         e = ref[k] - ym
-        # lead_step, inlined on the local state
-        r = lb0 * e + lzs
-        lzs = lb1 * e - la1 * r
-        ak = a[k]
-        bk = b[k]
+        # 3. lead
+        r, lzs = lead_tustin(ls.b0, ls.b1, ls.a1, lzs, e)
+        # 4. compensator, command limits
+        ak = inp.a[k]
+        bk = inp.b[k]
         if kind == KIND_CONSTANT_BIAS:
             u, cf = constant_bias_step(cp, cs, r, e, ak, bk, diag)
         elif kind == KIND_LEAD_INTEGRAL:
             u, cf = lead_integral_step(cp, cs, r, e, ak, bk, diag)
+        elif kind == KIND_NN:
+            u, cf = nn_step(nn, cp, cs, r, e, diag)
         else:
             u, cf = comp_step(kind, cp, cs, r, e, ak, bk, diag)
         if cf != FAULT_NONE:
@@ -141,64 +153,49 @@ def closed_loop(ref, a, b, noise, hold, quant, hyst, hs,
             fault = FAULT_COMMAND
             k_stop = k
             break
-        if u < u_lo:
-            u = u_lo
-        elif u > u_hi:
-            u = u_hi
+        u = clip_command(u, ls.u_lo, ls.u_hi)
+        # 5. valve hysteresis, dead zone (eq. 1), linear block (eq. 2)
         uh = u
         if hyst > 0.0:
-            if h_play == h_play:
-                uh = min(max(h_play, u - 0.5 * hyst), u + 0.5 * hyst)
+            uh = hysteresis_play(u, h_play, hyst)
             h_play = uh
         if fast:
-            if uh < ak:
-                w = uh - ak
-            elif uh > bk:
-                w = uh - bk
-            else:
-                w = 0.0
-            # lin_step for four states: x = num[0]*w + z[0], then the updates
-            xl = n0 * w + z0
-            z0 = n1 * w + z1 - d1 * xl
-            z1 = n2 * w + z2 - d2 * xl
-            z2 = n3 * w + z3 - d3 * xl
-            z3 = n4 * w - d4 * xl
+            w = eq1_dead_zone(uh, ak, bk)
+            xl = eq2_output(n0, w, z0)
+            z0 = eq2_row(n1, w, z1, d1, xl)
+            z1 = eq2_row(n2, w, z2, d2, xl)
+            z2 = eq2_row(n3, w, z3, d3, xl)
+            z3 = eq2_last_row(n4, w, d4, xl)
         else:
-            w = input_nl(in_kind, in_par, uh, ak, bk)
+            w = input_nl(plant.in_kind, plant.in_par, uh, ak, bk)
             lin_step(num, den, z, w)
-        et = ref[k] - y
-        ae = abs(et)
-        s_abs += ae
-        s_sq += et * et
-        if ae > s_max:
-            s_max = ae
-        s_u2 += u * u
-        if u_prev == u_prev:  # not NaN: a previous command exists
-            s_tv += abs(u - u_prev)
+        # running metric sums (true error), logs
+        s_abs, s_sq, s_max = accumulate_error(ref[k] - y, s_abs, s_sq, s_max)
+        s_u2, s_tv = accumulate_command(u, u_prev, s_u2, s_tv)
         u_prev = u
         cnt += 1.0
         if left == 0:
-            log_y[j] = y
-            log_r[j] = r
-            log_u[j] = u
-            log_d[j, 0] = diag[0]
-            log_d[j, 1] = diag[1]
+            logs.y[j] = y
+            logs.r[j] = r
+            logs.u[j] = u
+            logs.d[j, 0] = diag[0]
+            logs.d[j, 1] = diag[1]
             j += 1
-            left = decim
+            left = ls.decim
         left -= 1
     if fast:
         z[0] = z0
         z[1] = z1
         z[2] = z2
         z[3] = z3
-    acc[0] = s_abs
-    acc[1] = s_sq
-    acc[2] = s_max
-    acc[3] = s_u2
-    acc[4] = s_tv
-    acc[5] = u_prev
-    acc[6] = cnt
-    hs[0] = h_play
-    hs[1] = h_last
-    lz[0] = lzs
+    acc[ACC_ABS_E] = s_abs
+    acc[ACC_SQ_E] = s_sq
+    acc[ACC_MAX_E] = s_max
+    acc[ACC_SQ_U] = s_u2
+    acc[ACC_TV_U] = s_tv
+    acc[ACC_U_PREV] = u_prev
+    acc[ACC_N] = cnt
+    st.hs[0] = h_play
+    st.hs[1] = h_last
+    st.lz[0] = lzs
     return fault, k_stop

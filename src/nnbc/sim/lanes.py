@@ -39,6 +39,7 @@ import numpy as np
 from nnbc.kernels.classical import FAULT_NONE
 from nnbc.kernels.lanes import closed_loop_lanes
 from nnbc.kernels.nn import HDR, KIND_NN, P_N1, P_N2, P_SMALL, P_TANH, S_STARTED
+from nnbc.kernels.records import Inputs, Logs, LoopState
 
 #: Fewer runs than this go one by one: the lane loops' per-sample overhead (~1 us) makes
 #: lanes slower than the single-run kernel below about a dozen lanes (docs/performance.md).
@@ -132,10 +133,11 @@ class Lanes:
         l0 = self.loops[0]
         before = self.fault.copy()
         self.started = closed_loop_lanes(
-            ref, a, b, self.col, noise, hold, float(quant), float(hysteresis), self.hs, l0.pk.num,
-            l0.pk.den, l0.pk.out_par, self.z, l0.lb0, l0.lb1, l0.la1, self.lz, self.cp,
-            self.cs, self.started, l0.lo, l0.hi, l0.decim, k0 // l0.decim, self.log_y,
-            self.log_r, self.log_u, self.log_d, self.acc, self.fault, self.kstop)
+            Inputs(ref, a, b, noise, hold), self.col, l0.plant_arrays,
+            l0.settings(quant, hysteresis), self.cp, l0.nn,
+            LoopState(self.z, self.lz, self.hs, self.cs, self.acc), self.started,
+            k0 // l0.decim, Logs(self.log_y, self.log_r, self.log_u, self.log_d),
+            self.fault, self.kstop)
         for i, lp in enumerate(self.loops):
             if before[i] == FAULT_NONE:
                 lp.k_done = k0 + int(self.kstop[i])

@@ -6,10 +6,23 @@ import numpy as np
 
 from nnbc.compensators.base import FAULT_NAMES, Compensator, Context
 from nnbc.compensators.classical import ConstantBias
-from nnbc.kernels.loop import closed_loop, new_accumulator, new_sensor_state
+from nnbc.kernels.loop import ACC_SIZE, ACC_U_PREV, closed_loop
+from nnbc.kernels.records import Inputs, Logs, LoopSettings, LoopState, PlantArrays
 from nnbc.model.plant import HWModel
 from nnbc.sim.metrics import compute_metrics
 from nnbc.sim.results import SimResult
+
+
+def new_accumulator() -> np.ndarray:
+    """A fresh running-metrics accumulator (``nnbc.kernels.loop.ACC_*``)."""
+    acc = np.zeros(ACC_SIZE)
+    acc[ACC_U_PREV] = np.nan
+    return acc
+
+
+def new_sensor_state() -> np.ndarray:
+    """``hs``: [hysteresis play-operator output, last measurement]; NaN = none yet."""
+    return np.full(2, np.nan)
 
 
 def rngs(seed: int):
@@ -75,6 +88,20 @@ class Loop:
         self.log_y, self.log_r, self.log_u = np.empty(m), np.empty(m), np.empty(m)
         self.log_d = np.empty((m, 2))
         self.fault, self.k_stop = 0, self.n
+        pk = self.pk
+        self.nn = self.comp.kernel_settings(self.cp)
+        self.plant_arrays = PlantArrays(pk.in_kind, pk.in_par, pk.num, pk.den, pk.out_kind,
+                                        pk.out_par)
+
+    def settings(self, quant: float, hysteresis: float) -> LoopSettings:
+        """The loop settings record of this run for a chunk with these disturbances."""
+        return LoopSettings(float(quant), float(hysteresis), float(self.lb0),
+                            float(self.lb1), float(self.la1), self.lo, self.hi, self.decim,
+                            int(self.comp.kind))
+
+    def state(self) -> LoopState:
+        """The run's states as the loop's record (views: the kernel updates them)."""
+        return LoopState(self.z, self.lz, self.hs, self.cs, self.acc)
 
     def advance(self, k0: int, ref, a, b, noise, hold, quant: float = 0.0,
                 hysteresis: float = 0.0) -> bool:
@@ -82,14 +109,11 @@ class Loop:
         once the run has stopped on a fault."""
         d = self.decim
         j0, j1 = k0 // d, (k0 + len(ref) + d - 1) // d
-        pk = self.pk
-        ref, a, b, noise, hold = (writable(x) for x in (ref, a, b, noise, hold))
-        fault, k = closed_loop(ref, a, b, noise, hold, float(quant), float(hysteresis),
-                               self.hs, pk.in_kind, pk.in_par, pk.num, pk.den, pk.out_kind,
-                               pk.out_par, self.z, self.lb0, self.lb1, self.la1, self.lz,
-                               self.comp.kind, self.cp, self.cs, self.lo, self.hi, d,
-                               self.log_y[j0:j1], self.log_r[j0:j1], self.log_u[j0:j1],
-                               self.log_d[j0:j1], self.acc)
+        inp = Inputs(*(writable(x) for x in (ref, a, b, noise, hold)))
+        logs = Logs(self.log_y[j0:j1], self.log_r[j0:j1], self.log_u[j0:j1],
+                    self.log_d[j0:j1])
+        fault, k = closed_loop(inp, self.plant_arrays, self.settings(quant, hysteresis),
+                               self.cp, self.nn, self.state(), logs)
         self.k_done = k0 + k
         if fault:
             self.fault, self.k_stop = int(fault), k0 + k

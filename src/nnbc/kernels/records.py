@@ -1,0 +1,139 @@
+"""Named, typed records the compiled loops take (numba compiles ``NamedTuple``s into
+structs: a field is read by name, at no cost).
+
+A loop call takes a handful of these instead of thirty positional arguments:
+
+* :class:`Inputs` -- the per-sample inputs of a chunk;
+* :class:`PlantArrays` -- the plant model packed for the kernels
+  (:meth:`nnbc.model.plant.HWModel.pack`) and :class:`LoopSettings` -- sensor, lead,
+  command limits and logging;
+* :class:`LoopState` -- every state the loop carries from one chunk to the next;
+* :class:`Logs` -- the logged samples;
+* :class:`NNSettings` -- the scalar settings of the NN compensators (their fixed first
+  layers and their weights stay in the flat parameter and state arrays).
+"""
+
+from __future__ import annotations
+
+import enum
+from typing import NamedTuple
+
+import numpy as np
+
+
+class Law(enum.IntEnum):
+    """Tuning laws of the NN compensators (:class:`NNSettings.law`)."""
+
+    PAPER = 0      #: (15), (16) as printed, tau_hat = W^T sigma
+    SAT = 1        #: (15), (16) as printed, tau_hat = x - W^T sigma (NN1: saturation part)
+    SELMIC = 2     #: Selmic & Lewis (2000) laws with the filtered tracking error
+    TRACKING = 3   #: NN2 driven by the filtered tracking error, NN1 as in SAT
+
+
+class Tanh(enum.IntEnum):
+    """The hidden layers' tanh (:class:`NNSettings.tanh`)."""
+
+    FAST = 0   #: ``fasttanh.tanh``, branch-free, vectorised (``tanh_small`` if ``small``)
+    LIBM = 1   #: the C library's tanh
+
+
+class NNSettings(NamedTuple):
+    """Scalar settings of an NN compensator step (``nnbc.kernels.nn``)."""
+
+    law: int              #: :class:`Law`
+    n1: int               #: hidden units of NN1
+    n2: int               #: hidden units of NN2
+    S: float              #: gain of law (15) (diagonal of S)
+    T: float              #: gain of law (16) (diagonal of T)
+    k1: float             #: leakage of (15)
+    k2: float             #: leakage of (16)
+    ts: float             #: sample time [s]
+    eps1: float           #: NN1 input normalisation, x / (max|x| + eps1)
+    eps_w: float          #: NN2 input normalisation of r + w_NN
+    eps_de: float         #: NN2 input normalisation of de/dt
+    bias: float           #: constant bias kept in the command (0: none)
+    self_ref: bool        #: NN2's first input is r + w_NN(previous sample), else r
+    de_alpha: float       #: low-pass coefficient of de/dt (1: raw difference)
+    lam: float            #: Lambda of the filtered tracking error (Selmic-type laws)
+    w_bound: float        #: a run stops when |W| or |Wi| exceeds it
+    nn1_command: bool     #: NN1's input is the command u, else r + w_NN
+    gamma: float          #: learning rate of the tracking law
+    e0: float             #: error scale of the tracking law's gate
+    de_weight: float      #: weight of de/dt in the tracking law's signal
+    mu: float             #: normalisation floor of the tracking law
+    tanh: int             #: :class:`Tanh`
+    small: bool           #: every pre-activation is below ``fasttanh.SMALL`` (same bits)
+    sigma: float          #: constant leakage of the tracking law
+
+
+#: The fields of :class:`NNSettings` in the flat parameter array's header, in order.
+NN_HEADER = NNSettings._fields
+
+
+def nn_settings(header) -> NNSettings:
+    """:class:`NNSettings` from the header of a flat parameter array."""
+    vals = [float(v) for v in header[:len(NN_HEADER)]]
+    kw = dict(zip(NN_HEADER, vals, strict=True))
+    for key in ("law", "n1", "n2", "tanh"):
+        kw[key] = int(kw[key])
+    for key in ("self_ref", "nn1_command", "small"):
+        kw[key] = kw[key] != 0.0
+    return NNSettings(**kw)
+
+
+#: Settings for compensators that are not NN (the loop takes one type of record).
+NO_NN = nn_settings(np.zeros(len(NN_HEADER)))
+
+
+class Inputs(NamedTuple):
+    """Per-sample inputs of one chunk (all of one length ``n``)."""
+
+    ref: np.ndarray     #: position reference
+    a: np.ndarray       #: true lower dead-zone edge
+    b: np.ndarray       #: true upper dead-zone edge
+    noise: np.ndarray   #: additive measurement disturbance
+    hold: np.ndarray    #: bool: sensor dropout (hold the last measurement)
+
+
+class PlantArrays(NamedTuple):
+    """A Hammerstein-Wiener model packed for the kernels."""
+
+    in_kind: int         #: input nonlinearity code (``nnbc.model.plant.INPUT_NL``)
+    in_par: np.ndarray   #: its parameters
+    num: np.ndarray      #: linear block numerator, coefficients of z^-k
+    den: np.ndarray      #: linear block denominator (den[0] = 1)
+    out_kind: int        #: output nonlinearity code (``nnbc.model.plant.OUTPUT_NL``)
+    out_par: np.ndarray  #: its parameters
+
+
+class LoopSettings(NamedTuple):
+    """Everything else a loop call needs that does not change during a run."""
+
+    quant: float   #: LVDT quantisation step (0: none)
+    hyst: float    #: valve play-operator hysteresis width (0: none)
+    b0: float      #: lead, Tustin: r = b0 e + z
+    b1: float      #: lead: z <- b1 e - a1 r
+    a1: float
+    u_lo: float    #: command limits
+    u_hi: float
+    decim: int     #: log every decim-th sample
+    kind: int      #: compensator kind (``nnbc.kernels.dispatch``)
+
+
+class LoopState(NamedTuple):
+    """The states a loop carries between chunks (updated in place)."""
+
+    z: np.ndarray    #: linear block (DF-II transposed)
+    lz: np.ndarray   #: lead (1,)
+    hs: np.ndarray   #: sensor: [hysteresis play output, last measurement]; NaN = none yet
+    cs: np.ndarray   #: compensator state
+    acc: np.ndarray  #: running metric sums (``ACC_*`` in ``nnbc.kernels.loop``)
+
+
+class Logs(NamedTuple):
+    """Logged samples: position, lead output, command, two compensator diagnostics."""
+
+    y: np.ndarray
+    r: np.ndarray
+    u: np.ndarray
+    d: np.ndarray   #: (m, 2)
