@@ -14,9 +14,9 @@ from nnbc.compensators.baselines import AdaptiveInverse
 from nnbc.compensators.classical import ConstantBias
 from nnbc.compensators.nn import NN_VARIANTS, NNPaper, NNTracking
 from nnbc.model import environment as env
-from nnbc.sim.lanes import Lanes, simulate_lanes
+from nnbc.sim.lanes import Lanes
 from nnbc.sim.signals import make_reference, time_grid
-from nnbc.sim.simulate import Loop, simulate
+from nnbc.sim.simulate import Loop, simulate, simulate_lanes
 from nnbc.studies.scenario import default
 
 SRC = os.path.join(os.path.dirname(__file__), "..", "src")
@@ -96,7 +96,7 @@ def test_lanes_tanh_paths(scn, monkeypatch):
     """Runs whose initial weights leave the rational tanh's range, or that use the C
     library's tanh, go through the single-run kernel; in a mix the others still share
     lanes, and every result lands in its place."""
-    import nnbc.sim.lanes as lanes_mod
+    import nnbc.sim.driver as lanes_mod
 
     ts = scn.plant.ts
     t, ref = _ref(0.5, ts)
@@ -145,7 +145,7 @@ def test_lanes_uncompiled_agree(scn, tmp_path):
         "import numpy as np, sys\n"
         "from nnbc.studies.scenario import default\n"
         "from nnbc.compensators.nn import NNSelmicLewis, NNTrackingSigma\n"
-        "from nnbc.sim.lanes import simulate_lanes\n"
+        "from nnbc.sim.simulate import simulate_lanes\n"
         "s = default(); ref = np.r_[np.zeros(50), np.ones(250)]\n"
         "out = [r.u for c in (NNSelmicLewis(), NNTrackingSigma())\n"
         "       for r in simulate_lanes(s.plant, s.lead, c, ref, [0, 1, 2], min_lanes=1)]\n"
@@ -186,7 +186,7 @@ def test_run_scenario_groups_equal_run_case(scn):
 def test_sets_with_their_own_edges_share_lanes(scn):
     """simulate_sets: runs of several zone conditions (and references) in one call, each
     equal to its single run."""
-    from nnbc.sim.lanes import simulate_sets
+    from nnbc.sim.simulate import simulate_sets
 
     ts = scn.plant.ts
     t, ref = _ref(0.8, ts)
@@ -210,7 +210,7 @@ def test_sets_with_their_own_edges_share_lanes(scn):
 
 def test_few_runs_go_one_by_one(scn, monkeypatch):
     """Below MIN_LANES runs the lanes kernel is not used (it would be slower)."""
-    import nnbc.sim.lanes as lanes_mod
+    import nnbc.sim.driver as lanes_mod
 
     calls = []
     monkeypatch.setattr(lanes_mod, "Lanes", lambda *a, **k: calls.append(1) or 1 / 0)

@@ -198,7 +198,7 @@ def _long_task(task):
     worker initialised by :func:`experiments.init_worker` (the pulse train is built once
     per worker).  Returns the runs' summaries, condition by condition."""
     from nnbc.parallel import get_state, set_state
-    from nnbc.sim.lanes import simulate_sets
+    from nnbc.sim.simulate import simulate_sets
 
     comp_name, cnames, seeds, duration = task
     scn = get_state("scenario")

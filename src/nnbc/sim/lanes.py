@@ -40,6 +40,7 @@ from nnbc.kernels.classical import FAULT_NONE
 from nnbc.kernels.lanes import closed_loop_lanes
 from nnbc.kernels.nn import HDR, KIND_NN, P_N1, P_N2, P_SMALL, P_TANH, S_STARTED
 from nnbc.kernels.records import Inputs, Logs, LoopState
+from nnbc.sim.loop import writable
 
 #: Fewer runs than this go one by one: the lane loops' per-sample overhead (~1 us) makes
 #: lanes slower than the single-run kernel below about a dozen lanes (docs/performance.md).
@@ -123,8 +124,6 @@ class Lanes:
         lane.  ``ref, a, b``: (len,) shared, or (len, R), lane ``i`` reading column
         ``cols[i]``; ``noise``: (len, B), or (0, B) for none.  False once every lane has
         stopped."""
-        from nnbc.sim.simulate import writable
-
         ref, a, b = (writable(np.ascontiguousarray(x[:, None] if x.ndim == 1 else x,
                                                    dtype=np.float64)) for x in (ref, a, b))
         noise, hold = writable(noise), writable(hold)
@@ -155,114 +154,3 @@ class Lanes:
             lp.hs[:] = self.hs[:, i]
             lp.acc[:] = self.acc[:, i]
         return self.loops
-
-
-def simulate_lanes(plant, lead, compensator, ref, seeds, *, model=None, edges=None,
-                   noise_std: float = 0.0, u_limits=None, decim: int = 1, chunk: int = 0,
-                   metas=None, extra_noise=None, hold=None, quant: float = 0.0,
-                   hysteresis: float = 0.0, lanes: int = 0,
-                   min_lanes: int = MIN_LANES) -> list:
-    """``[simulate(..., seed=s) for s in seeds]``, the same results bit for bit, with the
-    runs advanced together in lanes when the compensator allows it (see the module
-    docstring).  ``metas``: one meta dict per seed (optional); ``lanes``: the most runs
-    per lane group (0: all seeds at once).  Fewer than ``min_lanes`` runs (per group) run
-    one by one."""
-    return simulate_sets(plant, lead, compensator,
-                         [{"ref": ref, "edges": edges, "seeds": seeds, "metas": metas}],
-                         model=model, noise_std=noise_std, u_limits=u_limits, decim=decim,
-                         chunk=chunk, extra_noise=extra_noise, hold=hold, quant=quant,
-                         hysteresis=hysteresis, lanes=lanes, min_lanes=min_lanes)[0]
-
-
-def simulate_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0.0,
-                  u_limits=None, decim: int = 1, chunk: int = 0, extra_noise=None,
-                  hold=None, quant: float = 0.0, hysteresis: float = 0.0,
-                  lanes: int = 0, min_lanes: int = MIN_LANES) -> list:
-    """Several :func:`simulate_lanes` at once, in the same lanes: ``sets`` is a list of
-    ``{"ref": ..., "edges": ..., "seeds": [...], "metas": [...] or None}`` (references of
-    one length; each set its own reference and true zone edges, e.g. the conditions of a
-    scenario), everything else shared.  Returns one list of results per set, each equal
-    to ``simulate(..., seed=s)`` of its set bit for bit.  More lanes per call amortise
-    the per-sample overhead of the lane loops (docs/performance.md)."""
-    from nnbc.sim.simulate import Loop, loop_noise, prepare_inputs, run_chunks
-
-    if not sets:
-        return []
-    prepared, runs = [], []  # runs: (set index, seed, meta)
-    for si, st in enumerate(sets):
-        seeds = [int(x) for x in st["seeds"]]
-        metas = st.get("metas")
-        metas = list(metas) if metas is not None else [None] * len(seeds)
-        if len(metas) != len(seeds):
-            raise ValueError("simulate_lanes: one meta per seed")
-        r, a, b, extra, hold_ = prepare_inputs(
-            plant, st["ref"], edges=st.get("edges"), noise_std=noise_std, decim=decim,
-            chunk=chunk, extra_noise=extra_noise, hold=hold, quant=quant,
-            hysteresis=hysteresis)
-        if prepared and len(r) != len(prepared[0][0]):
-            raise ValueError("simulate_lanes: the references of a call need one length")
-        prepared.append((r, a, b))
-        runs += [(si, sd, m) for sd, m in zip(seeds, metas, strict=True)]
-    n = len(prepared[0][0])
-    out = [[] for _ in sets]
-    if not runs:
-        return out
-    loops = [Loop(plant, lead, compensator, n, model=model, seed=sd, decim=decim,
-                  u_limits=u_limits) for _, sd, _ in runs]
-    # runs the lanes kernel supports go in groups of ``width``; the others, and groups
-    # smaller than ``min_lanes``, run one by one (the same results either way)
-    width = lanes if lanes > 0 else len(loops)
-    ok = [i for i, lp in enumerate(loops) if lanes_supported(lp)]
-    groups = [g for g in (ok[g0:g0 + width] for g0 in range(0, len(ok), width))
-              if len(g) >= max(1, min_lanes)]
-    laned = {i for g in groups for i in g}
-    res = [None] * len(runs)
-    for i, (si, _, m) in enumerate(runs):
-        if i not in laned:  # what simulate() does, on the loop already built
-            r, a, b = prepared[si]
-            lp = run_chunks(loops[i], r, a, b, loop_noise(loops[i], n, noise_std, extra),
-                            hold_, quant, hysteresis, chunk=chunk)
-            res[i] = lp.result(r[::decim], m)
-    if groups:
-        REF, A, B = (np.ascontiguousarray(np.stack([p[q] for p in prepared], axis=1))
-                     for q in range(3))
-    step = chunk if chunk else n
-    for g in groups:
-        group = [loops[i] for i in g]
-        if noise_std > 0 or extra is not None:
-            noise = np.ascontiguousarray(np.stack([loop_noise(lp, n, noise_std, extra)
-                                                   for lp in group], axis=1))
-        else:
-            noise = np.empty((0, len(group)))
-        lanes_ = Lanes(group, cols=[runs[i][0] for i in g])
-        for k0 in range(0, n, step):
-            k1 = min(n, k0 + step)
-            if not lanes_.advance(k0, REF[k0:k1], A[k0:k1], B[k0:k1], noise[k0:k1],
-                                  hold_[k0:k1], quant, hysteresis):
-                break
-        for i, lp in zip(g, lanes_.finish(), strict=True):
-            si, _, m = runs[i]
-            res[i] = lp.result(prepared[si][0][::decim], m)
-    for (si, _, _), r in zip(runs, res, strict=True):
-        out[si].append(r)
-    return out
-    REF, A, B = (np.ascontiguousarray(np.stack([p[q] for p in prepared], axis=1))
-                 for q in range(3))
-    step = chunk if chunk else n
-    for g0 in range(0, len(loops), width):
-        group = loops[g0:g0 + width]
-        grun = runs[g0:g0 + width]
-        if noise_std > 0 or extra is not None:
-            noise = np.ascontiguousarray(np.stack([loop_noise(lp, n, noise_std, extra)
-                                                   for lp in group], axis=1))
-        else:
-            noise = np.empty((0, len(group)))
-        lanes_ = Lanes(group, cols=[si for si, _, _ in grun])
-        for k0 in range(0, n, step):
-            k1 = min(n, k0 + step)
-            if not lanes_.advance(k0, REF[k0:k1], A[k0:k1], B[k0:k1], noise[k0:k1],
-                                  hold_[k0:k1], quant, hysteresis):
-                break
-        for lp, (si, _, m) in zip(lanes_.finish(), grun, strict=True):
-            out[si].append(lp.result(prepared[si][0][::decim], m))
-    return out

@@ -1,192 +1,28 @@
-"""Run one closed loop: validation and bookkeeping around the compiled kernel."""
+"""Run the closed loop: the public front ends of the one driver (:mod:`nnbc.sim.driver`).
+
+* :func:`simulate`: one run over whole input arrays;
+* :func:`simulate_lanes`, :func:`simulate_sets`: many seeds (and sets of inputs) at once,
+  in lanes where the compensator allows it, each result equal to its single run;
+* :func:`simulate_streamed`, :func:`simulate_streamed_seeds`, :func:`run_long`: long runs
+  whose reference, zone edges or both are generated chunk by chunk.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
-from nnbc.compensators.base import FAULT_NAMES, Compensator, Context
-from nnbc.compensators.classical import ConstantBias
-from nnbc.kernels.loop import ACC_SIZE, ACC_U_PREV, closed_loop
-from nnbc.kernels.records import Inputs, Logs, LoopSettings, LoopState, PlantArrays
+from nnbc.compensators.base import Compensator
+from nnbc.model import environment as env
 from nnbc.model.plant import HWModel
-from nnbc.sim.metrics import compute_metrics
+from nnbc.sim.driver import RunSet, run_sets
+from nnbc.sim.inputs import ArrayInputs, StreamedInputs
+from nnbc.sim.lanes import MIN_LANES
+from nnbc.sim.loop import Loop, new_accumulator, new_sensor_state, rngs, writable
 from nnbc.sim.results import SimResult
 
-
-def new_accumulator() -> np.ndarray:
-    """A fresh running-metrics accumulator (``nnbc.kernels.loop.ACC_*``)."""
-    acc = np.zeros(ACC_SIZE)
-    acc[ACC_U_PREV] = np.nan
-    return acc
-
-
-def new_sensor_state() -> np.ndarray:
-    """``hs``: [hysteresis play-operator output, last measurement]; NaN = none yet."""
-    return np.full(2, np.nan)
-
-
-def rngs(seed: int):
-    """Independent generators for the compensator's initial weights and the sensor noise,
-    both derived from one seed (same seed, same run, bit for bit)."""
-    comp_ss, noise_ss = np.random.SeedSequence(int(seed)).spawn(2)
-    return np.random.default_rng(comp_ss), np.random.default_rng(noise_ss)
-
-
-def writable(x: np.ndarray) -> np.ndarray:
-    """``x``, or a copy if it is read-only (``np.broadcast_to`` views, for example): numba
-    compiles a separate specialisation of a kernel for read-only arrays, which for the
-    closed loop costs ~7 s of compilation on a cold cache."""
-    return x if x.flags.writeable else x.copy()
-
-
-def _per_sample(v, n, name):
-    arr = np.asarray(v, dtype=np.float64)
-    if arr.ndim == 0:
-        arr = np.full(n, float(arr))
-    if arr.shape != (n,):
-        raise ValueError(f"{name}: expected a scalar or {n} samples, got shape {arr.shape}")
-    return np.ascontiguousarray(arr)
-
-
-class Loop:
-    """The state of one closed-loop run, advanced chunk by chunk by the compiled kernel.
-
-    Every driver (:func:`simulate`, :func:`nnbc.longrun.run_long`,
-    :func:`nnbc.robustness.simulate_streamed`) builds one, feeds it consecutive chunks of
-    the per-sample inputs with :meth:`advance` and asks for the :meth:`result`; the
-    compensator's weights come from the seed's first generator, :attr:`rng_noise` is the
-    second (for the sensor noise).  ``model`` is the identified plant the compensator is
-    built from (default: ``plant``)."""
-
-    def __init__(self, plant: HWModel, lead, compensator: Compensator | None, n: int, *,
-                 model=None, seed: int = 0, decim: int = 1, u_limits=None):
-        self.plant = plant
-        self.comp = compensator if compensator is not None else ConstantBias()
-        self.seed = int(seed)
-        self.decim = int(decim)
-        self.n = int(n)
-        self.pk = plant.pack()
-        if self.pk.num[0] != 0.0:
-            raise ValueError("plant.num: the closed loop needs at least one sample of delay "
-                             "(num[0] = 0)")
-        lo, hi = ((-np.inf, np.inf) if u_limits is None
-                  else (float(u_limits[0]), float(u_limits[1])))
-        if not lo < hi:
-            raise ValueError(f"plant.u_limits: need lower < upper, got {u_limits}")
-        self.lo, self.hi = lo, hi
-        rng_comp, self.rng_noise = rngs(seed)
-        ctx = Context(plant=model if model is not None else plant, lead=lead, ts=plant.ts)
-        cp, cs = self.comp.pack(ctx, rng_comp)
-        self.cp = np.ascontiguousarray(cp, dtype=np.float64)
-        self.cs = np.ascontiguousarray(cs, dtype=np.float64)
-        (self.lb0, self.lb1), (_, self.la1) = lead.discrete(plant.ts)
-        self.z = plant.initial_state()
-        self.lz = np.zeros(1)
-        self.hs = new_sensor_state()
-        self.acc = new_accumulator()
-        m = (self.n + self.decim - 1) // self.decim
-        self.log_y, self.log_r, self.log_u = np.empty(m), np.empty(m), np.empty(m)
-        self.log_d = np.empty((m, 2))
-        self.fault, self.k_stop = 0, self.n
-        pk = self.pk
-        self.nn = self.comp.kernel_settings(self.cp)
-        self.plant_arrays = PlantArrays(pk.in_kind, pk.in_par, pk.num, pk.den, pk.out_kind,
-                                        pk.out_par)
-
-    def settings(self, quant: float, hysteresis: float) -> LoopSettings:
-        """The loop settings record of this run for a chunk with these disturbances."""
-        return LoopSettings(float(quant), float(hysteresis), float(self.lb0),
-                            float(self.lb1), float(self.la1), self.lo, self.hi, self.decim,
-                            int(self.comp.kind))
-
-    def state(self) -> LoopState:
-        """The run's states as the loop's record (views: the kernel updates them)."""
-        return LoopState(self.z, self.lz, self.hs, self.cs, self.acc)
-
-    def advance(self, k0: int, ref, a, b, noise, hold, quant: float = 0.0,
-                hysteresis: float = 0.0) -> bool:
-        """Run samples ``k0 .. k0 + len(ref)`` (``k0`` a multiple of ``decim``); False
-        once the run has stopped on a fault."""
-        d = self.decim
-        j0, j1 = k0 // d, (k0 + len(ref) + d - 1) // d
-        inp = Inputs(*(writable(x) for x in (ref, a, b, noise, hold)))
-        logs = Logs(self.log_y[j0:j1], self.log_r[j0:j1], self.log_u[j0:j1],
-                    self.log_d[j0:j1])
-        fault, k = closed_loop(inp, self.plant_arrays, self.settings(quant, hysteresis),
-                               self.cp, self.nn, self.state(), logs)
-        self.k_done = k0 + k
-        if fault:
-            self.fault, self.k_stop = int(fault), k0 + k
-            return False
-        return True
-
-    def result(self, ref_log, meta: dict | None = None) -> SimResult:
-        """The run so far as a :class:`SimResult` (``ref_log``: the reference at the logged
-        samples), cut at the fault if there was one."""
-        d, ts = self.decim, self.plant.ts
-        mlog = (self.k_stop + d - 1) // d
-        t = np.arange(mlog) * (ts * d)
-        ref_log = np.asarray(ref_log)[:mlog]
-        res = SimResult(t=t, ref=ref_log, y=self.log_y[:mlog], r=self.log_r[:mlog],
-                        u=self.log_u[:mlog], diag=self.log_d[:mlog], meta=dict(meta or {}),
-                        diag_names=("compensation", (self.comp.diag_names or ("aux",))[0]))
-        res.meta.setdefault("compensator", self.comp.name)
-        res.meta.setdefault("seed", self.seed)
-        res.fault = self.fault
-        if self.fault:
-            res.fault_time = float(self.k_stop * ts)
-            res.cause = FAULT_NAMES.get(self.fault, f"fault {self.fault}")
-        if self.acc[6] > 0:
-            res.metrics, res.plateaus = compute_metrics(t, ref_log, res.y, self.acc, ts)
-        res.final_state = {"plant": self.z, "lead": self.lz, "compensator": self.cs,
-                           "sensor": self.hs}
-        return res
-
-
-def prepare_inputs(plant: HWModel, ref, *, edges=None, noise_std: float = 0.0,
-                   decim: int = 1, chunk: int = 0, extra_noise=None, hold=None,
-                   quant: float = 0.0, hysteresis: float = 0.0):
-    """Validate :func:`simulate`'s inputs; returns the per-sample arrays
-    ``(ref, a, b, extra_noise or None, hold)``."""
-    ref = np.ascontiguousarray(ref, dtype=np.float64)
-    if ref.ndim != 1 or len(ref) < 2:
-        raise ValueError("reference: expected a 1-D array of at least two samples")
-    if not np.all(np.isfinite(ref)):
-        k = int(np.flatnonzero(~np.isfinite(ref))[0])
-        raise ValueError(f"reference: non-finite value at t = {k * plant.ts:.6g} s")
-    n = len(ref)
-    if not (isinstance(decim, (int, np.integer)) and decim >= 1):
-        raise ValueError(f"simulation.decimate: must be a positive integer, got {decim}")
-    if chunk and chunk % decim:
-        raise ValueError("simulation.chunk: must be a multiple of decimate")
-    if not (np.isfinite(noise_std) and noise_std >= 0):
-        raise ValueError(f"plant.noise_std: must be >= 0, got {noise_std}")
-    a0, b0 = plant.edges
-    if edges is None:
-        edges = (a0, b0)
-    a = _per_sample(edges[0], n, "plant.a")
-    b = _per_sample(edges[1], n, "plant.b")
-    if plant.has_deadzone:
-        bad = np.flatnonzero(~(np.isfinite(a) & np.isfinite(b) & (a < b)))
-        if len(bad):
-            raise ValueError(f"plant: dead-zone edges need a < b, violated at "
-                             f"t = {bad[0] * plant.ts:.6g} s")
-    extra = None if extra_noise is None else _per_sample(extra_noise, n, "sensor.spike")
-    hold = (np.zeros(n, dtype=np.bool_) if hold is None
-            else np.ascontiguousarray(np.broadcast_to(np.asarray(hold, dtype=np.bool_), (n,))))
-    for name, v in (("sensor.quantization", quant), ("plant.hysteresis", hysteresis)):
-        if not (np.isfinite(v) and v >= 0):
-            raise ValueError(f"{name}: must be >= 0 and finite, got {v}")
-    return ref, a, b, extra, hold
-
-
-def loop_noise(loop: Loop, n: int, noise_std: float, extra=None) -> np.ndarray:
-    """The measurement disturbance of a run: white noise from the loop's noise generator
-    (none if ``noise_std`` is 0) plus ``extra``."""
-    noise = (loop.rng_noise.standard_normal(n) * noise_std) if noise_std > 0 else np.zeros(n)
-    if extra is not None:
-        noise = noise + extra
-    return noise
+__all__ = ["simulate", "simulate_lanes", "simulate_sets", "simulate_streamed",
+           "simulate_streamed_seeds", "run_long", "Loop", "rngs", "writable",
+           "new_accumulator", "new_sensor_state", "MIN_LANES"]
 
 
 def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, model=None,
@@ -200,7 +36,7 @@ def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, mode
     ----------
     plant : HWModel
         The true plant that is simulated.
-    lead : controllers.Lead
+    lead : nnbc.model.lead.Lead
     compensator : Compensator or None
         Default: :class:`ConstantBias` at the identified zone centre.
     ref : ndarray
@@ -232,31 +68,120 @@ def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, mode
     on_chunk : callable, optional
         Called as ``on_chunk(k_end, compensator_state)`` after every chunk (e.g. to trace
         the NN weights).
+
+    Returns
+    -------
+    SimResult
+        Logs, metrics, fault and final states of the run.
     """
-    ref, a, b, extra, hold = prepare_inputs(plant, ref, edges=edges, noise_std=noise_std,
-                                            decim=decim, chunk=chunk, extra_noise=extra_noise,
-                                            hold=hold, quant=quant, hysteresis=hysteresis)
-    n = len(ref)
-    loop = Loop(plant, lead, compensator, n, model=model, seed=seed, decim=decim,
-                u_limits=u_limits)
-    run_chunks(loop, ref, a, b, loop_noise(loop, n, noise_std, extra), hold, quant,
-               hysteresis, chunk=chunk, on_chunk=on_chunk)
-    return loop.result(ref[::decim], meta)
+    inputs = ArrayInputs(plant, ref, edges=edges, extra_noise=extra_noise, hold=hold)
+    return run_sets(plant, lead, compensator, [RunSet(inputs, [seed], [meta])], model=model,
+                    noise_std=noise_std, u_limits=u_limits, decim=decim, chunk=chunk,
+                    quant=quant, hysteresis=hysteresis, use_lanes=False,
+                    on_chunk=on_chunk)[0][0]
 
 
-def run_chunks(loop: Loop, ref, a, b, noise, hold, quant: float = 0.0,
-               hysteresis: float = 0.0, chunk: int = 0, on_chunk=None) -> Loop:
-    """Advance a fresh ``loop`` over whole per-sample inputs (validated, e.g. by
-    :func:`prepare_inputs`), ``chunk`` samples per kernel call (0: one call), until the
-    end or a fault; ``on_chunk`` as in :func:`simulate`."""
+def simulate_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0.0,
+                  u_limits=None, decim: int = 1, chunk: int = 0, extra_noise=None,
+                  hold=None, quant: float = 0.0, hysteresis: float = 0.0,
+                  lanes: int = 0, min_lanes: int = MIN_LANES) -> list:
+    """Many runs at once: ``sets`` is a list of ``{"ref": ..., "edges": ..., "seeds":
+    [...], "metas": [...] or None}`` (references of one length; each set its own
+    reference and true zone edges, e.g. the conditions of a scenario), everything else
+    shared.  Returns one list of results per set, each equal to ``simulate(...,
+    seed=s)`` of its set bit for bit; runs the lanes kernel supports advance together
+    (``lanes``: the most runs per group, 0 all; groups below ``min_lanes`` run one by
+    one; more lanes per call amortise the lane loops' per-sample overhead,
+    docs/performance.md)."""
+    run = [RunSet(ArrayInputs(plant, st["ref"], edges=st.get("edges"),
+                              extra_noise=extra_noise, hold=hold),
+                  st["seeds"], st.get("metas")) for st in sets]
+    return run_sets(plant, lead, compensator, run, model=model, noise_std=noise_std,
+                    u_limits=u_limits, decim=decim, chunk=chunk, quant=quant,
+                    hysteresis=hysteresis, lanes=lanes, min_lanes=min_lanes)
+
+
+def simulate_lanes(plant, lead, compensator, ref, seeds, *, model=None, edges=None,
+                   noise_std: float = 0.0, u_limits=None, decim: int = 1, chunk: int = 0,
+                   metas=None, extra_noise=None, hold=None, quant: float = 0.0,
+                   hysteresis: float = 0.0, lanes: int = 0,
+                   min_lanes: int = MIN_LANES) -> list:
+    """``[simulate(..., seed=s) for s in seeds]``, the same results bit for bit, with the
+    runs advanced together in lanes when the compensator allows it (:func:`simulate_sets`
+    with one set)."""
+    return simulate_sets(plant, lead, compensator,
+                         [{"ref": ref, "edges": edges, "seeds": seeds, "metas": metas}],
+                         model=model, noise_std=noise_std, u_limits=u_limits, decim=decim,
+                         chunk=chunk, extra_noise=extra_noise, hold=hold, quant=quant,
+                         hysteresis=hysteresis, lanes=lanes, min_lanes=min_lanes)[0]
+
+
+def _condition_edges(plant, vals: dict, n: int):
+    """``edges_fn(k0, k1)``: the true zone edges of condition ``vals`` on samples
+    ``k0 .. k1`` (a time-dependent shift is evaluated with the run's end time appended,
+    as on the whole grid)."""
+    ts = plant.ts
+    a0, b0 = plant.edges
+    t_end = (n - 1) * ts
+
+    def edges(k0, k1):
+        t = np.arange(k0, k1) * ts
+        shift = env.zone_shift(vals, np.concatenate([t, [t_end]]))
+        shift = shift[:-1] if np.ndim(shift) else shift
+        return (np.ascontiguousarray(np.broadcast_to(a0 + shift, t.shape)),
+                np.ascontiguousarray(np.broadcast_to(b0 + shift, t.shape)))
+    return edges
+
+
+def simulate_streamed_seeds(plant, lead, comp, ref, vals: dict, seeds, *, decim: int = 1,
+                            chunk: int = 500_000, metas=None, min_lanes=None) -> list:
+    """:func:`simulate` for condition values ``vals`` (``nnbc.model.environment``; no
+    dropout or spike) and each seed, with the per-sample zone edges and LVDT noise
+    generated chunk by chunk, so a long run needs the reference and the decimated logs
+    only; bit for bit ``simulate(..., **condition_inputs(vals, ...))``.  The seeds run
+    in lanes when the compensator allows it and there are at least ``min_lanes``
+    (default :data:`MIN_LANES`) of them."""
+    if "dropout_ms" in vals or "spike_amplitude" in vals:
+        raise ValueError("simulate_streamed: dropout and spikes are not streamed")
+    chunk = max(decim, chunk - chunk % decim)
+    ref = np.ascontiguousarray(ref, dtype=np.float64)
     n = len(ref)
-    step = chunk if chunk else n
-    for k0 in range(0, n, step):
-        k1 = min(n, k0 + step)
-        ok = loop.advance(k0, ref[k0:k1], a[k0:k1], b[k0:k1], noise[k0:k1], hold[k0:k1],
-                          quant, hysteresis)
-        if on_chunk is not None:
-            on_chunk(loop.k_done, loop.cs)
-        if not ok:
-            break
-    return loop
+    probe, _ = env.condition_inputs(vals, plant, np.arange(2) * plant.ts)
+    inputs = StreamedInputs(plant, n, ref=ref, edges_fn=_condition_edges(plant, vals, n))
+    return run_sets(plant, lead, comp, [RunSet(inputs, seeds, metas)], decim=decim,
+                    chunk=chunk, noise_std=probe["noise_std"], quant=probe["quant"],
+                    hysteresis=probe["hysteresis"], u_limits=probe["u_limits"],
+                    min_lanes=MIN_LANES if min_lanes is None else min_lanes)[0]
+
+
+def simulate_streamed(plant, lead, comp, ref, vals: dict, *, seed: int = 0, decim: int = 1,
+                      chunk: int = 500_000, meta=None) -> SimResult:
+    """:func:`simulate_streamed_seeds` for one seed."""
+    return simulate_streamed_seeds(plant, lead, comp, ref, vals, [seed], decim=decim,
+                                   chunk=chunk, metas=[meta])[0]
+
+
+def run_long(plant, lead, compensator, ref_fn, n: int, *, model=None, noise_std=0.0,
+             edges=None, u_limits=None, seed: int = 0, decim: int = 1000,
+             chunk: int = 1 << 16, meta: dict | None = None) -> SimResult:
+    """Run ``n`` samples of the loop with the reference ``ref_fn(t)`` (called on chunks
+    of the time grid ``k * ts``), constant true edges ``edges`` (default: the plant's),
+    logging every ``decim``-th sample: memory independent of ``n`` but for the logs."""
+    n = int(n)
+    if n < 2:
+        raise ValueError("run_long: need at least two samples")
+    if not (isinstance(decim, (int, np.integer)) and decim >= 1):
+        raise ValueError(f"simulation.decimate: must be a positive integer, got {decim}")
+    chunk = max(decim, (int(chunk) // decim) * decim)  # a multiple of decim
+    edges_fn = None
+    if edges is not None:
+        a_val, b_val = float(edges[0]), float(edges[1])
+
+        def edges_fn(k0, k1):
+            return np.full(k1 - k0, a_val), np.full(k1 - k0, b_val)
+    inputs = StreamedInputs(plant, n, ref_fn=ref_fn, edges_fn=edges_fn)
+    res = run_sets(plant, lead, compensator, [RunSet(inputs, [seed], [meta])], model=model,
+                   noise_std=noise_std, u_limits=u_limits, decim=decim, chunk=chunk,
+                   use_lanes=False)[0][0]
+    res.meta.setdefault("samples", int(n))
+    return res

@@ -8,8 +8,7 @@ import time
 import numpy as np
 
 from nnbc.parallel import Pool, get_state, set_state
-from nnbc.sim.lanes import simulate_sets
-from nnbc.sim.simulate import simulate
+from nnbc.sim.simulate import simulate, simulate_sets
 from nnbc.studies.scenario import Scenario
 
 

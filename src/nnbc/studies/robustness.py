@@ -34,6 +34,7 @@ import numpy as np
 
 from nnbc.io import atomic_write_text
 from nnbc.model import environment as env
+from nnbc.sim.simulate import simulate_streamed, simulate_streamed_seeds  # noqa: F401
 
 RECOVERY_TOL = 0.002
 FLIGHT_DECIM = 10
@@ -231,77 +232,6 @@ def flight_reference(duration: float, ts: float, seed: int = 0):
     t = np.arange(n, dtype=np.float64)
     t *= ts
     return t, ref, [(a * ts, b * ts) for a, b in holds]
-
-
-def _edge_chunks(plant, vals: dict, n: int, chunk: int):
-    """``(k0, k1, a, b)`` for consecutive chunks of ``n`` samples: the true zone edges of
-    condition ``vals`` on samples ``k0 .. k1`` (a time-dependent shift is evaluated with
-    the run's end time appended, as on the whole grid)."""
-    ts = plant.ts
-    a0, b0 = plant.edges
-    t_end = (n - 1) * ts
-    for k0 in range(0, n, chunk):
-        k1 = min(n, k0 + chunk)
-        t = np.arange(k0, k1) * ts
-        shift = env.zone_shift(vals, np.concatenate([t, [t_end]]))
-        shift = shift[:-1] if np.ndim(shift) else shift
-        yield (k0, k1, np.ascontiguousarray(np.broadcast_to(a0 + shift, t.shape)),
-               np.ascontiguousarray(np.broadcast_to(b0 + shift, t.shape)))
-
-
-def simulate_streamed(plant, lead, comp, ref, vals: dict, *, seed: int = 0, decim: int = 1,
-                      chunk: int = 500_000, meta=None):
-    """:func:`nnbc.simulate.simulate` for condition values ``vals`` (no dropout or spike),
-    with the per-sample zone edges and LVDT noise generated chunk by chunk, so a long run
-    needs the reference and the decimated logs only.  Bit for bit the same result as
-    ``simulate(..., **condition_inputs(vals, ...))`` (the noise generator is drawn in
-    order; a test checks it)."""
-    return simulate_streamed_seeds(plant, lead, comp, ref, vals, [seed], decim=decim,
-                                   chunk=chunk, metas=[meta])[0]
-
-
-def simulate_streamed_seeds(plant, lead, comp, ref, vals: dict, seeds, *, decim: int = 1,
-                            chunk: int = 500_000, metas=None, min_lanes=None) -> list:
-    """``[simulate_streamed(..., seed=s) for s in seeds]``, bit for bit, with the seeds in
-    lanes (:mod:`nnbc.lanes`) when the compensator allows it and there are at least
-    ``min_lanes`` (default ``lanes.MIN_LANES``) of them, else one after the other."""
-    from nnbc.sim.lanes import MIN_LANES, Lanes, lanes_supported
-    from nnbc.sim.simulate import Loop
-
-    seeds = [int(x) for x in seeds]
-    metas = list(metas) if metas is not None else [None] * len(seeds)
-    if "dropout_ms" in vals or "spike_amplitude" in vals:
-        raise ValueError("simulate_streamed: dropout and spikes are not streamed")
-    chunk = max(decim, chunk - chunk % decim)
-    ref = np.ascontiguousarray(ref, dtype=np.float64)
-    n = len(ref)
-    probe, _ = env.condition_inputs(vals, plant, np.arange(2) * plant.ts)
-    noise_std, quant, hyst = probe["noise_std"], probe["quant"], probe["hysteresis"]
-    loops = [Loop(plant, lead, comp, n, seed=sd, decim=decim, u_limits=probe["u_limits"])
-             for sd in seeds]
-
-    def noise_of(lp, m):
-        return lp.rng_noise.standard_normal(m) * noise_std if noise_std > 0 else np.zeros(m)
-
-    if len(loops) >= (MIN_LANES if min_lanes is None else min_lanes) and lanes_supported(
-            loops[0]):
-        lanes = Lanes(loops)
-        for k0, k1, a, b in _edge_chunks(plant, vals, n, chunk):
-            noise = (np.ascontiguousarray(np.stack([noise_of(lp, k1 - k0) for lp in loops],
-                                                   axis=1))
-                     if noise_std > 0 else np.empty((0, len(loops))))
-            hold = np.zeros(k1 - k0, dtype=np.bool_)
-            if not lanes.advance(k0, ref[k0:k1], a, b, noise, hold, quant, hyst):
-                break
-        lanes.finish()
-    else:
-        for lp in loops:
-            for k0, k1, a, b in _edge_chunks(plant, vals, n, chunk):
-                hold = np.zeros(k1 - k0, dtype=np.bool_)
-                if not lp.advance(k0, ref[k0:k1], a, b, noise_of(lp, k1 - k0), hold, quant,
-                                  hyst):
-                    break
-    return [lp.result(ref[::decim], m) for lp, m in zip(loops, metas, strict=True)]
 
 
 FLIGHT_CONDITION = {"temperature": 20.0, "temperature_end": 110.0,

@@ -1,0 +1,136 @@
+"""The state of one closed-loop run and its chunk step: bookkeeping around the compiled
+kernel :func:`nnbc.kernels.loop.closed_loop` (the driver, :mod:`nnbc.sim.driver`, builds
+and advances these)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nnbc.compensators.base import FAULT_NAMES, Compensator, Context
+from nnbc.compensators.classical import ConstantBias
+from nnbc.kernels.loop import ACC_SIZE, ACC_U_PREV, closed_loop
+from nnbc.kernels.records import Inputs, Logs, LoopSettings, LoopState, PlantArrays
+from nnbc.model.plant import HWModel
+from nnbc.sim.metrics import compute_metrics
+from nnbc.sim.results import SimResult
+
+
+def new_accumulator() -> np.ndarray:
+    """A fresh running-metrics accumulator (``nnbc.kernels.loop.ACC_*``)."""
+    acc = np.zeros(ACC_SIZE)
+    acc[ACC_U_PREV] = np.nan
+    return acc
+
+
+def new_sensor_state() -> np.ndarray:
+    """``hs``: [hysteresis play-operator output, last measurement]; NaN = none yet."""
+    return np.full(2, np.nan)
+
+
+def rngs(seed: int):
+    """Independent generators for the compensator's initial weights and the sensor noise,
+    both derived from one seed (same seed, same run, bit for bit)."""
+    comp_ss, noise_ss = np.random.SeedSequence(int(seed)).spawn(2)
+    return np.random.default_rng(comp_ss), np.random.default_rng(noise_ss)
+
+
+def writable(x: np.ndarray) -> np.ndarray:
+    """``x``, or a copy if it is read-only (``np.broadcast_to`` views, for example): numba
+    compiles a separate specialisation of a kernel for read-only arrays, which for the
+    closed loop costs ~7 s of compilation on a cold cache."""
+    return x if x.flags.writeable else x.copy()
+
+
+class Loop:
+    """The state of one closed-loop run, advanced chunk by chunk by the compiled kernel.
+
+    The driver (:func:`nnbc.sim.driver.run_sets`) builds one per run, feeds it
+    consecutive chunks of the per-sample inputs with :meth:`advance` and asks for the
+    :meth:`result`; the
+    compensator's weights come from the seed's first generator, :attr:`rng_noise` is the
+    second (for the sensor noise).  ``model`` is the identified plant the compensator is
+    built from (default: ``plant``)."""
+
+    def __init__(self, plant: HWModel, lead, compensator: Compensator | None, n: int, *,
+                 model=None, seed: int = 0, decim: int = 1, u_limits=None):
+        self.plant = plant
+        self.comp = compensator if compensator is not None else ConstantBias()
+        self.seed = int(seed)
+        self.decim = int(decim)
+        self.n = int(n)
+        self.pk = plant.pack()
+        if self.pk.num[0] != 0.0:
+            raise ValueError("plant.num: the closed loop needs at least one sample of delay "
+                             "(num[0] = 0)")
+        lo, hi = ((-np.inf, np.inf) if u_limits is None
+                  else (float(u_limits[0]), float(u_limits[1])))
+        if not lo < hi:
+            raise ValueError(f"plant.u_limits: need lower < upper, got {u_limits}")
+        self.lo, self.hi = lo, hi
+        rng_comp, self.rng_noise = rngs(seed)
+        ctx = Context(plant=model if model is not None else plant, lead=lead, ts=plant.ts)
+        cp, cs = self.comp.pack(ctx, rng_comp)
+        self.cp = np.ascontiguousarray(cp, dtype=np.float64)
+        self.cs = np.ascontiguousarray(cs, dtype=np.float64)
+        (self.lb0, self.lb1), (_, self.la1) = lead.discrete(plant.ts)
+        self.z = plant.initial_state()
+        self.lz = np.zeros(1)
+        self.hs = new_sensor_state()
+        self.acc = new_accumulator()
+        m = (self.n + self.decim - 1) // self.decim
+        self.log_y, self.log_r, self.log_u = np.empty(m), np.empty(m), np.empty(m)
+        self.log_d = np.empty((m, 2))
+        self.fault, self.k_stop = 0, self.n
+        pk = self.pk
+        self.nn = self.comp.kernel_settings(self.cp)
+        self.plant_arrays = PlantArrays(pk.in_kind, pk.in_par, pk.num, pk.den, pk.out_kind,
+                                        pk.out_par)
+
+    def settings(self, quant: float, hysteresis: float) -> LoopSettings:
+        """The loop settings record of this run for a chunk with these disturbances."""
+        return LoopSettings(float(quant), float(hysteresis), float(self.lb0),
+                            float(self.lb1), float(self.la1), self.lo, self.hi, self.decim,
+                            int(self.comp.kind))
+
+    def state(self) -> LoopState:
+        """The run's states as the loop's record (views: the kernel updates them)."""
+        return LoopState(self.z, self.lz, self.hs, self.cs, self.acc)
+
+    def advance(self, k0: int, ref, a, b, noise, hold, quant: float = 0.0,
+                hysteresis: float = 0.0) -> bool:
+        """Run samples ``k0 .. k0 + len(ref)`` (``k0`` a multiple of ``decim``); False
+        once the run has stopped on a fault."""
+        d = self.decim
+        j0, j1 = k0 // d, (k0 + len(ref) + d - 1) // d
+        inp = Inputs(*(writable(x) for x in (ref, a, b, noise, hold)))
+        logs = Logs(self.log_y[j0:j1], self.log_r[j0:j1], self.log_u[j0:j1],
+                    self.log_d[j0:j1])
+        fault, k = closed_loop(inp, self.plant_arrays, self.settings(quant, hysteresis),
+                               self.cp, self.nn, self.state(), logs)
+        self.k_done = k0 + k
+        if fault:
+            self.fault, self.k_stop = int(fault), k0 + k
+            return False
+        return True
+
+    def result(self, ref_log, meta: dict | None = None) -> SimResult:
+        """The run so far as a :class:`SimResult` (``ref_log``: the reference at the logged
+        samples), cut at the fault if there was one."""
+        d, ts = self.decim, self.plant.ts
+        mlog = (self.k_stop + d - 1) // d
+        t = np.arange(mlog) * (ts * d)
+        ref_log = np.asarray(ref_log)[:mlog]
+        res = SimResult(t=t, ref=ref_log, y=self.log_y[:mlog], r=self.log_r[:mlog],
+                        u=self.log_u[:mlog], diag=self.log_d[:mlog], meta=dict(meta or {}),
+                        diag_names=("compensation", (self.comp.diag_names or ("aux",))[0]))
+        res.meta.setdefault("compensator", self.comp.name)
+        res.meta.setdefault("seed", self.seed)
+        res.fault = self.fault
+        if self.fault:
+            res.fault_time = float(self.k_stop * ts)
+            res.cause = FAULT_NAMES.get(self.fault, f"fault {self.fault}")
+        if self.acc[6] > 0:
+            res.metrics, res.plateaus = compute_metrics(t, ref_log, res.y, self.acc, ts)
+        res.final_state = {"plant": self.z, "lead": self.lz, "compensator": self.cs,
+                           "sensor": self.hs}
+        return res
