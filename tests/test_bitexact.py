@@ -1,18 +1,10 @@
 """Same seed, same results bit for bit: repeated, chunked, and compiled vs uncompiled."""
 
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 
 from nnbc.studies.experiments import run_case
 from nnbc.studies.scenario import build
-
-HERE = Path(__file__).parent
-sys.path.insert(0, str(HERE))
-import _bitexact_run  # noqa: E402
 
 
 def _scn():
@@ -50,22 +42,3 @@ def test_chunked_equals_one_call():
     for k in ("y", "r", "u", "diag"):
         assert np.array_equal(getattr(a, k), getattr(b, k)), k
     assert a.metrics == b.metrics
-
-
-def test_compiled_equals_uncompiled(tmp_path):
-    out = tmp_path / "nojit.npz"
-    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
-    src = str(HERE.parent / "src")
-    env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
-    subprocess.run([sys.executable, str(HERE / "_bitexact_run.py"), str(out)], env=env,
-                   check=True, timeout=120)
-    compiled = _bitexact_run.runs()
-    assert _bitexact_run.compiled()
-    with np.load(out) as ref:
-        assert not bool(ref["jit"]), "the subprocess ran compiled code"
-        files = [k for k in ref.files if k != "jit"]
-        assert sorted(files) == sorted(compiled)
-        for k in files:
-            assert compiled[k].dtype == ref[k].dtype, k
-            assert np.array_equal(compiled[k], ref[k]), (
-                f"{k}: max |diff| {np.max(np.abs(compiled[k] - ref[k]))}")

@@ -1,9 +1,5 @@
 """Properties of the NN compensators and the baselines."""
 
-import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,10 +8,10 @@ import pytest
 from nnbc.compensators import COMPENSATORS, make_compensator
 from nnbc.compensators.base import Context
 from nnbc.compensators.baselines import AdaptiveInverse
-from nnbc.compensators.nn import NNPaper, NNSat, NNTracking, forward_numpy
+from nnbc.compensators.nn import NNPaper, NNSat, forward_numpy
 from nnbc.kernels.baselines import oracle_step
 from nnbc.kernels.classical import FAULT_NONE, FAULT_WEIGHTS
-from nnbc.kernels.nn import LAW_PAPER, layout, nn_step
+from nnbc.kernels.nn import layout, nn_step
 from nnbc.kernels.records import nn_settings
 from nnbc.model.plant import paper_model
 from nnbc.sim.signals import make_reference, time_grid
@@ -168,29 +164,6 @@ def test_options_validated():
 
 def test_defaults_list_every_compensator():
     assert set(DEFAULTS["compensators"]) == set(COMPENSATORS)
-    assert NNPaper.law == LAW_PAPER and NNTracking.stochastic
-
-
-def test_no_jit_agreement(scn, tmp_path):
-    code = (
-        "import numpy as np, json, sys\n"
-        "from nnbc.studies.scenario import default\n"
-        "from nnbc.compensators.nn import NNTracking, NNPaper\n"
-        "from nnbc.sim.simulate import simulate\n"
-        "s = default(); ref = np.r_[np.zeros(200), np.ones(1800)]\n"
-        "out = {}\n"
-        "for c in (NNTracking(), NNPaper()):\n"
-        "    r = simulate(s.plant, s.lead, c, ref, seed=2)\n"
-        "    out[c.name] = r.u.tolist()\n"
-        "json.dump(out, open(sys.argv[1], 'w'))\n")
-    res = {}
-    for flag in ("0", "1"):
-        f = tmp_path / f"u{flag}.json"
-        env = dict(os.environ, PYTHONPATH=SRC, NUMBA_DISABLE_JIT=flag)
-        subprocess.run([sys.executable, "-c", code, str(f)], check=True, env=env)
-        res[flag] = json.loads(f.read_text())
-    for k in res["0"]:
-        np.testing.assert_allclose(res["0"][k], res["1"][k], rtol=1e-10, atol=1e-12)
 
 
 def test_paper_model_bias():

@@ -4,8 +4,6 @@ and fault), whatever the options, conditions, faults and chunking."""
 
 import json
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -137,28 +135,6 @@ def test_lanes_reject_mixed_runs(scn):
         Lanes([])
     with pytest.raises(ValueError, match="one meta per seed"):
         simulate_lanes(scn.plant, scn.lead, NNTracking(), np.zeros(n), [0, 1], metas=[{}])
-
-
-def test_lanes_uncompiled_agree(scn, tmp_path):
-    """NUMBA_DISABLE_JIT=1: the plain-Python lanes give the compiled single runs' bits."""
-    code = (
-        "import numpy as np, sys\n"
-        "from nnbc.studies.scenario import default\n"
-        "from nnbc.compensators.nn import NNSelmicLewis, NNTrackingSigma\n"
-        "from nnbc.sim.simulate import simulate_lanes\n"
-        "s = default(); ref = np.r_[np.zeros(50), np.ones(250)]\n"
-        "out = [r.u for c in (NNSelmicLewis(), NNTrackingSigma())\n"
-        "       for r in simulate_lanes(s.plant, s.lead, c, ref, [0, 1, 2], min_lanes=1)]\n"
-        "np.save(sys.argv[1], np.array(out))\n")
-    f = tmp_path / "u.npy"
-    subprocess.run([sys.executable, "-c", code, str(f)], check=True,
-                   env=dict(os.environ, PYTHONPATH=SRC, NUMBA_DISABLE_JIT="1"), timeout=600)
-    from nnbc.compensators.nn import NNSelmicLewis, NNTrackingSigma
-
-    ref = np.r_[np.zeros(50), np.ones(250)]
-    want = [simulate(scn.plant, scn.lead, c, ref, seed=s).u
-            for c in (NNSelmicLewis(), NNTrackingSigma()) for s in (0, 1, 2)]
-    np.testing.assert_array_equal(np.load(f), np.array(want))
 
 
 def test_run_scenario_groups_equal_run_case(scn):

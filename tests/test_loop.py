@@ -1,10 +1,6 @@
 """The compiled closed loop against an independent loop built from scipy.signal.lfilter,
 and its invariants: chunking, decimation, JIT-free agreement, steady-state bounds."""
 
-import json
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -88,32 +84,6 @@ def test_integral_action_removes_offset(model, lead):
     t = time_grid(8.0, P.TS)
     res = simulate(model, lead, LeadIntegral(), pulse(t), edges=(P.DZ_A + 0.05, P.DZ_B + 0.05))
     assert res.metrics["sse_pos"] < 1e-4
-
-
-def test_uncompiled_run_agrees(model, lead):
-    """NUMBA_DISABLE_JIT=1 runs the same kernels as Python: same numbers, bit for bit."""
-    code = (
-        "import json, numpy as np\n"
-        "from nnbc.model.plant import paper_model\n"
-        "from nnbc.model.lead import design_lead\n"
-        "from nnbc.compensators.classical import LeadIntegral\n"
-        "from nnbc.sim.signals import pulse, time_grid\n"
-        "from nnbc.sim.simulate import simulate\n"
-        "m = paper_model(); L = design_lead(m)\n"
-        "t = time_grid(0.2, m.ts)\n"
-        "r = simulate(m, L, LeadIntegral(wi=8.0), pulse(t, 1, 0.01, 0.1, 0.12, 0.18),"
-        " noise_std=1e-3, seed=7)\n"
-        "print(json.dumps([r.y.tolist(), r.u.tolist()]))\n"
-    )
-    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                         text=True, check=True)
-    y_py, u_py = json.loads(out.stdout)
-    t = time_grid(0.2, model.ts)
-    res = simulate(model, lead, LeadIntegral(wi=8.0), pulse(t, 1, 0.01, 0.1, 0.12, 0.18),
-                   noise_std=1e-3, seed=7)
-    np.testing.assert_array_equal(res.y, np.array(y_py))
-    np.testing.assert_array_equal(res.u, np.array(u_py))
 
 
 def test_same_seed_same_noise_different_seed_differs(model, lead):

@@ -6,7 +6,6 @@ import subprocess
 import sys
 import warnings
 
-import control
 import numpy as np
 import pytest
 from scipy import optimize, signal
@@ -179,4 +178,3 @@ def test_fallback_to_python_control(model, lead):
         _reference_check(flat, lead)
     with pytest.raises(type(ref.value)):
         loop_check(flat, lead)
-    assert control is not None

@@ -132,7 +132,10 @@ def test_ramp_stays_between_its_ends(v0, v1, t0, dt):
     r = env.ramp(t, v0, v1, t0, t0 + dt)
     lo, hi = min(v0, v1), max(v0, v1)
     assert np.all((r >= lo - 1e-9) & (r <= hi + 1e-9))
-    assert r[-1] == pytest.approx(v1) if t0 + dt <= 3 else True
+    if t0 + dt <= 3:  # the ramp has ended by the last sample
+        assert r[-1] == pytest.approx(v1)
+    if t0 > 0:  # and has not begun at the first
+        assert r[0] == pytest.approx(v0)
 
 
 @FAST

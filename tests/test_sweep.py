@@ -155,7 +155,7 @@ def test_interrupt_keeps_rows_and_resume_skips_them(spec, tmp_path, monkeypatch,
     assert _rows(out) == ref_rows
 
 
-def test_local_processes_and_dask_give_the_same_rows(spec, tmp_path):
+def test_local_processes_and_dask_give_the_same_rows(spec, tmp_path, monkeypatch):
     pytest.importorskip("distributed")
     from distributed import LocalCluster
 
@@ -166,9 +166,9 @@ def test_local_processes_and_dask_give_the_same_rows(spec, tmp_path):
     rows1 = _rows(tmp_path / "one")
     assert _rows(tmp_path / "two") == rows1
 
-    src = str(Path(sweep.__file__).resolve().parents[1])
-    os.environ["PYTHONPATH"] = os.pathsep.join(
-        [src] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])
+    src = str(Path(sweep.__file__).resolve().parents[2])  # src/, for the Dask workers
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(
+        [src] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
     with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1",
                       dashboard_address=None) as cluster:
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")

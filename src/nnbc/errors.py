@@ -39,6 +39,14 @@ class InputError(NnbcError):
         parts = [p for p in (self.source, self.key) if p]
         return ": ".join(parts + [self.reason])
 
+    def rooted(self, root: str) -> "InputError":
+        """A copy whose key has its first component replaced by ``root`` (an option
+        ``compensator.gamma`` of the table ``compensators.nn-tracking`` becomes
+        ``compensators.nn-tracking.gamma``)."""
+        rest = self.key.split(".", 1)[1] if self.key and "." in self.key else None
+        return type(self)(self.reason, source=self.source,
+                          key=f"{root}.{rest}" if rest else root)
+
     def located(self, source: str | None = None, key_prefix: str | None = None) -> "InputError":
         """A copy with ``source`` set (if given) and ``key_prefix`` prepended to the key."""
         key = self.key

@@ -20,22 +20,11 @@ from typing import ClassVar
 
 import numpy as np
 
-from nnbc.kernels.classical import (
-    FAULT_COMMAND,
-    FAULT_NONE,
-    FAULT_POSITION,
-    FAULT_STATE,
-    FAULT_WEIGHTS,
-)
+from nnbc.errors import FaultCause, InputError
 from nnbc.kernels.records import NO_NN
 
-FAULT_NAMES = {
-    FAULT_NONE: "",
-    FAULT_COMMAND: "non-finite EHSV command",
-    FAULT_POSITION: "non-finite position",
-    FAULT_WEIGHTS: "weight norm beyond bound",
-    FAULT_STATE: "non-finite compensator state",
-}
+#: fault code -> description (the kernels' codes are :class:`nnbc.FaultCause` values)
+FAULT_NAMES = {int(c): c.description for c in FaultCause}
 
 #: Registry: name -> class, filled as the compensator modules are imported (every
 #: subclass that sets ``name`` registers itself); ``make_compensator`` builds from it.
@@ -97,10 +86,33 @@ def _coerce(where, key, ftype, val):
     raise ValueError(f"{where}.{key}: expected {t.replace('| None', '').strip()}, got {val!r}")
 
 
-def make_compensator(name: str, options: dict | None = None, where: str | None = None):
-    """Build the compensator ``name`` from an options mapping, rejecting unknown keys and
-    wrong types with a message naming the key."""
+def make_compensator(name: str, options: dict | None = None, *, where: str | None = None,
+                     **kw):
+    """Build a registered compensator from its options.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`COMPENSATORS` (``"constant-bias"``, ``"nn-tracking-sigma"``, ...).
+    options : dict, optional
+        Option name -> value (a scenario table); values are type-checked.
+    where : str, optional
+        The key path named in errors (default ``compensators.<name>``).
+    **kw
+        Further options, as keywords (``make_compensator("nn-tracking", sigma=0.1)``).
+
+    Returns
+    -------
+    Compensator
+        The frozen, validated configuration.
+
+    Raises
+    ------
+    InputError
+        Unknown compensator, unknown option, wrong type or value; the key is named.
+    """
     where = where or f"compensators.{name}"
+    options = {**(options or {}), **kw}
     if name not in COMPENSATORS:
         raise ValueError(f"{where}: unknown compensator {name!r} "
                          f"(known: {', '.join(sorted(COMPENSATORS))})")
@@ -113,5 +125,5 @@ def make_compensator(name: str, options: dict | None = None, where: str | None =
         kw[key] = _coerce(where, key, fields[key].type, val)
     try:
         return cls(**kw)
-    except ValueError as exc:
-        raise ValueError(str(exc).replace("compensator.", f"{where}.", 1)) from None
+    except InputError as exc:
+        raise exc.rooted(where) from None

@@ -15,6 +15,7 @@ from typing import ClassVar
 import numpy as np
 
 from nnbc.compensators.base import Compensator
+from nnbc.errors import InputError
 from nnbc.kernels.baselines import KIND_ADAPTIVE, KIND_ORACLE
 
 
@@ -32,7 +33,7 @@ class OracleInverse(Compensator):
 
     def __post_init__(self):
         if not (math.isfinite(self.delta) and self.delta > 0):
-            raise ValueError(f"compensator.delta: must be positive, got {self.delta}")
+            raise InputError(f"must be positive, got {self.delta}", key="compensator.delta")
 
     def pack(self, ctx, rng):
         return np.array([self.delta]), np.zeros(1)
@@ -72,11 +73,11 @@ class AdaptiveInverse(Compensator):
         for key in ("delta", "span"):
             v = getattr(self, key)
             if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"compensator.{key}: must be positive, got {v}")
+                raise InputError(f"must be positive, got {v}", key=f"compensator.{key}")
         if self.e0 is not None and not (math.isfinite(self.e0) and self.e0 > 0):
-            raise ValueError(f"compensator.e0: must be positive, got {self.e0}")
+            raise InputError(f"must be positive, got {self.e0}", key="compensator.e0")
         if self.gamma is not None and not (math.isfinite(self.gamma) and self.gamma > 0):
-            raise ValueError(f"compensator.gamma: must be positive, got {self.gamma}")
+            raise InputError(f"must be positive, got {self.gamma}", key="compensator.gamma")
 
     def resolved_gamma(self, ctx) -> float:
         if self.gamma is not None:

@@ -8,6 +8,7 @@ from typing import ClassVar
 import numpy as np
 
 from nnbc.compensators.base import Compensator
+from nnbc.errors import InputError
 from nnbc.kernels.classical import KIND_CONSTANT_BIAS, KIND_LEAD_INTEGRAL
 
 
@@ -51,11 +52,11 @@ class LeadIntegral(Compensator):
 
     def __post_init__(self):
         if self.e0 is not None and not (np.isfinite(self.e0) and self.e0 > 0):
-            raise ValueError(f"compensator.e0: must be positive, got {self.e0}")
+            raise InputError(f"must be positive, got {self.e0}", key="compensator.e0")
         if self.wi is not None and not (np.isfinite(self.wi) and self.wi > 0):
-            raise ValueError(f"compensator.wi: must be positive, got {self.wi}")
+            raise InputError(f"must be positive, got {self.wi}", key="compensator.wi")
         if not (np.isfinite(self.i_limit) and self.i_limit > 0):
-            raise ValueError(f"compensator.i_limit: must be positive, got {self.i_limit}")
+            raise InputError(f"must be positive, got {self.i_limit}", key="compensator.i_limit")
 
     def resolved_wi(self, ctx) -> float:
         from nnbc.model.lead import design_integral

@@ -35,6 +35,7 @@ from typing import ClassVar
 import numpy as np
 
 from nnbc.compensators.base import Compensator
+from nnbc.errors import InputError
 from nnbc.kernels.fasttanh import SMALL
 from nnbc.kernels.nn import (
     HDR,
@@ -128,29 +129,29 @@ class NNPaper(Compensator):
     def __post_init__(self):
         for key in ("n1", "n2"):
             if getattr(self, key) < 1:
-                raise ValueError(f"compensator.{key}: must be at least 1")
+                raise InputError("must be at least 1", key=f"compensator.{key}")
         for key in ("S", "T", "eps1", "eps_w", "eps_de", "w_bound"):
             v = getattr(self, key)
             if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"compensator.{key}: must be positive, got {v}")
+                raise InputError(f"must be positive, got {v}", key=f"compensator.{key}")
         for key in ("k1", "k2", "v_range", "v0_range", "w_range", "wi_range", "de_cutoff",
                     "lam"):
             v = getattr(self, key)
             if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"compensator.{key}: must be >= 0, got {v}")
+                raise InputError(f"must be >= 0, got {v}", key=f"compensator.{key}")
         for key in ("gamma", "e0"):
             v = getattr(self, key)
             if v is not None and not (math.isfinite(v) and v > 0):
-                raise ValueError(f"compensator.{key}: must be positive, got {v}")
+                raise InputError(f"must be positive, got {v}", key=f"compensator.{key}")
         if not (math.isfinite(self.sigma) and self.sigma >= 0):
-            raise ValueError(f"compensator.sigma: must be >= 0, got {self.sigma}")
+            raise InputError(f"must be >= 0, got {self.sigma}", key="compensator.sigma")
         if not (math.isfinite(self.mu) and self.mu > 0):
-            raise ValueError(f"compensator.mu: must be positive, got {self.mu}")
+            raise InputError(f"must be positive, got {self.mu}", key="compensator.mu")
         if self.tanh not in TANH_MODES:
-            raise ValueError(f"compensator.tanh: 'fast' or 'libm', got {self.tanh!r}")
+            raise InputError(f"'fast' or 'libm', got {self.tanh!r}", key="compensator.tanh")
         if self.nn1_input not in ("deviation", "command"):
-            raise ValueError(f"compensator.nn1_input: 'deviation' or 'command', "
-                             f"got {self.nn1_input!r}")
+            raise InputError(f"'deviation' or 'command', "
+                             f"got {self.nn1_input!r}", key="compensator.nn1_input")
 
     def init_weights(self, rng: np.random.Generator) -> dict:
         """Random initial weights, drawn in a fixed order: V, v0, Vi, v0i, W, Wi."""

@@ -34,10 +34,11 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.signal import lfilter
 
+from nnbc.errors import NnbcError
 from nnbc.model.plant import HWModel
 
 
-class IdentificationError(ValueError):
+class IdentificationError(NnbcError):
     """A fit that cannot be used: unstable, divergent or not converged."""
 
 

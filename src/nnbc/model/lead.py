@@ -26,7 +26,15 @@ from nnbc.model import _lti
 
 @dataclass(frozen=True)
 class Lead:
-    """Continuous lead ``K (1 + s/wz) / (1 + s/wp)``; ``wz, wp`` in rad/s."""
+    """Continuous lead ``K (1 + s/wz) / (1 + s/wp)``, discretised by Tustin.
+
+    Parameters
+    ----------
+    K : float
+        Gain at low frequency.
+    wz, wp : float
+        Zero and pole [rad/s] (``wz < wp``: a lead; ``wz > wp``: a lag).
+    """
 
     K: float
     wz: float
@@ -84,6 +92,22 @@ def design_lead(plant, fc: float = 5.0, pm: float = 60.0, x0: float = 0.0) -> Le
     """Lead controller giving crossover ``fc`` [Hz] and phase margin ``pm`` [deg] on
     the plant linearised at ``x0`` (output-polynomial slope times G(z)).
 
+    Parameters
+    ----------
+    plant : HWModel
+        The (identified) plant model.
+    fc : float
+        Crossover frequency [Hz], below the Nyquist frequency.
+    pm : float
+        Phase margin [deg], in (0, 90).
+    x0 : float
+        Linear-block output at which the output polynomial is linearised.
+
+    Returns
+    -------
+    Lead
+        The designed controller (check it with :func:`margins`).
+
     The phase lead needed at ``fc`` is ``phi = pm - 180 - arg P``; the zero and pole
     sit at ``fc / sqrt(alpha)`` and ``fc * sqrt(alpha)`` so that the maximum lead is at
     ``fc``; ``alpha`` is solved so that the *discretised* lead gives exactly ``phi`` at
@@ -131,10 +155,24 @@ def design_lead(plant, fc: float = 5.0, pm: float = 60.0, x0: float = 0.0) -> Le
 def margins(plant, lead: Lead, x0: float = 0.0, extra=None) -> dict:
     """Gain and phase margins of the loop ``C P`` (python-control's stability_margins).
 
-    ``extra`` is an optional python-control system in series (e.g. an integral term).
-    Returns gain margin (ratio and dB), phase margin [deg], crossover and phase-crossover
-    frequencies [Hz], and whether the closed loop is stable (all poles inside the unit
-    circle)."""
+    Parameters
+    ----------
+    plant : HWModel
+        The plant, linearised at ``x0``.
+    lead : Lead
+        The controller.
+    x0 : float
+        Linearisation point (linear-block output).
+    extra : control.TransferFunction, optional
+        A python-control system in series (e.g. an integral term).
+
+    Returns
+    -------
+    dict
+        Gain margin (ratio and dB), phase margin [deg], crossover and phase-crossover
+        frequencies [Hz], and whether the closed loop is stable (all poles inside the
+        unit circle).
+    """
     import warnings
 
     import control

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from nnbc.errors import InputError
 from nnbc.kernels.plant import _out_slope, open_loop_kernel
 
 #: Sample time of the identified model [s] (paper: "0.0001 sec").
@@ -59,6 +60,8 @@ class HWModel:
         ``"poly"``, ``"pwl"`` or ``"none"``.
     output_params : tuple of float
         Polynomial coefficients (highest power first) or pwl breakpoints and values.
+    name : str
+        A label (written to model files and reports).
     """
 
     ts: float = TS
@@ -72,37 +75,41 @@ class HWModel:
 
     def __post_init__(self):
         if not (np.isfinite(self.ts) and self.ts > 0):
-            raise ValueError(f"plant.ts: sample time must be positive and finite, got {self.ts}")
+            raise InputError(f"sample time must be positive and finite, got {self.ts}",
+                             key="plant.ts")
         if self.input_nl not in INPUT_NL:
-            raise ValueError(f"plant.input_nl: unknown input nonlinearity {self.input_nl!r}; "
-                             f"expected one of {sorted(INPUT_NL)}")
+            raise InputError(f"unknown input nonlinearity {self.input_nl!r}; "
+                             f"expected one of {sorted(INPUT_NL)}", key="plant.input_nl")
         if self.output_nl not in OUTPUT_NL:
-            raise ValueError(f"plant.output_nl: unknown output nonlinearity {self.output_nl!r}; "
-                             f"expected one of {sorted(OUTPUT_NL)}")
+            raise InputError(f"unknown output nonlinearity {self.output_nl!r}; "
+                             f"expected one of {sorted(OUTPUT_NL)}", key="plant.output_nl")
         for key in ("num", "den", "input_params", "output_params"):
             arr = np.asarray(getattr(self, key), dtype=float)
             if not np.all(np.isfinite(arr)):
-                raise ValueError(f"plant.{key}: coefficients must be finite")
+                raise InputError("coefficients must be finite", key=f"plant.{key}")
         if len(self.den) == 0 or self.den[0] == 0.0:
-            raise ValueError("plant.den: the leading denominator coefficient must be non-zero")
+            raise InputError("the leading denominator coefficient must be non-zero",
+                             key="plant.den")
         if len(self.num) == 0:
-            raise ValueError("plant.num: empty numerator")
+            raise InputError("empty numerator", key="plant.num")
         p = self.input_params
         if self.input_nl in ("deadzone", "deadzone-printed", "saturation"):
             if len(p) != 2:
-                raise ValueError(f"plant.input_params: {self.input_nl} takes (a, b), got {p}")
+                raise InputError(f"{self.input_nl} takes (a, b), got {p}", key="plant.input_params")
             if not p[0] < p[1]:
-                raise ValueError(f"plant.input_params: need a < b, got a = {p[0]}, b = {p[1]}")
+                raise InputError(f"need a < b, got a = {p[0]}, b = {p[1]}",
+                                 key="plant.input_params")
         for key, kind in (("input_params", self.input_nl), ("output_params", self.output_nl)):
             q = getattr(self, key)
             if kind == "pwl":
                 if len(q) < 4 or len(q) % 2:
-                    raise ValueError(f"plant.{key}: pwl takes breakpoints then values, 2n >= 4")
+                    raise InputError("pwl takes breakpoints then values, 2n >= 4",
+                                     key=f"plant.{key}")
                 xs = np.asarray(q[: len(q) // 2])
                 if np.any(np.diff(xs) <= 0):
-                    raise ValueError(f"plant.{key}: pwl breakpoints must increase strictly")
+                    raise InputError("pwl breakpoints must increase strictly", key=f"plant.{key}")
             if kind == "poly" and len(q) == 0:
-                raise ValueError(f"plant.{key}: empty polynomial")
+                raise InputError("empty polynomial", key=f"plant.{key}")
 
     # ------------------------------------------------------------------ packing
     @property
@@ -197,12 +204,20 @@ class PackedPlant:
 def paper_model(form: str = "continuous") -> HWModel:
     """The paper's identified model, eqs. (1)-(3).
 
-    ``form="continuous"`` (default) reads eq. (1) as the identification toolbox's
-    continuous dead zone; ``form="printed"`` takes eq. (1) literally (``w = u`` outside
-    the zone).  See docs/model.md.
+    Parameters
+    ----------
+    form : {"continuous", "printed"}
+        ``"continuous"`` (default) reads eq. (1) as the identification toolbox's
+        continuous dead zone; ``"printed"`` takes eq. (1) literally (``w = u`` outside
+        the zone).  See docs/model.md.
+
+    Returns
+    -------
+    HWModel
     """
     if form not in ("continuous", "printed"):
-        raise ValueError(f"plant.deadzone_form: expected 'continuous' or 'printed', got {form!r}")
+        raise InputError(f"expected 'continuous' or 'printed', got {form!r}",
+                         key="plant.deadzone_form")
     kind = "deadzone" if form == "continuous" else "deadzone-printed"
     return HWModel(input_nl=kind, name=f"paper-{form}")
 
@@ -289,13 +304,23 @@ def model_from_dict(d: dict, where: str = "model") -> HWModel:
             kw[key] = tuple(float(v) for v in val)
     try:
         return HWModel(**kw)
-    except ValueError as exc:
-        raise ValueError(str(exc).replace("plant.", f"{where}.", 1)) from None
+    except InputError as exc:
+        raise exc.rooted(where) from None
 
 
 def load_model(path) -> HWModel:
-    """Load a model file: TOML with a ``[model]`` table of :class:`HWModel` fields
-    (other top-level tables, e.g. ``[fit]`` written by ``nnbc identify``, are ignored)."""
+    """Load a model file.
+
+    Parameters
+    ----------
+    path : str or Path
+        TOML with a ``[model]`` table of :class:`HWModel` fields (other top-level
+        tables, e.g. ``[fit]`` written by ``nnbc identify``, are ignored).
+
+    Returns
+    -------
+    HWModel
+    """
     import tomllib
 
     try:
@@ -343,7 +368,17 @@ def model_to_toml(model: HWModel, extra: dict | None = None) -> str:
 
 
 def save_model(model: HWModel, path, extra: dict | None = None) -> None:
-    """Write a model file atomically (temporary file, then rename)."""
+    """Write a model file atomically (temporary file, then rename).
+
+    Parameters
+    ----------
+    model : HWModel
+        The model.
+    path : str or Path
+        The file to write.
+    extra : dict, optional
+        Table name -> flat dict of further tables (e.g. ``{"fit": {...}}``).
+    """
     from nnbc.io import atomic_write_text
 
     atomic_write_text(path, model_to_toml(model, extra))

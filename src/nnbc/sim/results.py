@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from nnbc.errors import FaultCause
 from nnbc.io import atomic_write_bytes
 
 
@@ -24,13 +25,22 @@ class SimResult:
         Compensator diagnostics; ``diag[:, 0]`` is always the compensation ``u - r``,
         ``diag_names`` names the columns.
     metrics : dict
-        See :mod:`nnbc.metrics`.
+        See :mod:`nnbc.sim.metrics`.
     meta : dict
         Scenario, condition, reference, compensator, seed, options.
+    plateaus : list
+        Per-plateau step metrics of the reference's holds.
+    diag_names : tuple of str
+        Names of the two ``diag`` columns.
     fault : int
-        0 for a complete run, else the code of the cause (:data:`compensators.FAULT_NAMES`).
+        0 for a complete run, else the code of the cause (:class:`nnbc.FaultCause`).
     fault_time : float or None
         Simulated time at which a diverged run was stopped.
+    cause : str
+        The fault's description ("" for a complete run).
+
+    Unpacks as ``t, y = result``; :meth:`to_pandas` gives the time series as a
+    DataFrame (pandas optional).
     """
 
     t: np.ndarray
@@ -49,11 +59,35 @@ class SimResult:
 
     @property
     def diverged(self) -> bool:
+        """Whether the run stopped on a fault."""
         return self.fault != 0
 
     @property
     def error(self) -> np.ndarray:
+        """The true tracking error ``ref - y`` at the logged samples."""
         return self.ref - self.y
+
+    @property
+    def fault_cause(self) -> FaultCause:
+        """Why the run stopped (:attr:`FaultCause.NONE` for a complete run)."""
+        return FaultCause(self.fault)
+
+    def to_pandas(self):
+        """The logged time series as a :class:`pandas.DataFrame` indexed by ``t`` [s]:
+        ``ref, y, error, r, u`` and the two diagnostics (named by ``diag_names``).
+
+        Raises
+        ------
+        ImportError
+            If pandas is not installed (``pip install pandas``).
+        """
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("SimResult.to_pandas needs pandas: pip install pandas") from None
+        cols = {"ref": self.ref, "y": self.y, "error": self.error, "r": self.r, "u": self.u,
+                self.diag_names[0]: self.diag[:, 0], self.diag_names[1]: self.diag[:, 1]}
+        return pd.DataFrame(cols, index=pd.Index(self.t, name="t"))
 
     def __iter__(self):  # t, y = result  (like python-control's TimeResponseData)
         return iter((self.t, self.y))
@@ -74,6 +108,7 @@ class SimResult:
                          fault=self.fault, fault_time=self.fault_time, cause=self.cause)
 
     def save(self, path) -> None:
+        """Write the run to an ``.npz`` file (atomically)."""
         buf = _io.BytesIO()
         header = {"metrics": self.metrics, "meta": self.meta, "plateaus": self.plateaus,
                   "diag_names": list(self.diag_names), "fault": self.fault,
@@ -84,6 +119,7 @@ class SimResult:
 
     @classmethod
     def load(cls, path) -> "SimResult":
+        """Read a run written by :meth:`save`."""
         with np.load(path, allow_pickle=False) as f:
             h = json.loads(str(f["header"]))
             return cls(t=f["t"], ref=f["ref"], y=f["y"], r=f["r"], u=f["u"], diag=f["diag"],

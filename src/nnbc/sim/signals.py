@@ -14,7 +14,20 @@ import numpy as np
 
 
 def time_grid(duration: float, ts: float) -> np.ndarray:
-    """``n = round(duration / ts)`` samples ``k * ts``."""
+    """The time grid of a run.
+
+    Parameters
+    ----------
+    duration : float
+        Length [s].
+    ts : float
+        Sample time [s].
+
+    Returns
+    -------
+    ndarray
+        ``n = round(duration / ts)`` samples ``k * ts``.
+    """
     if not (np.isfinite(ts) and ts > 0):
         raise ValueError(f"simulation.ts: must be positive and finite, got {ts}")
     if not (np.isfinite(duration) and duration > 0):
@@ -109,7 +122,24 @@ def reference_options(kind: str) -> dict:
 
 
 def make_reference(t, kind: str, options: dict | None = None, where: str = "reference"):
-    """Evaluate the reference ``kind`` with ``options`` on ``t``, naming the bad key on error."""
+    """Evaluate a position reference on a time grid.
+
+    Parameters
+    ----------
+    t : ndarray
+        Time grid [s] (:func:`time_grid`).
+    kind : str
+        A key of :data:`REFERENCES` (``"pulse"``, ``"sine"``, ...).
+    options : dict, optional
+        The reference's keyword options (see its function in this module).
+    where : str
+        The key path named in error messages.
+
+    Returns
+    -------
+    ndarray
+        One value per sample of ``t``.
+    """
     if kind not in REFERENCES:
         raise ValueError(f"{where}.kind: unknown reference {kind!r} "
                          f"(known: {', '.join(REFERENCES)})")

@@ -65,6 +65,8 @@ def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, mode
     chunk : int
         If positive, run the kernel in chunks of this many samples (a multiple of
         ``decim``); the result is identical to one call.
+    meta : dict, optional
+        Labels stored in the result (scenario, condition, reference, ...).
     on_chunk : callable, optional
         Called as ``on_chunk(k_end, compensator_state)`` after every chunk (e.g. to trace
         the NN weights).

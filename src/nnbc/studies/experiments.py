@@ -102,13 +102,27 @@ def _run_task(task):
 
 def run_scenario(scn: Scenario, progress: bool = True, workers: int = 1,
                  traces: str = "all", pool: Pool | None = None):
-    """All runs of ``scn`` (list of SimResult, in :func:`run_cases` order), on ``workers``
-    local processes, with a progress line on stderr.
+    """Every run of a scenario: conditions x experiments x compensators x seeds.
 
-    ``traces="seed0"`` keeps the time series only for seed 0 (the representative runs
-    of the figures); the other runs keep their metrics (:meth:`SimResult.summary`), which
-    keeps the memory of a 500-run scenario small.  ``pool``: an open :class:`Pool`
-    initialised with :func:`init_worker` (else one is made for this call).
+    Parameters
+    ----------
+    scn : Scenario
+        From :func:`~nnbc.studies.scenario.load` or :func:`~nnbc.studies.scenario.default`.
+    progress : bool
+        A progress line on stderr.
+    workers : int
+        Local processes.
+    traces : {"all", "seed0"}
+        ``"seed0"`` keeps the time series only for seed 0 (the representative runs of
+        the figures); the other runs keep their metrics (:meth:`SimResult.summary`),
+        which keeps the memory of a 500-run scenario small.
+    pool : nnbc.parallel.Pool, optional
+        An open pool initialised with :func:`init_worker` (else one is made).
+
+    Returns
+    -------
+    list of SimResult
+        In :func:`run_cases` order.
     """
     cases = list(run_cases(scn))
     # one task per experiment x compensator: its conditions' runs share lanes

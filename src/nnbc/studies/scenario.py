@@ -21,13 +21,14 @@ import numpy as np
 
 from nnbc.compensators import make_compensator
 from nnbc.compensators.base import Compensator
+from nnbc.errors import NnbcError
 from nnbc.model import environment as _env
 from nnbc.model import plant as _plant
 from nnbc.model.lead import Lead, design_lead, loop_check
 from nnbc.sim.signals import REFERENCES, make_reference, time_grid
 
 
-class ScenarioError(ValueError):
+class ScenarioError(NnbcError):
     """A scenario that cannot be run; the message names the file and the key."""
 
 
@@ -103,6 +104,32 @@ class Condition:
 
 @dataclass(frozen=True)
 class Scenario:
+    """A validated scenario: the true plant, the lead, and the conditions, experiments
+    and compensators whose product is run (:func:`load`, :func:`default`, :func:`build`).
+
+    Attributes
+    ----------
+    name : str
+        The scenario's name (also its default output folder).
+    source : str
+        The file it was read from (or ``"<defaults>"``).
+    plant : HWModel
+        The identified model the compensators are built from.
+    lead : Lead
+        The designed or given lead controller.
+    noise_std : float
+        LVDT noise of every condition, unless the condition sets its own.
+    u_limits : tuple or None
+        Command limits.
+    seeds : int
+        Seeds of the stochastic compensators.
+    decimate : int
+        Logging decimation.
+    conditions, experiments, compensators : dict
+        Name -> :class:`Condition`, :class:`Experiment`, compensator instance.
+    doc : dict
+        The merged document it was built from.
+    """
     name: str
     source: str
     plant: _plant.HWModel
@@ -311,7 +338,22 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
 
 
 def load(path) -> Scenario:
-    """Read and validate a scenario file."""
+    """Read and validate a scenario file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A scenario TOML file (see ``scenarios/paper.toml``).
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        With the file and the key, on any malformed or impossible entry.
+    """
     from nnbc.io import read_toml
 
     path = Path(path)
