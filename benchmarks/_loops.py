@@ -27,52 +27,35 @@ def paper_reference(n: int, ts: float = 1e-4) -> np.ndarray:
             + 0.05 * np.sin(2 * np.pi * 0.7 * t))
 
 
-def kernel_args(scn, comp, ref, decim=1000, noise_std=0.0, seed=0):
-    """Everything closed_loop takes, freshly initialised (simulate()'s setup)."""
-    from nnbc.compensators.base import Context
-    from nnbc.kernels.loop import new_accumulator, new_sensor_state
-    from nnbc.sim.simulate import rngs
-
-    n = len(ref)
-    pk = scn.plant.pack()
-    a0, b0 = scn.plant.edges
-    rng_comp, rng_noise = rngs(seed)
-    cp, cs = comp.pack(Context(plant=scn.plant, lead=scn.lead, ts=scn.plant.ts), rng_comp)
-    (lb0, lb1), (_, la1) = scn.lead.discrete(scn.plant.ts)
-    m = (n + decim - 1) // decim
-    noise = rng_noise.standard_normal(n) * noise_std if noise_std else np.zeros(n)
-    return (ref, np.full(n, a0), np.full(n, b0), noise + 0.0, np.zeros(n, dtype=np.bool_),
-            0.0, 0.0, new_sensor_state(), pk.in_kind, pk.in_par, pk.num, pk.den,
-            pk.out_kind, pk.out_par, scn.plant.initial_state(), lb0, lb1, la1, np.zeros(1),
-            comp.kind, np.ascontiguousarray(cp, dtype=float),
-            np.ascontiguousarray(cs, dtype=float), -np.inf, np.inf, decim,
-            np.empty(m), np.empty(m), np.empty(m), np.empty((m, 2)), new_accumulator())
-
-
 def time_kernel(scn, comp, n: int, repeats: int, decim: int = 1000) -> list[float]:
-    """Seconds per step of ``kernel.closed_loop`` for each repeat (fresh state each)."""
-    from nnbc.kernels.loop import closed_loop
+    """Seconds per step of the compiled single-run loop (``Loop.advance``: one call of
+    ``kernels.loop.closed_loop`` over ``n`` samples) for each repeat (fresh state each)."""
+    from nnbc.sim.loop import Loop
 
     ref = paper_reference(n, scn.plant.ts)
-    closed_loop(*kernel_args(scn, comp, ref[:100], decim))  # load / compile
+    a0, b0 = scn.plant.edges
+    a, b = np.full(n, a0), np.full(n, b0)
+    noise, hold = np.zeros(n), np.zeros(n, dtype=np.bool_)
+    Loop(scn.plant, scn.lead, comp, 100, decim=decim).advance(
+        0, ref[:100], a[:100], b[:100], noise[:100], hold[:100])  # load / compile
     out = []
     for _ in range(repeats):
-        args = kernel_args(scn, comp, ref, decim)
+        lp = Loop(scn.plant, scn.lead, comp, n, decim=decim)
         t0 = time.perf_counter()
-        fault, k = closed_loop(*args)
+        lp.advance(0, ref, a, b, noise, hold)
         dt = time.perf_counter() - t0
-        if fault:
-            raise RuntimeError(f"{comp.name}: the benchmark run diverged at sample {k}")
+        if lp.fault:
+            raise RuntimeError(f"{comp.name}: the benchmark run diverged at sample {lp.k_stop}")
         out.append(dt / n)
     return out
 
 
 def time_lanes(scn, comp, n: int, repeats: int, lanes: int = 20,
                decim: int = 1000) -> list[float]:
-    """Seconds per lane-step of ``lanes.closed_loop_lanes`` (``lanes`` seeds of one NN
-    loop advanced together) for each repeat (fresh state each)."""
+    """Seconds per lane-step of ``kernels.lanes.closed_loop_lanes`` (``lanes`` seeds of
+    one NN loop advanced together) for each repeat (fresh state each)."""
     from nnbc.sim.lanes import Lanes
-    from nnbc.sim.simulate import Loop
+    from nnbc.sim.loop import Loop
 
     ref = paper_reference(n, scn.plant.ts)
     a0, b0 = scn.plant.edges

@@ -27,4 +27,4 @@ def test_compiled_equals_uncompiled_bit_for_bit(tmp_path):
         assert not bool(got["jit"])  # and the subprocess really did not
         assert set(got.files) - {"jit"} == set(want)
         for key, val in want.items():
-            assert np.array_equal(got[key], val, equal_nan=True), key
+            assert np.array_equal(got[key], val, equal_nan=val.dtype.kind == "f"), key
