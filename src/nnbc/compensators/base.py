@@ -26,6 +26,14 @@ from nnbc.kernels.records import NO_NN
 #: fault code -> description (the kernels' codes are :class:`nnbc.FaultCause` values)
 FAULT_NAMES = {int(c): c.description for c in FaultCause}
 
+def rest_error_scale(ctx: "Context") -> float:
+    """The constant-bias loop's worst rest error, half the identified zone width over the
+    lead gain (0.0155 for the paper's model and lead): the default error scale ``e0`` of
+    the gated laws (``nn-tracking``, ``lead-integral-gated``, ``adaptive-inverse``)."""
+    a, b = ctx.plant.edges
+    return float(0.5 * (b - a) / ctx.lead.K)
+
+
 #: Registry: name -> class, filled as the compensator modules are imported (every
 #: subclass that sets ``name`` registers itself); ``make_compensator`` builds from it.
 COMPENSATORS: dict[str, type] = {}

@@ -14,7 +14,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from nnbc.compensators.base import Compensator
+from nnbc.compensators.base import Compensator, rest_error_scale
 from nnbc.errors import InputError
 from nnbc.kernels.baselines import KIND_ADAPTIVE, KIND_ORACLE
 
@@ -88,7 +88,7 @@ class AdaptiveInverse(Compensator):
 
     def pack(self, ctx, rng):
         a0, b0 = ctx.plant.edges
-        e0 = float(self.e0) if self.e0 is not None else 0.5 * (b0 - a0) / ctx.lead.K
+        e0 = float(self.e0) if self.e0 is not None else rest_error_scale(ctx)
         p = np.array([self.resolved_gamma(ctx) * ctx.ts, self.delta, a0 - self.span,
                       b0 + self.span, e0, 0.5 * (b0 - a0)])
         return p, np.array([a0, b0])

@@ -7,7 +7,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from nnbc.compensators.base import Compensator
+from nnbc.compensators.base import Compensator, rest_error_scale
 from nnbc.errors import InputError
 from nnbc.kernels.classical import KIND_CONSTANT_BIAS, KIND_LEAD_INTEGRAL
 
@@ -70,8 +70,7 @@ class LeadIntegral(Compensator):
             return 0.0
         if self.e0 is not None:
             return float(self.e0)
-        a, b = ctx.plant.edges
-        return float(0.5 * (b - a) / ctx.lead.K)
+        return rest_error_scale(ctx)
 
     def pack(self, ctx, rng):
         p = np.array([_bias_or_default(self.bias, ctx), self.resolved_wi(ctx) * ctx.ts / 2,

@@ -34,7 +34,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from nnbc.compensators.base import Compensator
+from nnbc.compensators.base import Compensator, rest_error_scale
 from nnbc.errors import InputError
 from nnbc.kernels.fasttanh import SMALL
 from nnbc.kernels.nn import (
@@ -184,8 +184,7 @@ class NNPaper(Compensator):
         steady-state error, half the identified zone width over the lead gain."""
         if self.e0 is not None:
             return float(self.e0)
-        a, b = ctx.plant.edges
-        return float(0.5 * (b - a) / ctx.lead.K)
+        return rest_error_scale(ctx)
 
     def kernel_settings(self, cp):
         return nn_settings(cp[:HDR])

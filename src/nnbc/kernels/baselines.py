@@ -7,6 +7,7 @@ import math
 from numba import njit
 
 from nnbc.kernels.classical import FAULT_NONE, FAULT_STATE
+from nnbc.kernels.plant import eq1_dead_zone
 
 KIND_ORACLE = 3
 
@@ -18,7 +19,7 @@ KIND_ADAPTIVE = 4
 def oracle_step(p, s, r, e, a, b, diag):
     u = r + 0.5 * (a + b) + 0.5 * (b - a) * math.tanh(r / p[0])
     diag[0] = u - r
-    diag[1] = u - a if u < a else (u - b if u > b else 0.0)
+    diag[1] = eq1_dead_zone(u, a, b)  # the valve flow of the true zone
     return u, FAULT_NONE
 
 
