@@ -66,11 +66,17 @@ S_WNN, S_EPREV, S_DEDT, S_RMAX, S_STARTED = range(5)
 S_EXTRA = 5
 
 
+@njit(cache=True, inline="always")
+def param_offsets(n1, n2):
+    """Offsets of ``V, v0, Vi0, Vi1, v0i`` in the flat parameter array."""
+    return HDR, HDR + n1, HDR + 2 * n1, HDR + 2 * n1 + n2, HDR + 2 * n1 + 2 * n2
+
+
 def layout(n1: int, n2: int) -> dict:
     """Offsets of the arrays inside ``p`` and ``s``."""
-    o = HDR
-    return {"V": o, "v0": o + n1, "Vi0": o + 2 * n1, "Vi1": o + 2 * n1 + n2,
-            "v0i": o + 2 * n1 + 2 * n2, "p_size": o + 2 * n1 + 3 * n2,
+    oV, ov0, oVi0, oVi1, ov0i = getattr(param_offsets, "py_func", param_offsets)(n1, n2)
+    return {"V": oV, "v0": ov0, "Vi0": oVi0, "Vi1": oVi1,
+            "v0i": ov0i, "p_size": ov0i + n2,
             "W": 0, "Wi": n1, "tail": n1 + n2, "sig": n1 + n2 + S_EXTRA,
             "sig_i": 2 * n1 + n2 + S_EXTRA, "s_size": 2 * (n1 + n2) + S_EXTRA}
 
@@ -287,11 +293,7 @@ def nn_step(nn, p, s, r, e, diag):
     n1 = nn.n1
     n2 = nn.n2
     ts = nn.ts
-    oV = HDR
-    ov0 = HDR + n1
-    oVi0 = HDR + 2 * n1
-    oVi1 = oVi0 + n2
-    ov0i = oVi1 + n2
+    oV, ov0, oVi0, oVi1, ov0i = param_offsets(n1, n2)
     t0 = n1 + n2
     osg = t0 + S_EXTRA
     osi = osg + n1
@@ -457,11 +459,7 @@ def nn_step_lanes(nn, p, started, W, Wi, sg, sgi, eprev, dedt, wnn, rmax,
     n1 = nn.n1
     n2 = nn.n2
     ts = nn.ts
-    oV = HDR
-    ov0 = HDR + n1
-    oVi0 = HDR + 2 * n1
-    oVi1 = oVi0 + n2
-    ov0i = oVi1 + n2
+    oV, ov0, oVi0, oVi1, ov0i = param_offsets(n1, n2)
     # 1. de/dt
     for i in range(nb):
         dedt[i] = de_dt(e[i], eprev[i], dedt[i], started, nn.de_alpha, ts)
