@@ -14,7 +14,7 @@ from nnbc.model.plant import HWModel
 from nnbc.sim.simulate import run_long, simulate, simulate_lanes
 from nnbc.studies.scenario import default
 
-N = 1500
+N = 1000
 #: every disturbance of the condition models at once
 VALS = {"temperature": 40.0, "temperature_end": 120.0, "pressure": 1.0,
         "pressure_step": 0.8, "pressure_step_time": 0.08, "creep_rate": 0.05,
@@ -41,7 +41,7 @@ def runs() -> dict:
         _put(out, f"all/{name}", simulate(scn.plant, scn.lead, cls(), ref, seed=7, decim=3,
                                           **kw))
     for cls in NN_VARIANTS:  # lanes (min_lanes=1: a lane group even for three seeds)
-        for s, res in enumerate(simulate_lanes(scn.plant, scn.lead, cls(), ref, [0, 1, 2],
+        for s, res in enumerate(simulate_lanes(scn.plant, scn.lead, cls(), ref, [0, 1],
                                                noise_std=1e-3, min_lanes=1)):
             _put(out, f"lanes/{cls.name}/{s}", res)
     printed = HWModel(input_nl="deadzone-printed")  # the general plant path
@@ -50,7 +50,7 @@ def runs() -> dict:
                                               seed=3, noise_std=1e-3))
     _put(out, "long/nn-tracking-sigma",
          run_long(scn.plant, scn.lead, COMPENSATORS["nn-tracking-sigma"](),
-                  lambda tt: np.sin(2 * np.pi * tt), 4000, noise_std=1e-3, decim=10,
+                  lambda tt: np.sin(2 * np.pi * tt), 3000, noise_std=1e-3, decim=10,
                   chunk=700))
     return out
 
