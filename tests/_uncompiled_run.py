@@ -20,7 +20,7 @@ VALS = {"temperature": 40.0, "temperature_end": 120.0, "pressure": 1.0,
         "pressure_step": 0.8, "pressure_step_time": 0.08, "creep_rate": 0.05,
         "hysteresis": 0.03, "noise_std": 0.003, "quantization": 0.001,
         "u_min": 0.1, "u_max": 1.3, "dropout_start": 0.05, "dropout_ms": 5.0,
-        "spike_time": 0.1, "spike_amplitude": 0.3}
+        "spike_time": 0.07, "spike_amplitude": 0.3}
 
 
 def _put(out, key, res):
