@@ -17,7 +17,9 @@ from nnbc.compensators.nn import (
     NNTracking,
     NNTrackingSigma,
 )
+from nnbc.compensators.zone import NNZone
 
 __all__ = ["COMPENSATORS", "Compensator", "Context", "make_compensator", "ConstantBias",
            "LeadIntegral", "LeadIntegralGated", "AdaptiveInverse", "OracleInverse",
-           "NN_VARIANTS", "NNPaper", "NNSat", "NNSelmicLewis", "NNTracking", "NNTrackingSigma"]
+           "NN_VARIANTS", "NNPaper", "NNSat", "NNSelmicLewis", "NNTracking", "NNTrackingSigma",
+           "NNZone"]

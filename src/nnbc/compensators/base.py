@@ -68,6 +68,13 @@ class Compensator:
     def pack(self, ctx: Context, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError
 
+    def estimates(self, cp: np.ndarray, cs: np.ndarray) -> dict:
+        """The compensator's estimates of the zone, read from its parameters ``cp`` and
+        final state ``cs``: a dict with some of ``null_bias_estimate``,
+        ``edge_lower_estimate``, ``edge_upper_estimate`` (command units); empty for a
+        compensator that estimates nothing (the default)."""
+        return {}
+
 
 def _coerce(where, key, ftype, val):
     """Check a scenario value against a dataclass field type (float/int/bool/str/None)."""

@@ -92,4 +92,10 @@ class AdaptiveInverse(Compensator):
                       b0 + self.span, e0, 0.5 * (b0 - a0)])
         return p, np.array([a0, b0])
 
+    def estimates(self, cp, cs) -> dict:
+        """The adapted edges ``a_hat, b_hat`` and their midpoint."""
+        a, b = float(cs[0]), float(cs[1])
+        return {"null_bias_estimate": 0.5 * (a + b), "edge_lower_estimate": a,
+                "edge_upper_estimate": b}
+
 

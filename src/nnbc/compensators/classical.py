@@ -77,6 +77,11 @@ class LeadIntegral(Compensator):
                       self.i_limit, self.resolved_e0(ctx)])
         return p, np.zeros(2)  # integral, previous r
 
+    def estimates(self, cp, cs) -> dict:
+        """The command at rest it would give for ``r = 0``, bias plus integral: its estimate
+        of the null bias (no edges)."""
+        return {"null_bias_estimate": float(cp[0] + cs[0])}
+
 
 @dataclass(frozen=True)
 class LeadIntegralGated(LeadIntegral):

@@ -223,6 +223,22 @@ class NNPaper(Compensator):
         s[n1:n1 + n2] = wts["Wi"]
         return p, s
 
+    def estimates(self, cp, cs) -> dict:
+        """The learned inverse at rest on either side: ``c + Wi^T tanh(+-Vi0 + v0i)``, the
+        compensation NN2 gives for a normalised first input of +1 (``r + w_NN > 0``,
+        upper edge) or -1 (lower edge) with ``de/dt = 0`` (libm tanh), and their
+        midpoint."""
+        n1, n2 = int(cp[P_N1]), int(cp[P_N2])
+        lay = layout(n1, n2)
+        vi0 = cp[lay["Vi0"]:lay["Vi1"]]
+        v0i = cp[lay["v0i"]:lay["p_size"]]
+        wi = cs[n1:n1 + n2]
+        c = float(cp[P_BIAS])
+        up = c + float(wi @ np.tanh(vi0 + v0i))
+        lo = c + float(wi @ np.tanh(-vi0 + v0i))
+        return {"null_bias_estimate": 0.5 * (up + lo), "edge_lower_estimate": lo,
+                "edge_upper_estimate": up}
+
 
 @dataclass(frozen=True)
 class NNSat(NNPaper):

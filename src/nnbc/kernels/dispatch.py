@@ -14,6 +14,7 @@ from nnbc.kernels.classical import (
     lead_integral_step,
 )
 from nnbc.kernels.nn import KIND_NN, nn_step
+from nnbc.kernels.zone import KIND_ZONE, zone_step
 
 
 @njit(cache=True)
@@ -29,4 +30,6 @@ def comp_step(kind, p, s, r, e, a, b, diag):
         return oracle_step(p, s, r, e, a, b, diag)
     if kind == KIND_ADAPTIVE:
         return adaptive_step(p, s, r, e, a, b, diag)
+    if kind == KIND_ZONE:
+        return zone_step(p, s, r, e, a, b, diag)
     return np.nan, FAULT_COMMAND

@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 
 from nnbc.io import atomic_write_text
-from nnbc.sim.metrics import METRIC_NAMES
+from nnbc.sim.metrics import ESTIMATE_NAMES, METRIC_NAMES
 
 RECORD_KEYS = ("scenario", "condition", "reference", "compensator", "seed", "offset",
-               "diverged", "fault_time", "cause") + METRIC_NAMES
+               "diverged", "fault_time", "cause") + METRIC_NAMES + ESTIMATE_NAMES
 
 
 def _clean(v):

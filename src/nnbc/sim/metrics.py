@@ -28,6 +28,17 @@ METRIC_NAMES = ("iae", "ise", "rms_error", "max_abs_error", "sse_mean", "sse_pos
                 "sse_zero", "rise_time", "overshoot_pct", "settling_time", "rms_command",
                 "tv_command")
 
+#: The compensator's final zone estimates, next to the metrics in every record
+#: (:meth:`nnbc.compensators.base.Compensator.estimates`; None where it estimates nothing).
+ESTIMATE_NAMES = ("null_bias_estimate", "edge_lower_estimate", "edge_upper_estimate")
+
+
+def estimate_fields(comp, cp, cs) -> dict:
+    """Every name of :data:`ESTIMATE_NAMES` with ``comp``'s final estimate from its
+    parameters ``cp`` and state ``cs`` (None where it has none)."""
+    est = comp.estimates(cp, cs) if hasattr(comp, "estimates") else {}
+    return {k: (None if est.get(k) is None else float(est[k])) for k in ESTIMATE_NAMES}
+
 
 def plateaus(ref: np.ndarray, rel_tol: float = 1e-12):
     """``(start, end)`` index pairs of the constant segments that follow a jump of ``ref``

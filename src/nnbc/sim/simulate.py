@@ -8,7 +8,7 @@ from nnbc.compensators.base import FAULT_NAMES, Compensator, Context
 from nnbc.compensators.classical import ConstantBias
 from nnbc.kernels.loop import closed_loop, new_accumulator, new_sensor_state
 from nnbc.model.plant import HWModel
-from nnbc.sim.metrics import compute_metrics
+from nnbc.sim.metrics import compute_metrics, estimate_fields
 from nnbc.sim.results import SimResult
 
 
@@ -114,6 +114,8 @@ class Loop:
             res.cause = FAULT_NAMES.get(self.fault, f"fault {self.fault}")
         if self.acc[6] > 0:
             res.metrics, res.plateaus = compute_metrics(t, ref_log, res.y, self.acc, ts)
+            # the compensator's final zone estimates (issue 15), next to the metrics
+            res.metrics.update(estimate_fields(self.comp, self.cp, self.cs))
         res.final_state = {"plant": self.z, "lead": self.lz, "compensator": self.cs,
                            "sensor": self.hs}
         return res

@@ -1,0 +1,151 @@
+"""``nn-zone``: a network that learns both edges of the dead zone online (docs/zone.md).
+
+Per sample (equations Z1-Z6 of :mod:`nnbc.kernels.zone`):
+
+* Z1: low-passed lead output ``r_f`` (switch input, corner ``switch_cutoff``), ``r_l``
+  (learning signal, corner ``learn_cutoff``) and velocity ``v = -de/dt`` (corner
+  ``v_cutoff``);
+* Z2: the recurrent direction neuron ``rho = tanh((r_f + h rho_prev) / delta)``;
+* Z3: output units ``sigma_R = (1 + rho)/2``, ``sigma_L = (1 - rho)/2`` with weights
+  ``b_hat, a_hat``: ``w = sigma_R b_hat + sigma_L a_hat``;
+* Z4: ``u = r + w``;
+* Z5: ``db_hat/dt = gamma sigma_R g eps_R``, ``da_hat/dt = gamma sigma_L g eps_L``;
+* Z6: projection onto ``a0 - span <= a_hat``, ``b_hat <= b0 + span``,
+  ``b_hat - a_hat >= wmin``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from nnbc.compensators.base import Compensator
+from nnbc.kernels.zone import (
+    KIND_ZONE,
+    ZP_ALPHA_L,
+    ZP_ALPHA_R,
+    ZP_DELTA,
+    ZP_GAMMA_TS,
+    ZP_H,
+    ZP_HI,
+    ZP_LO,
+    ZP_NDWELL,
+    ZP_R0,
+    ZP_SHRINK,
+    ZP_SIZE,
+    ZP_WMIN,
+    ZS_A,
+    ZS_B,
+    ZS_RHO,
+    ZS_SIZE,
+)
+
+
+def _alpha(fc: float, ts: float) -> float:
+    """Backward-Euler coefficient of a first-order low-pass at ``fc`` Hz (1: no filter)."""
+    if fc <= 0:
+        return 1.0
+    wc = 2 * math.pi * fc * ts
+    return wc / (1.0 + wc)
+
+
+@dataclass(frozen=True)
+class NNZone(Compensator):
+    """Dead-zone-learning network: a bistable recurrent tanh unit selects the side, two
+    output units with disjoint support carry the edge estimates ``a_hat, b_hat``, learned
+    from the rest error after each motion (docs/zone.md).
+
+    Options (``None``: derived from the identified model and the lead, docs/zone.md):
+    ``gamma`` [1/s] learning rate (default ``wi`` of ``lead-integral``, 45 deg PM);
+    ``h`` hysteresis of the direction neuron [command units] (default a tenth of the
+    identified half width); ``delta`` its tanh scale (default ``h / 4``);
+    ``switch_cutoff``, ``learn_cutoff``, ``v_cutoff`` [Hz] low-pass corners of the switch
+    input, of the learning signal and of the velocity estimate; ``v0`` [position/s]
+    motion-gate scale (default ``e0`` times the crossover in rad/s); ``r0`` near-rest gate
+    scale [command units] (default the identified half width); ``span`` projection margin
+    around the identified edges; ``wmin`` smallest width allowed."""
+
+    name: ClassVar[str] = "nn-zone"
+    kind: ClassVar[int] = KIND_ZONE
+    diag_names: ClassVar[tuple] = ("direction",)
+    gamma: float | None = None
+    h: float | None = None
+    delta: float | None = None
+    switch_cutoff: float = 50.0
+    learn_cutoff: float = 5.0
+    dwell: float | None = None
+    shrink: float | None = None
+    r0: float | None = None
+    span: float = 0.3
+    wmin: float = 0.0
+    min_pm: float = 45.0
+
+    def __post_init__(self):
+        for key in ("gamma", "h", "delta", "dwell", "shrink", "r0"):
+            v = getattr(self, key)
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ValueError(f"compensator.{key}: must be positive, got {v}")
+        for key in ("switch_cutoff", "learn_cutoff", "wmin"):
+            v = getattr(self, key)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"compensator.{key}: must be >= 0, got {v}")
+        if not (math.isfinite(self.span) and self.span > 0):
+            raise ValueError(f"compensator.span: must be positive, got {self.span}")
+        if self.h is not None and self.delta is not None and not self.h > self.delta:
+            raise ValueError(f"compensator.delta: must be below h = {self.h} (the direction "
+                             f"neuron is bistable only for h > delta), got {self.delta}")
+
+    def resolved(self, ctx) -> dict:
+        """Every setting with its default resolved against the identified model."""
+        from nnbc.model.lead import design_integral
+
+        a0, b0 = ctx.plant.edges
+        half = 0.5 * (b0 - a0)
+        gamma = (float(self.gamma) if self.gamma is not None
+                 else float(design_integral(ctx.plant, ctx.lead, self.min_pm)))
+        h = float(self.h) if self.h is not None else 0.1 * half
+        delta = float(self.delta) if self.delta is not None else 0.25 * h
+        if not h > delta:
+            raise ValueError(f"compensator.delta: must be below h = {h}, got {delta}")
+        wc = math.sqrt(ctx.lead.wz * ctx.lead.wp)  # the lead's design crossover [rad/s]
+        dwell = float(self.dwell) if self.dwell is not None else 2 * math.pi / wc
+        shrink = float(self.shrink) if self.shrink is not None else 0.5 * h
+        r0 = float(self.r0) if self.r0 is not None else half
+        if self.wmin >= (b0 + self.span) - (a0 - self.span):
+            raise ValueError(f"compensator.wmin: must be below the projection range, "
+                             f"got {self.wmin}")
+        return {"gamma": gamma, "h": h, "delta": delta, "dwell": dwell, "shrink": shrink,
+                "r0": r0,
+                "lo": a0 - self.span, "hi": b0 + self.span, "a0": a0, "b0": b0}
+
+    def pack(self, ctx, rng):
+        ts = ctx.ts
+        rv = self.resolved(ctx)
+        p = np.zeros(ZP_SIZE)
+        p[ZP_GAMMA_TS] = rv["gamma"] * ts
+        p[ZP_H], p[ZP_DELTA] = rv["h"], rv["delta"]
+        p[ZP_ALPHA_R] = _alpha(self.switch_cutoff, ts)
+        p[ZP_ALPHA_L] = _alpha(self.learn_cutoff, ts)
+        p[ZP_R0] = rv["r0"]
+        p[ZP_LO], p[ZP_HI], p[ZP_WMIN] = rv["lo"], rv["hi"], self.wmin
+        p[ZP_NDWELL] = float(max(1, int(round(rv["dwell"] / ts))))
+        p[ZP_SHRINK] = rv["shrink"]
+        s = np.zeros(ZS_SIZE)
+        s[ZS_A], s[ZS_B] = rv["a0"], rv["b0"]
+        s[ZS_RHO] = 0.0
+        return p, s
+
+    def estimates(self, cp, cs) -> dict:
+        """Final estimates: the output weights are the edges."""
+        a, b = float(cs[ZS_A]), float(cs[ZS_B])
+        return {"null_bias_estimate": 0.5 * (a + b), "edge_lower_estimate": a,
+                "edge_upper_estimate": b}
+
+    def inverse(self, cp, cs, w):
+        """The learned compensation ``u - r`` as a function of the switch input, on its
+        saturated branches (``rho = sign(w)``), for figures: the learned inverse."""
+        w = np.asarray(w, dtype=float)
+        return np.where(w > 0, float(cs[ZS_B]), float(cs[ZS_A]))
