@@ -2,14 +2,17 @@
 
 Per sample (equations Z1-Z6 of :mod:`nnbc.kernels.zone`):
 
-* Z1: low-passed lead output ``r_f`` (switch input, corner ``switch_cutoff``), ``r_l``
-  (learning signal, corner ``learn_cutoff``) and velocity ``v = -de/dt`` (corner
-  ``v_cutoff``);
+* Z1: low-passed lead output ``r_f`` (switch input, corner ``switch_cutoff``) and ``r_l``
+  (learning signal, corner ``learn_cutoff``);
 * Z2: the recurrent direction neuron ``rho = tanh((r_f + h rho_prev) / delta)``;
 * Z3: output units ``sigma_R = (1 + rho)/2``, ``sigma_L = (1 - rho)/2`` with weights
   ``b_hat, a_hat``: ``w = sigma_R b_hat + sigma_L a_hat``;
 * Z4: ``u = r + w``;
-* Z5: ``db_hat/dt = gamma sigma_R g eps_R``, ``da_hat/dt = gamma sigma_L g eps_L``;
+* Z5a: at rest (no side flip for ``dwell`` s) ``db_hat/dt = gamma sigma_R g max(r_l, 0)``,
+  ``da_hat/dt = gamma sigma_L g min(r_l, 0)``, ``g = 1/(1 + (r_l/r0)^2)``;
+* Z5b: a flip of the direction neuron near rest within ``dwell`` s of the previous one
+  (relay chatter: the side being left overcompensates) moves that side's edge inwards
+  by ``shrink``;
 * Z6: projection onto ``a0 - span <= a_hat``, ``b_hat <= b0 + span``,
   ``b_hat - a_hat >= wmin``.
 """
@@ -62,9 +65,9 @@ class NNZone(Compensator):
     ``gamma`` [1/s] learning rate (default ``wi`` of ``lead-integral``, 45 deg PM);
     ``h`` hysteresis of the direction neuron [command units] (default a tenth of the
     identified half width); ``delta`` its tanh scale (default ``h / 4``);
-    ``switch_cutoff``, ``learn_cutoff``, ``v_cutoff`` [Hz] low-pass corners of the switch
-    input, of the learning signal and of the velocity estimate; ``v0`` [position/s]
-    motion-gate scale (default ``e0`` times the crossover in rad/s); ``r0`` near-rest gate
+    ``switch_cutoff``, ``learn_cutoff`` [Hz] low-pass corners of the switch input and of
+    the learning signal; ``dwell`` [s] (default one period of the lead's design
+    crossover, 2 pi / sqrt(wz wp)); ``shrink`` (default ``h / 2``); ``r0`` near-rest gate
     scale [command units] (default the identified half width); ``span`` projection margin
     around the identified edges; ``wmin`` smallest width allowed."""
 

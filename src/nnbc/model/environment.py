@@ -196,7 +196,13 @@ KEYS = {
     "spike_time": (float, "time of the measurement spike [s]"),
     "spike_amplitude": (float, "spike height [position units]"),
     "spike_samples": (int, "spike length in samples; default 1"),
+    "width_scale": (float, "true zone width over the identified one, scaled about the "
+                           "shifted centre (1 = identified width); the identified model "
+                           "the compensators are built from stays nominal"),
 }
+
+#: Accepted range of ``width_scale``.
+WIDTH_SCALE_RANGE = (0.05, 10.0)
 
 _NONNEG = ("hysteresis", "noise_std", "quantization", "temperature_ramp_start",
            "temperature_ramp_end", "creep_start", "dropout_start", "dropout_period",
@@ -253,6 +259,23 @@ def validate(vals: dict) -> None:
             raise ValueError("spike_samples: must be at least 1")
     if "u_min" in vals and "u_max" in vals and not vals["u_min"] < vals["u_max"]:
         raise ValueError("u_min: must be below u_max")
+    if "width_scale" in vals and not (
+            WIDTH_SCALE_RANGE[0] <= vals["width_scale"] <= WIDTH_SCALE_RANGE[1]):
+        raise ValueError(f"width_scale: must be in [{WIDTH_SCALE_RANGE[0]:g}, "
+                         f"{WIDTH_SCALE_RANGE[1]:g}], got {vals['width_scale']}")
+
+
+def true_edges(vals: dict, a0: float, b0: float, shift):
+    """The true zone edges of a condition from the identified ones ``a0 < b0`` and the
+    centre ``shift``: ``(a0 + shift, b0 + shift)``, or with ``width_scale = s`` (not 1)
+    ``c + shift -+ s (b0 - a0) / 2``, ``c = (a0 + b0) / 2`` (the width scaled about the
+    shifted centre)."""
+    s = vals.get("width_scale", 1.0)
+    if s == 1.0:
+        return a0 + shift, b0 + shift
+    c = 0.5 * (a0 + b0) + shift
+    half = 0.5 * s * (b0 - a0)
+    return c - half, c + half
 
 
 def zone_shift(vals: dict, t) -> np.ndarray | float:
@@ -338,7 +361,8 @@ def condition_inputs(vals: dict, plant, t, noise_std: float = 0.0, u_limits=None
     hyst = float(vals.get("hysteresis", 0.0))
     if hyst > 0:
         events.append({"kind": "hysteresis", "width": hyst})
-    kw = {"edges": (a + shift, b + shift), "noise_std": float(vals.get("noise_std", noise_std)),
+    kw = {"edges": true_edges(vals, a, b, shift),
+          "noise_std": float(vals.get("noise_std", noise_std)),
           "u_limits": limits, "hold": hold, "extra_noise": extra,
           "quant": float(vals.get("quantization", 0.0)), "hysteresis": hyst}
     return kw, events

@@ -206,10 +206,26 @@ def _long_task(task):
     if get_state(key) is None:
         set_state(**{key: pulse_train(duration, scn.plant.ts)})
     t, ref = get_state(key)
-    sets = [{"ref": ref, "edges": scn.conditions[c].edges(scn.plant, t), "seeds": seeds,
-             "metas": [{"seed": s} for s in seeds]} for c in cnames]
-    res = simulate_sets(scn.plant, scn.lead, scn.compensators[comp_name], sets, decim=50)
-    return [r.summary() for rs in res for r in rs]
+    # every input of each condition (noise, quantisation, hysteresis, saturation, dropout,
+    # spikes), not only its zone edges; conditions that differ only in the edges share
+    # one call (issue 15: the check used to apply the edges alone)
+    from nnbc.studies.experiments import _same_inputs
+
+    kws = [scn.conditions[c].inputs(scn.plant, t, scn.noise_std, scn.u_limits)[0]
+           for c in cnames]
+    out = [None] * len(cnames)
+    todo = list(range(len(cnames)))
+    while todo:
+        batch = [i for i in todo if _same_inputs(kws[todo[0]], kws[i])]
+        todo = [i for i in todo if i not in batch]
+        kw = dict(kws[batch[0]])
+        kw.pop("edges")
+        sets = [{"ref": ref, "edges": kws[i]["edges"], "seeds": seeds,
+                 "metas": [{"seed": s} for s in seeds]} for i in batch]
+        for i, rs in zip(batch, simulate_sets(scn.plant, scn.lead, scn.compensators[comp_name],
+                                              sets, decim=50, **kw), strict=True):
+            out[i] = rs
+    return [r.summary() for rs in out for r in rs]
 
 
 def long_plan(scn, seeds: int | None = None, duration: float = 60.0, plan=None):
@@ -236,7 +252,7 @@ def long_summary(plan, seeds, duration, results, elapsed) -> tuple[list[str], li
     done = iter([r for group in results for r in group])
     recs = []
     lines = [f"## Divergence check: {duration:g} s repeated pulse train, {seeds} seeds", "",
-             "| compensator | condition | runs | diverged | causes (first times) | "
+             "| compensator | condition | runs | diverged | causes (fault times, first-last) | "
              "mean sse_mean | max sse_mean | mean IAE |", "|---|---|---|---|---|---|---|---|"]
     for comp_name, cname in plan:
         res_list = [next(done) for _ in range(seeds)]
@@ -244,7 +260,9 @@ def long_summary(plan, seeds, duration, results, elapsed) -> tuple[list[str], li
         ok = [r for r in res_list if not r.diverged]
         sse = [r.metrics["sse_mean"] for r in ok if r.metrics.get("sse_mean") is not None]
         iae = [r.metrics["iae"] for r in ok]
-        causes = ", ".join(sorted({f"{r.cause} ({r.fault_time:.3g} s)" for r in div})[:3])
+        times = sorted(r.fault_time for r in div)
+        causes = (f"{'; '.join(sorted({r.cause for r in div}))}: {len(div)} runs, "
+                  f"{times[0]:.3g}-{times[-1]:.3g} s" if div else "")
         lines.append(f"| {comp_name} | {cname} | {len(res_list)} | {len(div)} | "
                      f"{causes or '-'} | {np.mean(sse) if sse else float('nan'):.3g} | "
                      f"{np.max(sse) if sse else float('nan'):.3g} | "

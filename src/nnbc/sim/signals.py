@@ -1,4 +1,6 @@
-"""Position references: pulse (paper Fig. 5), sine (Fig. 6), step, chirp, and CSV.
+"""Position references: pulse (paper Fig. 5), sine (Fig. 6), step, chirp, CSV, and the
+held-out families of issue 15 (docs/heldout.md): random staircase, multisine, triangle
+and the flight profile of ``nnbc robustness``.
 
 The paper gives no amplitudes or timings; the defaults here are ours and documented in
 docs/model.md: pulse +1 from 1 s to 3 s and -1 from 5 s to 7 s, sine of amplitude 1 at
@@ -99,7 +101,114 @@ def from_csv(t, path="", time_column="t", value_column="ref"):
     return np.interp(t, tv, vv)
 
 
-REFERENCES = {"pulse": pulse, "sine": sine, "step": step, "chirp": chirp, "csv": from_csv}
+def _dt(t) -> float:
+    t = np.asarray(t)
+    if len(t) < 2 or not t[1] > t[0]:
+        raise ValueError("reference: needs a time grid of at least two increasing samples")
+    return float(t[1] - t[0])
+
+
+def staircase(t, level_min=-0.8, level_max=0.8, hold_min=1.0, hold_max=3.0, min_jump=0.05,
+              start=0.5, seed=0.0):
+    """A random staircase (held-out family, issue 15): 0 until ``start``, then levels drawn
+    uniformly from ``[level_min, level_max]`` (each at least ``min_jump`` away from the
+    previous one), each held for a time drawn uniformly from ``[hold_min, hold_max]`` s;
+    levels and holds from ``numpy.random.default_rng(seed)`` (same seed, same staircase)."""
+    if not (level_min < level_max and 0 < hold_min <= hold_max and start >= 0):
+        raise ValueError("staircase: need level_min < level_max, 0 < hold_min <= hold_max "
+                         "and start >= 0")
+    if not 0 <= min_jump < level_max - level_min:
+        raise ValueError("staircase.min_jump: must be in [0, level_max - level_min)")
+    t = np.asarray(t, dtype=float)
+    ts = _dt(t)
+    n = len(t)
+    rng = np.random.default_rng(int(seed))
+    out = np.zeros(n)
+    k = int(round(start / ts))
+    prev = 0.0
+    while k < n:
+        level = float(rng.uniform(level_min, level_max))
+        while abs(level - prev) < min_jump:
+            level = float(rng.uniform(level_min, level_max))
+        k1 = min(n, k + max(1, int(round(float(rng.uniform(hold_min, hold_max)) / ts))))
+        out[k:k1] = level
+        prev = level
+        k = k1
+    return out
+
+
+def multisine(t, amplitude=0.5, f_min=0.1, f_max=2.0, components=6.0, seed=0.0, offset=0.0):
+    """A multisine (held-out family): ``components`` sines at log-spaced frequencies in
+    ``[f_min, f_max]`` Hz with random phases from ``default_rng(seed)``, scaled so that its
+    largest value on ``t`` is ``amplitude`` in magnitude."""
+    m = int(components)
+    if m < 1 or not 0 < f_min <= f_max:
+        raise ValueError("multisine: need components >= 1 and 0 < f_min <= f_max")
+    t = np.asarray(t, dtype=float)
+    rng = np.random.default_rng(int(seed))
+    freqs = np.geomspace(f_min, f_max, m)
+    phases = rng.uniform(0.0, 2 * np.pi, m)
+    x = np.zeros(len(t))
+    for f, ph in zip(freqs, phases, strict=True):
+        x += np.sin(2 * np.pi * f * t + ph)
+    peak = float(np.max(np.abs(x)))
+    return offset + (amplitude / peak if peak > 0 else 0.0) * x
+
+
+def triangle(t, amplitude=0.25, frequency=0.1, offset=0.0, phase_deg=0.0):
+    """A triangle (ramps up and down at ``4 amplitude frequency`` per s; scipy.signal's
+    sawtooth of width 0.5), starting at ``offset - amplitude``."""
+    from scipy import signal as _sig
+
+    if not frequency > 0:
+        raise ValueError("triangle.frequency: must be positive")
+    t = np.asarray(t, dtype=float)
+    return offset + amplitude * _sig.sawtooth(2 * np.pi * frequency * t
+                                              + np.radians(phase_deg), width=0.5)
+
+
+def flight_profile(n: int, ts: float, seed: int = 0):
+    """A flight-like position reference of ``n`` samples: blocks of holds, pulses and
+    sines with amplitudes and timings from ``default_rng(seed)``.  Returns ``(ref, holds)``
+    with ``holds`` the ``(k0, k1)`` sample ranges of the constant segments."""
+    rng = np.random.default_rng(seed)
+    ref = np.zeros(n)
+    holds = []
+    k = 0
+    while k < n:
+        kind = rng.choice(["hold", "pulse", "sine", "sine"])
+        length = float(rng.uniform(2.0, 8.0))
+        k1 = min(n, k + int(round(length / ts)))
+        tt = (np.arange(k, k1) - k) * ts
+        base = float(ref[k - 1]) if k else 0.0
+        base = base if abs(base) <= 0.6 else 0.0
+        if kind == "hold":
+            ref[k:k1] = rng.uniform(-0.8, 0.8)
+            holds.append((k, k1))
+        elif kind == "pulse":
+            amp = rng.uniform(0.3, 1.0) * rng.choice([-1.0, 1.0])
+            kp = k + (k1 - k) // 2
+            ref[k:kp] = base + amp if abs(base + amp) < 1.2 else base - amp
+            ref[kp:k1] = base
+            holds += [(k, kp), (kp, k1)]
+        else:
+            amp = rng.uniform(0.1, 0.6)
+            f = rng.uniform(0.1, 2.0)
+            ref[k:k1] = base + amp * np.sin(2 * np.pi * f * tt)
+        k = k1
+    return ref, holds
+
+
+def flight(t, seed=0.0):
+    """The flight profile of ``nnbc robustness`` (:func:`flight_profile`) as a reference
+    kind on the grid ``t``."""
+    t = np.asarray(t, dtype=float)
+    return flight_profile(len(t), _dt(t), int(seed))[0]
+
+
+REFERENCES = {"pulse": pulse, "sine": sine, "step": step, "chirp": chirp, "csv": from_csv,
+              "staircase": staircase, "multisine": multisine, "triangle": triangle,
+              "flight": flight}
 
 
 def reference_options(kind: str) -> dict:

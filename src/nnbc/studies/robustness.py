@@ -202,32 +202,10 @@ def flight_reference(duration: float, ts: float, seed: int = 0):
     """A flight-like position reference: blocks of holds, pulses and sines with amplitudes
     and timings drawn from a fixed-seed generator (the same profile for every run).
     Returns ``(t, ref, holds)``; ``holds`` are ``(t0, t1)`` of the constant segments."""
-    rng = np.random.default_rng(seed)
+    from nnbc.sim.signals import flight_profile
+
     n = int(round(duration / ts))
-    ref = np.zeros(n)
-    holds = []
-    k = 0
-    while k < n:
-        kind = rng.choice(["hold", "pulse", "sine", "sine"])
-        length = float(rng.uniform(2.0, 8.0))
-        k1 = min(n, k + int(round(length / ts)))
-        tt = (np.arange(k, k1) - k) * ts
-        base = float(ref[k - 1]) if k else 0.0
-        base = base if abs(base) <= 0.6 else 0.0
-        if kind == "hold":
-            ref[k:k1] = rng.uniform(-0.8, 0.8)
-            holds.append((k, k1))
-        elif kind == "pulse":
-            amp = rng.uniform(0.3, 1.0) * rng.choice([-1.0, 1.0])
-            kp = k + (k1 - k) // 2
-            ref[k:kp] = base + amp if abs(base + amp) < 1.2 else base - amp
-            ref[kp:k1] = base
-            holds += [(k, kp), (kp, k1)]
-        else:
-            amp = rng.uniform(0.1, 0.6)
-            f = rng.uniform(0.1, 2.0)
-            ref[k:k1] = base + amp * np.sin(2 * np.pi * f * tt)
-        k = k1
+    ref, holds = flight_profile(n, ts, seed)
     t = np.arange(n, dtype=np.float64)
     t *= ts
     return t, ref, [(a * ts, b * ts) for a, b in holds]
@@ -245,8 +223,9 @@ def _edge_chunks(plant, vals: dict, n: int, chunk: int):
         t = np.arange(k0, k1) * ts
         shift = env.zone_shift(vals, np.concatenate([t, [t_end]]))
         shift = shift[:-1] if np.ndim(shift) else shift
-        yield (k0, k1, np.ascontiguousarray(np.broadcast_to(a0 + shift, t.shape)),
-               np.ascontiguousarray(np.broadcast_to(b0 + shift, t.shape)))
+        a, b = env.true_edges(vals, a0, b0, shift)
+        yield (k0, k1, np.ascontiguousarray(np.broadcast_to(a, t.shape)),
+               np.ascontiguousarray(np.broadcast_to(b, t.shape)))
 
 
 def simulate_streamed(plant, lead, comp, ref, vals: dict, *, seed: int = 0, decim: int = 1,

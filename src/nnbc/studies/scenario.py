@@ -52,7 +52,8 @@ DEFAULTS: dict = {
     "compensators": {"constant-bias": {}, "lead-integral": {}, "lead-integral-gated": {},
                      "oracle-inverse": {},
                      "adaptive-inverse": {}, "nn-paper": {}, "nn-sat": {},
-                     "nn-selmic-lewis": {}, "nn-tracking": {}, "nn-tracking-sigma": {}},
+                     "nn-selmic-lewis": {}, "nn-tracking": {}, "nn-tracking-sigma": {},
+                     "nn-zone": {}},
 }
 
 _SECTIONS = {"name", "description", "simulation", "plant", "controller", "conditions",
@@ -93,7 +94,7 @@ class Condition:
         """True dead-zone edges per sample under this condition."""
         a, b = plant.edges
         shift = _env.zone_shift(self.values, t)
-        return a + shift, b + shift
+        return _env.true_edges(self.values, a, b, shift)
 
     def inputs(self, plant: _plant.HWModel, t: np.ndarray, noise_std: float = 0.0,
                u_limits=None):
