@@ -1,0 +1,55 @@
+"""``nnbc heldout``: the held-out evaluation suite (docs/heldout.md)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def cmd_heldout(args) -> int:
+    from nnbc.parallel import default_workers
+    from nnbc.report.heldout import write_report
+    from nnbc.studies.heldout import run_suite
+
+    if args.seeds < 1:
+        raise ValueError(f"--seeds: must be at least 1, got {args.seeds}")
+    workers = default_workers() if args.workers is None else args.workers
+    if workers < 1:
+        raise ValueError(f"--workers: must be at least 1, got {workers}")
+    comps = ([c.strip() for c in args.compensators.split(",") if c.strip()]
+             if args.compensators else None)
+    if comps is not None and not comps:
+        raise ValueError("--compensators: expected a comma-separated list of names")
+    out = Path(args.out)
+    cmd = ("nnbc heldout" + (" --quick" if args.quick else "") + f" --seeds {args.seeds}"
+           + (f" --compensators {','.join(comps)}" if comps else ""))
+    data = run_suite(seeds=args.seeds, workers=workers, quick=args.quick, quiet=args.quiet,
+                     compensators=comps)
+    res = write_report(out, data, command=cmd)
+    met = sum(bool(c["ok"]) for c in res["targets"])
+    n = len(data["records"]) + len(data["flights"]) + len(data["paper"])
+    print(f"{n} runs in {data['elapsed']:.1f} s; nn-zone meets {met} of "
+          f"{len(res['targets'])} target checks; results in {out}/ (heldout.md, "
+          "figures, CSV/JSON tables)")
+    return 0
+
+
+def add_parser(sub) -> None:
+    r = sub.add_parser("heldout", help="held-out evaluation: references nobody tuned to",
+                       description="Every compensator on random staircases, multisines and a "
+                                   "small slow triangle, with the true zone shifted by "
+                                   "+-0.08 or its width scaled by 0.6 / 1.5, without and "
+                                   "with 1e-3 LVDT noise, over several seeds; 10-minute "
+                                   "flights; the paper's experiments. Writes heldout.md, "
+                                   "figures and CSV/JSON tables.")
+    r.add_argument("--out", default="nnbc-results/heldout",
+                   help="output folder (default: %(default)s)")
+    r.add_argument("--seeds", type=int, default=5,
+                   help="seeds per case (default %(default)s)")
+    r.add_argument("--workers", type=int, default=None,
+                   help="local processes (default: all cores)")
+    r.add_argument("--compensators", default=None,
+                   help="comma-separated subset of the registered compensators")
+    r.add_argument("--quick", action="store_true",
+                   help="shortened references and 60 s flights (a smoke test, not the suite)")
+    r.add_argument("--quiet", action="store_true", help="no progress line")
+    r.set_defaults(func=cmd_heldout)
