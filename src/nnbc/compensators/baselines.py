@@ -1,5 +1,5 @@
-"""Baseline compensators: the oracle inverse (upper bound) and an adaptive dead-zone
-inverse.  (``constant-bias`` and ``lead-integral`` are in :mod:`nnbc.compensators`.)
+"""Baseline compensators: the oracle inverse (reads the true zone; a reference, not an
+upper bound: docs/heldout.md) and an adaptive dead-zone inverse.  (``constant-bias`` and ``lead-integral`` are in :mod:`nnbc.compensators`.)
 
 Both use the smooth switch of Zhou, Wen & Zhang (2006):
 ``phi_r = (1 + tanh(r / delta)) / 2``, ``phi_l = 1 - phi_r``, and the dead-zone inverse
@@ -21,7 +21,8 @@ from nnbc.kernels.baselines import KIND_ADAPTIVE, KIND_ORACLE
 @dataclass(frozen=True)
 class OracleInverse(Compensator):
     """Smoothed exact inverse of the *true* dead zone of each sample (not realisable: it
-    reads the true edges; the upper bound of any compensator on this plant).
+    reads the true edges).  Not an upper bound: it keeps the lead's velocity error and its
+    smooth switch leaves a residual zone near ``r = 0`` (docs/heldout.md).
     ``delta``: width of the smooth switch (composes with the dead zone to the identity for
     ``|r| >> delta``)."""
 
