@@ -1,5 +1,6 @@
 """Baseline compensators: the oracle inverse (reads the true zone; a reference, not an
-upper bound: docs/heldout.md) and an adaptive dead-zone inverse.  (``constant-bias`` and ``lead-integral`` are in :mod:`nnbc.compensators`.)
+upper bound: docs/heldout.md) and an adaptive dead-zone inverse.  (``constant-bias`` and
+``lead-integral`` are in :mod:`nnbc.compensators`.)
 
 Both use the smooth switch of Zhou, Wen & Zhang (2006):
 ``phi_r = (1 + tanh(r / delta)) / 2``, ``phi_l = 1 - phi_r``, and the dead-zone inverse

@@ -3,7 +3,8 @@
 Outputs (atomic writes, the report last): ``heldout_runs.csv/.json`` (one record per run),
 ``heldout_summary.csv`` (mean and std over seeds per family x zone x noise x
 compensator), ``flight.csv``, ``paper.csv``, ``targets.json``, ``errors.png``,
-``estimates.png``, ``traces.png``, ``heldout.md``.
+``estimates.png``, ``traces.png``, ``identifiability.png`` (not with ``--quick``),
+``heldout.md``.
 """
 
 from __future__ import annotations
@@ -245,6 +246,42 @@ def _traces_figure(traces, names, path):
     savefig(fig, path)
 
 
+def identifiability_figure(path, family: str = "staircase", seed: int = 0):
+    """nn-zone's edge estimates over one staircase per zone condition (noise 0, seed 0)
+    against the true edges, with the reference and position: which edge is learned when."""
+    import matplotlib.pyplot as plt
+
+    from nnbc.report.plots import savefig
+    from nnbc.studies.heldout import estimate_traces
+
+    tr = estimate_traces(family, seed)
+    fig, ax = plt.subplots(len(tr), 2, figsize=(12, 2.4 * len(tr)), squeeze=False,
+                           gridspec_kw={"width_ratios": [3, 2]})
+    for i, (zone, (tk, ah, bh, ta, tb, tl, ref, y)) in enumerate(tr.items()):
+        a = ax[i, 0]
+        a.plot(tk, ah, "b-", lw=1, label="a_hat")
+        a.plot(tk, bh, "r-", lw=1, label="b_hat")
+        a.axhline(ta, color="b", ls="--", lw=0.8, label="true a")
+        a.axhline(tb, color="r", ls="--", lw=0.8, label="true b")
+        w = tb - ta
+        for v in (ta, tb):
+            a.axhspan(v - 0.15 * w, v + 0.15 * w, color="0.9", zorder=0)
+        a.set_title(f"{zone}: edge estimates (grey: +-15 % of the true width)", fontsize=9)
+        a.grid(True, alpha=0.3)
+        b = ax[i, 1]
+        b.plot(tl, ref, "k--", lw=0.8)
+        b.plot(tl, y, "g-", lw=0.8)
+        b.set_title(f"{zone}: reference (dashed) and position", fontsize=9)
+        b.grid(True, alpha=0.3)
+    ax[0, 0].legend(fontsize=7, ncol=4)
+    ax[-1, 0].set_xlabel("time [s]")
+    ax[-1, 1].set_xlabel("time [s]")
+    fig.suptitle(f"nn-zone on the held-out {family} (reference seed 1000 + {seed}, "
+                 "noise 0): which edge is learned when")
+    fig.tight_layout()
+    savefig(fig, path)
+
+
 # ------------------------------------------------------------------------- markdown
 def _md_family(rows, names, fam, noise, metric):
     zones = list(ZONES)
@@ -335,7 +372,10 @@ def write_report(out, data: dict, command: str = "nnbc heldout") -> dict:
               ("nnbc.report.heldout", "_estimates_figure", (recs, names, out / "estimates.png"),
                {}),
               ("nnbc.report.heldout", "_traces_figure",
-               (data["traces"], names, out / "traces.png"), {})])
+               (data["traces"], names, out / "traces.png"), {})]
+             + ([("nnbc.report.heldout", "identifiability_figure",
+                  (out / "identifiability.png",), {})]
+                if NEW in names and not data.get("quick") else []))
     atomic_write_text(out / "heldout_runs.csv", _csv(recs))
     atomic_write_text(out / "heldout_runs.json", json.dumps(
         [{k: _clean(v) for k, v in r.items()} for r in recs], indent=1) + "\n")
@@ -372,7 +412,11 @@ def write_report(out, data: dict, command: str = "nnbc heldout") -> dict:
            "lead-integral's null-bias estimate is bias + integral; the NN variants' edges "
            "are NN2 evaluated at a normalised first input of -1 / +1 with de/dt = 0.", "",
            "![estimates](estimates.png)", ""] + _md_estimates(rows, names)
-    md += ["## Error traces (seed 0)", "", "![traces](traces.png)", "",
+    md += ["## Error traces (seed 0)", "", "![traces](traces.png)", ""]
+    if NEW in names and not data.get("quick"):
+        md += ["## nn-zone: which edge is learned when", "",
+               "![identifiability](identifiability.png)", ""]
+    md += [
            f"## Flights ({data.get('flight_duration', 600):g} s, fluid 20 -> 110 degC, "
            "noise 1e-3)", ""] + _md_flight(flights, names)
     md += ["## The paper's experiments (pulse: the tuning set; sine)", ""] + _md_paper(

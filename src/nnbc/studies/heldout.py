@@ -239,3 +239,34 @@ def stats(vals):
     if not vals:
         return None, None
     return float(np.mean(vals)), float(np.std(vals))
+
+
+def estimate_traces(family: str = "staircase", seed: int = 0, comp_name: str = NEW,
+                    noise_std: float = 0.0, every: int = 100):
+    """The edge estimates of ``comp_name`` over one held-out run per zone condition (seed
+    ``seed``, noise ``noise_std``), sampled every ``every`` samples from the compensator
+    state: ``{zone: (t, a_hat, b_hat, a_true, b_true, t_log, ref, y)}`` (for the
+    identifiability figure of docs/heldout.md)."""
+    from nnbc.model import environment as env
+    from nnbc.sim.simulate import simulate
+
+    scn = _base()
+    comp = _comp(comp_name)
+    t, ref = family_reference(family, scn.plant.ts, REF_SEED0 + seed)
+    a0, b0 = scn.plant.edges
+    out = {}
+    for zname, vals in ZONES.items():
+        edges = env.true_edges(vals, a0, b0, env.zone_shift(vals, t))
+        tk, ah, bh = [], [], []
+
+        def hook(k, cs, tk=tk, ah=ah, bh=bh):
+            tk.append(k * scn.plant.ts)
+            est = comp.estimates(None, cs)
+            ah.append(est["edge_lower_estimate"])
+            bh.append(est["edge_upper_estimate"])
+
+        res = simulate(scn.plant, scn.lead, comp, ref, edges=edges, noise_std=noise_std,
+                       seed=seed, chunk=every, on_chunk=hook, decim=every)
+        out[zname] = (np.array(tk), np.array(ah), np.array(bh), float(np.mean(edges[0])),
+                      float(np.mean(edges[1])), res.t, res.ref, res.y)
+    return out
