@@ -3,7 +3,8 @@
 Outputs (atomic writes, the report last): ``heldout_runs.csv/.json`` (one record per run),
 ``heldout_summary.csv`` (mean and std over seeds per family x zone x noise x
 compensator), ``flight.csv``, ``paper.csv``, ``targets.json``, ``errors.png``,
-``estimates.png``, ``traces.png``, ``identifiability.png`` (not with ``--quick``),
+``estimates.png``, ``traces.png``, ``identifiability.png`` and
+``identifiability_triangle.png`` (not with ``--quick``),
 ``heldout.md``.
 """
 
@@ -178,6 +179,8 @@ def _estimates_figure(recs, names, path):
     comps = [c for c in names if any(r["compensator"] == c and
                                      r["edge_upper_estimate"] is not None for r in recs)]
     zones = list(ZONES)
+    a0 = min(r["true_a"] for r in recs)
+    b0 = max(r["true_b"] for r in recs)
     fig, ax = plt.subplots(2, len(NOISES), figsize=(12, 8), squeeze=False)
     for j, noise in enumerate(NOISES):
         a, ae = ax[0, j], ax[1, j]
@@ -209,9 +212,11 @@ def _estimates_figure(recs, names, path):
             aa.set_xticklabels(zones, fontsize=8)
             aa.grid(True, alpha=0.3)
         ae.axhspan(-15, 15, color="0.9", zorder=0)
-        a.set_title(f"edge estimates after a 40 s staircase, {noise} (black: true edges)",
-                    fontsize=9)
-        ae.set_title("estimate error [% of the true width] (grey: +-15 %)", fontsize=9)
+        a.set_title(f"edge estimates after a 40 s staircase, {noise} (black: true edges; "
+                    "clipped to +-0.2 around them)", fontsize=9)
+        a.set_ylim(0.5 * (a0 + b0) - 0.25, 0.5 * (a0 + b0) + 0.25)
+        ae.set_title("estimate error [% of the true width] (grey: +-15 %; clipped at "
+                     "+-120 %)", fontsize=9)
         ae.set_ylim(-120, 120)
         a.set_ylabel("command")
         ae.set_ylabel("%")
@@ -374,7 +379,9 @@ def write_report(out, data: dict, command: str = "nnbc heldout") -> dict:
               ("nnbc.report.heldout", "_traces_figure",
                (data["traces"], names, out / "traces.png"), {})]
              + ([("nnbc.report.heldout", "identifiability_figure",
-                  (out / "identifiability.png",), {})]
+                  (out / "identifiability.png",), {}),
+                 ("nnbc.report.heldout", "identifiability_figure",
+                  (out / "identifiability_triangle.png", "triangle"), {})]
                 if NEW in names and not data.get("quick") else []))
     atomic_write_text(out / "heldout_runs.csv", _csv(recs))
     atomic_write_text(out / "heldout_runs.json", json.dumps(
@@ -415,7 +422,8 @@ def write_report(out, data: dict, command: str = "nnbc heldout") -> dict:
     md += ["## Error traces (seed 0)", "", "![traces](traces.png)", ""]
     if NEW in names and not data.get("quick"):
         md += ["## nn-zone: which edge is learned when", "",
-               "![identifiability](identifiability.png)", ""]
+               "![identifiability](identifiability.png)", "",
+               "![identifiability, triangle](identifiability_triangle.png)", ""]
     md += [
            f"## Flights ({data.get('flight_duration', 600):g} s, fluid 20 -> 110 degC, "
            "noise 1e-3)", ""] + _md_flight(flights, names)
