@@ -51,6 +51,7 @@ _API = {
     "load_scenario": ("nnbc.studies.scenario", "load"),
     "paper_scenario": ("nnbc.studies.scenario", "default"),
     "run_scenario": ("nnbc.studies.experiments", "run_scenario"),
+    "run_heldout": ("nnbc.studies.heldout", "run_suite"),
     # identification
     "identify": ("nnbc.identify.core", "identify"),
     # errors
