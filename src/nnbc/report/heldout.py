@@ -212,8 +212,8 @@ def _estimates_figure(recs, names, path):
             aa.set_xticklabels(zones, fontsize=8)
             aa.grid(True, alpha=0.3)
         ae.axhspan(-15, 15, color="0.9", zorder=0)
-        a.set_title(f"edge estimates after a 40 s staircase, {noise} (black: true edges; "
-                    "clipped to +-0.2 around them)", fontsize=9)
+        a.set_title(f"edge estimates after a 40 s staircase, {noise}\n(black: true edges; "
+                    "axis clipped at +-0.25 around the centre)", fontsize=9)
         a.set_ylim(0.5 * (a0 + b0) - 0.25, 0.5 * (a0 + b0) + 0.25)
         ae.set_title("estimate error [% of the true width] (grey: +-15 %; clipped at "
                      "+-120 %)", fontsize=9)
