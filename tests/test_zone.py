@@ -261,3 +261,19 @@ def test_divergence_check_applies_the_whole_condition(scn):
         assert rec["iae"] == direct.metrics["iae"]
     assert recs[0]["iae"] != recs[1]["iae"]
     assert math.isfinite(recs[0]["iae"])
+
+
+def test_streamed_run_scales_the_width_like_condition_inputs(scn):
+    """The streamed driver (robustness flights) builds the true edges chunk by chunk with
+    the same width scaling as condition_inputs: the same run bit for bit."""
+    from nnbc.studies.robustness import simulate_streamed
+
+    vals = {"offset": -0.03, "width_scale": 0.6, "noise_std": 1e-3}
+    t = time_grid(1.0, scn.plant.ts)
+    ref = make_reference(t, "staircase", {"hold_min": 0.2, "hold_max": 0.3, "seed": 2})
+    comp = make_compensator("nn-zone")
+    a = simulate_streamed(scn.plant, scn.lead, comp, ref, vals, seed=3, chunk=3000)
+    kw, _ = env.condition_inputs(vals, scn.plant, t)
+    b = simulate(scn.plant, scn.lead, comp, ref, seed=3, **kw)
+    assert np.array_equal(a.y, b.y) and np.array_equal(a.u, b.u)
+    assert a.metrics == b.metrics
