@@ -74,6 +74,13 @@ class Compensator:
         :data:`~nnbc.kernels.records.NO_NN`)."""
         return NO_NN
 
+    def estimates(self, cp: np.ndarray, cs: np.ndarray) -> dict:
+        """The compensator's estimates of the zone, read from its parameters ``cp`` and
+        final state ``cs``: a dict with some of ``null_bias_estimate``,
+        ``edge_lower_estimate``, ``edge_upper_estimate`` (command units); empty for a
+        compensator that estimates nothing (the default)."""
+        return {}
+
 
 def _coerce(where, key, ftype, val):
     """Check a scenario value against a dataclass field type (float/int/bool/str/None)."""

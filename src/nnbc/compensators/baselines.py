@@ -1,5 +1,6 @@
-"""Baseline compensators: the oracle inverse (upper bound) and an adaptive dead-zone
-inverse.  (``constant-bias`` and ``lead-integral`` are in :mod:`nnbc.compensators`.)
+"""Baseline compensators: the oracle inverse (reads the true zone; a reference, not an
+upper bound: docs/heldout.md) and an adaptive dead-zone inverse.  (``constant-bias`` and
+``lead-integral`` are in :mod:`nnbc.compensators`.)
 
 Both use the smooth switch of Zhou, Wen & Zhang (2006):
 ``phi_r = (1 + tanh(r / delta)) / 2``, ``phi_l = 1 - phi_r``, and the dead-zone inverse
@@ -22,7 +23,8 @@ from nnbc.kernels.baselines import KIND_ADAPTIVE, KIND_ORACLE
 @dataclass(frozen=True)
 class OracleInverse(Compensator):
     """Smoothed exact inverse of the *true* dead zone of each sample (not realisable: it
-    reads the true edges; the upper bound of any compensator on this plant).
+    reads the true edges).  Not an upper bound: it keeps the lead's velocity error and its
+    smooth switch leaves a residual zone near ``r = 0`` (docs/heldout.md).
     ``delta``: width of the smooth switch (composes with the dead zone to the identity for
     ``|r| >> delta``)."""
 
@@ -92,5 +94,11 @@ class AdaptiveInverse(Compensator):
         p = np.array([self.resolved_gamma(ctx) * ctx.ts, self.delta, a0 - self.span,
                       b0 + self.span, e0, 0.5 * (b0 - a0)])
         return p, np.array([a0, b0])
+
+    def estimates(self, cp, cs) -> dict:
+        """The adapted edges ``a_hat, b_hat`` and their midpoint."""
+        a, b = float(cs[0]), float(cs[1])
+        return {"null_bias_estimate": 0.5 * (a + b), "edge_lower_estimate": a,
+                "edge_upper_estimate": b}
 
 

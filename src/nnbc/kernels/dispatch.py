@@ -13,6 +13,7 @@ from nnbc.kernels.classical import (
     constant_bias_step,
     lead_integral_step,
 )
+from nnbc.kernels.zone import KIND_ZONE, zone_step
 
 
 @njit(cache=True)
@@ -28,4 +29,6 @@ def comp_step(kind, p, s, r, e, a, b, diag):
         return oracle_step(p, s, r, e, a, b, diag)
     if kind == KIND_ADAPTIVE:
         return adaptive_step(p, s, r, e, a, b, diag)
+    if kind == KIND_ZONE:
+        return zone_step(p, s, r, e, a, b, diag)
     return np.nan, FAULT_COMMAND

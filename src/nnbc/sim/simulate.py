@@ -130,8 +130,9 @@ def _condition_edges(plant, vals: dict, n: int):
         t = np.arange(k0, k1) * ts
         shift = env.zone_shift(vals, np.concatenate([t, [t_end]]))
         shift = shift[:-1] if np.ndim(shift) else shift
-        return (np.ascontiguousarray(np.broadcast_to(a0 + shift, t.shape)),
-                np.ascontiguousarray(np.broadcast_to(b0 + shift, t.shape)))
+        a, b = env.true_edges(vals, a0, b0, shift)
+        return (np.ascontiguousarray(np.broadcast_to(a, t.shape)),
+                np.ascontiguousarray(np.broadcast_to(b, t.shape)))
     return edges
 
 
