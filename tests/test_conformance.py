@@ -39,10 +39,12 @@ def _same(a, b):
         assert np.array_equal(a.final_state[k], b.final_state[k], equal_nan=True), k
 
 
-def test_registry_is_complete():
-    assert {"constant-bias", "lead-integral", "lead-integral-gated", "oracle-inverse",
-            "adaptive-inverse", "nn-paper", "nn-sat", "nn-selmic-lewis", "nn-tracking",
-            "nn-tracking-sigma"} <= set(COMPENSATORS)
+def test_registry_is_complete_and_ordered():
+    # the order of every report and table (not the order of the imports)
+    assert list(COMPENSATORS)[:11] == [
+        "constant-bias", "lead-integral", "lead-integral-gated", "oracle-inverse",
+        "adaptive-inverse", "nn-paper", "nn-sat", "nn-selmic-lewis", "nn-tracking",
+        "nn-tracking-sigma", "nn-zone"]
     for name, cls in COMPENSATORS.items():
         assert cls.name == name and dataclasses.is_dataclass(cls)
 
