@@ -1005,9 +1005,14 @@ def write_export(files: dict, out_dir) -> list:
 
     from nnbc.io import atomic_write_text
 
+    import os
+
     out = Path(out_dir)
+    mask = os.umask(0)
+    os.umask(mask)
     paths = []
     for name, text in files.items():
         atomic_write_text(out / name, text)
+        os.chmod(out / name, 0o666 & ~mask)  # readable as the umask says (mkstemp: 0600)
         paths.append(out / name)
     return paths

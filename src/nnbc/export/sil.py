@@ -201,8 +201,11 @@ def compare_case(ctrl, scn, comp_name: str, seed: int, label: str, t, ref, edges
             and rec["bit_identical_diag"] and fault == py.fault
     else:
         rel = rec.get("metrics_rel_diff")
+        both_none = {k for k in FLOAT_METRICS if rel is not None and rel[k] is None
+                     and rec["metrics_c"][k] is None and rec["metrics_python"][k] is None}
         rec["pass"] = bool(fault == 0 and py.fault == 0 and rel is not None and all(
-            v is not None and v <= FLOAT_REL_BOUND for v in rel.values()))
+            v is not None and v <= FLOAT_REL_BOUND
+            for k, v in rel.items() if k not in both_none))
     return rec
 
 

@@ -1,0 +1,86 @@
+"""``nnbc export-c`` and ``nnbc verify-c``: the controller as C99, and its
+software-in-the-loop verification (docs/embedded.md)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def _scenario(arg: str):
+    from nnbc.studies.scenario import default, load
+
+    if arg == "paper":
+        return default()
+    path = Path(arg)
+    if not path.is_file():
+        raise ValueError(f"{arg}: neither a scenario file nor the built-in name 'paper'")
+    return load(path)
+
+
+def cmd_export_c(args) -> int:
+    from nnbc.export.c import generate, write_export
+
+    scn = _scenario(args.scenario)
+    files = generate(scn, args.compensator, args.real, args.seed)  # validates everything
+    out = Path(args.out)
+    write_export(files, out)
+    size = files["nnbc_export.json"]
+    import json
+
+    info = json.loads(size)
+    print(f"exported {args.compensator} (seed {args.seed}, {args.real}) of scenario "
+          f"{scn.name} to {out}/: {', '.join(files)}; "
+          f"{info['flops_per_step']['total']} flops per step")
+    return 0
+
+
+def cmd_verify_c(args) -> int:
+    from nnbc.export.sil import verify
+
+    if not (args.long >= 0):
+        raise ValueError(f"--long: must be >= 0 seconds, got {args.long}")
+    rep = verify(args.dir, report=args.report, cc=args.cc, long_seconds=args.long,
+                 conditions=args.condition, progress=not args.quiet)
+    for r in rep["experiments"]:
+        print(f"  {r['experiment']:32s} max|du| = {r['max_abs_du']:.3g}  "
+              f"bit-identical u: {'yes' if r['bit_identical_u'] else 'no'}  "
+              f"{'pass' if r['pass'] else 'FAIL'}")
+    report = Path(args.report) if args.report else Path(args.dir) / "verification.md"
+    print(f"{'PASS' if rep['pass'] else 'FAIL'} ({rep['real']}); report: {report}")
+    return 0 if rep["pass"] else 1
+
+
+def add_parser(sub) -> None:
+    """Register ``export-c`` and ``verify-c``."""
+    from nnbc.export.c import REALS
+
+    r = sub.add_parser("export-c", help="generate the controller of one loop as C99",
+                       description="Generate nnbc_ctrl.h / nnbc_ctrl.c (and a README): the "
+                                   "lead, the compensator with its learning law and the "
+                                   "command limits of one loop, with the designed constants "
+                                   "and the seeded initial weights baked in.")
+    r.add_argument("scenario", help="scenario TOML file, or 'paper' (the built-in one)")
+    r.add_argument("--compensator", required=True, help="compensator name of the scenario")
+    r.add_argument("--real", choices=REALS, default="double",
+                   help="scalar type (default %(default)s)")
+    r.add_argument("--seed", type=int, default=0,
+                   help="seed of the initial weights (default 0: the draw of nnbc run seed 0)")
+    r.add_argument("--out", required=True, help="output folder")
+    r.set_defaults(func=cmd_export_c)
+
+    r = sub.add_parser("verify-c", help="software-in-the-loop check of an export",
+                       description="Compile an export-c folder with the host compiler, "
+                                   "close the loop with nnbc's plant and compare with the "
+                                   "compiled Python kernel on the scenario's experiments "
+                                   "and a long pulse train; write verification.md/.json. "
+                                   "Exit status 1 if a target is missed.")
+    r.add_argument("dir", help="folder written by nnbc export-c")
+    r.add_argument("--cc", default=None, help="host C compiler (default $CC or cc)")
+    r.add_argument("--long", type=float, default=60.0,
+                   help="seconds of the repeated pulse train (default %(default)s; 0: none)")
+    r.add_argument("--condition", action="append", default=None,
+                   help="only this condition (repeatable; default: all)")
+    r.add_argument("--report", default=None,
+                   help="report path (default DIR/verification.md, and .json)")
+    r.add_argument("--quiet", action="store_true", help="no progress lines")
+    r.set_defaults(func=cmd_verify_c)
