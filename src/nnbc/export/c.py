@@ -830,9 +830,9 @@ def _source(pk, real, c, helpers, decl, body, init, est, clip_c, fabs_name, libm
 
 #include <math.h>
 
-#define NNBC_FABS(x) {fabs_name}(x)
-#define NNBC_TANH_LIBM(x) {tanh_libm}(x)
-#define NNBC_SQRT(x) {sqrt_name}(x)
+#define NNBC_FABS(x) {fabs_name}(x) /* abs() of the kernels (an inline builtin) */
+#define NNBC_TANH_LIBM(x) {tanh_libm}(x) /* math.tanh of the kernels (libm) */
+#define NNBC_SQRT(x) {sqrt_name}(x) /* math.sqrt of the kernels */
 
 /* ---- constants: the compensator's pack() output and the loop's design, exact */
 {consts}

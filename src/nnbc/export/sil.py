@@ -203,9 +203,14 @@ def compare_case(ctrl, scn, comp_name: str, seed: int, label: str, t, ref, edges
         rel = rec.get("metrics_rel_diff")
         both_none = {k for k in FLOAT_METRICS if rel is not None and rel[k] is None
                      and rec["metrics_c"][k] is None and rec["metrics_python"][k] is None}
-        rec["pass"] = bool(fault == 0 and py.fault == 0 and rel is not None and all(
-            v is not None and v <= FLOAT_REL_BOUND
-            for k, v in rel.items() if k not in both_none))
+        if py.fault:  # the law diverges in double too: the float run must also stop
+            rec["pass"] = bool(fault != 0)
+            rec["note"] = (f"the Python kernel stops at sample {len(py.u)} (fault "
+                           f"{py.fault}), the float C run at {k} (fault {fault})")
+        else:
+            rec["pass"] = bool(fault == 0 and rel is not None and all(
+                v is not None and v <= FLOAT_REL_BOUND
+                for k, v in rel.items() if k not in both_none))
     return rec
 
 
@@ -348,6 +353,9 @@ def write_report(rep: dict, path) -> None:
             a, b = r["metrics_c"][k], r["metrics_python"][k]
             cells.append("n/a" if a is None or b is None else f"{a:.6g} / {b:.6g}")
         lines.append(f"| {r['experiment']} | " + " | ".join(cells) + " |")
+    notes = [f"- {r['experiment']}: {r['note']}" for r in rep["experiments"] if "note" in r]
+    if notes:
+        lines += ["", "Notes:", ""] + notes
     if rep["skipped"]:
         lines += ["", "Not covered:", ""] + [f"- {s}" for s in rep["skipped"]]
     atomic_write_text(path, "\n".join(lines) + "\n")

@@ -1,0 +1,78 @@
+"""Host speed of the exported C controller step next to the numba kernel.
+
+    PYTHONPATH=src python benchmarks/bench_c.py [--steps N] [--repeats R]
+
+Per compensator (default: constant-bias, lead-integral-gated, adaptive-inverse,
+nn-tracking-sigma): the C step (``nnbc export-c``, double, built with ``cc -O2
+-ffp-contract=off``) timed in C over ``N`` steps of a recorded closed-loop input
+sequence (``benchmarks/embedded.py``'s short pulse, cycled), median of ``R`` repeats;
+and the numba closed loop (``nnbc.kernels.loop.closed_loop``: the same controller plus
+the plant, the sensor model and the running metrics) in ns per simulated step, timed as
+``benchmarks/bench.py`` does (``_loops.time_kernel``).  The numba loop's cost with the
+controller alone is not separable from the loop's; the constant-bias row gives the
+loop's baseline.  Writes benchmarks/bench_c.json.  The machine is shared: quote ratios
+measured in one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+import _loops  # noqa: E402
+import embedded  # noqa: E402
+
+NAMES = ("constant-bias", "lead-integral-gated", "adaptive-inverse", "nn-tracking-sigma")
+
+
+def main(argv=None) -> int:
+    from nnbc.export import pil, sil
+    from nnbc.export.c import generate, write_export
+    from nnbc.studies.scenario import default
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=2_000_000)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--compensator", action="append", default=None)
+    ap.add_argument("--out", default=str(HERE / "bench_c.json"))
+    args = ap.parse_args(argv)
+    scn = default()
+    rows = {}
+    with tempfile.TemporaryDirectory(prefix="nnbc-benchc-") as tmp:
+        for name in args.compensator or NAMES:
+            d = Path(tmp) / name
+            write_export(generate(scn, name, "double", 0), d / "export")
+            n = 5000
+            _, ref = embedded.short_pulse(scn.plant.ts, n)
+            a, b = scn.plant.edges
+            ctrl = sil.CController(sil.build_shared(d / "export", d / "sil"), "double")
+            y, *_ = sil.run_loop(ctrl, scn.plant, ref, np.full(n, a), np.full(n, b))
+            bd = pil.write_harness(d / "export", d / "build", ref, y, "double")
+            pil.build_host(bd)
+            c_ns = [pil.bench_host(bd, args.steps) for _ in range(args.repeats)]
+            k_ns = [v * 1e9 for v in _loops.time_kernel(scn, scn.compensators[name],
+                                                          200_000, args.repeats)]
+            rows[name] = {"c_step_ns": statistics.median(c_ns), "c_step_ns_min": min(c_ns),
+                          "numba_loop_ns": statistics.median(k_ns),
+                          "numba_loop_ns_min": min(k_ns), "repeats": args.repeats,
+                          "c_steps": args.steps, "numba_steps": 200_000}
+    from nnbc.io import atomic_write_text
+
+    atomic_write_text(args.out, json.dumps(rows, indent=2) + "\n")
+    print(f"{'compensator':22s} {'C step ns':>10s} {'numba loop ns/step':>19s}")
+    for name, r in rows.items():
+        print(f"{name:22s} {r['c_step_ns']:10.1f} {r['numba_loop_ns']:19.1f}")
+    print(f"written {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

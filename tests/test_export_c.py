@@ -1,0 +1,303 @@
+"""C export of the controller (nnbc export-c), its software-in-the-loop verification
+against the compiled Python kernel (nnbc verify-c) and the Cortex-M build under QEMU.
+
+Needs a C compiler (gcc); clang, cppcheck and the ARM tool chain are optional:
+``apt-get install clang cppcheck gcc-arm-none-eabi libnewlib-arm-none-eabi
+qemu-system-arm`` (the tests that need them say so when they skip).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nnbc.compensators.base import Context
+from nnbc.export import c as cexp
+from nnbc.export import pil, sil
+from nnbc.kernels import nn as knn
+from nnbc.sim.simulate import rngs
+from nnbc.studies.scenario import default
+
+ROOT = Path(__file__).resolve().parents[1]
+EXPORTABLE = ("constant-bias", "lead-integral", "lead-integral-gated", "adaptive-inverse",
+              "nn-paper", "nn-sat", "nn-selmic-lewis", "nn-tracking", "nn-tracking-sigma")
+#: the compensators the issue requires bit-identical in double
+REQUIRED = ("constant-bias", "lead-integral", "lead-integral-gated", "adaptive-inverse",
+            "nn-tracking-sigma")
+
+needs_cc = pytest.mark.skipif(shutil.which("gcc") is None,
+                              reason="needs gcc: apt-get install gcc")
+
+
+@pytest.fixture(scope="module")
+def scn():
+    return default()
+
+
+def _export(scn, tmp_path, name, real="double", seed=0):
+    d = tmp_path / f"{name}-{real}-{seed}"
+    cexp.write_export(cexp.generate(scn, name, real, seed), d)
+    return d
+
+
+# ------------------------------------------------------------------ generation
+_HEX = re.compile(r"\(?(-?0x[0-9a-f]+(?:\.[0-9a-f]*)?p[+-]\d+)f?\)?")
+
+
+def _array(src: str, name: str) -> np.ndarray:
+    m = re.search(rf"static const nnbc_real {name}\[(\d+)\] = \{{(.*?)\}};", src, re.S)
+    assert m, name
+    vals = [float.fromhex(x) for x in _HEX.findall(m.group(2))]
+    assert len(vals) == int(m.group(1))
+    return np.array(vals)
+
+
+def _define(src: str, name: str) -> float:
+    m = re.search(rf"#define {name} \(?(-?0x[0-9a-fp.+-]+?)f?\)? /\*", src)
+    assert m, name
+    return float.fromhex(m.group(1))
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_weights_are_the_seeded_draw(scn, seed):
+    """The baked weights are exactly nnbc run's draw for that seed (the independent
+    numpy generator behind Compensator.init_weights, in its documented order)."""
+    comp = scn.compensators["nn-tracking-sigma"]
+    src = cexp.generate(scn, "nn-tracking-sigma", "double", seed)["nnbc_ctrl.c"]
+    rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(2)[0])
+    n1, n2 = comp.n1, comp.n2
+    V = rng.uniform(-comp.v_range, comp.v_range, n1)
+    v0 = rng.uniform(-comp.v0_range, comp.v0_range, n1)
+    Vi = rng.uniform(-comp.v_range, comp.v_range, (2, n2))
+    v0i = rng.uniform(-comp.v0_range, comp.v0_range, n2)
+    W = rng.uniform(-comp.w_range, comp.w_range, n1)
+    Wi = rng.uniform(-comp.wi_range, comp.wi_range, n2)
+    for name, ref in (("NNBC_V", V), ("NNBC_V0", v0), ("NNBC_VI0", Vi[0]),
+                      ("NNBC_VI1", Vi[1]), ("NNBC_V0I", v0i), ("NNBC_W_INIT", W),
+                      ("NNBC_WI_INIT", Wi)):
+        np.testing.assert_array_equal(_array(src, name), ref, err_msg=name)
+
+
+def test_constants_exact_and_float_rounded(scn):
+    """Every scalar constant is the pack() value (double) or its binary32 rounding."""
+    comp = scn.compensators["nn-tracking-sigma"]
+    p, _ = comp.pack(Context(plant=scn.plant, lead=scn.lead, ts=scn.plant.ts), rngs(0)[0])
+    (b0, b1), (_, a1) = scn.lead.discrete(scn.plant.ts)
+    for real, cast in (("double", float), ("float", lambda v: float(np.float32(v)))):
+        src = cexp.generate(scn, "nn-tracking-sigma", real, 0)["nnbc_ctrl.c"]
+        for name, v in (("NNBC_GAMMA", p[knn.P_GAMMA]), ("NNBC_E0", p[knn.P_E0]),
+                        ("NNBC_TS", p[knn.P_TS]), ("NNBC_SIGMA", p[knn.P_SIGMA]),
+                        ("NNBC_DALPHA", p[knn.P_DALPHA]), ("NNBC_LEAD_B0", b0),
+                        ("NNBC_LEAD_B1", b1), ("NNBC_LEAD_A1", a1)):
+            assert _define(src, name) == cast(v), (real, name)
+        if real == "float":  # no double literal or double libm call in a float build
+            code = re.sub(r"/\*.*?\*/", "", src, flags=re.S)
+            assert not re.search(r"(?<![\w.])\d+\.\d+(?![\w.f])", code)
+            assert not re.search(r"\b(tanh|sqrt|fabs)\(", code)
+
+
+@pytest.mark.parametrize("name", EXPORTABLE)
+def test_traceability_comments(scn, name):
+    """Every block of the compensator step names the Python stage it comes from."""
+    src = cexp.generate(scn, name, "double", 0)["nnbc_ctrl.c"]
+    body = src[src.index("static nnbc_real nnbc_comp_step"):src.index("size_t nnbc_ctrl")]
+    assert "nnbc.kernels." in body
+    for line in src.splitlines():
+        if line.startswith("#define NNBC_"):
+            assert "/*" in line, line  # every constant says what it is
+    step = src[src.index("nnbc_real nnbc_ctrl_step("):]
+    assert "nnbc.kernels.lead.lead_step" in step and "closed_loop" in step
+    if name.startswith("nn-"):
+        for k in range(1, 7):
+            assert f"{k}. " in body and f"step {k}" in body, k
+        assert "eq. (11)" in body and "eq. (9)" in body and "eq. (14)" in body
+
+
+def test_errors(scn, tmp_path):
+    with pytest.raises(cexp.ExportError, match="oracle-inverse cannot be exported"):
+        cexp.generate(scn, "oracle-inverse")
+    with pytest.raises(cexp.ExportError, match="not a compensator"):
+        cexp.generate(scn, "nope")
+    with pytest.raises(cexp.ExportError, match="--real"):
+        cexp.generate(scn, "constant-bias", "half")
+    with pytest.raises(cexp.ExportError, match="--seed"):
+        cexp.generate(scn, "constant-bias", "double", -1)
+
+
+# ------------------------------------------------------------------ compilers
+def _compile(cc, d, extra=()):
+    return subprocess.run([cc, *sil.HOST_FLAGS, *extra, "-c", str(d / "nnbc_ctrl.c"), "-o",
+                           str(d / f"x-{Path(cc).name}.o")], capture_output=True, text=True)
+
+
+@needs_cc
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_compiles_clean_gcc_clang_cppcheck(scn, tmp_path, real):
+    """Zero warnings with -Wall -Wextra -Wpedantic -Werror on gcc and clang, and none from
+    cppcheck, for every exportable compensator."""
+    have_clang = shutil.which("clang") is not None
+    have_cppcheck = shutil.which("cppcheck") is not None
+    for name in EXPORTABLE:
+        d = _export(scn, tmp_path, name, real)
+        for cc in ["gcc"] + (["clang"] if have_clang else []):
+            r = _compile(cc, d)
+            assert r.returncode == 0 and not r.stderr, (name, cc, r.stderr)
+        if have_cppcheck:
+            r = subprocess.run(["cppcheck", "--enable=warning,style,portability",
+                                "--error-exitcode=1", "-q", "--std=c99",
+                                str(d / "nnbc_ctrl.c")], capture_output=True, text=True)
+            assert r.returncode == 0 and not r.stderr.strip(), (name, r.stderr)
+    if not (have_clang and have_cppcheck):
+        pytest.skip("gcc checked; clang/cppcheck missing: apt-get install clang cppcheck")
+
+
+@needs_cc
+def test_no_libm_no_globals_in_nn_step(scn, tmp_path):
+    """The NN export calls no libm function and has no writable global (only code and
+    read-only tables): nm shows no undefined math symbol and no data/bss symbol."""
+    d = _export(scn, tmp_path, "nn-tracking-sigma")
+    assert _compile("gcc", d).returncode == 0
+    nm = subprocess.run(["nm", str(d / "x-gcc.o")], capture_output=True, text=True).stdout
+    kinds = {ln.split()[-1]: ln.split()[-2] for ln in nm.splitlines() if ln.strip()}
+    undefined = {s for s, k in kinds.items() if k == "U"}
+    assert not undefined & {"tanh", "exp", "sqrt", "fabs", "copysign", "tanhf", "expf"}
+    assert not [s for s, k in kinds.items() if k in "dDbBC"], kinds
+    a = _export(scn, tmp_path, "adaptive-inverse")
+    assert _compile("gcc", a).returncode == 0
+    nm = subprocess.run(["nm", "-u", str(a / "x-gcc.o")], capture_output=True, text=True)
+    assert "tanh" in nm.stdout.split()  # the law needs it, as math.tanh in the kernel
+
+
+# ------------------------------------------------------------------ SIL
+@pytest.fixture(scope="module")
+def built(scn, tmp_path_factory):
+    """Host builds of the required compensators (double) and nn-tracking-sigma (float)."""
+    if shutil.which("gcc") is None:
+        pytest.skip("needs gcc: apt-get install gcc")
+    tmp = tmp_path_factory.mktemp("sil")
+    out = {}
+    for name, real in [(n, "double") for n in REQUIRED] + [("nn-tracking-sigma", "float")]:
+        d = _export(scn, tmp, name, real)
+        out[name, real] = sil.CController(sil.build_shared(d, d / "build", "gcc"), real)
+    return out
+
+
+@pytest.mark.parametrize("name", REQUIRED)
+def test_sil_double_bit_identical_pulse_and_shifted_zone(scn, built, name):
+    """Double: every logged u, y and diagnostic of the C loop equals the compiled Python
+    kernel's bits, on the paper's pulse (nominal) and the sine with the zone shifted."""
+    for cname, ename in (("nominal", "pulse"), ("bias-offset-plus", "sine")):
+        t, ref = scn.experiments[ename].reference(scn.plant.ts)
+        edges = scn.conditions[cname].edges(scn.plant, t)
+        rec = sil.compare_case(built[name, "double"], scn, name, 0, f"{cname}/{ename}", t,
+                               ref, edges, "double")
+        assert rec["bit_identical_u"] and rec["bit_identical_y"] \
+            and rec["bit_identical_diag"], rec
+        assert rec["c_fault"] == rec["python_fault"] == 0
+
+
+def test_sil_detects_one_ulp(scn, tmp_path):
+    """The comparison is sensitive: one unit in the last place of one constant (gamma)
+    makes the u logs differ."""
+    d = _export(scn, tmp_path, "nn-tracking-sigma")
+    src = (d / "nnbc_ctrl.c").read_text()
+    g = _define(src, "NNBC_GAMMA")
+    src = re.sub(r"#define NNBC_GAMMA \S+", f"#define NNBC_GAMMA {np.nextafter(g, 1e9).hex()}",
+                 src)
+    (d / "nnbc_ctrl.c").write_text(src)
+    ctrl = sil.CController(sil.build_shared(d, d / "b", "gcc"), "double")
+    t, ref = scn.experiments["pulse"].reference(scn.plant.ts)
+    rec = sil.compare_case(ctrl, scn, "nn-tracking-sigma", 0, "pulse", t, ref[:30000],
+                           (scn.plant.edges[0], scn.plant.edges[1]), "double")
+    assert not rec["bit_identical_u"] and rec["first_diff_sample"] is not None
+
+
+def test_sil_float_stays_close(scn, built):
+    """Float (binary32 throughout) on the pulse: no fault, the command within 0.05 of the
+    double kernel's, and the integral metrics within the documented 5 %."""
+    t, ref = scn.experiments["pulse"].reference(scn.plant.ts)
+    rec = sil.compare_case(built["nn-tracking-sigma", "float"], scn, "nn-tracking-sigma", 0,
+                           "pulse", t, ref, scn.conditions["nominal"].edges(scn.plant, t),
+                           "float")
+    assert rec["c_fault"] == 0 and rec["c_samples"] == len(ref)
+    assert 0 < rec["max_abs_du"] < 0.05
+    for k in ("iae", "rms_error", "max_abs_error", "rms_command"):
+        assert rec["metrics_rel_diff"][k] <= 0.05, (k, rec["metrics_rel_diff"])
+
+
+@pytest.mark.slow
+def test_verify_c_cli_long_run(scn, tmp_path):
+    """nnbc verify-c on the paper experiments (3 conditions x pulse, sine) and the 60 s
+    pulse train: PASS, report written."""
+    d = _export(scn, tmp_path, "nn-tracking-sigma")
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+    r = subprocess.run([sys.executable, "-m", "nnbc", "verify-c", str(d), "--quiet"],
+                       capture_output=True, text=True, env=env, timeout=900)
+    assert r.returncode == 0, r.stdout + r.stderr
+    rep = json.loads((d / "verification.json").read_text())
+    assert rep["pass"] and len(rep["experiments"]) == 7
+    assert rep["experiments"][-1]["samples"] == 600_000
+    assert all(e["max_abs_du"] == 0.0 for e in rep["experiments"])
+
+
+# ------------------------------------------------------------------ CLI
+def _cli(*args):
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+    return subprocess.run([sys.executable, "-m", "nnbc", *args], capture_output=True,
+                          text=True, env=env, timeout=300)
+
+
+def test_cli_export_and_bad_input(tmp_path):
+    out = tmp_path / "ok"
+    r = _cli("export-c", "paper", "--compensator", "lead-integral-gated", "--real", "float",
+             "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["README.md", "nnbc_ctrl.c",
+                                                     "nnbc_ctrl.h", "nnbc_export.json"]
+    mask = os.umask(0)
+    os.umask(mask)
+    assert (out / "nnbc_ctrl.c").stat().st_mode & 0o777 == 0o666 & ~mask  # the umask's
+    readme = (out / "README.md").read_text()
+    assert "nnbc_ctrl_step" in readme and "Ts = 0.0001 s" in readme
+    for args, what in ((["paper", "--compensator", "oracle-inverse"], "oracle-inverse"),
+                       (["paper", "--compensator", "nope"], "nope"),
+                       (["missing.toml", "--compensator", "constant-bias"], "missing.toml")):
+        bad = tmp_path / "bad"
+        r = _cli("export-c", *args, "--out", str(bad))
+        assert r.returncode == 2 and what in r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+        assert not bad.exists()
+    r = _cli("verify-c", str(tmp_path))
+    assert r.returncode == 2 and "nnbc_export.json" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+# ------------------------------------------------------------------ Cortex-M
+@pytest.mark.skipif(bool(pil.missing_tools()),
+                    reason=f"needs {', '.join(pil.missing_tools())}: {pil.INSTALL}")
+def test_cortex_m_qemu_equals_host(scn, tmp_path):
+    """M7 (double) and M4F (float) under QEMU reproduce the host build bit for bit on a
+    recorded closed-loop sequence; the M7 run equals the Python kernel; NN step under
+    20 kB of code and 2 kB of stack."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import embedded
+    finally:
+        sys.path.pop(0)
+    for target in ("cortex-m7", "cortex-m4f"):
+        r = embedded.run_one(scn, "nn-tracking-sigma", target, 600, tmp_path)
+        assert r["qemu_status"] == "done" and r["qemu_lines"] == 601
+        assert r["qemu_equals_host"] and r["host_equals_sil"], r
+        assert r["code_bytes"] + r["rodata_bytes"] < 20_000
+        assert r["stack_bound_bytes"] < 2048
+        assert r["stack_kinds"] == ["static"]
+        if target == "cortex-m7":
+            assert r["qemu_equals_python_kernel"]
