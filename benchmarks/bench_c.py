@@ -5,7 +5,8 @@
 Per compensator (default: constant-bias, lead-integral-gated, adaptive-inverse,
 nn-tracking-sigma): the C step (``nnbc export-c``, double, built with ``cc -O2
 -ffp-contract=off``) timed in C over ``N`` steps of a recorded closed-loop input
-sequence (``benchmarks/embedded.py``'s short pulse, cycled), median of ``R`` repeats;
+sequence (``benchmarks/embedded.py``'s short pulse, cycled), median of ``R`` repeats,
+also built with ``-O3 -march=native`` (still no contraction: the same bits, checked);
 and the numba closed loop (``nnbc.kernels.loop.closed_loop``: the same controller plus
 the plant, the sensor model and the running metrics) in ns per simulated step, timed as
 ``benchmarks/bench.py`` does (``_loops.time_kernel``).  The numba loop's cost with the
@@ -57,19 +58,29 @@ def main(argv=None) -> int:
             y, *_ = sil.run_loop(ctrl, scn.plant, ref, np.full(n, a), np.full(n, b))
             bd = pil.write_harness(d / "export", d / "build", ref, y, "double")
             pil.build_host(bd)
-            c_ns = [pil.bench_host(bd, args.steps) for _ in range(args.repeats)]
+            # -O3 -march=native: vectorised, still without contraction (same bits)
+            pil.build_host(bd, extra=("-O3", "-march=native"), name="replay_native")
+            same = pil.run_host(bd) == pil.run_host(bd, "replay_native")
+            c_ns, c3_ns = [], []
+            for _ in range(args.repeats):
+                c_ns.append(pil.bench_host(bd, args.steps))
+                c3_ns.append(pil.bench_host(bd, args.steps, "replay_native"))
             k_ns = [v * 1e9 for v in _loops.time_kernel(scn, scn.compensators[name],
                                                           200_000, args.repeats)]
             rows[name] = {"c_step_ns": statistics.median(c_ns), "c_step_ns_min": min(c_ns),
+                          "c_native_step_ns": statistics.median(c3_ns),
+                          "c_native_same_bits": same,
                           "numba_loop_ns": statistics.median(k_ns),
                           "numba_loop_ns_min": min(k_ns), "repeats": args.repeats,
                           "c_steps": args.steps, "numba_steps": 200_000}
     from nnbc.io import atomic_write_text
 
     atomic_write_text(args.out, json.dumps(rows, indent=2) + "\n")
-    print(f"{'compensator':22s} {'C step ns':>10s} {'numba loop ns/step':>19s}")
+    print(f"{'compensator':22s} {'C -O2 ns':>9s} {'C -O3 native ns':>16s} {'same bits':>9s} "
+          f"{'numba loop ns/step':>19s}")
     for name, r in rows.items():
-        print(f"{name:22s} {r['c_step_ns']:10.1f} {r['numba_loop_ns']:19.1f}")
+        print(f"{name:22s} {r['c_step_ns']:9.1f} {r['c_native_step_ns']:16.1f} "
+              f"{str(r['c_native_same_bits']):>9s} {r['numba_loop_ns']:19.1f}")
     print(f"written {args.out}")
     return 0
 

@@ -3,7 +3,8 @@ that must equal the host build (processor-in-the-loop by emulation).
 
     PYTHONPATH=src python benchmarks/embedded.py [--compensator NAME ...] [--samples N]
 
-Per compensator (default: nn-tracking-sigma, constant-bias, lead-integral-gated):
+Per compensator (default: nn-tracking-sigma, constant-bias, lead-integral-gated,
+adaptive-inverse):
 export it for Cortex-M4F (``float``) and Cortex-M7 (``double``); record an input sequence
 (reference, measured position) by closing the loop of the host build with nnbc's plant
 (:mod:`nnbc.export.sil`) on a short pulse (0.5 s); build the replay harness for the host
@@ -30,7 +31,7 @@ try:
 except ImportError:
     sys.path.insert(0, str(HERE.parent / "src"))
 
-DEFAULT = ("nn-tracking-sigma", "constant-bias", "lead-integral-gated")
+DEFAULT = ("nn-tracking-sigma", "constant-bias", "lead-integral-gated", "adaptive-inverse")
 
 
 def short_pulse(ts: float, n: int):
@@ -88,7 +89,7 @@ def run_one(scn, name: str, target: str, n: int, work: Path) -> dict:
                       u_limits=scn.u_limits)
         py_bits = [format(int(v), "016x") for v in py.u.view(np.uint64)]
         rec["qemu_equals_python_kernel"] = qemu[:-1] == py_bits
-    mism = [i for i, (p, q) in enumerate(zip(qemu, host)) if p != q]
+    mism = [i for i, (p, q) in enumerate(zip(qemu, host, strict=False)) if p != q]
     rec["first_mismatch"] = mism[0] if mism else None
     return rec
 

@@ -499,7 +499,7 @@ def _gen_nn(pk: Packed, c: _Consts):
     tau = ("nn1; /* LAW_PAPER: tau_hat = W^T sigma */" if law == knn.LAW_PAPER
            else "x - nn1; /* NN1 models the saturation part: tau_hat = x - W^T sigma */")
     if law == knn.LAW_TRACKING:
-        rf = """    /* learning signal eps = (de_weight de/dt + e) / (1 + (e/e0)^2) (LAW_TRACKING) */
+        rf = """    /* learning signal eps = (de_weight de/dt + e)/(1 + (e/e0)^2), LAW_TRACKING */
     ee = e / NNBC_E0;
     rf = (NNBC_DEW * dedt + e) / (1.0 + ee * ee);"""
     elif law == knn.LAW_SELMIC:
@@ -528,7 +528,8 @@ def _gen_nn(pk: Packed, c: _Consts):
     li = NNBC_K1 * NNBC_T * arf + NNBC_K2 * NNBC_T * arf * wi_norm;"""
         decl_extra = ", slope, wi_norm"
     else:
-        laws = """    /* 6. tuning law of W, eq. (15), forward Euler: nnbc.kernels.nn.nn_step step 6 */
+        laws = """    /* 6. tuning law of W, eq. (15), forward Euler: nnbc.kernels.nn.nn_step
+       step 6 */
     cw = -NNBC_S * E;
     lw = NNBC_K1 * NNBC_S;
     for (j = 0; j < NNBC_N1; ++j) {
@@ -536,7 +537,7 @@ def _gen_nn(pk: Packed, c: _Consts):
     }
 """
         if law == knn.LAW_TRACKING:
-            laws += """    /* tuning law of Wi: normalised gradient on the tracking error with leakage
+            laws += """    /* tuning law of Wi: normalised gradient on the tracking error, leakage
        k2 T |eps| + sigma (LAW_TRACKING), forward Euler */
     ci = NNBC_GAMMA / (nnbc_dot(s->sig_i, s->sig_i, NNBC_N2) + NNBC_MU) * rf;
     li = NNBC_K2 * NNBC_T * arf + NNBC_SIGMA;"""
@@ -772,7 +773,8 @@ typedef struct nnbc_ctrl_state nnbc_ctrl_state;
 struct nnbc_ctrl_state {{
     nnbc_real lead_z;   /* lead controller state (DF-II transposed), lead_step z[0] */
 {fl}
-    nnbc_real diag[2];  /* the kernel's diagnostics of the last sample: {diag_names[0]}, {diag_names[1]} */
+    nnbc_real diag[2];  /* the kernel's diagnostics of the last sample:
+                           {diag_names[0]}, {diag_names[1]} */
     nnbc_real r;        /* lead output of the last sample */
     nnbc_real u;        /* command of the last sample (after the clip) */
     int fault;          /* first fault (NNBC_FAULT_*), latched; 0: none */
@@ -1001,11 +1003,10 @@ stage; comparisons, |x| and negation not counted):
 
 def write_export(files: dict, out_dir) -> list:
     """Write the generated files into ``out_dir`` (each atomically); returns the paths."""
+    import os
     from pathlib import Path
 
     from nnbc.io import atomic_write_text
-
-    import os
 
     out = Path(out_dir)
     mask = os.umask(0)

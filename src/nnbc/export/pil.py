@@ -117,9 +117,12 @@ int main(int argc, char **argv)
         nnbc_real acc = 0;
         nnbc_ctrl_init(&s);
         clock_gettime(CLOCK_MONOTONIC, &t0);
-        for (k = 0; k < n; ++k) {
-            int i = (int)(k % NNBC_IN_N);
-            acc += nnbc_ctrl_step(&s, nnbc_in_ref[i], nnbc_in_y[i]);
+        n = (n + NNBC_IN_N - 1) / NNBC_IN_N * NNBC_IN_N; /* whole passes */
+        for (k = 0; k < n; k += NNBC_IN_N) {
+            int i;
+            for (i = 0; i < NNBC_IN_N; ++i) {
+                acc += nnbc_ctrl_step(&s, nnbc_in_ref[i], nnbc_in_y[i]);
+            }
         }
         clock_gettime(CLOCK_MONOTONIC, &t1);
         sink = acc;
@@ -247,24 +250,26 @@ def write_harness(export_dir, build_dir, ref, y, real: str) -> Path:
     return b
 
 
-def build_host(build_dir, cc: str = "cc") -> Path:
+def build_host(build_dir, cc: str = "cc", extra=(), name: str = "replay_host") -> Path:
+    """The host build of the replay harness (:data:`nnbc.export.sil.HOST_FLAGS` plus
+    ``extra``)."""
     b = Path(build_dir)
     from nnbc.export.sil import HOST_FLAGS
 
-    _run([cc, *HOST_FLAGS, "-I.", "nnbc_ctrl.c", "replay.c", "host_main.c", "-o",
-          "replay_host", "-lm"], cwd=b)
-    return b / "replay_host"
+    _run([cc, *HOST_FLAGS, *extra, "-I.", "nnbc_ctrl.c", "replay.c", "host_main.c", "-o",
+          name, "-lm"], cwd=b)
+    return b / name
 
 
-def run_host(build_dir) -> list:
-    res = subprocess.run([str(Path(build_dir) / "replay_host")], capture_output=True,
+def run_host(build_dir, name: str = "replay_host") -> list:
+    res = subprocess.run([str(Path(build_dir) / name)], capture_output=True,
                          text=True, timeout=300)
     return res.stdout.split()
 
 
-def bench_host(build_dir, steps: int = 2_000_000) -> float:
+def bench_host(build_dir, steps: int = 2_000_000, name: str = "replay_host") -> float:
     """ns per ``nnbc_ctrl_step`` on the host (the harness' timing loop)."""
-    res = _run([str(Path(build_dir) / "replay_host"), str(int(steps))])
+    res = _run([str(Path(build_dir) / name), str(int(steps))])
     return float(res.stdout.strip())
 
 
