@@ -233,6 +233,28 @@ def test_sil_float_stays_close(scn, built):
         assert rec["metrics_rel_diff"][k] <= 0.05, (k, rec["metrics_rel_diff"])
 
 
+@needs_cc
+def test_full_tanh_and_libm_branches_bit_identical(tmp_path):
+    """The kernel's other tanh branches: pre-activations beyond fasttanh.SMALL (full fast
+    tanh, wider init ranges) and ``tanh = "libm"``, through verify() on a scenario built
+    in memory (rebuilt from the document stored in the export)."""
+    from nnbc.studies.scenario import build
+
+    scn2 = build({"name": "wide", "conditions": {"nominal": {}},
+                  "experiments": {"pulse": {"kind": "pulse", "duration": 3.0,
+                                            "pos_start": 0.5, "pos_end": 1.5,
+                                            "neg_start": 2.0, "neg_end": 2.8}},
+                  "compensators": {"nn-tracking-sigma": {"v_range": 0.6, "v0_range": 0.5},
+                                   "nn-selmic-lewis": {"tanh": "libm"}}})
+    for name, mode in (("nn-tracking-sigma", "full"), ("nn-selmic-lewis", "libm")):
+        d = _export(scn2, tmp_path, name, "double", 1)
+        assert json.loads((d / "nnbc_export.json").read_text())["tanh"] == mode
+        rep = sil.verify(d, cc="gcc", long_seconds=0.0)
+        assert rep["pass"] and rep["stale_files"] == [], rep
+        assert [e["experiment"] for e in rep["experiments"]] == ["nominal/pulse"]
+        assert (d / "verification.md").read_text().count("PASS") == 1
+
+
 @pytest.mark.slow
 def test_verify_c_cli_long_run(scn, tmp_path):
     """nnbc verify-c on the paper experiments (3 conditions x pulse, sine) and the 60 s

@@ -653,7 +653,8 @@ def generate(scenario, compensator_name: str, real: str = "double", seed: int = 
         raise ExportError(f"--real: 'double' or 'float', got {real!r}")
     pk = pack_controller(scenario, compensator_name, seed)
     return generate_packed(pk, real, scenario_info={"name": scenario.name,
-                                                   "source": scenario.source})
+                                                   "source": scenario.source,
+                                                   "doc": scenario.doc})
 
 
 def generate_packed(pk: Packed, real: str, scenario_info: dict | None = None) -> dict:

@@ -215,13 +215,18 @@ def compare_case(ctrl, scn, comp_name: str, seed: int, label: str, t, ref, edges
 
 
 def scenario_of(info: dict):
-    """The scenario an export was generated from (``nnbc_export.json``)."""
-    from nnbc.studies.scenario import default, load
+    """The scenario an export was generated from: rebuilt from the scenario document
+    stored in ``nnbc_export.json`` (so a later edit of the file does not change what is
+    verified), relative paths resolved beside the original file."""
+    from nnbc.studies.scenario import build, default
 
-    src = (info.get("scenario") or {}).get("source", "")
-    if not src or src.startswith("<"):
+    scn_info = info.get("scenario") or {}
+    src = scn_info.get("source", "")
+    doc = scn_info.get("doc")
+    if not isinstance(doc, dict):
         return default()
-    return load(src)
+    base = Path(src).parent if src and not src.startswith("<") else None
+    return build(doc, source=src or "<export>", base_dir=base)
 
 
 def cases(scn, long_seconds: float = 60.0, conditions=None):
@@ -302,7 +307,8 @@ def verify(export_dir, report=None, cc: str | None = None, long_seconds: float =
             recs.append(compare_case(ctrl, scn, comp, seed, label, t, ref, edges, real))
         state_size = ctrl.size
     rep = {"export": str(d), "compensator": comp, "seed": seed, "real": real,
-           "scenario": info.get("scenario"), "compiler": find_cc(cc),
+           "scenario": {k: (info.get("scenario") or {}).get(k) for k in ("name", "source")},
+           "compiler": find_cc(cc),
            "flags": HOST_FLAGS, "state_size_bytes": state_size,
            "stale_files": stale, "skipped": skipped, "experiments": recs,
            "pass": bool(recs) and all(r["pass"] for r in recs)}
