@@ -51,6 +51,8 @@ _API = {
     "load_scenario": ("nnbc.studies.scenario", "load"),
     "paper_scenario": ("nnbc.studies.scenario", "default"),
     "run_scenario": ("nnbc.studies.experiments", "run_scenario"),
+    # export
+    "generate_c": ("nnbc.export.c", "generate"),
     # identification
     "identify": ("nnbc.identify.core", "identify"),
     # errors
