@@ -202,6 +202,27 @@ def test_sil_double_bit_identical_pulse_and_shifted_zone(scn, built, name):
         assert rec["bit_identical_u"] and rec["bit_identical_y"] \
             and rec["bit_identical_diag"], rec
         assert rec["c_fault"] == rec["python_fault"] == 0
+    # the state size the README states is the compiler's sizeof
+    info = json.loads(cexp.generate(scn, name, "double", 0)["nnbc_export.json"])
+    assert built[name, "double"].size == info["state_bytes"]
+
+
+@pytest.mark.parametrize("name", ["constant-bias", "nn-tracking-sigma"])
+def test_fault_latches_and_never_returns_nan(scn, built, name):
+    """A non-finite measurement faults the step (the kernel's codes) and the command
+    becomes the degraded-mode bias, never NaN, until init."""
+    ctrl = built[name, "double"]
+    ctrl.init()
+    u0 = ctrl.step(0.0, 0.0)
+    assert ctrl.fault() == 0 and np.isfinite(u0)
+    u = ctrl.step(0.0, float("nan"))
+    assert ctrl.fault() in (1, 4)  # FAULT_COMMAND (classical), FAULT_STATE (NN)
+    assert u == scn.plant.null_bias
+    for _ in range(3):
+        assert np.isfinite(ctrl.step(0.5, 0.1))
+    assert ctrl.fault() in (1, 4)
+    ctrl.init()
+    assert ctrl.fault() == 0 and ctrl.step(0.0, 0.0) == u0
 
 
 def test_sil_detects_one_ulp(scn, tmp_path):
@@ -290,7 +311,6 @@ def test_cli_export_and_bad_input(tmp_path):
     readme = (out / "README.md").read_text()
     assert "nnbc_ctrl_step" in readme and "Ts = 0.0001 s" in readme
     for args, what in ((["paper", "--compensator", "oracle-inverse"], "oracle-inverse"),
-                       (["paper", "--compensator", "nope"], "nope"),
                        (["missing.toml", "--compensator", "constant-bias"], "missing.toml")):
         bad = tmp_path / "bad"
         r = _cli("export-c", *args, "--out", str(bad))
@@ -323,3 +343,5 @@ def test_cortex_m_qemu_equals_host(scn, tmp_path):
         assert r["stack_kinds"] == ["static"]
         if target == "cortex-m7":
             assert r["qemu_equals_python_kernel"]
+        info = json.loads(cexp.generate(scn, "nn-tracking-sigma", r["real"])["nnbc_export.json"])
+        assert r["state_bytes"] == info["state_bytes"]

@@ -714,7 +714,7 @@ def generate_packed(pk: Packed, real: str, scenario_info: dict | None = None) ->
         clip = [clip[0] + "\n" + clip[1].replace("    else if", "    else if", 1)]
     clip_c = ("\n".join(clip) if clip else
               "    /* no command limits in the scenario (plant.u_min/u_max): no clip */")
-    state_bytes_note = "sizeof(nnbc_ctrl_state)"
+    state_bytes_note = state_bytes(fields, real, extra)
     header = _header(pk, real, fields, est, diag_names, scenario_info or {}, extra)
     src = _source(pk, real, c, helpers, decl, body, init, est, clip_c, fabs_name, libm)
     if is_float:
@@ -731,6 +731,7 @@ def generate_packed(pk: Packed, real: str, scenario_info: dict | None = None) ->
         "u_limits": [None if not math.isfinite(v) else v for v in pk.u_limits],
         "libm": libm,
         "flops_per_step": flops_per_step(pk),
+        "state_bytes": state_bytes(fields, real, extra),
         **extra,
     }
     readme = _readme(pk, real, est, diag_names, scenario_info or {}, extra, libm,
@@ -915,6 +916,25 @@ nnbc_real nnbc_ctrl_diag(const nnbc_ctrl_state *s, int i)
 {acc}"""
 
 
+def state_bytes(fields, real: str, extra: dict) -> int:
+    """``sizeof(nnbc_ctrl_state)`` for an ABI with natural alignment and 4-byte ``int``
+    (x86-64, AArch32 EABI: Cortex-M): the common fields around ``fields``."""
+    rs = 8 if real == "double" else 4
+    dims = {"NNBC_N1": extra.get("n1", 0), "NNBC_N2": extra.get("n2", 0)}
+    items = [("r", 1)]
+    for f in fields:
+        m = re.match(r"\s*(nnbc_real|int)\s+\w+(?:\[(\w+)\])?;", f)
+        if m:
+            items.append(("r" if m.group(1) == "nnbc_real" else "i",
+                          dims.get(m.group(2), 1) if m.group(2) else 1))
+    items += [("r", 2), ("r", 1), ("r", 1), ("i", 1)]
+    off = 0
+    for kind, n in items:
+        size = rs if kind == "r" else 4
+        off = (off + size - 1) // size * size + size * n
+    return (off + rs - 1) // rs * rs
+
+
 def _readme(pk, real, est, diag_names, scn, extra, libm, flops, state_note) -> str:
     acc = "\n".join(f"- `nnbc_real nnbc_ctrl_{name}(const nnbc_ctrl_state *s)`: {what}"
                     for name, what, _ in est)
@@ -942,9 +962,9 @@ u = nnbc_ctrl_step(&st, ref, y_meas);  /* once per sample */
 ```
 
 - `typedef {real} nnbc_real;` every argument, state and constant is `{real}`.
-- `size_t nnbc_ctrl_state_size(void)`: `sizeof(nnbc_ctrl_state)`, the whole state
-  (print it on your target: it depends on the ABI; on x86-64 and Cortex-M it is the sum
-  of the fields, see the struct in the header).
+- `size_t nnbc_ctrl_state_size(void)`: `sizeof(nnbc_ctrl_state)`, the whole state:
+  {state_note} bytes on x86-64 and Cortex-M (natural alignment, 4-byte `int`; other ABIs
+  may pad differently: the function tells).
 - `nnbc_real nnbc_ctrl_step(nnbc_ctrl_state *s, nnbc_real ref, nnbc_real y_meas)`:
   `ref` the position reference, `y_meas` the measured (LVDT) position of this sample,
   both in the plant's output units; returns the EHSV command `u`.
