@@ -270,7 +270,11 @@ def test_full_tanh_and_libm_branches_bit_identical(tmp_path):
     for name, mode in (("nn-tracking-sigma", "full"), ("nn-selmic-lewis", "libm")):
         d = _export(scn2, tmp_path, name, "double", 1)
         assert json.loads((d / "nnbc_export.json").read_text())["tanh"] == mode
-        rep = sil.verify(d, cc="gcc", long_seconds=0.0)
+        from nnbc.cli.export import export_scenario
+
+        rebuilt = export_scenario(sil.read_info(d))
+        assert rebuilt.compensators[name] == scn2.compensators[name]
+        rep = sil.verify(d, rebuilt, cc="gcc", long_seconds=0.0)
         assert rep["pass"] and rep["stale_files"] == [], rep
         assert [e["experiment"] for e in rep["experiments"]] == ["nominal/pulse"]
         assert (d / "verification.md").read_text().count("PASS") == 1

@@ -34,12 +34,28 @@ def cmd_export_c(args) -> int:
     return 0
 
 
+def export_scenario(info: dict):
+    """The scenario an export was generated from, rebuilt from the scenario document
+    stored in its ``nnbc_export.json`` (a later edit of the file does not change what is
+    verified; relative paths resolve beside the original file)."""
+    from nnbc.studies.scenario import build, default
+
+    scn_info = info.get("scenario") or {}
+    src = scn_info.get("source", "") or ""
+    doc = scn_info.get("doc")
+    if not isinstance(doc, dict):
+        return default()
+    base = Path(src).parent if src and not src.startswith("<") else None
+    return build(doc, source=src or "<export>", base_dir=base)
+
+
 def cmd_verify_c(args) -> int:
-    from nnbc.export.sil import verify
+    from nnbc.export.sil import read_info, verify
 
     if not (args.long >= 0):
         raise ValueError(f"--long: must be >= 0 seconds, got {args.long}")
-    rep = verify(args.dir, report=args.report, cc=args.cc, long_seconds=args.long,
+    scn = export_scenario(read_info(args.dir))
+    rep = verify(args.dir, scn, report=args.report, cc=args.cc, long_seconds=args.long,
                  conditions=args.condition, progress=not args.quiet)
     for r in rep["experiments"]:
         print(f"  {r['experiment']:32s} max|du| = {r['max_abs_du']:.3g}  "

@@ -3,6 +3,7 @@ verification against the compiled Python kernels (``nnbc verify-c``).
 
 :mod:`nnbc.export.c` generates the C99 library (:func:`nnbc.export.c.generate`),
 :mod:`nnbc.export.sil` compiles it with the host compiler and closes the loop with
-nnbc's plant.  Layer: the same as :mod:`nnbc.studies` (imports model, compensators, sim,
-studies.scenario).  See docs/embedded.md.
+nnbc's plant; :mod:`nnbc.export.pil` builds it for Cortex-M and runs it under QEMU.
+Layer: beside :mod:`nnbc.studies` (imports kernels, compensators, sim and the top-level
+utilities only; a scenario object is passed in).  See docs/embedded.md.
 """

@@ -214,19 +214,24 @@ def compare_case(ctrl, scn, comp_name: str, seed: int, label: str, t, ref, edges
     return rec
 
 
-def scenario_of(info: dict):
-    """The scenario an export was generated from: rebuilt from the scenario document
-    stored in ``nnbc_export.json`` (so a later edit of the file does not change what is
-    verified), relative paths resolved beside the original file."""
-    from nnbc.studies.scenario import build, default
-
-    scn_info = info.get("scenario") or {}
-    src = scn_info.get("source", "")
-    doc = scn_info.get("doc")
-    if not isinstance(doc, dict):
-        return default()
-    base = Path(src).parent if src and not src.startswith("<") else None
-    return build(doc, source=src or "<export>", base_dir=base)
+def read_info(export_dir) -> dict:
+    """``nnbc_export.json`` of an export folder, checked."""
+    info_path = Path(export_dir) / "nnbc_export.json"
+    try:
+        info = json.loads(info_path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise VerifyError(f"{info_path}: cannot read ({exc.strerror}); not an "
+                          "nnbc export-c folder") from None
+    except json.JSONDecodeError as exc:
+        raise VerifyError(f"{info_path}: malformed JSON ({exc.msg})") from None
+    if not isinstance(info, dict):
+        raise VerifyError(f"{info_path}: expected a JSON object")
+    for key in ("compensator", "seed", "real", "scenario"):
+        if key not in info:
+            raise VerifyError(f"{info_path}: {key}: missing")
+    if info["real"] not in ("double", "float"):
+        raise VerifyError(f"{info_path}: real: 'double' or 'float', got {info['real']!r}")
+    return info
 
 
 def cases(scn, long_seconds: float = 60.0, conditions=None):
@@ -259,31 +264,22 @@ def cases(scn, long_seconds: float = 60.0, conditions=None):
     return out, skipped
 
 
-def verify(export_dir, report=None, cc: str | None = None, long_seconds: float = 60.0,
-           conditions=None, progress: bool = False) -> dict:
-    """Verify the export in ``export_dir`` (software in the loop) and write the report
-    (``report``: a path, default ``export_dir/verification.md`` and ``.json``).
+def verify(export_dir, scenario, report=None, cc: str | None = None,
+           long_seconds: float = 60.0, conditions=None, progress: bool = False) -> dict:
+    """Verify the export in ``export_dir`` (software in the loop) against ``scenario``
+    (the one it was generated from: ``nnbc verify-c`` rebuilds it from the document
+    stored in ``nnbc_export.json``) and write the report (``report``: a path, default
+    ``export_dir/verification.md``, and the same name with ``.json``).
 
     Returns the report as a dict; ``report["pass"]`` says whether every experiment
     met the target (double: bit-identical ``u``, ``y`` and diagnostics in every logged
     sample; float: no fault and the metrics in :data:`FLOAT_METRICS` within
     :data:`FLOAT_REL_BOUND` of the Python kernel's)."""
     d = Path(export_dir)
+    info = read_info(d)
     info_path = d / "nnbc_export.json"
-    try:
-        info = json.loads(info_path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise VerifyError(f"{info_path}: cannot read ({exc.strerror}); not an "
-                          "nnbc export-c folder") from None
-    except json.JSONDecodeError as exc:
-        raise VerifyError(f"{info_path}: malformed JSON ({exc.msg})") from None
-    for key in ("compensator", "seed", "real"):
-        if key not in info:
-            raise VerifyError(f"{info_path}: {key}: missing")
     real, comp, seed = info["real"], info["compensator"], int(info["seed"])
-    if real not in ("double", "float"):
-        raise VerifyError(f"{info_path}: real: 'double' or 'float', got {real!r}")
-    scn = scenario_of(info)
+    scn = scenario
     if comp not in scn.compensators:
         raise VerifyError(f"{info_path}: compensator: {comp!r} not in the scenario")
     if conditions is not None:
