@@ -280,6 +280,25 @@ def test_full_tanh_and_libm_branches_bit_identical(tmp_path):
         assert (d / "verification.md").read_text().count("PASS") == 1
 
 
+@needs_cc
+def test_command_limits_bit_identical(tmp_path):
+    """With plant.u_min/u_max the exported clip is the kernel's: the limits are hit
+    (hundreds of samples) and u stays bit-identical."""
+    from nnbc.studies.scenario import build
+
+    scn3 = build({"plant": {"u_min": -1.5, "u_max": 2.5}})
+    d = _export(scn3, tmp_path, "nn-tracking-sigma")
+    assert "NNBC_U_MIN" in (d / "nnbc_ctrl.c").read_text()
+    ctrl = sil.CController(sil.build_shared(d, d / "b", "gcc"), "double")
+    t, ref = scn3.experiments["pulse"].reference(scn3.plant.ts)
+    y, u, _, _, fault, k = sil.run_loop(ctrl, scn3.plant, ref, np.full(len(ref), 0.6447),
+                                        np.full(len(ref), 0.7445))
+    assert fault == 0 and np.sum(u == -1.5) > 100 and np.sum(u == 2.5) > 100
+    rec = sil.compare_case(ctrl, scn3, "nn-tracking-sigma", 0, "pulse", t, ref,
+                           scn3.plant.edges, "double")
+    assert rec["bit_identical_u"] and rec["bit_identical_y"], rec
+
+
 @pytest.mark.slow
 def test_verify_c_cli_long_run(scn, tmp_path):
     """nnbc verify-c on the paper experiments (3 conditions x pulse, sine) and the 60 s
