@@ -170,19 +170,22 @@ def _dot_flops(n: int) -> int:
 
 
 def flops_per_step(pk: Packed) -> dict:
-    """Floating-point operations (+ - * / sqrt; not comparisons, abs, negation) of one
-    controller step, counted on the generated code stage by stage (no fault branch).
-    ``tanh`` calls of the libm (adaptive-inverse, ``tanh = "libm"``) count as one."""
-    lead = 1 + 2 + 3  # e = ref - y (1); r = b0 e + z (2); z = b1 e - a1 r (3)
-    clip = 0
-    stages = {"error + lead": lead}
+    """Floating-point operations (+ - * / sqrt; not comparisons, abs, negation, nor
+    products of two constants, which the compiler folds) of one controller step, counted
+    on the generated code stage by stage (no fault branch, no degraded mode).  ``tanh``
+    calls of the libm (adaptive-inverse, ``tanh = "libm"``) count as one."""
+    # e = ref - y (1); r = b0 e + z (2); z = b1 e - a1 r (3)
+    stages = {"error + lead": 6}
     if pk.kind == KIND_CONSTANT_BIAS:
-        stages["compensator"] = 1 + 1
+        stages["compensator"] = 1 + 1  # u = r + bias; diag u - r
     elif pk.kind == KIND_LEAD_INTEGRAL:
-        gate = 3 if pk.p[3] > 0.0 else 0
+        gate = 4 if pk.p[3] > 0.0 else 0  # q = e/e0; g = 1/(1 + q q)
+        # I = s + wi g (r + r_prev) (4); u = r + bias + I (2); diag u - r (1)
         stages["compensator"] = gate + 4 + 2 + 1
     elif pk.kind == KIND_ADAPTIVE:
-        stages["compensator"] = 2 + 2 + 4 + 8 + 2 * 4 + 1
+        # rho = tanh(r/delta) (2); phi_r (2); phi_l (1); u (4); ee, rr (2);
+        # en (6); a_hat, b_hat updates (3 + 3); diag u - r (1)
+        stages["compensator"] = 2 + 2 + 1 + 4 + 2 + 6 + 3 + 3 + 1
     else:
         p = pk.p
         n1, n2 = int(p[knn.P_N1]), int(p[knn.P_N2])
@@ -190,28 +193,26 @@ def flops_per_step(pk: Packed) -> dict:
         fast = p[knn.P_TANH] == 0.0
         small = p[knn.P_SMALL] != 0.0
         th = _tanh_flops(small) if fast else 1
-        st = {}
-        st["de/dt"] = 2 + 3
-        st["NN2 input (12)"] = (1 if p[knn.P_SELF] != 0.0 else 0) + 4
-        st["NN2 forward (11)"] = n2 * (4 + th) + _dot_flops(n2)
-        st["command (14)"] = 2
-        st["NN1 forward (9)"] = (1 if p[knn.P_IN1] == 0.0 else 0) + 2 + n1 * (2 + th) \
-            + _dot_flops(n1) + (0 if law == knn.LAW_PAPER else 1) + 1
-        st["learning signal"] = 5 if law == knn.LAW_TRACKING else 2
+        stages["de/dt"] = 2 + 3
+        stages["NN2 input (12)"] = (1 if p[knn.P_SELF] != 0.0 else 0) + 2 + 2
+        stages["NN2 forward (11)"] = n2 * (4 + th) + _dot_flops(n2)
+        stages["command (14)"] = 2
+        # x (1 if deviation); scale, x_n (2); layer; dot; tau_hat (1 unless paper)
+        stages["NN1 forward (9)"] = ((1 if p[knn.P_IN1] == 0.0 else 0) + 2 + n1 * (2 + th)
+                                     + _dot_flops(n1) + (0 if law == knn.LAW_PAPER else 1))
         if law == knn.LAW_SELMIC:
-            st["tuning laws (15)-(16)"] = (n1 * 5 + 1) + (_dot_flops(n2) + 1) + 4 + 2 \
-                + n1 * 8 + 2 + 6 + n2 * 5
+            stages["learning signal"] = 2  # rf = de/dt + Lambda e
+            # slope (5 n1 + 1); |Wi| (dot + sqrt); cw (3); lw (2); W (8 n1); ci (2);
+            # li (6); Wi (5 n2)
+            stages["tuning laws"] = (n1 * 5 + 1) + (_dot_flops(n2) + 1) + 3 + 2 + n1 * 8 \
+                + 2 + 6 + n2 * 5
         else:
-            upd = 2 + n1 * 5
-            if law == knn.LAW_TRACKING:
-                upd += _dot_flops(n2) + 3 + 3
-            else:
-                upd += 2
-            upd += n2 * 5
-            st["tuning laws (15)-(16)"] = upd
-        st["bounds check"] = _dot_flops(n1) + _dot_flops(n2) + 1 + 1
-        stages.update(st)
-    stages["clip"] = clip
+            # E = r - tau_hat (1); LAW_TRACKING: ee (1), rf (5)
+            stages["learning signal"] = 1 + (6 if law == knn.LAW_TRACKING else 0)
+            upd = 2 + n1 * 5  # cw, lw; W
+            upd += (_dot_flops(n2) + 3 + 3) if law == knn.LAW_TRACKING else 2  # ci, li
+            stages["tuning laws (15)-(16)"] = upd + n2 * 5  # Wi
+        stages["norms + diag"] = _dot_flops(n1) + _dot_flops(n2) + 1
     stages["total"] = sum(stages.values())
     return stages
 
