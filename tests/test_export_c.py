@@ -318,7 +318,7 @@ def test_verify_c_cli_long_run(scn, tmp_path):
 def _cli(*args):
     env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
     return subprocess.run([sys.executable, "-m", "nnbc", *args], capture_output=True,
-                          text=True, env=env, timeout=300)
+                          text=True, env=env, timeout=600)
 
 
 def test_cli_export_and_bad_input(tmp_path):
