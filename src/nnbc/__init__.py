@@ -52,6 +52,8 @@ _API = {
     "paper_scenario": ("nnbc.studies.scenario", "default"),
     "run_scenario": ("nnbc.studies.experiments", "run_scenario"),
     "run_heldout": ("nnbc.studies.heldout", "run_suite"),
+    # export
+    "generate_c": ("nnbc.export.c", "generate"),
     # identification
     "identify": ("nnbc.identify.core", "identify"),
     # errors
