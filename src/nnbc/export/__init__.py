@@ -1,0 +1,1 @@
+"""Exports of nnbc's models and controllers to other tools (C code, FMI units)."""
