@@ -6,7 +6,7 @@ platform; see docs/fmu.md.
 
 from __future__ import annotations
 
-__all__ = ["export_plant_fmu"]
+__all__ = ["export_fmu", "export_plant_fmu"]
 
 
 def export_plant_fmu(model, path, binary: bool = True, cc: str | None = None,
@@ -38,3 +38,49 @@ def export_plant_fmu(model, path, binary: bool = True, cc: str | None = None,
 
     return build_fmu(plant_spec(model, stop_time=stop_time, units=units), path,
                      binary=binary, cc=cc)
+
+
+def export_fmu(kind: str, model, path, scenario=None, compensator: str | None = None,
+               identifier: str | None = None, binary: bool = True, cc: str | None = None,
+               stop_time: float = 8.0, units=(None, None)) -> dict:
+    """Write the FMU of ``kind`` (``"plant"``, ``"controller"`` or ``"loop"``).
+
+    Parameters
+    ----------
+    kind : str
+    model : HWModel
+        The plant model (for ``"plant"`` and ``"loop"``).
+    path : str or Path
+        The ``.fmu`` file.
+    scenario : Scenario, optional
+        Lead design and compensators for ``"controller"`` and ``"loop"`` (default: the
+        paper scenario).
+    compensator : str, optional
+        Name of the scenario's compensator (default ``"constant-bias"``).
+    identifier : str, optional
+        ``modelIdentifier`` (default ``nnbc_<kind>``).
+    binary, cc, stop_time, units
+        As :func:`export_plant_fmu`.
+
+    Returns
+    -------
+    dict
+        Build information, plus ``variables`` (names in value-reference order).
+    """
+    from nnbc.export.fmu.fmi2 import build_fmu
+
+    identifier = identifier or f"nnbc_{kind}"
+    if kind == "plant":
+        from nnbc.export.fmu.plant import plant_spec
+
+        spec = plant_spec(model, identifier=identifier, stop_time=stop_time, units=units)
+    elif kind in ("controller", "loop"):
+        from nnbc.export.fmu.control import control_spec
+
+        spec = control_spec(kind, model, scenario, compensator, identifier=identifier,
+                            stop_time=stop_time, units=units)
+    else:
+        raise ValueError(f"export-fmu: unknown kind {kind!r} (plant, controller, loop)")
+    info = build_fmu(spec, path, binary=binary, cc=cc)
+    info["variables"] = [v.name for v in spec.variables]
+    return info
