@@ -188,11 +188,14 @@ double nnbc_plant_y(const nnbc_plant_t *p);
         "/* linear block, coefficients of z^-k normalised by den[0] (HWModel.pack) */",
         _array("NUM", num),
         _array("DEN", den),
-        "/* input nonlinearity parameters, output nonlinearity parameters */",
-        _array("IN_PAR", in_par),
-        _array("OUT_PAR", out_par),
-        "",
     ]
+    if model.input_nl in ("saturation", "pwl", "poly"):
+        parts.append("/* input nonlinearity parameters (HWModel.input_params) */")
+        parts.append(_array("IN_PAR", in_par))
+    if model.output_nl in ("poly", "pwl"):
+        parts.append("/* output nonlinearity parameters (HWModel.output_params) */")
+        parts.append(_array("OUT_PAR", out_par))
+    parts.append("")
     if "horner" in need:
         parts.append(_HORNER)
     if "pwl" in need:

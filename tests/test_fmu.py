@@ -1,0 +1,380 @@
+"""FMI 2.0 co-simulation FMUs (src/nnbc/export/fmu/, nnbc export-fmu).
+
+The FMUs are checked with fmpy (an independent FMI master: its XML-schema validation and
+its simulation loop) and compiled by the system C compiler.  Needs ``pip install fmpy``
+(the ``test`` extra) and a C compiler (``apt-get install gcc``).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+import numpy as np
+import pytest
+
+from nnbc.model.plant import HWModel, load_model, paper_model, save_model, simulate_open_loop
+
+fmpy = pytest.importorskip("fmpy", reason="fmpy not installed: pip install fmpy")
+from fmpy.fmi2 import FMU2Slave  # noqa: E402
+from fmpy.validation import validate_fmu  # noqa: E402
+
+import shutil  # noqa: E402
+
+if shutil.which(os.environ.get("CC", "cc")) is None:
+    pytest.skip("no C compiler: apt-get install gcc", allow_module_level=True)
+
+REPO = Path(__file__).resolve().parents[1]
+SRC = REPO / "src"
+TS = 1e-4
+
+
+def _cli(*args, cwd=None):
+    env = {**os.environ, "PYTHONPATH": str(SRC)}
+    return subprocess.run([sys.executable, "-m", "nnbc", *args], capture_output=True,
+                          text=True, env=env, cwd=cwd)
+
+
+def _export(model, path, **kw):
+    from nnbc.export.fmu import export_plant_fmu
+
+    export_plant_fmu(model, path, **kw)
+    return str(path)
+
+
+def _command(n, seed=1, centre=0.6946):
+    """A recorded command: slow sine through the dead zone, steps and noise."""
+    rng = np.random.default_rng(seed)
+    k = np.arange(n)
+    u = centre + 0.25 * np.sin(2 * np.pi * k * TS * 3.0) + 0.03 * rng.standard_normal(n)
+    u[n // 3: n // 2] += 0.4
+    return u
+
+
+def _signals(t, **cols):
+    dtype = [("time", np.float64)] + [(c, np.float64) for c in cols]
+    sig = np.zeros(t.size, dtype=dtype)
+    sig["time"] = t
+    for c, v in cols.items():
+        sig[c] = v
+    return sig
+
+
+def _run_fmpy(path, u, **extra):
+    t = np.arange(u.size) * TS
+    res = fmpy.simulate_fmu(path, input=_signals(t, u=u, **extra), output=["y"],
+                            output_interval=TS, stop_time=t[-1])
+    assert res["time"].size == u.size
+    np.testing.assert_allclose(res["time"], t, rtol=0, atol=1e-12)
+    return res["y"]
+
+
+def _md(path) -> ET.Element:
+    with zipfile.ZipFile(path) as zf:
+        return ET.fromstring(zf.read("modelDescription.xml"))
+
+
+@pytest.fixture(scope="module")
+def paper_fmu(tmp_path_factory):
+    return _export(paper_model(), tmp_path_factory.mktemp("fmu") / "plant.fmu")
+
+
+# ======================================================================= plant FMU
+def test_plant_fmu_validates_and_declares_the_interface(paper_fmu):
+    assert validate_fmu(paper_fmu) == []
+    md = fmpy.read_model_description(paper_fmu, validate=True)
+    assert md.fmiVersion == "2.0"
+    assert md.coSimulation is not None and md.modelExchange is None
+    assert float(md.defaultExperiment.stepSize) == TS
+    v = {x.name: x for x in md.modelVariables}
+    assert (v["u"].causality, v["y"].causality) == ("input", "output")
+    for e, val in (("a", 0.6447), ("b", 0.7445)):
+        assert (v[e].causality, v[e].variability) == ("parameter", "tunable")
+        assert float(v[e].start) == val
+    assert all(x.description for x in md.modelVariables)
+    # strictly proper: y depends on no input at the same communication point
+    assert [u.dependencies for u in md.outputs] == [[]]
+    root = _md(paper_fmu)
+    files = [f.get("name") for f in root.iter("File")]
+    with zipfile.ZipFile(paper_fmu) as zf:
+        names = set(zf.namelist())
+    assert {f"sources/{f}" for f in files} <= names
+    assert "binaries/linux64/nnbc_plant.so" in names
+    assert {"sources/fmi2Functions.h", "sources/nnbc_plant.c",
+            "documentation/licenses/LICENSE-FMI.txt"} <= names
+
+
+def test_plant_fmu_equals_simulate_open_loop_bit_for_bit(paper_fmu):
+    m = paper_model()
+    u = _command(20000)
+    y_ref, _, _, _ = simulate_open_loop(m, u)
+    y = _run_fmpy(paper_fmu, u)
+    assert np.array_equal(y, y_ref)
+    # the command crossed the zone: the output moved (not a constant comparison)
+    assert np.ptp(y_ref) > 1e-3
+
+
+def test_plant_fmu_time_varying_edges(paper_fmu):
+    """a, b set per sample (tunable) act on that sample as simulate_open_loop's arrays."""
+    m = paper_model()
+    n = 12000
+    u = _command(n, seed=2)
+    a = 0.6447 + 0.05 * np.sin(np.arange(n) * TS * 7.0)
+    b = a + 0.0998 + 0.02 * np.cos(np.arange(n) * TS * 5.0)
+    y_ref, _, _, _ = simulate_open_loop(m, u, a=a, b=b)
+    y = _run_fmpy(paper_fmu, u, a=a, b=b)
+    assert np.array_equal(y, y_ref)
+    y_nominal, _, _, _ = simulate_open_loop(m, u)
+    assert not np.array_equal(y_ref, y_nominal)
+
+
+OTHER_MODELS = {
+    "printed": paper_model("printed"),
+    "saturation-pwl-out": HWModel(input_nl="saturation", input_params=(-0.5, 0.9),
+                                  output_nl="pwl",
+                                  output_params=(-50.0, 0.0, 80.0, -0.03, 0.01, 0.07)),
+    "poly-in-none-out": HWModel(num=(0.0, 0.02, 0.01), den=(1.0, -1.2, 0.35),
+                                input_nl="poly", input_params=(0.3, 1.0, 0.0),
+                                output_nl="none", output_params=()),
+    "pwl-in": HWModel(num=(0.0, 0.0, 0.5), den=(2.0, -1.6, 0.5), input_nl="pwl",
+                      input_params=(0.0, 0.6, 0.8, 1.4, -0.6, 0.0, 0.0, 0.6),
+                      output_nl="poly", output_params=(0.01, 1.0, 0.0)),
+}
+
+
+@pytest.mark.parametrize("name", sorted(OTHER_MODELS))
+def test_plant_fmu_other_structures_bit_for_bit(tmp_path, name):
+    m = OTHER_MODELS[name]
+    path = _export(m, tmp_path / f"{name}.fmu")
+    assert validate_fmu(path) == []
+    u = _command(6000, seed=3)
+    y_ref, _, _, _ = simulate_open_loop(m, u)
+    assert np.all(np.isfinite(y_ref)) and np.ptp(y_ref) > 0
+    assert np.array_equal(_run_fmpy(path, u), y_ref)
+
+
+def test_feedthrough_model_declares_dependency_and_follows_the_input(tmp_path):
+    """num[0] != 0 (nk = 0): y depends on the command of the same sample."""
+    m = HWModel(num=(0.3, 0.1), den=(1.0, -0.5), input_nl="deadzone",
+                input_params=(-0.1, 0.1), output_nl="poly", output_params=(0.5, 1.0, 0.0))
+    path = _export(m, tmp_path / "ft.fmu")
+    assert validate_fmu(path) == []
+    md = fmpy.read_model_description(path)
+    u_index = [x.name for x in md.modelVariables].index("u")
+    assert [d for d in md.outputs[0].dependencies] == [md.modelVariables[u_index]]
+    u = _command(3000, seed=4, centre=0.0)
+    y_ref, _, _, _ = simulate_open_loop(m, u)
+    y = _drive_low_level(path, md, u)
+    assert np.array_equal(y, y_ref)
+
+
+def _drive_low_level(path, md, u):
+    """Master loop: set u[k], read y[k], step (the order a feedthrough output needs)."""
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    unzipped = fmpy.extract(path)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="t")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    y = np.empty(u.size)
+    for k in range(u.size):
+        fmu.setReal([vr["u"]], [u[k]])
+        y[k] = fmu.getReal([vr["y"]])[0]
+        fmu.doStep(currentCommunicationPoint=k * TS, communicationStepSize=TS)
+    fmu.terminate()
+    fmu.freeInstance()
+    shutil.rmtree(unzipped, ignore_errors=True)
+    return y
+
+
+def test_plant_fmu_multi_sample_steps_and_state_restore(paper_fmu):
+    """A communication step of 10 Ts = 10 samples with the input held; an FMU state
+    saved and restored (serialised) replays the same samples."""
+    m = paper_model()
+    md = fmpy.read_model_description(paper_fmu)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    unzipped = fmpy.extract(paper_fmu)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
+                    modelIdentifier="nnbc_plant", instanceName="t")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    blocks = 300
+    ub = _command(blocks, seed=5)
+    y = []
+    for j in range(blocks):
+        if j == 150:
+            state = fmu.serializeFMUstate(fmu.getFMUstate())
+        fmu.setReal([vr["u"]], [ub[j]])
+        fmu.doStep(currentCommunicationPoint=j * 10 * TS, communicationStepSize=10 * TS)
+        y.append(fmu.getReal([vr["y"]])[0])
+    fmu.setFMUstate(fmu.deSerializeFMUstate(state))
+    y2 = []
+    for j in range(150, blocks):
+        fmu.setReal([vr["u"]], [ub[j]])
+        fmu.doStep(currentCommunicationPoint=j * 10 * TS, communicationStepSize=10 * TS)
+        y2.append(fmu.getReal([vr["y"]])[0])
+    # a step that is not a whole number of samples is refused
+    with pytest.raises(Exception, match=r"fmi2DoStep failed with status 3 \(error\)"):
+        fmu.doStep(currentCommunicationPoint=blocks * 10 * TS, communicationStepSize=0.5 * TS)
+    fmu.freeInstance()
+    shutil.rmtree(unzipped, ignore_errors=True)
+    y_ref, _, _, _ = simulate_open_loop(m, np.repeat(ub, 10))
+    assert np.array_equal(np.array(y[:-1]), y_ref[10::10])
+    assert np.array_equal(np.array(y2), np.array(y[150:]))
+
+
+def _one_step_error(path, setter):
+    md = fmpy.read_model_description(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    unzipped = fmpy.extract(path)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="t")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    try:
+        setter(fmu, vr)
+        fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=5 * TS)
+    finally:
+        fmu.freeInstance()
+        shutil.rmtree(unzipped, ignore_errors=True)
+
+
+@pytest.mark.parametrize("case", ["nan-input", "inf-edge", "edges-crossed", "overflow",
+                                  "set-output"])
+def test_plant_fmu_refuses_bad_values(paper_fmu, case, capfd):
+    setters = {
+        "nan-input": lambda f, vr: f.setReal([vr["u"]], [float("nan")]),
+        "inf-edge": lambda f, vr: f.setReal([vr["a"]], [float("inf")]),
+        "edges-crossed": lambda f, vr: f.setReal([vr["a"], vr["b"]], [0.8, 0.7]),
+        # a finite command whose position overflows: the step fails, no inf output
+        "overflow": lambda f, vr: f.setReal([vr["u"]], [1e200]),
+        "set-output": lambda f, vr: f.setReal([vr["y"]], [1.0]),
+    }
+    logged = {"nan-input": "non-finite value for u", "inf-edge": "non-finite value for a",
+              "edges-crossed": "a < b", "overflow": "non-finite plant output",
+              "set-output": "y cannot be set"}
+    with pytest.raises(Exception, match=r"failed with status 3 \(error\)"):
+        _one_step_error(paper_fmu, setters[case])
+    out = capfd.readouterr()
+    assert logged[case] in out.out + out.err
+
+
+def test_export_is_deterministic_and_source_matches_model(tmp_path):
+    p1 = _export(paper_model(), tmp_path / "a.fmu")
+    p2 = _export(paper_model(), tmp_path / "b.fmu")
+    assert Path(p1).read_bytes() == Path(p2).read_bytes()
+    with zipfile.ZipFile(p1) as zf:
+        c = zf.read("sources/nnbc_plant.c").decode()
+    # the paper's coefficients of eqs. (2)-(3), as printed, appear in the C
+    for v in ("-1.0104", "-0.9678", "0.9782", "-0.9854", "6.4162e-08", "0.00070066",
+              "0.0115"):
+        assert re.search(rf"(?<![\d.]){re.escape(v)}(?![\d])", c), v
+    assert oct(Path(p1).stat().st_mode & 0o777) == oct(0o666 & ~_umask())
+
+
+def _umask():
+    m = os.umask(0)
+    os.umask(m)
+    return m
+
+
+def test_source_fmu_compiles_warning_free_and_is_complete(tmp_path):
+    """The sources listed in the source FMU compile on their own (-Werror -pedantic)."""
+    path = _export(paper_model(), tmp_path / "src.fmu", binary=False)
+    assert validate_fmu(path) == []
+    with zipfile.ZipFile(path) as zf:
+        assert not any(n.startswith("binaries/") for n in zf.namelist())
+        zf.extractall(tmp_path / "x")
+    files = [f.get("name") for f in _md(path).iter("File")]
+    src = tmp_path / "x" / "sources"
+    lib = tmp_path / "lib.so"
+    cmd = [os.environ.get("CC", "cc"), "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror",
+           "-shared", "-fPIC", "-O2", "-ffp-contract=off", "-o", str(lib),
+           *(str(src / f) for f in files), "-lm"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    nm = subprocess.run(["nm", "-D", "--defined-only", str(lib)], capture_output=True,
+                        text=True)
+    if nm.returncode == 0:
+        for fn in ("fmi2Instantiate", "fmi2DoStep", "fmi2GetReal", "fmi2SetReal"):
+            assert fn in nm.stdout
+
+
+# ===================================================================== command line
+def test_cli_identified_model_end_to_end(tmp_path):
+    """identify -> model file -> nnbc export-fmu -> fmpy: the FMU reproduces the
+    identified model bit for bit and the data it was identified from."""
+    from nnbc.identify import core as ident
+
+    truth = paper_model()
+    ref = ident.random_pulse_train(12000, TS, seed=1, hold=(0.1, 0.3))
+    u, y, _ = ident.closed_loop_data(truth, ref)
+    res = ident.identify(u, y, TS, orders=(2, 3, 3), input_nl="deadzone", output_nl="poly2",
+                         split=0.7, n_starts=1, integrator=True)
+    model_file = tmp_path / "model.toml"
+    # the [fit] table as nnbc identify writes it (flat values)
+    fit = {k: v for k, v in res.summary().items()
+           if v is not None and not isinstance(v, (list, dict))}
+    save_model(res.model, model_file, extra={"fit": fit})
+    out = tmp_path / "identified.fmu"
+    proc = _cli("export-fmu", "plant", str(model_file), "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    assert "u, y, a, b, Ts" in proc.stdout
+    assert validate_fmu(str(out)) == []
+    model = load_model(model_file)
+    y_model, _, _, _ = simulate_open_loop(model, u)
+    y_fmu = _run_fmpy(str(out), u)
+    assert np.array_equal(y_fmu, y_model)
+    assert ident.fit_percent(y, y_fmu) > 99.0
+    v = {x.name: x for x in fmpy.read_model_description(str(out)).modelVariables}
+    assert (float(v["a"].start), float(v["b"].start)) == model.edges
+
+
+def test_cli_scenario_source_and_units(tmp_path):
+    out = tmp_path / "p.fmu"
+    proc = _cli("export-fmu", "plant", str(REPO / "scenarios" / "paper.toml"), "--out",
+                str(out), "--u-unit", "V", "--y-unit", "mm", "--no-binary")
+    assert proc.returncode == 0, proc.stderr
+    assert validate_fmu(str(out)) == []
+    md = fmpy.read_model_description(str(out))
+    units = {v.name: v.unit for v in md.modelVariables}
+    assert units == {"u": "V", "y": "mm", "a": "V", "b": "V", "Ts": "s"}
+    assert {u.name for u in md.unitDefinitions} == {"V", "mm", "s"}
+
+
+@pytest.mark.parametrize("case", ["bad-key", "missing", "suffix", "malformed"])
+def test_cli_bad_input_one_line_exit_2_nothing_written(tmp_path, case):
+    out = tmp_path / "out" / "p.fmu"
+    src = tmp_path / "model.toml"
+    if case == "bad-key":
+        save_model(paper_model(), src)
+        src.write_text(src.read_text().replace("input_nl =", "input_nonlin ="))
+        expect = ["model.toml", "model.input_nonlin"]
+    elif case == "malformed":
+        src.write_text("[model\nts = 1")
+        expect = ["model.toml", "malformed"]
+    elif case == "missing":
+        src = tmp_path / "nope.toml"
+        expect = ["nope.toml"]
+    else:
+        save_model(paper_model(), src)
+        out = tmp_path / "out" / "p.zip"
+        expect = ["--out"]
+    proc = _cli("export-fmu", "plant", str(src), "--out", str(out))
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr
+    for word in expect:
+        assert word in lines[0]
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
