@@ -34,6 +34,15 @@ SRC = REPO / "src"
 TS = 1e-4
 
 
+def _main(*args, capsys):
+    """``nnbc`` in this process: (exit status, stdout, stderr)."""
+    from nnbc.cli.main import main
+
+    rc = main(list(args))
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
 def _cli(*args, cwd=None):
     env = {**os.environ, "PYTHONPATH": str(SRC)}
     return subprocess.run([sys.executable, "-m", "nnbc", *args], capture_output=True,
@@ -122,10 +131,10 @@ def test_plant_fmu_equals_simulate_open_loop_bit_for_bit(paper_fmu):
 def test_plant_fmu_time_varying_edges(paper_fmu):
     """a, b set per sample (tunable) act on that sample as simulate_open_loop's arrays."""
     m = paper_model()
-    n = 12000
+    n = 3000  # fmpy treats every change of a tunable value as an event: O(n^2) master
     u = _command(n, seed=2)
-    a = 0.6447 + 0.05 * np.sin(np.arange(n) * TS * 7.0)
-    b = a + 0.0998 + 0.02 * np.cos(np.arange(n) * TS * 5.0)
+    a = 0.6447 + 0.05 * np.sin(np.arange(n) * TS * 70.0)
+    b = a + 0.0998 + 0.02 * np.cos(np.arange(n) * TS * 50.0)
     y_ref, _, _, _ = simulate_open_loop(m, u, a=a, b=b)
     y = _run_fmpy(paper_fmu, u, a=a, b=b)
     assert np.array_equal(y, y_ref)
@@ -341,11 +350,12 @@ def test_cli_identified_model_end_to_end(tmp_path):
     assert (float(v["a"].start), float(v["b"].start)) == model.edges
 
 
-def test_cli_scenario_source_and_units(tmp_path):
+def test_cli_scenario_source_and_units(tmp_path, capsys):
     out = tmp_path / "p.fmu"
-    proc = _cli("export-fmu", "plant", str(REPO / "scenarios" / "paper.toml"), "--out",
-                str(out), "--u-unit", "V", "--y-unit", "mm", "--no-binary")
-    assert proc.returncode == 0, proc.stderr
+    rc, _, err = _main("export-fmu", "plant", str(REPO / "scenarios" / "paper.toml"), "--out",
+                       str(out), "--u-unit", "V", "--y-unit", "mm", "--no-binary",
+                       capsys=capsys)
+    assert rc == 0, err
     assert validate_fmu(str(out)) == []
     md = fmpy.read_model_description(str(out))
     units = {v.name: v.unit for v in md.modelVariables}
@@ -354,7 +364,7 @@ def test_cli_scenario_source_and_units(tmp_path):
 
 
 @pytest.mark.parametrize("case", ["bad-key", "missing", "suffix", "malformed"])
-def test_cli_bad_input_one_line_exit_2_nothing_written(tmp_path, case):
+def test_cli_bad_input_one_line_exit_2_nothing_written(tmp_path, case, capsys):
     out = tmp_path / "out" / "p.fmu"
     src = tmp_path / "model.toml"
     if case == "bad-key":
@@ -371,10 +381,10 @@ def test_cli_bad_input_one_line_exit_2_nothing_written(tmp_path, case):
         save_model(paper_model(), src)
         out = tmp_path / "out" / "p.zip"
         expect = ["--out"]
-    proc = _cli("export-fmu", "plant", str(src), "--out", str(out))
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in proc.stderr
+    rc, _, err = _main("export-fmu", "plant", str(src), "--out", str(out), capsys=capsys)
+    assert rc == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err
     for word in expect:
         assert word in lines[0]
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
