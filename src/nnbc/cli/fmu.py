@@ -23,11 +23,12 @@ def _is_model_file(path: Path) -> bool:
     return "model" in doc
 
 
-def resolve_source(source: str):
-    """``(model, scenario)`` for ``source``: ``paper``, a model file or a scenario file
-    (``scenario`` is ``None`` for a model file)."""
+def resolve_source(source: str, kind: str = "plant"):
+    """``(model, scenario)`` for ``source``: ``paper``, a model file or a scenario file.
+    For a model file, ``scenario`` is ``None`` for the plant, and the built-in scenario
+    with that plant (lead designed on it) for the controller and the loop."""
     from nnbc.model.plant import load_model
-    from nnbc.studies.scenario import default, load
+    from nnbc.studies.scenario import build, default, load
 
     if source == "paper":
         scn = default()
@@ -36,7 +37,11 @@ def resolve_source(source: str):
     if not path.is_file():
         raise InputError("no such file", source=source)
     if _is_model_file(path):
-        return load_model(path), None
+        model = load_model(path)
+        if kind == "plant":
+            return model, None
+        scn = build({"plant": {"model": str(path.resolve())}}, source=str(path))
+        return scn.plant, scn
     scn = load(path)
     return scn.plant, scn
 
@@ -63,10 +68,15 @@ def cmd_export_fmu(args) -> int:
     ident = _check_identifier(args.identifier or f"nnbc_{args.kind}")
     if not (args.stop_time > 0):
         raise InputError(f"must be positive, got {args.stop_time}", source="--stop-time")
-    model, scn = resolve_source(args.source)
+    if args.seed < 0:
+        raise InputError(f"must be >= 0, got {args.seed}", source="--seed")
+    if args.kind == "plant" and args.compensator:
+        raise InputError("only for the controller and the loop", source="--compensator")
+    model, scn = resolve_source(args.source, args.kind)
     info = export_fmu(args.kind, model, out, scenario=scn, compensator=args.compensator,
                       identifier=ident, binary=not args.no_binary, cc=args.cc,
-                      stop_time=args.stop_time, units=(args.u_unit, args.y_unit))
+                      stop_time=args.stop_time, units=(args.u_unit, args.y_unit),
+                      seed=args.seed)
     lib = info["binary"] or "none (source FMU only)"
     print(f"{out}: FMI 2.0 co-simulation FMU '{ident}' ({args.kind}, model "
           f"'{model.name}', Ts = {model.ts:g} s), guid {info['guid']}")
@@ -90,6 +100,9 @@ def add_parser(sub) -> None:
     r.add_argument("--out", default=None, help="the .fmu file (default nnbc_KIND.fmu)")
     r.add_argument("--compensator", default=None,
                    help="controller/loop: the scenario's compensator (default constant-bias)")
+    r.add_argument("--seed", type=int, default=0,
+                   help="controller/loop: seed of a stochastic compensator's initial weights "
+                        "(as nnbc run's seeds; default 0)")
     r.add_argument("--identifier", default=None,
                    help="modelIdentifier, the library name (default nnbc_KIND)")
     r.add_argument("--stop-time", type=float, default=8.0,

@@ -42,7 +42,7 @@ def export_plant_fmu(model, path, binary: bool = True, cc: str | None = None,
 
 def export_fmu(kind: str, model, path, scenario=None, compensator: str | None = None,
                identifier: str | None = None, binary: bool = True, cc: str | None = None,
-               stop_time: float = 8.0, units=(None, None)) -> dict:
+               stop_time: float = 8.0, units=(None, None), seed: int = 0) -> dict:
     """Write the FMU of ``kind`` (``"plant"``, ``"controller"`` or ``"loop"``).
 
     Parameters
@@ -61,6 +61,8 @@ def export_fmu(kind: str, model, path, scenario=None, compensator: str | None = 
         ``modelIdentifier`` (default ``nnbc_<kind>``).
     binary, cc, stop_time, units
         As :func:`export_plant_fmu`.
+    seed : int
+        Seed of a stochastic compensator's initial weights (as ``nnbc run``'s seed).
 
     Returns
     -------
@@ -78,7 +80,7 @@ def export_fmu(kind: str, model, path, scenario=None, compensator: str | None = 
         from nnbc.export.fmu.control import control_spec
 
         spec = control_spec(kind, model, scenario, compensator, identifier=identifier,
-                            stop_time=stop_time, units=units)
+                            stop_time=stop_time, units=units, seed=seed)
     else:
         raise ValueError(f"export-fmu: unknown kind {kind!r} (plant, controller, loop)")
     info = build_fmu(spec, path, binary=binary, cc=cc)

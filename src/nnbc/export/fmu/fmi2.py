@@ -102,6 +102,8 @@ class FmuSpec:
         The fixed sample time [s] (the communication step must be a multiple of it).
     stop_time : float
         ``<DefaultExperiment stopTime>``.
+    documentation : dict of str to str
+        Files for the archive's ``documentation/`` folder.
     """
 
     identifier: str
@@ -114,6 +116,7 @@ class FmuSpec:
     feedthrough: dict = field(default_factory=dict)
     ts: float = 1e-4
     stop_time: float = 1.0
+    documentation: dict = field(default_factory=dict)
 
     def index(self, name: str) -> int:
         """1-based ``ScalarVariable`` index of ``name`` (as in ``<ModelStructure>``)."""
@@ -170,8 +173,10 @@ def _model_header(spec: FmuSpec, guid: str) -> str:
         "void nnbc_fmu_model_init(nnbc_fmu_model_t *m, const double *r);",
         "/* NULL if the inputs and parameters r are admissible, else why not */",
         "const char *nnbc_fmu_model_check(const double *r);",
-        "/* one sample Ts with the inputs held; NULL on success, else the fault */",
-        "const char *nnbc_fmu_model_step(nnbc_fmu_model_t *m, double *r);",
+        "/* one sample Ts with the inputs held: NNBC_STEP_OK, or _WARNING (the step is",
+        "   done; *msg says what happened) or _ERROR (the FMU stops; *msg says why) */",
+        "enum { NNBC_STEP_OK, NNBC_STEP_WARNING, NNBC_STEP_ERROR };",
+        "int nnbc_fmu_model_step(nnbc_fmu_model_t *m, double *r, const char **msg);",
         "/* the outputs of the current sample into r */",
         "void nnbc_fmu_model_outputs(const nnbc_fmu_model_t *m, double *r);",
         "",
@@ -358,6 +363,9 @@ def build_fmu(spec: FmuSpec, path, binary: bool = True, cc: str | None = None) -
     for name in sorted(files):
         members[f"sources/{name}"] = files[name].encode("utf-8")
     members["documentation/licenses/LICENSE-FMI.txt"] = licence.encode("utf-8")
+    for name, text in sorted(spec.documentation.items()):
+        if text:
+            members[f"documentation/{name}"] = text.encode("utf-8")
     lib_member = None
     if binary:
         compiler = _find_cc(cc)

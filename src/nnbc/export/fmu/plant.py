@@ -82,14 +82,17 @@ const char *nnbc_fmu_model_check(const double *r)
 }}
 
 /* sample k: w[k] = f_in(u[k]), the linear block advances (lin_step) */
-const char *nnbc_fmu_model_step(nnbc_fmu_model_t *m, double *r)
+int nnbc_fmu_model_step(nnbc_fmu_model_t *m, double *r, const char **msg)
 {{
     double w = nnbc_plant_w(r[VR_U], {a}, {b});
     double y;
     nnbc_plant_update(&m->plant, w);
     y = nnbc_plant_f_out(nnbc_plant_x(&m->plant, nnbc_plant_w(r[VR_U], {a}, {b})));
-    if (!isfinite(y)) return "non-finite plant output y";
-    return NULL;
+    if (!isfinite(y)) {{
+        *msg = "non-finite plant output y";
+        return NNBC_STEP_ERROR;
+    }}
+    return NNBC_STEP_OK;
 }}
 
 /* y[k] = f_out(x[k]), x[k] = num[0] w[k] + z[0] (lin_step's x; = z[0] for a strictly

@@ -395,6 +395,8 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
     double steps, t;
     long long n, j;
     const char *msg;
+    int st;
+    fmi2Status status = fmi2OK;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (!c) return fmi2Error;
     if (c->d.phase != PH_STEP) return fail(c, "fmi2DoStep", "wrong state");
@@ -416,17 +418,23 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
     msg = nnbc_fmu_model_check(c->d.r);
     if (msg) return fail(c, "fmi2DoStep", msg);
     for (j = 0; j < n; j++) {
-        msg = nnbc_fmu_model_step(&c->d.m, c->d.r);
-        if (msg) {
+        msg = NULL;
+        st = nnbc_fmu_model_step(&c->d.m, c->d.r, &msg);
+        if (st == NNBC_STEP_ERROR) {
             c->d.phase = PH_ERROR;
-            logmsg(c, fmi2Error, "logStatusError", "fmi2DoStep: %s at t = %.17g s", msg,
-                   now(c));
+            logmsg(c, fmi2Error, "logStatusError", "fmi2DoStep: %s at t = %.17g s",
+                   msg ? msg : "step failed", now(c));
             return fmi2Error;
+        }
+        if (st == NNBC_STEP_WARNING) {
+            logmsg(c, fmi2Warning, "logStatusWarning", "fmi2DoStep: %s at t = %.17g s",
+                   msg ? msg : "warning", now(c));
+            status = fmi2Warning;
         }
         c->d.k += 1;
     }
     nnbc_fmu_model_outputs(&c->d.m, c->d.r);
-    return fmi2OK;
+    return status;
 }
 
 fmi2Status fmi2CancelStep(fmi2Component comp)
