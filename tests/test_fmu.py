@@ -388,3 +388,153 @@ def test_cli_bad_input_one_line_exit_2_nothing_written(tmp_path, case, capsys):
     for word in expect:
         assert word in lines[0]
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+# ================================================================ controller, loop
+@pytest.fixture(scope="module")
+def scn():
+    from nnbc.studies.scenario import default
+
+    return default()
+
+
+def _sequential_metrics(t, ref, y, u, ts):
+    """nnbc's metrics recomputed from the traces, the running sums accumulated sample by
+    sample (independently of the kernel's accumulator)."""
+    from nnbc.kernels.loop import ACC_SIZE
+    from nnbc.sim.metrics import compute_metrics
+
+    s_abs = s_sq = s_max = s_u2 = s_tv = 0.0
+    prev = None
+    for r, yk, uk in zip(ref.tolist(), y.tolist(), u.tolist(), strict=True):
+        e = r - yk
+        s_abs += abs(e)
+        s_sq += e * e
+        s_max = max(s_max, abs(e))
+        s_u2 += uk * uk
+        if prev is not None:
+            s_tv += abs(uk - prev)
+        prev = uk
+    acc = np.zeros(ACC_SIZE)
+    acc[:] = [s_abs, s_sq, s_max, s_u2, s_tv, prev, len(y)]
+    return compute_metrics(t, ref, y, acc, ts)[0]
+
+
+@pytest.mark.parametrize("comp, cond", [("constant-bias", "nominal"),
+                                        ("nn-tracking-sigma", "bias-offset-plus")])
+def test_loop_fmu_reproduces_nnbc_run_pulse(tmp_path, scn, comp, cond):
+    """The loop FMU under fmpy gives the traces of nnbc run's pulse case bit for bit,
+    hence its metrics; the condition's shifted true zone is set through a, b."""
+    from nnbc.export.fmu import export_fmu
+    from nnbc.studies.experiments import run_case
+
+    res = run_case(scn, cond, "pulse", comp, 0)
+    path = str(tmp_path / "loop.fmu")
+    export_fmu("loop", scn.plant, path, scenario=scn, compensator=comp)
+    assert validate_fmu(path) == []
+    n, ts = res.y.size, scn.plant.ts
+    t = np.arange(n + 1) * ts
+    off = scn.conditions[cond].values.get("offset", 0.0)
+    a, b = scn.plant.edges
+    out = fmpy.simulate_fmu(path, input=_signals(t, ref=np.append(res.ref, res.ref[-1])),
+                            output=["y", "u", "compensation", "fault"], output_interval=ts,
+                            stop_time=n * ts, start_values={"a": a + off, "b": b + off})
+    assert out.size == n + 1
+    y, u = out["y"][:n], out["u"][1:]  # u at t_k+1: the command held over [t_k, t_k+1)
+    assert np.array_equal(y, res.y) and np.array_equal(u, res.u)
+    assert np.array_equal(out["compensation"][1:], res.diag[:, 0])
+    assert not out["fault"].any() and not res.fault
+    m = _sequential_metrics(res.t, res.ref, y, u, ts)
+    assert m == res.metrics
+    assert 0 < m["sse_mean"] < 0.1  # a loop that tracks, not a trivial comparison
+
+
+def test_controller_fmu_with_plant_fmu_in_a_master(tmp_path, scn):
+    """Controller FMU + plant FMU coupled by a hand-written master (read y, set the
+    controller's inputs, read u, set the plant's u, step both) = nnbc's loop."""
+    from nnbc.export.fmu import export_fmu
+    from nnbc.studies.experiments import run_case
+
+    comp = "lead-integral"
+    res = run_case(scn, "nominal", "pulse", comp, 0)
+    cpath, ppath = str(tmp_path / "c.fmu"), str(tmp_path / "p.fmu")
+    export_fmu("controller", scn.plant, cpath, scenario=scn, compensator=comp)
+    export_fmu("plant", scn.plant, ppath)
+    assert validate_fmu(cpath) == []
+    mdc = fmpy.read_model_description(cpath)
+    names = [v.name for v in mdc.modelVariables]
+    deps = {names[o.variable.valueReference]: sorted(d.name for d in o.dependencies)
+            for o in mdc.outputs}
+    assert deps == {"u": ["ref", "y"], "compensation": ["ref", "y"], "fault": ["ref", "y"]}
+    n = 25000  # 2.5 s: through the first pulse edge at 1 s
+    fmus, vrs = [], []
+    for path in (cpath, ppath):
+        md = fmpy.read_model_description(path)
+        f = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(path),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="x")
+        f.instantiate()
+        f.setupExperiment(startTime=0.0)
+        f.enterInitializationMode()
+        f.exitInitializationMode()
+        fmus.append(f)
+        vrs.append({v.name: v.valueReference for v in md.modelVariables})
+    c, p = fmus
+    vc, vp = vrs
+    y, u = np.empty(n), np.empty(n)
+    for k in range(n):
+        y[k] = p.getReal([vp["y"]])[0]
+        c.setReal([vc["ref"], vc["y"]], [res.ref[k], y[k]])
+        u[k] = c.getReal([vc["u"]])[0]
+        p.setReal([vp["u"]], [u[k]])
+        for f in fmus:
+            f.doStep(currentCommunicationPoint=k * TS, communicationStepSize=TS)
+    for f in fmus:
+        f.terminate()
+        f.freeInstance()
+    assert np.array_equal(y, res.y[:n]) and np.array_equal(u, res.u[:n])
+    assert np.ptp(y) > 0.5
+
+
+def test_loop_fmu_reports_a_controller_fault(tmp_path, scn, capfd):
+    """A compensator fault makes the step return fmi2Warning with a logged reason and
+    sets the fault output; the command stays finite (the C controller's degraded mode)."""
+    from nnbc.export.fmu import export_fmu
+
+    path = str(tmp_path / "loop.fmu")
+    export_fmu("loop", scn.plant, path, scenario=scn, compensator="constant-bias")
+    md = fmpy.read_model_description(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    f = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(path),
+                  modelIdentifier="nnbc_loop", instanceName="x")
+    f.instantiate()
+    f.setupExperiment(startTime=0.0)
+    f.enterInitializationMode()
+    f.exitInitializationMode()
+    # a reference so large that the lead's command overflows to inf: a command fault
+    f.setReal([vr["ref"]], [1e308])
+    status = f.fmi2DoStep(f.component, 0.0, 10 * TS, 1)
+    assert status == 1  # fmi2Warning
+    fault, u = f.getReal([vr["fault"], vr["u"]])
+    assert fault == 1.0 and np.isfinite(u)
+    assert "non-finite command" in capfd.readouterr().out
+    f.freeInstance()
+
+
+def test_cli_controller_and_loop_from_scenario_and_model_file(tmp_path, capsys):
+    model_file = tmp_path / "m.toml"
+    save_model(paper_model(), model_file)
+    for kind, src in (("controller", str(REPO / "scenarios" / "paper.toml")),
+                      ("loop", str(model_file))):
+        out = tmp_path / f"{kind}.fmu"
+        rc, stdout, err = _main("export-fmu", kind, src, "--compensator", "nn-tracking",
+                                "--seed", "3", "--out", str(out), "--no-binary",
+                                capsys=capsys)
+        assert rc == 0, err
+        assert validate_fmu(str(out)) == []
+        with zipfile.ZipFile(out) as zf:
+            c = zf.read("sources/nnbc_ctrl.c").decode()
+        assert "seed 3" in c
+    rc, _, err = _main("export-fmu", "loop", "--compensator", "no-such", "--out",
+                       str(tmp_path / "x.fmu"), capsys=capsys)
+    assert rc == 2 and "--compensator" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "x.fmu").exists()
