@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -23,8 +24,6 @@ from nnbc.model.plant import HWModel, load_model, paper_model, save_model, simul
 fmpy = pytest.importorskip("fmpy", reason="fmpy not installed: pip install fmpy")
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
-
-import shutil  # noqa: E402
 
 if shutil.which(os.environ.get("CC", "cc")) is None:
     pytest.skip("no C compiler: apt-get install gcc", allow_module_level=True)
