@@ -537,3 +537,31 @@ def test_cli_controller_and_loop_from_scenario_and_model_file(tmp_path, capsys):
                        str(tmp_path / "x.fmu"), capsys=capsys)
     assert rc == 2 and "--compensator" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "x.fmu").exists()
+
+
+def test_source_fmu_built_by_fmpy_is_bit_identical(tmp_path, scn):
+    """The source FMU is complete for another build system: fmpy compiles it with CMake
+    (its own flags) and the loop still gives nnbc's pulse traces bit for bit."""
+    pytest.importorskip("fmpy.build", reason="fmpy >= 0.3.20 builds source FMUs")
+    if shutil.which("cmake") is None:
+        pytest.skip("no cmake: pip install cmake (fmpy builds source FMUs with it)")
+    from fmpy.build import build_platform_binary
+
+    from nnbc.export.fmu import export_fmu
+    from nnbc.studies.experiments import run_case
+
+    path = tmp_path / "loop.fmu"
+    export_fmu("loop", scn.plant, path, scenario=scn, compensator="nn-tracking-sigma",
+               binary=False)
+    unzipped = tmp_path / "unzipped"
+    fmpy.extract(str(path), str(unzipped))
+    assert not (unzipped / "binaries").exists()
+    build_platform_binary(unzipped.resolve())
+    assert (unzipped / "binaries" / "linux64" / "nnbc_loop.so").is_file()
+    res = run_case(scn, "nominal", "pulse", "nn-tracking-sigma", 0)
+    n = 15000  # through the first pulse edge at 1 s
+    t = np.arange(n + 1) * TS
+    out = fmpy.simulate_fmu(str(unzipped.resolve()), input=_signals(t, ref=res.ref[: n + 1]),
+                            output=["y", "u"], output_interval=TS, stop_time=n * TS)
+    assert np.array_equal(out["y"][:n], res.y[:n])
+    assert np.array_equal(out["u"][1:], res.u[:n])
