@@ -565,3 +565,14 @@ def test_source_fmu_built_by_fmpy_is_bit_identical(tmp_path, scn):
                             output=["y", "u"], output_interval=TS, stop_time=n * TS)
     assert np.array_equal(out["y"][:n], res.y[:n])
     assert np.array_equal(out["u"][1:], res.u[:n])
+
+
+def test_docs_example(tmp_path, monkeypatch, capsys):
+    """The fmpy example of docs/fmu.md runs as written (its asserts included)."""
+    text = (REPO / "docs" / "fmu.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    assert len(blocks) == 1
+    monkeypatch.chdir(tmp_path)
+    exec(compile(blocks[0], "docs/fmu.md", "exec"), {"__name__": "docs_example"})
+    assert "pulse, constant bias: max |ref - y|" in capsys.readouterr().out
+    assert (tmp_path / "plant.fmu").is_file() and (tmp_path / "loop.fmu").is_file()
