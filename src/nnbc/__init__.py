@@ -53,6 +53,8 @@ _API = {
     "run_scenario": ("nnbc.studies.experiments", "run_scenario"),
     # identification
     "identify": ("nnbc.identify.core", "identify"),
+    # FMI co-simulation units
+    "export_fmu": ("nnbc.export.fmu", "export_fmu"),
     # errors
     "NnbcError": ("nnbc.errors", "NnbcError"),
     "InputError": ("nnbc.errors", "InputError"),
