@@ -76,9 +76,9 @@ def cmd_export_fmu(args) -> int:
     info = export_fmu(args.kind, model, out, scenario=scn, compensator=args.compensator,
                       identifier=ident, binary=not args.no_binary, cc=args.cc,
                       stop_time=args.stop_time, units=(args.u_unit, args.y_unit),
-                      seed=args.seed)
+                      seed=args.seed, fmi_version=args.fmi_version)
     lib = info["binary"] or "none (source FMU only)"
-    print(f"{out}: FMI 2.0 co-simulation FMU '{ident}' ({args.kind}, model "
+    print(f"{out}: FMI {args.fmi_version} co-simulation FMU '{ident}' ({args.kind}, model "
           f"'{model.name}', Ts = {model.ts:g} s), guid {info['guid']}")
     print(f"  variables: {', '.join(info['variables'])}")
     print(f"  binary: {lib}; sources: {len([f for f in info['files'] if f.startswith('sources/')])}"
@@ -89,8 +89,8 @@ def cmd_export_fmu(args) -> int:
 def add_parser(sub) -> None:
     """Register ``export-fmu`` on the sub-parsers ``sub``."""
     r = sub.add_parser(
-        "export-fmu", help="export the plant, the controller or the loop as an FMI 2.0 FMU",
-        description="Write an FMI 2.0 co-simulation FMU (C sources and a binary for this "
+        "export-fmu", help="export the plant, the controller or the loop as an FMI 2.0/3.0 FMU",
+        description="Write an FMI 2.0 (or 3.0) co-simulation FMU (C sources and a binary for this "
                     "platform): 'plant' (input u, output y, tunable dead-zone edges a, b), "
                     "'controller' (inputs ref, y; output u) or 'loop' (input ref; outputs "
                     "y, u), sampled at the model's Ts. See docs/fmu.md.")
@@ -109,6 +109,8 @@ def add_parser(sub) -> None:
                    help="default experiment stop time [s] (default %(default)s)")
     r.add_argument("--u-unit", default=None, help="unit of the command u (the paper gives none)")
     r.add_argument("--y-unit", default=None, help="unit of the position y (the paper gives none)")
+    r.add_argument("--fmi-version", choices=("2.0", "3.0"), default="2.0",
+                   help="FMI version (default %(default)s)")
     r.add_argument("--no-binary", action="store_true", help="source FMU only (no compiler)")
     r.add_argument("--cc", default=None, help="C compiler (default $CC or cc)")
     r.set_defaults(func=cmd_export_fmu)

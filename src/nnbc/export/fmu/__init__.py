@@ -42,7 +42,8 @@ def export_plant_fmu(model, path, binary: bool = True, cc: str | None = None,
 
 def export_fmu(kind: str, model, path, scenario=None, compensator: str | None = None,
                identifier: str | None = None, binary: bool = True, cc: str | None = None,
-               stop_time: float = 8.0, units=(None, None), seed: int = 0) -> dict:
+               stop_time: float = 8.0, units=(None, None), seed: int = 0,
+               fmi_version: str = "2.0") -> dict:
     """Write the FMU of ``kind`` (``"plant"``, ``"controller"`` or ``"loop"``).
 
     Parameters
@@ -63,6 +64,8 @@ def export_fmu(kind: str, model, path, scenario=None, compensator: str | None = 
         As :func:`export_plant_fmu`.
     seed : int
         Seed of a stochastic compensator's initial weights (as ``nnbc run``'s seed).
+    fmi_version : {"2.0", "3.0"}
+        FMI version (default 2.0).
 
     Returns
     -------
@@ -83,6 +86,6 @@ def export_fmu(kind: str, model, path, scenario=None, compensator: str | None = 
                             stop_time=stop_time, units=units, seed=seed)
     else:
         raise ValueError(f"export-fmu: unknown kind {kind!r} (plant, controller, loop)")
-    info = build_fmu(spec, path, binary=binary, cc=cc)
+    info = build_fmu(spec, path, binary=binary, cc=cc, fmi_version=fmi_version)
     info["variables"] = [v.name for v in spec.variables]
     return info

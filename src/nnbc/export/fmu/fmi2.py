@@ -30,7 +30,7 @@ from nnbc.errors import NnbcError
 from nnbc.export.fmu.plant_c import c_double
 
 __all__ = ["Variable", "FmuSpec", "build_fmu", "model_description", "platform_folder",
-           "CFLAGS", "FMI_HEADERS"]
+           "CFLAGS", "FMI_HEADERS", "FMI_VERSIONS"]
 
 #: Compiler flags of the binary: ISO C99, no contraction of a*b+c into a fused
 #: multiply-add, no fast-math (IEEE double semantics, as numba's kernels).
@@ -326,7 +326,11 @@ def _umask() -> int:
     return mask
 
 
-def build_fmu(spec: FmuSpec, path, binary: bool = True, cc: str | None = None) -> dict:
+FMI_VERSIONS = ("2.0", "3.0")
+
+
+def build_fmu(spec: FmuSpec, path, binary: bool = True, cc: str | None = None,
+              fmi_version: str = "2.0") -> dict:
     """Write the FMU ``path`` for ``spec``.
 
     Parameters
@@ -339,25 +343,44 @@ def build_fmu(spec: FmuSpec, path, binary: bool = True, cc: str | None = None) -
         source-only FMU.
     cc : str, optional
         C compiler (default ``$CC`` or ``cc``).
+    fmi_version : {"2.0", "3.0"}
+        FMI version of the archive (default 2.0).
 
     Returns
     -------
     dict
         ``guid``, ``files`` (the archive's member names), ``binary`` (member name of the
-        library or ``None``), ``cflags``.
+        library or ``None``), ``cflags``, ``fmi_version``.
     """
     from nnbc.io import atomic_path
 
+    if fmi_version not in FMI_VERSIONS:
+        raise NnbcError(f"--fmi-version: 2.0 or 3.0, got {fmi_version!r}")
+    v3 = fmi_version == "3.0"
     pkg = resources.files("nnbc.export.fmu") / "c"
     files = dict(spec.sources)
     files["nnbc_fmu_model.c"] = _model_source(spec)
-    files[_WRAPPER] = (pkg / _WRAPPER).read_text(encoding="utf-8")
-    for h in FMI_HEADERS:
+    if v3:
+        from nnbc.export.fmu import fmi3
+
+        wrapper = (pkg / "nnbc_fmi3.c").read_text(encoding="utf-8")
+        files["nnbc_fmi3.c"] = wrapper + fmi3.fmi3_stubs(wrapper)
+        headers = fmi3.FMI3_HEADERS
+    else:
+        files[_WRAPPER] = (pkg / _WRAPPER).read_text(encoding="utf-8")
+        headers = FMI_HEADERS
+    for h in headers:
         files[h] = (pkg / h).read_text(encoding="utf-8")
     guid = _guid(spec, files)
     files["nnbc_fmu_model.h"] = _model_header(spec, guid)
     c_files = sorted(f for f in files if f.endswith(".c"))
-    md = model_description(spec, guid, c_files)
+    if v3:
+        md = fmi3.model_description3(spec, guid)
+        files["buildDescription.xml"] = fmi3.build_description(spec.identifier, c_files)
+        folder = fmi3.platform_tuple()
+    else:
+        md = model_description(spec, guid, c_files)
+        folder = None
     licence = (pkg / "LICENSE-FMI.txt").read_text(encoding="utf-8")
     members = {"modelDescription.xml": md.encode("utf-8")}
     for name in sorted(files):
@@ -376,7 +399,7 @@ def build_fmu(spec: FmuSpec, path, binary: bool = True, cc: str | None = None) -
                 (src / name).write_text(text, encoding="utf-8")
             lib = Path(tmp) / (spec.identifier + _shared_suffix())
             _compile(compiler, src, c_files, lib)
-            lib_member = f"binaries/{platform_folder()}/{lib.name}"
+            lib_member = f"binaries/{folder or platform_folder()}/{lib.name}"
             members[lib_member] = lib.read_bytes()
     path = Path(path)
     with atomic_path(path) as tmp:
@@ -385,4 +408,4 @@ def build_fmu(spec: FmuSpec, path, binary: bool = True, cc: str | None = None) -
                 _zip_entry(zf, name, data)
         os.chmod(tmp, 0o666 & ~_umask())
     return {"guid": guid, "files": sorted(members), "binary": lib_member,
-            "cflags": " ".join(CFLAGS)}
+            "cflags": " ".join(CFLAGS), "fmi_version": fmi_version}
