@@ -576,3 +576,63 @@ def test_docs_example(tmp_path, monkeypatch, capsys):
     exec(compile(blocks[0], "docs/fmu.md", "exec"), {"__name__": "docs_example"})
     assert "pulse, constant bias: max |ref - y|" in capsys.readouterr().out
     assert (tmp_path / "plant.fmu").is_file() and (tmp_path / "loop.fmu").is_file()
+
+
+# ========================================================================== FMI 3.0
+def test_fmi3_plant_validates_and_equals_simulate_open_loop(tmp_path):
+    from nnbc.export.fmu import export_fmu
+
+    m = paper_model()
+    path = str(tmp_path / "p3.fmu")
+    export_fmu("plant", m, path, fmi_version="3.0")
+    assert validate_fmu(path) == []
+    md = fmpy.read_model_description(path, validate=True)
+    assert md.fmiVersion == "3.0" and md.coSimulation is not None
+    v = {x.name: x for x in md.modelVariables}
+    assert v["time"].causality == "independent"
+    assert (v["a"].variability, v["b"].variability) == ("tunable", "tunable")
+    assert float(md.coSimulation.fixedInternalStepSize) == TS
+    with zipfile.ZipFile(path) as zf:
+        assert "binaries/x86_64-linux/nnbc_plant.so" in zf.namelist()
+    u = _command(8000, seed=6)
+    n = 3000
+    a = np.full(u.size, 0.6447)
+    a[n:] = 0.62  # a drift of the lower edge from sample n on (tunable)
+    y_ref, _, _, _ = simulate_open_loop(m, u, a=a)
+    assert np.array_equal(_run_fmpy(path, u, a=a), y_ref)
+
+
+def test_fmi3_loop_reproduces_nnbc_run_and_exports_the_whole_interface(tmp_path, scn):
+    from nnbc.export.fmu import export_fmu
+    from nnbc.studies.experiments import run_case
+
+    path = tmp_path / "loop3.fmu"
+    export_fmu("loop", scn.plant, path, scenario=scn, compensator="nn-tracking-sigma",
+               fmi_version="3.0")
+    assert validate_fmu(str(path)) == []
+    res = run_case(scn, "nominal", "pulse", "nn-tracking-sigma", 0)
+    n = 15000
+    t = np.arange(n + 1) * TS
+    out = fmpy.simulate_fmu(str(path), input=_signals(t, ref=res.ref[: n + 1]),
+                            output=["y", "u"], output_interval=TS, stop_time=n * TS)
+    assert np.array_equal(out["y"][:n], res.y[:n]) and np.array_equal(out["u"][1:], res.u[:n])
+    # every function the FMI 3.0 header declares is defined (unsupported ones as stubs),
+    # and the sources compile warning-free
+    with zipfile.ZipFile(path) as zf:
+        zf.extractall(tmp_path / "x")
+    src = tmp_path / "x" / "sources"
+    declared = set(re.findall(r"FMI3_Export (fmi3\w+)TYPE",
+                              (src / "fmi3Functions.h").read_text()))
+    assert len(declared) > 70
+    lib = tmp_path / "lib3.so"
+    proc = subprocess.run([os.environ.get("CC", "cc"), "-std=c99", "-pedantic", "-Wall",
+                           "-Wextra", "-Werror", "-shared", "-fPIC", "-O2",
+                           "-ffp-contract=off", "-o", str(lib), *map(str, src.glob("*.c")),
+                           "-lm"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    nm = subprocess.run(["nm", "-D", "--defined-only", str(lib)], capture_output=True,
+                        text=True)
+    if nm.returncode != 0:
+        pytest.skip("no nm (binutils): apt-get install binutils")
+    exported = set(re.findall(r"\bT (fmi3\w+)", nm.stdout))
+    assert exported == declared
