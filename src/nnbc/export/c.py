@@ -499,7 +499,7 @@ def _gen_nn(pk: Packed, c: _Consts):
     tau = ("nn1; /* LAW_PAPER: tau_hat = W^T sigma */" if law == knn.LAW_PAPER
            else "x - nn1; /* NN1 models the saturation part: tau_hat = x - W^T sigma */")
     if law == knn.LAW_TRACKING:
-        rf = """    /* learning signal eps = (de_weight de/dt + e) / (1 + (e/e0)^2) (LAW_TRACKING) */
+        rf = """    /* learning signal eps = (de_weight de/dt + e)/(1 + (e/e0)^2), LAW_TRACKING */
     ee = e / NNBC_E0;
     rf = (NNBC_DEW * dedt + e) / (1.0 + ee * ee);"""
     elif law == knn.LAW_SELMIC:
@@ -528,7 +528,8 @@ def _gen_nn(pk: Packed, c: _Consts):
     li = NNBC_K1 * NNBC_T * arf + NNBC_K2 * NNBC_T * arf * wi_norm;"""
         decl_extra = ", slope, wi_norm"
     else:
-        laws = """    /* 6. tuning law of W, eq. (15), forward Euler: nnbc.kernels.nn.nn_step step 6 */
+        laws = """    /* 6. tuning law of W, eq. (15), forward Euler: nnbc.kernels.nn.nn_step
+       step 6 */
     cw = -NNBC_S * E;
     lw = NNBC_K1 * NNBC_S;
     for (j = 0; j < NNBC_N1; ++j) {
@@ -536,7 +537,7 @@ def _gen_nn(pk: Packed, c: _Consts):
     }
 """
         if law == knn.LAW_TRACKING:
-            laws += """    /* tuning law of Wi: normalised gradient on the tracking error with leakage
+            laws += """    /* tuning law of Wi: normalised gradient on the tracking error, leakage
        k2 T |eps| + sigma (LAW_TRACKING), forward Euler */
     ci = NNBC_GAMMA / (nnbc_dot(s->sig_i, s->sig_i, NNBC_N2) + NNBC_MU) * rf;
     li = NNBC_K2 * NNBC_T * arf + NNBC_SIGMA;"""
@@ -652,7 +653,8 @@ def generate(scenario, compensator_name: str, real: str = "double", seed: int = 
         raise ExportError(f"--real: 'double' or 'float', got {real!r}")
     pk = pack_controller(scenario, compensator_name, seed)
     return generate_packed(pk, real, scenario_info={"name": scenario.name,
-                                                   "source": scenario.source})
+                                                   "source": scenario.source,
+                                                   "doc": scenario.doc})
 
 
 def generate_packed(pk: Packed, real: str, scenario_info: dict | None = None) -> dict:
@@ -712,7 +714,7 @@ def generate_packed(pk: Packed, real: str, scenario_info: dict | None = None) ->
         clip = [clip[0] + "\n" + clip[1].replace("    else if", "    else if", 1)]
     clip_c = ("\n".join(clip) if clip else
               "    /* no command limits in the scenario (plant.u_min/u_max): no clip */")
-    state_bytes_note = "sizeof(nnbc_ctrl_state)"
+    state_bytes_note = state_bytes(fields, real, extra)
     header = _header(pk, real, fields, est, diag_names, scenario_info or {}, extra)
     src = _source(pk, real, c, helpers, decl, body, init, est, clip_c, fabs_name, libm)
     if is_float:
@@ -729,6 +731,7 @@ def generate_packed(pk: Packed, real: str, scenario_info: dict | None = None) ->
         "u_limits": [None if not math.isfinite(v) else v for v in pk.u_limits],
         "libm": libm,
         "flops_per_step": flops_per_step(pk),
+        "state_bytes": state_bytes(fields, real, extra),
         **extra,
     }
     readme = _readme(pk, real, est, diag_names, scenario_info or {}, extra, libm,
@@ -772,7 +775,8 @@ typedef struct nnbc_ctrl_state nnbc_ctrl_state;
 struct nnbc_ctrl_state {{
     nnbc_real lead_z;   /* lead controller state (DF-II transposed), lead_step z[0] */
 {fl}
-    nnbc_real diag[2];  /* the kernel's diagnostics of the last sample: {diag_names[0]}, {diag_names[1]} */
+    nnbc_real diag[2];  /* the kernel's diagnostics of the last sample:
+                           {diag_names[0]}, {diag_names[1]} */
     nnbc_real r;        /* lead output of the last sample */
     nnbc_real u;        /* command of the last sample (after the clip) */
     int fault;          /* first fault (NNBC_FAULT_*), latched; 0: none */
@@ -830,9 +834,9 @@ def _source(pk, real, c, helpers, decl, body, init, est, clip_c, fabs_name, libm
 
 #include <math.h>
 
-#define NNBC_FABS(x) {fabs_name}(x)
-#define NNBC_TANH_LIBM(x) {tanh_libm}(x)
-#define NNBC_SQRT(x) {sqrt_name}(x)
+#define NNBC_FABS(x) {fabs_name}(x) /* abs() of the kernels (an inline builtin) */
+#define NNBC_TANH_LIBM(x) {tanh_libm}(x) /* math.tanh of the kernels (libm) */
+#define NNBC_SQRT(x) {sqrt_name}(x) /* math.sqrt of the kernels */
 
 /* ---- constants: the compensator's pack() output and the loop's design, exact */
 {consts}
@@ -912,6 +916,25 @@ nnbc_real nnbc_ctrl_diag(const nnbc_ctrl_state *s, int i)
 {acc}"""
 
 
+def state_bytes(fields, real: str, extra: dict) -> int:
+    """``sizeof(nnbc_ctrl_state)`` for an ABI with natural alignment and 4-byte ``int``
+    (x86-64, AArch32 EABI: Cortex-M): the common fields around ``fields``."""
+    rs = 8 if real == "double" else 4
+    dims = {"NNBC_N1": extra.get("n1", 0), "NNBC_N2": extra.get("n2", 0)}
+    items = [("r", 1)]
+    for f in fields:
+        m = re.match(r"\s*(nnbc_real|int)\s+\w+(?:\[(\w+)\])?;", f)
+        if m:
+            items.append(("r" if m.group(1) == "nnbc_real" else "i",
+                          dims.get(m.group(2), 1) if m.group(2) else 1))
+    items += [("r", 2), ("r", 1), ("r", 1), ("i", 1)]
+    off = 0
+    for kind, n in items:
+        size = rs if kind == "r" else 4
+        off = (off + size - 1) // size * size + size * n
+    return (off + rs - 1) // rs * rs
+
+
 def _readme(pk, real, est, diag_names, scn, extra, libm, flops, state_note) -> str:
     acc = "\n".join(f"- `nnbc_real nnbc_ctrl_{name}(const nnbc_ctrl_state *s)`: {what}"
                     for name, what, _ in est)
@@ -939,9 +962,9 @@ u = nnbc_ctrl_step(&st, ref, y_meas);  /* once per sample */
 ```
 
 - `typedef {real} nnbc_real;` every argument, state and constant is `{real}`.
-- `size_t nnbc_ctrl_state_size(void)`: `sizeof(nnbc_ctrl_state)`, the whole state
-  (print it on your target: it depends on the ABI; on x86-64 and Cortex-M it is the sum
-  of the fields, see the struct in the header).
+- `size_t nnbc_ctrl_state_size(void)`: `sizeof(nnbc_ctrl_state)`, the whole state:
+  {state_note} bytes on x86-64 and Cortex-M (natural alignment, 4-byte `int`; other ABIs
+  may pad differently: the function tells).
 - `nnbc_real nnbc_ctrl_step(nnbc_ctrl_state *s, nnbc_real ref, nnbc_real y_meas)`:
   `ref` the position reference, `y_meas` the measured (LVDT) position of this sample,
   both in the plant's output units; returns the EHSV command `u`.
@@ -1001,11 +1024,10 @@ stage; comparisons, |x| and negation not counted):
 
 def write_export(files: dict, out_dir) -> list:
     """Write the generated files into ``out_dir`` (each atomically); returns the paths."""
+    import os
     from pathlib import Path
 
     from nnbc.io import atomic_write_text
-
-    import os
 
     out = Path(out_dir)
     mask = os.umask(0)

@@ -203,20 +203,35 @@ def compare_case(ctrl, scn, comp_name: str, seed: int, label: str, t, ref, edges
         rel = rec.get("metrics_rel_diff")
         both_none = {k for k in FLOAT_METRICS if rel is not None and rel[k] is None
                      and rec["metrics_c"][k] is None and rec["metrics_python"][k] is None}
-        rec["pass"] = bool(fault == 0 and py.fault == 0 and rel is not None and all(
-            v is not None and v <= FLOAT_REL_BOUND
-            for k, v in rel.items() if k not in both_none))
+        if py.fault:  # the law diverges in double too: the float run must also stop
+            rec["pass"] = bool(fault != 0)
+            rec["note"] = (f"the Python kernel stops at sample {len(py.u)} (fault "
+                           f"{py.fault}), the float C run at {k} (fault {fault})")
+        else:
+            rec["pass"] = bool(fault == 0 and rel is not None and all(
+                v is not None and v <= FLOAT_REL_BOUND
+                for k, v in rel.items() if k not in both_none))
     return rec
 
 
-def scenario_of(info: dict):
-    """The scenario an export was generated from (``nnbc_export.json``)."""
-    from nnbc.studies.scenario import default, load
-
-    src = (info.get("scenario") or {}).get("source", "")
-    if not src or src.startswith("<"):
-        return default()
-    return load(src)
+def read_info(export_dir) -> dict:
+    """``nnbc_export.json`` of an export folder, checked."""
+    info_path = Path(export_dir) / "nnbc_export.json"
+    try:
+        info = json.loads(info_path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise VerifyError(f"{info_path}: cannot read ({exc.strerror}); not an "
+                          "nnbc export-c folder") from None
+    except json.JSONDecodeError as exc:
+        raise VerifyError(f"{info_path}: malformed JSON ({exc.msg})") from None
+    if not isinstance(info, dict):
+        raise VerifyError(f"{info_path}: expected a JSON object")
+    for key in ("compensator", "seed", "real", "scenario"):
+        if key not in info:
+            raise VerifyError(f"{info_path}: {key}: missing")
+    if info["real"] not in ("double", "float"):
+        raise VerifyError(f"{info_path}: real: 'double' or 'float', got {info['real']!r}")
+    return info
 
 
 def cases(scn, long_seconds: float = 60.0, conditions=None):
@@ -249,31 +264,22 @@ def cases(scn, long_seconds: float = 60.0, conditions=None):
     return out, skipped
 
 
-def verify(export_dir, report=None, cc: str | None = None, long_seconds: float = 60.0,
-           conditions=None, progress: bool = False) -> dict:
-    """Verify the export in ``export_dir`` (software in the loop) and write the report
-    (``report``: a path, default ``export_dir/verification.md`` and ``.json``).
+def verify(export_dir, scenario, report=None, cc: str | None = None,
+           long_seconds: float = 60.0, conditions=None, progress: bool = False) -> dict:
+    """Verify the export in ``export_dir`` (software in the loop) against ``scenario``
+    (the one it was generated from: ``nnbc verify-c`` rebuilds it from the document
+    stored in ``nnbc_export.json``) and write the report (``report``: a path, default
+    ``export_dir/verification.md``, and the same name with ``.json``).
 
     Returns the report as a dict; ``report["pass"]`` says whether every experiment
     met the target (double: bit-identical ``u``, ``y`` and diagnostics in every logged
     sample; float: no fault and the metrics in :data:`FLOAT_METRICS` within
     :data:`FLOAT_REL_BOUND` of the Python kernel's)."""
     d = Path(export_dir)
+    info = read_info(d)
     info_path = d / "nnbc_export.json"
-    try:
-        info = json.loads(info_path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise VerifyError(f"{info_path}: cannot read ({exc.strerror}); not an "
-                          "nnbc export-c folder") from None
-    except json.JSONDecodeError as exc:
-        raise VerifyError(f"{info_path}: malformed JSON ({exc.msg})") from None
-    for key in ("compensator", "seed", "real"):
-        if key not in info:
-            raise VerifyError(f"{info_path}: {key}: missing")
     real, comp, seed = info["real"], info["compensator"], int(info["seed"])
-    if real not in ("double", "float"):
-        raise VerifyError(f"{info_path}: real: 'double' or 'float', got {real!r}")
-    scn = scenario_of(info)
+    scn = scenario
     if comp not in scn.compensators:
         raise VerifyError(f"{info_path}: compensator: {comp!r} not in the scenario")
     if conditions is not None:
@@ -297,7 +303,8 @@ def verify(export_dir, report=None, cc: str | None = None, long_seconds: float =
             recs.append(compare_case(ctrl, scn, comp, seed, label, t, ref, edges, real))
         state_size = ctrl.size
     rep = {"export": str(d), "compensator": comp, "seed": seed, "real": real,
-           "scenario": info.get("scenario"), "compiler": find_cc(cc),
+           "scenario": {k: (info.get("scenario") or {}).get(k) for k in ("name", "source")},
+           "compiler": find_cc(cc),
            "flags": HOST_FLAGS, "state_size_bytes": state_size,
            "stale_files": stale, "skipped": skipped, "experiments": recs,
            "pass": bool(recs) and all(r["pass"] for r in recs)}
@@ -348,6 +355,9 @@ def write_report(rep: dict, path) -> None:
             a, b = r["metrics_c"][k], r["metrics_python"][k]
             cells.append("n/a" if a is None or b is None else f"{a:.6g} / {b:.6g}")
         lines.append(f"| {r['experiment']} | " + " | ".join(cells) + " |")
+    notes = [f"- {r['experiment']}: {r['note']}" for r in rep["experiments"] if "note" in r]
+    if notes:
+        lines += ["", "Notes:", ""] + notes
     if rep["skipped"]:
         lines += ["", "Not covered:", ""] + [f"- {s}" for s in rep["skipped"]]
     atomic_write_text(path, "\n".join(lines) + "\n")
