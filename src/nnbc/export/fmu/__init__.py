@@ -54,8 +54,8 @@ def export_fmu(kind: str, model, path, scenario=None, compensator: str | None = 
     path : str or Path
         The ``.fmu`` file.
     scenario : Scenario, optional
-        Lead design and compensators for ``"controller"`` and ``"loop"`` (default: the
-        paper scenario).
+        Lead design and compensators, required for ``"controller"`` and ``"loop"`` (e.g.
+        ``nnbc.studies.scenario.default()``).
     compensator : str, optional
         Name of the scenario's compensator (default ``"constant-bias"``).
     identifier : str, optional

@@ -157,8 +157,10 @@ def control_spec(kind: str, model, scenario=None, compensator: str | None = None
     kind : {"controller", "loop"}
     model : HWModel
         The plant closed in the loop FMU (the scenario's plant).
-    scenario : Scenario, optional
-        Lead, command limits and compensator options (default: the paper scenario).
+    scenario : Scenario
+        Lead, command limits and compensator options (e.g.
+        ``nnbc.studies.scenario.default()``, the paper's); the export layer does not
+        import :mod:`nnbc.studies`, the caller passes it.
     compensator : str, optional
         The scenario's compensator to export (default ``"constant-bias"``).
     identifier : str, optional
@@ -172,11 +174,13 @@ def control_spec(kind: str, model, scenario=None, compensator: str | None = None
         run`` with this seed).
     """
     from nnbc.export.c import generate
-    from nnbc.studies.scenario import default
 
     if kind not in ("controller", "loop"):
         raise ValueError(f"export-fmu: unknown kind {kind!r}")
-    scn = scenario if scenario is not None else default()
+    if scenario is None:
+        raise ValueError(f"export-fmu {kind}: needs a scenario (lead, compensators), e.g. "
+                         "nnbc.studies.scenario.default()")
+    scn = scenario
     name = compensator or DEFAULT_COMPENSATOR
     if name not in scn.compensators:
         from nnbc.errors import InputError
