@@ -533,10 +533,15 @@ def test_cli_controller_and_loop_from_scenario_and_model_file(tmp_path, capsys):
         with zipfile.ZipFile(out) as zf:
             c = zf.read("sources/nnbc_ctrl.c").decode()
         assert "seed 3" in c
-    rc, _, err = _main("export-fmu", "loop", "--compensator", "no-such", "--out",
-                       str(tmp_path / "x.fmu"), capsys=capsys)
-    assert rc == 2 and "--compensator" in err and len(err.strip().splitlines()) == 1
-    assert not (tmp_path / "x.fmu").exists()
+    for bad, key in ((["loop", "--compensator", "no-such"], "--compensator"),
+                     (["loop", "--compensator", "oracle-inverse"], "oracle-inverse"),
+                     (["plant", "--cc", "no-such-cc"], "--cc"),
+                     (["plant", "--stop-time", "nan"], "--stop-time"),
+                     (["plant", "--identifier", "a-b"], "--identifier")):
+        rc, _, err = _main("export-fmu", *bad, "--out", str(tmp_path / "x.fmu"),
+                           capsys=capsys)
+        assert rc == 2 and key in err and len(err.strip().splitlines()) == 1, (bad, err)
+        assert not (tmp_path / "x.fmu").exists()
 
 
 def test_source_fmu_built_by_fmpy_is_bit_identical(tmp_path, scn):

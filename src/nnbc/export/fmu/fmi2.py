@@ -291,7 +291,7 @@ def _find_cc(cc: str | None) -> str:
     cc = cc or os.environ.get("CC") or "cc"
     path = shutil.which(cc)
     if path is None:
-        raise NnbcError(f"export-fmu: no C compiler {cc!r} on PATH (install one: "
+        raise NnbcError(f"--cc: no C compiler {cc!r} on PATH (install one: "
                         "apt-get install gcc), or export a source-only FMU with --no-binary")
     return path
 
@@ -302,7 +302,7 @@ def _compile(cc: str, srcdir: Path, c_files, out: Path) -> None:
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         msg = " ".join((proc.stderr or proc.stdout).split())[:400]
-        raise NnbcError(f"export-fmu: the C compiler failed ({' '.join(cmd[:1])}): {msg}")
+        raise NnbcError(f"--cc: the C compiler failed ({' '.join(cmd[:1])}): {msg}")
 
 
 def _guid(spec: FmuSpec, files: dict) -> str:
