@@ -641,3 +641,14 @@ def test_fmi3_loop_reproduces_nnbc_run_and_exports_the_whole_interface(tmp_path,
         pytest.skip("no nm (binutils): apt-get install binutils")
     exported = set(re.findall(r"\bT (fmi3\w+)", nm.stdout))
     assert exported == declared
+
+
+def test_model_name_cannot_break_the_generated_c(tmp_path):
+    """A model file's free-text name ends up in C comments: it is neutralised."""
+    import dataclasses
+
+    m = dataclasses.replace(paper_model(), name="evil */ int x = ; /* name")
+    path = _export(m, tmp_path / "evil.fmu")
+    assert validate_fmu(path) == []
+    u = _command(2000, seed=7)
+    assert np.array_equal(_run_fmpy(path, u), simulate_open_loop(m, u)[0])

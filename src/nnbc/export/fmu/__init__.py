@@ -10,7 +10,7 @@ __all__ = ["export_fmu", "export_plant_fmu"]
 
 
 def export_plant_fmu(model, path, binary: bool = True, cc: str | None = None,
-                     stop_time: float = 1.0, units=(None, None)) -> dict:
+                     stop_time: float = 8.0, units=(None, None)) -> dict:
     """Write the plant FMU of ``model`` to ``path``.
 
     Parameters
