@@ -643,6 +643,18 @@ def test_fmi3_loop_reproduces_nnbc_run_and_exports_the_whole_interface(tmp_path,
     assert exported == declared
 
 
+def test_fmi3_controller_validates(tmp_path, scn):
+    from nnbc.export.fmu import export_fmu
+
+    path = str(tmp_path / "c3.fmu")
+    export_fmu("controller", scn.plant, path, scenario=scn, compensator="nn-tracking",
+               fmi_version="3.0", binary=False)
+    assert validate_fmu(path) == []
+    md = fmpy.read_model_description(path)
+    deps = {o.variable.name: sorted(d.name for d in o.dependencies) for o in md.outputs}
+    assert deps == {"u": ["ref", "y"], "compensation": ["ref", "y"], "fault": ["ref", "y"]}
+
+
 def test_model_name_cannot_break_the_generated_c(tmp_path):
     """A model file's free-text name ends up in C comments: it is neutralised."""
     import dataclasses
