@@ -56,6 +56,8 @@ _API = {
     "generate_c": ("nnbc.export.c", "generate"),
     # identification
     "identify": ("nnbc.identify.core", "identify"),
+    # FMI co-simulation units
+    "export_fmu": ("nnbc.export.fmu", "export_fmu"),
     # errors
     "NnbcError": ("nnbc.errors", "NnbcError"),
     "InputError": ("nnbc.errors", "InputError"),

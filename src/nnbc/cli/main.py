@@ -149,7 +149,7 @@ def _plugins():
     import importlib
 
     for name in ("identify.core", "studies.sweep", "studies.robustness", "cli.heldout",
-                 "cli.export"):
+                 "cli.export", "cli.fmu"):
         try:
             mods.append(importlib.import_module(f"nnbc.{name}"))
         except ModuleNotFoundError as exc:
