@@ -52,7 +52,7 @@ _API = {
     "paper_scenario": ("nnbc.studies.scenario", "default"),
     "run_scenario": ("nnbc.studies.experiments", "run_scenario"),
     # identification
-    "identify": ("nnbc.identify.core", "identify"),
+    "identify": ("nnbc.identify.estimate", "identify"),
     # errors
     "NnbcError": ("nnbc.errors", "NnbcError"),
     "InputError": ("nnbc.errors", "InputError"),

@@ -148,7 +148,7 @@ def _plugins():
     mods = []
     import importlib
 
-    for name in ("identify.core", "studies.sweep", "studies.robustness"):
+    for name in ("cli.identify", "studies.sweep", "studies.robustness"):
         try:
             mods.append(importlib.import_module(f"nnbc.{name}"))
         except ModuleNotFoundError as exc:
