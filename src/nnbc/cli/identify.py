@@ -88,8 +88,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "refusing it")
     p.add_argument("--no-offsets", action="store_true",
                    help="do not estimate input/output offsets")
-    p.add_argument("--initial-state", choices=("estimate", "zero"), default="estimate",
-                   help="initial state of each estimation experiment (default estimate)")
+    p.add_argument("--initial-state", choices=("auto", "estimate", "zero"), default="auto",
+                   help="initial state of each estimation experiment: estimate, zero "
+                        "(record starting at rest), auto = estimate except with "
+                        "--integrator (default)")
     p.add_argument("--validation-state", choices=("steady", "zero", "estimate"),
                    default="steady",
                    help="initial state of a separate validation file: steady state for its "
@@ -199,7 +201,8 @@ def run_cli(args) -> int:
             raise InputError(f"must be at least 1, got {args.workers}", source="--workers")
         opts = Options(n_starts=args.starts, seed=args.seed, max_nfev=args.max_nfev,
                        strict=not args.no_strict, offsets=not args.no_offsets,
-                       init_state=args.initial_state == "estimate",
+                       init_state=(args.initial_state == "estimate"
+                                   or (args.initial_state == "auto" and not args.integrator)),
                        val_state=args.validation_state)
         if not args.search:
             parse_nl(args.input_nl, "input")

@@ -77,23 +77,50 @@ class Fit:
 
 
 _BIG = 1e12
+#: Termination tolerances of least_squares (xtol, ftol, gtol).
+TOL = float(__import__("os").environ.get("NNBC_IDENT_TOL", "1e-10"))
 
 
-def _least_squares(sim: Simulator, y, th0, bounds, max_nfev, scale):
+def _least_squares(sim: Simulator, y, th0, bounds, max_nfev, scale, stride: int = 1):
+    """Bounded trust-region least squares of the simulation error.  ``stride > 1``
+    scores every ``stride``-th sample only (the simulation itself always runs at the full
+    rate): a cheaper problem for screening starts on long, densely sampled records."""
+    sl = slice(None, None, max(1, int(stride)))
+    y_full = y
+    y = y[sl]
+
     def resid(th):
-        yh = sim.run(th)
+        yh = sim.run(th)[sl]
         with np.errstate(all="ignore"):
             r = (yh - y) / scale
         if not np.all(np.isfinite(r)):
             r = np.where(np.isfinite(r), r, _BIG)
         return np.clip(r, -_BIG, _BIG)
 
+    def jac(th):
+        return sim.jac(th)[sl] / scale
+
     lo, hi = bounds
     width = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
     th0 = np.clip(th0, np.where(np.isfinite(lo), lo + 1e-9 * width, lo),
                   np.where(np.isfinite(hi), hi - 1e-9 * width, hi))
-    return least_squares(resid, th0, bounds=bounds, method="trf", x_scale="jac",
-                         max_nfev=max_nfev, xtol=1e-10, ftol=1e-10, gtol=1e-10)
+    res = least_squares(resid, th0, jac=jac, bounds=bounds, method="trf", x_scale="jac",
+                        max_nfev=max_nfev, xtol=TOL, ftol=TOL, gtol=TOL)
+    if stride > 1:  # the cost on every sample, comparable between starts
+        res.cost = 0.5 * float(np.sum(((sim.run(res.x) - y_full) / scale) ** 2))
+    return res
+
+
+def _one_thread():
+    """Single-threaded BLAS for the small dense least-squares steps (with threadpoolctl
+    installed): on a loaded 2-core machine the threaded SVD is 20x slower."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - optional
+        from contextlib import nullcontext
+
+        return nullcontext()
+    return threadpool_limits(1)
 
 
 def max_pole(den) -> float:
@@ -142,13 +169,19 @@ def check_size(st: Structure, est: list, opts: Options) -> None:
 
 def fit_structure(est: list, st: Structure, opts: Options | None = None) -> Fit:
     """Fit one structure to the estimation experiments ``est`` (list of
-    :class:`~nnbc.identify.data.Record`).
+    :class:`~nnbc.identify.data.Record`); BLAS limited to one thread (see
+    :func:`_one_thread`).
 
     Raises
     ------
     IdentificationError
-        No stable start, or (``opts.strict``) the best start did not converge.
+        No start gives a finite simulation.
     """
+    with _one_thread():
+        return _fit_structure(est, st, opts)
+
+
+def _fit_structure(est: list, st: Structure, opts: Options | None = None) -> Fit:
     opts = opts or Options()
     t0 = time.perf_counter()
     check_size(st, est, opts)
@@ -165,7 +198,8 @@ def fit_structure(est: list, st: Structure, opts: Options | None = None) -> Fit:
     lst = Structure(nb, nf, nk, "none", "poly1", st.integrator)
     lpar_args = dict(n_exp=n_exp, offsets=False, init_state=opts.init_state)
     nz = st.n_state if opts.init_state else 0
-    n_starts, probe_nfev = opts.n_starts, opts.probe_nfev
+    n_starts, probe_nfev = opts.n_starts, min(opts.probe_nfev, opts.max_nfev)
+    stride = 1
 
     def w_of(e):
         if e is None:
@@ -184,7 +218,7 @@ def fit_structure(est: list, st: Structure, opts: Options | None = None) -> Fit:
         lsim = Simulator(lpar, ws)
         th0 = np.concatenate([b, fr[1:], [c0], *zis])
         try:
-            r = _least_squares(lsim, y_all, th0, lpar.bounds, nfev, scale)
+            r = _least_squares(lsim, y_all, th0, lpar.bounds, nfev, scale, stride)
             return float(r.cost), r.x
         except ValueError:
             return math.inf, th0
@@ -268,7 +302,7 @@ def fit_structure(est: list, st: Structure, opts: Options | None = None) -> Fit:
                               [c0] * int(par.has_y0), zis[: n_exp * par.nz]]).astype(float)
         sim = Simulator(par, ues)
         try:
-            res = _least_squares(sim, y_all, th0, par.bounds, probe_nfev, scale)
+            res = _least_squares(sim, y_all, th0, par.bounds, probe_nfev, scale, stride)
         except ValueError:
             continue
         probes.append((float(res.cost), i, e0, par, sim, res))
@@ -482,7 +516,7 @@ def identify(u, y, ts: float, orders=(2, 3, 3), input_nl: str = "deadzone",
              output_nl: str = "poly2", split=0.5, n_starts: int = 4, seed: int = 0,
              integrator: bool = False, max_nfev: int = 400, probe_nfev: int = 30,
              n_refine: int = 2, pole_tol: float = 1e-3, strict: bool = True,
-             offsets: bool = True, init_state: bool = True, validate=None,
+             offsets: bool = True, init_state: bool | None = None, validate=None,
              val_state: str = "steady", name: str = "identified") -> IdentResult:
     """Fit a Hammerstein-Wiener model by minimising the simulation error.
 
@@ -514,8 +548,13 @@ def identify(u, y, ts: float, orders=(2, 3, 3), input_nl: str = "deadzone",
         Raise :class:`IdentificationError` when the best start is unstable, diverges
         or stopped on its evaluation budget; otherwise return it with ``converged =
         False`` and a warning.
-    offsets, init_state : bool
-        Estimate input/output offsets (where not redundant) and the initial state.
+    offsets : bool
+        Estimate input/output offsets (where not redundant).
+    init_state : bool, optional
+        Estimate the initial state (default: yes, except with ``integrator``: the
+        integrator's constant free response and the output map's offset/curvature are
+        then not separately identifiable, so a record starting at rest is fitted from
+        zero state).
     validate : (u, y), optional
         A separate validation experiment (then ``split`` defaults to all samples).
     val_state : {"steady", "zero", "estimate"}
@@ -538,9 +577,11 @@ def identify(u, y, ts: float, orders=(2, 3, 3), input_nl: str = "deadzone",
         _check_arrays(vu, vy, "validation")
         vals = [Record(vu, vy, "validation")]
         split = 1.0 if split == 0.5 else split
+    if init_state is None:
+        init_state = not integrator
     opts = Options(n_starts=n_starts, seed=seed, max_nfev=max_nfev, probe_nfev=probe_nfev,
                    n_refine=n_refine, pole_tol=pole_tol, strict=strict, offsets=offsets,
-                   init_state=init_state, val_state=val_state)
+                   init_state=bool(init_state), val_state=val_state)
     t0 = time.perf_counter()
     res = identify_records(recs, ts, st, split, vals, opts, name=name)
     res.elapsed = time.perf_counter() - t0

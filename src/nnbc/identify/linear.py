@@ -63,40 +63,61 @@ def arx(ws, ys, nb, nf, nk, integrator):
     return th[nfp: nfp + nb], f
 
 
+_BASIS_CACHE: dict = {}
+
+
+def _basis(F, nz, n):
+    key = (tuple(np.round(F, 15)), nz, n)
+    b = _BASIS_CACHE.get(key)
+    if b is None:
+        with np.errstate(all="ignore"):
+            b = free_basis(F, nz, n)
+        if len(_BASIS_CACHE) > 64:
+            _BASIS_CACHE.clear()
+        _BASIS_CACHE[key] = b
+    return b
+
+
 def separable(ws, ys, F, nb, nk, nz):
-    """Output-error optimal numerator, offset and initial states for denominator ``F``.
+    """Output-error optimal numerator, offset and initial states for denominator ``F``
+    (normal equations of the column-scaled regressors).
 
     Returns ``(b, c, zis, cost)`` or ``None`` when ``1/F`` blows up on the data."""
-    cols_all, rhs = [], []
     n_exp = len(ws)
+    p = nb + 1 + n_exp * nz
+    G = np.zeros((p, p))
+    h = np.zeros(p)
+    yy = 0.0
     for e, (w, y) in enumerate(zip(ws, ys, strict=True)):
         with np.errstate(all="ignore"):
             wf = lfilter([1.0], F, w)
         if not np.all(np.isfinite(wf)) or np.max(np.abs(wf)) > 1e150:
             return None
         n = w.size
-        A = np.zeros((n, nb + 1 + n_exp * nz))
+        cols = np.zeros((n, nb + 1 + nz))
         for j in range(nb):
             d = nk + j
-            A[d:, j] = wf[: n - d]
-        A[:, nb] = 1.0
+            cols[d:, j] = wf[: n - d]
+        cols[:, nb] = 1.0
         if nz:
-            with np.errstate(all="ignore"):
-                fb = free_basis(F, nz, n)
+            fb = _basis(F, nz, n)
             if not np.all(np.isfinite(fb)) or np.max(np.abs(fb)) > 1e150:
                 return None
-            A[:, nb + 1 + e * nz: nb + 1 + (e + 1) * nz] = fb
-        cols_all.append(A)
-        rhs.append(y)
-    A = np.vstack(cols_all)
-    yv = np.concatenate(rhs)
-    scale = np.sqrt(np.sum(A * A, axis=0))
-    scale[scale == 0] = 1.0
-    th, *_ = np.linalg.lstsq(A / scale, yv, rcond=None)
-    th = th / scale
-    r = yv - A @ th
+            cols[:, nb + 1:] = fb
+        idx = list(range(nb + 1)) + list(range(nb + 1 + e * nz, nb + 1 + (e + 1) * nz))
+        G[np.ix_(idx, idx)] += cols.T @ cols
+        h[idx] += cols.T @ y
+        yy += float(y @ y)
+    d = np.sqrt(np.diag(G))
+    d[d == 0] = 1.0
+    Gs = G / d[:, None] / d[None, :]
+    try:
+        th = np.linalg.lstsq(Gs, h / d, rcond=1e-12)[0] / d
+    except np.linalg.LinAlgError:
+        return None
+    cost = max(yy - 2 * float(th @ h) + float(th @ G @ th), 0.0)
     zis = [th[nb + 1 + e * nz: nb + 1 + (e + 1) * nz] for e in range(n_exp)]
-    return th[:nb], float(th[nb]), zis, float(r @ r)
+    return th[:nb], float(th[nb]), zis, cost
 
 
 def prefiltered_arx(ws, ys, nb, nf, nk, integrator):

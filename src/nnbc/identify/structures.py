@@ -408,3 +408,66 @@ class Simulator:
                 outs.append(p.y(th, x))
         self.x = np.concatenate(xs) if xs else np.zeros(0)
         return np.concatenate(outs) if outs else np.zeros(0)
+
+    def jac(self, th) -> np.ndarray:
+        """Jacobian ``d yhat / d theta`` (rows: concatenated samples).
+
+        Linear-block and initial-state columns are sensitivity filters (one ``lfilter``
+        each, numerator columns are shifts of one filtered signal); input-block columns
+        filter a finite difference of ``w`` through ``B/F``; output-block columns are
+        finite differences of the output map at fixed ``x``.  About ten times cheaper
+        than a finite-difference Jacobian of the whole simulation."""
+        p = self.par
+        st = p.st
+        th = np.asarray(th, dtype=float)
+        num, den = p.lin(th)
+        n_state = max(num.size, den.size) - 1
+        blocks = []
+        in_idx = list(range(p.n_in)) + ([p.i_u0] if p.has_u0 else [])
+        out_idx = list(range(p.i_out, p.i_y0)) + ([p.i_y0] if p.has_y0 else [])
+        with np.errstate(all="ignore"):
+            for e, u in enumerate(self.us):
+                n = u.size
+                J = np.zeros((n, p.n))
+                w = p.w(th, u)
+                zi = np.asarray(p.zi(th, e), dtype=float)[:n_state]
+                x = lfilter(num, den, w, zi=zi)[0] if n_state else lfilter(num, den, w)
+                y = p.y(th, x)
+                hx = 1e-6 * (float(np.std(x)) or 1.0)
+                g = (p.y(th, x + hx) - p.y(th, x - hx)) / (2 * hx)
+                # input block (and input offset): d w, filtered by B/F
+                for j in in_idx:
+                    h = 1e-7 * max(1.0, abs(th[j]))
+                    t2 = th.copy()
+                    t2[j] += h
+                    dw = (p.w(t2, u) - w) / h
+                    J[:, j] = g * lfilter(num, den, dw)
+                # numerator: shifts of w / F
+                wf = lfilter([1.0], den, w)
+                for j in range(st.nb):
+                    d = st.nk + j
+                    col = np.zeros(n)
+                    col[d:] = wf[: n - d]
+                    J[:, p.i_lin + j] = g * col
+                # denominator (F' with an integrator): -q^-i v / F, v = x or (1 - q^-1) x
+                v = x if not st.integrator else np.concatenate([[x[0]], np.diff(x)])
+                vf = lfilter([1.0], den, v)
+                for i in range(1, st.n_lin - st.nb + 1):
+                    col = np.zeros(n)
+                    col[i:] = -vf[: n - i]
+                    J[:, p.i_lin + st.nb + i - 1] = g * col
+                # output block (and output offset): differences at fixed x
+                for j in out_idx:
+                    h = 1e-7 * max(1.0, abs(th[j]))
+                    t2 = th.copy()
+                    t2[j] += h
+                    J[:, j] = (p.y(t2, x) - y) / h
+                # initial state of this experiment
+                if p.nz:
+                    from nnbc.identify.linear import free_basis
+
+                    fb = free_basis(den, p.nz, n)
+                    J[:, p.i_z + e * p.nz: p.i_z + (e + 1) * p.nz] = g[:, None] * fb
+                blocks.append(J)
+        J = np.vstack(blocks) if blocks else np.zeros((0, p.n))
+        return np.where(np.isfinite(J), J, 0.0)
