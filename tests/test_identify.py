@@ -7,6 +7,7 @@ import argparse
 import ast
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -20,10 +21,12 @@ from nnbc.identify.structures import Param, Simulator, Structure
 from nnbc.model.plant import load_model, paper_model, simulate_open_loop
 
 REPO = Path(__file__).resolve().parents[1]
-SJOBERG = REPO.parent / "shared" / "data" / "hydraulic_actuator_sjoberg1995.mat"
+# ../shared/data beside the repository (CI); NNBC_SHARED overrides (a git worktree)
+SHARED = Path(os.environ.get("NNBC_SHARED", REPO.parent / "shared"))
+SJOBERG = SHARED / "data" / "hydraulic_actuator_sjoberg1995.mat"
 SKIP_SJOBERG = pytest.mark.skipif(
     not SJOBERG.is_file(), reason=f"shared data absent: {SJOBERG} (the Sjöberg actuator "
-    "record; CI has shared/ beside the clone)")
+    "record; CI has shared/ beside the clone; set NNBC_SHARED=/path/to/shared elsewhere)")
 N = 100_000  # 10 s at Ts = 1e-4: half estimation, half validation
 
 
