@@ -513,6 +513,28 @@ def test_identify_layer_imports():
                     assert not a.name.startswith(("nnbc.report", "nnbc.cli")), f
 
 
+@pytest.mark.slow
+def test_speed_50k_deadzone_oe221_poly3():
+    """The issue's speed target: 50 000 samples, deadzone/OE(2,2,1)/poly3, under 10 s
+    (CPU time of this process: the wall time depends on the machine's other load)."""
+    import time
+
+    rng = np.random.default_rng(0)
+    n = 50_000
+    u = np.repeat(rng.uniform(-1, 1, n // 50 + 1), 50)[:n]
+    w = np.minimum(u + 0.2, 0) + np.maximum(u - 0.3, 0)
+    x = lfilter([0, 0.05, 0.03], [1, -1.6, 0.68], w)
+    y = 0.3 * x ** 3 - 0.5 * x ** 2 + x + 1.0
+    y = y + 0.01 * np.std(y) * rng.standard_normal(n)
+    t0 = time.process_time()
+    r = ident.identify(u, y, 1e-3, orders=(2, 2, 1), input_nl="deadzone", output_nl="poly3",
+                       split=1.0)
+    cpu = time.process_time() - t0
+    assert r.converged and r.fit_est > 98.5
+    assert r.model.edges == pytest.approx((-0.2, 0.3), abs=0.002)
+    assert cpu < 10.0
+
+
 # ------------------------------------------------------------------ real data
 @SKIP_SJOBERG
 def test_sjoberg_fixed_structures():
