@@ -99,12 +99,12 @@ def _init(est, opts):
 
 
 class _Progress:
-    """tqdm when installed, otherwise one line per tenth on stderr."""
+    """tqdm when installed and stderr is a terminal, otherwise one line per tenth."""
 
     def __init__(self, total: int, desc: str, enabled: bool):
         self.total, self.n, self.enabled, self.desc = total, 0, enabled, desc
         self.bar = None
-        if enabled:
+        if enabled and sys.stderr.isatty():  # no carriage returns into a file
             try:
                 from tqdm import tqdm
 

@@ -88,7 +88,9 @@ def fit_figure(result, input_name: str = "input", output_name: str = "output",
     ax3.plot(t[lo:hi], y[lo:hi], color="0.3", lw=1.0, label="measured")
     ax3.plot(t[lo:hi], yh[lo:hi], color="C3", lw=1.0, ls="--", label="simulated model")
     ax3.set_ylabel(ylab)
-    ax3.set_title(f"zoom: samples {lo}-{hi - 1} ({s.role} data, {s.source})", fontsize=9)
+    first = lo - k0 + s.start
+    ax3.set_title(f"zoom: samples {first}-{first + hi - lo - 1} of {s.source} ({s.role} data)",
+                  fontsize=9)
     ax3.legend(loc="upper right", fontsize=8, framealpha=0.7)
     ax4.plot(t[lo:hi], u[lo:hi], color="C2", lw=1.0)
     ax4.set_ylabel(ulab)
