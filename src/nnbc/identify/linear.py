@@ -67,14 +67,18 @@ _BASIS_CACHE: dict = {}
 
 
 def _basis(F, nz, n):
+    """:func:`free_basis`, cached (the same denominator is scored with many inputs);
+    ``None`` when it blows up."""
     key = (tuple(np.round(F, 15)), nz, n)
-    b = _BASIS_CACHE.get(key)
-    if b is None:
-        with np.errstate(all="ignore"):
-            b = free_basis(F, nz, n)
-        if len(_BASIS_CACHE) > 64:
-            _BASIS_CACHE.clear()
-        _BASIS_CACHE[key] = b
+    if key in _BASIS_CACHE:
+        return _BASIS_CACHE[key]
+    with np.errstate(all="ignore"):
+        b = free_basis(F, nz, n)
+    if not np.all(np.isfinite(b)) or np.max(np.abs(b)) > 1e150:
+        b = None
+    if len(_BASIS_CACHE) > 64:
+        _BASIS_CACHE.clear()
+    _BASIS_CACHE[key] = b
     return b
 
 
@@ -94,14 +98,14 @@ def separable(ws, ys, F, nb, nk, nz):
         if not np.all(np.isfinite(wf)) or np.max(np.abs(wf)) > 1e150:
             return None
         n = w.size
-        cols = np.zeros((n, nb + 1 + nz))
+        cols = np.zeros((n, nb + 1 + nz), order="F")  # column writes are contiguous
         for j in range(nb):
             d = nk + j
             cols[d:, j] = wf[: n - d]
         cols[:, nb] = 1.0
         if nz:
             fb = _basis(F, nz, n)
-            if not np.all(np.isfinite(fb)) or np.max(np.abs(fb)) > 1e150:
+            if fb is None:
                 return None
             cols[:, nb + 1:] = fb
         idx = list(range(nb + 1)) + list(range(nb + 1 + e * nz, nb + 1 + (e + 1) * nz))
