@@ -55,7 +55,7 @@ _API = {
     # export
     "generate_c": ("nnbc.export.c", "generate"),
     # identification
-    "identify": ("nnbc.identify.core", "identify"),
+    "identify": ("nnbc.identify.estimate", "identify"),
     # FMI co-simulation units
     "export_fmu": ("nnbc.export.fmu", "export_fmu"),
     # errors

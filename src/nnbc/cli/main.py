@@ -148,7 +148,7 @@ def _plugins():
     mods = []
     import importlib
 
-    for name in ("identify.core", "studies.sweep", "studies.robustness", "cli.heldout",
+    for name in ("cli.identify", "studies.sweep", "studies.robustness", "cli.heldout",
                  "cli.export", "cli.fmu"):
         try:
             mods.append(importlib.import_module(f"nnbc.{name}"))
