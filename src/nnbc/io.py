@@ -1,5 +1,8 @@
 """Atomic file output: every file nnbc writes goes through a temporary file and a rename,
-so an interrupted or failed run never leaves a half-written output."""
+so an interrupted or failed run never leaves a half-written output; a command's output
+folder is built as a whole in a temporary sibling and swapped in at the end
+(:class:`OutputTransaction`, docs/outputs.md).  Files and folders get the permissions the
+umask gives (0644 / 0755 under umask 022), not ``mkstemp``'s private 0600."""
 
 from __future__ import annotations
 
@@ -8,25 +11,63 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
+#: Called as ``hook(event, path)`` at every write point (``"write"`` before a file is
+#: renamed into place, ``"commit"``/``"swap"`` in :class:`OutputTransaction`): the
+#: interrupt tests raise ``KeyboardInterrupt`` from here.  ``None`` in normal use.
+WRITE_HOOK = None
+
+
+def _hook(event: str, path) -> None:
+    if WRITE_HOOK is not None:
+        WRITE_HOOK(event, path)
+
+
+def umask() -> int:
+    """The process umask (read without changing it where ``/proc`` tells it)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    old = os.umask(0o022)
+    os.umask(old)
+    return old
+
+
+def file_mode() -> int:
+    """Mode of a new file under the umask (0644 under 022)."""
+    return 0o666 & ~umask()
+
+
+def dir_mode() -> int:
+    """Mode of a new folder under the umask (0755 under 022)."""
+    return 0o777 & ~umask()
+
 
 @contextmanager
 def atomic_path(path):
-    """Yield a temporary path beside ``path``; on success rename it onto ``path``,
-    on error delete it."""
+    """Yield a temporary path beside ``path``; on success rename it onto ``path`` (with
+    the umask's permissions), on error or interrupt delete it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix or ".tmp",
-                               dir=path.parent)
-    os.close(fd)
+    tmp = None
     try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix or ".tmp",
+                                   dir=path.parent)
+        os.close(fd)
         yield Path(tmp)
+        os.chmod(tmp, file_mode())
+        _hook("write", path)
         os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+        tmp = None
+    finally:
+        if tmp is not None:
+            try:
+                os.unlink(tmp)
+            except FileNotFoundError:
+                pass
 
 
 def atomic_write_text(path, text: str) -> None:
@@ -58,3 +99,224 @@ def read_toml(path, what: str, error=ValueError, allow_empty: bool = True) -> di
         raise error(f"{path}: not UTF-8 text") from None
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{path}: malformed TOML: {exc}") from None
+
+
+# ===================================================================== output folders
+MANIFEST = "manifest.json"
+_TMP = ".nnbc-tmp."
+_OLD = ".nnbc-old."
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OSError):
+        return True
+    return True
+
+
+def check_out_dir(out, keep=(), flag: str = "--out") -> Path:
+    """Check that ``out`` can receive a command's output folder: absent, empty, an
+    earlier nnbc output (it has a ``manifest.json``), or holding only the entries in
+    ``keep`` (a sweep's ``parts/``).  Anything else is refused with an
+    :class:`~nnbc.errors.InputError` naming ``flag``, so a command never replaces a
+    folder it did not write."""
+    from nnbc.errors import InputError
+
+    out = Path(out)
+    if len(out.name.encode()) > 255:
+        raise InputError(f"folder name of {len(out.name.encode())} bytes (at most 255)",
+                         source=flag)
+    if out.exists() or out.is_symlink():
+        if not out.is_dir():
+            raise InputError(f"{out} exists and is not a folder", source=flag)
+        entries = {p.name for p in out.iterdir()}
+        if entries and MANIFEST not in entries and not entries <= set(keep):
+            raise InputError(f"{out} exists and is not an nnbc output folder (no "
+                             f"{MANIFEST}); choose a new folder or empty this one",
+                             source=flag)
+    return out
+
+
+def recover(out) -> None:
+    """Finish what an interrupted swap left: restore the previous folder if the new one
+    never arrived, and delete temporaries of processes that are gone."""
+    out = Path(out)
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.is_dir():
+        return
+    import shutil
+
+    for p in parent.glob(f".{out.name}{_OLD}*"):
+        if not out.exists():
+            os.rename(p, out)
+        else:
+            shutil.rmtree(p, ignore_errors=True)
+    for p in parent.glob(f".{out.name}{_TMP}*"):
+        try:
+            pid = int(p.name[len(f".{out.name}{_TMP}"):].split(".")[0])
+        except ValueError:
+            continue
+        if pid == os.getpid() or not _pid_alive(pid):
+            shutil.rmtree(p, ignore_errors=True)
+
+
+def _sha256(path: Path) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+class OutputTransaction:
+    """A command's output folder, built whole in a temporary sibling and swapped in.
+
+    ::
+
+        with OutputTransaction(out, "nnbc run paper.toml") as tx:
+            write_everything(tx.path)   # the temporary folder
+        # here ``out`` holds the new result (and its manifest.json), or, after an error
+        # or Ctrl-C, still the previous one, untouched
+
+    On success :meth:`commit` writes ``manifest.json`` (every file with its size and
+    SHA-256), gives the tree the umask's permissions and swaps the folders with two
+    renames while SIGINT is blocked; the previous folder is then deleted.  On an error or
+    interrupt the temporary folder is deleted.  Temporaries left by a killed process are
+    removed (and a half-done swap undone) the next time a command writes there.
+
+    Parameters
+    ----------
+    out : path
+        The final folder (checked by :func:`check_out_dir`).
+    command : str
+        Recorded in the manifest.
+    keep : tuple of str
+        Entries of the previous folder carried into the new one (hard links, else copies):
+        a sweep's resume state ``parts/``.
+    """
+
+    def __init__(self, out, command: str = "", keep=(), flag: str = "--out"):
+        self.out = check_out_dir(out, keep, flag)
+        self.command = command
+        self.keep = tuple(keep)
+        self.path: Path | None = None
+        self.committed = False
+
+    def __enter__(self) -> "OutputTransaction":
+        recover(self.out)
+        parent = self.out.parent if str(self.out.parent) else Path(".")
+        parent.mkdir(parents=True, exist_ok=True)
+        self.path = Path(tempfile.mkdtemp(prefix=f".{self.out.name}{_TMP}{os.getpid()}.",
+                                          dir=parent))
+        return self
+
+    def _carry(self) -> None:
+        import shutil
+
+        for name in self.keep:
+            src = self.out / name
+            dst = self.path / name
+            if not src.exists() or dst.exists():
+                continue
+            if src.is_dir():
+                try:
+                    shutil.copytree(src, dst, copy_function=os.link)
+                except OSError:
+                    shutil.rmtree(dst, ignore_errors=True)
+                    shutil.copytree(src, dst)
+            else:
+                shutil.copy2(src, dst)
+
+    def manifest(self) -> dict:
+        from nnbc import __version__
+
+        files = {}
+        for p in sorted(self.path.rglob("*")):
+            if p.is_file() and p.name != MANIFEST:
+                files[p.relative_to(self.path).as_posix()] = {"bytes": p.stat().st_size,
+                                                              "sha256": _sha256(p)}
+        return {"command": self.command, "nnbc": __version__, "files": files}
+
+    def commit(self) -> None:
+        """Write the manifest and swap the new folder in (see the class doc)."""
+        import json
+        import shutil
+        import signal
+
+        if self.committed:
+            return
+        self._carry()
+        atomic_write_text(self.path / MANIFEST, json.dumps(self.manifest(), indent=1) + "\n")
+        mode = dir_mode()
+        for d in [self.path, *(p for p in self.path.rglob("*") if p.is_dir())]:
+            os.chmod(d, mode)
+        _hook("commit", self.out)
+        old = None
+        blocked = hasattr(signal, "pthread_sigmask")
+        if blocked:
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            if self.out.exists():
+                old = self.out.parent / f".{self.out.name}{_OLD}{os.getpid()}"
+                os.rename(self.out, old)
+            _hook("swap", self.out)
+            os.rename(self.path, self.out)
+            self.committed = True
+        finally:
+            if not self.committed and old is not None and not self.out.exists():
+                os.rename(old, self.out)  # put the previous result back
+                old = None
+            if blocked:
+                signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+
+    def __exit__(self, exc_type, exc, tb):
+        import shutil
+
+        try:
+            if exc_type is None:
+                self.commit()
+        finally:
+            if not self.committed and self.path is not None:
+                shutil.rmtree(self.path, ignore_errors=True)
+        return False
+
+
+class PartStore:
+    """Rows saved as they finish (resume state): one JSON-lines file per flushed batch in
+    ``out/parts``, each written atomically, so an interrupt keeps every finished batch."""
+
+    def __init__(self, out):
+        self.dir = Path(out) / "parts"
+
+    def load(self) -> dict:
+        """``run_id -> row`` of every saved row."""
+        import json
+
+        rows = {}
+        if not self.dir.is_dir():
+            return rows
+        for f in sorted(self.dir.glob("part-*.jsonl")):
+            for line in f.read_text(encoding="utf-8").splitlines():
+                if line.strip():
+                    r = json.loads(line)
+                    rows[r["run_id"]] = r
+        return rows
+
+    def write(self, rows: list[dict]) -> None:
+        import json
+        import time
+
+        if not rows:
+            return
+        self.dir.mkdir(parents=True, exist_ok=True)
+        os.chmod(self.dir, dir_mode())
+        name = f"part-{time.time_ns():020d}-{os.getpid()}.jsonl"
+        atomic_write_text(self.dir / name,
+                          "".join(json.dumps(r, allow_nan=False) + "\n" for r in rows))

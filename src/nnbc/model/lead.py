@@ -96,7 +96,9 @@ def design_lead(plant, fc: float = 5.0, pm: float = 60.0, x0: float = 0.0) -> Le
         raise ValueError(f"controller.pm: phase margin must be in (0, 90) deg, got {pm}")
     ts = plant.ts
     if fc >= 0.5 / ts:
-        raise ValueError(f"controller.fc: {fc} Hz is above the Nyquist frequency")
+        raise ValueError(f"controller.fc: {fc:g} Hz is {'at' if fc == 0.5 / ts else 'above'} "
+                         f"the Nyquist frequency 1/(2 Ts) = {0.5 / ts:g} Hz; a crossover "
+                         "must lie below it")
     wc = 2 * np.pi * fc
     num = np.asarray(plant.pack().num) * plant.output_slope(x0)
     den = np.asarray(plant.pack().den)

@@ -72,7 +72,7 @@ def paper_figures(results, scn, out: Path, jobs: list) -> list[str]:
             if len(reps) < 2:
                 continue
             fname = f"{fig}_{ename}_{cname}.png"
-            jobs.append(("nnbc.report.plots", "experiment_figure", (reps, out / fname),
+            jobs.append(("nnbc.report.plots", "experiment_png", (reps, out / fname),
                          {"order": order,
                           "title": f"{fig.upper()}-style: {ename}, condition {cname}"}))
             md += [f"![{fig} {cname}]({fname})", ""]
@@ -98,7 +98,7 @@ def learned_figure(results, scn, out: Path, jobs: list) -> list[str]:
                         "b": b0 + off, "c": c})
     if not entries:
         return []
-    jobs.append(("nnbc.report.plots", "learned_compensation_figure",
+    jobs.append(("nnbc.report.plots", "learned_png",
                  (entries, out / "learned_compensation.png"),
                  {"title": "Learned compensation vs the true modified inverse (pulse, seed 0)"}))
     return ["## Learned compensation w_NN against w", "",
@@ -236,19 +236,27 @@ def long_summary(plan, seeds, duration, results, elapsed) -> tuple[list[str], li
     done = iter([r for group in results for r in group])
     recs = []
     lines = [f"## Divergence check: {duration:g} s repeated pulse train, {seeds} seeds", "",
-             "| compensator | condition | runs | diverged | causes (first times) | "
+             "| compensator | condition | runs | diverged | cause: divergence times [s] | "
              "mean sse_mean | max sse_mean | mean IAE |", "|---|---|---|---|---|---|---|---|"]
+
+    def g(v, fmt):
+        return "-" if v is None else format(v, fmt)
+
     for comp_name, cname in plan:
         res_list = [next(done) for _ in range(seeds)]
         div = [r for r in res_list if r.diverged]
         ok = [r for r in res_list if not r.diverged]
         sse = [r.metrics["sse_mean"] for r in ok if r.metrics.get("sse_mean") is not None]
         iae = [r.metrics["iae"] for r in ok]
-        causes = ", ".join(sorted({f"{r.cause} ({r.fault_time:.3g} s)" for r in div})[:3])
+        by_cause: dict = {}
+        for r in div:
+            by_cause.setdefault(r.cause, []).append(r.fault_time)
+        causes = "; ".join(f"{c}: " + ", ".join(f"{x:.3g}" for x in sorted(ts))
+                           for c, ts in sorted(by_cause.items()))
         lines.append(f"| {comp_name} | {cname} | {len(res_list)} | {len(div)} | "
-                     f"{causes or '-'} | {np.mean(sse) if sse else float('nan'):.3g} | "
-                     f"{np.max(sse) if sse else float('nan'):.3g} | "
-                     f"{np.mean(iae) if iae else float('nan'):.4g} |")
+                     f"{causes or '-'} | {g(float(np.mean(sse)) if sse else None, '.3g')} | "
+                     f"{g(float(np.max(sse)) if sse else None, '.3g')} | "
+                     f"{g(float(np.mean(iae)) if iae else None, '.4g')} |")
         for r in res_list:
             recs.append({"compensator": comp_name, "condition": cname, "seed": r.meta["seed"],
                          "diverged": r.diverged, "fault_time": r.fault_time,

@@ -1,17 +1,29 @@
-"""Figures (matplotlib, Agg backend): the paper-style experiment figure and the Bode plot."""
+"""Figures: the paper-style experiment figure, the Bode plot, the learned compensation and
+the sign diagnosis.
+
+Every helper returns its :class:`matplotlib.figure.Figure` (so it shows in a notebook)
+and writes a PNG atomically when given a ``path``.  Figures are made with
+``matplotlib.figure.Figure`` (no pyplot state, no backend switch at import: the caller's
+backend is left alone).
+
+Units: the model is normalised (docs/model.md): positions and errors are in LVDT units
+(the reference 1.0 is the full-stroke pulse of the paper), commands in EHSV command
+units (the dead zone is [0.6447, 0.7445] of them), time in seconds.
+"""
 
 from __future__ import annotations
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from nnbc.io import atomic_path  # noqa: E402
+from nnbc.io import atomic_path
 
 COLORS = ["tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown",
-          "tab:pink", "tab:olive", "tab:cyan", "tab:gray"]
+          "tab:pink", "tab:olive", "tab:cyan", "tab:gray", "k"]
+
+POS = "position y [LVDT units]"
+ERR = "error e = ref - y [LVDT units]"
+CMD = "EHSV command u [command units]"
+TIME = "time [s]"
 
 
 def color_of(name: str, order: list[str]) -> str:
@@ -37,51 +49,117 @@ def envelope(t, y, n: int = 2500):
     return t[idx], y[idx]
 
 
-def savefig(fig, path) -> None:
+def band(t, y, n: int = 600):
+    """``(t_mid, lo, hi)`` of ``n`` equal buckets: the min/max envelope as a band."""
+    t = np.asarray(t)
+    y = np.asarray(y)
+    m = len(y)
+    n = max(1, min(n, m))
+    size = m // n
+    k = size * n
+    yb = y[:k].reshape(n, size)
+    tb = t[:k].reshape(n, size)
+    return tb.mean(axis=1), yb.min(axis=1), yb.max(axis=1)
+
+
+def new_figure(**kw):
+    """A :class:`~matplotlib.figure.Figure` with constrained layout (no pyplot)."""
+    from matplotlib.figure import Figure
+
+    kw.setdefault("layout", "constrained")
+    return Figure(**kw)
+
+
+def savefig(fig, path, dpi: int = 110) -> None:
+    """Write ``fig`` as a PNG to ``path`` atomically."""
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
+        fig.savefig(tmp, dpi=dpi, format="png")
 
 
-def experiment_figure(results, path, title: str = "", order=None) -> None:
-    """Reference and positions overlaid, error and command panels (paper Figs. 5-6);
-    one line per compensator (its representative seed); a fourth panel shows the
-    compensation ``u - r`` (for the NN compensators, w_NN)."""
+def _finish(fig, path):
+    if path is not None:
+        savefig(fig, path)
+    return fig
+
+
+def steady_zoom(results) -> float:
+    """Half height of the zoomed error panel: 2.5 x the largest steady-state error of the
+    runs that did not diverge (at least 0.005, at most 0.2)."""
+    vals = []
+    for r in results:
+        if r.diverged:
+            continue
+        for k in ("sse_pos", "sse_neg", "sse_mean", "sse_zero"):
+            v = r.metrics.get(k)
+            if v is not None and np.isfinite(v):
+                vals.append(abs(v))
+    return float(np.clip(2.5 * max(vals, default=0.002), 0.005, 0.2))
+
+
+def experiment_figure(results, path=None, title: str = "", order=None):
+    """Reference and positions, error, a zoom of the error on the steady-state scale,
+    EHSV command and compensation ``u - r`` (paper Figs. 5-6); one line per compensator
+    (its representative seed); the legend outside the axes, on the right.
+
+    Parameters
+    ----------
+    results : list of SimResult
+    path : path, optional
+        Where to write the PNG.
+    title : str
+    order : list of str, optional
+        Compensator order (fixes the colours).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     order = order or [r.meta["compensator"] for r in results]
-    fig, ax = plt.subplots(4, 1, figsize=(9, 9.5), sharex=True,
-                           gridspec_kw={"height_ratios": [3, 1.5, 1.5, 1.5]})
+    fig = new_figure(figsize=(11, 11))
+    ax = fig.subplots(5, 1, sharex=True, gridspec_kw={"height_ratios": [3, 1.5, 1.5, 1.5, 1.5]})
     ref = results[0]
     ax[0].plot(*envelope(ref.t, ref.ref), "k--", lw=1.2, label="reference")
+    zoom = steady_zoom(results)
     for res in results:
         name = res.meta["compensator"]
         c = color_of(name, order)
         lab = name + (f" (diverged at {res.fault_time:.3g} s)" if res.diverged else "")
         ax[0].plot(*envelope(res.t, res.y), color=c, lw=1.1, label=lab)
-        ax[1].plot(*envelope(res.t, res.error), color=c, lw=0.9)
-        ax[2].plot(*envelope(res.t, res.u), color=c, lw=0.7)
-        ax[3].plot(*envelope(res.t, res.diag[:, 0]), color=c, lw=0.9)
-    ax[0].set_ylabel("position")
-    ax[0].legend(loc="upper right", fontsize=8)
-    ax[1].set_ylabel("error")
-    ax[2].set_ylabel("EHSV command u")
-    ax[3].set_ylabel("compensation u - r")
-    ax[3].set_xlabel("time [s]")
+        te, ee = envelope(res.t, res.error)
+        ax[1].plot(te, ee, color=c, lw=0.9)
+        ax[2].plot(te, ee, color=c, lw=0.9)
+        ax[3].plot(*envelope(res.t, res.u), color=c, lw=0.7)
+        ax[4].plot(*envelope(res.t, res.diag[:, 0]), color=c, lw=0.9)
+    lo, hi = float(np.min(ref.ref)), float(np.max(ref.ref))
+    pad = 0.2 * (hi - lo) + 0.05
+    ax[0].set_ylim(lo - pad, hi + pad)
+    ax[0].set_ylabel(POS)
+    ax[1].set_ylabel("error e\n[LVDT units]")
+    ax[1].set_ylim(-1.1 * (hi - lo + 0.1), 1.1 * (hi - lo + 0.1))
+    ax[2].set_ylim(-zoom, zoom)
+    ax[2].set_ylabel(f"error e, zoom\n±{zoom:.3g} [LVDT units]")
+    ax[2].axhline(0, color="k", lw=0.5)
+    ax[3].set_ylabel("EHSV command u\n[command units]")
+    ax[4].set_ylabel("compensation u - r\n[command units]")
+    ax[4].set_xlabel(TIME)
     for a in ax:
         a.grid(True, alpha=0.3)
     if title:
         ax[0].set_title(title)
-    fig.tight_layout()
-    savefig(fig, path)
+    fig.legend(*ax[0].get_legend_handles_labels(), loc="outside right upper", fontsize=8)
+    return _finish(fig, path)
 
 
-def bode_figure(plant, lead, path, extra=None) -> None:
-    """Bode plot of the plant linearised at x = 0, the lead, and the loop."""
+def bode_figure(plant, lead, path=None, extra=None):
+    """Bode plot of the plant linearised at x = 0, the lead, and the loop; returns the
+    :class:`~matplotlib.figure.Figure` (written to ``path`` if given)."""
     P = plant.linearize()
     C = lead.tf(plant.ts)
     L = C * P if extra is None else C * P * extra
     f = np.logspace(-1, np.log10(0.45 / plant.ts), 600)
     w = 2 * np.pi * f
-    fig, ax = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
+    fig = new_figure(figsize=(8, 6.5))
+    ax = fig.subplots(2, 1, sharex=True)
     for sys, lab, ls in ((P, "plant P (x = 0)", "-"), (C, "lead C", "--"), (L, "loop C P", "-")):
         h = np.array([sys(np.exp(1j * wi * plant.ts)) for wi in w]).ravel()
         ax[0].semilogx(f, 20 * np.log10(np.abs(h)), ls, label=lab)
@@ -94,17 +172,17 @@ def bode_figure(plant, lead, path, extra=None) -> None:
     ax[0].legend(fontsize=8)
     for a in ax:
         a.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    savefig(fig, path)
+    return _finish(fig, path)
 
 
-def learned_compensation_figure(entries, path, title: str = "") -> None:
+def learned_compensation_figure(entries, path=None, title: str = ""):
     """Learned compensation ``w_NN`` against NN2's input ``w = r + w_NN`` (one panel per
     entry), next to the true modified inverse of the (possibly shifted) zone relative to
     the constant bias, eq. (7): ``b - c`` for ``w > 0``, ``a - c`` for ``w < 0``.
 
-    ``entries``: list of dicts with keys ``label, w, wnn, a, b, c``."""
-    fig, axs = plt.subplots(1, len(entries), figsize=(4.2 * len(entries), 3.8), squeeze=False)
+    ``entries``: list of dicts with keys ``label, w, wnn, a, b, c``.  Returns the Figure."""
+    fig = new_figure(figsize=(4.2 * len(entries), 4.2))
+    axs = fig.subplots(1, len(entries), squeeze=False)
     for ax, ent in zip(axs[0], entries, strict=True):
         ax.plot(ent["w"], ent["wnn"], ".", ms=1.5, alpha=0.4, color="tab:blue",
                 label="learned w_NN (last 4 s)")
@@ -113,44 +191,59 @@ def learned_compensation_figure(entries, path, title: str = "") -> None:
         true = np.where(ww > 0, ent["b"] - ent["c"], ent["a"] - ent["c"])
         ax.plot(ww, true, "k-", lw=1.5, label="true modified inverse (7)")
         ax.set_xlim(-lim, lim)
-        ax.set_xlabel("NN2 input w = r + w_NN")
-        ax.set_ylabel("w_NN = u - r - c")
+        ax.set_xlabel("NN2 input w = r + w_NN [command units]")
+        ax.set_ylabel("w_NN = u - r - c [command units]")
         ax.set_title(ent["label"], fontsize=9)
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, loc="upper left")
+    fig.legend(*axs[0, 0].get_legend_handles_labels(), loc="outside lower center", ncols=2,
+               fontsize=8)
     if title:
         fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    savefig(fig, path)
+    return _finish(fig, path)
 
 
-def weight_trace_figure(traces, path, title: str = "") -> None:
-    """Sign diagnosis: lead output r vs NN1's tau_hat, E = r - tau_hat, and the norms of
-    the output weights over time, one column per variant.
+def weight_trace_figure(traces, path=None, title: str = ""):
+    """Sign diagnosis: the lead output r against NN1's tau_hat (symlog axis, so a runaway
+    of 10^4 and the +-1 signals show together), |E| = |r - tau_hat| and the norms of the
+    output weights over time, one column per variant.
 
     ``traces``: list of dicts with keys ``label, t, r, tau_hat, tw, W, Wi`` (``tw`` the
-    times of the weight samples)."""
-    fig, axs = plt.subplots(3, len(traces), figsize=(5.5 * len(traces), 7.5), sharex="col",
-                            squeeze=False)
+    times of the weight samples).  Returns the Figure."""
+    fig = new_figure(figsize=(5.5 * len(traces), 8))
+    axs = fig.subplots(3, len(traces), sharex="col", squeeze=False)
     for j, tr in enumerate(traces):
         ax = axs[:, j]
-        ax[0].plot(*envelope(tr["t"], tr["r"]), "k", lw=0.7, label="r (lead output)")
+        ax[0].plot(*envelope(tr["t"], tr["r"]), "k", lw=0.7, label="lead output r")
         ax[0].plot(*envelope(tr["t"], tr["tau_hat"]), "tab:red", lw=0.9,
-                   label="tau_hat (NN1)")
-        ax[0].set_ylabel("r, tau_hat")
+                   label="NN1 estimate tau_hat")
+        ax[0].set_yscale("symlog", linthresh=1.0)
+        ax[0].set_ylabel("r, tau_hat [command units]\n(symlog, linear within ±1)")
         ax[0].set_title(tr["label"], fontsize=9)
-        ax[0].legend(fontsize=7, loc="lower left")
         ax[1].semilogy(*envelope(tr["t"], np.abs(tr["r"] - tr["tau_hat"]) + 1e-12),
-                       "tab:purple", lw=0.7)
-        ax[1].set_ylabel("|E| = |r - tau_hat|")
+                       "tab:purple", lw=0.7, label="|E| = |r - tau_hat|")
+        ax[1].set_ylabel("|E| = |r - tau_hat|\n[command units]")
         ax[2].semilogy(tr["tw"], tr["W"], "tab:red", label="||W|| (NN1)")
         ax[2].semilogy(tr["tw"], tr["Wi"], "tab:blue", label="||Wi|| (NN2)")
         ax[2].set_ylabel("weight norm")
-        ax[2].set_xlabel("time [s]")
-        ax[2].legend(fontsize=7, loc="upper left")
+        ax[2].set_xlabel(TIME)
         for a in ax:
             a.grid(True, alpha=0.3)
+    handles, labels = [], []
+    for a in axs[:, 0]:
+        h, lab = a.get_legend_handles_labels()
+        handles += h
+        labels += lab
+    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize=8)
     if title:
         fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    savefig(fig, path)
+    return _finish(fig, path)
+
+
+def experiment_png(results, path, **kw) -> None:
+    """:func:`experiment_figure` written to ``path`` (a picklable job: returns nothing)."""
+    experiment_figure(results, path, **kw)
+
+
+def learned_png(entries, path, **kw) -> None:
+    """:func:`learned_compensation_figure` written to ``path`` (returns nothing)."""
+    learned_compensation_figure(entries, path, **kw)

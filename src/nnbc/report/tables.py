@@ -57,8 +57,33 @@ def table_csv(recs, keys=None) -> str:
     return buf.getvalue()
 
 
-def summarize(recs, metrics=("iae", "rms_error", "sse_mean", "sse_pos", "sse_neg",
-                             "max_abs_error", "tv_command")):
+def md_cell(v) -> str:
+    """A markdown table cell: ``|`` escaped, line breaks flattened, None and non-finite
+    numbers as ``-`` (never a literal ``nan``)."""
+    if v is None:
+        return "-"
+    if isinstance(v, (float, np.floating)) and not math.isfinite(float(v)):
+        return "-"
+    s = " ".join(str(v).split())
+    return s.replace("|", "\\|") if s else "-"
+
+
+def md_table(head, rows) -> list[str]:
+    """Lines of a GitHub/CommonMark-extension pipe table (every cell through
+    :func:`md_cell`, so a ``|e|`` header does not split a column)."""
+    lines = ["| " + " | ".join(md_cell(h) for h in head) + " |",
+             "|" + "---|" * len(head)]
+    for r in rows:
+        if len(r) != len(head):
+            raise ValueError(f"md_table: row of {len(r)} cells under {len(head)} columns")
+        lines.append("| " + " | ".join(md_cell(c) for c in r) + " |")
+    return lines
+
+
+SUMMARY_METRICS = ("iae", "rms_error", "sse_mean", "sse_pos", "sse_neg", "sse_zero")
+
+
+def summarize(recs, metrics=SUMMARY_METRICS + ("max_abs_error", "tv_command")):
     """Mean and standard deviation over seeds per (condition, reference, compensator)."""
     groups = defaultdict(list)
     for r in recs:
@@ -76,7 +101,7 @@ def summarize(recs, metrics=("iae", "rms_error", "sse_mean", "sse_pos", "sse_neg
 
 
 def _fmt(v, std=None):
-    if v is None:
+    if v is None or not math.isfinite(v):
         return "-"
     s = f"{v:.4g}"
     if std:
@@ -84,19 +109,19 @@ def _fmt(v, std=None):
     return s
 
 
-def summary_table(rows, metrics=("iae", "rms_error", "sse_mean", "sse_pos", "sse_neg")) -> str:
+def summary_table(rows, metrics=SUMMARY_METRICS) -> str:
     """Markdown table of :func:`summarize` rows."""
     head = ["condition", "reference", "compensator", "runs", "diverged"] + list(metrics)
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    body = []
     for r in rows:
         cells = [r["condition"], r["reference"], r["compensator"], str(r["runs"]),
                  str(r["diverged"])]
         cells += [_fmt(r[m], r.get(m + "_std") if r["runs"] > 1 else None) for m in metrics]
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+        body.append(cells)
+    return "\n".join(md_table(head, body))
 
 
-def text_table(rows, metrics=("iae", "rms_error", "sse_mean", "sse_pos", "sse_neg")) -> str:
+def text_table(rows, metrics=SUMMARY_METRICS) -> str:
     """Plain-text version of the summary for the terminal."""
     head = ["condition", "reference", "compensator", "runs", "div"] + list(metrics)
     body = [[r["condition"], r["reference"], r["compensator"], str(r["runs"]),
@@ -127,7 +152,7 @@ def write_outputs(results, out_dir, scn, extra_sections=None, pool=None) -> dict
             fname = f"{cname}_{ename}.png"
             cond = scn.conditions[cname]
             extra = "".join(f", {k} = {v:g}" for k, v in getattr(cond, "extra", {}).items())
-            jobs.append(("nnbc.report.plots", "experiment_figure", (reps, out / fname),
+            jobs.append(("nnbc.report.plots", "experiment_png", (reps, out / fname),
                          {"order": order, "title": f"{ename} reference, condition {cname} "
                                                    f"(true zone shifted by {cond.offset:+g}"
                                                    f"{extra})"}))
@@ -142,7 +167,8 @@ def write_outputs(results, out_dir, scn, extra_sections=None, pool=None) -> dict
           "",
           "Mean over seeds (± standard deviation where a compensator has several seeds); "
           "IAE in position·s, errors in position units; sse = mean |error| over the last 10 % "
-          "of each plateau (pos / neg: plateaus at positive / negative reference). "
+          "of each plateau (pos / neg / zero: plateaus at positive / negative / zero reference; "
+          "`-`: no such plateau or every run diverged). "
           "Every run is in `metrics.csv` / `metrics.json`.", "",
           summary_table(rows), ""]
     for section in extra_sections or []:

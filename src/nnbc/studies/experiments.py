@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import sys
-import time
-
 import numpy as np
 
 from nnbc.parallel import Pool, get_state, set_state
@@ -104,7 +101,8 @@ def _run_task(task):
 def run_scenario(scn: Scenario, progress: bool = True, workers: int = 1,
                  traces: str = "all", pool: Pool | None = None):
     """All runs of ``scn`` (list of SimResult, in :func:`run_cases` order), on ``workers``
-    local processes, with a progress line on stderr.
+    local processes, with a progress line on stderr (``progress``: True, False or a
+    :class:`~nnbc.studies.progress.Progress` to advance).
 
     ``traces="seed0"`` keeps the time series only for seed 0 (the representative runs
     of the figures); the other runs keep their metrics (:meth:`SimResult.summary`), which
@@ -122,7 +120,9 @@ def run_scenario(scn: Scenario, progress: bool = True, workers: int = 1,
     own = pool is None
     pool = pool or Pool(workers, init_worker, (scn,))
     try:
-        results = list(_collect(pool.imap(_run_task, tasks), len(cases), progress))
+        samples = {(e, p): sum(len(sd) for _, sd in cs) * round(
+            scn.experiments[e].duration / scn.plant.ts) for e, p, cs, _k in tasks}
+        results = list(_collect(pool.imap(_run_task, tasks), len(cases), progress, samples))
     finally:
         if own:
             pool.close()
@@ -130,18 +130,25 @@ def run_scenario(scn: Scenario, progress: bool = True, workers: int = 1,
     return [done[c] for c in cases]
 
 
-def _collect(groups, total, progress):
-    t0 = time.perf_counter()
-    i = 0
+def _collect(groups, total, progress, samples=None):
+    """Pass the results through, advancing ``progress`` (True: a new
+    :class:`~nnbc.studies.progress.Progress`; a Progress: that one) by each group's
+    samples."""
+    from nnbc.studies.progress import Progress
+
+    samples = samples or {}
+    if progress is True:
+        prog = Progress(sum(samples.values()) or total, "run", runs=total)
+    elif progress:
+        prog = progress
+    else:
+        prog = None
     for _task, group in groups:
         for pair in group:
             yield pair
-        i += len(group)
-        if progress:
-            el = time.perf_counter() - t0
-            eta = el / i * (total - i)
-            sys.stderr.write(f"\r  run {i}/{total}  {el:5.1f} s elapsed, "
-                             f"ETA {eta:5.1f} s ")
-            sys.stderr.flush()
-    if progress and total:
-        sys.stderr.write("\n")
+        if prog is not None:
+            e, p = _task[0], _task[1]
+            prog.advance(samples.get((e, p), len(group)), n=len(group),
+                         what=f"{e}, {p}")
+    if progress is True and prog is not None:
+        prog.done()

@@ -16,23 +16,19 @@ default options; the stochastic ones over ``--seeds`` seeds through
    the fluid warms from 20 to 110 degC, with LVDT noise; logged every ``FLIGHT_DECIM``-th
    sample (the integral metrics are exact under decimation).
 
-Outputs (all written atomically, the report last): ``offset_sweep.png/.csv/.json``,
-``recovery.csv/.json``, ``recovery.png``, ``flight.png``, ``flight.csv/.json``,
-``robustness.md``.
+This module computes (:func:`compute` returns rows and traces); the files
+(``offset_sweep.png/.csv/.json``, ``recovery.csv/.json``, ``recovery.png``, ``flight.png``,
+``flight.csv/.json``, ``robustness.md``) are written by :mod:`nnbc.report.robustness`.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import resource
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-from nnbc.io import atomic_write_text
 from nnbc.model import environment as env
 
 RECOVERY_TOL = 0.002
@@ -41,26 +37,6 @@ STEP_LEVEL = 0.5
 PRESSURE_STEPS = {"drop-80": 0.8, "rise-110": 1.1, "drop-50": 0.5}
 PRESSURE_STEP_TIME = 3.0
 RECOVERY_DURATION = 6.0
-
-
-class Progress:
-    def __init__(self, total: int, quiet: bool):
-        self.total, self.quiet, self.i = total, quiet, 0
-        self.t0 = time.perf_counter()
-
-    def tick(self, what: str):
-        self.i += 1
-        if self.quiet:
-            return
-        el = time.perf_counter() - self.t0
-        eta = el / self.i * (self.total - self.i)
-        sys.stderr.write(f"\r  robustness: run {self.i}/{self.total} ({what})  {el:6.1f} s "
-                         f"elapsed, ETA {eta:6.1f} s   ")
-        sys.stderr.flush()
-
-    def done(self):
-        if not self.quiet and self.i:
-            sys.stderr.write("\n")
 
 
 def registered_compensators():
@@ -107,7 +83,7 @@ def _stats(vals):
 
 
 # ------------------------------------------------------------------ 1. offset sweep
-def offset_sweep(comps, seeds: int, offsets, prog: Progress):
+def offset_sweep(comps, seeds: int, offsets, prog):
     conds = {f"offset{i}": {"offset": float(o)} for i, o in enumerate(offsets)}
     scn = base_scenario(seeds, conds, {"pulse": {"kind": "pulse"}})
     runs, rows = [], []
@@ -119,7 +95,7 @@ def offset_sweep(comps, seeds: int, offsets, prog: Progress):
         for i, off in enumerate(offsets):
             recs = []
             for seed, res in zip(seeds, grouped[i], strict=True):
-                prog.tick(f"offset {off:+.3f}, {pname}, seed {seed}")
+                prog.advance(80_000, what=f"offset {off:+.3f}, {pname}")
                 rec = {"compensator": pname, "offset": float(off), "seed": seed,
                        "diverged": res.diverged, "cause": res.cause,
                        "sse": res.metrics.get("sse_mean"), "iae": res.metrics.get("iae"),
@@ -156,7 +132,7 @@ def recovery_metrics(t, err, t_step, tol=RECOVERY_TOL, pre_window=0.2):
             "e_final": float(np.mean(np.abs(err[tail]))), "recovery_time": rec}
 
 
-def pressure_recovery(comps, seeds: int, prog: Progress):
+def pressure_recovery(comps, seeds: int, prog):
     conds = {name: {"pressure": 1.0, "pressure_step": p, "pressure_step_time":
                     PRESSURE_STEP_TIME} for name, p in PRESSURE_STEPS.items()}
     exps = {f"step{sgn}": {"kind": "step", "amplitude": STEP_LEVEL * (1 if sgn == "+" else -1),
@@ -173,7 +149,7 @@ def pressure_recovery(comps, seeds: int, prog: Progress):
             for ename in exps:
                 recs = []
                 for seed, res in zip(seeds, grouped[ename][cname], strict=True):
-                    prog.tick(f"pressure {p:.0%}, {ename}, {pname}, seed {seed}")
+                    prog.advance(RECOVERY_DURATION / 1e-4, what=f"pressure {p:.0%}, {pname}")
                     if res.diverged:
                         recs.append({"diverged": True})
                         continue
@@ -308,7 +284,7 @@ FLIGHT_CONDITION = {"temperature": 20.0, "temperature_end": 110.0,
                     "temperature_ramp_start": 0.0, "noise_std": 0.001}
 
 
-def flight(comps, seeds: int, duration: float, prog: Progress):
+def flight(comps, seeds: int, duration: float, prog):
     from nnbc.studies.scenario import Condition
 
     scn = base_scenario(seeds, {"flight": FLIGHT_CONDITION}, {"pulse": {"kind": "pulse"}})
@@ -332,7 +308,7 @@ def flight(comps, seeds: int, duration: float, prog: Progress):
             metas=[{"compensator": pname, "events": events} for _ in seeds])
         for i, seed in enumerate(seeds):
             res, results[i] = results[i], None  # free each run's traces once read
-            prog.tick(f"flight {duration:g} s, {pname}, seed {seed}")
+            prog.advance(duration / 1e-4, what=f"flight {duration:g} s, {pname}")
             row = {"compensator": pname, "seed": seed, "diverged": res.diverged,
                    "cause": res.cause, "fault_time": res.fault_time}
             for m in ("iae", "rms_error", "max_abs_error", "tv_command"):
@@ -358,185 +334,50 @@ def flight(comps, seeds: int, duration: float, prog: Progress):
     return rows, (t_log, ref[::FLIGHT_DECIM], shift), traces
 
 
-# ------------------------------------------------------------------------ figures
-def _sweep_figure(rows, order, path):
-    import matplotlib.pyplot as plt
-
-    from nnbc.report.plots import color_of, savefig
-
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
-    for pname in order:
-        rs = [r for r in rows if r["compensator"] == pname and r["sse"] is not None]
-        if not rs:
-            continue
-        x = np.array([r["offset"] for r in rs])
-        c = color_of(pname, order)
-        for a, m in zip(ax, ("sse", "iae"), strict=True):
-            y = np.array([r[m] for r in rs])
-            s = np.array([r[m + "_std"] or 0.0 for r in rs])
-            a.plot(x, y, "o-", color=c, label=pname)
-            if np.any(s > 0):
-                a.fill_between(x, y - s, y + s, color=c, alpha=0.2)
-    ax[0].set_ylabel("steady-state error (mean |e|, last 10 % of plateaus)")
-    ax[0].set_yscale("log")
-    ax[1].set_ylabel("IAE [position s]")
-    for a in ax:
-        a.set_xlabel("true zone offset [command units]")
-        a.axvspan(-0.0499, 0.0499, color="0.9", zorder=0)
-        a.grid(True, alpha=0.3)
-    ax[0].legend(fontsize=8)
-    fig.suptitle("Pulse experiment vs null-bias offset (grey: within half the zone width)")
-    fig.tight_layout()
-    savefig(fig, path)
-
-
-def _recovery_figure(traces, order, path):
-    import matplotlib.pyplot as plt
-
-    from nnbc.report.plots import color_of, savefig
-
-    keys = [(c, e) for c in PRESSURE_STEPS for e in ("step+", "step-")]
-    fig, ax = plt.subplots(len(PRESSURE_STEPS), 2, figsize=(11, 2.6 * len(PRESSURE_STEPS)),
-                           sharex=True, squeeze=False)
-    for i, (cname, ename) in enumerate(keys):
-        a = ax[i // 2, i % 2]
-        for pname in order:
-            if (pname, cname, ename) in traces:
-                t, e = traces[(pname, cname, ename)]
-                a.plot(t, e, color=color_of(pname, order), lw=0.9, label=pname)
-        a.axvline(PRESSURE_STEP_TIME, color="k", ls=":", lw=0.8)
-        a.set_xlim(PRESSURE_STEP_TIME - 1.0, RECOVERY_DURATION)
-        a.set_title(f"{cname} (zone {env.K_P * (PRESSURE_STEPS[cname] - 1):+.3f}), "
-                    f"{ename[-1]}{STEP_LEVEL}", fontsize=9)
-        a.set_ylabel("error")
-        a.grid(True, alpha=0.3)
-        lim = max(0.01, max((np.max(np.abs(traces[k][1][traces[k][0] > 2.0]))
-                             for k in traces if k[1:] == (cname, ename)), default=0.01))
-        a.set_ylim(-1.1 * lim, 1.1 * lim)
-    ax[0, 0].legend(fontsize=7)
-    for a in ax[-1]:
-        a.set_xlabel("time [s]")
-    fig.tight_layout()
-    savefig(fig, path)
-
-
-def _flight_figure(base, traces, order, path):
-    import matplotlib.pyplot as plt
-
-    from nnbc.report.plots import color_of, envelope, savefig
-
-    t, ref, shift = base
-    fig, ax = plt.subplots(5, 1, figsize=(11, 12),
-                           gridspec_kw={"height_ratios": [2, 2, 2, 2, 1]})
-    ax[0].plot(*envelope(t, ref, 20000), "k-", lw=0.5, label="reference")
-    zoom = (t >= t[-1] * 0.8) & (t <= t[-1] * 0.8 + min(30.0, 0.1 * t[-1]))
-    ax[1].plot(t[zoom], ref[zoom], "k--", lw=1.0, label="reference")
-    for pname in order:
-        if pname not in traces:
-            continue
-        tt, y, e, u = traces[pname]
-        c = color_of(pname, order)
-        lab = pname if len(tt) == len(t) else f"{pname} (diverged at {tt[-1]:.3g} s)"
-        ax[0].plot(*envelope(tt, y, 20000), color=c, lw=0.4, label=lab)
-        z = zoom[: len(tt)]
-        ax[1].plot(tt[z], y[z], color=c, lw=0.9)
-        ax[2].plot(*envelope(tt, e, 20000), color=c, lw=0.3)
-        ax[3].plot(*envelope(tt, u, 20000), color=c, lw=0.3)
-    ax[4].plot(t, shift, "k-")
-    # a diverged run (nn-paper) must not hide the others: limits from the reference
-    lo, hi = float(np.min(ref)), float(np.max(ref))
-    pad = 0.25 * (hi - lo) + 0.1
-    ax[0].set_ylim(lo - pad, hi + pad)
-    ax[1].set_ylim(lo - pad, hi + pad)
-    ax[0].set_ylabel("position")
-    ax[0].legend(fontsize=7, loc="upper right")
-    ax[1].set_ylabel("position (zoom)")
-    ax[2].set_ylabel("error")
-    ax[2].set_ylim(-0.1, 0.1)
-    ax[3].set_ylabel("EHSV command u")
-    ax[3].set_ylim(-4.0, 5.0)
-    ax[4].set_ylabel("zone shift")
-    ax[4].set_xlabel("time [s]")
-    for a in ax:
-        a.grid(True, alpha=0.3)
-    fig.suptitle("Flight-like profile, fluid 20 -> 110 degC, LVDT noise 0.001")
-    fig.tight_layout()
-    savefig(fig, path)
-
-
-# ------------------------------------------------------------------------- tables
-def _csv(rows) -> str:
-    from nnbc.report.tables import table_csv
-
-    return table_csv(rows)
-
-
-def _f(v, std=None, fmt="{:.3g}"):
-    if v is None:
-        return "-"
-    s = fmt.format(v)
-    return s + (f" ± {std:.2g}" if std else "")
-
-
-def _md_sweep(rows, order):
-    offs = sorted({r["offset"] for r in rows})
-    out = []
-    for m, label in (("sse", "steady-state error"), ("iae", "IAE")):
-        out += [f"**{label}** (pulse experiment; mean ± std over seeds)", "",
-                "| compensator | " + " | ".join(f"{o:+.3f}" for o in offs) + " |",
-                "|---|" + "---|" * len(offs)]
-        for p in order:
-            cells = []
-            for o in offs:
-                r = next((r for r in rows if r["compensator"] == p and r["offset"] == o), None)
-                cells.append("-" if r is None else
-                             (_f(r[m], r[m + "_std"]) + (f" ({r['diverged']} div)"
-                                                         if r["diverged"] else "")))
-            out.append(f"| {p} | " + " | ".join(cells) + " |")
-        out.append("")
-    return out
-
-
-def _md_recovery(rows):
-    out = ["| compensator | pressure after | zone shift | level | |e| before | peak |e| after "
-           "| |e| final | recovery time [s] |", "|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        rt = ("not recovered" if r["recovery_time"] is None and r["not_recovered"]
-              else _f(r["recovery_time"], r["recovery_time_std"]))
-        if r["not_recovered"] and r["recovery_time"] is not None:
-            rt += f" ({r['not_recovered']} of {r['runs']} not recovered)"
-        out.append(f"| {r['compensator']} | {r['pressure_after']:.0%} | {r['zone_shift']:+.3f} "
-                   f"| {r['level']:+g} | {_f(r['e_pre'])} | {_f(r['peak_after'])} | "
-                   f"{_f(r['e_final'])} | {rt} |")
-    return out
-
-
-def _md_flight(rows, order):
-    out = ["| compensator | runs | diverged | IAE | RMS error | max |e| | hold error | "
-           "hold error, first third | hold error, last third |",
-           "|---|---|---|---|---|---|---|---|---|"]
-    for p in order:
-        rs = [r for r in rows if r["compensator"] == p]
-        ok = [r for r in rs if not r["diverged"]]
-        cells = [_f(*_stats([r[m] for r in ok])) for m in
-                 ("iae", "rms_error", "max_abs_error", "hold_error", "hold_error_first_third",
-                  "hold_error_last_third")]
-        out.append(f"| {p} | {len(rs)} | {len(rs) - len(ok)} | " + " | ".join(cells) + " |")
-    return out
-
-
 # ---------------------------------------------------------------------------- main
-def run(out: Path, seeds: int = 5, quick: bool = False, quiet: bool = False,
-        command: str = "nnbc robustness") -> dict:
+def estimate(comps, seeds: int, quick: bool) -> dict:
+    """Runs, samples, time and memory of the study (before anything is allocated)."""
+    from nnbc.studies import budget
+
+    n_off = 5 if quick else 11
+    duration = 60.0 if quick else 600.0
+    ts = 1e-4
+    runs = samples = seconds = 0.0
+    mem = 0.0
+    for c in comps.values():
+        k = seeds if c.stochastic else 1
+        per = {"sweep": (n_off * k, 8.0), "recovery": (2 * len(PRESSURE_STEPS) * k,
+                                                        RECOVERY_DURATION),
+               "flight": (k, duration)}
+        for name, (m, dur) in per.items():
+            n = dur / ts
+            runs += m
+            samples += m * n
+            seconds += m * n * budget._ns(c)
+            decim = FLIGHT_DECIM if name == "flight" else 1
+            lanes = m if name != "recovery" else len(PRESSURE_STEPS) * k
+            mem = max(mem, n * budget.INPUT_BYTES * 2 + lanes * n / decim * budget.LOG_BYTES)
+    return {"runs": int(runs), "samples": samples, "seconds": seconds,
+            "bytes": budget.BASE_BYTES + mem}
+
+
+def compute(seeds: int = 5, quick: bool = False, progress=None) -> dict:
+    """Run the three studies; returns their rows and the traces the figures need
+    (``sweep``, ``sweep_runs``, ``recovery``, ``recovery_traces``, ``flight``,
+    ``flight_base``, ``flight_traces``, ``order``, ``skipped``, ``offsets``,
+    ``duration``, ``elapsed``, ``peak_mb``, ``runs``).  ``progress``: a
+    :class:`~nnbc.studies.progress.Progress` (or None)."""
+    from nnbc.studies.progress import Progress
+
     comps, skipped = registered_compensators()
     if not comps:
         raise ValueError("robustness: no compensator builds with default options")
     order = list(comps)
     offsets = np.linspace(-0.1, 0.1, 5 if quick else 11)
     duration = 60.0 if quick else 600.0
-    n_seeds = {p: len(range(seeds)) if c.stochastic else 1 for p, c in comps.items()}
-    total = sum(n_seeds[p] * (len(offsets) + 2 * len(PRESSURE_STEPS) + 1) for p in comps)
-    prog = Progress(total, quiet)
+    est = estimate(comps, seeds, quick)
+    prog = progress or Progress(est["samples"], "robustness", enabled=False,
+                                runs=est["runs"])
     t0 = time.perf_counter()
     sweep_rows, sweep_runs = offset_sweep(comps, seeds, offsets, prog)
     rec_rows, rec_traces = pressure_recovery(comps, seeds, prog)
@@ -544,69 +385,8 @@ def run(out: Path, seeds: int = 5, quick: bool = False, quiet: bool = False,
     prog.done()
     elapsed = time.perf_counter() - t0
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-
-    out.mkdir(parents=True, exist_ok=True)
-    _sweep_figure(sweep_rows, order, out / "offset_sweep.png")
-    _recovery_figure(rec_traces, order, out / "recovery.png")
-    _flight_figure(fl_base, fl_traces, order, out / "flight.png")
-    atomic_write_text(out / "offset_sweep.csv", _csv(sweep_rows))
-    atomic_write_text(out / "offset_sweep.json",
-                      json.dumps({"summary": sweep_rows, "runs": sweep_runs}, indent=1) + "\n")
-    atomic_write_text(out / "recovery.csv", _csv(rec_rows))
-    atomic_write_text(out / "recovery.json", json.dumps(rec_rows, indent=1) + "\n")
-    atomic_write_text(out / "flight.csv", _csv(fl_rows))
-    atomic_write_text(out / "flight.json", json.dumps(fl_rows, indent=1) + "\n")
-    md = ["# nnbc robustness study", "",
-          f"Command: `{command}`; {prog.i} runs in {elapsed:.1f} s, peak memory "
-          f"{peak_mb:.0f} MB. Compensators: {', '.join(order)} "
-          f"(stochastic ones over {seeds} seeds)."
-          + (" Skipped (do not build with default options): "
-             + "; ".join(f"{k}: {v}" for k, v in skipped.items()) if skipped else ""), "",
-          f"Models (docs/robustness.md): K_T = {env.K_T:.4g} per K "
-          f"(2.5 % of rated per 55 K), K_P = {env.K_P:.4g} per unit relative supply "
-          f"pressure (2 % per 20 %), rated current = {env.U_RATED:g} command unit, "
-          f"T_REF = {env.T_REF:g} degC.", "",
-          "## 1. Steady-state error and IAE against the null-bias offset", "",
-          "![offset sweep](offset_sweep.png)", ""] + _md_sweep(sweep_rows, order) + [
-          "## 2. Recovery after a supply-pressure step", "",
-          f"Position step to ±{STEP_LEVEL} at 0.5 s, pressure step at "
-          f"{PRESSURE_STEP_TIME:g} s; recovery: time until |e| <= |e| before + "
-          f"{RECOVERY_TOL:g} for good (0: never left that band).", "",
-          "![recovery](recovery.png)", ""] + _md_recovery(rec_rows) + [
-          "", f"## 3. Flight-like profile ({duration:g} s, "
-          f"{int(round(duration / 1e-4)):,} samples per run)", "",
-          f"Fluid 20 -> 110 degC over the first 75 % (zone shift "
-          f"{float(fl_base[2][0]):+.3f} -> {float(fl_base[2][-1]):+.3f}), LVDT noise "
-          f"0.001; logs every {FLIGHT_DECIM}th sample; hold error = mean |e| over the last "
-          "20 % of each hold.", "", "![flight](flight.png)", ""] + _md_flight(fl_rows, order)
-    atomic_write_text(out / "robustness.md", "\n".join(md) + "\n")
-    return {"sweep": sweep_rows, "recovery": rec_rows, "flight": fl_rows,
+    return {"sweep": sweep_rows, "sweep_runs": sweep_runs, "recovery": rec_rows,
+            "recovery_traces": rec_traces, "flight": fl_rows, "flight_base": fl_base,
+            "flight_traces": fl_traces, "order": order, "skipped": skipped,
+            "offsets": offsets, "duration": duration, "seeds": seeds,
             "elapsed": elapsed, "peak_mb": peak_mb, "runs": prog.i}
-
-
-def cmd_robustness(args) -> int:
-    if args.seeds < 1:
-        raise ValueError(f"--seeds: must be at least 1, got {args.seeds}")
-    out = Path(args.out)
-    cmd = "nnbc robustness" + (" --quick" if args.quick else "") + f" --seeds {args.seeds}"
-    res = run(out, seeds=args.seeds, quick=args.quick, quiet=args.quiet, command=cmd)
-    print(f"{res['runs']} runs in {res['elapsed']:.1f} s; results in {out}/ "
-          "(robustness.md, offset_sweep/recovery/flight .png .csv .json)")
-    return 0
-
-
-def add_parser(sub) -> None:
-    r = sub.add_parser("robustness", help="drift, recovery and flight-profile studies",
-                       description="Steady-state error and IAE against the null-bias offset, "
-                                   "recovery after a supply-pressure step and a 10-minute "
-                                   "flight-like profile with thermal drift, for every "
-                                   "registered compensator; writes robustness.md, figures "
-                                   "and CSV/JSON tables.")
-    r.add_argument("--out", default="nnbc-results/robustness",
-                   help="output folder (default: %(default)s)")
-    r.add_argument("--seeds", type=int, default=5,
-                   help="seeds for the stochastic compensators (default %(default)s)")
-    r.add_argument("--quick", action="store_true",
-                   help="5 offsets and a 60 s flight instead of 11 and 600 s")
-    r.add_argument("--quiet", action="store_true", help="no progress line")
-    r.set_defaults(func=cmd_robustness)

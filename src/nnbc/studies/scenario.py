@@ -25,6 +25,7 @@ from nnbc.model import environment as _env
 from nnbc.model import plant as _plant
 from nnbc.model.lead import Lead, design_lead, loop_check
 from nnbc.sim.signals import REFERENCES, make_reference, time_grid
+from nnbc.studies import budget as _budget
 
 
 class ScenarioError(ValueError):
@@ -150,6 +151,34 @@ def _table(doc: dict, key: str, spec: dict, src: str) -> dict:
     return out
 
 
+#: The longest scenario name (it names the default output folder).
+MAX_NAME = 100
+
+
+def name_problem(name: str) -> str | None:
+    """Why ``name`` cannot name an output folder (None if it can): a scenario name is
+    used as ``nnbc-results/<name>``, so it must be one path component."""
+    if not name.strip():
+        return "must not be empty"
+    if len(name) > MAX_NAME:
+        return f"{len(name)} characters, at most {MAX_NAME} (it names the output folder)"
+    if any(c in name for c in "/\\\0") or name in (".", ".."):
+        return f"{name!r} is not a folder name (no '/', '\\', '..'; it names the output folder)"
+    if name.startswith("."):
+        return f"{name!r} must not start with '.' (a hidden folder)"
+    if any(ord(c) < 32 for c in name):
+        return "control characters are not allowed"
+    return None
+
+
+def safe_name(name: str) -> str:
+    """``name`` as a folder name: characters other than letters, digits and ``._+-``
+    become ``-`` (``"wet run #2"`` -> ``"wet-run--2"``)."""
+    import re
+
+    return re.sub(r"[^A-Za-z0-9._+-]", "-", name)
+
+
 def merge_defaults(doc: dict) -> dict:
     """The scenario document with the defaults filled in.  The three tables of named
     entries (conditions, experiments, compensators), if given, replace the defaults'."""
@@ -175,6 +204,9 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
                                 f"(allowed: {', '.join(sorted(_SECTIONS))})")
     full = merge_defaults(doc)
     name = _check(src, "name", full.get("name", "scenario"), str)
+    bad = name_problem(name)
+    if bad:
+        raise ScenarioError(f"{src}: name: {bad}")
     if "description" in full:
         _check(src, "description", full["description"], str)
     sim = _table(full, "simulation", _SIM_KEYS, src)
@@ -280,6 +312,11 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
             p = Path(etab["path"]) if isinstance(etab["path"], str) else None
             if p is not None and not p.is_absolute():
                 etab["path"] = str(base_dir / p)
+        try:
+            _budget.check_samples(duration, model.ts, source=src,
+                                  key="plant.ts" if "ts" in pl_user else f"{where}.duration")
+        except ValueError as exc:
+            raise ScenarioError(str(exc)) from None
         exp = Experiment(ename, kind, duration, etab)
         try:
             t, ref = exp.reference(model.ts)

@@ -31,8 +31,9 @@ it (without a swept ``seed``, the scenario's seeds: ``simulation.seeds`` for the
 stochastic compensators, seed 0 for the others) and gives one row: the run id, the swept
 values, and the run's metrics record (:meth:`SimResult.record`).
 
-Output in ``--out`` (default ``nnbc-results/sweep-<file stem>``): ``runs.csv`` and
-``runs.parquet`` (one row per run, in plan order), ``plots/<parameter>.png`` (metric
+Output in ``--out`` (default ``nnbc-results/sweep-<file stem>``, written by
+:mod:`nnbc.report.sweep`): ``runs.csv`` and, with pyarrow, ``runs.parquet`` (one row per
+run, in plan order), ``plots/<parameter>.png`` (metric
 against the swept parameter, one line per compensator, mean and band of +-1 standard
 deviation over everything else, seeds included), ``sweep.json`` (spec, counts, timing)
 and ``parts/`` (finished rows, one small JSON-lines file per batch, each written
@@ -53,7 +54,6 @@ import hashlib
 import itertools
 import json
 import math
-import os
 import sys
 import time
 import tomllib
@@ -61,7 +61,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nnbc.io import atomic_path, atomic_write_text
+from nnbc import io as _io
 from nnbc.studies.scenario import ScenarioError
 
 SPEC_KEYS = {"base", "sampling", "samples", "sampling_seed", "parameters", "select",
@@ -107,7 +107,8 @@ def _param_values(src, path, val, sampling):
                     and val["num"] >= 1):
                 raise SweepError(f"{where}.num: must be a positive integer")
             xs = np.linspace(val["start"], val["stop"], val["num"])
-            return {"choice": [float(x) for x in xs]}
+            # 12 significant digits: -0.02, not -0.020000000000000004
+            return {"choice": [float(f"{x:.12g}") for x in xs]}
         allowed = {"low", "high", "log", "integer"}
         if not {"low", "high"} <= set(val) or set(val) - allowed:
             raise SweepError(f"{where}: a random range is {{low, high[, log][, integer]}}, "
@@ -249,6 +250,7 @@ class Sweep:
                     raise SweepError(f"{src}: select.{key}: {v!r} is not in the base "
                                      f"scenario (known: {', '.join(known)})")
             self.select[key] = list(val)
+        self.estimate = self._guard()
         self.points = self._expand()
         self._validate_values()
         self.fingerprint = hashlib.sha256(json.dumps(
@@ -256,6 +258,46 @@ class Sweep:
             sort_keys=True).encode()).hexdigest()[:16]
 
     # ----------------------------------------------------------------- points
+    def n_points(self) -> int:
+        if self.sampling == "grid":
+            return math.prod(len(p["choice"]) for p in self.params.values())
+        return self.samples * (len(self.params["seed"]["choice"]) if "seed" in self.params
+                               else 1)
+
+    def _guard(self) -> dict:
+        """Estimate the plan (one scenario document per point) and the runs before any
+        point exists; refuse beyond the memory limit, naming the key that makes it big."""
+        from nnbc.compensators import COMPENSATORS
+        from nnbc.studies import budget
+
+        n = self.n_points()
+        doc_bytes = 8 * len(json.dumps(self.doc))  # a parsed document, measured ~6-8x
+        ts = self.doc["plant"]["ts"]
+        conds = self.select.get("conditions", list(self.doc["conditions"]))
+        exps = self.select.get("experiments", list(self.doc["experiments"]))
+        comps = self.select.get("compensators", list(self.doc["compensators"]))
+        seeds_n = 1 if "seed" in self.params else self.doc["simulation"]["seeds"]
+        runs = seconds = 0.0
+        for p in comps:
+            cls = COMPENSATORS.get(p)
+            k = seeds_n if cls is not None and cls.stochastic else 1
+            for e in exps:
+                m = n * len(conds) * k
+                samples = self.doc["experiments"][e].get("duration", 8.0) / ts
+                runs += m
+                seconds += m * samples * budget._ns(cls)
+        est = {"bytes": budget.BASE_BYTES + n * doc_bytes, "seconds": seconds,
+               "runs": int(runs), "points": n}
+        if est["bytes"] > budget.limit():
+            big = max(self.params, key=lambda k: len(self.params[k].get("choice", [])))
+            key = "samples" if self.sampling == "random" else f"parameters.{big}"
+            raise SweepError(f"{self.source}: {key}: {n:,} points need about "
+                             f"{budget.human(est['bytes'])} to plan ({int(runs):,} runs, "
+                             f"~{budget.human_time(seconds)}), beyond --max-memory "
+                             f"{budget.human(budget.limit())}; use fewer values or "
+                             "random sampling with fewer samples")
+        return est
+
     def _expand(self) -> list[dict]:
         names = list(self.params)
         if self.sampling == "grid":
@@ -346,9 +388,15 @@ def _build_cached(doc_json: str, base_dir, source):
 
 
 def _clean(v):
-    from nnbc.report.tables import _clean as clean
-
-    return clean(v)
+    """A JSON-ready scalar: numpy scalars as Python ones, non-finite floats as None."""
+    if isinstance(v, (float, np.floating)):
+        v = float(v)
+        return v if math.isfinite(v) else None
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.bool_):
+        return bool(v)
+    return v
 
 
 def run_task(task: dict) -> list[dict]:
@@ -396,30 +444,9 @@ def warm_up():
 
 
 # ===================================================================== storage
-class PartStore:
-    """Finished rows, one JSON-lines file per flushed batch in ``out/parts``."""
-
-    def __init__(self, out: Path):
-        self.dir = Path(out) / "parts"
-
-    def load(self) -> dict:
-        rows = {}
-        if not self.dir.is_dir():
-            return rows
-        for f in sorted(self.dir.glob("part-*.jsonl")):
-            for line in f.read_text(encoding="utf-8").splitlines():
-                if line.strip():
-                    r = json.loads(line)
-                    rows[r["run_id"]] = r
-        return rows
-
-    def write(self, rows: list[dict]) -> None:
-        if not rows:
-            return
-        self.dir.mkdir(parents=True, exist_ok=True)
-        name = f"part-{time.time_ns():020d}-{os.getpid()}.jsonl"
-        atomic_write_text(self.dir / name,
-                          "".join(json.dumps(r, allow_nan=False) + "\n" for r in rows))
+#: Finished rows, one JSON-lines file per flushed batch in ``out/parts``
+#: (:class:`nnbc.io.PartStore`: the sweep's resume state, each file atomic).
+PartStore = _io.PartStore
 
 
 def _finalize_rows(sw: Sweep, task: dict, rows: list[dict]) -> list[dict]:
@@ -452,10 +479,12 @@ def _iter_dask(tasks, address):
 
 def run_sweep(sw: Sweep, out, workers: int = 1, scheduler: str | None = None,
               progress: bool = True, max_tasks: int | None = None) -> dict:
-    """Run the sweep (resuming from ``out/parts``) and write the tables and plots.
+    """Run the sweep, resuming from and saving finished rows to ``out/parts``
+    (:class:`PartStore`).  Returns a summary dict; ``summary["rows"]`` holds every row
+    in plan order when the sweep is complete (else None).  The tables and plots are
+    written by :func:`nnbc.report.sweep.run_sweep` / :func:`~nnbc.report.sweep.write_outputs`.
 
-    ``max_tasks`` stops after that many new points (used to simulate an interruption);
-    the tables are then not written.  Returns a summary dict."""
+    ``max_tasks`` stops after that many new points (used to simulate an interruption)."""
     out = Path(out)
     store = PartStore(out)
     done = store.load()
@@ -507,10 +536,9 @@ def run_sweep(sw: Sweep, out, workers: int = 1, scheduler: str | None = None,
                                           else None),
                "workers": workers if not scheduler else None, "scheduler": scheduler}
     rows = _ordered_rows(sw, tasks, store.load())
-    complete = rows is not None
-    summary["complete"] = complete
-    if complete:
-        write_outputs(sw, rows, out, summary)
+    summary["complete"] = rows is not None
+    summary["rows"] = rows
+    if rows is not None:
         summary["runs"] = len(rows)
     return summary
 
@@ -564,159 +592,30 @@ def _ordered_rows(sw: Sweep, tasks, done: dict) -> list[dict] | None:
     return rows
 
 
+class _Lines:
+    """tqdm's ``update``/``close`` over :class:`~nnbc.studies.progress.Progress` (plain
+    lines when stderr is not a terminal, or when tqdm is not installed)."""
+
+    def __init__(self, total):
+        from nnbc.studies.progress import Progress
+
+        self.p = Progress(total, "sweep", runs=total)
+
+    def update(self, n):
+        self.p.advance(n, n=n)
+
+    def close(self):
+        self.p.done()
+
+
 def _progress(total, enabled):
     if not enabled or total == 0:
         return None
     try:
         from tqdm import tqdm
-    except ImportError:  # pragma: no cover - tqdm is a dependency
-        return None
+    except ImportError:
+        return _Lines(total)
+    if not sys.stderr.isatty():
+        return _Lines(total)
     return tqdm(total=total, unit="run", desc="sweep", file=sys.stderr, dynamic_ncols=True,
                 smoothing=0.1)
-
-
-# ===================================================================== outputs
-def table_rows(sw: Sweep, rows: list[dict]) -> list[dict]:
-    """Flat rows for the tables: run_id, swept values (by their dotted path), record."""
-    from nnbc.report.tables import RECORD_KEYS
-
-    keys = ["run_id"] + [p for p in sw.params if p != "seed"] + list(RECORD_KEYS) + ["error"]
-    out = []
-    for r in rows:
-        flat = {k: None for k in keys}
-        flat["run_id"] = r["run_id"]
-        for p in sw.params:
-            if p != "seed":
-                flat[p] = r.get(f"param:{p}")
-        for k, v in r.items():
-            if k in ("run_id", "point", "case") or k.startswith("param:"):
-                continue
-            flat[k] = v
-        if flat.get("seed") is None and "param:seed" in r:
-            flat["seed"] = r["param:seed"]
-        out.append(flat)
-    return out
-
-
-def write_outputs(sw: Sweep, rows: list[dict], out: Path, summary: dict) -> None:
-    from nnbc.report.tables import metrics_csv
-
-    flat = table_rows(sw, rows)
-    atomic_write_text(out / "runs.csv", metrics_csv(flat))
-    try:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-    except ImportError:  # pragma: no cover
-        summary["parquet"] = "pyarrow not installed"
-    else:
-        cols = list(flat[0]) if flat else []
-        table = pa.Table.from_pylist(flat, schema=None) if flat else pa.table({})
-        if cols:
-            table = table.select(cols)
-        with atomic_path(out / "runs.parquet") as tmp:
-            pq.write_table(table, tmp)
-    plot_summary(sw, flat, out / "plots")
-    info = {**summary, "spec": {"base": sw.base_name, "sampling": sw.sampling,
-                                "parameters": sw.params, "select": sw.select}}
-    atomic_write_text(out / "sweep.json", json.dumps(info, indent=2, default=str) + "\n")
-
-
-def plot_summary(sw: Sweep, flat: list[dict], folder: Path) -> list[Path]:
-    """One figure per swept parameter (not the seed): rows = metrics, columns =
-    experiments; x = parameter value, one line per compensator, mean and +-1 std band
-    over every other swept value, condition and seed."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    written = []
-    ok = [r for r in flat if not r.get("error")]
-    exps = list(dict.fromkeys(r["reference"] for r in ok))
-    comps = list(dict.fromkeys(r["compensator"] for r in ok))
-    for p in sw.params:
-        if p == "seed":
-            continue
-        xs_all = [r[p] for r in ok]
-        if not xs_all or not all(_number(x) for x in xs_all):
-            continue
-        fig, axes = plt.subplots(len(sw.metrics), len(exps), squeeze=False,
-                                 figsize=(4.2 * len(exps), 2.8 * len(sw.metrics)))
-        for j, e in enumerate(exps):
-            for i, m in enumerate(sw.metrics):
-                ax = axes[i, j]
-                for c in comps:
-                    groups: dict = {}
-                    for r in ok:
-                        if r["reference"] == e and r["compensator"] == c and \
-                                r.get(m) is not None and not r["diverged"]:
-                            groups.setdefault(r[p], []).append(r[m])
-                    if not groups:
-                        continue
-                    x = np.array(sorted(groups))
-                    mean = np.array([np.mean(groups[v]) for v in x])
-                    std = np.array([np.std(groups[v]) for v in x])
-                    (line,) = ax.plot(x, mean, marker="o", ms=3, label=c)
-                    ax.fill_between(x, mean - std, mean + std, color=line.get_color(),
-                                    alpha=0.2, lw=0)
-                ax.set_xlabel(p)
-                ax.set_ylabel(m)
-                if i == 0:
-                    ax.set_title(e)
-                ax.grid(alpha=0.3)
-        axes[0, 0].legend(fontsize=7)
-        fig.suptitle(f"{Path(sw.source).name}: mean and ±1 std over seeds and other "
-                     "parameters", fontsize=9)
-        fig.tight_layout()
-        path = folder / f"{p.replace('/', '_')}.png"
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=90, format="png")
-        plt.close(fig)
-        written.append(path)
-    return written
-
-
-# ===================================================================== CLI
-def cmd_sweep(args) -> int:
-    try:
-        sw = load_spec(args.spec)
-        if args.workers is not None and args.workers < 1:
-            raise SweepError(f"--workers: must be at least 1, got {args.workers}")
-        if args.scheduler is not None and args.workers is not None:
-            raise SweepError("--workers and --scheduler exclude each other")
-    except ValueError as exc:
-        print(f"nnbc sweep: error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 2
-    out = Path(args.out) if args.out else Path("nnbc-results") / f"sweep-{Path(args.spec).stem}"
-    workers = args.workers if args.workers is not None else 1
-    try:
-        s = run_sweep(sw, out, workers=workers, scheduler=args.scheduler,
-                      progress=not args.quiet)
-    except KeyboardInterrupt:
-        n = len(PartStore(out).load())
-        print(f"nnbc sweep: interrupted; {n} finished rows kept in {out}/parts "
-              "(rerun the same command to resume)", file=sys.stderr)
-        return 130
-    rate = f", {s['runs_per_second']:.1f} runs/s" if s["runs_per_second"] else ""
-    print(f"{s['new_runs']} runs in {s['seconds']:.1f} s{rate} "
-          f"({s['skipped_runs']} already done); {s.get('runs', 0)} rows in {out}/ "
-          "(runs.csv, runs.parquet, plots/, sweep.json)")
-    return 0
-
-
-def add_parser(subparsers) -> None:
-    r = subparsers.add_parser(
-        "sweep", help="run a parameter sweep (grid or random) over scenario parameters",
-        description="Run every point of a sweep file (see nnbc.sweep) over local processes "
-                    "or a Dask scheduler; one row per run in runs.csv / runs.parquet, "
-                    "summary plots; interrupted sweeps resume.")
-    r.add_argument("spec", help="sweep TOML file")
-    r.add_argument("--out", default=None, help="output folder "
-                   "(default: nnbc-results/sweep-<file stem>)")
-    r.add_argument("--workers", type=int, default=None,
-                   help="local worker processes (default 1: in this process)")
-    r.add_argument("--scheduler", default=None,
-                   help="address of a running Dask distributed scheduler "
-                        "(e.g. tcp://127.0.0.1:8786)")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
-    r.set_defaults(func=cmd_sweep)

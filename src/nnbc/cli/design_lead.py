@@ -1,0 +1,85 @@
+"""``nnbc design-lead``: design the lead (or lag) controller, print it and its margins."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+#: A design "meets" the specification when the crossover is within this relative
+#: tolerance of ``--fc`` and the phase margin within ``PM_TOL`` degrees of ``--pm``.
+FC_TOL = 0.02
+PM_TOL = 1.0
+
+
+def check_design(m: dict, fc: float, pm: float) -> list[str]:
+    """What a design misses: ``[]`` if the linearised closed loop is stable and the
+    crossover and phase margin are those asked for."""
+    bad = []
+    if not m["closed_loop_stable"]:
+        bad.append(f"the linearised closed loop is UNSTABLE (largest pole radius "
+                   f"{m['max_pole_radius']:.6g})")
+    fcx = m["crossover_hz"]
+    if not (fcx == fcx and abs(fcx - fc) <= FC_TOL * fc):
+        bad.append(f"crossover {fcx:.4g} Hz instead of {fc:g} Hz")
+    pmx = m["phase_margin_deg"]
+    if not (pmx == pmx and abs(pmx - pm) <= PM_TOL):
+        bad.append(f"phase margin {pmx:.4g} deg instead of {pm:g} deg")
+    return bad
+
+
+def cmd_design_lead(args) -> int:
+    from nnbc.errors import InputError
+    from nnbc.io import atomic_path
+    from nnbc.model.lead import design_lead, margins
+    from nnbc.model.plant import load_model, paper_model
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out} exists and is not a folder", source="--out")
+    model = paper_model() if args.model == "paper" else load_model(args.model)
+    lead = design_lead(model, args.fc, args.pm)
+    m = margins(model, lead)
+    kind = "lead" if lead.wz < lead.wp else "lag"
+    print(f"{kind} C(s) = K (1 + s/wz) / (1 + s/wp), Tustin at Ts = {model.ts:g} s")
+    if kind == "lag":
+        print(f"  (a lag network: zero {lead.fz:.4g} Hz above pole {lead.fp:.4g} Hz; the "
+              f"plant already has more than {args.pm:g} deg of phase margin at {args.fc:g} Hz)")
+    print(f"  K  = {lead.K:.6g}")
+    print(f"  wz = {lead.wz:.6g} rad/s  ({lead.fz:.4g} Hz)")
+    print(f"  wp = {lead.wp:.6g} rad/s  ({lead.fp:.4g} Hz)")
+    print("margins (python-control, plant linearised at x = 0):")
+    print(f"  crossover        {m['crossover_hz']:.4g} Hz")
+    print(f"  phase margin     {m['phase_margin_deg']:.4g} deg")
+    print(f"  gain margin      {m['gain_margin']:.4g} ({m['gain_margin_db']:.3g} dB) "
+          f"at {m['phase_crossover_hz']:.4g} Hz")
+    print(f"  closed loop      {'stable' if m['closed_loop_stable'] else 'UNSTABLE'}")
+    from nnbc.report.plots import bode_figure
+
+    fig = bode_figure(model, lead)
+    path = out / "bode.png"
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    print(f"Bode plot written to {path} (--out {out})")
+    bad = check_design(m, args.fc, args.pm)
+    if bad:
+        print(f"nnbc design-lead: the design misses the specification: {'; '.join(bad)}",
+              file=sys.stderr)
+        return 1
+    return 0
+
+
+def add_parser(sub) -> None:
+    r = sub.add_parser("design-lead", help="design the lead controller, print margins",
+                       description="Design C(s) = K (1 + s/wz)/(1 + s/wp) for a crossover "
+                                   "and phase margin on the plant linearised at x = 0; "
+                                   "print the design and margins; write a Bode plot. Exit "
+                                   "status 1 when the design misses the crossover or the "
+                                   "phase margin, or the closed loop is unstable.")
+    r.add_argument("--fc", type=float, default=5.0,
+                   help="crossover [Hz], below the Nyquist frequency (default %(default)s)")
+    r.add_argument("--pm", type=float, default=60.0,
+                   help="phase margin [deg] (default %(default)s)")
+    r.add_argument("--model", default="paper", help="'paper' or a model TOML file")
+    r.add_argument("--out", default="nnbc-results",
+                   help="folder for bode.png (default: %(default)s)")
+    r.set_defaults(func=cmd_design_lead)

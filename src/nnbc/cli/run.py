@@ -1,0 +1,153 @@
+"""``nnbc reproduce`` and ``nnbc run SCENARIO.toml``."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from nnbc.cli.common import add_run_options, apply_run_options, command_line, say, workers
+
+LONG_DURATION = 60.0
+
+
+def _with_seeds(scn, seeds):
+    import dataclasses
+
+    from nnbc.errors import InputError
+
+    if seeds is None:
+        return scn
+    if seeds < 1:
+        raise InputError(f"must be at least 1, got {seeds}", source="--seeds")
+    return dataclasses.replace(scn, seeds=seeds)
+
+
+def guard(scn, args, long: bool, n_workers: int) -> dict:
+    """Estimate the job; refuse it beyond ``--max-memory`` (naming the key); print the
+    estimate of a long job."""
+    from nnbc.studies import budget
+
+    n_long = 0
+    if long:
+        n_long = _long_runs(scn)
+    est = budget.scenario_estimate(scn, workers=n_workers, long_runs=n_long,
+                                   long_samples=round(LONG_DURATION / scn.plant.ts))
+    one = budget.scenario_estimate(_with_seeds(scn, 1), workers=n_workers)
+    by_seeds = scn.seeds > 1 and one["bytes"] <= budget.limit()
+    src = "--seeds" if getattr(args, "seeds", None) is not None else scn.source
+    if by_seeds:
+        key = None if src == "--seeds" else "simulation.seeds"
+        hint = "use fewer seeds (--seeds N)"
+    else:
+        longest = max(scn.experiments.values(), key=lambda e: e.duration)
+        key = f"experiments.{longest.name}.duration"
+        src = scn.source
+        hint = ("shorten the experiments, raise simulation.decimate (logs every N-th "
+                "sample) or use fewer --workers")
+    budget.check(est, source=src, key=key, hint=hint)
+    if getattr(args, "verbose", False):
+        budget.ANNOUNCE_SECONDS, old = 0.0, budget.ANNOUNCE_SECONDS
+        budget.announce(est, "estimate")
+        budget.ANNOUNCE_SECONDS = old
+    elif not getattr(args, "quiet", False):
+        budget.announce(est, "estimate")
+    est["long_runs"] = n_long
+    return est
+
+
+def _long_runs(scn) -> int:
+    from nnbc.compensators.nn import NNPaper
+
+    if not any(isinstance(c, NNPaper) for c in scn.compensators.values()):
+        return 0
+    from nnbc.report.nn import long_plan
+
+    plan, seeds, _ = long_plan(scn, duration=LONG_DURATION)
+    return len(plan) * seeds
+
+
+def run_and_report(scn, out: Path, args, long: bool = True) -> int:
+    from nnbc.io import OutputTransaction
+    from nnbc.parallel import Pool
+    from nnbc.studies.progress import Progress
+
+    n_workers = workers(args)
+    est = guard(scn, args, long, n_workers)
+    quiet = getattr(args, "quiet", False)
+    t0 = time.perf_counter()
+    with OutputTransaction(out, command_line()) as tx:
+        from nnbc.report.nn import nn_sections
+        from nnbc.report.tables import text_table, write_outputs
+        from nnbc.studies.experiments import init_worker, run_scenario
+
+        with Pool(n_workers, init_worker, (scn,)) as pool:
+            n_runs = est["runs"] - est["long_runs"]
+            prog = Progress(1.0, "run", enabled=not quiet, runs=n_runs)
+            prog.total = sum(round(e.duration / scn.plant.ts) * len(scn.conditions)
+                             * len(scn.seeds_for(c)) for e in scn.experiments.values()
+                             for c in scn.compensators.values())
+            results = run_scenario(scn, progress=prog, traces="seed0", pool=pool)
+            prog.done()
+            t1 = time.perf_counter()
+            say(args, f"{len(results)} runs in {t1 - t0:.1f} s")
+            n_long = est["long_runs"] if long else 0
+            if not quiet:
+                what = (f"divergence check ({n_long} runs of {LONG_DURATION:g} s) and "
+                        if n_long else "")
+                print(f"  {what}figures ...", file=sys.stderr, flush=True)
+            extra = nn_sections(results, scn, tx.path, long=long, pool=pool)
+            rows = write_outputs(results, tx.path, scn, extra_sections=extra, pool=pool)
+            say(args, f"figures and tables in {time.perf_counter() - t1:.1f} s")
+    print(text_table(rows))
+    n_div = sum(r.diverged for r in results)
+    long_txt = f" + {n_long} divergence-check runs of {LONG_DURATION:g} s" if n_long else ""
+    print(f"\n{len(results)} runs{long_txt} in {time.perf_counter() - t0:.1f} s"
+          f"{f', {n_div} diverged' if n_div else ''}; results in {out}/ "
+          "(report.md, metrics.csv, metrics.json, figures, manifest.json)")
+    return 0
+
+
+def cmd_reproduce(args) -> int:
+    from nnbc.studies.scenario import default
+
+    apply_run_options(args)
+    scn = _with_seeds(default(), args.seeds)
+    return run_and_report(scn, Path(args.out), args, long=not args.no_long)
+
+
+def cmd_run(args) -> int:
+    from nnbc.studies.scenario import load, safe_name
+
+    apply_run_options(args)
+    scn = _with_seeds(load(args.scenario), args.seeds)
+    out = Path(args.out) if args.out else Path("nnbc-results") / safe_name(scn.name)
+    return run_and_report(scn, out, args, long=not args.no_long)
+
+
+def _common(r) -> None:
+    add_run_options(r)
+    r.add_argument("--seeds", type=int, default=None,
+                   help="seeds per stochastic compensator (default: the scenario's)")
+    r.add_argument("--no-long", action="store_true",
+                   help="skip the 60 s repeated-pulse divergence check of the NN variants")
+
+
+def add_parser(sub) -> None:
+    r = sub.add_parser("reproduce", help="run the paper's experiments with built-in defaults",
+                       description="Run the paper's pulse and sine experiments for every "
+                                   "compensator and condition of the built-in scenario; write "
+                                   "figures, metrics.csv, metrics.json and report.md (built "
+                                   "in a temporary folder, swapped in when complete).")
+    r.add_argument("--out", default="nnbc-results", help="output folder (default: %(default)s)")
+    _common(r)
+    r.set_defaults(func=cmd_reproduce)
+
+    r = sub.add_parser("run", help="run a scenario file",
+                       description="Run every condition x experiment x compensator of a "
+                                   "scenario TOML file (see scenarios/paper.toml).")
+    r.add_argument("scenario", help="scenario TOML file")
+    r.add_argument("--out", default=None,
+                   help="output folder (default: nnbc-results/<scenario name>)")
+    _common(r)
+    r.set_defaults(func=cmd_run)

@@ -1,0 +1,82 @@
+"""``nnbc sweep SWEEP.toml``: parameter sweeps (see :mod:`nnbc.studies.sweep`)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from nnbc.cli.common import add_run_options, apply_run_options, command_line
+
+EXTRA = "pip install 'nnbc[sweep]'"
+
+
+def check_extras(args) -> None:
+    """``--scheduler`` needs Dask distributed: say what to install (one line)."""
+    import importlib.util
+
+    from nnbc.errors import InputError
+
+    if args.scheduler is not None and importlib.util.find_spec("distributed") is None:
+        raise InputError(f"needs the Dask 'distributed' package: {EXTRA} (or pip install "
+                         "'dask[distributed]')", source="--scheduler")
+
+
+def cmd_sweep(args) -> int:
+    from nnbc.errors import InputError
+    from nnbc.io import check_out_dir
+    from nnbc.studies import budget
+    from nnbc.studies.sweep import PartStore, load_spec
+
+    apply_run_options(args)
+    if args.scheduler is not None and args.workers is not None:
+        raise InputError("--workers and --scheduler exclude each other", source="--scheduler")
+    check_extras(args)
+    sw = load_spec(args.spec)
+    out = Path(args.out) if args.out else Path("nnbc-results") / f"sweep-{Path(args.spec).stem}"
+    check_out_dir(out, keep=("parts",))
+    if not args.quiet:
+        from nnbc.report.sweep import have_parquet
+
+        est = dict(sw.estimate, seconds=sw.estimate["seconds"] / max(1, args.workers or 1))
+        if args.verbose:
+            budget.ANNOUNCE_SECONDS, keep = 0.0, budget.ANNOUNCE_SECONDS
+            budget.announce(est, f"sweep ({est['points']:,} points)")
+            budget.ANNOUNCE_SECONDS = keep
+        else:
+            budget.announce(est, f"sweep ({est['points']:,} points)")
+        if not have_parquet():
+            print(f"  note: pyarrow is not installed: no runs.parquet ({EXTRA})",
+                  file=sys.stderr)
+    from nnbc.report.sweep import run_sweep
+
+    workers = args.workers if args.workers is not None else 1
+    try:
+        s = run_sweep(sw, out, workers=workers, scheduler=args.scheduler,
+                      progress=not args.quiet, command=command_line())
+    except KeyboardInterrupt:
+        n = len(PartStore(out).load())
+        print(f"nnbc sweep: interrupted; {n} finished rows kept in {out}/parts "
+              "(rerun the same command to resume)", file=sys.stderr)
+        return 130
+    rate = f", {s['runs_per_second']:.1f} runs/s" if s["runs_per_second"] else ""
+    files = ", ".join(s.get("written", [])) or "nothing new"
+    print(f"{s['new_runs']} runs in {s['seconds']:.1f} s{rate} "
+          f"({s['skipped_runs']} already done); {s.get('runs', 0)} rows in {out}/ ({files})")
+    return 0
+
+
+def add_parser(subparsers) -> None:
+    r = subparsers.add_parser(
+        "sweep", help="run a parameter sweep (grid or random) over scenario parameters",
+        description="Run every point of a sweep file (see nnbc.studies.sweep) over local "
+                    "processes or a Dask scheduler; one row per run in runs.csv (and "
+                    "runs.parquet with pyarrow), summary plots; interrupted sweeps resume. "
+                    f"Progress bar, Parquet and --scheduler need the sweep extra: {EXTRA}.")
+    r.add_argument("spec", help="sweep TOML file")
+    r.add_argument("--out", default=None, help="output folder "
+                   "(default: nnbc-results/sweep-<file stem>)")
+    r.add_argument("--scheduler", default=None,
+                   help="address of a running Dask distributed scheduler "
+                        "(e.g. tcp://127.0.0.1:8786; needs the sweep extra)")
+    add_run_options(r, workers_help="local worker processes (default 1: in this process)")
+    r.set_defaults(func=cmd_sweep)

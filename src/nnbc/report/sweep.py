@@ -1,0 +1,166 @@
+"""Files of ``nnbc sweep``: ``runs.csv``, ``runs.parquet`` (with pyarrow), one figure per
+swept parameter in ``plots/`` and ``sweep.json``, from the rows that
+:func:`nnbc.studies.sweep.run_sweep` returns.  :func:`run_sweep` runs a sweep and writes
+them in one output transaction (the resume state ``parts/`` is carried over)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from nnbc.io import atomic_path, atomic_write_text
+from nnbc.report.plots import new_figure, savefig
+from nnbc.report.tables import RECORD_KEYS, metrics_csv
+
+
+def have_parquet() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("pyarrow") is not None
+
+
+def table_rows(sw, rows: list[dict]) -> list[dict]:
+    """Flat rows for the tables: run_id, swept values (by their dotted path), record."""
+    keys = ["run_id"] + [p for p in sw.params if p != "seed"] + list(RECORD_KEYS) + ["error"]
+    out = []
+    for r in rows:
+        flat = {k: None for k in keys}
+        flat["run_id"] = r["run_id"]
+        for p in sw.params:
+            if p != "seed":
+                flat[p] = r.get(f"param:{p}")
+        for k, v in r.items():
+            if k in ("run_id", "point", "case") or k.startswith("param:"):
+                continue
+            flat[k] = v
+        if flat.get("seed") is None and "param:seed" in r:
+            flat["seed"] = r["param:seed"]
+        out.append(flat)
+    return out
+
+
+def write_outputs(sw, rows: list[dict], out, summary: dict) -> list[str]:
+    """Write the tables, plots and ``sweep.json`` into ``out``; returns the names of what
+    was written (``runs.parquet`` only when pyarrow is installed)."""
+    out = Path(out)
+    flat = table_rows(sw, rows)
+    atomic_write_text(out / "runs.csv", metrics_csv(flat))
+    written = ["runs.csv"]
+    if have_parquet():
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        cols = list(flat[0]) if flat else []
+        table = pa.Table.from_pylist(flat, schema=None) if flat else pa.table({})
+        if cols:
+            table = table.select(cols)
+        with atomic_path(out / "runs.parquet") as tmp:
+            pq.write_table(table, tmp)
+        written.append("runs.parquet")
+    else:
+        summary["parquet"] = "not written: pyarrow is not installed (pip install 'nnbc[sweep]')"
+    if plot_summary(sw, flat, out / "plots"):
+        written.append("plots/")
+    info = {k: v for k, v in summary.items() if k != "rows"}
+    info["spec"] = {"base": sw.base_name, "sampling": sw.sampling, "parameters": sw.params,
+                    "select": sw.select}
+    atomic_write_text(out / "sweep.json", json.dumps(info, indent=2, default=str) + "\n")
+    written.append("sweep.json")
+    return written
+
+
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def parameter_figure(sw, flat: list[dict], p: str):
+    """Metrics (rows) against swept parameter ``p`` per experiment (columns): one line
+    per compensator, mean and +-1 std band over every other swept value, condition and
+    seed; None if ``p`` has no numeric values or no run succeeded."""
+    ok = [r for r in flat if not r.get("error")]
+    exps = list(dict.fromkeys(r["reference"] for r in ok))
+    comps = list(dict.fromkeys(r["compensator"] for r in ok))
+    xs_all = [r[p] for r in ok]
+    if not xs_all or not all(_number(x) for x in xs_all):
+        return None
+    metrics = [m for m in sw.metrics
+               if any(r.get(m) is not None and not r["diverged"] for r in ok)]
+    if not metrics:
+        return None
+    fig = new_figure(figsize=(max(6.0, 4.4 * len(exps)), 2.6 * len(metrics) + 1.4))
+    axes = fig.subplots(len(metrics), len(exps), squeeze=False, sharex=True)
+    from matplotlib.ticker import MaxNLocator
+
+    for j, e in enumerate(exps):
+        for i, m in enumerate(metrics):
+            ax = axes[i, j]
+            for c in comps:
+                groups: dict = {}
+                for r in ok:
+                    if r["reference"] == e and r["compensator"] == c and \
+                            r.get(m) is not None and not r["diverged"]:
+                        groups.setdefault(r[p], []).append(r[m])
+                if not groups:
+                    continue
+                x = np.array(sorted(groups))
+                mean = np.array([np.mean(groups[v]) for v in x])
+                std = np.array([np.std(groups[v]) for v in x])
+                (line,) = ax.plot(x, mean, marker="o", ms=3, label=c)
+                ax.fill_between(x, mean - std, mean + std, color=line.get_color(),
+                                alpha=0.2, lw=0)
+            ax.xaxis.set_major_locator(MaxNLocator(nbins=5))
+            if i == len(metrics) - 1:
+                ax.set_xlabel(p)
+            if j == 0:
+                ax.set_ylabel(m)
+            if i == 0:
+                ax.set_title(f"experiment {e}", fontsize=9)
+            ax.grid(alpha=0.3)
+    handles, labels = {}, []
+    for ax in axes.ravel():
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            if lab not in handles:
+                handles[lab] = h
+                labels.append(lab)
+    if labels:
+        fig.legend([handles[k] for k in labels], labels, loc="outside lower center",
+                   ncols=min(5, len(labels)), fontsize=8)
+    fig.suptitle(f"{Path(sw.source).name}: {p}\nmean and ±1 std over seeds and the other "
+                 "parameters", fontsize=9)
+    return fig
+
+
+def plot_summary(sw, flat: list[dict], folder) -> list[Path]:
+    """One figure per numeric swept parameter (not the seed) in ``folder``; returns the
+    paths written."""
+    written = []
+    for p in sw.params:
+        if p == "seed":
+            continue
+        fig = parameter_figure(sw, flat, p)
+        if fig is None:
+            continue
+        path = Path(folder) / f"{p.replace('/', '_')}.png"
+        savefig(fig, path, dpi=90)
+        written.append(path)
+    return written
+
+
+def run_sweep(sw, out, workers: int = 1, scheduler: str | None = None,
+              progress: bool = True, max_tasks: int | None = None,
+              command: str = "nnbc sweep") -> dict:
+    """:func:`nnbc.studies.sweep.run_sweep`, then (when complete) the tables and plots,
+    swapped into ``out`` as a whole with the resume state ``parts/``."""
+    from nnbc.io import OutputTransaction, check_out_dir
+    from nnbc.studies import sweep as study
+
+    out = check_out_dir(Path(out), keep=("parts",))
+    summary = study.run_sweep(sw, out, workers=workers, scheduler=scheduler,
+                              progress=progress, max_tasks=max_tasks)
+    rows = summary.pop("rows")
+    if rows is not None:
+        with OutputTransaction(out, command, keep=("parts",)) as tx:
+            summary["written"] = write_outputs(sw, rows, tx.path, summary)
+    return summary
