@@ -49,9 +49,11 @@ def test_study_uses_every_registered_compensator(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(robustness, "PRESSURE_STEPS", {"drop-50": 0.5})
     monkeypatch.setattr(robustness, "RECOVERY_DURATION", 4.0)
     out = tmp_path / "rob"
-    res = robustness.run(out, seeds=2, quick=True, quiet=True)
+    from nnbc.report import robustness as report
+
+    res = report.run(out, seeds=2, quick=True, quiet=True)
     names = {p.name for p in out.iterdir()}
-    assert names == {"robustness.md", "offset_sweep.png", "offset_sweep.csv",
+    assert names == {"manifest.json", "robustness.md", "offset_sweep.png", "offset_sweep.csv",
                      "offset_sweep.json", "recovery.png", "recovery.csv", "recovery.json",
                      "flight.png", "flight.csv", "flight.json"}
     sweep = json.loads((out / "offset_sweep.json").read_text())

@@ -97,6 +97,8 @@ class Pool:
         for proc in procs:
             if proc.is_alive():
                 proc.terminate()
+        for proc in procs:  # gone before the caller cleans up what they were writing
+            proc.join(timeout=5.0)
         self._ex = None
 
     def close(self):

@@ -1,0 +1,225 @@
+"""Output transactions: an interrupt at any write point leaves the previous result whole,
+no temporary behind and no traceback; a manifest lists the run's files; permissions follow
+the umask; foreign folders are never replaced (docs/outputs.md)."""
+
+import hashlib
+import json
+import os
+import signal
+import stat
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from nnbc import io
+from nnbc.cli.main import main
+
+SRC = str(Path(__file__).resolve().parents[1] / "src")
+
+TINY = """name = "{name}"
+[simulation]
+seeds = 1
+[conditions.nominal]
+offset = {offset}
+[experiments.s]
+kind = "step"
+duration = 0.05
+[compensators.constant-bias]
+[compensators.lead-integral]
+"""
+
+
+def _scenario(tmp_path, name="first", offset=0.0):
+    p = tmp_path / f"{name}.toml"
+    p.write_text(TINY.format(name=name, offset=offset))
+    return p
+
+
+def _snapshot(folder: Path) -> dict:
+    return {p.relative_to(folder).as_posix(): p.read_bytes()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def _siblings(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.parent.iterdir() if p.name != folder.name
+                  and p.name.startswith("."))
+
+
+class Interrupt:
+    """A WRITE_HOOK raising KeyboardInterrupt at the ``at``-th write point."""
+
+    def __init__(self, at=None):
+        self.at, self.n, self.events = at, 0, []
+
+    def __call__(self, event, path):
+        self.events.append((event, Path(path).name))
+        self.n += 1
+        if self.at is not None and self.n == self.at:
+            raise KeyboardInterrupt
+
+
+def test_interrupt_at_every_write_point_keeps_previous_result(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "res"
+    first = _scenario(tmp_path, "first", 0.0)
+    second = _scenario(tmp_path, "second", 0.02)
+    assert main(["run", str(first), "--out", str(out), "--quiet", "--workers", "1"]) == 0
+    before = _snapshot(out)
+    assert "manifest.json" in before
+    counter = Interrupt()
+    monkeypatch.setattr(io, "WRITE_HOOK", counter)
+    assert main(["run", str(second), "--out", str(out), "--quiet", "--workers", "1"]) == 0
+    monkeypatch.setattr(io, "WRITE_HOOK", None)
+    events = counter.events
+    # figure, tables, report, manifest, the commit and the swap between the two renames
+    assert ("commit", "res") in events and ("swap", "res") in events
+    assert sum(e == "write" for e, _ in events) >= 5
+    after = _snapshot(out)
+    capsys.readouterr()
+    assert main(["run", str(first), "--out", str(out), "--quiet", "--workers", "1"]) == 0
+    assert _snapshot(out) == before
+    for at in range(1, len(events) + 1):
+        monkeypatch.setattr(io, "WRITE_HOOK", Interrupt(at))
+        code = main(["run", str(second), "--out", str(out), "--quiet", "--workers", "1"])
+        monkeypatch.setattr(io, "WRITE_HOOK", None)
+        err = capsys.readouterr().err
+        assert code == 130, (at, events[at - 1])
+        assert err.strip().splitlines() == [
+            "nnbc run: interrupted (the output folder is unchanged)"], err
+        assert _snapshot(out) == before, f"mixed result after interrupt at {events[at - 1]}"
+        assert _siblings(out) == [], events[at - 1]
+    # uninterrupted: the new result only (the first scenario's figure is gone)
+    assert main(["run", str(second), "--out", str(out), "--quiet", "--workers", "1"]) == 0
+    assert set(_snapshot(out)) == set(after)
+    assert "first" not in (out / "report.md").read_text()
+
+
+def test_manifest_lists_every_file_with_its_hash(tmp_path):
+    out = tmp_path / "res"
+    assert main(["run", str(_scenario(tmp_path)), "--out", str(out), "--quiet",
+                 "--workers", "1"]) == 0
+    man = json.loads((out / "manifest.json").read_text())
+    files = {p.name for p in out.iterdir()} - {"manifest.json"}
+    assert set(man["files"]) == files
+    for name, info in man["files"].items():
+        data = (out / name).read_bytes()
+        assert info["bytes"] == len(data)
+        assert info["sha256"] == hashlib.sha256(data).hexdigest()
+    assert man["command"].startswith("nnbc ")
+
+
+def test_command_output_follows_the_umask(tmp_path):
+    out = tmp_path / "res"
+    old = os.umask(0o022)
+    try:
+        assert main(["run", str(_scenario(tmp_path)), "--out", str(out), "--quiet",
+                     "--workers", "1"]) == 0
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(out.stat().st_mode) == 0o755
+    for p in out.iterdir():
+        assert stat.S_IMODE(p.stat().st_mode) == 0o644, p.name
+
+
+@pytest.mark.parametrize("mask, fmode, dmode", [(0o022, 0o644, 0o755), (0o002, 0o664, 0o775),
+                                                 (0o077, 0o600, 0o700)])
+def test_files_follow_the_umask(tmp_path, mask, fmode, dmode):
+    old = os.umask(mask)
+    try:
+        with io.OutputTransaction(tmp_path / "res", "test") as tx:
+            io.atomic_write_text(tx.path / "a.txt", "x")
+            io.atomic_write_bytes(tx.path / "sub" / "b.bin", b"y")
+        io.atomic_write_text(tmp_path / "single.txt", "x")
+    finally:
+        os.umask(old)
+    res = tmp_path / "res"
+    assert stat.S_IMODE(res.stat().st_mode) == dmode
+    assert stat.S_IMODE((res / "sub").stat().st_mode) == dmode
+    for p in (res / "a.txt", res / "sub" / "b.bin", res / "manifest.json",
+              tmp_path / "single.txt"):
+        assert stat.S_IMODE(p.stat().st_mode) == fmode, p
+
+
+def test_foreign_folder_and_file_are_refused(tmp_path, capsys):
+    scn = _scenario(tmp_path)
+    mine = tmp_path / "notes"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("precious")
+    assert main(["run", str(scn), "--out", str(mine), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--out" in err and "not an nnbc output" in err
+    assert [p.name for p in mine.iterdir()] == ["thesis.tex"]
+    f = tmp_path / "afile"
+    f.write_text("x")
+    assert main(["run", str(scn), "--out", str(f), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "not a folder" in err and "--out" in err
+    assert f.read_text() == "x"
+
+
+def test_stray_temporaries_are_cleaned_and_a_half_swap_undone(tmp_path):
+    out = tmp_path / "res"
+    scn = _scenario(tmp_path)
+    assert main(["run", str(scn), "--out", str(out), "--quiet", "--workers", "1"]) == 0
+    before = _snapshot(out)
+    # a killed run (pid that cannot exist) left its temporary folder
+    dead = tmp_path / ".res.nnbc-tmp.999999999.abc"
+    dead.mkdir()
+    (dead / "half.png").write_bytes(b"")
+    # and a swap killed between its two renames: the old folder moved aside, no new one
+    os.rename(out, tmp_path / ".res.nnbc-old.999999999")
+    io.recover(out)
+    assert _snapshot(out) == before
+    assert _siblings(out) == []
+
+
+HOOKED = """
+import sys, time
+import nnbc.io as io
+
+def hook(event, path):
+    sys.stderr.write(f"HOOK {event}\\n")
+    sys.stderr.flush()
+    time.sleep(0.25)
+
+io.WRITE_HOOK = hook
+from nnbc.cli.main import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_sigint_to_the_process_group_during_the_write_phase(tmp_path, workers):
+    """A real Ctrl-C (SIGINT to the whole process group, workers included) at several
+    write points: exit 130, one line, no traceback, the previous result whole."""
+    env = dict(os.environ, PYTHONPATH=SRC)
+    script = tmp_path / "hooked.py"
+    script.write_text(HOOKED)
+    out = tmp_path / "res"
+    first, second = _scenario(tmp_path, "first"), _scenario(tmp_path, "second", 0.02)
+    assert main(["run", str(first), "--out", str(out), "--quiet", "--workers", "1"]) == 0
+    before = _snapshot(out)
+    for k in (1, 3, 5):
+        proc = subprocess.Popen([sys.executable, str(script), "run", str(second), "--out",
+                                 str(out), "--quiet", "--workers", workers],
+                                stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
+                                env=env, start_new_session=True)
+        lines = []
+        for line in proc.stderr:
+            lines.append(line)
+            if sum(x.startswith("HOOK") for x in lines) == k:
+                time.sleep(0.1)
+                os.killpg(proc.pid, signal.SIGINT)
+                break
+        rest = proc.stderr.read()
+        code = proc.wait(timeout=60)
+        err = [x for x in lines + rest.splitlines(True) if not x.startswith("HOOK")]
+        assert code == 130, (k, "".join(lines) + rest)
+        assert "Traceback" not in "".join(err), "".join(err)
+        assert [x.strip() for x in err if x.strip()] == [
+            "nnbc run: interrupted (the output folder is unchanged)"]
+        assert _snapshot(out) == before
+        assert _siblings(out) == []
