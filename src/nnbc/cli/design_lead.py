@@ -37,7 +37,12 @@ def cmd_design_lead(args) -> int:
     if out.exists() and not out.is_dir():
         raise InputError(f"{out} exists and is not a folder", source="--out")
     model = paper_model() if args.model == "paper" else load_model(args.model)
-    lead = design_lead(model, args.fc, args.pm)
+    try:
+        lead = design_lead(model, args.fc, args.pm)
+    except ValueError as exc:  # name the flags the user typed, not the scenario keys
+        msg = str(exc).replace("controller.fc: ", "").replace("controller.pm: ", "")
+        flag = "--pm" if str(exc).startswith("controller.pm") else "--fc"
+        raise InputError(msg, source=flag) from None
     m = margins(model, lead)
     kind = "lead" if lead.wz < lead.wp else "lag"
     print(f"{kind} C(s) = K (1 + s/wz) / (1 + s/wp), Tustin at Ts = {model.ts:g} s")

@@ -63,8 +63,8 @@ def _long_runs(scn) -> int:
         return 0
     from nnbc.report.nn import long_plan
 
-    plan, seeds, _ = long_plan(scn, duration=LONG_DURATION)
-    return len(plan) * seeds
+    plan, _, _ = long_plan(scn, seeds=1, duration=LONG_DURATION)  # no seed lists yet
+    return len(plan) * scn.seeds
 
 
 def run_and_report(scn, out: Path, args, long: bool = True) -> int:

@@ -30,9 +30,9 @@ import os
 
 from nnbc.errors import InputError
 
-LOG_BYTES = 112
-INPUT_BYTES = 48
-TRACE_BYTES = 64
+LOG_BYTES = 64
+INPUT_BYTES = 24
+TRACE_BYTES = 32
 BASE_BYTES = 250e6
 NS_NN = 300e-9
 NS_CLASSICAL = 80e-9

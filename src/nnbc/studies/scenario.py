@@ -222,6 +222,10 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
         raise ScenarioError(f"{src}: plant.noise_std: must be >= 0, got {pl['noise_std']}")
     try:
         if pl["model"] == "paper":
+            if not pl["a"] < pl["b"]:
+                key = "plant.b" if "b" in pl_user and "a" not in pl_user else "plant.a"
+                raise ScenarioError(f"{src}: {key}: need a < b (the dead-zone edges), got "
+                                    f"a = {pl['a']:g}, b = {pl['b']:g}")
             model = _plant.paper_model(pl["deadzone_form"])
             model = _plant.HWModel(**{**model.__dict__, "ts": pl["ts"],
                                       "input_params": (pl["a"], pl["b"])})
