@@ -218,6 +218,17 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
     pl_user = doc.get("plant", {}) if isinstance(doc.get("plant", {}), dict) else {}
     if pl["ts"] <= 0:
         raise ScenarioError(f"{src}: plant.ts: must be positive, got {pl['ts']}")
+    # the size guard first: nothing below builds a grid of a job beyond --max-memory
+    exps_raw = full.get("experiments")
+    for ename, etab in (exps_raw.items() if isinstance(exps_raw, dict) else ()):
+        d = etab.get("duration", 8.0) if isinstance(etab, dict) else None
+        if isinstance(d, (int, float)) and not isinstance(d, bool) and math.isfinite(d) \
+                and d > 0:
+            try:
+                _budget.check_samples(d, pl["ts"], source=src, key="plant.ts" if "ts" in
+                                      pl_user else f"experiments.{ename}.duration")
+            except ValueError as exc:
+                raise ScenarioError(str(exc)) from None
     if pl["noise_std"] < 0:
         raise ScenarioError(f"{src}: plant.noise_std: must be >= 0, got {pl['noise_std']}")
     try:
