@@ -228,6 +228,6 @@ def test_bad_sweep(case, tmp_path, capsys, previous):
     lines += [f"{json.dumps(k)} = {toml_value(v)}" for k, v in spec["parameters"].items()]
     path = tmp_path / "sweep.toml"
     path.write_text("\n".join(lines) + "\n")
-    needle = key.split(".")[-1] if key != "parameters.conditions.c.offset" else "points"
-    check(["sweep", str(path), "--out", str(previous), "--quiet"], capsys, previous,
-          str(path), needle)
+    needle = key.split(".", 1)[-1] if key.startswith("parameters.") else key
+    check(["sweep", str(path), "--out", str(previous), "--quiet", "--max-memory=1G"], capsys,
+          previous, str(path), needle)

@@ -106,6 +106,13 @@ def _param_values(src, path, val, sampling):
             if not (isinstance(val["num"], int) and not isinstance(val["num"], bool)
                     and val["num"] >= 1):
                 raise SweepError(f"{where}.num: must be a positive integer")
+            from nnbc.studies import budget
+
+            need = 100.0 * val["num"]  # a Python float in a list, its JSON, its point
+            if need > budget.limit():
+                raise SweepError(f"{where}.num: {val['num']:,} values need about "
+                                 f"{budget.human(need)} to list, beyond --max-memory "
+                                 f"{budget.human(budget.limit())}; use fewer values")
             xs = np.linspace(val["start"], val["stop"], val["num"])
             # 12 significant digits: -0.02, not -0.020000000000000004
             return {"choice": [float(f"{x:.12g}") for x in xs]}
