@@ -27,7 +27,7 @@ def test_every_shipped_scenario_loads():
 
 
 BAD = [
-    ("[plant]\na = 0.8\nb = 0.7\n", "plant.input_params: need a < b"),
+    ("[plant]\na = 0.8\nb = 0.7\n", "plant.a: need a < b"),
     ("[plant]\nts = 0.0\n", "plant.ts"),
     ("[plant]\nts = -1e-4\n", "plant.ts"),
     ("[plant]\nbogus = 1\n", "plant.bogus: unknown key"),

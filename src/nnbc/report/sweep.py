@@ -71,6 +71,18 @@ def write_outputs(sw, rows: list[dict], out, summary: dict) -> list[str]:
     return written
 
 
+#: Units of the metrics on the sweep plots' axes (docs/model.md: normalised units).
+UNITS = {"iae": "LVDT units · s", "ise": "LVDT units² · s", "rms_error": "LVDT units",
+         "max_abs_error": "LVDT units", "sse_mean": "LVDT units", "sse_pos": "LVDT units",
+         "sse_neg": "LVDT units", "sse_zero": "LVDT units", "rise_time": "s",
+         "overshoot_pct": "%", "settling_time": "s", "rms_command": "command units",
+         "tv_command": "command units"}
+
+
+def metric_label(m: str) -> str:
+    return f"{m} [{UNITS[m]}]" if m in UNITS else m
+
+
 def _number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
@@ -114,7 +126,7 @@ def parameter_figure(sw, flat: list[dict], p: str):
             if i == len(metrics) - 1:
                 ax.set_xlabel(p)
             if j == 0:
-                ax.set_ylabel(m)
+                ax.set_ylabel(metric_label(m))
             if i == 0:
                 ax.set_title(f"experiment {e}", fontsize=9)
             ax.grid(alpha=0.3)
