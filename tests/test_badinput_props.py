@@ -18,7 +18,7 @@ from hypothesis import strategies as st  # noqa: E402
 
 from nnbc.cli.main import main  # noqa: E402
 
-SETTINGS = settings(max_examples=12, deadline=None, derandomize=True,
+SETTINGS = settings(max_examples=20, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 TINY = {"name": "tiny", "simulation": {"seeds": 1},

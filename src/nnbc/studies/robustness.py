@@ -45,7 +45,12 @@ def registered_compensators():
     from nnbc.compensators import COMPENSATORS, make_compensator
 
     comps, skipped = {}, {}
-    for name in COMPENSATORS:
+    # the documented order (classical, baselines, NN, then any other), whatever order
+    # the modules happened to be imported in
+    family = {"nnbc.compensators.classical": 0, "nnbc.compensators.baselines": 1,
+              "nnbc.compensators.nn": 2}
+    names = sorted(COMPENSATORS, key=lambda n: family.get(COMPENSATORS[n].__module__, 3))
+    for name in names:
         try:
             comps[name] = make_compensator(name, {})
         except (ValueError, TypeError) as exc:
