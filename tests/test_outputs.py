@@ -159,6 +159,29 @@ def test_foreign_folder_and_file_are_refused(tmp_path, capsys):
     assert f.read_text() == "x"
 
 
+def test_nested_outputs_and_foreign_files_survive_a_rerun(tmp_path):
+    """``nnbc run`` writes nnbc-results/<name> inside ``reproduce``'s nnbc-results: a
+    rerun of the outer command keeps the inner result (and a file put there by hand)."""
+    outer = tmp_path / "nnbc-results"
+    scn = _scenario(tmp_path)
+    assert main(["run", str(scn), "--out", str(outer), "--quiet", "--workers", "1"]) == 0
+    inner = outer / "first"
+    assert main(["run", str(scn), "--out", str(inner), "--quiet", "--workers", "1"]) == 0
+    (outer / "notes.txt").write_text("mine")
+    inner_before = _snapshot(inner)
+    assert main(["run", str(_scenario(tmp_path, "second", 0.01)), "--out", str(outer),
+                 "--quiet", "--workers", "1"]) == 0
+    assert _snapshot(inner) == inner_before
+    assert (outer / "notes.txt").read_text() == "mine"
+    assert "second" in (outer / "report.md").read_text()
+    assert _siblings(outer) == []
+    # a folder holding only nnbc outputs is not foreign
+    shutil_outer = tmp_path / "only-inner"
+    (shutil_outer / "x").mkdir(parents=True)
+    (shutil_outer / "x" / "manifest.json").write_text("{}")
+    io.check_out_dir(shutil_outer)
+
+
 def test_stray_temporaries_are_cleaned_and_a_half_swap_undone(tmp_path):
     out = tmp_path / "res"
     scn = _scenario(tmp_path)

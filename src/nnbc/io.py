@@ -132,7 +132,7 @@ def check_out_dir(out, keep=(), flag: str = "--out") -> Path:
     if out.exists() or out.is_symlink():
         if not out.is_dir():
             raise InputError(f"{out} exists and is not a folder", source=flag)
-        entries = {p.name for p in out.iterdir()}
+        entries = {p.name for p in out.iterdir() if not (p / MANIFEST).is_file()}
         if entries and MANIFEST not in entries and not entries <= set(keep):
             raise InputError(f"{out} exists and is not an nnbc output folder (no "
                              f"{MANIFEST}); choose a new folder or empty this one",
@@ -153,6 +153,7 @@ def recover(out) -> None:
         if not out.exists():
             os.rename(p, out)
         else:
+            adopt(p, out)
             shutil.rmtree(p, ignore_errors=True)
     for p in parent.glob(f".{out.name}{_TMP}*"):
         try:
@@ -161,6 +162,28 @@ def recover(out) -> None:
             continue
         if pid == os.getpid() or not _pid_alive(pid):
             shutil.rmtree(p, ignore_errors=True)
+
+
+def adopt(old: Path, new: Path) -> list[str]:
+    """Move into ``new`` the entries of the previous folder ``old`` that were not part of
+    its run (not in its manifest): other commands' output folders nested in it (``nnbc
+    run``'s ``nnbc-results/<name>`` inside ``reproduce``'s ``nnbc-results``) and files
+    someone put there.  Returns their names."""
+    import json
+
+    listed = set()
+    try:
+        man = json.loads((old / MANIFEST).read_text(encoding="utf-8"))
+        listed = {k.split("/")[0] for k in man.get("files", {})}
+    except (OSError, ValueError, AttributeError):
+        pass
+    moved = []
+    for p in sorted(old.iterdir()):
+        if p.name == MANIFEST or p.name in listed or (new / p.name).exists():
+            continue
+        os.rename(p, new / p.name)
+        moved.append(p.name)
+    return moved
 
 
 def _sha256(path: Path) -> str:
@@ -267,6 +290,8 @@ class OutputTransaction:
             _hook("swap", self.out)
             os.rename(self.path, self.out)
             self.committed = True
+            if old is not None:
+                adopt(old, self.out)
         finally:
             if not self.committed and old is not None and not self.out.exists():
                 os.rename(old, self.out)  # put the previous result back
