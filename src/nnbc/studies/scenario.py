@@ -26,6 +26,7 @@ from nnbc.model import environment as _env
 from nnbc.model import plant as _plant
 from nnbc.model.lead import Lead, design_lead, loop_check
 from nnbc.sim.signals import REFERENCES, make_reference, time_grid
+from nnbc.studies import budget as _budget
 
 
 class ScenarioError(NnbcError):
@@ -178,6 +179,34 @@ def _table(doc: dict, key: str, spec: dict, src: str) -> dict:
     return out
 
 
+#: The longest scenario name (it names the default output folder).
+MAX_NAME = 100
+
+
+def name_problem(name: str) -> str | None:
+    """Why ``name`` cannot name an output folder (None if it can): a scenario name is
+    used as ``nnbc-results/<name>``, so it must be one path component."""
+    if not name.strip():
+        return "must not be empty"
+    if len(name) > MAX_NAME:
+        return f"{len(name)} characters, at most {MAX_NAME} (it names the output folder)"
+    if any(c in name for c in "/\\\0") or name in (".", ".."):
+        return f"{name!r} is not a folder name (no '/', '\\', '..'; it names the output folder)"
+    if name.startswith("."):
+        return f"{name!r} must not start with '.' (a hidden folder)"
+    if any(ord(c) < 32 for c in name):
+        return "control characters are not allowed"
+    return None
+
+
+def safe_name(name: str) -> str:
+    """``name`` as a folder name: characters other than letters, digits and ``._+-``
+    become ``-`` (``"wet run #2"`` -> ``"wet-run--2"``)."""
+    import re
+
+    return re.sub(r"[^A-Za-z0-9._+-]", "-", name)
+
+
 def merge_defaults(doc: dict) -> dict:
     """The scenario document with the defaults filled in.  The three tables of named
     entries (conditions, experiments, compensators), if given, replace the defaults'."""
@@ -203,6 +232,9 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
                                 f"(allowed: {', '.join(sorted(_SECTIONS))})")
     full = merge_defaults(doc)
     name = _check(src, "name", full.get("name", "scenario"), str)
+    bad = name_problem(name)
+    if bad:
+        raise ScenarioError(f"{src}: name: {bad}")
     if "description" in full:
         _check(src, "description", full["description"], str)
     sim = _table(full, "simulation", _SIM_KEYS, src)
@@ -214,10 +246,25 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
     pl_user = doc.get("plant", {}) if isinstance(doc.get("plant", {}), dict) else {}
     if pl["ts"] <= 0:
         raise ScenarioError(f"{src}: plant.ts: must be positive, got {pl['ts']}")
+    # the size guard first: nothing below builds a grid of a job beyond --max-memory
+    exps_raw = full.get("experiments")
+    for ename, etab in (exps_raw.items() if isinstance(exps_raw, dict) else ()):
+        d = etab.get("duration", 8.0) if isinstance(etab, dict) else None
+        if isinstance(d, (int, float)) and not isinstance(d, bool) and math.isfinite(d) \
+                and d > 0:
+            try:
+                _budget.check_samples(d, pl["ts"], source=src, key="plant.ts" if "ts" in
+                                      pl_user else f"experiments.{ename}.duration")
+            except ValueError as exc:
+                raise ScenarioError(str(exc)) from None
     if pl["noise_std"] < 0:
         raise ScenarioError(f"{src}: plant.noise_std: must be >= 0, got {pl['noise_std']}")
     try:
         if pl["model"] == "paper":
+            if not pl["a"] < pl["b"]:
+                key = "plant.b" if "b" in pl_user and "a" not in pl_user else "plant.a"
+                raise ScenarioError(f"{src}: {key}: need a < b (the dead-zone edges), got "
+                                    f"a = {pl['a']:g}, b = {pl['b']:g}")
             model = _plant.paper_model(pl["deadzone_form"])
             model = _plant.HWModel(**{**model.__dict__, "ts": pl["ts"],
                                       "input_params": (pl["a"], pl["b"])})
@@ -308,6 +355,11 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
             p = Path(etab["path"]) if isinstance(etab["path"], str) else None
             if p is not None and not p.is_absolute():
                 etab["path"] = str(base_dir / p)
+        try:
+            _budget.check_samples(duration, model.ts, source=src,
+                                  key="plant.ts" if "ts" in pl_user else f"{where}.duration")
+        except ValueError as exc:
+            raise ScenarioError(str(exc)) from None
         exp = Experiment(ename, kind, duration, etab)
         try:
             t, ref = exp.reference(model.ts)
