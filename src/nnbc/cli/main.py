@@ -148,7 +148,8 @@ def _plugins():
     mods = []
     import importlib
 
-    for name in ("identify.core", "studies.sweep", "studies.robustness"):
+    for name in ("identify.core", "studies.sweep", "studies.robustness",
+                 "cli.explore"):
         try:
             mods.append(importlib.import_module(f"nnbc.{name}"))
         except ModuleNotFoundError as exc:

@@ -1,0 +1,479 @@
+"""The ``nnbc explore`` page: a Bokeh server application on 127.0.0.1.
+
+Every control change asks for a new computation (:func:`nnbc.explore.session.compute`);
+the computation runs on a worker thread, never on the server's event loop, and changes that
+arrive while one runs are folded into a single next run (the page shows the latest
+settings, and never queues a backlog while a slider moves).  A bad value shows a message in
+the page (the plots keep the last good run); nothing reaches the server log as a traceback.
+
+BokehJS is served by the Bokeh server itself from the installed package
+(``BOKEH_RESOURCES=server``): the page loads nothing from the internet.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import html
+import os
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+from bokeh.layouts import column, row
+from bokeh.models import (
+    BoxAnnotation,
+    Button,
+    ColumnDataSource,
+    DataTable,
+    Div,
+    Legend,
+    LegendItem,
+    MultiChoice,
+    PreText,
+    Range1d,
+    Select,
+    Slider,
+    Spinner,
+    TableColumn,
+    TextInput,
+)
+from bokeh.palettes import Category10_10
+from bokeh.plotting import figure
+
+from nnbc.explore import session as _s
+
+#: Width of the control column and of each plot [px].
+CONTROL_WIDTH = 330
+PLOT_W, PLOT_H = 560, 250
+
+
+def _field_default(f) -> str:
+    if f.default is not dataclasses.MISSING:
+        return "default" if f.default is None else repr(f.default).strip("'")
+    return ""
+
+
+class Page:
+    """One browser session's page.
+
+    Parameters
+    ----------
+    doc : bokeh.document.Document
+    settings : Settings
+        The initial control values.
+    out_dir : path
+        Where "export" writes ``scenario.toml`` and the PNG figures.
+    threaded : bool
+        Run computations on a worker thread (the server); ``False`` runs them at once in
+        the callback (tests, the benchmark).
+    """
+
+    def __init__(self, doc, settings: _s.Settings | None = None, out_dir="nnbc-explore",
+                 threaded: bool = True):
+        from nnbc import COMPENSATORS
+        from nnbc.sim.signals import REFERENCES
+
+        self.doc = doc
+        self.out_dir = Path(out_dir)
+        self.settings = (settings or _s.Settings()).copy()
+        self.executor = ThreadPoolExecutor(max_workers=1) if threaded else None
+        self.busy = False
+        self.dirty = False
+        self.cache: dict = {}
+        self.outcome = None
+        self.runs_done = 0
+        self.t_request = 0.0
+        self.last_redraw = None  # seconds from the control change to the data sent
+        self.comp_text = {name: {k: str(v) for k, v in opts.items()}
+                          for name, opts in self.settings.compensators.items()}
+        s = self.settings
+        w = self.w = {}
+        # ---------------------------------------------------------------- controls
+        w["kind"] = Select(title="reference", value=s.kind, options=list(REFERENCES),
+                           name="kind")
+        w["duration"] = TextInput(title="duration [s]", value=str(s.duration),
+                                  name="duration")
+        self.ref_box = column(width=CONTROL_WIDTH)
+        w["offset"] = Slider(title="true-zone shift (offset) [command units]", start=-0.2,
+                             end=0.2, step=0.001, value=s.offset, format="0.000",
+                             name="offset")
+        from nnbc.model import plant as _plant
+
+        w0 = _plant.DZ_B - _plant.DZ_A
+        w["width"] = Slider(title="zone width b - a, plant and model [command units]",
+                            start=0.0, end=0.4, step=0.001,
+                            value=w0 if s.width is None else s.width, format="0.000",
+                            name="width")
+        self.width0 = w0
+        w["noise_std"] = Slider(title="sensor noise std [position units]", start=0.0,
+                                end=0.01, step=0.0001, value=s.noise_std, format="0.0000",
+                                name="noise_std")
+        w["drift"] = Select(title="drift profile", value=s.drift, options=list(_s.DRIFTS),
+                            name="drift")
+        self.drift_box = column(width=CONTROL_WIDTH)
+        w["fc"] = Slider(title="lead crossover fc [Hz]", start=1.0, end=20.0, step=0.1,
+                         value=s.fc, name="fc")
+        w["pm"] = Slider(title="lead phase margin PM [deg]", start=20.0, end=85.0, step=1.0,
+                         value=s.pm, name="pm")
+        self.margins_div = Div(text="", width=CONTROL_WIDTH, name="margins")
+        w["compensators"] = MultiChoice(title="compensators", value=list(s.compensators),
+                                        options=list(COMPENSATORS), name="compensators",
+                                        width=CONTROL_WIDTH)
+        w["edit"] = Select(title="options of", value=next(iter(s.compensators), ""),
+                           options=list(s.compensators), name="edit")
+        self.comp_box = column(width=CONTROL_WIDTH)
+        w["seed"] = Spinner(title="seed (stochastic compensators)", low=0, high=10_000, step=1,
+                            value=s.seed, name="seed", mode="int")
+        w["zoom"] = TextInput(title="error plot: half height [position units], 'auto'",
+                              value="auto", name="zoom")
+        self.export_button = Button(label="export scenario TOML + PNG", button_type="primary",
+                                    name="export")
+        self.export_div = Div(text="", width=CONTROL_WIDTH, name="export_msg")
+        self._rebuild_ref_options()
+        self._rebuild_drift_options()
+        self._rebuild_comp_options()
+        for key in ("duration", "offset", "width", "noise_std", "fc", "pm", "seed"):
+            w[key].on_change("value", self._changed)
+        w["zoom"].on_change("value", lambda _a, _o, _n: self._apply_zoom())
+        w["kind"].on_change("value", self._kind_changed)
+        w["drift"].on_change("value", self._drift_changed)
+        w["compensators"].on_change("value", self._comps_changed)
+        w["edit"].on_change("value", lambda _a, _o, _n: self._rebuild_comp_options())
+        self.export_button.on_click(self._export)
+
+        # ------------------------------------------------------------------- plots
+        self.status = Div(text="starting...", name="status", width=2 * PLOT_W)
+        self.message = Div(text="", name="message", width=2 * PLOT_W,
+                           styles={"color": "#b00020", "font-weight": "bold"})
+        tools = "pan,box_zoom,wheel_zoom,reset,save"
+        f_y = figure(title="position y and reference", width=PLOT_W, height=PLOT_H,
+                     tools=tools, x_axis_label="time [s]",
+                     y_axis_label="position [model units]", name="fig_position")
+        f_e = figure(title="tracking error, zoomed (shaded: constant-bias steady-state band)",
+                     width=PLOT_W, height=PLOT_H, tools=tools, x_range=f_y.x_range,
+                     x_axis_label="time [s]", y_axis_label="error ref - y [model units]",
+                     y_range=Range1d(-0.05, 0.05), name="fig_error")
+        f_u = figure(title="valve command u", width=PLOT_W, height=PLOT_H, tools=tools,
+                     x_range=f_y.x_range, x_axis_label="time [s]",
+                     y_axis_label="EHSV command u [command units]", name="fig_command")
+        f_i = figure(title="compensation against command (second half) vs true zone inverse",
+                     width=PLOT_W, height=PLOT_H, tools=tools,
+                     x_axis_label="u - c0 [command units] (c0: identified centre)",
+                     y_axis_label="u - r - c0 [command units]", name="fig_inverse")
+        f_m = figure(title="Bode: lead design", width=PLOT_W, height=PLOT_H, tools=tools,
+                     x_axis_type="log", x_axis_label="frequency [Hz]",
+                     y_axis_label="magnitude [dB]", name="fig_bode_mag")
+        f_p = figure(title="Bode: phase", width=PLOT_W, height=PLOT_H, tools=tools,
+                     x_axis_type="log", x_range=f_m.x_range, x_axis_label="frequency [Hz]",
+                     y_axis_label="phase [deg]", name="fig_bode_phase")
+        self.figs = [f_y, f_e, f_u, f_i, f_m, f_p]
+        self.band = BoxAnnotation(bottom=-0.0155, top=0.0155, fill_alpha=0.12,
+                                  fill_color="gray")
+        f_e.add_layout(self.band)
+        self.src_ref = ColumnDataSource({"x": [], "y": []})
+        r_ref = f_y.line("x", "y", source=self.src_ref, color="black", line_dash="dashed",
+                         line_width=1.2)
+        self.src = {}
+        self.rend = {}
+        items = [LegendItem(label="reference", renderers=[r_ref])]
+        self.legend_items = {}
+        for i, name in enumerate(COMPENSATORS):
+            c = Category10_10[i % 10]
+            srcs = {k: ColumnDataSource({"x": [], "y": []}) for k in ("y", "e", "u", "inv")}
+            rs = [f_y.line("x", "y", source=srcs["y"], color=c, line_width=1.3),
+                  f_e.line("x", "y", source=srcs["e"], color=c, line_width=1.0),
+                  f_u.line("x", "y", source=srcs["u"], color=c, line_width=0.8),
+                  f_i.scatter("x", "y", source=srcs["inv"], color=c, size=2, alpha=0.4)]
+            for r in rs:
+                r.visible = False
+            self.src[name], self.rend[name] = srcs, rs
+            item = LegendItem(label=name, renderers=[rs[0]], visible=False)
+            self.legend_items[name] = item
+            items.append(item)
+        f_y.add_layout(Legend(items=items, location="top_right", label_text_font_size="8pt",
+                              background_fill_alpha=0.6))
+        self.src_true = ColumnDataSource({"x": [], "y": []})
+        f_i.line("x", "y", source=self.src_true, color="black", line_width=1.6,
+                 legend_label="exact inverse of the true zone")
+        f_i.legend.location = "top_left"
+        f_i.legend.label_text_font_size = "8pt"
+        self.src_bode = ColumnDataSource({"f": []})
+        for key, c, dash in (("plant", "#1f77b4", "solid"), ("lead", "green", "dashed"),
+                             ("loop", "black", "solid")):
+            f_m.line("f", key + "_db", source=self.src_bode, color=c, line_dash=dash,
+                     legend_label=key)
+            f_p.line("f", key + "_deg", source=self.src_bode, color=c, line_dash=dash,
+                     legend_label=key)
+        f_m.legend.label_text_font_size = f_p.legend.label_text_font_size = "8pt"
+        f_p.legend.location = "bottom_left"
+        self.table_src = ColumnDataSource({"metric": []})
+        self.table = DataTable(source=self.table_src, columns=[], width=2 * PLOT_W,
+                               height=300, index_position=None, name="metrics")
+        self.toml = PreText(text="", width=2 * PLOT_W, name="toml")
+
+        controls = column(
+            Div(text="<b>nnbc explore</b>: reference", width=CONTROL_WIDTH),
+            w["kind"], w["duration"], self.ref_box,
+            Div(text="<b>conditions</b>", width=CONTROL_WIDTH),
+            w["offset"], w["width"], w["noise_std"], w["drift"], self.drift_box,
+            Div(text="<b>lead design</b>", width=CONTROL_WIDTH),
+            w["fc"], w["pm"], self.margins_div,
+            Div(text="<b>compensators</b>", width=CONTROL_WIDTH),
+            w["compensators"], w["seed"], w["edit"], self.comp_box,
+            Div(text="<b>view and export</b>", width=CONTROL_WIDTH),
+            w["zoom"], self.export_button, self.export_div, width=CONTROL_WIDTH)
+        plots = column(self.status, self.message, row(f_y, f_e), row(f_u, f_i), row(f_m, f_p),
+                       Div(text="<b>metrics</b> (seed shown; true values where known)"),
+                       self.table, Div(text="<b>scenario</b> (what export writes)"),
+                       self.toml)
+        self.root = row(controls, plots)
+        doc.add_root(self.root)
+        doc.title = "nnbc explore"
+        if self.executor is not None:
+            doc.on_session_destroyed(lambda _ctx: self.executor.shutdown(wait=False))
+        self.request()
+
+    # ------------------------------------------------------------------ option boxes
+    def _text_inputs(self, fields, store: dict, prefix: str, on_change):
+        """TextInputs for ``fields`` (name -> default text), values from ``store``."""
+        out = []
+        for key, default in fields.items():
+            ti = TextInput(title=f"{key}", value=store.get(key, ""),
+                           placeholder=default, name=f"{prefix}.{key}",
+                           width=CONTROL_WIDTH - 20)
+            ti.on_change("value", partial(on_change, key))
+            out.append(ti)
+        return out
+
+    def _rebuild_ref_options(self):
+        from nnbc.sim.signals import reference_options
+
+        kind = self.w["kind"].value
+        opts = reference_options(kind)
+        store = {k: str(v) for k, v in self.settings.ref_options.items() if k in opts}
+        self.settings.ref_options = dict(store)
+
+        def changed(key, _attr, _old, new):
+            self.settings.ref_options[key] = new
+            self.request()
+
+        self.ref_box.children = self._text_inputs(
+            {k: str(v) for k, v in opts.items()}, store, "ref", changed)
+
+    def _rebuild_drift_options(self):
+        prof = _s.DRIFTS[self.w["drift"].value]
+        store = {k: str(self.settings.drift_options.get(k, v)) for k, v in prof.items()}
+        self.settings.drift_options = dict(store)
+
+        def changed(key, _attr, _old, new):
+            self.settings.drift_options[key] = new
+            self.request()
+
+        self.drift_box.children = self._text_inputs({k: str(v) for k, v in prof.items()},
+                                                    store, "drift", changed)
+
+    def _rebuild_comp_options(self):
+        from nnbc import COMPENSATORS
+
+        name = self.w["edit"].value
+        if name not in COMPENSATORS:
+            self.comp_box.children = []
+            return
+        fields = {f.name: _field_default(f) for f in dataclasses.fields(COMPENSATORS[name])}
+        store = self.comp_text.setdefault(name, {})
+
+        def changed(key, _attr, _old, new):
+            self.comp_text[name][key] = new
+            self.request()
+
+        self.comp_box.children = self._text_inputs(fields, store, f"comp.{name}", changed)
+
+    def _kind_changed(self, _attr, _old, _new):
+        self.settings.ref_options = {}
+        self._rebuild_ref_options()
+        self.request()
+
+    def _drift_changed(self, _attr, _old, _new):
+        self.settings.drift_options = {}
+        self._rebuild_drift_options()
+        self.request()
+
+    def _comps_changed(self, _attr, _old, new):
+        self.w["edit"].options = list(new)
+        if self.w["edit"].value not in new:
+            self.w["edit"].value = new[0] if new else ""
+        self.request()
+
+    def _changed(self, _attr, _old, _new):
+        self.request()
+
+    # ------------------------------------------------------------------- computing
+    def read_settings(self) -> _s.Settings:
+        """The settings the controls show now (text parsed; no validation yet)."""
+        w = self.w
+        s = self.settings.copy()
+        s.kind = w["kind"].value
+        s.duration = _s.parse_value(w["duration"].value)
+        s.offset = float(w["offset"].value)
+        width = float(w["width"].value)
+        s.width = None if abs(width - self.width0) < 1e-12 else width
+        s.noise_std = float(w["noise_std"].value)
+        s.drift = w["drift"].value
+        s.fc = float(w["fc"].value)
+        s.pm = float(w["pm"].value)
+        s.seed = w["seed"].value if w["seed"].value is not None else 0
+        s.compensators = {name: dict(self.comp_text.get(name, {}))
+                          for name in w["compensators"].value}
+        return s
+
+    def request(self):
+        """A control changed: compute now, or after the computation under way."""
+        self.t_request = time.perf_counter()
+        if self.busy:
+            self.dirty = True
+            return
+        self.busy = True
+        self.dirty = False
+        settings = self.read_settings()
+        if self.executor is None:
+            self._finish(*self._compute(settings))
+        else:
+            fut = self.executor.submit(self._compute, settings)
+            fut.add_done_callback(
+                lambda f: self.doc.add_next_tick_callback(partial(self._finish, *f.result())))
+
+    def _compute(self, settings):
+        try:
+            return _s.compute(settings, self.cache), None
+        except ValueError as exc:  # ScenarioError and every input check
+            return None, " ".join(str(exc).split())
+        except Exception as exc:  # noqa: BLE001 - shown in the page, never a dead page
+            print(f"nnbc explore: {type(exc).__name__}: {exc}", file=sys.stderr)
+            return None, f"internal error: {type(exc).__name__}: {exc}"
+
+    def _finish(self, outcome, error):
+        self.busy = False
+        if error is not None:
+            self.message.text = html.escape(error)
+        else:
+            self.message.text = ""
+            self._draw(outcome)
+        if self.dirty:
+            self.request()
+
+    def _draw(self, out):
+        self.outcome = out
+        for name, rs in self.rend.items():
+            on = name in out.runs
+            for r in rs:
+                r.visible = on
+            self.legend_items[name].visible = on
+            if on:
+                tr = out.runs[name].traces
+                for key, src_key in (("y", "y"), ("e", "e"), ("u", "u"), ("inverse", "inv")):
+                    x, y = tr[key]
+                    self.src[name][src_key].data = {"x": np.asarray(x), "y": np.asarray(y)}
+            elif len(self.src[name]["y"].data["x"]):
+                for src in self.src[name].values():
+                    src.data = {"x": [], "y": []}
+        first = next(iter(out.runs.values()))
+        x, y = first.traces["ref"]
+        self.src_ref.data = {"x": np.asarray(x), "y": np.asarray(y)}
+        a, b = out.true_edges
+        c0 = out.bias0
+        xs = [v for run in out.runs.values() for v in (run.traces["inverse"][0].min(),
+                                                       run.traces["inverse"][0].max())]
+        lo = min([a - c0 - 0.1] + xs)
+        hi = max([b - c0 + 0.1] + xs)
+        self.src_true.data = {"x": [lo, a - c0, np.nan, b - c0, hi],
+                              "y": [a - c0, a - c0, np.nan, b - c0, b - c0]}
+        if self.src_bode.data.get("f") is not out.bode["f"]:
+            self.src_bode.data = dict(out.bode)
+        m = out.margins
+        self.margins_div.text = (
+            f"lead K = {out.scenario.lead.K:.4g}, fz = {out.scenario.lead.fz:.4g} Hz, "
+            f"fp = {out.scenario.lead.fp:.4g} Hz<br>crossover {m['crossover_hz']:.3g} Hz, "
+            f"phase margin {m['phase_margin_deg']:.3g} deg, gain margin "
+            f"{m['gain_margin_db']:.3g} dB at {m['phase_crossover_hz']:.3g} Hz, closed loop "
+            f"{'stable' if m['closed_loop_stable'] else 'UNSTABLE'}")
+        self.band.bottom, self.band.top = -out.ss_band, out.ss_band
+        self._apply_zoom()
+        rows = _s.metric_rows(out)
+        self.table_src.data = rows
+        self.table.columns = [TableColumn(field=k, title=k, width=260 if k == "metric" else 110)
+                              for k in rows]
+        try:
+            self.toml.text = _s.toml_text(_s.scenario_doc(out.settings), out.settings.seed)
+        except ModuleNotFoundError as exc:
+            self.toml.text = f"({exc.name} is needed to write TOML: pip install '.[explore]')"
+        self.runs_done += 1
+        self.last_redraw = time.perf_counter() - self.t_request
+        n = sum(len(r.result.t) for r in out.runs.values())
+        self.status.text = (f"run {self.runs_done}: {len(out.runs)} compensator(s), "
+                            f"{n} logged samples, computed in {out.elapsed * 1e3:.0f} ms, "
+                            f"sent {self.last_redraw * 1e3:.0f} ms after the change")
+
+    def _apply_zoom(self):
+        out = self.outcome
+        text = self.w["zoom"].value.strip().lower()
+        if text in ("", "auto"):
+            z = 3.0 * out.ss_band if out is not None else 0.05
+        else:
+            z = _s.parse_value(text)
+            if isinstance(z, bool) or not isinstance(z, (int, float)) or not z > 0 or \
+                    not np.isfinite(z):
+                self.message.text = (f"error plot half height: expected a positive number "
+                                     f"or 'auto', got {html.escape(text)!r}")
+                return
+        self.figs[1].y_range.start, self.figs[1].y_range.end = -z, z
+
+    def _export(self):
+        if self.outcome is None:
+            self.export_div.text = "nothing to export yet"
+            return
+        try:
+            files = _s.export(self.outcome, self.out_dir)
+        except (ValueError, OSError, ModuleNotFoundError) as exc:
+            self.export_div.text = html.escape(f"export failed: {exc}")
+            return
+        self.export_div.text = "wrote " + ", ".join(html.escape(str(f)) for f in files)
+
+
+def make_app(settings=None, out_dir="nnbc-explore"):
+    """The Bokeh :class:`~bokeh.application.Application` of the page."""
+    from bokeh.application import Application
+    from bokeh.application.handlers.function import FunctionHandler
+
+    def setup(doc):
+        Page(doc, settings, out_dir)
+
+    return Application(FunctionHandler(setup))
+
+
+def serve(settings=None, port: int = 5006, open_browser: bool = True,
+          out_dir="nnbc-explore", on_start=None) -> None:
+    """Serve the page on ``http://127.0.0.1:port/`` until interrupted.
+
+    The compiled loop is loaded (and the settings checked) before the server starts, so the
+    first page shows at once; a bad initial setting raises ``ValueError``."""
+    os.environ["BOKEH_RESOURCES"] = "server"  # BokehJS from the package, never a CDN
+    from bokeh.server.server import Server
+
+    _s.compute(settings or _s.Settings())
+    server = Server({"/": make_app(settings, out_dir)}, address="127.0.0.1", port=port,
+                    allow_websocket_origin=[f"127.0.0.1:{port}", f"localhost:{port}"],
+                    num_procs=1)
+    server.start()
+    url = f"http://127.0.0.1:{port}/"
+    print(f"nnbc explore: serving {url} (Ctrl-C stops)", flush=True)
+    if on_start is not None:
+        on_start(url)
+    if open_browser:
+        server.io_loop.add_callback(server.show, "/")
+    try:
+        server.io_loop.start()
+    finally:
+        server.stop()
