@@ -97,13 +97,13 @@ class Page:
         w["duration"] = TextInput(title="duration [s]", value=str(s.duration),
                                   name="duration")
         self.ref_box = column(width=CONTROL_WIDTH)
-        w["offset"] = Slider(title="true-zone shift (offset) [command units]", start=-0.2,
+        w["offset"] = Slider(title="true-zone shift, offset [cmd units]", start=-0.2,
                              end=0.2, step=0.001, value=s.offset, format="0.000",
                              name="offset")
         from nnbc.model import plant as _plant
 
         w0 = _plant.DZ_B - _plant.DZ_A
-        w["width"] = Slider(title="zone width b - a, plant and model [command units]",
+        w["width"] = Slider(title="zone width b - a (plant, model)",
                             start=0.0, end=0.4, step=0.001,
                             value=w0 if s.width is None else s.width, format="0.000",
                             name="width")
@@ -162,7 +162,8 @@ class Page:
         f_i = figure(title="compensation against command (second half) vs true zone inverse",
                      width=PLOT_W, height=PLOT_H, tools=tools,
                      x_axis_label="u - c0 [command units] (c0: identified centre)",
-                     y_axis_label="u - r - c0 [command units]", name="fig_inverse")
+                     y_axis_label="u - r - c0 [command units]", name="fig_inverse",
+                     x_range=Range1d(-0.3, 0.3))
         f_m = figure(title="Bode: lead design", width=PLOT_W, height=PLOT_H, tools=tools,
                      x_axis_type="log", x_axis_label="frequency [Hz]",
                      y_axis_label="magnitude [dB]", name="fig_bode_mag")
@@ -384,10 +385,10 @@ class Page:
         self.src_ref.data = {"x": np.asarray(x), "y": np.asarray(y)}
         a, b = out.true_edges
         c0 = out.bias0
-        xs = [v for run in out.runs.values() for v in (run.traces["inverse"][0].min(),
-                                                       run.traces["inverse"][0].max())]
-        lo = min([a - c0 - 0.1] + xs)
-        hi = max([b - c0 + 0.1] + xs)
+        # the neighbourhood of the zone: what sets the steady state
+        a0, b0 = out.scenario.plant.edges  # identified zone
+        lo, hi = min(a, a0) - c0 - 0.15, max(b, b0) - c0 + 0.15
+        self.figs[3].x_range.start, self.figs[3].x_range.end = lo, hi
         self.src_true.data = {"x": [lo, a - c0, np.nan, b - c0, hi],
                               "y": [a - c0, a - c0, np.nan, b - c0, b - c0]}
         if self.src_bode.data.get("f") is not out.bode["f"]:
