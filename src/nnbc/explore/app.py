@@ -426,9 +426,12 @@ class Page:
             z = _s.parse_value(text)
             if isinstance(z, bool) or not isinstance(z, (int, float)) or not z > 0 or \
                     not np.isfinite(z):
-                self.message.text = (f"error plot half height: expected a positive number "
-                                     f"or 'auto', got {html.escape(text)!r}")
+                self.message.text = html.escape(f"error plot half height: expected a "
+                                                f"positive number or 'auto', got {text!r}")
                 return
+            z = float(z)
+        if self.message.text.startswith("error plot half height"):
+            self.message.text = ""
         self.figs[1].y_range.start, self.figs[1].y_range.end = -z, z
 
     def _export(self):
