@@ -40,7 +40,7 @@ def page(tmp_path):
 
 
 def _input(box, key):
-    return next(c for c in box.children if c.name.endswith("." + key))
+    return next(c for c in box.children if (c.name or "").endswith("." + key))
 
 
 def test_callbacks_give_the_metrics_of_nnbc_run(page, tmp_path):

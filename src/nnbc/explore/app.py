@@ -118,7 +118,7 @@ class Page:
                          value=s.fc, name="fc")
         w["pm"] = Slider(title="lead phase margin PM [deg]", start=20.0, end=85.0, step=1.0,
                          value=s.pm, name="pm")
-        self.margins_div = Div(text="", width=CONTROL_WIDTH, name="margins")
+        self.margins_div = Div(text="", width=CONTROL_WIDTH, height=60, name="margins")
         w["compensators"] = MultiChoice(title="compensators", value=list(s.compensators),
                                         options=list(COMPENSATORS), name="compensators",
                                         width=CONTROL_WIDTH)
@@ -145,8 +145,11 @@ class Page:
         self.export_button.on_click(self._export)
 
         # ------------------------------------------------------------------- plots
-        self.status = Div(text="starting...", name="status", width=2 * PLOT_W)
-        self.message = Div(text="", name="message", width=2 * PLOT_W,
+        self.status = Div(text="starting...", name="status", width=2 * PLOT_W - 120,
+                          height=20)
+        self.busy_div = Div(text="", name="busy", styles={"color": "#555"}, width=110,
+                            height=20)
+        self.message = Div(text="", name="message", width=2 * PLOT_W, height=40,
                            styles={"color": "#b00020", "font-weight": "bold"})
         tools = "pan,box_zoom,wheel_zoom,reset,save"
         f_y = figure(title="position y and reference", width=PLOT_W, height=PLOT_H,
@@ -201,7 +204,9 @@ class Page:
                  legend_label="exact inverse of the true zone")
         f_i.legend.location = "top_left"
         f_i.legend.label_text_font_size = "8pt"
-        self.src_bode = ColumnDataSource({"f": []})
+        self.src_bode = ColumnDataSource({k: [] for k in ("f", "plant_db", "plant_deg",
+                                                          "lead_db", "lead_deg", "loop_db",
+                                                          "loop_deg")})
         for key, c, dash in (("plant", "#1f77b4", "solid"), ("lead", "green", "dashed"),
                              ("loop", "black", "solid")):
             f_m.line("f", key + "_db", source=self.src_bode, color=c, line_dash=dash,
@@ -213,7 +218,7 @@ class Page:
         self.table_src = ColumnDataSource({"metric": []})
         self.table = DataTable(source=self.table_src, columns=[], width=2 * PLOT_W,
                                height=300, index_position=None, name="metrics")
-        self.toml = PreText(text="", width=2 * PLOT_W, name="toml")
+        self.toml = PreText(text="", width=2 * PLOT_W, height=420, name="toml")
 
         controls = column(
             Div(text="<b>nnbc explore</b>: reference", width=CONTROL_WIDTH),
@@ -226,7 +231,8 @@ class Page:
             w["compensators"], w["seed"], w["edit"], self.comp_box,
             Div(text="<b>view and export</b>", width=CONTROL_WIDTH),
             w["zoom"], self.export_button, self.export_div, width=CONTROL_WIDTH)
-        plots = column(self.status, self.message, row(f_y, f_e), row(f_u, f_i), row(f_m, f_p),
+        plots = column(row(self.status, self.busy_div), self.message, row(f_y, f_e),
+                       row(f_u, f_i), row(f_m, f_p),
                        Div(text="<b>metrics</b> (seed shown; true values where known)"),
                        self.table, Div(text="<b>scenario</b> (what export writes)"),
                        self.toml)
@@ -239,7 +245,10 @@ class Page:
 
     # ------------------------------------------------------------------ option boxes
     def _text_inputs(self, fields, store: dict, prefix: str, on_change):
-        """TextInputs for ``fields`` (name -> default text), values from ``store``."""
+        """TextInputs for ``fields`` (name -> default text), values from ``store`` (a
+        note when there are none: Bokeh warns about an empty column)."""
+        if not fields:
+            return [Div(text="<i>no options</i>", width=CONTROL_WIDTH - 20)]
         out = []
         for key, default in fields.items():
             ti = TextInput(title=f"{key}", value=store.get(key, ""),
@@ -281,7 +290,7 @@ class Page:
 
         name = self.w["edit"].value
         if name not in COMPENSATORS:
-            self.comp_box.children = []
+            self.comp_box.children = self._text_inputs({}, {}, "", None)
             return
         fields = {f.name: _field_default(f) for f in dataclasses.fields(COMPENSATORS[name])}
         store = self.comp_text.setdefault(name, {})
@@ -338,13 +347,20 @@ class Page:
             return
         self.busy = True
         self.dirty = False
+        self.busy_div.text = "computing..."
         settings = self.read_settings()
         if self.executor is None:
             self._finish(*self._compute(settings))
         else:
             fut = self.executor.submit(self._compute, settings)
-            fut.add_done_callback(
-                lambda f: self.doc.add_next_tick_callback(partial(self._finish, *f.result())))
+            fut.add_done_callback(self._done)
+
+    def _done(self, fut):
+        """Worker thread: hand the result to the event loop (thread-safe in Bokeh)."""
+        try:
+            self.doc.add_next_tick_callback(partial(self._finish, *fut.result()))
+        except Exception:  # noqa: BLE001 - the session was closed meanwhile
+            pass
 
     def _compute(self, settings):
         try:
@@ -356,12 +372,18 @@ class Page:
             return None, f"internal error: {type(exc).__name__}: {exc}"
 
     def _finish(self, outcome, error):
-        self.busy = False
-        if error is not None:
-            self.message.text = html.escape(error)
-        else:
-            self.message.text = ""
-            self._draw(outcome)
+        # one document patch for the whole redraw (the browser renders once)
+        self.doc.hold("combine")
+        try:
+            self.busy = False
+            self.busy_div.text = ""
+            if error is not None:
+                self.message.text = html.escape(error)
+            else:
+                self.message.text = ""
+                self._draw(outcome)
+        finally:
+            self.doc.unhold()
         if self.dirty:
             self.request()
 
@@ -403,9 +425,13 @@ class Page:
         self.band.bottom, self.band.top = -out.ss_band, out.ss_band
         self._apply_zoom()
         rows = _s.metric_rows(out)
+        if [c.field for c in self.table.columns] != list(rows):
+            # new column models only when the compensators change (new models make Bokeh
+            # walk the whole document: 0.3 s)
+            self.table.columns = [TableColumn(field=k, title=k,
+                                              width=260 if k == "metric" else 110)
+                                  for k in rows]
         self.table_src.data = rows
-        self.table.columns = [TableColumn(field=k, title=k, width=260 if k == "metric" else 110)
-                              for k in rows]
         try:
             self.toml.text = _s.toml_text(_s.scenario_doc(out.settings), out.settings.seed)
         except ModuleNotFoundError as exc:

@@ -47,6 +47,11 @@ TABLE_METRICS = (
 
 CONDITION = "explore"
 EXPERIMENT = "explore"
+#: Longest run the page simulates [s]; and most samples logged per run (longer runs are
+#: logged every ``simulation.decimate``-th sample, written into the exported file too, so
+#: that ``nnbc run`` computes the same step metrics; integral metrics are exact anyway).
+MAX_DURATION = 120.0
+MAX_LOGGED = 200_000
 #: Samples per plotted line: at most twice this many (min/max envelope of equal buckets).
 PLOT_BUCKETS = 1000
 
@@ -137,6 +142,14 @@ def scenario_doc(s: Settings) -> dict:
         raise _error(f"drift: unknown profile {s.drift!r} (known: {', '.join(DRIFTS)})")
     cond.update(_clean({k: v for k, v in s.drift_options.items() if k in DRIFTS[s.drift]}))
     doc["conditions"] = {CONDITION: cond}
+    if isinstance(s.duration, (int, float)) and not isinstance(s.duration, bool) and \
+            math.isfinite(s.duration) and s.duration > MAX_DURATION:
+        raise _error(f"experiments.{EXPERIMENT}.duration: at most {MAX_DURATION:g} s in the "
+                     f"page (longer runs: export and use nnbc run), got {s.duration}")
+    n = int(round(s.duration / _plant.TS)) if isinstance(s.duration, (int, float)) and \
+        math.isfinite(s.duration) else 0
+    if n > MAX_LOGGED:
+        doc["simulation"]["decimate"] = -(-n // MAX_LOGGED)
     exp = {"kind": s.kind, "duration": s.duration}
     exp.update(_clean(s.ref_options))
     doc["experiments"] = {EXPERIMENT: exp}

@@ -1,0 +1,200 @@
+"""Redraw time of the ``nnbc explore`` page for an 8 s run (80 000 samples).
+
+    PYTHONPATH=src python benchmarks/explore.py [--repeats N] [--no-browser]
+                                                [--out benchmarks/explore.json]
+
+1. Server side, for the compensator sets ``nn-tracking-sigma`` alone and
+   ``constant-bias + nn-tracking-sigma`` (the page's default): a slider change ->
+   scenario built and checked, compensators simulated, plot data decimated and handed to
+   the Bokeh document (``Page`` with the computation in the callback).  Reported: the
+   computation (``compute``) and the whole callback, medians and maxima over the repeats.
+2. End to end, in headless Chromium (if ``chromium``, ``chromedriver`` and selenium are
+   installed): the server started as ``nnbc explore --no-browser`` on 127.0.0.1 with the
+   NN compensator alone; the true-zone shift slider's handle gets an arrow key (one step)
+   and the clock runs until the page's status line shows the new run (the status arrives
+   in the same document patch as the plot data).  Two clocks: Selenium's (key sent ->
+   status seen, polling every 10 ms, includes WebDriver's own latency) and the page's
+   (``performance.now()`` at the keydown -> the first animation frame after the status
+   changed, i.e. the frame showing the new plots).
+
+Prints a table and writes JSON.  Numbers depend on the machine's load (reported).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.request
+from pathlib import Path
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+sys.path.insert(0, str(SRC))
+
+
+def server_side(comps, repeats: int) -> dict:
+    from bokeh.document import Document
+
+    from nnbc.explore.app import Page
+    from nnbc.explore.session import Settings
+
+    page = Page(Document(), Settings(compensators={c: {} for c in comps}), threaded=False)
+    comp_t, total_t = [], []
+    for i in range(repeats):
+        page.w["offset"].value = 0.001 * (i + 1)
+        assert page.message.text == "", page.message.text
+        comp_t.append(page.outcome.elapsed)
+        total_t.append(page.last_redraw)
+    n = len(page.outcome.runs[comps[-1]].result.t)
+    return {"compensators": list(comps), "samples": n,
+            "compute_s": {"median": statistics.median(comp_t), "max": max(comp_t)},
+            "callback_s": {"median": statistics.median(total_t), "max": max(total_t)}}
+
+
+#: JS, in the page: the time of the next keydown on the handle, and of the first animation
+#: frame after the status line changed (the frame that shows the new run).
+ARM = """
+const handle = arguments[0];
+const st = Bokeh.documents[0].get_model_by_name('status');
+const old = st.text;
+window.__t_key = null; window.__t_draw = null;
+handle.addEventListener('keydown', () => { window.__t_key = performance.now(); }, {once: true});
+(function poll() {
+  if (st.text !== old) requestAnimationFrame(() => { window.__t_draw = performance.now(); });
+  else requestAnimationFrame(poll);
+})();
+"""
+
+
+def browser_side(repeats: int) -> dict | None:
+    chromium, driver = shutil.which("chromium"), shutil.which("chromedriver")
+    try:
+        from selenium import webdriver
+        from selenium.webdriver.chrome.options import Options
+        from selenium.webdriver.chrome.service import Service
+        from selenium.webdriver.common.keys import Keys
+    except ImportError:
+        return None
+    if not (chromium and driver):
+        return None
+    sys.path.insert(0, str(SRC.parent / "tests"))
+    from test_explore_browser import FIND, MODEL
+
+    tmp = Path(tempfile.mkdtemp())
+    scn = tmp / "nn.toml"
+    scn.write_text('[experiments.pulse]\nkind = "pulse"\nduration = 8.0\n'
+                   '[conditions.nominal]\noffset = 0.0\n[compensators.nn-tracking-sigma]\n')
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    proc = subprocess.Popen([sys.executable, "-m", "nnbc", "explore", str(scn), "--port",
+                             str(port), "--no-browser", "--out", str(tmp / "out")],
+                            env={**os.environ, "PYTHONPATH": str(SRC)},
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    opts = Options()
+    opts.binary_location = chromium
+    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+                "--window-size=1500,1250",
+                "--host-resolver-rules=MAP * ~NOTFOUND , EXCLUDE 127.0.0.1"):
+        opts.add_argument(arg)
+    drv = None
+    try:
+        url = f"http://127.0.0.1:{port}/"
+        for _ in range(300):
+            try:
+                urllib.request.urlopen(url, timeout=2).close()
+                break
+            except OSError:
+                time.sleep(0.3)
+        drv = webdriver.Chrome(service=Service(driver), options=opts)
+        drv.get(url)
+
+        def run_no():
+            txt = drv.execute_script(MODEL, "status", "text") or ""
+            return int(txt.split(":")[0].split()[1]) if txt.startswith("run ") else 0
+
+        t0 = time.monotonic()
+        while run_no() < 1 and time.monotonic() - t0 < 60:
+            time.sleep(0.05)
+        handle = drv.execute_script(FIND, ".noUi-handle", "true-zone shift")
+        handle.click()
+        time.sleep(1.0)
+        times, js_times = [], []
+        for _ in range(repeats):
+            n0 = run_no()
+            drv.execute_script(ARM, handle)
+            t0 = time.perf_counter()
+            handle.send_keys(Keys.ARROW_RIGHT)
+            while run_no() <= n0:
+                if time.perf_counter() - t0 > 30:
+                    raise RuntimeError("no redraw within 30 s")
+                time.sleep(0.01)
+            times.append(time.perf_counter() - t0)
+            for _ in range(100):
+                dt = drv.execute_script("return window.__t_draw && window.__t_key ? "
+                                        "window.__t_draw - window.__t_key : null;")
+                if dt is not None:
+                    js_times.append(dt / 1e3)
+                    break
+                time.sleep(0.01)
+            time.sleep(0.3)
+        status = drv.execute_script(MODEL, "status", "text")
+        return {"compensators": ["nn-tracking-sigma"], "key_to_status_s":
+                {"median": statistics.median(times), "max": max(times), "all": times},
+                "keydown_to_next_frame_s": {"median": statistics.median(js_times),
+                                            "max": max(js_times), "all": js_times},
+                "last_status": status}
+    finally:
+        if drv is not None:
+            drv.quit()
+        proc.terminate()
+        proc.wait(timeout=10)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--no-browser", action="store_true")
+    ap.add_argument("--out", default=str(Path(__file__).parent / "explore.json"))
+    args = ap.parse_args(argv)
+    res = {"server": [server_side(c, args.repeats) for c in
+                      (("nn-tracking-sigma",), ("constant-bias", "nn-tracking-sigma"))]}
+    res["browser"] = None if args.no_browser else browser_side(args.repeats)
+    import numba
+    import numpy
+
+    res["machine"] = {"python": platform.python_version(), "numpy": numpy.__version__,
+                      "numba": numba.__version__, "cpus": os.cpu_count(),
+                      "load_average": list(os.getloadavg())}
+    print(f"{'8 s run, slider change':44s} {'median':>9s} {'max':>9s}")
+    for r in res["server"]:
+        lab = " + ".join(r["compensators"])
+        print(f"{'compute: ' + lab:44s} {r['compute_s']['median'] * 1e3:7.1f}ms "
+              f"{r['compute_s']['max'] * 1e3:7.1f}ms")
+        print(f"{'callback (compute + plot data): ' + lab:44s} "
+              f"{r['callback_s']['median'] * 1e3:7.1f}ms {r['callback_s']['max'] * 1e3:7.1f}ms")
+    if res["browser"]:
+        b = res["browser"]["key_to_status_s"]
+        print(f"{'browser: key -> status seen (selenium poll)':44s} {b['median'] * 1e3:7.1f}ms "
+              f"{b['max'] * 1e3:7.1f}ms")
+        b = res["browser"]["keydown_to_next_frame_s"]
+        print(f"{'browser: keydown -> next frame (in page)':44s} {b['median'] * 1e3:7.1f}ms "
+              f"{b['max'] * 1e3:7.1f}ms")
+    else:
+        print("browser part skipped (needs chromium, chromedriver, selenium: "
+              ".ci/install-browser; pip install selenium)")
+    print(f"load average {res['machine']['load_average']}")
+    Path(args.out).write_text(json.dumps(res, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
