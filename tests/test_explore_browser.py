@@ -156,6 +156,7 @@ def test_page_moves_redraws_and_stays_local(server, browser, tmp_path):
     Image.fromarray(before).save(tmp_path / "before.png")
     n0 = _run_number(drv)
     v0 = drv.execute_script(MODEL, "offset", "value")
+    table0 = drv.execute_script(MODEL, "metrics", "text")
 
     # drag the true-zone shift slider's handle to the right (a real pointer move)
     from selenium.webdriver import ActionChains
@@ -176,6 +177,12 @@ def test_page_moves_redraws_and_stays_local(server, browser, tmp_path):
     redraw = time.perf_counter() - t_release
     v1 = drv.execute_script(MODEL, "offset", "value")
     assert v1 > v0
+    # the metrics table follows: the true lower edge is the identified one plus the shift
+    table1 = drv.execute_script(MODEL, "metrics", "text")
+    assert table1 != table0
+    from nnbc.model.plant import DZ_A
+
+    assert f"{DZ_A + v1:.4g}" in table1 and f"{DZ_A:.4g}" in table0
     after = _shot(drv)
     _non_blank(after)
     Image.fromarray(after).save(tmp_path / "after.png")

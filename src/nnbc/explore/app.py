@@ -27,7 +27,6 @@ from bokeh.models import (
     BoxAnnotation,
     Button,
     ColumnDataSource,
-    DataTable,
     Div,
     Legend,
     LegendItem,
@@ -37,14 +36,15 @@ from bokeh.models import (
     Select,
     Slider,
     Spinner,
-    TableColumn,
     TextInput,
 )
-from bokeh.palettes import Category10_10
 from bokeh.plotting import figure
 
 from nnbc.explore import session as _s
 
+#: Line colours, in the order the compensators are chosen (Category10, red second).
+PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2",
+           "#7f7f7f", "#bcbd22", "#17becf")
 #: Width of the control column and of each plot [px].
 CONTROL_WIDTH = 330
 PLOT_W, PLOT_H = 560, 250
@@ -185,7 +185,7 @@ class Page:
         items = [LegendItem(label="reference", renderers=[r_ref])]
         self.legend_items = {}
         for i, name in enumerate(COMPENSATORS):
-            c = Category10_10[i % 10]
+            c = PALETTE[i % len(PALETTE)]
             srcs = {k: ColumnDataSource({"x": [], "y": []}) for k in ("y", "e", "u", "inv")}
             rs = [f_y.line("x", "y", source=srcs["y"], color=c, line_width=1.3),
                   f_e.line("x", "y", source=srcs["e"], color=c, line_width=1.0),
@@ -215,9 +215,9 @@ class Page:
                      legend_label=key)
         f_m.legend.label_text_font_size = f_p.legend.label_text_font_size = "8pt"
         f_p.legend.location = "bottom_left"
-        self.table_src = ColumnDataSource({"metric": []})
-        self.table = DataTable(source=self.table_src, columns=[], width=2 * PLOT_W,
-                               height=300, index_position=None, name="metrics")
+        # an HTML table: Bokeh's DataTable keeps showing old rows when only its data
+        # changes (seen in Chromium with Bokeh 3.9), and a Div is cheaper to redraw
+        self.table = Div(text="", width=2 * PLOT_W, name="metrics")
         self.toml = PreText(text="", width=2 * PLOT_W, height=420, name="toml")
 
         controls = column(
@@ -389,10 +389,17 @@ class Page:
 
     def _draw(self, out):
         self.outcome = out
+        order = list(out.runs)
         for name, rs in self.rend.items():
             on = name in out.runs
             for r in rs:
                 r.visible = on
+                if on:  # colours by the order of choice: distinct for what is shown
+                    c = PALETTE[order.index(name) % len(PALETTE)]
+                    if r.glyph.line_color != c:
+                        r.glyph.line_color = c
+                        if hasattr(r.glyph, "fill_color"):
+                            r.glyph.fill_color = c
             self.legend_items[name].visible = on
             if on:
                 tr = out.runs[name].traces
@@ -425,13 +432,7 @@ class Page:
         self.band.bottom, self.band.top = -out.ss_band, out.ss_band
         self._apply_zoom()
         rows = _s.metric_rows(out)
-        if [c.field for c in self.table.columns] != list(rows):
-            # new column models only when the compensators change (new models make Bokeh
-            # walk the whole document: 0.3 s)
-            self.table.columns = [TableColumn(field=k, title=k,
-                                              width=260 if k == "metric" else 110)
-                                  for k in rows]
-        self.table_src.data = rows
+        self.table.text = _html_table(rows)
         try:
             self.toml.text = _s.toml_text(_s.scenario_doc(out.settings), out.settings.seed)
         except ModuleNotFoundError as exc:
@@ -470,6 +471,21 @@ class Page:
             self.export_div.text = html.escape(f"export failed: {exc}")
             return
         self.export_div.text = "wrote " + ", ".join(html.escape(str(f)) for f in files)
+
+
+def _html_table(cols: dict) -> str:
+    """``{column: [cells]}`` as an HTML table (cells escaped)."""
+    keys = list(cols)
+    th = "".join(f'<th style="text-align:left;padding:2px 10px">{html.escape(k)}</th>'
+                 for k in keys)
+    body = []
+    for i in range(len(cols[keys[0]])):
+        bg = "#f4f4f4" if i % 2 else "#ffffff"
+        tds = "".join(f'<td style="padding:2px 10px">{html.escape(str(cols[k][i]))}</td>'
+                      for k in keys)
+        body.append(f'<tr style="background:{bg}">{tds}</tr>')
+    return (f'<table style="border-collapse:collapse;font-size:13px"><tr '
+            f'style="border-bottom:1px solid #999">{th}</tr>{"".join(body)}</table>')
 
 
 def make_app(settings=None, out_dir="nnbc-explore"):
