@@ -15,7 +15,8 @@
    in the same document patch as the plot data).  Two clocks: Selenium's (key sent ->
    status seen, polling every 10 ms, includes WebDriver's own latency) and the page's
    (``performance.now()`` at the keydown -> the first animation frame after the status
-   changed, i.e. the frame showing the new plots).
+   changed, i.e. the frame showing the new plots; and -> the frame after the metrics
+   table changed, which the server sends in a second patch right after the plots).
 
 Prints a table and writes JSON.  Numbers depend on the machine's load (reported).
 """
@@ -65,7 +66,13 @@ ARM = """
 const handle = arguments[0];
 const st = Bokeh.documents[0].get_model_by_name('status');
 const old = st.text;
-window.__t_key = null; window.__t_draw = null;
+const tab = Bokeh.documents[0].get_model_by_name('metrics');
+const old_tab = tab.text;
+window.__t_key = null; window.__t_draw = null; window.__t_table = null;
+(function poll_tab() {
+  if (tab.text !== old_tab) requestAnimationFrame(() => { window.__t_table = performance.now(); });
+  else requestAnimationFrame(poll_tab);
+})();
 handle.addEventListener('keydown', () => { window.__t_key = performance.now(); }, {once: true});
 (function poll() {
   if (st.text !== old) requestAnimationFrame(() => { window.__t_draw = performance.now(); });
@@ -127,7 +134,7 @@ def browser_side(repeats: int) -> dict | None:
         handle = drv.execute_script(FIND, ".noUi-handle", "true-zone shift")
         handle.click()
         time.sleep(1.0)
-        times, js_times = [], []
+        times, js_times, tab_times = [], [], []
         for _ in range(repeats):
             n0 = run_no()
             drv.execute_script(ARM, handle)
@@ -145,12 +152,21 @@ def browser_side(repeats: int) -> dict | None:
                     js_times.append(dt / 1e3)
                     break
                 time.sleep(0.01)
+            for _ in range(100):
+                dt = drv.execute_script("return window.__t_table && window.__t_key ? "
+                                        "window.__t_table - window.__t_key : null;")
+                if dt is not None:
+                    tab_times.append(dt / 1e3)
+                    break
+                time.sleep(0.01)
             time.sleep(0.3)
         status = drv.execute_script(MODEL, "status", "text")
         return {"compensators": ["nn-tracking-sigma"], "key_to_status_s":
                 {"median": statistics.median(times), "max": max(times), "all": times},
                 "keydown_to_next_frame_s": {"median": statistics.median(js_times),
                                             "max": max(js_times), "all": js_times},
+                "keydown_to_table_frame_s": {"median": statistics.median(tab_times),
+                                             "max": max(tab_times), "all": tab_times},
                 "last_status": status}
     finally:
         if drv is not None:
@@ -186,7 +202,10 @@ def main(argv=None) -> int:
         print(f"{'browser: key -> status seen (selenium poll)':44s} {b['median'] * 1e3:7.1f}ms "
               f"{b['max'] * 1e3:7.1f}ms")
         b = res["browser"]["keydown_to_next_frame_s"]
-        print(f"{'browser: keydown -> next frame (in page)':44s} {b['median'] * 1e3:7.1f}ms "
+        print(f"{'browser: keydown -> plots frame (in page)':44s} {b['median'] * 1e3:7.1f}ms "
+              f"{b['max'] * 1e3:7.1f}ms")
+        b = res["browser"]["keydown_to_table_frame_s"]
+        print(f"{'browser: keydown -> table frame (in page)':44s} {b['median'] * 1e3:7.1f}ms "
               f"{b['max'] * 1e3:7.1f}ms")
     else:
         print("browser part skipped (needs chromium, chromedriver, selenium: "

@@ -55,6 +55,18 @@ for (const r of roots(document, [])) {
 }
 return null;
 """
+#: JS: the button whose text contains ``arguments[0]``, in any shadow root.
+BUTTON = """
+function roots(r, out) {
+  out.push(r);
+  for (const el of r.querySelectorAll('*')) if (el.shadowRoot) roots(el.shadowRoot, out);
+  return out;
+}
+for (const r of roots(document, []))
+  for (const b of r.querySelectorAll('button'))
+    if ((b.textContent || '').includes(arguments[0])) return b;
+return null;
+"""
 MODEL = "return Bokeh.documents.length ? Bokeh.documents[0].get_model_by_name(arguments[0]) " \
         "&& Bokeh.documents[0].get_model_by_name(arguments[0])[arguments[1]] : null;"
 
@@ -88,7 +100,7 @@ def server(tmp_path_factory):
             if time.monotonic() > deadline:
                 raise AssertionError("server did not answer within 90 s")
             time.sleep(0.3)
-        yield url, port, proc
+        yield url, port, proc, out
     finally:
         proc.terminate()
         try:
@@ -145,7 +157,7 @@ def _non_blank(img: np.ndarray):
 
 
 def test_page_moves_redraws_and_stays_local(server, browser, tmp_path):
-    url, port, proc = server
+    url, port, proc, _out = server
     drv = browser
     drv.get(url)
     _wait(lambda: _run_number(drv) >= 1, timeout=60)
@@ -204,6 +216,16 @@ def test_page_moves_redraws_and_stays_local(server, browser, tmp_path):
     box.clear()
     box.send_keys("8\n")
     _wait(lambda: drv.execute_script(MODEL, "message", "text") == "")
+
+    # the export button writes the scenario and the figures (worker thread)
+    out_dir = Path(server[3])
+    button = drv.execute_script(BUTTON, "export scenario")
+    assert button is not None
+    button.click()
+    text, _ = _wait(lambda: "wrote" in (drv.execute_script(MODEL, "export_msg", "text") or "")
+                    and drv.execute_script(MODEL, "export_msg", "text"), timeout=60)
+    assert (out_dir / "scenario.toml").is_file() and (out_dir / "response.png").is_file()
+    assert "offset = 0.08" in (out_dir / "scenario.toml").read_text()
 
     # no console error, no request beyond 127.0.0.1
     logs = drv.get_log("browser")

@@ -97,27 +97,28 @@ class Page:
         w["duration"] = TextInput(title="duration [s]", value=str(s.duration),
                                   name="duration")
         self.ref_box = column(width=CONTROL_WIDTH)
-        w["offset"] = Slider(title="true-zone shift, offset [cmd units]", start=-0.2,
-                             end=0.2, step=0.001, value=s.offset, format="0.000",
-                             name="offset")
+        # slider ranges cover a start value taken from a scenario file
+        w["offset"] = Slider(title="true-zone shift, offset [cmd units]",
+                             start=min(-0.2, s.offset), end=max(0.2, s.offset), step=0.001,
+                             value=s.offset, format="0.000", name="offset")
         from nnbc.model import plant as _plant
 
         w0 = _plant.DZ_B - _plant.DZ_A
         w["width"] = Slider(title="zone width b - a (plant, model)",
-                            start=0.0, end=0.4, step=0.001,
+                            start=0.0, end=max(0.4, s.width or 0.0), step=0.001,
                             value=w0 if s.width is None else s.width, format="0.000",
                             name="width")
         self.width0 = w0
         w["noise_std"] = Slider(title="sensor noise std [position units]", start=0.0,
-                                end=0.01, step=0.0001, value=s.noise_std, format="0.0000",
-                                name="noise_std")
+                                end=max(0.01, s.noise_std), step=0.0001, value=s.noise_std,
+                                format="0.0000", name="noise_std")
         w["drift"] = Select(title="drift profile", value=s.drift, options=list(_s.DRIFTS),
                             name="drift")
         self.drift_box = column(width=CONTROL_WIDTH)
-        w["fc"] = Slider(title="lead crossover fc [Hz]", start=1.0, end=20.0, step=0.1,
-                         value=s.fc, name="fc")
-        w["pm"] = Slider(title="lead phase margin PM [deg]", start=20.0, end=85.0, step=1.0,
-                         value=s.pm, name="pm")
+        w["fc"] = Slider(title="lead crossover fc [Hz]", start=min(1.0, s.fc),
+                         end=max(20.0, s.fc), step=0.1, value=s.fc, name="fc")
+        w["pm"] = Slider(title="lead phase margin PM [deg]", start=min(20.0, s.pm),
+                         end=max(85.0, s.pm), step=1.0, value=s.pm, name="pm")
         self.margins_div = Div(text="", width=CONTROL_WIDTH, height=60, name="margins")
         w["compensators"] = MultiChoice(title="compensators", value=list(s.compensators),
                                         options=list(COMPENSATORS), name="compensators",
@@ -217,7 +218,7 @@ class Page:
         f_p.legend.location = "bottom_left"
         # an HTML table: Bokeh's DataTable keeps showing old rows when only its data
         # changes (seen in Chromium with Bokeh 3.9), and a Div is cheaper to redraw
-        self.table = Div(text="", width=2 * PLOT_W, name="metrics")
+        self.table = Div(text="", width=2 * PLOT_W, height=300, name="metrics")
         self.toml = PreText(text="", width=2 * PLOT_W, height=420, name="toml")
 
         controls = column(
@@ -327,14 +328,16 @@ class Page:
         s = self.settings.copy()
         s.kind = w["kind"].value
         s.duration = _s.parse_value(w["duration"].value)
-        s.offset = float(w["offset"].value)
-        width = float(w["width"].value)
+        # slider values to 9 decimals: 0.081, not 0.08100000000000002, in the scenario
+        s.offset = round(float(w["offset"].value), 9)
+        width = round(float(w["width"].value), 9)
         s.width = None if abs(width - self.width0) < 1e-12 else width
-        s.noise_std = float(w["noise_std"].value)
+        s.noise_std = round(float(w["noise_std"].value), 9)
         s.drift = w["drift"].value
-        s.fc = float(w["fc"].value)
-        s.pm = float(w["pm"].value)
-        s.seed = w["seed"].value if w["seed"].value is not None else 0
+        s.fc = round(float(w["fc"].value), 9)
+        s.pm = round(float(w["pm"].value), 9)
+        seed = w["seed"].value
+        s.seed = 0 if seed is None else int(seed) if float(seed).is_integer() else seed
         s.compensators = {name: dict(self.comp_text.get(name, {}))
                           for name in w["compensators"].value}
         return s
@@ -431,18 +434,26 @@ class Page:
             f"{'stable' if m['closed_loop_stable'] else 'UNSTABLE'}")
         self.band.bottom, self.band.top = -out.ss_band, out.ss_band
         self._apply_zoom()
-        rows = _s.metric_rows(out)
-        self.table.text = _html_table(rows)
-        try:
-            self.toml.text = _s.toml_text(_s.scenario_doc(out.settings), out.settings.seed)
-        except ModuleNotFoundError as exc:
-            self.toml.text = f"({exc.name} is needed to write TOML: pip install '.[explore]')"
+        if self.executor is None:
+            self._draw_text(out)
+        else:  # a second, later patch: text re-layouts cost the browser ~60 ms
+            self.doc.add_next_tick_callback(partial(self._draw_text, out))
         self.runs_done += 1
         self.last_redraw = time.perf_counter() - self.t_request
         n = sum(len(r.result.t) for r in out.runs.values())
         self.status.text = (f"run {self.runs_done}: {len(out.runs)} compensator(s), "
                             f"{n} logged samples, computed in {out.elapsed * 1e3:.0f} ms, "
                             f"sent {self.last_redraw * 1e3:.0f} ms after the change")
+
+    def _draw_text(self, out):
+        """The metrics table and the scenario text of ``out`` (after the plots)."""
+        if out is not self.outcome:  # a newer run has been drawn meanwhile
+            return
+        self.table.text = _html_table(_s.metric_rows(out))
+        try:
+            self.toml.text = _s.toml_text(_s.scenario_doc(out.settings), out.settings.seed)
+        except ModuleNotFoundError as exc:
+            self.toml.text = f"({exc.name} is needed to write TOML: pip install '.[explore]')"
 
     def _apply_zoom(self):
         out = self.outcome
@@ -462,15 +473,34 @@ class Page:
         self.figs[1].y_range.start, self.figs[1].y_range.end = -z, z
 
     def _export(self):
+        """The export button: the figures take a second or two, so on the server they
+        are drawn on the worker thread (after any computation under way)."""
         if self.outcome is None:
             self.export_div.text = "nothing to export yet"
             return
-        try:
-            files = _s.export(self.outcome, self.out_dir)
-        except (ValueError, OSError, ModuleNotFoundError) as exc:
-            self.export_div.text = html.escape(f"export failed: {exc}")
+        if self.executor is None:
+            self.export_div.text = self._export_work(self.outcome)
             return
-        self.export_div.text = "wrote " + ", ".join(html.escape(str(f)) for f in files)
+        self.export_div.text = "exporting..."
+        fut = self.executor.submit(self._export_work, self.outcome)
+
+        def done(f):
+            try:
+                self.doc.add_next_tick_callback(partial(self._export_shown, f.result()))
+            except Exception:  # noqa: BLE001 - the session was closed meanwhile
+                pass
+
+        fut.add_done_callback(done)
+
+    def _export_shown(self, text):
+        self.export_div.text = text
+
+    def _export_work(self, outcome) -> str:
+        try:
+            files = _s.export(outcome, self.out_dir)
+        except (ValueError, OSError, ModuleNotFoundError) as exc:
+            return html.escape(f"export failed: {' '.join(str(exc).split())}")
+        return "wrote " + ", ".join(html.escape(str(f)) for f in files)
 
 
 def _html_table(cols: dict) -> str:
