@@ -19,8 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-#: Drift profiles of the page: profile -> the condition keys it sets, with their defaults
-#: (keys of :data:`nnbc.model.environment.KEYS`; times in s, temperatures in degC).
+#: Drift and fault profiles of the page: profile -> the condition keys it sets, with their
+#: defaults (keys of :data:`nnbc.model.environment.KEYS`; times in s, temperatures in degC,
+#: commands in command units, positions in position units).
 DRIFTS: dict[str, dict] = {
     "none": {},
     "creep": {"creep_rate": 0.005, "creep_start": 1.0},
@@ -28,6 +29,10 @@ DRIFTS: dict[str, dict] = {
                      "temperature_ramp_start": 0.0, "temperature_ramp_end": 8.0},
     "pressure step": {"pressure": 1.0, "pressure_step": 0.8, "pressure_step_time": 4.0},
     "hysteresis": {"hysteresis": 0.03},
+    "sensor dropout": {"dropout_start": 2.0, "dropout_ms": 20.0, "dropout_period": 0.0},
+    "measurement spike": {"spike_time": 2.5, "spike_amplitude": 0.5, "spike_samples": 1},
+    "command saturation": {"u_min": 0.2, "u_max": 1.2},
+    "LVDT quantisation": {"quantization": 0.001},
 }
 
 #: Metrics shown in the table, in this order: (key, label).
@@ -164,7 +169,7 @@ def settings_from_scenario(path) -> Settings:
     its compensators (seed 0).  What the page cannot show (a model file, an explicit
     K/fz/fp lead, condition keys outside the drift profiles) is a ``ScenarioError``
     naming the file and the key."""
-    from nnbc.studies.scenario import ScenarioError, load
+    from nnbc.studies.scenario import DEFAULTS, ScenarioError, load
 
     scn = load(path)
     src = scn.source
@@ -172,9 +177,7 @@ def settings_from_scenario(path) -> Settings:
     pl = doc.get("plant", {})
     if pl.get("model", "paper") != "paper":
         raise ScenarioError(f"{src}: plant.model: the page runs the paper's model only")
-    for k in ("deadzone_form", "ts", "u_min", "u_max", "noise_std"):
-        from nnbc.studies.scenario import DEFAULTS
-
+    for k in ("deadzone_form", "ts", "u_min", "u_max"):
         if k in pl and pl[k] != DEFAULTS["plant"].get(k):
             raise ScenarioError(f"{src}: plant.{k}: not adjustable in the page")
     ctrl = doc.get("controller", {})
@@ -185,7 +188,7 @@ def settings_from_scenario(path) -> Settings:
     cname, cond = next(iter(doc["conditions"].items()))
     cond = dict(cond)
     offset = float(cond.pop("offset", 0.0))
-    noise = float(cond.pop("noise_std", 0.0))
+    noise = float(cond.pop("noise_std", scn.noise_std))  # the condition's replaces the plant's
     drift = "none"
     if cond:
         fits = [p for p, keys in DRIFTS.items() if set(cond) <= set(keys) and keys]
@@ -195,12 +198,10 @@ def settings_from_scenario(path) -> Settings:
             raise ScenarioError(f"{src}: conditions.{cname}.{key}: not adjustable in the "
                                 f"page (drift profiles: {', '.join(DRIFTS)})")
         drift = fits[0]
-    ename, exp = next(iter(doc["experiments"].items()))
-    exp = dict(exp)
-    kind = exp.pop("kind", "pulse")
-    duration = float(exp.pop("duration", 8.0))
+    exp = next(iter(scn.experiments.values()))  # options checked, csv paths resolved
+    kind, duration = exp.kind, exp.duration
     a, b = scn.plant.edges
-    return Settings(kind=kind, duration=duration, ref_options=exp, width=b - a,
+    return Settings(kind=kind, duration=duration, ref_options=dict(exp.options), width=b - a,
                     centre=0.5 * (a + b), offset=offset, noise_std=noise, drift=drift,
                     drift_options=cond, fc=float(ctrl.get("fc", 5.0)),
                     pm=float(ctrl.get("pm", 60.0)),
