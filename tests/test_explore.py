@@ -218,8 +218,9 @@ def test_start_from_a_scenario_file():
 
 def test_cli_bad_input_exits_2_with_one_line(tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text('[conditions.c]\nspike_time = 1.0\nspike_amplitude = 0.1\n')
-    for args, words in (([str(bad), "--no-browser"], "spike_"),
+    # a valid scenario the page cannot show (an explicit lead): refused before serving
+    bad.write_text('[controller]\nK = 3.0\nfz = 4.0\nfp = 6.0\n')
+    for args, words in (([str(bad), "--no-browser"], "bad.toml: controller.K"),
                         (["--port", "0", "--no-browser"], "--port")):
         p = subprocess.run([sys.executable, "-m", "nnbc", "explore", *args], env=_env(),
                            capture_output=True, text=True, timeout=60)
