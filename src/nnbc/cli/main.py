@@ -18,7 +18,8 @@ import sys
 from nnbc import __version__
 
 #: The modules of the subcommands, in help order.
-COMMANDS = ("run", "design_lead", "identify", "sweep", "robustness", "heldout", "export", "fmu")
+COMMANDS = ("run", "design_lead", "identify", "sweep", "robustness", "heldout", "export", "fmu",
+            "explore")
 
 
 def build_parser() -> argparse.ArgumentParser:
