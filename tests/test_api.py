@@ -42,6 +42,8 @@ def _documented(doc) -> set:
                                   and not isinstance(getattr(nnbc, n), dict)])
 def test_numpydoc_documents_every_parameter(name):
     obj = getattr(nnbc, name)
+    if inspect.ismodule(obj):  # a callable package (nnbc.identify): its function
+        obj = obj.__wrapped__
     assert inspect.getdoc(obj), f"{name}: no docstring"
     if inspect.isclass(obj) and issubclass(obj, (BaseException, enum.Enum)):
         return  # exceptions and enums: a docstring is enough

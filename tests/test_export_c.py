@@ -368,3 +368,11 @@ def test_cortex_m_qemu_equals_host(scn, tmp_path):
             assert r["qemu_equals_python_kernel"]
         info = json.loads(cexp.generate(scn, "nn-tracking-sigma", r["real"])["nnbc_export.json"])
         assert r["state_bytes"] == info["state_bytes"]
+
+
+def test_cli_lists_the_export_reals():
+    """The parser repeats the scalar types (so that ``nnbc --help`` imports no kernel)."""
+    from nnbc.cli import export as cli_export
+    from nnbc.export import c
+
+    assert cli_export.REALS == c.REALS

@@ -323,7 +323,7 @@ def test_source_fmu_compiles_warning_free_and_is_complete(tmp_path):
 def test_cli_identified_model_end_to_end(tmp_path):
     """identify -> model file -> nnbc export-fmu -> fmpy: the FMU reproduces the
     identified model bit for bit and the data it was identified from."""
-    from nnbc.identify import core as ident
+    import nnbc.identify as ident
 
     truth = paper_model()
     ref = ident.random_pulse_train(12000, TS, seed=1, hold=(0.1, 0.3))
@@ -444,7 +444,9 @@ def test_loop_fmu_reproduces_nnbc_run_pulse(tmp_path, scn, comp, cond):
     assert np.array_equal(out["compensation"][1:], res.diag[:, 0])
     assert not out["fault"].any() and not res.fault
     m = _sequential_metrics(res.t, res.ref, y, u, ts)
-    assert m == res.metrics
+    est = {"null_bias_estimate", "edge_lower_estimate", "edge_upper_estimate"}
+    assert set(res.metrics) - set(m) == est  # the zone estimates are no loop output
+    assert m == {k: v for k, v in res.metrics.items() if k not in est}
     assert 0 < m["sse_mean"] < 0.1  # a loop that tracks, not a trivial comparison
 
 

@@ -36,11 +36,14 @@ def _imports(path: Path):
         elif isinstance(node, ast.ImportFrom):
             if node.level:
                 raise AssertionError(f"{path}:{node.lineno}: relative import (use nnbc.X)")
-            if node.module:
-                yield node.lineno, node.module
-                if node.module == "nnbc":
-                    for a in node.names:
+            if node.module == "nnbc":  # from nnbc import X: a module, the version or the API
+                for a in node.names:
+                    if (PKG / a.name).is_dir() or (PKG / f"{a.name}.py").is_file():
                         yield node.lineno, f"nnbc.{a.name}"
+                    elif a.name != "__version__":
+                        yield node.lineno, "nnbc"
+            elif node.module:
+                yield node.lineno, node.module
 
 
 def _module(path: Path) -> str:

@@ -55,7 +55,7 @@ _API = {
     # export
     "generate_c": ("nnbc.export.c", "generate"),
     # identification
-    "identify": ("nnbc.identify.estimate", "identify"),
+    "identify": ("nnbc.identify", None),  # the package, callable as identify(...)
     # FMI co-simulation units
     "export_fmu": ("nnbc.export.fmu", "export_fmu"),
     # errors
@@ -73,7 +73,8 @@ def __getattr__(name: str):
         mod, attr = _API[name]
     except KeyError:
         raise AttributeError(f"module 'nnbc' has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(mod), attr)
+    module = importlib.import_module(mod)
+    value = module if attr is None else getattr(module, attr)
     globals()[name] = value
     return value
 

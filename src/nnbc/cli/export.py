@@ -5,6 +5,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+#: the scalar types of the export (``nnbc.export.c.REALS``)
+REALS = ("double", "float")
+
 
 def _scenario(arg: str):
     from nnbc.studies.scenario import default, load
@@ -67,9 +70,8 @@ def cmd_verify_c(args) -> int:
 
 
 def add_parser(sub) -> None:
-    """Register ``export-c`` and ``verify-c``."""
-    from nnbc.export.c import REALS
-
+    """Register ``export-c`` and ``verify-c`` (building the parser imports no kernel:
+    ``REALS`` is repeated here and a test checks it equals ``nnbc.export.c.REALS``)."""
     r = sub.add_parser("export-c", help="generate the controller of one loop as C99",
                        description="Generate nnbc_ctrl.h / nnbc_ctrl.c (and a README): the "
                                    "lead, the compensator with its learning law and the "

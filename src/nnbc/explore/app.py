@@ -73,7 +73,7 @@ class Page:
 
     def __init__(self, doc, settings: _s.Settings | None = None, out_dir="nnbc-explore",
                  threaded: bool = True):
-        from nnbc import COMPENSATORS
+        from nnbc.compensators import COMPENSATORS
         from nnbc.sim.signals import REFERENCES
 
         self.doc = doc
@@ -287,7 +287,7 @@ class Page:
                                                     store, "drift", changed)
 
     def _rebuild_comp_options(self):
-        from nnbc import COMPENSATORS
+        from nnbc.compensators import COMPENSATORS
 
         name = self.w["edit"].value
         if name not in COMPENSATORS:

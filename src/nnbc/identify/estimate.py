@@ -537,6 +537,8 @@ def identify(u, y, ts: float, orders=(2, 3, 3), input_nl: str = "deadzone",
         sample for estimation.
     n_starts : int
         Number of starts (initial dead-zone edges, or linear initialisations).
+    seed : int
+        Seeds the random starts (same seed, same fit).
     max_nfev, probe_nfev, n_refine : int
         Every start is first run for ``probe_nfev`` evaluations; the ``n_refine`` best
         are then continued for up to ``max_nfev`` more.
@@ -559,6 +561,8 @@ def identify(u, y, ts: float, orders=(2, 3, 3), input_nl: str = "deadzone",
         A separate validation experiment (then ``split`` defaults to all samples).
     val_state : {"steady", "zero", "estimate"}
         Initial state of a separate validation experiment.
+    name : str
+        The identified model's name.
 
     Returns
     -------

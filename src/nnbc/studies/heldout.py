@@ -174,11 +174,28 @@ def _call(item):
 
 def run_suite(seeds: int = 5, workers: int = 1, quick: bool = False, quiet: bool = False,
               compensators=None) -> dict:
-    """Run the suite; returns ``{"records", "flights", "paper", "traces", "names",
-    "elapsed"}`` (the report is :func:`nnbc.report.heldout.write_report`).
+    """Run the held-out suite (docs/heldout.md): every compensator on references and
+    conditions nobody tuned to.
 
-    ``quick``: shortened references (8 s staircase, 6 s others) and 60 s flights, for
-    tests; ``compensators``: a subset of the registered ones (default: all)."""
+    Parameters
+    ----------
+    seeds : int
+        Seeds per case (the references' own seeds are fixed).
+    workers : int
+        Local processes.
+    quick : bool
+        Shortened references (8 s staircase, 6 s others) and 60 s flights, for tests.
+    quiet : bool
+        No progress line.
+    compensators : list of str, optional
+        A subset of the registered compensators (default: all).
+
+    Returns
+    -------
+    dict
+        ``{"records", "flights", "paper", "traces", "names", "elapsed"}`` (the report is
+        :func:`nnbc.report.heldout.write_report`).
+    """
     import sys
 
     from nnbc.compensators import COMPENSATORS
