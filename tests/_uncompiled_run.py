@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 
-from nnbc.compensators import COMPENSATORS, NN_VARIANTS
+from nnbc.compensators import BUILT_IN, COMPENSATORS, NN_VARIANTS
 from nnbc.model.environment import condition_inputs
 from nnbc.model.plant import HWModel
 from nnbc.sim.simulate import run_long, simulate, simulate_lanes
@@ -37,7 +37,8 @@ def runs() -> dict:
     ref = 0.5 * np.sin(2 * np.pi * 5 * t) + 0.3 * (t > 0.05)
     kw, _ = condition_inputs(VALS, scn.plant, t)
     out = {}
-    for name, cls in sorted(COMPENSATORS.items()):
+    for cls in BUILT_IN:  # (not COMPENSATORS: a test may have registered its own)
+        name = cls.name
         _put(out, f"all/{name}", simulate(scn.plant, scn.lead, cls(), ref, seed=7, decim=3,
                                           **kw))
     for cls in NN_VARIANTS:  # lanes (min_lanes=1: a lane group even for three seeds)

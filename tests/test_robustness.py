@@ -45,6 +45,8 @@ def test_study_uses_every_registered_compensator(tmp_path, monkeypatch, capsys):
             p, s = super().pack(ctx, rng)
             return p + 1e-3 * rng.standard_normal(), s
 
+    # defining the class registered it: take it out, so that monkeypatch removes it again
+    compensators.COMPENSATORS.pop("noisy-bias", None)
     monkeypatch.setitem(compensators.COMPENSATORS, "noisy-bias", NoisyBias)
     monkeypatch.setattr(robustness, "PRESSURE_STEPS", {"drop-50": 0.5})
     monkeypatch.setattr(robustness, "RECOVERY_DURATION", 4.0)
