@@ -4,7 +4,8 @@
 The C is written from the same equations, in the same operation order, as the compiled
 Python stages in :mod:`nnbc.kernels` (``loop.closed_loop`` for the loop order,
 ``lead.lead_step``, ``classical.constant_bias_step`` / ``lead_integral_step``,
-``baselines.adaptive_step``, ``nn.nn_step`` with ``nn._dot`` and ``fasttanh.tanh``): every
+``baselines.adaptive_step``, ``nn.nn_step`` with ``nn._dot`` and ``fasttanh.tanh``,
+``zone.zone_step`` with its stages ``lowpass_z1`` .. ``projection_z6``): every
 generated line or block carries a comment naming the paper equation and the Python stage
 it comes from.  The constants and the seeded initial weights are *not* derived here: they
 are the compensator's :meth:`~nnbc.compensators.base.Compensator.pack` output for the
@@ -30,6 +31,7 @@ import numpy as np
 from nnbc.compensators.base import Context
 from nnbc.kernels import fasttanh as ft
 from nnbc.kernels import nn as knn
+from nnbc.kernels import zone as kz
 from nnbc.kernels.baselines import KIND_ADAPTIVE, KIND_ORACLE
 from nnbc.kernels.classical import KIND_CONSTANT_BIAS, KIND_LEAD_INTEGRAL
 from nnbc.sim.simulate import rngs
@@ -88,7 +90,8 @@ def pack_controller(scenario, compensator_name: str, seed: int = 0) -> Packed:
     if comp.kind in NOT_EXPORTABLE:
         raise ExportError(f"--compensator: {compensator_name} cannot be exported: "
                           f"{NOT_EXPORTABLE[comp.kind]}")
-    if comp.kind not in (KIND_CONSTANT_BIAS, KIND_LEAD_INTEGRAL, KIND_ADAPTIVE, knn.KIND_NN):
+    if comp.kind not in (KIND_CONSTANT_BIAS, KIND_LEAD_INTEGRAL, KIND_ADAPTIVE, knn.KIND_NN,
+                         kz.KIND_ZONE):
         raise ExportError(f"--compensator: {compensator_name}: no C generator for kind "
                           f"{comp.kind}")
     if not (isinstance(seed, (int, np.integer)) and seed >= 0):
@@ -186,6 +189,16 @@ def flops_per_step(pk: Packed) -> dict:
         # rho = tanh(r/delta) (2); phi_r (2); phi_l (1); u (4); ee, rr (2);
         # en (6); a_hat, b_hat updates (3 + 3); diag u - r (1)
         stages["compensator"] = 2 + 2 + 1 + 4 + 2 + 6 + 3 + 3 + 1
+    elif pk.kind == kz.KIND_ZONE:
+        # Z1 r_f (3); Z2 tanh((r_f + h rho)/delta) (2 + libm tanh 1); Z3 sr, sl (4),
+        # w (3); Z4 u (1); Z1 r_l (3); Z5a q, g (4), g rp, r_l - rp, g (..) (3);
+        # b_hat, a_hat updates (2 x 3); Z5b shrink (1, taken on a flip only: counted);
+        # k_flip + 1 (1); Z6 hi - wmin, lo + wmin (2), width test (1), midpoint branch
+        # (2 + 2 + 2, taken only when the width is below wmin: not counted); diag u - r (1)
+        stages["direction neuron (Z1, Z2)"] = 3 + 2 + 1
+        stages["output layer, command (Z3, Z4)"] = 4 + 3 + 1
+        stages["learning (Z1, Z5a, Z5b)"] = 3 + 4 + 3 + 6 + 1 + 1
+        stages["projection (Z6) + diag"] = 2 + 1 + 1
     else:
         p = pk.p
         n1, n2 = int(p[knn.P_N1]), int(p[knn.P_N2])
@@ -425,6 +438,135 @@ def _gen_adaptive(pk: Packed, c: _Consts):
            ("null_bias", "the null-bias estimate (a_hat + b_hat)/2",
             "0.5 * (s->a_hat + s->b_hat)")]
     return fields, init, decl, body, est, ("compensation", "b_hat")
+
+
+def _gen_zone(pk: Packed, c: _Consts):
+    p, s0 = pk.p, pk.s
+    R = c.real
+    c.add("NNBC_GAMMA_TS", p[kz.ZP_GAMMA_TS], "learning rate gamma Ts (Z5a), p[ZP_GAMMA_TS]")
+    c.add("NNBC_H", p[kz.ZP_H], "hysteresis h of the direction neuron (Z2), p[ZP_H]")
+    c.add("NNBC_DELTA", p[kz.ZP_DELTA], "tanh scale delta of the direction neuron (Z2), "
+          "p[ZP_DELTA]")
+    c.add("NNBC_ALPHA_R", p[kz.ZP_ALPHA_R], "switch-input low-pass coefficient (Z1), "
+          "p[ZP_ALPHA_R]")
+    c.add("NNBC_ALPHA_L", p[kz.ZP_ALPHA_L], "learning-signal low-pass coefficient (Z1), "
+          "p[ZP_ALPHA_L]")
+    c.add("NNBC_R0", p[kz.ZP_R0], "near-rest gate scale r0 (Z5a, Z5b), p[ZP_R0]")
+    c.add("NNBC_LO", p[kz.ZP_LO], "projection lower bound a0 - span (Z6), p[ZP_LO]")
+    c.add("NNBC_HI", p[kz.ZP_HI], "projection upper bound b0 + span (Z6), p[ZP_HI]")
+    c.add("NNBC_WMIN", p[kz.ZP_WMIN], "smallest zone width wmin (Z6), p[ZP_WMIN]")
+    c.add("NNBC_NDWELL", p[kz.ZP_NDWELL], "dwell time in samples (Z5a, Z5b), p[ZP_NDWELL]")
+    c.add("NNBC_SHRINK", p[kz.ZP_SHRINK], "chatter shrink step (Z5b), p[ZP_SHRINK]")
+    fields = ["    nnbc_real a_hat;  /* lower edge estimate (weight of sigma_L), s[ZS_A] */",
+              "    nnbc_real b_hat;  /* upper edge estimate (weight of sigma_R), s[ZS_B] */",
+              "    nnbc_real rho;    /* direction neuron, s[ZS_RHO] */",
+              "    nnbc_real r_f;    /* low-passed lead output, switch input, s[ZS_RF] */",
+              "    nnbc_real r_l;    /* low-passed lead output, learning signal, s[ZS_RL] */",
+              "    nnbc_real k_flip; /* samples since the last flip (<= NNBC_NDWELL), "
+              "s[ZS_KFLIP] */"]
+    init = [f"    s->a_hat = {lit(s0[kz.ZS_A], R)};",
+            f"    s->b_hat = {lit(s0[kz.ZS_B], R)};",
+            f"    s->rho = {lit(s0[kz.ZS_RHO], R)};",
+            f"    s->r_f = {lit(s0[kz.ZS_RF], R)};",
+            f"    s->r_l = {lit(s0[kz.ZS_RL], R)};",
+            f"    s->k_flip = {lit(s0[kz.ZS_KFLIP], R)};"]
+    # min(x, y) / max(x, y) of the kernels (numba, Python's algorithm): min = y if y < x
+    # else x, max = y if y > x else x
+    body = """    /* nnbc.kernels.zone.zone_step (docs/zone.md); the true edges are not read */
+    (void)e;
+    /* eq. (Z1), switch input r_f += alpha_r (r - r_f): zone.lowpass_z1 */
+    r_f = s->r_f + NNBC_ALPHA_R * (r - s->r_f);
+    s->r_f = r_f;
+    /* eq. (Z2), recurrent direction neuron rho = tanh((r_f + h rho_prev)/delta):
+       zone.direction_neuron_z2 (math.tanh: the C library's tanh) */
+    rho_prev = s->rho;
+    rho = NNBC_TANH_LIBM((r_f + NNBC_H * rho_prev) / NNBC_DELTA);
+    s->rho = rho;
+    a_hat = s->a_hat;
+    b_hat = s->b_hat;
+    /* eq. (Z3), output units sigma_R = (1 + rho)/2, sigma_L = (1 - rho)/2,
+       w = sigma_R b_hat + sigma_L a_hat: zone.output_layer_z3 */
+    sr = 0.5 * (1.0 + rho);
+    sl = 0.5 * (1.0 - rho);
+    w = sr * b_hat + sl * a_hat;
+    /* eq. (Z4), command u = r + w: zone.command_z4 */
+    u = r + w;
+    /* eq. (Z1), learning signal r_l += alpha_l (r - r_l): zone.lowpass_z1 */
+    r_l = s->r_l + NNBC_ALPHA_L * (r - s->r_l);
+    s->r_l = r_l;
+    k_flip = s->k_flip;
+    /* eq. (Z5a), rest law, only after the dwell time (k_flip >= n_dwell):
+       eps_R = g max(r_l, 0), eps_L = g min(r_l, 0), g = 1/(1 + (r_l/r0)^2):
+       zone.rest_law_z5 */
+    if (!(k_flip >= NNBC_NDWELL)) {
+        er = 0.0;
+        el = 0.0;
+    } else {
+        nnbc_real q = r_l / NNBC_R0;
+        nnbc_real g = 1.0 / (1.0 + q * q);
+        nnbc_real rp = (r_l > 0.0) ? r_l : 0.0;
+        er = g * rp;
+        el = g * (r_l - rp);
+    }
+    /* forward-Euler updates, each weight times its own unit: zone.zone_step */
+    b_hat = b_hat + NNBC_GAMMA_TS * sr * er;
+    a_hat = a_hat + NNBC_GAMMA_TS * sl * el;
+    /* eq. (Z5b), chatter law: a flip of rho near rest (|r_f| < r0) within the dwell
+       time moves the edge of the side being left inwards: zone.chatter_law_z5b */
+    flipped = ((rho_prev > 0.0) != (rho > 0.0)) && rho_prev != 0.0;
+    if (flipped && NNBC_FABS(r_f) < NNBC_R0 && k_flip < NNBC_NDWELL) {
+        if (rho_prev > 0.0) {
+            b_hat = b_hat - NNBC_SHRINK;
+        } else {
+            a_hat = a_hat + NNBC_SHRINK;
+        }
+    }
+    /* k_flip = 0 on a flip, else min(k_flip + 1, n_dwell): zone.zone_step */
+    if (flipped) {
+        s->k_flip = 0.0;
+    } else {
+        nnbc_real kf = k_flip + 1.0;
+        s->k_flip = (NNBC_NDWELL < kf) ? NNBC_NDWELL : kf;
+    }
+    /* eq. (Z6), projection onto lo <= a_hat, b_hat <= hi, b_hat - a_hat >= wmin
+       (min/max as the kernel's: max(x, y) = y > x ? y : x): zone.projection_z6 */
+    a_hat = (NNBC_LO > a_hat) ? NNBC_LO : a_hat;
+    lim = NNBC_HI - NNBC_WMIN;
+    a_hat = (lim < a_hat) ? lim : a_hat;
+    lim = NNBC_LO + NNBC_WMIN;
+    b_hat = (lim > b_hat) ? lim : b_hat;
+    b_hat = (NNBC_HI < b_hat) ? NNBC_HI : b_hat;
+    if (b_hat - a_hat < NNBC_WMIN) {
+        nnbc_real m = 0.5 * (a_hat + b_hat);
+        lim = NNBC_LO + 0.5 * NNBC_WMIN;
+        m = (lim > m) ? lim : m;
+        lim = NNBC_HI - 0.5 * NNBC_WMIN;
+        m = (lim < m) ? lim : m;
+        a_hat = m - 0.5 * NNBC_WMIN;
+        b_hat = m + 0.5 * NNBC_WMIN;
+    }
+    s->a_hat = a_hat;
+    s->b_hat = b_hat;
+    s->diag[0] = u - r;
+    s->diag[1] = rho;
+    /* the finite-state check of zone.zone_step */
+    if (!(isfinite(u) && isfinite(a_hat) && isfinite(b_hat) && isfinite(r_l)
+          && isfinite(r_f))) {
+        *fault = NNBC_FAULT_STATE;
+        return u;
+    }
+    *fault = NNBC_FAULT_NONE;
+    return u;"""
+    decl = ("    nnbc_real r_f, rho_prev, rho, a_hat, b_hat, sr, sl, w, u, r_l, k_flip;\n"
+            "    nnbc_real er, el, lim;\n"
+            "    int flipped;\n")
+    est = [("edge_lo", "the lower dead-zone edge estimate a_hat (output weight of sigma_L)",
+            "s->a_hat"),
+           ("edge_hi", "the upper dead-zone edge estimate b_hat (output weight of sigma_R)",
+            "s->b_hat"),
+           ("null_bias", "the null-bias estimate (a_hat + b_hat)/2",
+            "0.5 * (s->a_hat + s->b_hat)")]
+    return fields, init, decl, body, est, ("compensation", "direction")
 
 
 def _gen_nn(pk: Packed, c: _Consts):
@@ -679,6 +821,8 @@ def generate_packed(pk: Packed, real: str, scenario_info: dict | None = None) ->
         parts = _gen_lead_integral(pk, c)
     elif pk.kind == KIND_ADAPTIVE:
         parts = _gen_adaptive(pk, c)
+    elif pk.kind == kz.KIND_ZONE:
+        parts = _gen_zone(pk, c)
     else:
         parts = _gen_nn(pk, c)
         extra = parts[6]
@@ -697,7 +841,7 @@ def generate_packed(pk: Packed, real: str, scenario_info: dict | None = None) ->
     if needs_dot:
         helpers += _DOT_C
     libm = []
-    if pk.kind == KIND_ADAPTIVE or extra.get("tanh") == "libm":
+    if pk.kind in (KIND_ADAPTIVE, kz.KIND_ZONE) or extra.get("tanh") == "libm":
         libm.append("tanh" if real == "double" else "tanhf")
     if extra.get("law") == "LAW_SELMIC":
         libm.append("sqrt" if real == "double" else "sqrtf")
