@@ -23,15 +23,16 @@ from nnbc.compensators.base import Context
 from nnbc.export import c as cexp
 from nnbc.export import pil, sil
 from nnbc.kernels import nn as knn
-from nnbc.sim.simulate import rngs
+from nnbc.sim.simulate import rngs, simulate
 from nnbc.studies.scenario import default
 
 ROOT = Path(__file__).resolve().parents[1]
 EXPORTABLE = ("constant-bias", "lead-integral", "lead-integral-gated", "adaptive-inverse",
-              "nn-paper", "nn-sat", "nn-selmic-lewis", "nn-tracking", "nn-tracking-sigma")
+              "nn-paper", "nn-sat", "nn-selmic-lewis", "nn-tracking", "nn-tracking-sigma",
+              "nn-zone")
 #: the compensators the issue requires bit-identical in double
 REQUIRED = ("constant-bias", "lead-integral", "lead-integral-gated", "adaptive-inverse",
-            "nn-tracking-sigma")
+            "nn-tracking-sigma", "nn-zone")
 
 needs_cc = pytest.mark.skipif(shutil.which("gcc") is None,
                               reason="needs gcc: apt-get install gcc")
@@ -104,6 +105,40 @@ def test_constants_exact_and_float_rounded(scn):
             assert not re.search(r"\b(tanh|sqrt|fabs)\(", code)
 
 
+def test_zone_constants_are_pack_exactly(scn):
+    """nn-zone: every constant of the step is its pack() value (double) or its binary32
+    rounding (float), the initial edges are the identified ones, and the float build
+    names no double literal nor double libm call."""
+    from nnbc.kernels import zone as kz
+
+    comp = scn.compensators["nn-zone"]
+    p, s = comp.pack(Context(plant=scn.plant, lead=scn.lead, ts=scn.plant.ts), rngs(0)[0])
+    names = {"NNBC_GAMMA_TS": kz.ZP_GAMMA_TS, "NNBC_H": kz.ZP_H, "NNBC_DELTA": kz.ZP_DELTA,
+             "NNBC_ALPHA_R": kz.ZP_ALPHA_R, "NNBC_ALPHA_L": kz.ZP_ALPHA_L,
+             "NNBC_R0": kz.ZP_R0, "NNBC_LO": kz.ZP_LO, "NNBC_HI": kz.ZP_HI,
+             "NNBC_WMIN": kz.ZP_WMIN, "NNBC_NDWELL": kz.ZP_NDWELL,
+             "NNBC_SHRINK": kz.ZP_SHRINK}
+    assert len(names) == kz.ZP_SIZE
+    # independent of pack(): the documented rules (docs/zone.md) from the identified zone
+    a0, b0 = scn.plant.edges
+    assert p[kz.ZP_H] == pytest.approx(0.1 * 0.5 * (b0 - a0))
+    assert p[kz.ZP_NDWELL] == round(2 * np.pi / np.sqrt(scn.lead.wz * scn.lead.wp)
+                                    / scn.plant.ts)
+    for real, cast in (("double", float), ("float", lambda v: float(np.float32(v)))):
+        src = cexp.generate(scn, "nn-zone", real, 0)["nnbc_ctrl.c"]
+        for name, i in names.items():
+            assert _define(src, name) == cast(p[i]), (real, name)
+        init = src[src.index("void nnbc_ctrl_init"):]
+        for field, v in (("a_hat", a0), ("b_hat", b0)):
+            m = re.search(rf"s->{field} = \(?(-?0x[0-9a-fp.+-]+?)f?\)?;", init)
+            assert m and float.fromhex(m.group(1)) == cast(v), field
+        if real == "float":
+            code = re.sub(r"/\*.*?\*/", "", src, flags=re.S)
+            assert not re.search(r"(?<![\w.])\d+\.\d+(?![\w.f])", code)
+            assert not re.search(r"\b(tanh|sqrt|fabs)\(", code)
+            assert "tanhf(" in src
+
+
 @pytest.mark.parametrize("name", EXPORTABLE)
 def test_traceability_comments(scn, name):
     """Every block of the compensator step names the Python stage it comes from."""
@@ -115,7 +150,13 @@ def test_traceability_comments(scn, name):
             assert "/*" in line, line  # every constant says what it is
     step = src[src.index("nnbc_real nnbc_ctrl_step("):]
     assert "nnbc.kernels.lead.lead_step" in step and "closed_loop" in step
-    if name.startswith("nn-"):
+    if name == "nn-zone":  # docs/zone.md: one block per equation, named with its stage
+        for eq, stage in (("Z1", "lowpass_z1"), ("Z2", "direction_neuron_z2"),
+                          ("Z3", "output_layer_z3"), ("Z4", "command_z4"),
+                          ("Z5a", "rest_law_z5"), ("Z5b", "chatter_law_z5b"),
+                          ("Z6", "projection_z6")):
+            assert f"eq. ({eq})" in body and f"zone.{stage}" in body, eq
+    elif name.startswith("nn-"):
         for k in range(1, 7):
             assert f"{k}. " in body and f"step {k}" in body, k
         assert "eq. (11)" in body and "eq. (9)" in body and "eq. (14)" in body
@@ -174,17 +215,25 @@ def test_no_libm_no_globals_in_nn_step(scn, tmp_path):
     assert _compile("gcc", a).returncode == 0
     nm = subprocess.run(["nm", "-u", str(a / "x-gcc.o")], capture_output=True, text=True)
     assert "tanh" in nm.stdout.split()  # the law needs it, as math.tanh in the kernel
+    z = _export(scn, tmp_path, "nn-zone")
+    assert _compile("gcc", z).returncode == 0
+    nm = subprocess.run(["nm", str(z / "x-gcc.o")], capture_output=True, text=True).stdout
+    kinds = {ln.split()[-1]: ln.split()[-2] for ln in nm.splitlines() if ln.strip()}
+    assert {s for s, k in kinds.items() if k == "U"} <= {"tanh"}  # Z2's math.tanh only
+    assert not [s for s, k in kinds.items() if k in "dDbBC"], kinds
 
 
 # ------------------------------------------------------------------ SIL
 @pytest.fixture(scope="module")
 def built(scn, tmp_path_factory):
-    """Host builds of the required compensators (double) and nn-tracking-sigma (float)."""
+    """Host builds of the required compensators (double), nn-tracking-sigma and nn-zone
+    (float)."""
     if shutil.which("gcc") is None:
         pytest.skip("needs gcc: apt-get install gcc")
     tmp = tmp_path_factory.mktemp("sil")
     out = {}
-    for name, real in [(n, "double") for n in REQUIRED] + [("nn-tracking-sigma", "float")]:
+    for name, real in [(n, "double") for n in REQUIRED] + [("nn-tracking-sigma", "float"),
+                                                            ("nn-zone", "float")]:
         d = _export(scn, tmp, name, real)
         out[name, real] = sil.CController(sil.build_shared(d, d / "build", "gcc"), real)
     return out
@@ -207,7 +256,33 @@ def test_sil_double_bit_identical_pulse_and_shifted_zone(scn, built, name):
     assert built[name, "double"].size == info["state_bytes"]
 
 
-@pytest.mark.parametrize("name", ["constant-bias", "nn-tracking-sigma"])
+@pytest.mark.parametrize("name", ["adaptive-inverse", "nn-zone"])
+def test_estimate_accessors_equal_python_estimates(scn, built, name):
+    """The export's estimate accessors (null bias, lower and upper edge) after a run
+    equal the compensator's Python ``estimates()`` of the kernel's final state, bit for
+    bit (double), on the shifted zone, where the estimates must have moved; at init they
+    are the identified edges."""
+    ctrl = built[name, "double"]
+    ctrl.init()
+    a0, b0 = scn.plant.edges
+    assert (ctrl.estimate("edge_lo"), ctrl.estimate("edge_hi")) == (a0, b0)
+    assert ctrl.estimate("null_bias") == 0.5 * (a0 + b0)
+    t, ref = scn.experiments["pulse"].reference(scn.plant.ts)
+    edges = scn.conditions["bias-offset-plus"].edges(scn.plant, t)
+    rec = sil.compare_case(ctrl, scn, name, 0, "bias-offset-plus/pulse", t, ref, edges,
+                           "double")  # leaves the C state at the end of the run
+    assert rec["bit_identical_u"], rec
+    py = simulate(scn.plant, scn.lead, scn.compensators[name], ref, edges=edges, seed=0,
+                      u_limits=scn.u_limits)
+    for acc, key in (("edge_lo", "edge_lower_estimate"), ("edge_hi", "edge_upper_estimate"),
+                     ("null_bias", "null_bias_estimate")):
+        assert ctrl.estimate(acc) == py.metrics[key], acc
+    assert ctrl.estimate("edge_hi") != b0 and ctrl.estimate("edge_lo") != a0  # learned
+    with pytest.raises(AttributeError):
+        ctrl.estimate("tau_hat")
+
+
+@pytest.mark.parametrize("name", ["constant-bias", "nn-tracking-sigma", "nn-zone"])
 def test_fault_latches_and_never_returns_nan(scn, built, name):
     """A non-finite measurement faults the step (the kernel's codes) and the command
     becomes the degraded-mode bias, never NaN, until init."""
@@ -216,7 +291,7 @@ def test_fault_latches_and_never_returns_nan(scn, built, name):
     u0 = ctrl.step(0.0, 0.0)
     assert ctrl.fault() == 0 and np.isfinite(u0)
     u = ctrl.step(0.0, float("nan"))
-    assert ctrl.fault() in (1, 4)  # FAULT_COMMAND (classical), FAULT_STATE (NN)
+    assert ctrl.fault() in (1, 4)  # FAULT_COMMAND (classical), FAULT_STATE (NN, zone)
     assert u == scn.plant.null_bias
     for _ in range(3):
         assert np.isfinite(ctrl.step(0.5, 0.1))
@@ -241,16 +316,22 @@ def test_sil_detects_one_ulp(scn, tmp_path):
     assert not rec["bit_identical_u"] and rec["first_diff_sample"] is not None
 
 
-def test_sil_float_stays_close(scn, built):
+@pytest.mark.parametrize("name", ["nn-tracking-sigma", "nn-zone"])
+def test_sil_float_stays_close(scn, built, name):
     """Float (binary32 throughout) on the pulse: no fault, the command within 0.05 of the
-    double kernel's, and the integral metrics within the documented 5 %."""
+    double kernel's, and the integral metrics within the documented 5 % (nn-zone: all
+    five, sse_mean included)."""
     t, ref = scn.experiments["pulse"].reference(scn.plant.ts)
-    rec = sil.compare_case(built["nn-tracking-sigma", "float"], scn, "nn-tracking-sigma", 0,
+    rec = sil.compare_case(built[name, "float"], scn, name, 0,
                            "pulse", t, ref, scn.conditions["nominal"].edges(scn.plant, t),
                            "float")
     assert rec["c_fault"] == 0 and rec["c_samples"] == len(ref)
     assert 0 < rec["max_abs_du"] < 0.05
-    for k in ("iae", "rms_error", "max_abs_error", "rms_command"):
+    keys = ["iae", "rms_error", "max_abs_error", "rms_command"]
+    if name == "nn-zone":
+        keys.append("sse_mean")
+        assert rec["pass"], rec
+    for k in keys:
         assert rec["metrics_rel_diff"][k] <= 0.05, (k, rec["metrics_rel_diff"])
 
 

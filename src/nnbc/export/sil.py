@@ -109,6 +109,21 @@ class CController:
     def fault(self) -> int:
         return self.lib.nnbc_ctrl_fault(self.ptr)
 
+    def estimate(self, name: str) -> float:
+        """The export's estimate accessor ``nnbc_ctrl_<name>`` (e.g. ``null_bias``,
+        ``edge_lo``, ``edge_hi``: the header lists those of the compensator) on the
+        current state.
+
+        Raises
+        ------
+        AttributeError
+            If the export has no such accessor.
+        """
+        fn = getattr(self.lib, f"nnbc_ctrl_{name}")
+        fn.argtypes = [ctypes.c_void_p]
+        fn.restype = ctypes.c_double if self.real == "double" else ctypes.c_float
+        return float(fn(self.ptr))
+
 
 def run_loop(ctrl: CController, plant, ref, a, b):
     """Close the loop of ``ctrl`` with ``plant`` (:mod:`nnbc.kernels.plant` stages, sample
