@@ -4,7 +4,7 @@ that must equal the host build (processor-in-the-loop by emulation).
     PYTHONPATH=src python benchmarks/embedded.py [--compensator NAME ...] [--samples N]
 
 Per compensator (default: nn-tracking-sigma, constant-bias, lead-integral-gated,
-adaptive-inverse):
+adaptive-inverse, nn-zone):
 export it for Cortex-M4F (``float``) and Cortex-M7 (``double``); record an input sequence
 (reference, measured position) by closing the loop of the host build with nnbc's plant
 (:mod:`nnbc.export.sil`) on a short pulse (0.5 s); build the replay harness for the host
@@ -31,7 +31,8 @@ try:
 except ImportError:
     sys.path.insert(0, str(HERE.parent / "src"))
 
-DEFAULT = ("nn-tracking-sigma", "constant-bias", "lead-integral-gated", "adaptive-inverse")
+DEFAULT = ("nn-tracking-sigma", "constant-bias", "lead-integral-gated", "adaptive-inverse",
+           "nn-zone")
 
 
 def short_pulse(ts: float, n: int):

@@ -432,20 +432,23 @@ def test_cli_export_and_bad_input(tmp_path):
 def test_cortex_m_qemu_equals_host(scn, tmp_path):
     """M7 (double) and M4F (float) under QEMU reproduce the host build bit for bit on a
     recorded closed-loop sequence; the M7 run equals the Python kernel; NN step under
-    20 kB of code and 2 kB of stack."""
+    20 kB of code and 2 kB of stack (nn-tracking-sigma and nn-zone)."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
     try:
         import embedded
     finally:
         sys.path.pop(0)
-    for target in ("cortex-m7", "cortex-m4f"):
-        r = embedded.run_one(scn, "nn-tracking-sigma", target, 600, tmp_path)
-        assert r["qemu_status"] == "done" and r["qemu_lines"] == 601
-        assert r["qemu_equals_host"] and r["host_equals_sil"], r
-        assert r["code_bytes"] + r["rodata_bytes"] < 20_000
-        assert r["stack_bound_bytes"] < 2048
-        assert r["stack_kinds"] == ["static"]
-        if target == "cortex-m7":
-            assert r["qemu_equals_python_kernel"]
-        info = json.loads(cexp.generate(scn, "nn-tracking-sigma", r["real"])["nnbc_export.json"])
-        assert r["state_bytes"] == info["state_bytes"]
+    # nn-zone over 5000 samples: its chatter law (Z5b) moves both edges in the sequence
+    for name, n in (("nn-tracking-sigma", 600), ("nn-zone", 5000)):
+        for target in ("cortex-m7", "cortex-m4f"):
+            r = embedded.run_one(scn, name, target, n, tmp_path)
+            assert r["qemu_status"] == "done" and r["qemu_lines"] == n + 1
+            assert r["qemu_equals_host"] and r["host_equals_sil"], r
+            assert r["code_bytes"] + r["rodata_bytes"] < 20_000
+            assert r["stack_bound_bytes"] < 2048
+            assert r["stack_kinds"] == ["static"]
+            assert r["data_bytes"] == r["bss_bytes"] == 0  # no mutable global
+            if target == "cortex-m7":
+                assert r["qemu_equals_python_kernel"]
+            info = json.loads(cexp.generate(scn, name, r["real"])["nnbc_export.json"])
+            assert r["state_bytes"] == info["state_bytes"]
