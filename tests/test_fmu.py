@@ -420,7 +420,8 @@ def _sequential_metrics(t, ref, y, u, ts):
 
 
 @pytest.mark.parametrize("comp, cond", [("constant-bias", "nominal"),
-                                        ("nn-tracking-sigma", "bias-offset-plus")])
+                                        ("nn-tracking-sigma", "bias-offset-plus"),
+                                        ("nn-zone", "bias-offset-plus")])
 def test_loop_fmu_reproduces_nnbc_run_pulse(tmp_path, scn, comp, cond):
     """The loop FMU under fmpy gives the traces of nnbc run's pulse case bit for bit,
     hence its metrics; the condition's shifted true zone is set through a, b."""
@@ -444,7 +445,7 @@ def test_loop_fmu_reproduces_nnbc_run_pulse(tmp_path, scn, comp, cond):
     assert np.array_equal(out["compensation"][1:], res.diag[:, 0])
     assert not out["fault"].any() and not res.fault
     m = _sequential_metrics(res.t, res.ref, y, u, ts)
-    assert m == res.metrics
+    assert m == {k: res.metrics[k] for k in m}  # res.metrics also has the zone estimates
     assert 0 < m["sse_mean"] < 0.1  # a loop that tracks, not a trivial comparison
 
 
