@@ -3,7 +3,7 @@
     PYTHONPATH=src python benchmarks/bench_c.py [--steps N] [--repeats R]
 
 Per compensator (default: constant-bias, lead-integral-gated, adaptive-inverse,
-nn-tracking-sigma): the C step (``nnbc export-c``, double, built with ``cc -O2
+nn-tracking-sigma, nn-zone): the C step (``nnbc export-c``, double, built with ``cc -O2
 -ffp-contract=off``) timed in C over ``N`` steps of a recorded closed-loop input
 sequence (``benchmarks/embedded.py``'s short pulse, cycled), median of ``R`` repeats,
 also built with ``-O3 -march=native`` (still no contraction: the same bits, checked);
@@ -31,7 +31,8 @@ sys.path.insert(0, str(HERE))
 import _loops  # noqa: E402
 import embedded  # noqa: E402
 
-NAMES = ("constant-bias", "lead-integral-gated", "adaptive-inverse", "nn-tracking-sigma")
+NAMES = ("constant-bias", "lead-integral-gated", "adaptive-inverse", "nn-tracking-sigma",
+         "nn-zone")
 
 
 def main(argv=None) -> int:

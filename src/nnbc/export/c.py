@@ -190,12 +190,12 @@ def flops_per_step(pk: Packed) -> dict:
         # en (6); a_hat, b_hat updates (3 + 3); diag u - r (1)
         stages["compensator"] = 2 + 2 + 1 + 4 + 2 + 6 + 3 + 3 + 1
     elif pk.kind == kz.KIND_ZONE:
-        # Z1 r_f (3); Z2 tanh((r_f + h rho)/delta) (2 + libm tanh 1); Z3 sr, sl (4),
+        # Z1 r_f (3); Z2 tanh((r_f + h rho)/delta) (3 + libm tanh 1); Z3 sr, sl (4),
         # w (3); Z4 u (1); Z1 r_l (3); Z5a q, g (4), g rp, r_l - rp, g (..) (3);
         # b_hat, a_hat updates (2 x 3); Z5b shrink (1, taken on a flip only: counted);
         # k_flip + 1 (1); Z6 hi - wmin, lo + wmin (2), width test (1), midpoint branch
         # (2 + 2 + 2, taken only when the width is below wmin: not counted); diag u - r (1)
-        stages["direction neuron (Z1, Z2)"] = 3 + 2 + 1
+        stages["direction neuron (Z1, Z2)"] = 3 + 3 + 1
         stages["output layer, command (Z3, Z4)"] = 4 + 3 + 1
         stages["learning (Z1, Z5a, Z5b)"] = 3 + 4 + 3 + 6 + 1 + 1
         stages["projection (Z6) + diag"] = 2 + 1 + 1
