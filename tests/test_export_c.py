@@ -380,6 +380,37 @@ def test_command_limits_bit_identical(tmp_path):
     assert rec["bit_identical_u"] and rec["bit_identical_y"], rec
 
 
+@needs_cc
+def test_zone_projection_branches_bit_identical(tmp_path):
+    """nn-zone's projection Z6 in all its branches: with ``wmin`` above the identified
+    width the midpoint branch acts from the first sample (width = wmin), and with the true
+    zone 0.3 above the identified one ``b_hat`` is held at ``b0 + span``; u and the
+    diagnostics stay bit-identical and the C estimates end where the kernel's do."""
+    from nnbc.studies.scenario import build
+
+    scn4 = build({"name": "zone-proj", "conditions": {"far": {"offset": 0.3}},
+                  "experiments": {"pulse": {"kind": "pulse", "duration": 4.0,
+                                            "pos_start": 0.5, "pos_end": 1.8,
+                                            "neg_start": 2.2, "neg_end": 3.6}},
+                  "compensators": {"nn-zone": {"span": 0.1, "wmin": 0.15}}})
+    d = _export(scn4, tmp_path, "nn-zone")
+    ctrl = sil.CController(sil.build_shared(d, d / "b", "gcc"), "double")
+    a0, b0 = scn4.plant.edges
+    ctrl.init()
+    assert ctrl.estimate("edge_hi") - ctrl.estimate("edge_lo") == pytest.approx(b0 - a0)
+    ctrl.step(0.0, 0.0)
+    assert ctrl.estimate("edge_hi") - ctrl.estimate("edge_lo") == pytest.approx(0.15)
+    t, ref = scn4.experiments["pulse"].reference(scn4.plant.ts)
+    edges = scn4.conditions["far"].edges(scn4.plant, t)
+    rec = sil.compare_case(ctrl, scn4, "nn-zone", 0, "far/pulse", t, ref, edges, "double")
+    assert rec["bit_identical_u"] and rec["bit_identical_diag"] and rec["c_fault"] == 0, rec
+    assert ctrl.estimate("edge_hi") == pytest.approx(b0 + 0.1, abs=1e-12)  # at the bound
+    py = simulate(scn4.plant, scn4.lead, scn4.compensators["nn-zone"], ref, edges=edges,
+                  seed=0)
+    assert ctrl.estimate("edge_lo") == py.metrics["edge_lower_estimate"]
+    assert ctrl.estimate("edge_hi") == py.metrics["edge_upper_estimate"]
+
+
 @pytest.mark.slow
 def test_verify_c_cli_long_run(scn, tmp_path):
     """nnbc verify-c on the paper experiments (3 conditions x pulse, sine) and the 60 s
