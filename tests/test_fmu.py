@@ -420,7 +420,8 @@ def _sequential_metrics(t, ref, y, u, ts):
 
 
 @pytest.mark.parametrize("comp, cond", [("constant-bias", "nominal"),
-                                        ("nn-tracking-sigma", "bias-offset-plus")])
+                                        ("nn-tracking-sigma", "bias-offset-plus"),
+                                        ("nn-zone", "bias-offset-plus")])
 def test_loop_fmu_reproduces_nnbc_run_pulse(tmp_path, scn, comp, cond):
     """The loop FMU under fmpy gives the traces of nnbc run's pulse case bit for bit,
     hence its metrics; the condition's shifted true zone is set through a, b."""
