@@ -382,7 +382,7 @@ class Simulator:
     """Fast repeated simulation of one parametrisation on a list of experiments.
 
     Vectorised (numpy + ``scipy.signal.lfilter``, the same DF-II transposed recursion as
-    the package's plant kernel; ``tests/test_identify.py`` checks both agree).
+    the package's plant kernel; ``tests/identify/test_identify.py`` checks both agree).
     """
 
     def __init__(self, par: Param, us: list):

@@ -14,7 +14,7 @@ uncompiled paths agree bit for bit, scalar or vectorised (no fused multiply-add:
 does not contract without ``fastmath``).
 
 Accuracy against the C library's ``tanh``: at most 3 units in the last place over the
-whole real line (tests/test_fasttanh.py checks 2e6 points): ``|x| < 0.625``: Cephes'
+whole real line (tests/kernels/test_fasttanh.py checks 2e6 points): ``|x| < 0.625``: Cephes'
 rational approximation ``x + x z P(z)/Q(z)``, ``z = x^2``; otherwise
 ``(1 - t) / (1 + t)`` with ``t = exp(-2|x|)``, the exponential by Cody-Waite range
 reduction ``t = 2^-k exp(-r)``, ``|r| <= ln2/2``, a degree-13 Taylor polynomial and the

@@ -10,7 +10,7 @@ Each stage is the one of the single-run loop (:mod:`nnbc.kernels.loop`): the pla
 of :mod:`nnbc.kernels.plant`, the sensor stages of :mod:`nnbc.kernels.sensor`,
 :func:`~nnbc.kernels.lead.lead_tustin` and :func:`~nnbc.kernels.nn.nn_step_lanes` (the NN
 stages), composed in the same order, so each lane's result equals the single run of its
-seed by construction (tests/test_lanes.py checks every field).
+seed by construction (tests/sim/test_lanes.py checks every field).
 
 A lane that faults is frozen: its states at the fault are stored (the same states the
 single run returns) and its working copy is reset to zeros, so it computes harmless

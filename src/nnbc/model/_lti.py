@@ -16,7 +16,7 @@ order, with the same numpy primitives, so that their results are bit for bit tho
   scipy.interpolate is still imported there) and the closed-loop poles of
   ``control.poles(control.feedback(L, 1))``, for ``L = C(z) P(z) [I(z)]``.
 
-``tests/test_lti.py`` compares each against the library function it replaces on the
+``tests/model/test_lti.py`` compares each against the library function it replaces on the
 default scenario and on random parameter sets.  Where python-control would take another
 path (its "numerical inaccuracy" fallback to frequency-response data, an improper loop, a
 zero numerator, no poles, non-finite coefficients), :func:`loop_margins` returns

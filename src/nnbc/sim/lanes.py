@@ -13,7 +13,7 @@ puts a compensator's conditions in one call).
 Bit for bit: every lane performs exactly the floating-point operations of
 :func:`kernel.closed_loop` with :func:`nn.nn_step`, in the same order (the dot products
 keep ``nn._dot``'s four partial sums), so each lane's result equals the single run of its
-seed (tests/test_lanes.py checks every field).
+seed (tests/sim/test_lanes.py checks every field).
 
 A lane that faults (diverged weights, non-finite command) is frozen: its states at the
 fault are stored (the same states the single run returns) and its working copy is reset

@@ -26,7 +26,7 @@ from bokeh.document import Document  # noqa: E402
 from nnbc.explore import session as S  # noqa: E402
 from nnbc.explore.app import Page  # noqa: E402
 
-SRC = Path(__file__).resolve().parents[1] / "src"
+SRC = Path(__file__).resolve().parents[2] / "src"
 ROOT = SRC.parent
 
 

@@ -18,7 +18,7 @@ from nnbc.sim.signals import make_reference, time_grid
 from nnbc.sim.simulate import simulate
 from nnbc.studies.scenario import DEFAULTS, default
 
-SRC = str(Path(__file__).resolve().parents[1] / "src")
+SRC = str(Path(__file__).resolve().parents[2] / "src")
 
 
 @pytest.fixture(scope="module")

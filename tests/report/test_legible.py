@@ -17,7 +17,7 @@ import pytest
 
 from nnbc.cli.main import main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SRC = ROOT / "src"
 
 markdown_it = pytest.importorskip("markdown_it", reason="pip install markdown-it-py "

@@ -1,5 +1,5 @@
 """The fast paths change no number: the paper-structure fast path == the generic path,
-chunked long runs == simulate (compiled == uncompiled: tests/test_uncompiled.py)."""
+chunked long runs == simulate (compiled == uncompiled: tests/kernels/test_uncompiled.py)."""
 
 from pathlib import Path
 
@@ -12,7 +12,7 @@ from nnbc.sim.longrun import experiment_reference, run_long
 from nnbc.sim.simulate import simulate
 from nnbc.studies import scenario
 
-SRC = str(Path(__file__).resolve().parents[1] / "src")
+SRC = str(Path(__file__).resolve().parents[2] / "src")
 
 @pytest.mark.parametrize("comp", [ConstantBias(), LeadIntegral()])
 def test_fast_path_equals_generic_path(comp):

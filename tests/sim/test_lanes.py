@@ -17,7 +17,7 @@ from nnbc.sim.signals import make_reference, time_grid
 from nnbc.sim.simulate import Loop, simulate, simulate_lanes
 from nnbc.studies.scenario import default
 
-SRC = os.path.join(os.path.dirname(__file__), "..", "src")
+SRC = os.path.join(os.path.dirname(__file__), "..", "..", "src")
 
 
 @pytest.fixture(scope="module")

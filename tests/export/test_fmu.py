@@ -28,7 +28,7 @@ from fmpy.validation import validate_fmu  # noqa: E402
 if shutil.which(os.environ.get("CC", "cc")) is None:
     pytest.skip("no C compiler: apt-get install gcc", allow_module_level=True)
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SRC = REPO / "src"
 TS = 1e-4
 

@@ -1,5 +1,5 @@
 """Compiled == plain Python (``NUMBA_DISABLE_JIT=1``), bit for bit, for everything the
-kernels do: one subprocess runs tests/_uncompiled_run.py uncompiled, this process runs it
+kernels do: one subprocess runs tests/kernels/_uncompiled_run.py uncompiled, this process runs it
 compiled, and every logged sample, metric and final state must agree."""
 
 import os
@@ -17,7 +17,7 @@ import _uncompiled_run  # noqa: E402
 def test_compiled_equals_uncompiled_bit_for_bit(tmp_path):
     out = tmp_path / "nojit.npz"
     env = dict(os.environ, NUMBA_DISABLE_JIT="1",
-               PYTHONPATH=str(HERE.parent / "src") + os.pathsep + os.environ.get("PYTHONPATH",
+               PYTHONPATH=str(HERE.parents[1] / "src") + os.pathsep + os.environ.get("PYTHONPATH",
                                                                                  ""))
     subprocess.run([sys.executable, str(HERE / "_uncompiled_run.py"), str(out)], env=env,
                    check=True, timeout=900)

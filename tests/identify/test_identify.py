@@ -20,7 +20,7 @@ from nnbc.identify.data import Record
 from nnbc.identify.structures import Param, Simulator, Structure
 from nnbc.model.plant import load_model, paper_model, simulate_open_loop
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 # ../shared/data beside the repository (CI); NNBC_SHARED overrides (a git worktree)
 SHARED = Path(os.environ.get("NNBC_SHARED", REPO.parent / "shared"))
 SJOBERG = SHARED / "data" / "hydraulic_actuator_sjoberg1995.mat"

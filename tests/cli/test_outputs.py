@@ -17,7 +17,7 @@ import pytest
 from nnbc import io
 from nnbc.cli.main import main
 
-SRC = str(Path(__file__).resolve().parents[1] / "src")
+SRC = str(Path(__file__).resolve().parents[2] / "src")
 
 TINY = """name = "{name}"
 [simulation]

@@ -8,7 +8,7 @@ import pytest
 
 from nnbc.cli.main import main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 GOOD_EXP = '[experiments.s]\nkind = "step"\nduration = 0.05\n'
 

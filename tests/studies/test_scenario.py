@@ -8,7 +8,7 @@ import pytest
 
 from nnbc.studies import scenario as S
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_paper_toml_equals_defaults():

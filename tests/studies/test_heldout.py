@@ -12,7 +12,7 @@ import pytest
 
 from nnbc.cli.main import main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_heldout_quick_writes_report(tmp_path):

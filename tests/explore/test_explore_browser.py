@@ -35,7 +35,7 @@ pytestmark = pytest.mark.skipif(
     reason="headless Chromium absent: run .ci/install-browser "
            "(apt-get install -y chromium chromium-driver)")
 
-SRC = Path(__file__).resolve().parents[1] / "src"
+SRC = Path(__file__).resolve().parents[2] / "src"
 
 #: JS: the first element matching ``sel`` in the shadow root that also holds a label with
 #: ``text`` (Bokeh 3 renders each widget in its own shadow DOM).

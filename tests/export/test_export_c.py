@@ -26,7 +26,7 @@ from nnbc.kernels import nn as knn
 from nnbc.sim.simulate import rngs, simulate
 from nnbc.studies.scenario import default
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 EXPORTABLE = ("constant-bias", "lead-integral", "lead-integral-gated", "adaptive-inverse",
               "nn-paper", "nn-sat", "nn-selmic-lewis", "nn-tracking", "nn-tracking-sigma",
               "nn-zone")
