@@ -209,7 +209,7 @@ def main(argv=None) -> int:
               f"{b['max'] * 1e3:7.1f}ms")
     else:
         print("browser part skipped (needs chromium, chromedriver, selenium: "
-              ".ci/install-browser; pip install selenium)")
+              ".ci/install-system browser; pip install selenium)")
     print(f"load average {res['machine']['load_average']}")
     Path(args.out).write_text(json.dumps(res, indent=1) + "\n")
     return 0

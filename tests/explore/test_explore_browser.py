@@ -2,7 +2,7 @@
 ``chromium-driver``, driven by Selenium) opens the page served on 127.0.0.1, drags a
 slider, waits for the redraw and checks the screenshots and the console.
 
-Needs ``pip install '.[explore]' selenium`` and the browser: ``.ci/install-browser``
+Needs ``pip install '.[explore]' selenium`` and the browser: ``.ci/install-system browser``
 (``apt-get install -y chromium chromium-driver``).  ``NNBC_EXPLORE_SCREENSHOT=PATH``
 also copies the screenshot taken after the move to PATH (docs/figures/explore.png).
 """
@@ -32,7 +32,7 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 DRIVER = shutil.which("chromedriver")
 pytestmark = pytest.mark.skipif(
     not (CHROMIUM and DRIVER),
-    reason="headless Chromium absent: run .ci/install-browser "
+    reason="headless Chromium absent: run .ci/install-system browser "
            "(apt-get install -y chromium chromium-driver)")
 
 SRC = Path(__file__).resolve().parents[2] / "src"
