@@ -75,7 +75,7 @@ def _row(rows, fam, zone, noise, comp):
 
 
 def targets(rows, flights, paper, names) -> list[dict]:
-    """The issue's targets for ``nn-zone``: one record per check, with the measured values
+    """The held-out targets for ``nn-zone``: one record per check, with the measured values
     and ``ok`` (None where a needed compensator was not run)."""
     out = []
     if NEW not in names:

@@ -166,7 +166,7 @@ def diagnosis(scn, out: Path, duration: float = 60.0) -> list[str]:
 
 
 def targets_table(results, scn) -> list[str]:
-    """The issue's targets for the best NN variant, against the baselines."""
+    """The targets for the best NN variant, against the baselines."""
     if "pulse" not in scn.experiments:
         return []
     best = best_nn(results, scn)
@@ -208,7 +208,7 @@ def _long_task(task):
     t, ref = get_state(key)
     # every input of each condition (noise, quantisation, hysteresis, saturation, dropout,
     # spikes), not only its zone edges; conditions that differ only in the edges share
-    # one call (issue 15: the check used to apply the edges alone)
+    # one call (the check used to apply the edges alone)
     from nnbc.studies.experiments import _same_inputs
 
     kws = [scn.conditions[c].inputs(scn.plant, t, scn.noise_std, scn.u_limits)[0]

@@ -1,5 +1,5 @@
 """Position references: pulse (paper Fig. 5), sine (Fig. 6), step, chirp, CSV, and the
-held-out families of issue 15 (docs/heldout.md): random staircase, multisine, triangle
+held-out families (docs/heldout.md): random staircase, multisine, triangle
 and the flight profile of ``nnbc robustness``.
 
 The paper gives no amplitudes or timings; the defaults here are ours and documented in
@@ -123,7 +123,7 @@ def _dt(t) -> float:
 
 def staircase(t, level_min=-0.8, level_max=0.8, hold_min=1.0, hold_max=3.0, min_jump=0.05,
               start=0.5, seed=0.0):
-    """A random staircase (held-out family, issue 15): 0 until ``start``, then levels drawn
+    """A random staircase (a held-out family): 0 until ``start``, then levels drawn
     uniformly from ``[level_min, level_max]`` (each at least ``min_jump`` away from the
     previous one), each held for a time drawn uniformly from ``[hold_min, hold_max]`` s;
     levels and holds from ``numpy.random.default_rng(seed)`` (same seed, same staircase)."""

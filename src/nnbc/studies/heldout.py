@@ -1,5 +1,5 @@
-"""``nnbc heldout``: every compensator on references and zones nobody tuned to (issue 15,
-docs/heldout.md).
+"""``nnbc heldout``: every compensator on references and zones nobody tuned to
+(docs/heldout.md).
 
 The split is fixed: settings of any compensator may be chosen on the paper's pulse
 experiment only (``scenario.default()``, experiment ``pulse``, its three conditions);
