@@ -82,7 +82,10 @@ def closed_loop(inp, plant, ls, cp, nn, st, logs):
     coefficients and states in scalars, through the same stages as the general path, so
     the results are bit for bit those of the general path and of the plain-Python
     execution (``NUMBA_DISABLE_JIT=1``)."""
-    ref = inp.ref
+    # every field in a local: loop-invariant loads stay out of the loop
+    ref, a, b, noise, hold = inp.ref, inp.a, inp.b, inp.noise, inp.hold
+    log_y, log_r, log_u, log_d = logs.y, logs.r, logs.u, logs.d
+    b0, b1, a1, u_lo, u_hi, decim = ls.b0, ls.b1, ls.a1, ls.u_lo, ls.u_hi, ls.decim
     n = ref.shape[0]
     diag = np.zeros(2)
     z = st.z
@@ -129,14 +132,14 @@ def closed_loop(inp, plant, ls, cp, nn, st, logs):
             k_stop = k
             break
         # 2. measurement and error
-        ym = measure(y, inp.noise[k], quant, inp.hold[k], h_last)
+        ym = measure(y, noise[k], quant, hold[k], h_last)
         h_last = ym
         e = ref[k] - ym
         # 3. lead
-        r, lzs = lead_tustin(ls.b0, ls.b1, ls.a1, lzs, e)
+        r, lzs = lead_tustin(b0, b1, a1, lzs, e)
         # 4. compensator, command limits
-        ak = inp.a[k]
-        bk = inp.b[k]
+        ak = a[k]
+        bk = b[k]
         if kind == KIND_CONSTANT_BIAS:
             u, cf = constant_bias_step(cp, cs, r, e, ak, bk, diag)
         elif kind == KIND_LEAD_INTEGRAL:
@@ -153,7 +156,7 @@ def closed_loop(inp, plant, ls, cp, nn, st, logs):
             fault = FAULT_COMMAND
             k_stop = k
             break
-        u = clip_command(u, ls.u_lo, ls.u_hi)
+        u = clip_command(u, u_lo, u_hi)
         # 5. valve hysteresis, dead zone (eq. 1), linear block (eq. 2)
         uh = u
         if hyst > 0.0:
@@ -175,13 +178,13 @@ def closed_loop(inp, plant, ls, cp, nn, st, logs):
         u_prev = u
         cnt += 1.0
         if left == 0:
-            logs.y[j] = y
-            logs.r[j] = r
-            logs.u[j] = u
-            logs.d[j, 0] = diag[0]
-            logs.d[j, 1] = diag[1]
+            log_y[j] = y
+            log_r[j] = r
+            log_u[j] = u
+            log_d[j, 0] = diag[0]
+            log_d[j, 1] = diag[1]
             j += 1
-            left = ls.decim
+            left = decim
         left -= 1
     if fast:
         z[0] = z0
