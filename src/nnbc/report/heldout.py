@@ -11,28 +11,17 @@ compensator), ``flight.csv``, ``paper.csv``, ``targets.json``, ``errors.png``,
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
 
 from nnbc.io import atomic_write_text
+from nnbc.sim.results import clean_value as _clean
 from nnbc.studies.heldout import CONSTANT, FAMILIES, LEAD_INTEGRAL, NEW, NOISES, ZONES, stats
 
 #: The main metric of each family in the tables.
 MAIN = {"staircase": "sse_mean", "multisine": "iae", "triangle": "iae"}
 TARGET_ZONES = list(ZONES)
-
-
-def _clean(v):
-    if isinstance(v, (float, np.floating)):
-        v = float(v)
-        return v if math.isfinite(v) else None
-    if isinstance(v, np.bool_):
-        return bool(v)
-    if isinstance(v, np.integer):
-        return int(v)
-    return v
 
 
 def _f(v, std=None):

@@ -321,7 +321,7 @@ def nn_sections(results, scn, out_dir, long: bool = True, pool=None) -> list[str
         import json
 
         from nnbc.io import atomic_write_text
-        from nnbc.report.tables import _clean
+        from nnbc.sim.results import clean_value as _clean
 
         atomic_write_text(out / "long_check.json", json.dumps(
             [{k: _clean(v) for k, v in r.items()} for r in recs], indent=1) + "\n")

@@ -14,20 +14,10 @@ import numpy as np
 
 from nnbc.io import atomic_write_text
 from nnbc.sim.metrics import ESTIMATE_NAMES, METRIC_NAMES
+from nnbc.sim.results import clean_value as _clean
 
 RECORD_KEYS = ("scenario", "condition", "reference", "compensator", "seed", "offset",
                "diverged", "fault_time", "cause") + METRIC_NAMES + ESTIMATE_NAMES
-
-
-def _clean(v):
-    if isinstance(v, (float, np.floating)):
-        v = float(v)
-        return v if math.isfinite(v) else None
-    if isinstance(v, np.integer):
-        return int(v)
-    if isinstance(v, np.bool_):
-        return bool(v)
-    return v
 
 
 def records(results) -> list[dict]:

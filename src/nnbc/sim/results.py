@@ -4,12 +4,26 @@ from __future__ import annotations
 
 import io as _io
 import json
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from nnbc.errors import FaultCause
 from nnbc.io import atomic_write_bytes
+
+
+def clean_value(v):
+    """A JSON-ready scalar of a record: numpy scalars as Python ones, non-finite floats as
+    None (an empty cell in the tables, ``null`` in JSON)."""
+    if isinstance(v, (float, np.floating)):
+        v = float(v)
+        return v if math.isfinite(v) else None
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.bool_):
+        return bool(v)
+    return v
 
 
 @dataclass

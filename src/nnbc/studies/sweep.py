@@ -62,6 +62,7 @@ from pathlib import Path
 import numpy as np
 
 from nnbc import io as _io
+from nnbc.sim.results import clean_value as _clean
 from nnbc.studies.scenario import ScenarioError
 
 SPEC_KEYS = {"base", "sampling", "samples", "sampling_seed", "parameters", "select",
@@ -392,18 +393,6 @@ def _build_cached(doc_json: str, base_dir, source):
 
     return _scn.build(json.loads(doc_json), source=source,
                       base_dir=Path(base_dir) if base_dir else None)
-
-
-def _clean(v):
-    """A JSON-ready scalar: numpy scalars as Python ones, non-finite floats as None."""
-    if isinstance(v, (float, np.floating)):
-        v = float(v)
-        return v if math.isfinite(v) else None
-    if isinstance(v, np.integer):
-        return int(v)
-    if isinstance(v, np.bool_):
-        return bool(v)
-    return v
 
 
 def run_task(task: dict) -> list[dict]:
