@@ -1,0 +1,44 @@
+"""Is the float export's sse_mean difference (docs/embedded.md) the loop's sensitivity to
+rounding its *initial* values?  Runs each compensator in double with every weight (NN) or
+parameter (others) perturbed by a relative 2^-24 (binary32 rounding) and prints the change
+of the nominal pulse's sse_mean.
+
+    PYTHONPATH=src python benchmarks/float_sensitivity.py
+"""
+
+import numpy as np
+
+import nnbc
+from nnbc.kernels.nn import HDR, KIND_NN
+from nnbc.sim.loop import Loop
+from nnbc.studies.scenario import default
+
+
+def main() -> None:
+    scn = default()
+    t = nnbc.time_grid(8.0, scn.plant.ts)
+    ref = nnbc.make_reference(t, "pulse")
+    n = len(ref)
+    a0, b0 = scn.plant.edges
+    a, b, zero, hold = np.full(n, a0), np.full(n, b0), np.zeros(n), np.zeros(n, bool)
+    for name in ("nn-tracking", "nn-tracking-sigma", "constant-bias", "lead-integral"):
+        comp = nnbc.make_compensator(name)
+        base = nnbc.simulate(scn.plant, scn.lead, comp, ref, seed=0).metrics["sse_mean"]
+        rel = []
+        for k in range(5):
+            lp = Loop(scn.plant, scn.lead, comp, n, seed=0)
+            rng = np.random.default_rng(100 + k)
+            if comp.kind == KIND_NN:  # the weights only: the header holds the settings
+                lp.cp[HDR:] *= 1 + rng.choice([-1, 1], lp.cp[HDR:].shape) * 2.0**-24
+                m = comp.n1 + comp.n2
+                lp.cs[:m] *= 1 + rng.choice([-1, 1], m) * 2.0**-24
+            else:
+                lp.cp[:] *= 1 + rng.choice([-1, 1], lp.cp.shape) * 2.0**-24
+            lp.advance(0, ref, a, b, zero, hold)
+            rel.append(lp.result(ref).metrics["sse_mean"] / base - 1)
+        print(f"{name:18s} sse_mean {base:.5f}; relative change: "
+              + ", ".join(f"{100 * v:+.1f} %" for v in rel))
+
+
+if __name__ == "__main__":
+    main()
