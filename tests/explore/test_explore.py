@@ -46,6 +46,7 @@ def _input(box, key):
 def test_callbacks_give_the_metrics_of_nnbc_run(page, tmp_path):
     w = page.w
     w["offset"].value = 0.03
+    w["width_scale"].value = 1.5  # the true zone 1.5 times as wide as the identified one
     w["noise_std"].value = 0.0005
     w["seed"].value = 2
     w["compensators"].value = ["constant-bias", "nn-tracking-sigma", "lead-integral-gated"]
@@ -68,8 +69,9 @@ def test_callbacks_give_the_metrics_of_nnbc_run(page, tmp_path):
         os.umask(umask)
         assert f.stat().st_mode & 0o777 == 0o666 & ~umask, name
     doc = tomllib.loads((folder / "scenario.toml").read_text())
-    assert doc["conditions"]["explore"] == {"offset": 0.03, "noise_std": 0.0005,
-                                            "creep_rate": 0.005, "creep_start": 1.0}
+    assert doc["conditions"]["explore"] == {"offset": 0.03, "width_scale": 1.5,
+                                            "noise_std": 0.0005, "creep_rate": 0.005,
+                                            "creep_start": 1.0}
     assert doc["compensators"]["nn-tracking-sigma"] == {"gamma": 0.5}
     assert doc["controller"]["fc"] == 6.0
 

@@ -104,11 +104,15 @@ class Page:
         from nnbc.model import plant as _plant
 
         w0 = _plant.DZ_B - _plant.DZ_A
-        w["width"] = Slider(title="zone width b - a (plant, model)",
+        w["width"] = Slider(title="zone width b - a of plant and model (identified)",
                             start=0.0, end=max(0.4, s.width or 0.0), step=0.001,
                             value=w0 if s.width is None else s.width, format="0.000",
                             name="width")
         self.width0 = w0
+        w["width_scale"] = Slider(title="true-zone width / identified width",
+                                  start=min(0.2, s.width_scale), end=max(3.0, s.width_scale),
+                                  step=0.01, value=s.width_scale, format="0.00",
+                                  name="width_scale")
         w["noise_std"] = Slider(title="sensor noise std [position units]", start=0.0,
                                 end=max(0.01, s.noise_std), step=0.0001, value=s.noise_std,
                                 format="0.0000", name="noise_std")
@@ -136,7 +140,8 @@ class Page:
         self._rebuild_ref_options()
         self._rebuild_drift_options()
         self._rebuild_comp_options()
-        for key in ("duration", "offset", "width", "noise_std", "fc", "pm", "seed"):
+        for key in ("duration", "offset", "width", "width_scale", "noise_std", "fc", "pm",
+                    "seed"):
             w[key].on_change("value", self._changed)
         w["zoom"].on_change("value", lambda _a, _o, _n: self._apply_zoom())
         w["kind"].on_change("value", self._kind_changed)
@@ -225,7 +230,8 @@ class Page:
             Div(text="<b>nnbc explore</b>: reference", width=CONTROL_WIDTH),
             w["kind"], w["duration"], self.ref_box,
             Div(text="<b>conditions</b>", width=CONTROL_WIDTH),
-            w["offset"], w["width"], w["noise_std"], w["drift"], self.drift_box,
+            w["offset"], w["width_scale"], w["width"], w["noise_std"], w["drift"],
+            self.drift_box,
             Div(text="<b>lead design</b>", width=CONTROL_WIDTH),
             w["fc"], w["pm"], self.margins_div,
             Div(text="<b>compensators</b>", width=CONTROL_WIDTH),
@@ -330,6 +336,7 @@ class Page:
         s.duration = _s.parse_value(w["duration"].value)
         # slider values to 9 decimals: 0.081, not 0.08100000000000002, in the scenario
         s.offset = round(float(w["offset"].value), 9)
+        s.width_scale = round(float(w["width_scale"].value), 9)
         width = round(float(w["width"].value), 9)
         s.width = None if abs(width - self.width0) < 1e-12 else width
         s.noise_std = round(float(w["noise_std"].value), 9)

@@ -73,6 +73,7 @@ class Settings:
     width: float | None = None  # dead-zone width of plant and model; None: the paper's
     centre: float | None = None  # dead-zone centre of plant and model; None: the paper's
     offset: float = 0.0
+    width_scale: float = 1.0  # true zone width / identified width (condition width_scale)
     noise_std: float = 0.0
     drift: str = "none"
     drift_options: dict = field(default_factory=dict)
@@ -141,6 +142,8 @@ def scenario_doc(s: Settings) -> dict:
     doc["plant"] = plant
     doc["controller"] = {"fc": s.fc, "pm": s.pm}
     cond: dict = {"offset": s.offset}
+    if s.width_scale != 1.0:
+        cond["width_scale"] = s.width_scale
     if s.noise_std:
         cond["noise_std"] = s.noise_std
     if s.drift not in DRIFTS:
@@ -188,6 +191,7 @@ def settings_from_scenario(path) -> Settings:
     cname, cond = next(iter(doc["conditions"].items()))
     cond = dict(cond)
     offset = float(cond.pop("offset", 0.0))
+    width_scale = float(cond.pop("width_scale", 1.0))
     noise = float(cond.pop("noise_std", scn.noise_std))  # the condition's replaces the plant's
     drift = "none"
     if cond:
@@ -202,7 +206,8 @@ def settings_from_scenario(path) -> Settings:
     kind, duration = exp.kind, exp.duration
     a, b = scn.plant.edges
     return Settings(kind=kind, duration=duration, ref_options=dict(exp.options), width=b - a,
-                    centre=0.5 * (a + b), offset=offset, noise_std=noise, drift=drift,
+                    centre=0.5 * (a + b), offset=offset, width_scale=width_scale,
+                    noise_std=noise, drift=drift,
                     drift_options=cond, fc=float(ctrl.get("fc", 5.0)),
                     pm=float(ctrl.get("pm", 60.0)),
                     compensators={k: dict(v) for k, v in doc["compensators"].items()},
