@@ -46,12 +46,6 @@ def dir_mode() -> int:
     return 0o777 & ~umask()
 
 
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
 @contextmanager
 def atomic_path(path):
     """Yield a temporary path beside ``path``; on success rename it onto ``path`` (with

@@ -1165,18 +1165,15 @@ stage; comparisons, |x| and negation not counted):
 
 
 def write_export(files: dict, out_dir) -> list:
-    """Write the generated files into ``out_dir`` (each atomically); returns the paths."""
-    import os
+    """Write the generated files into ``out_dir`` (each atomically, readable as the umask
+    says); returns the paths."""
     from pathlib import Path
 
     from nnbc.io import atomic_write_text
 
     out = Path(out_dir)
-    mask = os.umask(0)
-    os.umask(mask)
     paths = []
     for name, text in files.items():
         atomic_write_text(out / name, text)
-        os.chmod(out / name, 0o666 & ~mask)  # readable as the umask says (mkstemp: 0600)
         paths.append(out / name)
     return paths

@@ -10,7 +10,7 @@ inputs come from sources (:mod:`nnbc.sim.inputs`) that validate them.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -30,14 +30,12 @@ class RunSet:
     inputs: object
     seeds: list
     metas: list | None = None
-    _meta: list = field(init=False, default_factory=list)
 
     def __post_init__(self):
         self.seeds = [int(s) for s in self.seeds]
-        metas = list(self.metas) if self.metas is not None else [None] * len(self.seeds)
-        if len(metas) != len(self.seeds):
+        self.metas = list(self.metas) if self.metas is not None else [None] * len(self.seeds)
+        if len(self.metas) != len(self.seeds):
             raise ValueError("simulate: one meta per seed")
-        self._meta = metas
 
 
 def draw_noise(loop: Loop, m: int, noise_std: float, extra=None) -> np.ndarray:
@@ -73,7 +71,7 @@ def run_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0
     if any(st.inputs.n != n for st in sets):
         raise ValueError("simulate: the references of a call need one length")
     runs = [(si, sd, m) for si, st in enumerate(sets)
-            for sd, m in zip(st.seeds, st._meta, strict=True)]
+            for sd, m in zip(st.seeds, st.metas, strict=True)]
     out = [[] for _ in sets]
     if not runs:
         return out

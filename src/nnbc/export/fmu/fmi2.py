@@ -208,6 +208,21 @@ def _model_source(spec: FmuSpec) -> str:
 
 
 # --------------------------------------------------------------- modelDescription
+def units_and_experiment(root, spec: FmuSpec, units) -> None:
+    """The ``UnitDefinitions`` (``units``; none if empty) and ``DefaultExperiment``
+    elements of a model description (the same in FMI 2.0 and 3.0)."""
+    if units:
+        ud = ET.SubElement(root, "UnitDefinitions")
+        for u in sorted(units):
+            unit = ET.SubElement(ud, "Unit", {"name": u})
+            if u == "s":
+                ET.SubElement(unit, "BaseUnit", {"s": "1"})
+    ET.SubElement(root, "DefaultExperiment", {
+        "startTime": "0.0", "stopTime": repr(float(spec.stop_time)),
+        "stepSize": repr(float(spec.ts)),
+    })
+
+
 def model_description(spec: FmuSpec, guid: str, source_files) -> str:
     """The text of ``modelDescription.xml`` (FMI 2.0, co-simulation).
 
@@ -245,17 +260,7 @@ def model_description(spec: FmuSpec, guid: str, source_files) -> str:
     sf = ET.SubElement(cs, "SourceFiles")
     for name in source_files:
         ET.SubElement(sf, "File", {"name": name})
-    units = sorted({v.unit for v in spec.variables if v.unit})
-    if units:
-        ud = ET.SubElement(root, "UnitDefinitions")
-        for u in units:
-            unit = ET.SubElement(ud, "Unit", {"name": u})
-            if u == "s":
-                ET.SubElement(unit, "BaseUnit", {"s": "1"})
-    ET.SubElement(root, "DefaultExperiment", {
-        "startTime": "0.0", "stopTime": repr(float(spec.stop_time)),
-        "stepSize": repr(float(spec.ts)),
-    })
+    units_and_experiment(root, spec, {v.unit for v in spec.variables if v.unit})
     mv = ET.SubElement(root, "ModelVariables")
     for i, v in enumerate(spec.variables):
         causality, variability, initial, _ = _KINDS[v.kind]
@@ -320,12 +325,6 @@ def _zip_entry(zf: zipfile.ZipFile, name: str, data: bytes) -> None:
     info.compress_type = zipfile.ZIP_DEFLATED
     info.external_attr = (0o644 & 0xFFFF) << 16
     zf.writestr(info, data)
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 FMI_VERSIONS = ("2.0", "3.0")
@@ -408,6 +407,5 @@ def build_fmu(spec: FmuSpec, path, binary: bool = True, cc: str | None = None,
         with zipfile.ZipFile(tmp, "w") as zf:
             for name, data in members.items():
                 _zip_entry(zf, name, data)
-        os.chmod(tmp, 0o666 & ~_umask())
     return {"guid": guid, "files": sorted(members), "binary": lib_member,
             "cflags": " ".join(CFLAGS), "fmi_version": fmi_version}

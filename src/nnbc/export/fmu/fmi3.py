@@ -74,6 +74,7 @@ def fmi3_stubs(implemented_source: str | None = None) -> str:
 def model_description3(spec, token: str) -> str:
     """The text of an FMI 3.0 ``modelDescription.xml`` for ``spec`` (an ``FmuSpec``)."""
     from nnbc import __version__
+    from nnbc.export.fmu.fmi2 import units_and_experiment
 
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "3.0",
@@ -98,16 +99,8 @@ def model_description3(spec, token: str) -> str:
         "canReturnEarlyAfterIntermediateUpdate": "false",
         "hasEventMode": "false",
     })
-    units = sorted({v.unit for v in spec.variables if v.unit} | {"s"})
-    ud = ET.SubElement(root, "UnitDefinitions")
-    for u in units:
-        unit = ET.SubElement(ud, "Unit", {"name": u})
-        if u == "s":
-            ET.SubElement(unit, "BaseUnit", {"s": "1"})
-    ET.SubElement(root, "DefaultExperiment", {
-        "startTime": "0.0", "stopTime": repr(float(spec.stop_time)),
-        "stepSize": repr(float(spec.ts)),
-    })
+    # "s": the independent variable time is declared with its unit in FMI 3.0
+    units_and_experiment(root, spec, {v.unit for v in spec.variables if v.unit} | {"s"})
     mv = ET.SubElement(root, "ModelVariables")
     n = len(spec.variables)
     ET.SubElement(mv, "Float64", {"name": "time", "valueReference": str(n),
