@@ -58,10 +58,10 @@ def run_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0
 
     Runs the lanes kernel supports (:func:`~nnbc.sim.lanes.lanes_supported`) go in groups
     of ``lanes`` (0: all) when a group has at least ``min_lanes`` runs and its sets share
-    the sensor-hold pattern; the others (all, if ``use_lanes`` is false) run one by
-    one.  ``chunk``: samples per kernel
-    call (0: the whole run; a multiple of ``decim``); ``on_chunk(k_end, state)``: called
-    after every chunk of a run that runs alone (e.g. to trace the NN weights).
+    the sensor-hold pattern; the others (all, if ``use_lanes`` is false) run one by one.
+    ``chunk``: samples per kernel call (0: the whole run; a multiple of ``decim``);
+    ``on_chunk(k_end, state)``: called after every chunk of a run that runs alone (e.g.
+    to trace the NN weights).
     """
     check_settings(decim=decim, chunk=chunk, noise_std=noise_std, quant=quant,
                    hysteresis=hysteresis)
@@ -76,8 +76,7 @@ def run_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0
     if not runs:
         return out
     for st in sets:
-        if hasattr(st.inputs, "start"):
-            st.inputs.start(decim)
+        st.inputs.start(decim)
     loops = [Loop(plant, lead, compensator, n, model=model, seed=sd, decim=decim,
                   u_limits=u_limits) for _, sd, _ in runs]
     step = chunk if chunk else n

@@ -93,6 +93,9 @@ class ArrayInputs:
         return (self.ref[k0:k1], self.a[k0:k1], self.b[k0:k1],
                 None if self.extra is None else self.extra[k0:k1], self.hold[k0:k1])
 
+    def start(self, decim: int) -> None:
+        """Before a run (nothing to prepare: the whole reference is at hand)."""
+
     def ref_log(self, decim: int) -> np.ndarray:
         """The reference at the logged samples."""
         return self.ref[::decim]
