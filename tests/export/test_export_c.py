@@ -319,8 +319,10 @@ def test_sil_detects_one_ulp(scn, tmp_path):
 @pytest.mark.parametrize("name", ["nn-tracking-sigma", "nn-zone"])
 def test_sil_float_stays_close(scn, built, name):
     """Float (binary32 throughout) on the pulse: no fault, the command within 0.05 of the
-    double kernel's, and the integral metrics within the documented 5 % (nn-zone: all
-    five, sse_mean included)."""
+    double kernel's, the integral metrics within the plain 5 %, and every metric within
+    the double kernel's band under a binary32-sized measurement disturbance (nn-zone:
+    also sse_mean within the plain 5 %; nn-tracking-sigma's sse_mean is not, docs/
+    embedded.md)."""
     t, ref = scn.experiments["pulse"].reference(scn.plant.ts)
     rec = sil.compare_case(built[name, "float"], scn, name, 0,
                            "pulse", t, ref, scn.conditions["nominal"].edges(scn.plant, t),
@@ -330,9 +332,74 @@ def test_sil_float_stays_close(scn, built, name):
     keys = ["iae", "rms_error", "max_abs_error", "rms_command"]
     if name == "nn-zone":
         keys.append("sse_mean")
-        assert rec["pass"], rec
+        assert rec["pass_strict"], rec
     for k in keys:
         assert rec["metrics_rel_diff"][k] <= 0.05, (k, rec["metrics_rel_diff"])
+    assert rec["pass"] and all(rec["metrics_in_band"].values()), rec
+    band = rec["band"]
+    assert band["resolution"] == 2.0**-24 and band["faults"] == [0] * sil.FLOAT_BAND_DRAWS
+    for k in sil.FLOAT_METRICS:  # the band holds the undisturbed double run
+        lo, hi = band["metrics"][k]
+        assert lo <= rec["metrics_python"][k] <= hi
+
+
+def test_float_band_is_the_kernel_under_binary32_rounding(scn):
+    """The band's resolution is half a binary32 ulp at the largest |ref| (numpy's
+    float32 spacing), its lower and upper ends are metrics of real disturbed runs
+    (recomputed here with simulate and an independent metric), and a value outside the
+    band by more than 5 % of its magnitude fails."""
+    assert sil.float_resolution(np.array([0.0, -1.0, 0.5])) == 2.0**-24
+    assert sil.float_resolution(np.array([0.0, 0.75])) == 2.0**-25
+    assert sil.float_resolution(np.array([0.0, 3.0])) == 2.0**-23
+    comp = scn.compensators["nn-tracking"]
+    t, ref = scn.experiments["pulse"].reference(scn.plant.ts)
+    t, ref = t[:20000], ref[:20000]
+    edges = scn.plant.edges
+    kw = sil._run_inputs(None)
+    py = simulate(scn.plant, scn.lead, comp, ref, edges=edges, seed=0)
+    mp = sil._metrics(t, ref, py.y, py.u, scn.plant.ts)
+    band, faults, h = sil._float_band(scn, comp, 0, t, ref, edges, kw, mp, 2)
+    iae = [np.sum(np.abs(ref - py.y)) * scn.plant.ts]
+    for j in range(2):
+        d = np.random.default_rng(j).uniform(-h, h, len(ref))
+        r = simulate(scn.plant, scn.lead, comp, ref, edges=edges, seed=0, extra_noise=d)
+        iae.append(np.sum(np.abs(ref - r.y)) * scn.plant.ts)
+    assert band["iae"] == pytest.approx([min(iae), max(iae)], rel=1e-12)
+    assert faults == [0, 0]
+    assert sil._in_band(1.0, [1.0, 1.0]) and sil._in_band(1.049, [1.0, 1.0])
+    assert not sil._in_band(1.051, [1.0, 1.0]) and not sil._in_band(0.949, [1.0, 1.0])
+    assert sil._in_band(2.09, [1.5, 2.0]) and not sil._in_band(2.11, [1.5, 2.0])
+
+
+@needs_cc
+@pytest.mark.parametrize("name", ["nn-tracking-sigma", "nn-zone", "lead-integral"])
+def test_sil_sensor_and_valve_bit_identical(tmp_path, name):
+    """The SIL loop has the kernel's sensor and valve: white noise (the seed's noise
+    generator), quantisation, a dropout, a spike and valve hysteresis, with the zone
+    shifted; double stays bit-identical in u, y and the diagnostics, for seed 3, and the
+    sensor really acts (the same export with an ideal sensor gives another u)."""
+    from nnbc.studies.scenario import build
+
+    scn5 = build({"name": "sensor", "conditions": {"rig": {
+        "noise_std": 0.002, "quantization": 0.001, "dropout_start": 0.6, "dropout_ms": 20.0,
+        "spike_time": 0.9, "spike_amplitude": 0.3, "hysteresis": 0.03, "offset": 0.05}},
+        "experiments": {"pulse": {"kind": "pulse", "duration": 1.5, "pos_start": 0.2,
+                                  "pos_end": 0.8, "neg_start": 1.0, "neg_end": 1.4}}})
+    d = _export(scn5, tmp_path, name, seed=3)
+    ctrl = sil.CController(sil.build_shared(d, d / "b", "gcc"), "double")
+    (label, t, ref, edges, kw), = sil.cases(scn5, long_seconds=0)[0]
+    assert kw["noise_std"] == 0.002 and kw["quant"] == 0.001 and kw["hysteresis"] == 0.03
+    assert np.count_nonzero(kw["hold"]) == 200 and np.count_nonzero(kw["extra_noise"]) == 1
+    rec = sil.compare_case(ctrl, scn5, name, 3, label, t, ref, edges, "double", inputs=kw)
+    assert rec["bit_identical_u"] and rec["bit_identical_y"] \
+        and rec["bit_identical_diag"] and rec["c_fault"] == 0, rec
+    ideal = sil.compare_case(ctrl, scn5, name, 3, label, t, ref, edges, "double")
+    assert ideal["bit_identical_u"] and ideal["max_abs_du"] == 0.0  # both ideal
+    a, b = (np.broadcast_to(np.asarray(e, dtype=float), ref.shape) for e in edges)
+    y, u, *_ = sil.run_loop(ctrl, scn5.plant, ref, a, b)
+    py = simulate(scn5.plant, scn5.lead, scn5.compensators[name], ref, edges=edges, seed=3,
+                  **kw)
+    assert not np.array_equal(u, py.u)  # the ideal-sensor run is another run
 
 
 @needs_cc

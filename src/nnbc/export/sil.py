@@ -27,6 +27,9 @@ import numpy as np
 
 from nnbc.kernels.loop import ACC_SIZE
 from nnbc.kernels.plant import input_nl, lin_step, output_nl
+from nnbc.kernels.sensor import hysteresis_play, measure
+from nnbc.sim.driver import draw_noise
+from nnbc.sim.loop import rngs
 from nnbc.sim.metrics import compute_metrics
 from nnbc.sim.signals import make_reference, time_grid
 from nnbc.sim.simulate import simulate
@@ -38,6 +41,9 @@ HOST_FLAGS = WARN_FLAGS + ["-O2", "-ffp-contract=off", "-fno-fast-math"]
 #: Metrics compared between the float export and the Python kernel, and the bound.
 FLOAT_METRICS = ("iae", "rms_error", "max_abs_error", "rms_command", "sse_mean")
 FLOAT_REL_BOUND = 0.05
+#: Runs of the double kernel under a binary32-sized measurement disturbance that give
+#: the float criterion's reference band (docs/embedded.md, "Float").
+FLOAT_BAND_DRAWS = 4
 
 
 class VerifyError(ValueError):
@@ -125,11 +131,19 @@ class CController:
         return float(fn(self.ptr))
 
 
-def run_loop(ctrl: CController, plant, ref, a, b):
-    """Close the loop of ``ctrl`` with ``plant`` (:mod:`nnbc.kernels.plant` stages, sample
-    by sample, in the order of :func:`nnbc.kernels.loop.closed_loop`): returns the logs
-    ``y, u, d0, d1`` (float64) and ``(fault, k_stop)``; a fault or a non-finite position
-    stops the run as in the kernel.  The sensor is ideal (``y_m = y``)."""
+def run_loop(ctrl: CController, plant, ref, a, b, noise=None, hold=None,
+             quant: float = 0.0, hysteresis: float = 0.0):
+    """Close the loop of ``ctrl`` with ``plant`` (:mod:`nnbc.kernels.plant` and
+    :mod:`nnbc.kernels.sensor` stages, sample by sample, in the order of
+    :func:`nnbc.kernels.loop.closed_loop`): returns the logs ``y, u, d0, d1`` (float64)
+    and ``(fault, k_stop)``; a fault or a non-finite position stops the run as in the
+    kernel.
+
+    The sensor and the valve are the kernel's: the measurement ``y + noise[k]``
+    (quantised to ``quant``, held where ``hold`` is set: :func:`~nnbc.kernels.sensor.measure`)
+    goes to the C step, and its command passes the valve hysteresis of width
+    ``hysteresis`` (:func:`~nnbc.kernels.sensor.hysteresis_play`) before the dead zone.
+    Defaults: an ideal sensor and no hysteresis."""
     pk = plant.pack()
     z = plant.initial_state()
     n = len(ref)
@@ -137,19 +151,29 @@ def run_loop(ctrl: CController, plant, ref, a, b):
     d0, d1 = np.empty(n), np.empty(n)
     ok_kind, ik, ip, num, den = pk.out_kind, pk.in_kind, pk.in_par, pk.num, pk.den
     ok_par = pk.out_par
+    noise = np.zeros(n) if noise is None else np.asarray(noise, dtype=float)
+    hold = np.zeros(n, dtype=bool) if hold is None else np.asarray(hold, dtype=bool)
+    quant, hysteresis = float(quant), float(hysteresis)
     ctrl.init()
     step, diag, fault = ctrl.step, ctrl.diag, ctrl.fault
     refl = ref.tolist()
     al, bl = np.asarray(a, dtype=float).tolist(), np.asarray(b, dtype=float).tolist()
+    nl, hl = noise.tolist(), hold.tolist()
+    last = play = math.nan
     for k in range(n):
         y = output_nl(ok_kind, ok_par, z[0])          # loop step 1
         if not math.isfinite(y):
             return y_log, u_log, d0, d1, 2, k
-        u = step(refl[k], y)                           # loop steps 2-4, in C
+        ym = measure(y, nl[k], quant, hl[k], last)     # loop step 2
+        last = ym
+        u = step(refl[k], ym)                          # loop steps 2-4, in C
         f = fault()
         if f:
             return y_log, u_log, d0, d1, f, k
-        w = input_nl(ik, ip, u, al[k], bl[k])          # loop step 5
+        uh = u                                         # loop step 5
+        if hysteresis > 0.0:
+            uh = play = hysteresis_play(u, play, hysteresis)
+        w = input_nl(ik, ip, uh, al[k], bl[k])
         lin_step(num, den, z, w)
         y_log[k] = y
         u_log[k] = u
@@ -170,24 +194,90 @@ def _bits_equal(x, y) -> bool:
     return bool(np.array_equal(np.asarray(x).view(np.uint64), np.asarray(y).view(np.uint64)))
 
 
+def float_resolution(ref) -> float:
+    """Half a binary32 ulp at the largest ``|ref|``: the largest rounding error a
+    binary32 controller makes on a measured position in the reference's range."""
+    top = float(np.max(np.abs(ref))) if len(ref) else 1.0
+    return float(np.spacing(np.float32(top if top > 0 else 1.0))) / 2
+
+
+def _run_inputs(inputs) -> dict:
+    """A case's sensor and valve inputs (keys of :func:`nnbc.sim.simulate.simulate`)."""
+    kw = {"noise_std": 0.0, "extra_noise": None, "hold": None, "quant": 0.0,
+          "hysteresis": 0.0}
+    kw.update({k: v for k, v in (inputs or {}).items() if k in kw})
+    return kw
+
+
+def _float_band(scn, comp, seed, t, ref, edges, kw, mp, draws):
+    """The double kernel's metrics with the measured position disturbed by binary32's
+    rounding: ``draws`` runs with a further uniform disturbance of +-
+    :func:`float_resolution` (generators ``default_rng(j)``), plus the undisturbed run
+    ``mp``.  Returns ``{metric: [lo, hi]}`` (None where no run has the metric) and the
+    faults of the disturbed runs."""
+    h = float_resolution(ref)
+    vals = {k: [mp[k]] for k in FLOAT_METRICS}
+    faults = []
+    for j in range(draws):
+        d = np.random.default_rng(j).uniform(-h, h, len(ref))
+        extra = d if kw["extra_noise"] is None else kw["extra_noise"] + d
+        r = simulate(scn.plant, scn.lead, comp, ref, edges=edges, seed=seed,
+                     u_limits=scn.u_limits, **{**kw, "extra_noise": extra})
+        faults.append(int(r.fault))
+        if r.fault:
+            continue
+        m = _metrics(t, ref, r.y, r.u, scn.plant.ts)
+        for k in FLOAT_METRICS:
+            vals[k].append(m[k])
+    band = {}
+    for k, v in vals.items():
+        v = [x for x in v if x is not None and math.isfinite(x)]
+        band[k] = [min(v), max(v)] if v else None
+    return band, faults, h
+
+
+def _in_band(x, band) -> bool:
+    """``x`` within ``band = [lo, hi]`` widened by :data:`FLOAT_REL_BOUND` of its larger
+    magnitude on each side (a band of one value: within 5 % of it)."""
+    lo, hi = band
+    tol = FLOAT_REL_BOUND * max(abs(lo), abs(hi))
+    return lo - tol <= x <= hi + tol
+
+
 def compare_case(ctrl, scn, comp_name: str, seed: int, label: str, t, ref, edges,
-                 real: str) -> dict:
-    """One experiment: the Python kernel's run and the SIL run, compared."""
+                 real: str, inputs: dict | None = None,
+                 band_draws: int = FLOAT_BAND_DRAWS) -> dict:
+    """One experiment: the Python kernel's run and the SIL run, compared.
+
+    ``inputs``: the case's sensor and valve inputs (``noise_std``, ``extra_noise``,
+    ``hold``, ``quant``, ``hysteresis``; default an ideal sensor), applied to both runs;
+    the noise is drawn from the seed's noise generator as in :func:`nnbc.sim.simulate`.
+    For ``real == "float"`` the metrics are also compared with the double kernel's band
+    under a binary32-sized measurement disturbance (``band_draws`` runs, docs/embedded.md)."""
     plant, lead = scn.plant, scn.lead
     comp = scn.compensators[comp_name]
+    kw = _run_inputs(inputs)
     t0 = time.perf_counter()
-    py = simulate(plant, lead, comp, ref, edges=edges, seed=seed, u_limits=scn.u_limits)
+    py = simulate(plant, lead, comp, ref, edges=edges, seed=seed, u_limits=scn.u_limits,
+                  **kw)
     t_py = time.perf_counter() - t0
     a = np.broadcast_to(np.asarray(edges[0], dtype=float), ref.shape)
     b = np.broadcast_to(np.asarray(edges[1], dtype=float), ref.shape)
+    noise = draw_noise(rngs(seed)[1], len(ref), kw["noise_std"], kw["extra_noise"])
     t0 = time.perf_counter()
-    y, u, d0, d1, fault, k = run_loop(ctrl, plant, ref, a, b)
+    y, u, d0, d1, fault, k = run_loop(ctrl, plant, ref, a, b, noise, kw["hold"],
+                                      kw["quant"], kw["hysteresis"])
     t_c = time.perf_counter() - t0
     m = min(k, len(py.u))
     du = np.abs(u[:m] - py.u[:m])
     diff = np.flatnonzero(u[:m].view(np.uint64) != py.u[:m].view(np.uint64))
     rec = {
         "experiment": label, "samples": int(len(ref)), "seed": int(seed),
+        "sensor": {"noise_std": kw["noise_std"], "quant": kw["quant"],
+                   "hysteresis": kw["hysteresis"],
+                   "held_samples": int(np.count_nonzero(kw["hold"]))
+                   if kw["hold"] is not None else 0,
+                   "extra_noise": kw["extra_noise"] is not None},
         "python_fault": int(py.fault), "c_fault": int(fault), "c_samples": int(k),
         "max_abs_du": float(du.max()) if m else 0.0,
         "max_abs_dy": float(np.max(np.abs(y[:m] - py.y[:m]))) if m else 0.0,
@@ -214,18 +304,27 @@ def compare_case(ctrl, scn, comp_name: str, seed: int, label: str, t, ref, edges
     if real == "double":
         rec["pass"] = rec["bit_identical_u"] and rec["bit_identical_y"] \
             and rec["bit_identical_diag"] and fault == py.fault
-    else:
-        rel = rec.get("metrics_rel_diff")
-        both_none = {k for k in FLOAT_METRICS if rel is not None and rel[k] is None
-                     and rec["metrics_c"][k] is None and rec["metrics_python"][k] is None}
-        if py.fault:  # the law diverges in double too: the float run must also stop
-            rec["pass"] = bool(fault != 0)
-            rec["note"] = (f"the Python kernel stops at sample {len(py.u)} (fault "
-                           f"{py.fault}), the float C run at {k} (fault {fault})")
-        else:
-            rec["pass"] = bool(fault == 0 and rel is not None and all(
-                v is not None and v <= FLOAT_REL_BOUND
-                for k, v in rel.items() if k not in both_none))
+        return rec
+    if py.fault:  # the law diverges in double too: the float run must also stop
+        rec["pass"] = rec["pass_strict"] = bool(fault != 0)
+        rec["note"] = (f"the Python kernel stops at sample {len(py.u)} (fault "
+                       f"{py.fault}), the float C run at {k} (fault {fault})")
+        return rec
+    rel = rec.get("metrics_rel_diff")
+    if rel is None:  # the float run faulted where the double kernel does not
+        rec["pass"] = rec["pass_strict"] = False
+        return rec
+    mc, mp = rec["metrics_c"], rec["metrics_python"]
+    keys = [k for k in FLOAT_METRICS if not (mc[k] is None and mp[k] is None)]
+    rec["pass_strict"] = bool(all(rel[k] is not None and rel[k] <= FLOAT_REL_BOUND
+                                  for k in keys))
+    band, faults, h = _float_band(scn, comp, seed, t, ref, edges, kw, mp, band_draws)
+    rec["band"] = {"resolution": h, "draws": int(band_draws), "faults": faults,
+                   "metrics": band}
+    rec["metrics_in_band"] = {k: bool(mc[k] is not None and band[k] is not None
+                                      and math.isfinite(mc[k]) and _in_band(mc[k], band[k]))
+                              for k in keys}
+    rec["pass"] = bool(all(rec["metrics_in_band"].values()))
     return rec
 
 
@@ -250,10 +349,11 @@ def read_info(export_dir) -> dict:
 
 
 def cases(scn, long_seconds: float = 60.0, conditions=None):
-    """``(label, t, ref, edges)``: every condition x experiment of the scenario whose
-    inputs differ from the nominal plant only in the dead-zone edges (the SIL sensor is
-    ideal), then a ``long_seconds`` repeated pulse train (period 8 s) at the first
-    condition."""
+    """``(label, t, ref, edges, inputs)``: every condition x experiment of the scenario
+    (``inputs``: its sensor and valve inputs, see :func:`compare_case`), then a
+    ``long_seconds`` repeated pulse train (period 8 s) at the first condition.  A
+    condition with command limits of its own is skipped: the export bakes the
+    scenario's."""
     out, skipped = [], []
     names = list(scn.conditions) if conditions is None else list(conditions)
     for cname in names:
@@ -261,21 +361,21 @@ def cases(scn, long_seconds: float = 60.0, conditions=None):
         for ename, exp in scn.experiments.items():
             t, ref = exp.reference(scn.plant.ts)
             kw, _ = cond.inputs(scn.plant, t, scn.noise_std, scn.u_limits)
-            other = {k: v for k, v in kw.items() if k not in ("edges", "u_limits")
-                     and v is not None and not (np.isscalar(v) and v == 0)}
             if kw.get("u_limits") != scn.u_limits:
-                other["u_limits"] = kw.get("u_limits")
-            if other or scn.noise_std > 0:
-                skipped.append(f"{cname}/{ename}: sensor or actuator model "
-                               f"({', '.join(other) or 'noise'}) not in the SIL loop")
+                skipped.append(f"{cname}/{ename}: command limits {kw.get('u_limits')} "
+                               f"differ from the export's {scn.u_limits}")
                 continue
-            out.append((f"{cname}/{ename}", t, ref, kw.get("edges") or cond.edges(scn.plant, t)))
+            out.append((f"{cname}/{ename}", t, ref,
+                        kw.get("edges") or cond.edges(scn.plant, t), _run_inputs(kw)))
     if long_seconds > 0:
         cname = names[0]
         t = time_grid(long_seconds, scn.plant.ts)
         ref = make_reference(t, "pulse", {"amplitude": 1.0, "period": 8.0})
-        out.append((f"{cname}/pulse-train-{long_seconds:g}s", t, ref,
-                    scn.conditions[cname].edges(scn.plant, t)))
+        kw, _ = scn.conditions[cname].inputs(scn.plant, t, scn.noise_std, scn.u_limits)
+        if kw.get("u_limits") == scn.u_limits:
+            out.append((f"{cname}/pulse-train-{long_seconds:g}s", t, ref,
+                        kw.get("edges") or scn.conditions[cname].edges(scn.plant, t),
+                        _run_inputs(kw)))
     return out, skipped
 
 
@@ -288,8 +388,10 @@ def verify(export_dir, scenario, report=None, cc: str | None = None,
 
     Returns the report as a dict; ``report["pass"]`` says whether every experiment
     met the target (double: bit-identical ``u``, ``y`` and diagnostics in every logged
-    sample; float: no fault and the metrics in :data:`FLOAT_METRICS` within
-    :data:`FLOAT_REL_BOUND` of the Python kernel's)."""
+    sample; float: no fault where the kernel has none, and each metric of
+    :data:`FLOAT_METRICS` within :data:`FLOAT_REL_BOUND` of the band the double kernel
+    spans under a binary32-sized measurement disturbance; ``report["pass_strict"]``:
+    within :data:`FLOAT_REL_BOUND` of the undisturbed double run)."""
     d = Path(export_dir)
     info = read_info(d)
     info_path = d / "nnbc_export.json"
@@ -312,10 +414,11 @@ def verify(export_dir, scenario, report=None, cc: str | None = None,
         ctrl = CController(lib, real)
         todo, skipped = cases(scn, long_seconds, conditions)
         recs = []
-        for label, t, ref, edges in todo:
+        for label, t, ref, edges, kw in todo:
             if progress:
                 print(f"  {label} ...", flush=True)
-            recs.append(compare_case(ctrl, scn, comp, seed, label, t, ref, edges, real))
+            recs.append(compare_case(ctrl, scn, comp, seed, label, t, ref, edges, real,
+                                     inputs=kw))
         state_size = ctrl.size
     rep = {"export": str(d), "compensator": comp, "seed": seed, "real": real,
            "scenario": {k: (info.get("scenario") or {}).get(k) for k in ("name", "source")},
@@ -323,8 +426,14 @@ def verify(export_dir, scenario, report=None, cc: str | None = None,
            "flags": HOST_FLAGS, "state_size_bytes": state_size,
            "stale_files": stale, "skipped": skipped, "experiments": recs,
            "pass": bool(recs) and all(r["pass"] for r in recs)}
+    if real == "float":
+        rep["pass_strict"] = bool(recs) and all(r["pass_strict"] for r in recs)
     write_report(rep, report or d / "verification.md")
     return rep
+
+
+def _g(x) -> str:
+    return "n/a" if x is None else f"{x:.6g}"
 
 
 def write_report(rep: dict, path) -> None:
@@ -343,8 +452,13 @@ def write_report(rep: dict, path) -> None:
         lines.append("Target: `u`, `y` and the diagnostics bit-identical in every logged "
                      "sample.")
     else:
-        lines.append(f"Target (float): no fault; {', '.join(FLOAT_METRICS)} within "
-                     f"{FLOAT_REL_BOUND:.0%} of the double-precision Python kernel.")
+        lines.append(f"Target (float): no fault where the double kernel has none, and "
+                     f"{', '.join(FLOAT_METRICS)} each within {FLOAT_REL_BOUND:.0%} of the "
+                     "band the double-precision Python kernel spans when the measured "
+                     "position is disturbed by binary32's rounding (the undisturbed run "
+                     f"and {FLOAT_BAND_DRAWS} runs with a uniform disturbance of +- half "
+                     "a binary32 ulp; docs/embedded.md). 'strict' is the plain "
+                     f"{FLOAT_REL_BOUND:.0%} of the undisturbed run, reported alongside.")
     lines += ["", f"**Result: {'PASS' if rep['pass'] else 'FAIL'}**", ""]
     if rep["stale_files"]:
         lines += [f"Note: {', '.join(rep['stale_files'])} differ from what this nnbc "
@@ -370,6 +484,27 @@ def write_report(rep: dict, path) -> None:
             a, b = r["metrics_c"][k], r["metrics_python"][k]
             cells.append("n/a" if a is None or b is None else f"{a:.6g} / {b:.6g}")
         lines.append(f"| {r['experiment']} | " + " | ".join(cells) + " |")
+    if real == "float":
+        lines += ["", "Float: relative difference to the double kernel (strict) and the "
+                  "double kernel's band under a binary32-sized measurement disturbance "
+                  "(lo .. hi); 'in band' allows 5 % of the band's larger magnitude:", "",
+                  "| experiment | metric | C | double | rel. diff | band | in band |",
+                  "|---|---|---|---|---|---|---|"]
+        for r in rep["experiments"]:
+            if "band" not in r:
+                continue
+            for k, ok in r["metrics_in_band"].items():
+                bd = r["band"]["metrics"][k]
+                rel = r["metrics_rel_diff"][k]
+                lines.append(
+                    f"| {r['experiment']} | {k} | {_g(r['metrics_c'][k])} | "
+                    f"{_g(r['metrics_python'][k])} | "
+                    f"{'n/a' if rel is None else f'{100 * rel:.2f} %'} | "
+                    f"{'n/a' if bd is None else f'{bd[0]:.6g} .. {bd[1]:.6g}'} | "
+                    f"{'yes' if ok else 'NO'} |")
+        strict = all(r.get("pass_strict", False) for r in rep["experiments"])
+        lines += ["", f"Strict {FLOAT_REL_BOUND:.0%} of the undisturbed double run on "
+                  f"every metric: {'yes' if strict else 'no'}."]
     notes = [f"- {r['experiment']}: {r['note']}" for r in rep["experiments"] if "note" in r]
     if notes:
         lines += ["", "Notes:", ""] + notes

@@ -38,11 +38,11 @@ class RunSet:
             raise ValueError("simulate: one meta per seed")
 
 
-def draw_noise(loop: Loop, m: int, noise_std: float, extra=None) -> np.ndarray:
+def draw_noise(rng: np.random.Generator, m: int, noise_std: float, extra=None) -> np.ndarray:
     """The next ``m`` samples of a run's measurement disturbance: white noise from the
-    loop's noise generator (none if ``noise_std`` is 0; drawn in order, so chunked draws
-    equal one draw) plus ``extra``."""
-    noise = (loop.rng_noise.standard_normal(m) * noise_std) if noise_std > 0 else np.zeros(m)
+    run's noise generator ``rng`` (:attr:`Loop.rng_noise`; none if ``noise_std`` is 0;
+    drawn in order, so chunked draws equal one draw) plus ``extra``."""
+    noise = (rng.standard_normal(m) * noise_std) if noise_std > 0 else np.zeros(m)
     if extra is not None:
         noise = noise + extra
     return noise
@@ -98,8 +98,8 @@ def run_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0
         lp = loops[i]
         for k0, k1 in bounds:
             ref, a, b, extra, hold = sets[si].inputs.chunk(k0, k1)
-            alive = lp.advance(k0, ref, a, b, draw_noise(lp, k1 - k0, noise_std, extra), hold,
-                               quant, hysteresis)
+            noise = draw_noise(lp.rng_noise, k1 - k0, noise_std, extra)
+            alive = lp.advance(k0, ref, a, b, noise, hold, quant, hysteresis)
             if on_chunk is not None:
                 on_chunk(lp.k_done, lp.cs)
             if not alive:
@@ -116,7 +116,8 @@ def run_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0
                          for q in range(3))
             if noise_std > 0 or any(c[3] is not None for c in chunks):
                 noise = np.ascontiguousarray(np.stack(
-                    [draw_noise(lp, k1 - k0, noise_std, chunks[col_of[runs[i][0]]][3])
+                    [draw_noise(lp.rng_noise, k1 - k0, noise_std,
+                                chunks[col_of[runs[i][0]]][3])
                      for i, lp in zip(g, group, strict=True)], axis=1))
             else:
                 noise = np.empty((0, len(group)))
