@@ -9,8 +9,10 @@ simulated step of the compiled kernel (median of repeats of an 8 s run, logging 
 (NUMBA_DISABLE_JIT=1, short run, in a subprocess) and, for the classical loop, to
 python-control's interconnect + input_output_response (short run).  Then: sweep
 throughput in runs per second at 1 and 2 worker processes, cold and warm wall time of
-``nnbc reproduce``, and the peak memory of a one-hour (36e6-step) run.  Everything is
-measured in this one run, side by side: quote ratios, the machine is shared.
+``nnbc reproduce``, the peak memory of a one-hour (36e6-step) run, and (part ``c``,
+needs a C compiler) the exported C controller step's ns next to the numba loop's
+(:mod:`bench_c`).  Everything is measured in this one run, side by side: quote ratios,
+the machine is shared.
 """
 
 from __future__ import annotations
@@ -183,7 +185,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer repeats, smaller sweep, "
                     "a 6-minute instead of a 1-hour long run")
     ap.add_argument("--skip", default="", help="comma list of parts to skip: "
-                    "loops,sweep,reproduce,memory")
+                    "loops,sweep,reproduce,memory,c")
     ap.add_argument("--out", default=str(HERE / "results.json"))
     args = ap.parse_args(argv)
     skip = set(filter(None, args.skip.split(",")))
@@ -200,6 +202,16 @@ def main(argv=None) -> int:
     if "memory" not in skip:
         steps = 3_600_000 if args.quick else 36_000_000
         res["long_run"] = bench_memory(["lead-integral", "nn-tracking"], steps)
+    if "c" not in skip:
+        import shutil
+
+        import bench_c
+
+        if shutil.which(os.environ.get("CC") or "cc"):
+            res["c_step"] = bench_c.measure(steps=200_000 if args.quick else 2_000_000,
+                                            repeats=3 if args.quick else 5)
+        else:
+            print("part c skipped: no C compiler (apt-get install gcc)")
     res["self_peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print_table(res)
     _loops.write_json(Path(args.out), res)
@@ -233,6 +245,11 @@ def print_table(res):
     if "reproduce" in res:
         r = res["reproduce"]
         print(f"nnbc reproduce: cold {r['cold_seconds']:.1f} s, warm {r['warm_seconds']:.1f} s")
+    if "c_step" in res:
+        print("\nexported C controller step (host) next to the numba closed loop:")
+        import bench_c
+
+        bench_c.print_rows(res["c_step"])
     if "long_run" in res:
         for name, m in res["long_run"].items():
             print(f"long run {name}: {m['steps']:,} steps in {m['seconds']:.1f} s, peak RSS "

@@ -35,21 +35,17 @@ NAMES = ("constant-bias", "lead-integral-gated", "adaptive-inverse", "nn-trackin
          "nn-zone")
 
 
-def main(argv=None) -> int:
+def measure(names=None, steps: int = 2_000_000, repeats: int = 5) -> dict:
+    """Per compensator: the C step's ns (``-O2`` and ``-O3 -march=native``, same bits
+    checked) and the numba closed loop's ns per step, measured one after the other."""
     from nnbc.export import pil, sil
     from nnbc.export.c import generate, write_export
     from nnbc.studies.scenario import default
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=2_000_000)
-    ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--compensator", action="append", default=None)
-    ap.add_argument("--out", default=str(HERE / "bench_c.json"))
-    args = ap.parse_args(argv)
     scn = default()
     rows = {}
     with tempfile.TemporaryDirectory(prefix="nnbc-benchc-") as tmp:
-        for name in args.compensator or NAMES:
+        for name in names or NAMES:
             d = Path(tmp) / name
             write_export(generate(scn, name, "double", 0), d / "export")
             n = 5000
@@ -63,25 +59,40 @@ def main(argv=None) -> int:
             pil.build_host(bd, extra=("-O3", "-march=native"), name="replay_native")
             same = pil.run_host(bd) == pil.run_host(bd, "replay_native")
             c_ns, c3_ns = [], []
-            for _ in range(args.repeats):
-                c_ns.append(pil.bench_host(bd, args.steps))
-                c3_ns.append(pil.bench_host(bd, args.steps, "replay_native"))
+            for _ in range(repeats):
+                c_ns.append(pil.bench_host(bd, steps))
+                c3_ns.append(pil.bench_host(bd, steps, "replay_native"))
             k_ns = [v * 1e9 for v in _loops.time_kernel(scn, scn.compensators[name],
-                                                          200_000, args.repeats)]
+                                                          200_000, repeats)]
             rows[name] = {"c_step_ns": statistics.median(c_ns), "c_step_ns_min": min(c_ns),
                           "c_native_step_ns": statistics.median(c3_ns),
                           "c_native_same_bits": same,
                           "numba_loop_ns": statistics.median(k_ns),
-                          "numba_loop_ns_min": min(k_ns), "repeats": args.repeats,
-                          "c_steps": args.steps, "numba_steps": 200_000}
-    from nnbc.io import atomic_write_text
+                          "numba_loop_ns_min": min(k_ns), "repeats": repeats,
+                          "c_steps": steps, "numba_steps": 200_000}
+    return rows
 
-    atomic_write_text(args.out, json.dumps(rows, indent=2) + "\n")
+
+def print_rows(rows: dict) -> None:
     print(f"{'compensator':22s} {'C -O2 ns':>9s} {'C -O3 native ns':>16s} {'same bits':>9s} "
           f"{'numba loop ns/step':>19s}")
     for name, r in rows.items():
         print(f"{name:22s} {r['c_step_ns']:9.1f} {r['c_native_step_ns']:16.1f} "
               f"{str(r['c_native_same_bits']):>9s} {r['numba_loop_ns']:19.1f}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=2_000_000)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--compensator", action="append", default=None)
+    ap.add_argument("--out", default=str(HERE / "bench_c.json"))
+    args = ap.parse_args(argv)
+    rows = measure(args.compensator, args.steps, args.repeats)
+    from nnbc.io import atomic_write_text
+
+    atomic_write_text(args.out, json.dumps(rows, indent=2) + "\n")
+    print_rows(rows)
     print(f"written {args.out}")
     return 0
 

@@ -371,6 +371,21 @@ def test_float_band_is_the_kernel_under_binary32_rounding(scn):
     assert sil._in_band(2.09, [1.5, 2.0]) and not sil._in_band(2.11, [1.5, 2.0])
 
 
+def test_verify_refuses_a_scenario_with_nothing_to_verify(tmp_path):
+    """Every condition with command limits of its own: nothing the export can be
+    compared on; one error naming the export's info file, and no report written."""
+    from nnbc.studies.scenario import build
+
+    scn6 = build({"name": "sat", "conditions": {"tight": {"u_min": 0.45, "u_max": 0.95}}})
+    d = _export(scn6, tmp_path, "constant-bias")
+    before = sorted(p.name for p in d.iterdir())
+    with pytest.raises(sil.VerifyError, match=r"nnbc_export.json: scenario: no case"):
+        sil.verify(d, scn6, long_seconds=1.0)
+    assert sorted(p.name for p in d.iterdir()) == before
+    cases, skipped = sil.cases(scn6, long_seconds=1.0)
+    assert cases == [] and len(skipped) == len(scn6.experiments)
+
+
 @needs_cc
 @pytest.mark.parametrize("name", ["nn-tracking-sigma", "nn-zone", "lead-integral"])
 def test_sil_sensor_and_valve_bit_identical(tmp_path, name):

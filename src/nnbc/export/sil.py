@@ -409,10 +409,15 @@ def verify(export_dir, scenario, report=None, cc: str | None = None,
     fresh = generate(scn, comp, real, seed)
     stale = [f for f in ("nnbc_ctrl.c", "nnbc_ctrl.h")
              if (d / f).read_text(encoding="utf-8") != fresh[f]]
+    todo, skipped = cases(scn, long_seconds, conditions)
+    if not todo:
+        raise VerifyError(
+            f"{info_path}: scenario: no case to verify, every condition sets command "
+            "limits of its own (u_min/u_max) and the export bakes the scenario's; put "
+            "the limits in [plant] u_min/u_max of a scenario and export from it")
     with tempfile.TemporaryDirectory(prefix="nnbc-sil-") as tmp:
         lib = build_shared(d, tmp, cc)
         ctrl = CController(lib, real)
-        todo, skipped = cases(scn, long_seconds, conditions)
         recs = []
         for label, t, ref, edges, kw in todo:
             if progress:
