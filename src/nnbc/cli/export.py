@@ -65,7 +65,9 @@ def cmd_verify_c(args) -> int:
               f"bit-identical u: {'yes' if r['bit_identical_u'] else 'no'}  "
               f"{'pass' if r['pass'] else 'FAIL'}")
     report = Path(args.report) if args.report else Path(args.dir) / "verification.md"
-    print(f"{'PASS' if rep['pass'] else 'FAIL'} ({rep['real']}); report: {report}")
+    strict = ("" if "pass_strict" not in rep else
+              f"; plain 5 % of the double run: {'yes' if rep['pass_strict'] else 'no'}")
+    print(f"{'PASS' if rep['pass'] else 'FAIL'} ({rep['real']}{strict}); report: {report}")
     return 0 if rep["pass"] else 1
 
 

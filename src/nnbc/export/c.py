@@ -1083,6 +1083,9 @@ def _readme(pk, real, est, diag_names, scn, extra, libm, flops, state_note) -> s
     lo, hi = pk.u_limits
     lim = ("none (the scenario sets no plant.u_min/u_max)"
            if not (math.isfinite(lo) or math.isfinite(hi)) else f"[{lo:g}, {hi:g}]")
+    float_note = ("With `float`, `nnbc verify-c` compares the metrics with the band the "
+                  "double kernel spans\nwhen the measured position carries binary32's "
+                  "rounding (docs/embedded.md, \"Targets\").\n" if real == "float" else "")
     nn = ""
     if extra:
         nn = (f"\nNN: law {extra['law']}, n1 = {extra['n1']}, n2 = {extra['n2']}, tanh: "
@@ -1143,7 +1146,7 @@ so its execution time is bounded; it is reentrant for distinct states.
 libm functions it calls: {', '.join(libm) if libm else 'none'}.
 Build without floating-point contraction and fast-math (`-ffp-contract=off`): with
 `double`, the step is then bit-identical to nnbc's compiled kernel (`nnbc verify-c`).
-{nn}
+{float_note}{nn}
 ## What the numbers are
 
 Every constant in `nnbc_ctrl.c` is the compensator's `pack()` output for the scenario's
