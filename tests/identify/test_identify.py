@@ -379,24 +379,36 @@ def _bad_input(tmp_path, case):
         extra = ["--split", "5000"]
     elif case == "out-is-file":
         (tmp_path / "out").write_text("x")
+    elif case == "out-is-foreign":
+        (tmp_path / "out").mkdir()
+        (tmp_path / "out" / "thesis.tex").write_text("mine")
     _write_csv(data, cols)
     patterns = {"missing": r"d\.csv: y: no such column", "length": "missing value",
                 "nan": r"d\.csv: y: non-finite value .* sample 11",
                 "constant": r"d\.csv: u: constant", "few": "too few samples",
                 "starts-0": "--starts", "same-column": "same column", "split": "--split",
-                "out-is-file": "--out: .*not a directory"}
+                "out-is-file": "--out: .*not a folder",
+                "out-is-foreign": "--out: .*not an nnbc output folder"}
     return data, extra, patterns[case]
+
+
+def _tree(path: Path):
+    """The bytes of a file, or of every file in a folder by relative name."""
+    if path.is_file():
+        return path.read_bytes()
+    return {p.relative_to(path).as_posix(): p.read_bytes()
+            for p in sorted(path.rglob("*")) if p.is_file()}
 
 
 @pytest.mark.parametrize("case", ["missing", "length", "nan", "constant", "few", "header-only",
                                   "fake-mat", "starts-0", "same-column", "split",
-                                  "out-is-file"])
+                                  "out-is-file", "out-is-foreign"])
 def test_cli_bad_input_one_line_exit_2_nothing_written(tmp_path, capsys, case):
     import re
 
     data, extra, pattern = _bad_input(tmp_path, case)
     out = tmp_path / "out"
-    before = out.read_bytes() if out.is_file() else None
+    before = _tree(out) if out.exists() else None
     argv = [str(data), "--input", "u", "--output", "y", "--ts", "0.01", "--input-nl", "none",
             "--orders", "2", "2", "1", "--out", str(out)]
     if "--output" in extra:
@@ -411,7 +423,7 @@ def test_cli_bad_input_one_line_exit_2_nothing_written(tmp_path, capsys, case):
     if before is None:
         assert not out.exists()
     else:
-        assert out.read_bytes() == before
+        assert _tree(out) == before
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out.")]
 
 
@@ -423,14 +435,25 @@ def test_cli_end_to_end_outputs(tmp_path, truth, capsys):
     np.savez(tmp_path / "bench.npz", cmd=u, pos=y)
     out = tmp_path / "out"
     (tmp_path / "out").mkdir()
+    # an earlier result (its manifest lists stale.txt) and a file put there by hand
     (out / "stale.txt").write_text("from an earlier run")
+    (out / "manifest.json").write_text('{"command": "nnbc identify", "files": '
+                                       '{"stale.txt": {}}}')
+    (out / "notes.txt").write_text("mine")
     rc = _cli([str(tmp_path / "bench.npz"), "--input", "cmd", "--output", "pos", "--ts", "1e-4",
                "--input-nl", "deadzone", "--orders", "2", "3", "3", "--output-nl", "poly2",
                "--integrator", "--starts", "2", "--split", "15000", "--units", "V", "mm",
                "--out", str(out)])
     assert rc == 0, capsys.readouterr().err
-    assert sorted(p.name for p in out.iterdir()) == ["fit.png", "identify.json", "model.toml",
-                                                      "simulated.csv", "summary.md"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "fit.png", "identify.json", "manifest.json", "model.toml", "notes.txt",
+        "simulated.csv", "summary.md"]
+    man = json.loads((out / "manifest.json").read_text())
+    assert sorted(man["files"]) == ["fit.png", "identify.json", "model.toml",
+                                    "simulated.csv", "summary.md"]
+    assert man["command"].startswith("nnbc identify")
+    assert (out / "notes.txt").read_text() == "mine"
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out.")]
     m = load_model(out / "model.toml")
     assert m.input_nl == "deadzone" and m.ts == 1e-4
     s = json.loads((out / "identify.json").read_text())

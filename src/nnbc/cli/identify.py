@@ -1,8 +1,9 @@
 """``nnbc identify``: Hammerstein-Wiener identification from test data.
 
 Bad input prints one line ``nnbc identify: <file or option>: <key>: <reason>`` on stderr
-and exits 2 with the output folder unchanged; the outputs are built in a temporary
-sibling folder and swapped in whole.
+and exits 2 with the output folder unchanged; the outputs are one output transaction
+(:class:`nnbc.io.OutputTransaction`: built in a temporary sibling folder with a
+``manifest.json``, swapped in whole, docs/outputs.md).
 """
 
 from __future__ import annotations
@@ -10,11 +11,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import shlex
-import shutil
 import sys
-import tempfile
 from pathlib import Path
 
 from nnbc.errors import InputError
@@ -39,7 +37,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     "minimising the simulation error (initial states and offsets "
                     "estimated); or --search the structure on the estimation data. Writes "
                     "model.toml (loadable by nnbc run), identify.json, summary.md, "
-                    "simulated.csv, fit.png.")
+                    "simulated.csv, fit.png and manifest.json.")
     p.add_argument("data", nargs="+", metavar="DATA",
                    help="estimation data file(s): .csv (with header), .mat or .npz; each "
                         "is a separate experiment with its own initial state")
@@ -137,41 +135,6 @@ def _summary_md(s: dict, cmd: str, ranking_md: str | None) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _check_out(out: Path) -> None:
-    if out.exists() and not out.is_dir():
-        raise InputError("exists and is not a directory", source="--out", key=str(out))
-
-
-def _write_folder(out: Path, files: dict) -> None:
-    """Write ``files`` into a temporary sibling of ``out`` and swap it in whole (the
-    previous folder stays intact until the new one is complete)."""
-    out = out.absolute()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
-    old = None
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o777 & ~umask)
-        for name, content in files.items():
-            p = tmp / name
-            if isinstance(content, bytes):
-                p.write_bytes(content)
-            else:
-                p.write_text(content, encoding="utf-8")
-        if out.exists():
-            old = out.parent / f".{out.name}.{os.getpid()}.old"
-            os.replace(out, old)
-        os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        if old is not None and old.exists() and not out.exists():
-            os.replace(old, out)
-        raise
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
-
-
 def _command_line(args) -> str:
     argv = sys.argv[1:]
     if "identify" in argv:
@@ -188,13 +151,14 @@ def run_cli(args) -> int:
     from nnbc.identify.results import simulated_csv
     from nnbc.identify.search import ranking_table, search
     from nnbc.identify.structures import Structure, parse_nl
+    from nnbc.io import OutputTransaction, atomic_write_bytes, atomic_write_text, check_out_dir
     from nnbc.model.plant import model_to_toml
     from nnbc.parallel import default_workers
     from nnbc.report.identify import figure_png, fit_figure
 
     out = Path(args.out)
     try:
-        _check_out(out)
+        check_out_dir(out)
         if not (math.isfinite(args.ts) and args.ts > 0):
             raise InputError(f"sample time must be positive, got {args.ts}", source="--ts")
         if args.workers is not None and args.workers < 1:
@@ -255,7 +219,12 @@ def run_cli(args) -> int:
                  "summary.md": _summary_md(s, cmd, ranking_md),
                  "simulated.csv": simulated_csv(res, args.input, args.output),
                  "fit.png": png}
-        _write_folder(out, files)
+        with OutputTransaction(out, cmd) as tx:
+            for fname, content in files.items():
+                if isinstance(content, bytes):
+                    atomic_write_bytes(tx.path / fname, content)
+                else:
+                    atomic_write_text(tx.path / fname, content)
     except (ValueError, OSError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"nnbc identify: {msg}", file=sys.stderr)
@@ -266,5 +235,6 @@ def run_cli(args) -> int:
     print(f"nnbc identify: {s['structure']}: fit {s['estimation_fit_percent']:.2f} % "
           f"(estimation)" + (f", {fv:.2f} % (validation), RMS {s['validation_rms']:.4g}"
                              if fv is not None else "")
-          + f"; wrote {out}/ (model.toml, identify.json, summary.md, simulated.csv, fit.png)")
+          + f"; wrote {out}/ (model.toml, identify.json, summary.md, simulated.csv, fit.png, "
+          "manifest.json)")
     return 0
