@@ -246,3 +246,103 @@ def test_sigint_to_the_process_group_during_the_write_phase(tmp_path, workers):
             "nnbc run: interrupted (the output folder is unchanged)"]
         assert _snapshot(out) == before
         assert _siblings(out) == []
+
+
+# ------------------------------------------- the other commands writing an output folder
+def _every_write_point(monkeypatch, capsys, command, first, second, out, min_writes):
+    """``first`` then ``second`` (argv of ``nnbc``, both writing ``out``): an interrupt at
+    each write point of ``second`` in turn (1st, 2nd, ... until a run passes them all)
+    leaves ``first``'s folder byte for byte, no temporary and one line; the run that is
+    not interrupted replaces it."""
+    assert main(first) == 0
+    before = _snapshot(out)
+    assert "manifest.json" in before
+    capsys.readouterr()
+    at = 0
+    while True:
+        at += 1
+        hook = Interrupt(at)
+        monkeypatch.setattr(io, "WRITE_HOOK", hook)
+        code = main(second)
+        monkeypatch.setattr(io, "WRITE_HOOK", None)
+        err = capsys.readouterr().err
+        if hook.n < at:  # every write point passed: the new result is in
+            assert code == 0, err
+            break
+        assert code == 130, (at, hook.events[-1])
+        assert err.strip().splitlines() == [
+            f"nnbc {command}: interrupted (the output folder is unchanged)"], err
+        assert _snapshot(out) == before, f"mixed result after interrupt at {hook.events[-1]}"
+        assert _siblings(out) == [], hook.events[-1]
+    events = hook.events
+    assert ("commit", out.name) in events and ("swap", out.name) in events
+    assert sum(e == "write" for e, _ in events) >= min_writes, events
+    assert at == len(events) + 1
+    after = _snapshot(out)
+    assert after != before and set(after) >= set(before) - {"manifest.json"}
+    assert _siblings(out) == []
+
+
+def _oe_csv(path, n=1500, seed=0):
+    import numpy as np
+    from scipy.signal import lfilter
+
+    rng = np.random.default_rng(seed)
+    u = np.repeat(rng.uniform(-1, 1, n // 20 + 1), 20)[:n]
+    y = lfilter([0.0, 0.2], [1.0, -1.5, 0.7], u) + 0.01 * rng.standard_normal(n)
+    path.write_text("u,y\n" + "".join(f"{a!r},{b!r}\n" for a, b in zip(u.tolist(), y.tolist(),
+                                                                       strict=True)))
+    return path
+
+
+def test_identify_interrupt_at_every_write_point(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "ident"
+    data = str(_oe_csv(tmp_path / "d.csv"))
+    base = ["identify", data, "--input", "u", "--output", "y", "--ts", "0.01", "--input-nl",
+            "none", "--output-nl", "none", "--orders", "2", "2", "1", "--quiet", "--out",
+            str(out)]
+    _every_write_point(monkeypatch, capsys, "identify", base + ["--starts", "1"],
+                       base + ["--starts", "2"], out, min_writes=6)
+    man = json.loads((out / "manifest.json").read_text())
+    assert sorted(man["files"]) == ["fit.png", "identify.json", "model.toml",
+                                    "simulated.csv", "summary.md"]
+
+
+@pytest.fixture(scope="module")
+def heldout_data():
+    """One quick run of the held-out suite (constant-bias, one seed: ~8 s)."""
+    from nnbc.studies.heldout import run_suite
+
+    return run_suite(seeds=1, workers=1, quick=True, quiet=True,
+                     compensators=["constant-bias"])
+
+
+def test_heldout_interrupt_at_every_write_point(tmp_path, monkeypatch, capsys, heldout_data):
+    """The suite's result is computed once; every ``nnbc heldout`` here writes it (the
+    tables, figures, report and manifest are what is tested)."""
+    import nnbc.studies.heldout as study
+
+    monkeypatch.setattr(study, "run_suite", lambda **kw: heldout_data)
+    out = tmp_path / "held"
+    base = ["heldout", "--quick", "--quiet", "--workers", "1", "--out", str(out)]
+    _every_write_point(monkeypatch, capsys, "heldout", base + ["--seeds", "1"],
+                       base + ["--seeds", "2"], out, min_writes=8)
+    man = json.loads((out / "manifest.json").read_text())
+    assert {"heldout.md", "targets.json", "errors.png"} <= set(man["files"])
+    assert man["command"].startswith("nnbc ")
+
+
+def test_heldout_refuses_a_foreign_folder_before_running(tmp_path, monkeypatch, capsys):
+    import nnbc.studies.heldout as study
+
+    def boom(**kw):
+        raise AssertionError("the suite ran")
+
+    monkeypatch.setattr(study, "run_suite", boom)
+    mine = tmp_path / "notes"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("precious")
+    assert main(["heldout", "--quiet", "--out", str(mine)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--out" in err and "not an nnbc output" in err
+    assert _snapshot(mine) == {"thesis.tex": b"precious"}

@@ -1,4 +1,5 @@
-"""``nnbc heldout``: the held-out evaluation suite (docs/heldout.md)."""
+"""``nnbc heldout``: the held-out evaluation suite (docs/heldout.md); its output folder is
+one :class:`nnbc.io.OutputTransaction` (docs/outputs.md)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,8 @@ from pathlib import Path
 
 
 def cmd_heldout(args) -> int:
+    from nnbc.cli.common import command_line
+    from nnbc.io import OutputTransaction, check_out_dir
     from nnbc.parallel import default_workers
     from nnbc.report.heldout import write_report
     from nnbc.studies.heldout import run_suite
@@ -19,17 +22,18 @@ def cmd_heldout(args) -> int:
              if args.compensators else None)
     if comps is not None and not comps:
         raise ValueError("--compensators: expected a comma-separated list of names")
-    out = Path(args.out)
+    out = check_out_dir(Path(args.out))  # a foreign folder is refused before the suite runs
     cmd = ("nnbc heldout" + (" --quick" if args.quick else "") + f" --seeds {args.seeds}"
            + (f" --compensators {','.join(comps)}" if comps else ""))
     data = run_suite(seeds=args.seeds, workers=workers, quick=args.quick, quiet=args.quiet,
                      compensators=comps)
-    res = write_report(out, data, command=cmd)
+    with OutputTransaction(out, command_line()) as tx:
+        res = write_report(tx.path, data, command=cmd)
     met = sum(bool(c["ok"]) for c in res["targets"])
     n = len(data["records"]) + len(data["flights"]) + len(data["paper"])
     print(f"{n} runs in {data['elapsed']:.1f} s; nn-zone meets {met} of "
           f"{len(res['targets'])} target checks; results in {out}/ (heldout.md, "
-          "figures, CSV/JSON tables)")
+          "figures, CSV/JSON tables, manifest.json)")
     return 0
 
 

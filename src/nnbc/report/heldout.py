@@ -1,12 +1,12 @@
 """Report of ``nnbc heldout`` (docs/heldout.md): tables, targets, figures, heldout.md.
 
-Outputs (atomic writes, the report last): ``heldout_runs.csv/.json`` (one record per run),
-``heldout_summary.csv`` (mean and std over seeds per family x zone x noise x
-compensator), ``flight.csv``, ``paper.csv``, ``targets.json``, ``errors.png``,
-``estimates.png``, ``traces.png``, ``identifiability.png`` and
-``identifiability_triangle.png`` (not with ``--quick``),
-``heldout.md``.
-"""
+Outputs (atomic writes, the report last; ``nnbc heldout`` writes them into the temporary
+folder of an :class:`nnbc.io.OutputTransaction`, which adds ``manifest.json``):
+``heldout_runs.csv/.json`` (one record per run), ``heldout_summary.csv`` (mean and std
+over seeds per family x zone x noise x compensator), ``flight.csv``, ``paper.csv``,
+``targets.json``, ``errors.png``, ``estimates.png``, ``traces.png``,
+``identifiability.png`` and ``identifiability_triangle.png`` (not with ``--quick``),
+``heldout.md``."""
 
 from __future__ import annotations
 
@@ -129,10 +129,22 @@ def targets(rows, flights, paper, names) -> list[dict]:
 
 
 # ------------------------------------------------------------------------- figures
+def _save(fig, path):
+    """Write ``fig`` (a pyplot figure) atomically and close it, also on an interrupt."""
+    import matplotlib.pyplot as plt
+
+    from nnbc.report.plots import savefig
+
+    try:
+        savefig(fig, path)
+    finally:
+        plt.close(fig)
+
+
 def _errors_figure(rows, names, path):
     import matplotlib.pyplot as plt
 
-    from nnbc.report.plots import color_of, savefig
+    from nnbc.report.plots import color_of
 
     fams = list(FAMILIES)
     fig, ax = plt.subplots(2, len(fams), figsize=(5 * len(fams), 7.5), squeeze=False)
@@ -155,7 +167,7 @@ def _errors_figure(rows, names, path):
     ax[0, 0].legend(fontsize=6, ncol=2)
     fig.suptitle("Held-out suite: mean over seeds (staircase: plateau error; others: IAE)")
     fig.tight_layout()
-    savefig(fig, path)
+    _save(fig, path)
 
 
 def _estimates_figure(recs, names, path):
@@ -163,7 +175,7 @@ def _estimates_figure(recs, names, path):
     ones after each 40 s staircase, every seed, with the error in % of the true width."""
     import matplotlib.pyplot as plt
 
-    from nnbc.report.plots import color_of, savefig
+    from nnbc.report.plots import color_of
 
     comps = [c for c in names if any(r["compensator"] == c and
                                      r["edge_upper_estimate"] is not None for r in recs)]
@@ -209,15 +221,16 @@ def _estimates_figure(recs, names, path):
         ae.set_ylim(-120, 120)
         a.set_ylabel("command")
         ae.set_ylabel("%")
-    ax[0, 0].legend(fontsize=7)
+    if ax[0, 0].get_legend_handles_labels()[0]:  # none without an estimating compensator
+        ax[0, 0].legend(fontsize=7)
     fig.tight_layout()
-    savefig(fig, path)
+    _save(fig, path)
 
 
 def _traces_figure(traces, names, path):
     import matplotlib.pyplot as plt
 
-    from nnbc.report.plots import color_of, savefig
+    from nnbc.report.plots import color_of
 
     show = [c for c in (CONSTANT, LEAD_INTEGRAL, "nn-tracking", "adaptive-inverse", NEW)
             if c in names]
@@ -237,7 +250,7 @@ def _traces_figure(traces, names, path):
     ax[0, 0].legend(fontsize=7, ncol=len(show))
     ax[-1, 0].set_xlabel("time [s]")
     fig.tight_layout()
-    savefig(fig, path)
+    _save(fig, path)
 
 
 def identifiability_figure(path, family: str = "staircase", seed: int = 0):
@@ -245,7 +258,6 @@ def identifiability_figure(path, family: str = "staircase", seed: int = 0):
     against the true edges, with the reference and position: which edge is learned when."""
     import matplotlib.pyplot as plt
 
-    from nnbc.report.plots import savefig
     from nnbc.studies.heldout import estimate_traces
 
     tr = estimate_traces(family, seed)
@@ -273,7 +285,7 @@ def identifiability_figure(path, family: str = "staircase", seed: int = 0):
     fig.suptitle(f"nn-zone on the held-out {family} (reference seed 1000 + {seed}, "
                  "noise 0): which edge is learned when")
     fig.tight_layout()
-    savefig(fig, path)
+    _save(fig, path)
 
 
 # ------------------------------------------------------------------------- markdown
