@@ -346,3 +346,85 @@ def test_heldout_refuses_a_foreign_folder_before_running(tmp_path, monkeypatch, 
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "--out" in err and "not an nnbc output" in err
     assert _snapshot(mine) == {"thesis.tex": b"precious"}
+
+
+def test_export_c_interrupt_at_every_write_point(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "exp"
+    base = ["export-c", "paper", "--out", str(out)]
+    _every_write_point(monkeypatch, capsys, "export-c", base + ["--compensator", "constant-bias"],
+                       base + ["--compensator", "lead-integral"], out, min_writes=5)
+    man = json.loads((out / "manifest.json").read_text())
+    assert sorted(man["files"]) == ["README.md", "nnbc_ctrl.c", "nnbc_ctrl.h",
+                                    "nnbc_export.json"]
+
+
+def test_export_c_bad_input_and_foreign_folder_leave_the_folder(tmp_path, capsys):
+    out = tmp_path / "exp"
+    assert main(["export-c", "paper", "--compensator", "constant-bias", "--out", str(out)]) == 0
+    before = _snapshot(out)
+    for args in (["paper", "--compensator", "oracle-inverse"],
+                 ["missing.toml", "--compensator", "constant-bias"],
+                 ["paper", "--compensator", "constant-bias", "--real", "float", "--seed", "-1"]):
+        capsys.readouterr()
+        assert main(["export-c", *args, "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+        assert _snapshot(out) == before and _siblings(out) == []
+    mine = tmp_path / "project"
+    mine.mkdir()
+    (mine / "main.c").write_text("int main(void) { return 0; }\n")
+    assert main(["export-c", "paper", "--compensator", "constant-bias", "--out", str(mine)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--out" in err and "not an nnbc output" in err
+    assert _snapshot(mine) == {"main.c": b"int main(void) { return 0; }\n"}
+
+
+needs_cc = pytest.mark.skipif(__import__("shutil").which(os.environ.get("CC", "cc")) is None,
+                              reason="needs a C compiler: apt-get install gcc")
+VERIFY = ["--long", "0", "--condition", "nominal", "--quiet"]
+
+
+@needs_cc
+def test_verify_c_report_is_one_transaction_of_the_export_folder(tmp_path, monkeypatch,
+                                                                  capsys):
+    """verify-c writes verification.md/.json into the export folder: an interrupt at each
+    write point leaves sources and report as they were; the export's files are carried,
+    listed in the new manifest with the report."""
+    d = tmp_path / "exp"
+    assert main(["export-c", "paper", "--compensator", "constant-bias", "--out", str(d)]) == 0
+    sources = {k: v for k, v in _snapshot(d).items() if k != "manifest.json"}
+    _every_write_point(monkeypatch, capsys, "verify-c", ["verify-c", str(d), *VERIFY],
+                       ["verify-c", str(d), "--long", "0.5", *VERIFY[2:]], d, min_writes=3)
+    after = _snapshot(d)
+    assert {k: after[k] for k in sources} == sources
+    man = json.loads(after["manifest.json"])
+    assert sorted(man["files"]) == sorted([*sources, "verification.json", "verification.md"])
+    assert "pulse-train-0.5s" in (d / "verification.md").read_text()
+
+
+@needs_cc
+def test_verify_c_keeps_hand_files_and_a_reexport_drops_the_stale_report(tmp_path, capsys):
+    d = tmp_path / "exp"
+    assert main(["export-c", "paper", "--compensator", "constant-bias", "--out", str(d)]) == 0
+    (d / "main.c").write_text("/* mine */\n")
+    assert main(["verify-c", str(d), *VERIFY]) == 0
+    man = json.loads((d / "manifest.json").read_text())
+    assert "main.c" not in man["files"] and "verification.md" in man["files"]
+    # a new export replaces the folder's nnbc files: the report of the old C goes, main.c stays
+    assert main(["export-c", "paper", "--compensator", "lead-integral", "--out", str(d)]) == 0
+    assert sorted(p.name for p in d.iterdir()) == ["README.md", "main.c", "manifest.json",
+                                                   "nnbc_ctrl.c", "nnbc_ctrl.h",
+                                                   "nnbc_export.json"]
+    assert (d / "main.c").read_text() == "/* mine */\n"
+    # an export written without a manifest (an older nnbc) is verified and gets one
+    (d / "manifest.json").unlink()
+    assert main(["verify-c", str(d), *VERIFY]) == 0
+    man = json.loads((d / "manifest.json").read_text())
+    assert {"nnbc_ctrl.c", "main.c", "verification.md"} <= set(man["files"])
+    # a report elsewhere is two plain files; the export folder is not touched
+    before = _snapshot(d)
+    rep = tmp_path / "reports" / "v.md"
+    assert main(["verify-c", str(d), *VERIFY, "--report", str(rep)]) == 0
+    assert rep.is_file() and rep.with_suffix(".json").is_file()
+    assert _snapshot(d) == before
+    capsys.readouterr()

@@ -438,8 +438,9 @@ def test_cli_export_and_bad_input(tmp_path):
     r = _cli("export-c", "paper", "--compensator", "lead-integral-gated", "--real", "float",
              "--out", str(out))
     assert r.returncode == 0, r.stderr
-    assert sorted(p.name for p in out.iterdir()) == ["README.md", "nnbc_ctrl.c",
-                                                     "nnbc_ctrl.h", "nnbc_export.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["README.md", "manifest.json",
+                                                     "nnbc_ctrl.c", "nnbc_ctrl.h",
+                                                     "nnbc_export.json"]
     mask = os.umask(0)
     os.umask(mask)
     assert (out / "nnbc_ctrl.c").stat().st_mode & 0o777 == 0o666 & ~mask  # the umask's

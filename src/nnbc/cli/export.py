@@ -21,18 +21,20 @@ def _scenario(arg: str):
 
 
 def cmd_export_c(args) -> int:
+    from nnbc.cli.common import command_line
     from nnbc.export.c import generate, write_export
+    from nnbc.io import check_out_dir
 
+    out = check_out_dir(Path(args.out))
     scn = _scenario(args.scenario)
     files = generate(scn, args.compensator, args.real, args.seed)  # validates everything
-    out = Path(args.out)
-    write_export(files, out)
+    write_export(files, out, command=command_line())
     size = files["nnbc_export.json"]
     import json
 
     info = json.loads(size)
     print(f"exported {args.compensator} (seed {args.seed}, {args.real}) of scenario "
-          f"{scn.name} to {out}/: {', '.join(files)}; "
+          f"{scn.name} to {out}/: {', '.join(files)}, manifest.json; "
           f"{info['flops_per_step']['total']} flops per step")
     return 0
 
@@ -53,13 +55,15 @@ def export_scenario(info: dict):
 
 
 def cmd_verify_c(args) -> int:
+    from nnbc.cli.common import command_line
     from nnbc.export.sil import read_info, verify
 
     if not (args.long >= 0):
         raise ValueError(f"--long: must be >= 0 seconds, got {args.long}")
     scn = export_scenario(read_info(args.dir))
     rep = verify(args.dir, scn, report=args.report, cc=args.cc, long_seconds=args.long,
-                 conditions=args.condition, progress=not args.quiet)
+                 conditions=args.condition, progress=not args.quiet,
+                 command=command_line())
     for r in rep["experiments"]:
         print(f"  {r['experiment']:32s} max|du| = {r['max_abs_du']:.3g}  "
               f"bit-identical u: {'yes' if r['bit_identical_u'] else 'no'}  "

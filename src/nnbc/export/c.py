@@ -1164,16 +1164,17 @@ stage; comparisons, |x| and negation not counted):
 """
 
 
-def write_export(files: dict, out_dir) -> list:
-    """Write the generated files into ``out_dir`` (each atomically, readable as the umask
-    says); returns the paths."""
+def write_export(files: dict, out_dir, command: str = "nnbc export-c") -> list:
+    """Write the generated files into ``out_dir`` as one output transaction
+    (:class:`nnbc.io.OutputTransaction`: built in a temporary sibling folder with a
+    ``manifest.json`` recording ``command``, swapped in whole; a folder nnbc did not write
+    is refused); returns the paths of the files."""
     from pathlib import Path
 
-    from nnbc.io import atomic_write_text
+    from nnbc.io import OutputTransaction, atomic_write_text
 
     out = Path(out_dir)
-    paths = []
-    for name, text in files.items():
-        atomic_write_text(out / name, text)
-        paths.append(out / name)
-    return paths
+    with OutputTransaction(out, command) as tx:
+        for name, text in files.items():
+            atomic_write_text(tx.path / name, text)
+    return [out / name for name in files]

@@ -280,11 +280,15 @@ def cases(scn, long_seconds: float = 60.0, conditions=None):
 
 
 def verify(export_dir, scenario, report=None, cc: str | None = None,
-           long_seconds: float = 60.0, conditions=None, progress: bool = False) -> dict:
+           long_seconds: float = 60.0, conditions=None, progress: bool = False,
+           command: str = "nnbc verify-c") -> dict:
     """Verify the export in ``export_dir`` (software in the loop) against ``scenario``
     (the one it was generated from: ``nnbc verify-c`` rebuilds it from the document
     stored in ``nnbc_export.json``) and write the report (``report``: a path, default
-    ``export_dir/verification.md``, and the same name with ``.json``).
+    ``export_dir/verification.md``, and the same name with ``.json``).  A report in the
+    export folder is written by :func:`write_into_export` (one output transaction of
+    the folder, ``command`` in its manifest); elsewhere the two files are written
+    atomically.
 
     Returns the report as a dict; ``report["pass"]`` says whether every experiment
     met the target (double: bit-identical ``u``, ``y`` and diagnostics in every logged
@@ -323,8 +327,36 @@ def verify(export_dir, scenario, report=None, cc: str | None = None,
            "flags": HOST_FLAGS, "state_size_bytes": state_size,
            "stale_files": stale, "skipped": skipped, "experiments": recs,
            "pass": bool(recs) and all(r["pass"] for r in recs)}
-    write_report(rep, report or d / "verification.md")
+    path = Path(report) if report else d / "verification.md"
+    if path.parent.resolve() == d.resolve():
+        write_into_export(rep, d, path.name, command)
+    else:
+        write_report(rep, path)
     return rep
+
+
+def write_into_export(rep: dict, export_dir, name: str = "verification.md",
+                      command: str = "nnbc verify-c") -> None:
+    """The report ``name`` (and its ``.json``) in the export folder, as one output
+    transaction of that folder (:class:`nnbc.io.OutputTransaction`, docs/outputs.md):
+    the export's files (those in its ``manifest.json``; every entry of an export
+    written without one) are carried into the new folder, the report is added, the
+    manifest lists both and records ``command``; entries someone put there are carried
+    over unlisted, as every transaction does.  An interrupt leaves the folder as it was:
+    never the C sources of one export beside the report of another, nor a new ``.md``
+    beside an old ``.json``."""
+    from nnbc.io import MANIFEST, OutputTransaction
+
+    d = Path(export_dir)
+    try:
+        man = json.loads((d / MANIFEST).read_text(encoding="utf-8"))
+        listed = {k.split("/")[0] for k in man["files"]}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        listed = {p.name for p in d.iterdir()}  # no (readable) manifest: all of it
+    # the carry happens at the commit and skips the names already written: the new report
+    keep = sorted(listed - {MANIFEST})
+    with OutputTransaction(d, command, keep=keep, flag="DIR") as tx:
+        write_report(rep, tx.path / name)
 
 
 def write_report(rep: dict, path) -> None:
