@@ -492,3 +492,31 @@ def test_cli_lists_the_export_reals():
     from nnbc.export import c
 
     assert cli_export.REALS == c.REALS
+
+
+def test_one_compiler_lookup_for_verify_c_and_export_fmu(tmp_path, capsys, monkeypatch):
+    """export/_cc.py is the one lookup: a missing compiler is one line naming --cc, the
+    compiler and what to install (export-fmu adds the source-only alternative)."""
+    from nnbc.cli.main import main
+    from nnbc.export import _cc
+    from nnbc.export.fmu import fmi2
+
+    assert sil.find_cc is _cc.find_cc and fmi2.find_cc is _cc.find_cc
+    monkeypatch.setenv("CC", "no-such-cc")
+    with pytest.raises(ValueError, match=r"^--cc: no C compiler 'no-such-cc' on PATH "
+                                         r"\(install one: apt-get install gcc\)$"):
+        _cc.find_cc()
+    d = tmp_path / "exp"
+    assert main(["export-c", "paper", "--compensator", "constant-bias", "--out", str(d)]) == 0
+    capsys.readouterr()
+    assert main(["verify-c", str(d), "--long", "0", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == ("nnbc verify-c: error: --cc: no C compiler 'no-such-cc' on PATH "
+                   "(install one: apt-get install gcc)"), err
+    assert not (d / "verification.md").exists()
+    assert main(["export-fmu", "plant", "--out", str(tmp_path / "p.fmu")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == ("nnbc export-fmu: error: --cc: no C compiler 'no-such-cc' on PATH "
+                   "(install one: apt-get install gcc), or export a source-only FMU with "
+                   "--no-binary"), err
+    assert not (tmp_path / "p.fmu").exists()

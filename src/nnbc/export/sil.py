@@ -16,8 +16,6 @@ from __future__ import annotations
 import ctypes
 import json
 import math
-import os
-import shutil
 import subprocess
 import tempfile
 import time
@@ -25,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from nnbc.errors import NnbcError
+from nnbc.export._cc import find_cc
 from nnbc.kernels.loop import ACC_SIZE
 from nnbc.kernels.plant import input_nl, lin_step, output_nl
 from nnbc.sim.metrics import compute_metrics
@@ -40,18 +40,8 @@ FLOAT_METRICS = ("iae", "rms_error", "max_abs_error", "rms_command", "sse_mean")
 FLOAT_REL_BOUND = 0.05
 
 
-class VerifyError(ValueError):
-    """The export folder cannot be verified (missing files, no compiler, ...)."""
-
-
-def find_cc(cc: str | None = None) -> str:
-    """The host C compiler: ``cc``, else ``$CC``, else ``cc``."""
-    name = cc or os.environ.get("CC") or "cc"
-    path = shutil.which(name)
-    if path is None:
-        raise VerifyError(f"--cc: C compiler {name!r} not found (install one: "
-                          "apt-get install gcc)")
-    return path
+class VerifyError(NnbcError):
+    """The export folder cannot be verified (missing files, a compile error, ...)."""
 
 
 def build_shared(src_dir, build_dir, cc: str | None = None, flags=None) -> Path:

@@ -14,9 +14,7 @@ without fast-math, so its double arithmetic is that of nnbc's kernels.
 from __future__ import annotations
 
 import hashlib
-import os
 import platform
-import shutil
 import subprocess
 import tempfile
 import uuid
@@ -27,6 +25,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from nnbc.errors import NnbcError
+from nnbc.export._cc import find_cc
 from nnbc.export.fmu.plant_c import c_comment, c_double
 
 __all__ = ["Variable", "FmuSpec", "build_fmu", "model_description", "platform_folder",
@@ -294,15 +293,6 @@ def model_description(spec: FmuSpec, guid: str, source_files) -> str:
 
 
 # ------------------------------------------------------------------------- build
-def _find_cc(cc: str | None) -> str:
-    cc = cc or os.environ.get("CC") or "cc"
-    path = shutil.which(cc)
-    if path is None:
-        raise NnbcError(f"--cc: no C compiler {cc!r} on PATH (install one: "
-                        "apt-get install gcc), or export a source-only FMU with --no-binary")
-    return path
-
-
 def _compile(cc: str, srcdir: Path, c_files, out: Path) -> None:
     cmd = [cc, *CFLAGS, "-shared", "-I", str(srcdir), "-o", str(out),
            *(str(srcdir / f) for f in c_files), "-lm"]
@@ -392,7 +382,7 @@ def build_fmu(spec: FmuSpec, path, binary: bool = True, cc: str | None = None,
             members[f"documentation/{name}"] = text.encode("utf-8")
     lib_member = None
     if binary:
-        compiler = _find_cc(cc)
+        compiler = find_cc(cc, "export a source-only FMU with --no-binary")
         with tempfile.TemporaryDirectory(prefix="nnbc-fmu-") as tmp:
             src = Path(tmp) / "sources"
             src.mkdir()
