@@ -5,7 +5,8 @@ An FMU here is described by an :class:`FmuSpec`: its Real variables (inputs, out
 parameters), the generated model C file implementing the small interface of
 ``c/nnbc_fmi2.c`` (``nnbc_fmu_model_init / _check / _step / _outputs``), and the other
 generated sources.  :func:`build_fmu` writes the archive: ``modelDescription.xml``, the
-sources (a source FMU: every file needed to compile it, listed in ``<SourceFiles>``),
+sources (a source FMU: every file needed to compile it, listed in ``<SourceFiles>``;
+``c/nnbc_fmu_data.h`` is the instance data the FMI 2.0 and 3.0 wrappers share),
 the FMI 2.0 headers with their licence, and the shared library for this platform
 (``binaries/linux64/<modelIdentifier>.so``) compiled with ``-ffp-contract=off`` and
 without fast-math, so its double arithmetic is that of nnbc's kernels.
@@ -37,6 +38,7 @@ CFLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fno-fast-math",
           "-fvisibility=hidden", "-Wall", "-Wextra")
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 _WRAPPER = "nnbc_fmi2.c"
+_DATA = "nnbc_fmu_data.h"
 _KINDS = {
     # kind: (causality, variability, initial, C enum)
     "output": ("output", "continuous", "calculated", "NNBC_VAR_OUTPUT"),
@@ -351,6 +353,7 @@ def build_fmu(spec: FmuSpec, path, binary: bool = True, cc: str | None = None,
     pkg = resources.files("nnbc.export.fmu") / "c"
     files = dict(spec.sources)
     files["nnbc_fmu_model.c"] = _model_source(spec)
+    files[_DATA] = (pkg / _DATA).read_text(encoding="utf-8")  # both wrappers' instance data
     if v3:
         from nnbc.export.fmu import fmi3
 

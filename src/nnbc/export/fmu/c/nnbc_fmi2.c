@@ -18,17 +18,7 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
-#include "nnbc_fmu_model.h"
-
-enum { PH_INSTANTIATED, PH_INIT, PH_STEP, PH_TERMINATED, PH_ERROR };
-
-typedef struct {
-    nnbc_fmu_model_t m;       /* model state */
-    double r[NNBC_FMU_NR];    /* Real variables by value reference */
-    double t0;                /* start time */
-    long long k;              /* samples since the start */
-    int phase;
-} nnbc_data_t;
+#include "nnbc_fmu_data.h" /* the instance data, shared with nnbc_fmi3.c */
 
 typedef struct {
     nnbc_data_t d;
@@ -55,11 +45,6 @@ static fmi2Status fail(nnbc_inst_t *c, const char *fn, const char *msg)
     return fmi2Error;
 }
 
-static double now(const nnbc_inst_t *c)
-{
-    return c->d.t0 + (double)c->d.k * NNBC_FMU_TS;
-}
-
 /* ------------------------------------------------------------------ common functions */
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
@@ -73,15 +58,6 @@ fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t
     if (!c) return fmi2Error;
     c->logging = loggingOn ? 1 : 0;
     return fmi2OK;
-}
-
-static void reset_data(nnbc_data_t *d)
-{
-    memset(d, 0, sizeof *d);
-    memcpy(d->r, nnbc_fmu_var_start, sizeof d->r);
-    nnbc_fmu_model_init(&d->m, d->r);
-    nnbc_fmu_model_outputs(&d->m, d->r);
-    d->phase = PH_INSTANTIATED;
 }
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
@@ -400,7 +376,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
     (void)noSetFMUStatePriorToCurrentPoint;
     if (!c) return fmi2Error;
     if (c->d.phase != PH_STEP) return fail(c, "fmi2DoStep", "wrong state");
-    t = now(c);
+    t = now(&c->d);
     if (!(fabs(currentCommunicationPoint - t) <= 1e-6 * NNBC_FMU_TS)) {
         logmsg(c, fmi2Error, "logStatusError",
                "fmi2DoStep: communication point %.17g is not the FMU's time %.17g",
@@ -423,12 +399,12 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
         if (st == NNBC_STEP_ERROR) {
             c->d.phase = PH_ERROR;
             logmsg(c, fmi2Error, "logStatusError", "fmi2DoStep: %s at t = %.17g s",
-                   msg ? msg : "step failed", now(c));
+                   msg ? msg : "step failed", now(&c->d));
             return fmi2Error;
         }
         if (st == NNBC_STEP_WARNING) {
             logmsg(c, fmi2Warning, "logStatusWarning", "fmi2DoStep: %s at t = %.17g s",
-                   msg ? msg : "warning", now(c));
+                   msg ? msg : "warning", now(&c->d));
             status = fmi2Warning;
         }
         c->d.k += 1;
@@ -454,7 +430,7 @@ fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Rea
     nnbc_inst_t *c = (nnbc_inst_t *)comp;
     if (!c || !value) return fmi2Error;
     if (s == fmi2LastSuccessfulTime) {
-        *value = now(c);
+        *value = now(&c->d);
         return fmi2OK;
     }
     return fail(c, "fmi2GetRealStatus", "unsupported status kind");

@@ -16,17 +16,7 @@
 #include <string.h>
 
 #include "fmi3Functions.h"
-#include "nnbc_fmu_model.h"
-
-enum { PH_INSTANTIATED, PH_INIT, PH_STEP, PH_TERMINATED, PH_ERROR };
-
-typedef struct {
-    nnbc_fmu_model_t m;       /* model state */
-    double r[NNBC_FMU_NR];    /* Float64 variables by value reference */
-    double t0;                /* start time */
-    long long k;              /* samples since the start */
-    int phase;
-} nnbc_data_t;
+#include "nnbc_fmu_data.h" /* the instance data, shared with nnbc_fmi2.c */
 
 typedef struct {
     nnbc_data_t d;
@@ -52,20 +42,6 @@ static fmi3Status fail(nnbc_inst_t *c, const char *fn, const char *msg)
 {
     logmsg(c, fmi3Error, "logStatusError", "%s: %s", fn, msg);
     return fmi3Error;
-}
-
-static double now(const nnbc_inst_t *c)
-{
-    return c->d.t0 + (double)c->d.k * NNBC_FMU_TS;
-}
-
-static void reset_data(nnbc_data_t *d)
-{
-    memset(d, 0, sizeof *d);
-    memcpy(d->r, nnbc_fmu_var_start, sizeof d->r);
-    nnbc_fmu_model_init(&d->m, d->r);
-    nnbc_fmu_model_outputs(&d->m, d->r);
-    d->phase = PH_INSTANTIATED;
 }
 
 /* ------------------------------------------------------------------ common functions */
@@ -231,7 +207,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
     for (i = 0; i < nValueReferences; i++) {
         fmi3ValueReference vr = valueReferences[i];
         if (vr == NNBC_FMU_NR) {
-            values[i] = now(c);
+            values[i] = now(&c->d);
         } else if (vr < NNBC_FMU_NR) {
             values[i] = c->d.r[vr];
         } else {
@@ -367,9 +343,9 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
     if (terminateSimulation) *terminateSimulation = fmi3False;
     if (earlyReturn) *earlyReturn = fmi3False;
-    if (lastSuccessfulTime) *lastSuccessfulTime = now(c);
+    if (lastSuccessfulTime) *lastSuccessfulTime = now(&c->d);
     if (c->d.phase != PH_STEP) return fail(c, "fmi3DoStep", "wrong state");
-    t = now(c);
+    t = now(&c->d);
     if (!(fabs(currentCommunicationPoint - t) <= 1e-6 * NNBC_FMU_TS)) {
         logmsg(c, fmi3Error, "logStatusError",
                "fmi3DoStep: communication point %.17g is not the FMU's time %.17g",
@@ -392,18 +368,18 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
         if (st == NNBC_STEP_ERROR) {
             c->d.phase = PH_ERROR;
             logmsg(c, fmi3Error, "logStatusError", "fmi3DoStep: %s at t = %.17g s",
-                   msg ? msg : "step failed", now(c));
-            if (lastSuccessfulTime) *lastSuccessfulTime = now(c);
+                   msg ? msg : "step failed", now(&c->d));
+            if (lastSuccessfulTime) *lastSuccessfulTime = now(&c->d);
             return fmi3Error;
         }
         if (st == NNBC_STEP_WARNING) {
             logmsg(c, fmi3Warning, "logStatusWarning", "fmi3DoStep: %s at t = %.17g s",
-                   msg ? msg : "warning", now(c));
+                   msg ? msg : "warning", now(&c->d));
             status = fmi3Warning;
         }
         c->d.k += 1;
     }
     nnbc_fmu_model_outputs(&c->d.m, c->d.r);
-    if (lastSuccessfulTime) *lastSuccessfulTime = now(c);
+    if (lastSuccessfulTime) *lastSuccessfulTime = now(&c->d);
     return status;
 }
