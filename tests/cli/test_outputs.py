@@ -5,6 +5,7 @@ the umask; foreign folders are never replaced (docs/outputs.md)."""
 import hashlib
 import json
 import os
+import shutil
 import signal
 import stat
 import subprocess
@@ -379,7 +380,7 @@ def test_export_c_bad_input_and_foreign_folder_leave_the_folder(tmp_path, capsys
     assert _snapshot(mine) == {"main.c": b"int main(void) { return 0; }\n"}
 
 
-needs_cc = pytest.mark.skipif(__import__("shutil").which(os.environ.get("CC", "cc")) is None,
+needs_cc = pytest.mark.skipif(shutil.which(os.environ.get("CC", "cc")) is None,
                               reason="needs a C compiler: apt-get install gcc")
 VERIFY = ["--long", "0", "--condition", "nominal", "--quiet"]
 
