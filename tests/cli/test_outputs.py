@@ -5,6 +5,7 @@ the umask; foreign folders are never replaced (docs/outputs.md)."""
 import hashlib
 import json
 import os
+import shutil
 import signal
 import stat
 import subprocess
@@ -246,3 +247,185 @@ def test_sigint_to_the_process_group_during_the_write_phase(tmp_path, workers):
             "nnbc run: interrupted (the output folder is unchanged)"]
         assert _snapshot(out) == before
         assert _siblings(out) == []
+
+
+# ------------------------------------------- the other commands writing an output folder
+def _every_write_point(monkeypatch, capsys, command, first, second, out, min_writes):
+    """``first`` then ``second`` (argv of ``nnbc``, both writing ``out``): an interrupt at
+    each write point of ``second`` in turn (1st, 2nd, ... until a run passes them all)
+    leaves ``first``'s folder byte for byte, no temporary and one line; the run that is
+    not interrupted replaces it."""
+    assert main(first) == 0
+    before = _snapshot(out)
+    assert "manifest.json" in before
+    capsys.readouterr()
+    at = 0
+    while True:
+        at += 1
+        hook = Interrupt(at)
+        monkeypatch.setattr(io, "WRITE_HOOK", hook)
+        code = main(second)
+        monkeypatch.setattr(io, "WRITE_HOOK", None)
+        err = capsys.readouterr().err
+        if hook.n < at:  # every write point passed: the new result is in
+            assert code == 0, err
+            break
+        assert code == 130, (at, hook.events[-1])
+        assert err.strip().splitlines() == [
+            f"nnbc {command}: interrupted (the output folder is unchanged)"], err
+        assert _snapshot(out) == before, f"mixed result after interrupt at {hook.events[-1]}"
+        assert _siblings(out) == [], hook.events[-1]
+    events = hook.events
+    assert ("commit", out.name) in events and ("swap", out.name) in events
+    assert sum(e == "write" for e, _ in events) >= min_writes, events
+    assert at == len(events) + 1
+    after = _snapshot(out)
+    assert after != before and set(after) >= set(before) - {"manifest.json"}
+    assert _siblings(out) == []
+
+
+def _oe_csv(path, n=1500, seed=0):
+    import numpy as np
+    from scipy.signal import lfilter
+
+    rng = np.random.default_rng(seed)
+    u = np.repeat(rng.uniform(-1, 1, n // 20 + 1), 20)[:n]
+    y = lfilter([0.0, 0.2], [1.0, -1.5, 0.7], u) + 0.01 * rng.standard_normal(n)
+    path.write_text("u,y\n" + "".join(f"{a!r},{b!r}\n" for a, b in zip(u.tolist(), y.tolist(),
+                                                                       strict=True)))
+    return path
+
+
+def test_identify_interrupt_at_every_write_point(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "ident"
+    data = str(_oe_csv(tmp_path / "d.csv"))
+    base = ["identify", data, "--input", "u", "--output", "y", "--ts", "0.01", "--input-nl",
+            "none", "--output-nl", "none", "--orders", "2", "2", "1", "--quiet", "--out",
+            str(out)]
+    _every_write_point(monkeypatch, capsys, "identify", base + ["--starts", "1"],
+                       base + ["--starts", "2"], out, min_writes=6)
+    man = json.loads((out / "manifest.json").read_text())
+    assert sorted(man["files"]) == ["fit.png", "identify.json", "model.toml",
+                                    "simulated.csv", "summary.md"]
+
+
+@pytest.fixture(scope="module")
+def heldout_data():
+    """One quick run of the held-out suite (constant-bias, one seed: ~8 s)."""
+    from nnbc.studies.heldout import run_suite
+
+    return run_suite(seeds=1, workers=1, quick=True, quiet=True,
+                     compensators=["constant-bias"])
+
+
+def test_heldout_interrupt_at_every_write_point(tmp_path, monkeypatch, capsys, heldout_data):
+    """The suite's result is computed once; every ``nnbc heldout`` here writes it (the
+    tables, figures, report and manifest are what is tested)."""
+    import nnbc.studies.heldout as study
+
+    monkeypatch.setattr(study, "run_suite", lambda **kw: heldout_data)
+    out = tmp_path / "held"
+    base = ["heldout", "--quick", "--quiet", "--workers", "1", "--out", str(out)]
+    _every_write_point(monkeypatch, capsys, "heldout", base + ["--seeds", "1"],
+                       base + ["--seeds", "2"], out, min_writes=8)
+    man = json.loads((out / "manifest.json").read_text())
+    assert {"heldout.md", "targets.json", "errors.png"} <= set(man["files"])
+    assert man["command"].startswith("nnbc ")
+
+
+def test_heldout_refuses_a_foreign_folder_before_running(tmp_path, monkeypatch, capsys):
+    import nnbc.studies.heldout as study
+
+    def boom(**kw):
+        raise AssertionError("the suite ran")
+
+    monkeypatch.setattr(study, "run_suite", boom)
+    mine = tmp_path / "notes"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("precious")
+    assert main(["heldout", "--quiet", "--out", str(mine)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--out" in err and "not an nnbc output" in err
+    assert _snapshot(mine) == {"thesis.tex": b"precious"}
+
+
+def test_export_c_interrupt_at_every_write_point(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "exp"
+    base = ["export-c", "paper", "--out", str(out)]
+    _every_write_point(monkeypatch, capsys, "export-c", base + ["--compensator", "constant-bias"],
+                       base + ["--compensator", "lead-integral"], out, min_writes=5)
+    man = json.loads((out / "manifest.json").read_text())
+    assert sorted(man["files"]) == ["README.md", "nnbc_ctrl.c", "nnbc_ctrl.h",
+                                    "nnbc_export.json"]
+
+
+def test_export_c_bad_input_and_foreign_folder_leave_the_folder(tmp_path, capsys):
+    out = tmp_path / "exp"
+    assert main(["export-c", "paper", "--compensator", "constant-bias", "--out", str(out)]) == 0
+    before = _snapshot(out)
+    for args in (["paper", "--compensator", "oracle-inverse"],
+                 ["missing.toml", "--compensator", "constant-bias"],
+                 ["paper", "--compensator", "constant-bias", "--real", "float", "--seed", "-1"]):
+        capsys.readouterr()
+        assert main(["export-c", *args, "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+        assert _snapshot(out) == before and _siblings(out) == []
+    mine = tmp_path / "project"
+    mine.mkdir()
+    (mine / "main.c").write_text("int main(void) { return 0; }\n")
+    assert main(["export-c", "paper", "--compensator", "constant-bias", "--out", str(mine)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--out" in err and "not an nnbc output" in err
+    assert _snapshot(mine) == {"main.c": b"int main(void) { return 0; }\n"}
+
+
+needs_cc = pytest.mark.skipif(shutil.which(os.environ.get("CC", "cc")) is None,
+                              reason="needs a C compiler: apt-get install gcc")
+VERIFY = ["--long", "0", "--condition", "nominal", "--quiet"]
+
+
+@needs_cc
+def test_verify_c_report_is_one_transaction_of_the_export_folder(tmp_path, monkeypatch,
+                                                                  capsys):
+    """verify-c writes verification.md/.json into the export folder: an interrupt at each
+    write point leaves sources and report as they were; the export's files are carried,
+    listed in the new manifest with the report."""
+    d = tmp_path / "exp"
+    assert main(["export-c", "paper", "--compensator", "constant-bias", "--out", str(d)]) == 0
+    sources = {k: v for k, v in _snapshot(d).items() if k != "manifest.json"}
+    _every_write_point(monkeypatch, capsys, "verify-c", ["verify-c", str(d), *VERIFY],
+                       ["verify-c", str(d), "--long", "0.5", *VERIFY[2:]], d, min_writes=3)
+    after = _snapshot(d)
+    assert {k: after[k] for k in sources} == sources
+    man = json.loads(after["manifest.json"])
+    assert sorted(man["files"]) == sorted([*sources, "verification.json", "verification.md"])
+    assert "pulse-train-0.5s" in (d / "verification.md").read_text()
+
+
+@needs_cc
+def test_verify_c_keeps_hand_files_and_a_reexport_drops_the_stale_report(tmp_path, capsys):
+    d = tmp_path / "exp"
+    assert main(["export-c", "paper", "--compensator", "constant-bias", "--out", str(d)]) == 0
+    (d / "main.c").write_text("/* mine */\n")
+    assert main(["verify-c", str(d), *VERIFY]) == 0
+    man = json.loads((d / "manifest.json").read_text())
+    assert "main.c" not in man["files"] and "verification.md" in man["files"]
+    # a new export replaces the folder's nnbc files: the report of the old C goes, main.c stays
+    assert main(["export-c", "paper", "--compensator", "lead-integral", "--out", str(d)]) == 0
+    assert sorted(p.name for p in d.iterdir()) == ["README.md", "main.c", "manifest.json",
+                                                   "nnbc_ctrl.c", "nnbc_ctrl.h",
+                                                   "nnbc_export.json"]
+    assert (d / "main.c").read_text() == "/* mine */\n"
+    # an export written without a manifest (an older nnbc) is verified and gets one
+    (d / "manifest.json").unlink()
+    assert main(["verify-c", str(d), *VERIFY]) == 0
+    man = json.loads((d / "manifest.json").read_text())
+    assert {"nnbc_ctrl.c", "main.c", "verification.md"} <= set(man["files"])
+    # a report elsewhere is two plain files; the export folder is not touched
+    before = _snapshot(d)
+    rep = tmp_path / "reports" / "v.md"
+    assert main(["verify-c", str(d), *VERIFY, "--report", str(rep)]) == 0
+    assert rep.is_file() and rep.with_suffix(".json").is_file()
+    assert _snapshot(d) == before
+    capsys.readouterr()

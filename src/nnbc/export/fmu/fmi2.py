@@ -5,7 +5,8 @@ An FMU here is described by an :class:`FmuSpec`: its Real variables (inputs, out
 parameters), the generated model C file implementing the small interface of
 ``c/nnbc_fmi2.c`` (``nnbc_fmu_model_init / _check / _step / _outputs``), and the other
 generated sources.  :func:`build_fmu` writes the archive: ``modelDescription.xml``, the
-sources (a source FMU: every file needed to compile it, listed in ``<SourceFiles>``),
+sources (a source FMU: every file needed to compile it, listed in ``<SourceFiles>``;
+``c/nnbc_fmu_data.h`` is the instance data the FMI 2.0 and 3.0 wrappers share),
 the FMI 2.0 headers with their licence, and the shared library for this platform
 (``binaries/linux64/<modelIdentifier>.so``) compiled with ``-ffp-contract=off`` and
 without fast-math, so its double arithmetic is that of nnbc's kernels.
@@ -14,9 +15,7 @@ without fast-math, so its double arithmetic is that of nnbc's kernels.
 from __future__ import annotations
 
 import hashlib
-import os
 import platform
-import shutil
 import subprocess
 import tempfile
 import uuid
@@ -27,6 +26,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from nnbc.errors import NnbcError
+from nnbc.export._cc import find_cc
 from nnbc.export.fmu.plant_c import c_comment, c_double
 
 __all__ = ["Variable", "FmuSpec", "build_fmu", "model_description", "platform_folder",
@@ -38,6 +38,7 @@ CFLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fno-fast-math",
           "-fvisibility=hidden", "-Wall", "-Wextra")
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 _WRAPPER = "nnbc_fmi2.c"
+_DATA = "nnbc_fmu_data.h"
 _KINDS = {
     # kind: (causality, variability, initial, C enum)
     "output": ("output", "continuous", "calculated", "NNBC_VAR_OUTPUT"),
@@ -294,15 +295,6 @@ def model_description(spec: FmuSpec, guid: str, source_files) -> str:
 
 
 # ------------------------------------------------------------------------- build
-def _find_cc(cc: str | None) -> str:
-    cc = cc or os.environ.get("CC") or "cc"
-    path = shutil.which(cc)
-    if path is None:
-        raise NnbcError(f"--cc: no C compiler {cc!r} on PATH (install one: "
-                        "apt-get install gcc), or export a source-only FMU with --no-binary")
-    return path
-
-
 def _compile(cc: str, srcdir: Path, c_files, out: Path) -> None:
     cmd = [cc, *CFLAGS, "-shared", "-I", str(srcdir), "-o", str(out),
            *(str(srcdir / f) for f in c_files), "-lm"]
@@ -361,6 +353,7 @@ def build_fmu(spec: FmuSpec, path, binary: bool = True, cc: str | None = None,
     pkg = resources.files("nnbc.export.fmu") / "c"
     files = dict(spec.sources)
     files["nnbc_fmu_model.c"] = _model_source(spec)
+    files[_DATA] = (pkg / _DATA).read_text(encoding="utf-8")  # both wrappers' instance data
     if v3:
         from nnbc.export.fmu import fmi3
 
@@ -392,7 +385,7 @@ def build_fmu(spec: FmuSpec, path, binary: bool = True, cc: str | None = None,
             members[f"documentation/{name}"] = text.encode("utf-8")
     lib_member = None
     if binary:
-        compiler = _find_cc(cc)
+        compiler = find_cc(cc, "export a source-only FMU with --no-binary")
         with tempfile.TemporaryDirectory(prefix="nnbc-fmu-") as tmp:
             src = Path(tmp) / "sources"
             src.mkdir()
