@@ -77,7 +77,8 @@ def ramp(t, v0: float, v1: float, t0: float, t1: float):
     t = np.asarray(t, dtype=float)
     if t1 <= t0:
         return np.where(t < t0, v0, v1).astype(float)
-    s = np.clip((t - t0) / (t1 - t0), 0.0, 1.0)
+    dt = t1 - t0
+    s = np.clip(t - t0, 0.0, dt) / dt  # clipped first: no overflow for a tiny dt
     return v0 + (v1 - v0) * s
 
 
