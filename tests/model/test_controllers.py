@@ -9,6 +9,9 @@ from nnbc.kernels.lead import lead_step
 from nnbc.model.lead import Lead, design_integral, design_lead, integral_tf, margins
 
 
+# python-control's own margin() (the independent check) warns that it falls back to its
+# FRD method for this discrete loop; the assertions below hold for either method
+@pytest.mark.filterwarnings("ignore:stability_margins. Falling back:UserWarning")
 def test_design_meets_specification(model):
     lead = design_lead(model, 5.0, 60.0)
     # independent check: python-control's margins of the sampled loop
