@@ -333,6 +333,17 @@ def test_sil_float_stays_close(scn, built, name):
     if name == "nn-zone":
         keys.append("sse_mean")
         assert rec["pass_strict"], rec
+        # the learned zone in binary32 ends within 1 % of the zone's width of the double
+        # kernel's (the C accessors against the Python estimates of simulate)
+        width = scn.plant.edges[1] - scn.plant.edges[0]
+        assert set(rec["estimates"]) == {"null_bias", "edge_lo", "edge_hi"}
+        for v in rec["estimates"].values():
+            assert v["python"] is not None and v["c"] != v["python"]
+            assert v["abs_diff"] == abs(v["c"] - v["python"]) < 0.01 * width
+    else:  # the NN laws estimate the null bias only (the bias plus NN1's mean output)
+        assert set(rec["estimates"]) == {"null_bias"}
+        v = rec["estimates"]["null_bias"]
+        assert v["python"] is not None and v["abs_diff"] == abs(v["c"] - v["python"])
     for k in keys:
         assert rec["metrics_rel_diff"][k] <= 0.05, (k, rec["metrics_rel_diff"])
     assert rec["pass"] and all(rec["metrics_in_band"].values()), rec

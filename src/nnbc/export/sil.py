@@ -41,6 +41,9 @@ HOST_FLAGS = WARN_FLAGS + ["-O2", "-ffp-contract=off", "-fno-fast-math"]
 #: Metrics compared between the float export and the Python kernel, and the bound.
 FLOAT_METRICS = ("iae", "rms_error", "max_abs_error", "rms_command", "sse_mean")
 FLOAT_REL_BOUND = 0.05
+#: The export's estimate accessors (``nnbc_ctrl_NAME``) and the metric of the same value.
+ESTIMATES = (("null_bias", "null_bias_estimate"), ("edge_lo", "edge_lower_estimate"),
+             ("edge_hi", "edge_upper_estimate"))
 #: Runs of the double kernel under a binary32-sized measurement disturbance that give
 #: the float criterion's reference band (docs/embedded.md, "Float").
 FLOAT_BAND_DRAWS = 4
@@ -278,6 +281,18 @@ def compare_case(ctrl, scn, comp_name: str, seed: int, label: str, t, ref, edges
                                    and _bits_equal(d1[:m], py.diag[:m, 1])),
         "seconds_python": round(t_py, 3), "seconds_sil": round(t_c, 3),
     }
+    est = {}
+    for acc, key in ESTIMATES:  # the learned estimates at the end, where the export has them
+        try:
+            c_val = ctrl.estimate(acc)
+        except AttributeError:
+            continue
+        p_val = py.metrics.get(key)
+        est[acc] = {"c": c_val, "python": p_val,
+                    "abs_diff": None if p_val is None or k != len(ref) or py.fault
+                    else abs(c_val - p_val)}
+    if est:
+        rec["estimates"] = est
     if k == len(ref) and not py.fault:
         mc = _metrics(t, ref, y, u, plant.ts)
         mp = _metrics(t, ref, py.y, py.u, plant.ts)
@@ -532,6 +547,23 @@ def write_report(rep: dict, path) -> None:
         strict = all(r.get("pass_strict", False) for r in rep["experiments"])
         lines += ["", f"Strict {FLOAT_REL_BOUND:.0%} of the undisturbed double run on "
                   f"every metric: {'yes' if strict else 'no'}."]
+    if any("estimates" in r for r in rep["experiments"]):
+        names = [a for a, _ in ESTIMATES
+                 if any(a in r.get("estimates", {}) for r in rep["experiments"])]
+        lines += ["", "Learned estimates at the end of each run (C / Python kernel, abs. "
+                  "difference):", "", "| experiment | " + " | ".join(names) + " |",
+                  "|---|" + "---|" * len(names)]
+        for r in rep["experiments"]:
+            e = r.get("estimates", {})
+            cells = []
+            for a in names:
+                v = e.get(a)
+                if v is None:
+                    cells.append("n/a")
+                    continue
+                d = "n/a" if v["abs_diff"] is None else f"{v['abs_diff']:.2g}"
+                cells.append(f"{v['c']:.6g} / {_g(v['python'])} ({d})")
+            lines.append(f"| {r['experiment']} | " + " | ".join(cells) + " |")
     notes = [f"- {r['experiment']}: {r['note']}" for r in rep["experiments"] if "note" in r]
     if notes:
         lines += ["", "Notes:", ""] + notes
