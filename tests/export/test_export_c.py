@@ -592,9 +592,9 @@ def test_one_compiler_lookup_for_verify_c_and_export_fmu(tmp_path, capsys, monke
     compiler and what to install (export-fmu adds the source-only alternative)."""
     from nnbc.cli.main import main
     from nnbc.export import _cc
-    from nnbc.export.fmu import fmi2
+    from nnbc.export.fmu import build
 
-    assert sil.find_cc is _cc.find_cc and fmi2.find_cc is _cc.find_cc
+    assert sil.find_cc is _cc.find_cc and build.find_cc is _cc.find_cc
     monkeypatch.setenv("CC", "no-such-cc")
     with pytest.raises(ValueError, match=r"^--cc: no C compiler 'no-such-cc' on PATH "
                                          r"\(install one: apt-get install gcc\)$"):

@@ -1,5 +1,5 @@
 """The host C compiler of the exports: one lookup for ``nnbc verify-c``
-(:mod:`nnbc.export.sil`) and ``nnbc export-fmu`` (:mod:`nnbc.export.fmu.fmi2`)."""
+(:mod:`nnbc.export.sil`) and ``nnbc export-fmu`` (:mod:`nnbc.export.fmu.build`)."""
 
 from __future__ import annotations
 

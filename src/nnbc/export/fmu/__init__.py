@@ -33,7 +33,7 @@ def export_plant_fmu(model, path, binary: bool = True, cc: str | None = None,
     dict
         Build information (``guid``, ``files``, ``binary``, ``cflags``).
     """
-    from nnbc.export.fmu.fmi2 import build_fmu
+    from nnbc.export.fmu.build import build_fmu
     from nnbc.export.fmu.plant import plant_spec
 
     return build_fmu(plant_spec(model, stop_time=stop_time, units=units), path,
@@ -72,7 +72,7 @@ def export_fmu(kind: str, model, path, scenario=None, compensator: str | None = 
     dict
         Build information, plus ``variables`` (names in value-reference order).
     """
-    from nnbc.export.fmu.fmi2 import build_fmu
+    from nnbc.export.fmu.build import build_fmu
 
     identifier = identifier or f"nnbc_{kind}"
     if kind == "plant":

@@ -23,8 +23,8 @@ warning and returns ``fmi2Warning`` from that step; a non-finite position is an 
 
 from __future__ import annotations
 
-from nnbc.export.fmu.fmi2 import FmuSpec, Variable
 from nnbc.export.fmu.plant_c import plant_sources
+from nnbc.export.fmu.spec import FmuSpec, Variable
 
 __all__ = ["control_spec", "DEFAULT_COMPENSATOR"]
 
@@ -150,7 +150,7 @@ void nnbc_fmu_model_outputs(const nnbc_fmu_model_t *m, double *r)
 def control_spec(kind: str, model, scenario=None, compensator: str | None = None,
                  identifier: str | None = None, stop_time: float = 8.0,
                  units=(None, None), seed: int = 0) -> FmuSpec:
-    """The :class:`~nnbc.export.fmu.fmi2.FmuSpec` of the controller or the loop FMU.
+    """The :class:`~nnbc.export.fmu.spec.FmuSpec` of the controller or the loop FMU.
 
     Parameters
     ----------

@@ -1,7 +1,7 @@
 """FMI 3.0 co-simulation packaging: the parts that differ from FMI 2.0.
 
 The generated model (``nnbc_fmu_model.c/.h``) and the variables are those of
-:mod:`nnbc.export.fmu.fmi2`; FMI 3.0 has its own C interface (``c/nnbc_fmi3.c`` plus
+:mod:`nnbc.export.fmu.spec`; FMI 3.0 has its own C interface (``c/nnbc_fmi3.c`` plus
 generated stubs of the functions of the other interface types), its own
 modelDescription (``Float64`` variables, the independent variable ``time``,
 ``instantiationToken``, ``<Output valueReference>``), ``sources/buildDescription.xml``
@@ -15,19 +15,12 @@ import re
 from importlib import resources
 from xml.etree import ElementTree as ET
 
+from nnbc.export.fmu.spec import KINDS, units_and_experiment
+
 __all__ = ["FMI3_HEADERS", "fmi3_stubs", "model_description3", "build_description",
            "platform_tuple"]
 
 FMI3_HEADERS = ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
-
-_KINDS3 = {
-    "output": ("output", "continuous", "calculated"),
-    "input": ("input", "continuous", None),
-    "tunable": ("parameter", "tunable", "exact"),
-    "fixed": ("parameter", "fixed", "exact"),
-    "constant": ("local", "constant", "exact"),
-}
-
 
 def platform_tuple() -> str:
     """The FMI 3.0 platform tuple of this machine (``x86_64-linux``, ...)."""
@@ -74,7 +67,6 @@ def fmi3_stubs(implemented_source: str | None = None) -> str:
 def model_description3(spec, token: str) -> str:
     """The text of an FMI 3.0 ``modelDescription.xml`` for ``spec`` (an ``FmuSpec``)."""
     from nnbc import __version__
-    from nnbc.export.fmu.fmi2 import units_and_experiment
 
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "3.0",
@@ -107,7 +99,7 @@ def model_description3(spec, token: str) -> str:
                                   "causality": "independent", "variability": "continuous",
                                   "description": "simulation time", "unit": "s"})
     for i, v in enumerate(spec.variables):
-        causality, variability, initial = _KINDS3[v.kind]
+        causality, variability, initial, _ = KINDS[v.kind]
         attrs = {"name": v.name, "valueReference": str(i), "description": v.description,
                  "causality": causality, "variability": variability}
         if initial:

@@ -13,8 +13,8 @@ and the modelDescription declares the dependency.
 
 from __future__ import annotations
 
-from nnbc.export.fmu.fmi2 import FmuSpec, Variable
 from nnbc.export.fmu.plant_c import plant_sources
+from nnbc.export.fmu.spec import FmuSpec, Variable
 from nnbc.model.plant import HWModel
 
 __all__ = ["plant_spec", "plant_variables"]
@@ -106,7 +106,7 @@ void nnbc_fmu_model_outputs(const nnbc_fmu_model_t *m, double *r)
 
 def plant_spec(model: HWModel, identifier: str = "nnbc_plant", stop_time: float = 1.0,
                u_start: float | None = None, units=(None, None)) -> FmuSpec:
-    """The :class:`~nnbc.export.fmu.fmi2.FmuSpec` of the plant FMU of ``model``.
+    """The :class:`~nnbc.export.fmu.spec.FmuSpec` of the plant FMU of ``model``.
 
     Parameters
     ----------
