@@ -290,3 +290,33 @@ def test_guard_estimate_bounds_the_measured_memory(tmp_path):
     est = budget.scenario_estimate(load(scn_path), workers=1)["bytes"]
     assert peak <= est <= 3 * peak, (peak / 1e6, est / 1e6)
     assert math.isfinite(est)
+
+
+def test_sweep_figure_colours_units_and_legend_fit():
+    """The sweep figure (report.sweep.parameter_figure) with every registered compensator:
+    one distinct colour each (the registry's, as in the other figures), the swept key's
+    unit on the x axis, and the legend drawn inside the figure (matplotlib's own window
+    extents after a draw)."""
+    from types import SimpleNamespace
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from nnbc.compensators import COMPENSATORS
+    from nnbc.report.sweep import parameter_figure
+
+    p = "conditions.nominal.offset"
+    sw = SimpleNamespace(metrics=["iae"], source="s.toml")
+    flat = [{"reference": "pulse", "compensator": c, p: x, "iae": 0.1 + 0.01 * i + x,
+             "diverged": False, "error": None}
+            for i, c in enumerate(COMPENSATORS) for x in (-0.05, 0.0, 0.05)]
+    fig = parameter_figure(sw, flat, p)
+    FigureCanvasAgg(fig).draw()
+    ax = fig.axes[0]
+    colours = [tuple(line.get_color()) if not isinstance(line.get_color(), str)
+               else line.get_color() for line in ax.get_lines()]
+    assert len(colours) == len(COMPENSATORS) == len(set(colours))
+    assert ax.get_xlabel() == f"{p} [command units]"
+    r = fig.canvas.get_renderer()
+    box = fig.legends[0].get_window_extent(r)
+    W, H = fig.bbox.width, fig.bbox.height
+    assert box.x0 >= 0 and box.y0 >= 0 and box.x1 <= W and box.y1 <= H, (box, W, H)

@@ -10,8 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
+from nnbc.compensators import COMPENSATORS
 from nnbc.io import atomic_path, atomic_write_text
-from nnbc.report.plots import new_figure, savefig
+from nnbc.report.plots import color_of, new_figure, savefig
 from nnbc.report.tables import RECORD_KEYS, metrics_csv
 
 
@@ -79,8 +80,25 @@ UNITS = {"iae": "LVDT units · s", "ise": "LVDT units² · s", "rms_error": "LVD
          "tv_command": "command units"}
 
 
+#: Units of swept scenario keys on the x axes, by the key's last part (docs/robustness.md, docs/model.md).
+PARAM_UNITS = {"offset": "command units", "a": "command units", "b": "command units",
+               "u_min": "command units", "u_max": "command units",
+               "hysteresis": "command units", "creep_rate": "command units/s",
+               "amplitude": "LVDT units", "noise_std": "LVDT units",
+               "quantization": "LVDT units", "spike_amplitude": "LVDT units",
+               "duration": "s", "period": "s", "freq": "Hz", "fc": "Hz", "pm": "deg",
+               "temperature": "degC", "temperature_end": "degC", "pressure": "relative",
+               "pressure_step": "relative", "dropout_ms": "ms", "width_scale": "x identified"}
+
+
 def metric_label(m: str) -> str:
     return f"{m} [{UNITS[m]}]" if m in UNITS else m
+
+
+def param_label(p: str) -> str:
+    """The x-axis label of swept key ``p``: the dotted key and its unit, where known."""
+    unit = PARAM_UNITS.get(p.rsplit(".", 1)[-1])
+    return f"{p} [{unit}]" if unit else p
 
 
 def _number(v) -> bool:
@@ -101,7 +119,10 @@ def parameter_figure(sw, flat: list[dict], p: str):
                if any(r.get(m) is not None and not r["diverged"] for r in ok)]
     if not metrics:
         return None
-    fig = new_figure(figsize=(max(6.0, 4.4 * len(exps)), 2.6 * len(metrics) + 1.4))
+    # one colour per compensator, the same in every figure of nnbc (registry order)
+    order = [n for n in COMPENSATORS if n in comps] + [c for c in comps if c not in COMPENSATORS]
+    width = max(6.0, 4.4 * len(exps))
+    fig = new_figure(figsize=(width, 2.6 * len(metrics) + 1.4))
     axes = fig.subplots(len(metrics), len(exps), squeeze=False, sharex=True)
     from matplotlib.ticker import MaxNLocator
 
@@ -119,12 +140,12 @@ def parameter_figure(sw, flat: list[dict], p: str):
                 x = np.array(sorted(groups))
                 mean = np.array([np.mean(groups[v]) for v in x])
                 std = np.array([np.std(groups[v]) for v in x])
-                (line,) = ax.plot(x, mean, marker="o", ms=3, label=c)
-                ax.fill_between(x, mean - std, mean + std, color=line.get_color(),
-                                alpha=0.2, lw=0)
+                col = color_of(c, order)
+                ax.plot(x, mean, marker="o", ms=3, label=c, color=col)
+                ax.fill_between(x, mean - std, mean + std, color=col, alpha=0.12, lw=0)
             ax.xaxis.set_major_locator(MaxNLocator(nbins=5))
             if i == len(metrics) - 1:
-                ax.set_xlabel(p)
+                ax.set_xlabel(param_label(p))
             if j == 0:
                 ax.set_ylabel(metric_label(m))
             if i == 0:
@@ -138,7 +159,7 @@ def parameter_figure(sw, flat: list[dict], p: str):
                 labels.append(lab)
     if labels:
         fig.legend([handles[k] for k in labels], labels, loc="outside lower center",
-                   ncols=min(5, len(labels)), fontsize=8)
+                   ncols=max(1, min(len(labels), int(width / 1.6))), fontsize=8)
     fig.suptitle(f"{Path(sw.source).name}: {p}\nmean and ±1 std over seeds and the other "
                  "parameters", fontsize=9)
     return fig
