@@ -169,6 +169,18 @@ def test_progress_no_carriage_return_off_a_tty_and_weighted_eta(monkeypatch):
     q.done()
     assert tty.getvalue().startswith("\r") and tty.getvalue().endswith("\n")
 
+    # start-up (compiling) before the first finished unit does not enter the rate: 20 s
+    # to the first of 100 equal units, then one unit per 0.1 s
+    buf = io.StringIO()
+    r = pg.Progress(100.0, "run", stream=buf)
+    clock["t"] += 20.0
+    r.advance(1.0)
+    assert "ETA" not in buf.getvalue()  # no rate measured yet
+    for _ in range(10):
+        clock["t"] += 0.1
+        r.advance(1.0)
+    assert buf.getvalue().splitlines()[-1].endswith("ETA 8.9 s")  # 89 left at 10 per s
+
 
 def test_swept_grid_values_print_cleanly(tmp_path):
     from nnbc.studies import sweep

@@ -113,7 +113,7 @@ class Page:
                                   start=min(0.2, s.width_scale), end=max(3.0, s.width_scale),
                                   step=0.01, value=s.width_scale, format="0.00",
                                   name="width_scale")
-        w["noise_std"] = Slider(title="sensor noise std [position units]", start=0.0,
+        w["noise_std"] = Slider(title="sensor noise std [LVDT units]", start=0.0,
                                 end=max(0.01, s.noise_std), step=0.0001, value=s.noise_std,
                                 format="0.0000", name="noise_std")
         w["drift"] = Select(title="drift profile", value=s.drift, options=list(_s.DRIFTS),
@@ -132,7 +132,7 @@ class Page:
         self.comp_box = column(width=CONTROL_WIDTH)
         w["seed"] = Spinner(title="seed (stochastic compensators)", low=0, high=10_000, step=1,
                             value=s.seed, name="seed", mode="int")
-        w["zoom"] = TextInput(title="error plot: half height [position units], 'auto'",
+        w["zoom"] = TextInput(title="error plot: half height [LVDT units], 'auto'",
                               value="auto", name="zoom")
         self.export_button = Button(label="export scenario TOML + PNG", button_type="primary",
                                     name="export")

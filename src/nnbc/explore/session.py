@@ -21,7 +21,7 @@ import numpy as np
 
 #: Drift and fault profiles of the page: profile -> the condition keys it sets, with their
 #: defaults (keys of :data:`nnbc.model.environment.KEYS`; times in s, temperatures in degC,
-#: commands in command units, positions in position units).
+#: commands in command units, positions in LVDT units).
 DRIFTS: dict[str, dict] = {
     "none": {},
     "creep": {"creep_rate": 0.005, "creep_start": 1.0},

@@ -195,7 +195,7 @@ KEYS = {
     "dropout_ms": (float, "dropout length: position held for this many ms"),
     "dropout_period": (float, "repeat the dropout every this many s; 0 = once"),
     "spike_time": (float, "time of the measurement spike [s]"),
-    "spike_amplitude": (float, "spike height [position units]"),
+    "spike_amplitude": (float, "spike height [LVDT units]"),
     "spike_samples": (int, "spike length in samples; default 1"),
     "width_scale": (float, "true zone width over the identified one, scaled about the "
                            "shifted centre (1 = identified width); the identified model "

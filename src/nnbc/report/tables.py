@@ -156,7 +156,7 @@ def write_outputs(results, out_dir, scn, extra_sections=None, pool=None) -> dict
           f"Lead: K = {scn.lead.K:.4g}, zero {scn.lead.fz:.3g} Hz, pole {scn.lead.fp:.3g} Hz.",
           "",
           "Mean over seeds (± standard deviation where a compensator has several seeds); "
-          "IAE in position·s, errors in position units; sse = mean |error| over the last 10 % "
+          "IAE in LVDT units · s, errors in LVDT units; sse = mean |error| over the last 10 % "
           "of each plateau (pos / neg / zero: plateaus at positive / negative / zero reference; "
           "`-`: no such plateau or every run diverged). "
           "Every run is in `metrics.csv` / `metrics.json`.", "",

@@ -1,8 +1,10 @@
 """Progress lines on stderr: ``\\r`` updates on a terminal, plain lines otherwise.
 
 The ETA weighs each unit of work by its size (samples simulated), not by its count, so a
-10-minute flight run after a hundred 8 s pulses does not read "ETA 0.5 s"; it is given
-only after ``MIN_ETA_SECONDS`` of measured work.  On a terminal the line is redrawn at most
+10-minute flight run after a hundred 8 s pulses does not read "ETA 0.5 s".  The rate is
+measured from the first finished unit on, so the start-up before it (numba compiling or
+loading its cache, worker processes starting: tens of seconds on a cold first run) does
+not inflate the estimate; the ETA is given once ``MIN_ETA_SECONDS`` have passed since.  On a terminal the line is redrawn at most
 every ``TTY_EVERY`` s; into a file (or a pipe) a line is written every ``FILE_EVERY`` s and
 at the end, so a log stays readable.
 """
@@ -62,14 +64,18 @@ class Progress:
         self.t0 = time.perf_counter()
         self._last = -1e9
         self._drawn = False
+        self._first = None  # (time, done work) at the first advance: the end of start-up
 
     def line(self, what: str = "") -> str:
-        el = time.perf_counter() - self.t0
+        now = time.perf_counter()
+        el = now - self.t0
         frac = self.done_work / self.total if self.total > 0 else 1.0
-        if el >= MIN_ETA_SECONDS and 0 < frac < 1:
-            eta = f", ETA {fmt_seconds(el / frac * (1 - frac))}"
-        else:
-            eta = ""
+        eta = ""
+        if self._first is not None and 0 < frac < 1:
+            t1, w1 = self._first
+            if now - t1 >= MIN_ETA_SECONDS and self.done_work > w1:
+                rate = (self.done_work - w1) / (now - t1)
+                eta = f", ETA {fmt_seconds((self.total - self.done_work) / rate)}"
         count = f" {self.i}/{self.runs}" if self.runs else ""
         what = f" ({what})" if what else ""
         return f"  {self.label}{count} {100 * frac:3.0f} %{what}  {fmt_seconds(el)} elapsed{eta}"
@@ -77,6 +83,8 @@ class Progress:
     def advance(self, work: float, n: int = 1, what: str = "") -> None:
         self.i += n
         self.done_work += work
+        if self._first is None:
+            self._first = (time.perf_counter(), self.done_work)
         if not self.enabled:
             return
         now = time.perf_counter()
