@@ -532,6 +532,7 @@ def test_cli_controller_and_loop_from_scenario_and_model_file(tmp_path, capsys):
                                 "--seed", "3", "--out", str(out), "--no-binary",
                                 capsys=capsys)
         assert rc == 0, err
+        assert "compensator nn-tracking (seed 3)" in stdout  # the summary says what went in
         assert validate_fmu(str(out)) == []
         with zipfile.ZipFile(out) as zf:
             c = zf.read("sources/nnbc_ctrl.c").decode()

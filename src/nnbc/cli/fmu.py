@@ -78,8 +78,10 @@ def cmd_export_fmu(args) -> int:
                       stop_time=args.stop_time, units=(args.u_unit, args.y_unit),
                       seed=args.seed, fmi_version=args.fmi_version)
     lib = info["binary"] or "none (source FMU only)"
+    comp = (f", compensator {info['compensator']} (seed {info['seed']})"
+            if "compensator" in info else "")
     print(f"{out}: FMI {args.fmi_version} co-simulation FMU '{ident}' ({args.kind}, model "
-          f"'{model.name}', Ts = {model.ts:g} s), guid {info['guid']}")
+          f"'{model.name}', Ts = {model.ts:g} s{comp}), guid {info['guid']}")
     print(f"  variables: {', '.join(info['variables'])}")
     print(f"  binary: {lib}; sources: {len([f for f in info['files'] if f.startswith('sources/')])}"
           f" files (cflags {info['cflags']})")

@@ -70,7 +70,8 @@ def export_fmu(kind: str, model, path, scenario=None, compensator: str | None = 
     Returns
     -------
     dict
-        Build information, plus ``variables`` (names in value-reference order).
+        Build information, plus ``variables`` (names in value-reference order) and, for
+        the controller and the loop, ``compensator`` and ``seed`` (what went in).
     """
     from nnbc.export.fmu.build import build_fmu
 
@@ -88,4 +89,9 @@ def export_fmu(kind: str, model, path, scenario=None, compensator: str | None = 
         raise ValueError(f"export-fmu: unknown kind {kind!r} (plant, controller, loop)")
     info = build_fmu(spec, path, binary=binary, cc=cc, fmi_version=fmi_version)
     info["variables"] = [v.name for v in spec.variables]
+    if kind != "plant":
+        from nnbc.export.fmu.control import DEFAULT_COMPENSATOR
+
+        info["compensator"] = compensator or DEFAULT_COMPENSATOR
+        info["seed"] = int(seed)
     return info
