@@ -267,14 +267,13 @@ class OutputTransaction:
 
     def commit(self) -> None:
         """Write the manifest and swap the new folder in (see the class doc)."""
-        import json
         import shutil
         import signal
 
         if self.committed:
             return
         self._carry()
-        atomic_write_text(self.path / MANIFEST, json.dumps(self.manifest(), indent=1) + "\n")
+        atomic_write_text(self.path / MANIFEST, to_json(self.manifest(), indent=1) + "\n")
         mode = dir_mode()
         for d in [self.path, *(p for p in self.path.rglob("*") if p.is_dir())]:
             os.chmod(d, mode)
@@ -345,3 +344,33 @@ class PartStore:
         name = f"part-{time.time_ns():020d}-{os.getpid()}.jsonl"
         atomic_write_text(self.dir / name,
                           "".join(json.dumps(r, allow_nan=False) + "\n" for r in rows))
+
+
+def strict_json_value(obj):
+    """``obj`` with every non-finite float (Python or numpy, also inside nested dicts,
+    lists and tuples) replaced by ``None``, numpy scalars and arrays made plain Python
+    values; what JSON calls ``null`` there means "no value" (docs/outputs.md)."""
+    import math
+
+    import numpy as np
+
+    if isinstance(obj, dict):
+        return {k: strict_json_value(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [strict_json_value(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return strict_json_value(obj.tolist())
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def to_json(obj, **kw) -> str:
+    """Strict JSON text of ``obj`` (``json.dumps(..., allow_nan=False)`` after
+    :func:`strict_json_value`): never a bare ``NaN``/``Infinity``; keyword arguments go
+    to ``json.dumps``."""
+    import json
+
+    return json.dumps(strict_json_value(obj), allow_nan=False, **kw)

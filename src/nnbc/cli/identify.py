@@ -1,6 +1,6 @@
 """``nnbc identify``: Hammerstein-Wiener identification from test data.
 
-Bad input prints one line ``nnbc identify: <file or option>: <key>: <reason>`` on stderr
+Bad input prints one line ``nnbc identify: error: <file or option>: <key>: <reason>`` on stderr
 and exits 2 with the output folder unchanged; the outputs are one output transaction
 (:class:`nnbc.io.OutputTransaction`: built in a temporary sibling folder with a
 ``manifest.json``, swapped in whole, docs/outputs.md).
@@ -9,7 +9,6 @@ and exits 2 with the output folder unchanged; the outputs are one output transac
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import shlex
 import sys
@@ -47,6 +46,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--input", required=True, metavar="COL", help="input column/variable")
     p.add_argument("--output", required=True, metavar="COL", help="output column/variable")
     p.add_argument("--ts", required=True, type=float, metavar="SECONDS", help="sample time")
+    p.add_argument("--time", default="auto", metavar="COL|none",
+                   help="time column/variable of every data file, checked to increase "
+                        "strictly in steps of --ts (default: a column named t, time or "
+                        "time_s if there is one; none: no check)")
     p.add_argument("--split", default=None, metavar="N|FRACTION",
                    help="estimation length of the last DATA file: a fraction in (0, 1] or a "
                         "number of samples; the rest validates (default 0.5, or 1 with "
@@ -82,8 +85,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--max-nfev", type=int, default=400,
                    help="evaluation budget of the refined starts (default 400)")
     p.add_argument("--no-strict", action="store_true",
-                   help="keep a fit that stopped on its budget (with a warning) instead of "
-                        "refusing it")
+                   help="keep a fit that stopped on its budget, and data whose time "
+                        "steps are not --ts, with a warning instead of refusing them")
     p.add_argument("--no-offsets", action="store_true",
                    help="do not estimate input/output offsets")
     p.add_argument("--initial-state", choices=("auto", "estimate", "zero"), default="auto",
@@ -151,7 +154,13 @@ def run_cli(args) -> int:
     from nnbc.identify.results import simulated_csv
     from nnbc.identify.search import ranking_table, search
     from nnbc.identify.structures import Structure, parse_nl
-    from nnbc.io import OutputTransaction, atomic_write_bytes, atomic_write_text, check_out_dir
+    from nnbc.io import (
+        OutputTransaction,
+        atomic_write_bytes,
+        atomic_write_text,
+        check_out_dir,
+        to_json,
+    )
     from nnbc.model.plant import model_to_toml
     from nnbc.parallel import default_workers
     from nnbc.report.identify import figure_png, fit_figure
@@ -172,8 +181,10 @@ def run_cli(args) -> int:
             parse_nl(args.input_nl, "input")
             parse_nl(args.output_nl, "output")
             st = Structure(*args.orders, args.input_nl, args.output_nl, args.integrator)
-        records = [load_record(p, args.input, args.output) for p in args.data]
-        vals = [load_record(p, args.input, args.output) for p in args.validate]
+        records, vals = ([load_record(p, args.input, args.output, ts=args.ts, time=args.time,
+                                      strict=opts.strict) for p in files]
+                         for files in (args.data, args.validate))
+        data_warnings = [w for r in records + vals for w in r.warnings]
         est, full, val = plan(records, args.split, vals)
         ranking_md, search_res = None, None
         name = f"identified-{Path(args.data[0]).stem}"
@@ -199,13 +210,14 @@ def run_cli(args) -> int:
                 f"{st.label()}: the optimiser stopped on its budget ({fit.nfev} evaluations) "
                 f"before converging; raise --max-nfev or pass --no-strict to keep the fit")
         res = evaluate(fit, est, full, val, args.ts, opts, name=name)
-        if search_res is not None:
-            res.warnings = search_res.warnings + res.warnings
+        res.warnings = data_warnings + (search_res.warnings if search_res else []) + \
+            res.warnings
         s = res.summary()
         cmd = _command_line(args)
         s.update({"data": [str(p) for p in args.data], "validation_data":
                   [str(p) for p in args.validate], "input": args.input,
                   "output": args.output, "units": list(args.units), "ts": args.ts,
+                  "time_columns": [r.time_column for r in records + vals],
                   "command": cmd})
         if search_res is not None:
             s["search"] = {"criterion": search_res.criterion,
@@ -215,7 +227,7 @@ def run_cli(args) -> int:
                      and v is not None}
         toml = model_to_toml(res.model, extra={"fit": fit_table})
         png = figure_png(fit_figure(res, args.input, args.output, tuple(args.units)))
-        files = {"model.toml": toml, "identify.json": json.dumps(s, indent=2) + "\n",
+        files = {"model.toml": toml, "identify.json": to_json(s, indent=2) + "\n",
                  "summary.md": _summary_md(s, cmd, ranking_md),
                  "simulated.csv": simulated_csv(res, args.input, args.output),
                  "fit.png": png}
@@ -227,7 +239,7 @@ def run_cli(args) -> int:
                     atomic_write_text(tx.path / fname, content)
     except (ValueError, OSError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        print(f"nnbc identify: {msg}", file=sys.stderr)
+        print(f"nnbc identify: error: {msg}", file=sys.stderr)
         return 2
     for w in res.warnings:
         print(f"nnbc identify: warning: {w}", file=sys.stderr)

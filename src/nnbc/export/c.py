@@ -21,7 +21,6 @@ computes in float throughout (for an FPU without double precision, Cortex-M4F).
 
 from __future__ import annotations
 
-import json
 import math
 import re
 from dataclasses import asdict, dataclass, is_dataclass
@@ -29,6 +28,7 @@ from dataclasses import asdict, dataclass, is_dataclass
 import numpy as np
 
 from nnbc.compensators.base import Context
+from nnbc.io import to_json
 from nnbc.kernels import fasttanh as ft
 from nnbc.kernels import nn as knn
 from nnbc.kernels import zone as kz
@@ -880,7 +880,7 @@ def generate_packed(pk: Packed, real: str, scenario_info: dict | None = None) ->
     readme = _readme(pk, real, est, diag_names, scenario_info or {}, extra, libm,
                      info["flops_per_step"], state_bytes_note)
     return {"nnbc_ctrl.h": header, "nnbc_ctrl.c": src, "README.md": readme,
-            "nnbc_export.json": json.dumps(info, indent=2, default=str) + "\n"}
+            "nnbc_export.json": to_json(info, indent=2, default=str) + "\n"}
 
 
 def _header(pk, real, fields, est, diag_names, scn, extra) -> str:
@@ -1155,7 +1155,7 @@ arrays for `nnbc run`), with the random initial weights drawn for seed {pk.seed}
 exact hexadecimal literal followed by its decimal value.  Options of the compensator:
 
 ```
-{json.dumps(pk.options, default=str)}
+{to_json(pk.options, default=str)}
 ```
 
 Floating-point operations per step (+ - * / sqrt, counted on the generated code stage by

@@ -480,7 +480,7 @@ def _g(x) -> str:
 
 def write_report(rep: dict, path) -> None:
     """The report as markdown (``path``) and JSON (same name, ``.json``)."""
-    from nnbc.io import atomic_write_text
+    from nnbc.io import atomic_write_text, to_json
 
     path = Path(path)
     real = rep["real"]
@@ -570,4 +570,4 @@ def write_report(rep: dict, path) -> None:
     if rep["skipped"]:
         lines += ["", "Not covered:", ""] + [f"- {s}" for s in rep["skipped"]]
     atomic_write_text(path, "\n".join(lines) + "\n")
-    atomic_write_text(path.with_suffix(".json"), json.dumps(rep, indent=2, default=str) + "\n")
+    atomic_write_text(path.with_suffix(".json"), to_json(rep, indent=2, default=str) + "\n")

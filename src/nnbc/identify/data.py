@@ -2,12 +2,21 @@
 ``.npz``; estimation/validation experiments.
 
 Every problem is one :class:`~nnbc.errors.InputError` line naming the file and the
-column (and, for bad values, the sample index).
+column (and, for bad values, the sample index and the CSV line).
+
+A file's time column (``--time COL``; by default a column/variable named ``t``,
+``time`` or ``time_s``) must increase strictly, and its steps must equal the sample time
+(:func:`nnbc.timegrid.check_time`): a gap, a dropped sample or a wrong ``--ts`` is an
+error (a warning with ``strict=False``, ``--no-strict``).  Without a time column the
+samples are taken as spaced by the sample time, unchecked.  CSV: a blank line between
+data rows, a row with another number of fields than the header and a requested column
+named twice in the header are errors; blank lines before the header and after the last
+row are skipped.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +31,9 @@ class Record:
     u: np.ndarray
     y: np.ndarray
     source: str = "data"
+    #: the time column checked (``None``: the file has none, or it was not asked for)
+    time_column: str | None = None
+    warnings: list = field(default_factory=list)
 
     @property
     def n(self) -> int:
@@ -59,39 +71,92 @@ def _check_signal(path, name: str, col: str, v) -> np.ndarray:
     return v
 
 
-def _read_csv(path: Path, cols: list[str]) -> dict:
+#: Names (any case) of a column/variable recognised as the time column when ``time`` is
+#: ``"auto"``.
+TIME_NAMES = ("t", "time", "time_s")
+
+
+def _blank(row: list) -> bool:
+    return not any(c.strip() for c in row)
+
+
+def _csv_table(path: Path) -> tuple[list, list, list]:
+    """(header, data rows, line number of each data row) of a CSV file.
+
+    Blank lines before the header and after the last data row are skipped; a blank
+    line (or a row of empty fields) between data rows, and a row with another number
+    of fields than the header, are errors naming the line.
+    """
     import csv
 
     try:
         with open(path, newline="", encoding="utf-8-sig") as fh:
-            rows = list(csv.reader(fh))
+            rd = csv.reader(fh)
+            rows = [(rd.line_num, r) for r in rd]
     except UnicodeDecodeError:
         raise InputError("not a UTF-8 text CSV file", source=path) from None
     except csv.Error as exc:
         raise InputError(f"malformed CSV ({exc})", source=path) from None
-    rows = [r for r in rows if r and any(c.strip() for c in r)]
+    while rows and _blank(rows[-1][1]):
+        rows.pop()
+    while rows and _blank(rows[0][1]):
+        rows.pop(0)
     if not rows:
         raise InputError("empty CSV file", source=path)
-    header = [h.strip() for h in rows[0]]
-    if len(rows) == 1:
+    hline, hrow = rows[0]
+    header = [h.strip() for h in hrow]
+    data = rows[1:]
+    if not data:
         raise InputError("CSV file has a header but no data rows", source=path)
-    out = {}
-    for col in cols:
-        if col not in header:
-            raise InputError(f"no such column (columns: {', '.join(header)})",
+    for line, r in data:
+        if _blank(r):
+            raise InputError(f"line {line} is blank inside the data (a lost sample? "
+                             "remove the line or fill it in)", source=path)
+        if len(r) != len(header):
+            raise InputError(f"line {line} has {len(r)} fields, the header (line {hline}) "
+                             f"has {len(header)}", source=path)
+    return header, [r for _, r in data], [line for line, _ in data]
+
+
+def _csv_column(path, header, rows, lines, col) -> tuple[np.ndarray, list]:
+    idx = [j for j, h in enumerate(header) if h == col]
+    if not idx:
+        raise InputError(f"no such column (columns: {', '.join(header)})",
+                         source=path, key=col)
+    if len(idx) > 1:
+        raise InputError(f"the header names {len(idx)} columns so (fields "
+                         f"{', '.join(str(j + 1) for j in idx)}); rename all but one",
+                         source=path, key=col)
+    j = idx[0]
+    vals, texts = [], []
+    for i, r in enumerate(rows):
+        if not r[j].strip():
+            raise InputError(f"missing value at sample {i} (line {lines[i]})",
                              source=path, key=col)
-        j = header.index(col)
-        vals = []
-        for i, r in enumerate(rows[1:]):
-            if j >= len(r) or not r[j].strip():
-                raise InputError(f"missing value at sample {i}", source=path, key=col)
-            try:
-                vals.append(float(r[j]))
-            except ValueError:
-                raise InputError(f"non-numeric value {r[j]!r} at sample {i}",
-                                 source=path, key=col) from None
-        out[col] = np.asarray(vals, dtype=np.float64)
-    return out
+        try:
+            vals.append(float(r[j]))
+        except ValueError:
+            raise InputError(f"non-numeric value {r[j]!r} at sample {i} (line {lines[i]})",
+                             source=path, key=col) from None
+        texts.append(r[j])
+    return np.asarray(vals, dtype=np.float64), texts
+
+
+def _time_name(path, names, time: str | None, signals) -> str | None:
+    """The time column of a file with columns/variables ``names``: ``time`` itself, or
+    with ``"auto"`` the one named like :data:`TIME_NAMES`; ``None``/``"none"``: none."""
+    if time is None or time.lower() == "none":
+        return None
+    if time != "auto":
+        if time in signals:
+            raise InputError(f"the time column is also the input or output column "
+                             f"{time!r}", source="--time")
+        return time
+    found = sorted({n for n in names if n.lower() in TIME_NAMES and n not in signals})
+    if len(found) > 1:
+        raise InputError(f"several time columns ({', '.join(found)}): choose one with "
+                         "--time COL (or --time none)", source=path)
+    return found[0] if found else None
 
 
 def _pick(path, d, names, cols, what: str) -> dict:
@@ -104,28 +169,8 @@ def _pick(path, d, names, cols, what: str) -> dict:
     return raw
 
 
-def load_data(path, input_col: str, output_col: str) -> tuple[np.ndarray, np.ndarray]:
-    """Read input and output columns of one data file.
-
-    Parameters
-    ----------
-    path : str or Path
-        ``.csv`` with a header row, MATLAB ``.mat`` (``scipy.io.loadmat``) or ``.npz``.
-    input_col, output_col : str
-        Column (CSV) or variable/array names; they must differ.
-
-    Returns
-    -------
-    u, y : ndarray
-
-    Raises
-    ------
-    nnbc.errors.InputError
-        One line naming the file and the column: unreadable or corrupt file, missing
-        column, header only, different lengths, NaN/inf (with the sample index),
-        constant signal.
-    """
-    path = Path(path)
+def _read(path: Path, input_col: str, output_col: str, ts, time):
+    """(u, y, time column name or None, spacing problem or None) of one file."""
     src = str(path)
     if input_col == output_col:
         raise InputError(f"input and output are the same column {input_col!r}",
@@ -135,18 +180,34 @@ def load_data(path, input_col: str, output_col: str) -> tuple[np.ndarray, np.nda
                          source=src)
     ext = path.suffix.lower()
     cols = [input_col, output_col]
+    tname, lines, rounding = None, None, None
     try:
         if ext == ".csv":
-            raw = _read_csv(path, cols)
-        elif ext == ".mat":
-            import scipy.io
+            header, rows, lines = _csv_table(path)
+            tname = _time_name(src, header, time, cols)
+            raw = {}
+            for col in cols + ([tname] if tname else []):
+                raw[col], texts = _csv_column(src, header, rows, lines, col)
+                if col == tname:
+                    from nnbc.timegrid import text_rounding
 
-            d = scipy.io.loadmat(path)
-            raw = _pick(src, d, [k for k in d if not k.startswith("__")], cols, "variable")
-        elif ext == ".npz":
-            with np.load(path, allow_pickle=False) as d:
-                raw = _pick(src, d, list(d.files), cols, "array")
+                    rounding = text_rounding(texts)
+        elif ext in (".mat", ".npz"):
+            if ext == ".mat":
+                import scipy.io
+
+                d = scipy.io.loadmat(path)
+                names, what = [k for k in d if not k.startswith("__")], "variable"
+            else:
+                d = np.load(path, allow_pickle=False)
+                names, what = list(d.files), "array"
+            try:
+                tname = _time_name(src, names, time, cols)
+                raw = _pick(src, d, names, cols + ([tname] if tname else []), what)
                 raw = {k: np.asarray(v) for k, v in raw.items()}
+            finally:
+                if ext == ".npz":
+                    d.close()
         else:
             raise InputError(f"unknown data format {ext!r} (expected .csv, .mat, .npz)",
                              source=src)
@@ -160,16 +221,73 @@ def load_data(path, input_col: str, output_col: str) -> tuple[np.ndarray, np.nda
     if u.size != y.size:
         raise InputError(f"input has {u.size} samples but output {output_col!r} has "
                          f"{y.size}", source=src, key=input_col)
+    problem = None
+    if tname:
+        from nnbc.timegrid import check_time
+
+        t = raw[tname]
+        if t.dtype.kind not in "fiu" or t.size != max(t.shape, default=0):
+            raise InputError(f"not a numeric vector (dtype {t.dtype}, shape {t.shape})",
+                             source=src, key=tname)
+        t = t.reshape(-1)
+        if t.size != u.size:
+            raise InputError(f"time has {t.size} samples but input {input_col!r} has "
+                             f"{u.size}", source=src, key=tname)
+        problem = check_time(t, src, tname, ts=ts, lines=lines, rounding=rounding)
     for col, v in ((input_col, u), (output_col, y)):
         if np.ptp(v) == 0.0:
             raise InputError(f"constant signal ({v[0]:g})", source=src, key=col)
-    return u, y
+    return u, y, tname, problem
 
 
-def load_record(path, input_col: str, output_col: str) -> Record:
-    """:func:`load_data` as a :class:`Record`."""
-    u, y = load_data(path, input_col, output_col)
-    return Record(u, y, str(path))
+def load_data(path, input_col: str, output_col: str, *, ts: float | None = None,
+              time: str | None = "auto") -> tuple[np.ndarray, np.ndarray]:
+    """Read input and output columns of one data file.
+
+    Parameters
+    ----------
+    path : str or Path
+        ``.csv`` with a header row, MATLAB ``.mat`` (``scipy.io.loadmat``) or ``.npz``.
+    input_col, output_col : str
+        Column (CSV) or variable/array names; they must differ.
+    ts : float, optional
+        Sample time: the time column's steps must equal it (``nnbc.timegrid``).
+    time : str, optional
+        The time column/variable; ``"auto"`` (default): the one named ``t``, ``time``
+        or ``time_s`` (any case) if there is one; ``None`` or ``"none"``: no time check.
+        Without a time column the samples are taken as spaced by ``ts`` unchecked.
+
+    Returns
+    -------
+    u, y : ndarray
+
+    Raises
+    ------
+    nnbc.errors.InputError
+        One line naming the file and the column: unreadable or corrupt file, missing
+        or duplicated column, a CSV row with another number of fields than the header
+        or a blank line inside the data (with the line), header only, different
+        lengths, NaN/inf (with the sample index), constant signal, a time column that
+        does not increase strictly, or (with ``ts``) whose steps are not ``ts``.
+    """
+    rec = load_record(path, input_col, output_col, ts=ts, time=time, strict=True)
+    return rec.u, rec.y
+
+
+def load_record(path, input_col: str, output_col: str, *, ts: float | None = None,
+                time: str | None = "auto", strict: bool = True) -> Record:
+    """:func:`load_data` as a :class:`Record`; with ``strict=False`` a time column whose
+    steps are not ``ts`` is a warning in ``Record.warnings`` instead of an error
+    (a time column that does not increase strictly is always an error)."""
+    path = Path(path)
+    u, y, tname, problem = _read(path, input_col, output_col, ts, time)
+    rec = Record(u, y, str(path), time_column=tname)
+    if problem:
+        if strict:
+            raise InputError(problem + "; --no-strict keeps the data with a warning",
+                             source=str(path), key=tname)
+        rec.warnings.append(f"{path}: {tname}: {problem}")
+    return rec
 
 
 def estimation_length(n: int, split, source: str = "--split") -> int:

@@ -47,8 +47,10 @@ class StartInfo:
     edges: tuple
 
     def as_dict(self):
-        return {k: (list(v) if isinstance(v, tuple) else
-                    (_num(v) if isinstance(v, float) else v))
+        """Plain values; a non-finite number (``edges`` and ``init_edges`` of a structure
+        without a dead zone or saturation input, a failed start's cost) is ``None``."""
+        return {k: ([_num(x) if isinstance(x, float) else x for x in v]
+                    if isinstance(v, tuple) else (_num(v) if isinstance(v, float) else v))
                 for k, v in self.__dict__.items()}
 
 

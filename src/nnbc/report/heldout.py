@@ -10,12 +10,11 @@ over seeds per family x zone x noise x compensator), ``flight.csv``, ``paper.csv
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
-from nnbc.io import atomic_write_text
+from nnbc.io import atomic_write_text, to_json
 from nnbc.sim.results import clean_value as _clean
 from nnbc.studies.heldout import CONSTANT, FAMILIES, LEAD_INTEGRAL, NEW, NOISES, ZONES, stats
 
@@ -385,12 +384,12 @@ def write_report(out, data: dict, command: str = "nnbc heldout") -> dict:
                   (out / "identifiability_triangle.png", "triangle"), {})]
                 if NEW in names and not data.get("quick") else []))
     atomic_write_text(out / "heldout_runs.csv", _csv(recs))
-    atomic_write_text(out / "heldout_runs.json", json.dumps(
+    atomic_write_text(out / "heldout_runs.json", to_json(
         [{k: _clean(v) for k, v in r.items()} for r in recs], indent=1) + "\n")
     atomic_write_text(out / "heldout_summary.csv", _csv(rows))
     atomic_write_text(out / "flight.csv", _csv(flights))
     atomic_write_text(out / "paper.csv", _csv(paper))
-    atomic_write_text(out / "targets.json", json.dumps(
+    atomic_write_text(out / "targets.json", to_json(
         [{k: _clean(v) for k, v in c.items()} for c in checks], indent=1) + "\n")
     n_runs = len(recs) + len(flights) + len(paper)
     md = ["# nnbc held-out evaluation", "",

@@ -8,12 +8,11 @@ in an output transaction, :class:`nnbc.io.OutputTransaction`).
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
-from nnbc.io import atomic_write_text
+from nnbc.io import atomic_write_text, to_json
 from nnbc.model import environment as env
 from nnbc.report.plots import ERR, POS, TIME, band, color_of, envelope, new_figure, savefig
 from nnbc.report.tables import md_table, table_csv
@@ -233,12 +232,12 @@ def write_outputs(res: dict, out, command: str = "nnbc robustness") -> list[Path
     flight_figure(res["flight_base"], res["flight_traces"], order, out / "flight.png")
     atomic_write_text(out / "offset_sweep.csv", table_csv(res["sweep"]))
     atomic_write_text(out / "offset_sweep.json",
-                      json.dumps({"summary": res["sweep"], "runs": res["sweep_runs"]},
+                      to_json({"summary": res["sweep"], "runs": res["sweep_runs"]},
                                  indent=1) + "\n")
     atomic_write_text(out / "recovery.csv", table_csv(res["recovery"]))
-    atomic_write_text(out / "recovery.json", json.dumps(res["recovery"], indent=1) + "\n")
+    atomic_write_text(out / "recovery.json", to_json(res["recovery"], indent=1) + "\n")
     atomic_write_text(out / "flight.csv", table_csv(res["flight"]))
-    atomic_write_text(out / "flight.json", json.dumps(res["flight"], indent=1) + "\n")
+    atomic_write_text(out / "flight.json", to_json(res["flight"], indent=1) + "\n")
     skipped = res["skipped"]
     fl_base = res["flight_base"]
     md = ["# nnbc robustness study", "",

@@ -5,12 +5,11 @@ them in one output transaction (the resume state ``parts/`` is carried over)."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
-from nnbc.io import atomic_path, atomic_write_text
+from nnbc.io import atomic_path, atomic_write_text, to_json
 from nnbc.report.plots import new_figure, savefig
 from nnbc.report.tables import RECORD_KEYS, metrics_csv
 
@@ -66,7 +65,7 @@ def write_outputs(sw, rows: list[dict], out, summary: dict) -> list[str]:
     info = {k: v for k, v in summary.items() if k != "rows"}
     info["spec"] = {"base": sw.base_name, "sampling": sw.sampling, "parameters": sw.params,
                     "select": sw.select}
-    atomic_write_text(out / "sweep.json", json.dumps(info, indent=2, default=str) + "\n")
+    atomic_write_text(out / "sweep.json", to_json(info, indent=2, default=str) + "\n")
     written.append("sweep.json")
     return written
 

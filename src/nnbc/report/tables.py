@@ -5,14 +5,13 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 
-from nnbc.io import atomic_write_text
+from nnbc.io import atomic_write_text, to_json
 from nnbc.sim.metrics import ESTIMATE_NAMES, METRIC_NAMES
 from nnbc.sim.results import clean_value as _clean
 
@@ -149,7 +148,7 @@ def write_outputs(results, out_dir, scn, extra_sections=None, pool=None) -> dict
             figs.append((cname, ename, fname))
     run_jobs(jobs, pool)
     atomic_write_text(out / "metrics.csv", metrics_csv(recs))
-    atomic_write_text(out / "metrics.json", json.dumps(recs, indent=1) + "\n")
+    atomic_write_text(out / "metrics.json", to_json(recs, indent=1) + "\n")
     md = [f"# nnbc report: scenario `{scn.name}`", "",
           f"Source: `{scn.source}`. Plant: `{scn.plant.name}`, dead zone "
           f"[{scn.plant.edges[0]:.4f}, {scn.plant.edges[1]:.4f}], Ts = {scn.plant.ts:g} s. "

@@ -14,6 +14,8 @@ import inspect
 
 import numpy as np
 
+from nnbc.timegrid import check_time
+
 
 def time_grid(duration: float, ts: float) -> np.ndarray:
     """The time grid of a run.
@@ -108,9 +110,7 @@ def from_csv(t, path="", time_column="t", value_column="ref"):
                              f"{time_column!r} or {value_column!r}") from None
         if not (np.isfinite(tv[i]) and np.isfinite(vv[i])):
             raise ValueError(f"{path}:{line}: non-finite value (sample {i})")
-    if np.any(np.diff(tv) <= 0):
-        i = int(np.flatnonzero(np.diff(tv) <= 0)[0]) + 1
-        raise ValueError(f"{path}:{i + 2}: time column must increase strictly (sample {i})")
+    check_time(tv, path, time_column, lines=range(2, len(rows) + 1))
     return np.interp(t, tv, vv)
 
 
