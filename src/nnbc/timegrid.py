@@ -4,8 +4,9 @@
 
 A time column must increase strictly; with a sample time ``ts`` every step must equal
 ``ts`` within ``1e-6 ts`` plus the rounding of the values as they were written (half a
-unit of the last printed digit of each of the two times, for a text file; a few ulps
-for binary floats; at most a quarter of ``ts`` together), and the whole span must equal ``(n - 1) ts`` within the same
+unit of the last printed digit of each of the two times, for a text file, but no coarser
+than 90 % of the column's times are written; a few ulps for binary floats; at most a
+quarter of ``ts`` together), and the whole span must equal ``(n - 1) ts`` within the same
 relative tolerance (a slightly wrong ``ts`` that no single step reveals).
 """
 
@@ -84,8 +85,14 @@ def check_time(t, source, key: str = "time", *, ts: float | None = None,
                          f"{t[i]:.10g} after {t[i - 1]:.10g})", source=source, key=key)
     if ts is None or t.size < 2:
         return None
-    r = (np.zeros(t.size) if rounding is None else np.asarray(rounding, dtype=float)
-         ) + 2.0 * eps * np.abs(t)
+    r = np.zeros(t.size)
+    if rounding is not None:
+        # a round time ("0", "10", "1.5") looks coarser than it was written (trailing
+        # zeros dropped): no time of a column is taken as rounded more coarsely than
+        # 90 % of its times are
+        r = np.asarray(rounding, dtype=float)
+        r = np.minimum(r, np.quantile(r, 0.9))
+    r = r + 2.0 * eps * np.abs(t)
     # the rounding allowed is at most a quarter step: times written too coarsely to
     # tell one step from two (an integer "399" may be exact or rounded) still show a
     # dropped sample

@@ -602,3 +602,187 @@ def test_sjoberg_search_target(tmp_path, capsys):
     assert s["search"]["ranking"][0]["structure"] == s["structure"]
     assert s["validation_fit_percent"] >= 68.0
     assert math.isfinite(s["validation_rms"])
+    # docs/identification.md: the one nested pair where the bigger fit is worse
+    assert any("deadzone/oe(3,3,1)/pwl5 fits worse than the nested deadzone/oe(3,3,1)/poly1"
+               in w for w in s["warnings"]), s["warnings"]
+
+
+# ------------------------------------------------------------------ time column, CSV rows
+def _timed_rows(n=300, ts=0.5, seed=0):
+    """(t, u, y) of an OE system sampled every ``ts`` (t written as k * ts)."""
+    u, y = _oe_data(n, seed)
+    return [k * ts for k in range(n)], list(u), list(y)
+
+
+def _write_rows(path, header, rows):
+    path.write_text("\n".join([",".join(header)] + [",".join(map(str, r)) for r in rows])
+                    + "\n")
+
+
+def _ident_cli(path, ts, extra=(), out=None):
+    return _cli([str(path), "--input", "u", "--output", "y", "--ts", str(ts), "--input-nl",
+                 "none", "--orders", "2", "2", "1", "--output-nl", "poly1", "--starts", "1",
+                 "--quiet", "--out", str(out), *extra])
+
+
+@pytest.mark.parametrize("case, pattern", [
+    ("swap", r"d\.csv: t: time column must increase strictly \(line 12, sample 10"),
+    ("gap", r"d\.csv: t: time step 5 at line 42, sample 40 is not --ts 0\.5 \(a gap"),
+    ("drop", r"d\.csv: t: time step 1 at line 62, sample 60 is not --ts 0\.5 \(a gap or "
+             r"a dropped sample; 1 of 298 steps"),
+    ("wrong-ts", r"d\.csv: t: time step 0\.01 at line 3, sample 1 is not --ts 0\.5 "
+                 r"\(a wrong --ts; 299 of 299"),
+    ("drift", r"d\.csv: t: time column spans .* a mean step of 0\.500005, "
+              r"not --ts 0\.5"),
+    ("duplicate", r"d\.csv: y: the header names 2 columns so \(fields 3, 4\)"),
+    ("extra-field", r"d\.csv: line 8 has 4 fields, the header \(line 1\) has 3"),
+    ("blank", r"d\.csv: line 20 is blank inside the data"),
+    ("two-time-columns", r"d\.csv: several time columns \(Time, t\)"),
+])
+def test_time_column_and_csv_rows_errors(tmp_path, capsys, case, pattern):
+    """Each malformed file: exit 2, one line naming the file and the line/key, nothing
+    written (before: every one of these exited 0 with a model)."""
+    import re
+
+    t, u, y = _timed_rows()
+    header, rows, ts = ["t", "u", "y"], [list(r) for r in zip(t, u, y, strict=True)], 0.5
+    if case == "swap":
+        rows[9][0], rows[10][0] = rows[10][0], rows[9][0]
+    elif case == "gap":
+        for r in rows[40:]:
+            r[0] += 4.5
+    elif case == "drop":
+        del rows[60]
+    elif case == "wrong-ts":
+        rows = [[k * 0.01, a, b] for k, (_, a, b) in enumerate(rows)]
+    elif case == "drift":  # 0.500005 per step, written as str(round(t, 9)): half the
+        # times have 5 decimals, so no single step is outside its rounding; the span is
+        rows = [[round(k * 0.500005, 9), a, b] for k, (_, a, b) in enumerate(rows)]
+    elif case == "duplicate":
+        header = ["t", "u", "y", "y"]
+        rows = [r + [0.0] for r in rows]
+    elif case == "two-time-columns":
+        header = ["Time", "t", "u", "y"]
+        rows = [[r[0]] + r for r in rows]
+    elif case == "extra-field":
+        rows[6].append(1.0)
+    _write_rows(tmp_path / "d.csv", header, rows)
+    if case == "blank":
+        lines = (tmp_path / "d.csv").read_text().splitlines()
+        lines.insert(19, "")
+        (tmp_path / "d.csv").write_text("\n".join(lines) + "\n")
+    rc = _ident_cli(tmp_path / "d.csv", ts, out=tmp_path / "out")
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "Traceback" not in err, err
+    assert err.startswith("nnbc identify: error: ")
+    assert re.search(pattern, err), err
+    assert not (tmp_path / "out").exists()
+
+
+def test_time_check_tolerance_binary_floats():
+    """Binary float64 times: a step 2e-7 relative off --ts passes every step and the span
+    (< 1e-6); one step 4e-4 (8e-4 relative) long is named by its sample; a time
+    column equal to k * ts accumulated by repeated addition passes."""
+    from nnbc.timegrid import check_time
+
+    k = np.arange(300)
+    assert check_time(k * 0.5000001, "f", "t", ts=0.5) is None
+    msg = check_time(k * 0.5 + (k > 150) * 0.0004, "f", "t", ts=0.5)
+    assert msg is not None and "sample 151" in msg and "1 of 299 steps" in msg
+    assert check_time(np.cumsum(np.full(10_000, 0.1)), "f", "t", ts=0.1) is None
+
+
+def test_time_column_ok_cases(tmp_path, capsys):
+    """A time column printed with rounding (ts = 1/3 s at 4 decimals), named Time_s, in a
+    CSV with blank lines after the data, passes; --time none skips a bad one; a .npz
+    float32 time column k * 0.01 passes at 0.01; identify.json names the columns."""
+    n, ts = 300, 1 / 3
+    _, u, y = _timed_rows(n)
+    rows = [[f"{k * ts:.4f}", a, b] for k, (a, b) in enumerate(zip(u, y, strict=True))]
+    _write_rows(tmp_path / "d.csv", ["Time_s", "u", "y"], rows)
+    with open(tmp_path / "d.csv", "a") as f:
+        f.write("\n\n,,\n")
+    rec = ident.load_record(tmp_path / "d.csv", "u", "y", ts=ts)
+    assert rec.time_column == "Time_s" and rec.n == n and rec.warnings == []
+    np.testing.assert_array_equal(rec.u, u)
+    with pytest.raises(ValueError, match="Time_s: time step"):
+        ident.load_data(tmp_path / "d.csv", "u", "y", ts=0.3)
+    uu, _ = ident.load_data(tmp_path / "d.csv", "u", "y", ts=0.3, time="none")
+    np.testing.assert_array_equal(uu, u)
+    np.savez(tmp_path / "d.npz", time=(np.arange(n) * 0.01).astype(np.float32),
+             u=np.asarray(u), y=np.asarray(y))
+    assert ident.load_record(tmp_path / "d.npz", "u", "y", ts=0.01).time_column == "time"
+    rc = _ident_cli(tmp_path / "d.csv", ts, ["--validate", str(tmp_path / "d.npz"),
+                                             "--split", "0.5", "--time", "auto"],
+                    out=tmp_path / "o1")
+    assert rc == 2 and "d.npz: time: time step 0.00999" in capsys.readouterr().err
+    (tmp_path / "d.npz").unlink()
+    rc = _ident_cli(tmp_path / "d.csv", ts, out=tmp_path / "o2")
+    assert rc == 0, capsys.readouterr().err
+    s = json.loads((tmp_path / "o2" / "identify.json").read_text())
+    assert s["time_columns"] == ["Time_s"] and s["warnings"] == []
+
+
+def test_time_gap_is_a_warning_with_no_strict(tmp_path, capsys):
+    t, u, y = _timed_rows()
+    rows = [list(r) for r in zip(t, u, y, strict=True)]
+    del rows[100]
+    _write_rows(tmp_path / "d.csv", ["t", "u", "y"], rows)
+    rc = _ident_cli(tmp_path / "d.csv", 0.5, ["--no-strict"], out=tmp_path / "o")
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    assert "warning: " in err and "line 102, sample 100" in err
+    s = json.loads((tmp_path / "o" / "identify.json").read_text())
+    assert any("dropped sample" in w for w in s["warnings"])
+    assert sum(g["n"] for g in s["segments"]) == 299
+
+
+def test_no_time_column_is_not_checked(tmp_path):
+    """Without a time column the samples are taken as spaced by ts (documented)."""
+    _, u, y = _timed_rows()
+    _write_csv(tmp_path / "d.csv", {"u": u, "y": y})
+    rec = ident.load_record(tmp_path / "d.csv", "u", "y", ts=123.0)
+    assert rec.time_column is None and rec.warnings == []
+
+
+def test_reference_csv_reader_shares_the_time_check(tmp_path):
+    from nnbc.sim.signals import from_csv
+
+    (tmp_path / "r.csv").write_text("t,ref\n0,0\n1,1\n1,2\n3,3\n")
+    with pytest.raises(ValueError, match=r"r\.csv: t: time column must increase strictly "
+                                         r"\(line 4, sample 2"):
+        from_csv(np.linspace(0, 3, 7), tmp_path / "r.csv")
+
+
+def test_text_rounding_of_written_numbers():
+    from nnbc.timegrid import text_rounding
+
+    np.testing.assert_allclose(text_rounding(["0.25", "1e-4", "12", "-3.10", "2.5E+2", "x"]),
+                               [0.005, 0.5e-4, 0.5, 0.005, 5.0, 0.0])
+
+
+def test_affine_output_nested_in_pwl_and_poly_outputs():
+    """The search's nesting relation: an affine output (none/poly1) is a pwl output with
+    values = breakpoints + c0 (checked numerically, also beyond the end breakpoints) and
+    a polynomial with linear coefficient 1; the reverse is not nested."""
+    from nnbc.identify.search import Candidate, _nested_warnings
+    from nnbc.identify.structures import pwl_vec
+
+    bp = np.array([-1.0, -0.3, 0.2, 0.9, 1.4])
+    x = np.linspace(-3, 3, 61)
+    np.testing.assert_allclose(pwl_vec(np.concatenate([bp, bp + 0.7]), x), x + 0.7,
+                               atol=1e-12)
+    small = Structure(3, 3, 1, "deadzone", "poly1")
+    for big_out in ("pwl5", "poly3"):
+        assert small.nested_in(Structure(3, 3, 1, "deadzone", big_out))
+        assert Structure(2, 3, 1, "none", "none").nested_in(Structure(3, 3, 1, "none", big_out))
+    assert not Structure(3, 3, 1, "deadzone", "pwl5").nested_in(small)
+    assert not Structure(3, 3, 1, "deadzone", "poly3").nested_in(
+        Structure(3, 3, 1, "deadzone", "pwl5"))
+    # the Sjöberg search's pair (docs/identification.md): 60.73 % vs 74.78 %
+    big = Structure(3, 3, 1, "deadzone", "pwl5")
+    cands = {small: Candidate(small, 2, cost=0.0636, fit_est=74.78),
+             big: Candidate(big, 2, cost=0.1542, fit_est=60.73)}
+    w = _nested_warnings(cands)
+    assert len(w) == 1 and "deadzone/oe(3,3,1)/pwl5 fits worse than the nested " \
+        "deadzone/oe(3,3,1)/poly1" in w[0]

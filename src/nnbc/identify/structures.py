@@ -114,7 +114,9 @@ class Structure:
 
     def nested_in(self, other: "Structure") -> bool:
         """Whether every model of ``self`` is also a model of ``other`` (same blocks and
-        delay, no more numerator/denominator terms, polynomial degrees not higher)."""
+        delay, no more numerator/denominator terms, polynomial degrees not higher; an
+        affine output map, ``none`` or ``poly1``, inside a polynomial or pwl one; no
+        input map inside a polynomial one)."""
         if (self.nk, self.integrator) != (other.nk, other.integrator) or self == other:
             return False
         if self.nb > other.nb or self.nf > other.nf:
@@ -125,7 +127,11 @@ class Structure:
             kb, nbb = parse_nl(b, side)
             if ka == kb and (ka != "pwl" or na == nbb) and na <= nbb:
                 continue
-            if ka == "poly" and na == 1 and kb == "poly":
+            # an affine output y = x + c0 (none, poly1) is a polynomial with linear
+            # coefficient 1, and a pwl with free values at fixed breakpoints
+            # (linear extrapolation) holds it: values = breakpoints + c0
+            if side == "output" and (ka == "none" or (ka == "poly" and na == 1)) \
+                    and kb in ("poly", "pwl"):
                 continue
             if ka == "none" and kb == "poly" and side == "input":
                 continue
