@@ -79,7 +79,8 @@ UNITS = {"iae": "LVDT units · s", "ise": "LVDT units² · s", "rms_error": "LVD
          "tv_command": "command units"}
 
 
-#: Units of swept scenario keys on the x axes, by the key's last part (docs/robustness.md, docs/model.md).
+#: Units of swept scenario keys on the x axes, by the key's last part (docs/robustness.md,
+#: docs/model.md).
 PARAM_UNITS = {"offset": "command units", "a": "command units", "b": "command units",
                "u_min": "command units", "u_max": "command units",
                "hysteresis": "command units", "creep_rate": "command units/s",

@@ -4,9 +4,9 @@ The ETA weighs each unit of work by its size (samples simulated), not by its cou
 10-minute flight run after a hundred 8 s pulses does not read "ETA 0.5 s".  The rate is
 measured from the first finished unit on, so the start-up before it (numba compiling or
 loading its cache, worker processes starting: tens of seconds on a cold first run) does
-not inflate the estimate; the ETA is given once ``MIN_ETA_SECONDS`` have passed since.  On a terminal the line is redrawn at most
-every ``TTY_EVERY`` s; into a file (or a pipe) a line is written every ``FILE_EVERY`` s and
-at the end, so a log stays readable.
+not inflate the estimate; the ETA is given once ``MIN_ETA_SECONDS`` have passed since.
+On a terminal the line is redrawn at most every ``TTY_EVERY`` s; into a file (or a pipe)
+a line is written every ``FILE_EVERY`` s and at the end, so a log stays readable.
 """
 
 from __future__ import annotations
