@@ -13,7 +13,15 @@ __all__ = ["NnbcError", "InputError", "FaultCause"]
 
 
 class NnbcError(ValueError):
-    """Base of every error nnbc raises on bad input or impossible settings."""
+    """Base of every error nnbc raises on bad input or impossible settings.
+
+    Every one has ``source`` (the file or flag, or None) and ``key`` (the dotted key
+    path, or None) attributes, so ``except nnbc.NnbcError as e: e.source, e.key``
+    works whatever the subclass.
+    """
+
+    source: str | None = None
+    key: str | None = None
 
 
 class InputError(NnbcError):
@@ -27,17 +35,31 @@ class InputError(NnbcError):
         The file (or ``"<defaults>"``, ``"--flag"``) the value came from.
     key : str, optional
         The dotted key path inside it, e.g. ``"compensators.nn-tracking.gamma"``.
+    text : str, optional
+        The whole message, when a helper has already written it with the source in it
+        (e.g. :func:`nnbc.io.read_toml`'s ``"FILE: cannot read ..."``); the message is
+        then ``text`` instead of ``"<source>: <key>: <reason>"``.
     """
 
-    def __init__(self, reason: str, *, source: str | None = None, key: str | None = None):
+    def __init__(self, reason: str, *, source: str | None = None, key: str | None = None,
+                 text: str | None = None):
         self.reason = str(reason)
         self.source = None if source is None else str(source)
         self.key = None if key is None else str(key)
+        self.text = None if text is None else str(text)
         super().__init__(self.__str__())
 
     def __str__(self) -> str:
+        if self.text is not None:
+            return self.text
         parts = [p for p in (self.source, self.key) if p]
         return ": ".join(parts + [self.reason])
+
+    @classmethod
+    def whole(cls, source: str | None = None, key: str | None = None):
+        """A factory ``msg -> cls`` for helpers that take an error class and write the
+        whole message themselves (``read_toml(path, what, InputError.whole(path))``)."""
+        return lambda msg: cls(msg, source=source, key=key, text=msg)
 
     def rooted(self, root: str) -> "InputError":
         """A copy whose key has its first component replaced by ``root`` (an option

@@ -92,13 +92,14 @@ def _coerce(where, key, ftype, val):
     if "float" in t and isinstance(val, (int, float)) and not isinstance(val, bool):
         f = float(val)
         if not np.isfinite(f):
-            raise ValueError(f"{where}.{key}: must be finite, got {val}")
+            raise InputError(f"must be finite, got {val}", key=f"{where}.{key}")
         return f
     if "int" in t and isinstance(val, int) and not isinstance(val, bool):
         return val
     if "str" in t and isinstance(val, str):
         return val
-    raise ValueError(f"{where}.{key}: expected {t.replace('| None', '').strip()}, got {val!r}")
+    raise InputError(f"expected {t.replace('| None', '').strip()}, got {val!r}",
+                     key=f"{where}.{key}")
 
 
 def make_compensator(name: str, options: dict | None = None, *, where: str | None = None,
@@ -129,14 +130,14 @@ def make_compensator(name: str, options: dict | None = None, *, where: str | Non
     where = where or f"compensators.{name}"
     options = {**(options or {}), **kw}
     if name not in COMPENSATORS:
-        raise ValueError(f"{where}: unknown compensator {name!r} "
-                         f"(known: {', '.join(sorted(COMPENSATORS))})")
+        raise InputError(f"unknown compensator {name!r} "
+                         f"(known: {', '.join(sorted(COMPENSATORS))})", key=where)
     cls = COMPENSATORS[name]
     fields = {f.name: f for f in dataclasses.fields(cls)}
     kw = {}
     for key, val in (options or {}).items():
         if key not in fields:
-            raise ValueError(f"{where}.{key}: unknown option (allowed: {', '.join(fields)})")
+            raise InputError(f"unknown option (allowed: {', '.join(fields)})", key=f"{where}.{key}")
         kw[key] = _coerce(where, key, fields[key].type, val)
     try:
         return cls(**kw)

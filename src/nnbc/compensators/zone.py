@@ -26,6 +26,7 @@ from typing import ClassVar
 import numpy as np
 
 from nnbc.compensators.base import Compensator
+from nnbc.errors import InputError
 from nnbc.kernels.zone import (
     KIND_ZONE,
     ZP_ALPHA_L,
@@ -90,16 +91,17 @@ class NNZone(Compensator):
         for key in ("gamma", "h", "delta", "dwell", "shrink", "r0"):
             v = getattr(self, key)
             if v is not None and not (math.isfinite(v) and v > 0):
-                raise ValueError(f"compensator.{key}: must be positive, got {v}")
+                raise InputError(f"must be positive, got {v}", key=f"compensator.{key}")
         for key in ("switch_cutoff", "learn_cutoff", "wmin"):
             v = getattr(self, key)
             if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"compensator.{key}: must be >= 0, got {v}")
+                raise InputError(f"must be >= 0, got {v}", key=f"compensator.{key}")
         if not (math.isfinite(self.span) and self.span > 0):
-            raise ValueError(f"compensator.span: must be positive, got {self.span}")
+            raise InputError(f"must be positive, got {self.span}", key="compensator.span")
         if self.h is not None and self.delta is not None and not self.h > self.delta:
-            raise ValueError(f"compensator.delta: must be below h = {self.h} (the direction "
-                             f"neuron is bistable only for h > delta), got {self.delta}")
+            raise InputError(f"must be below h = {self.h} (the direction "
+                             f"neuron is bistable only for h > delta), got {self.delta}",
+                             key="compensator.delta")
 
     def resolved(self, ctx) -> dict:
         """Every setting with its default resolved against the identified model."""
@@ -112,14 +114,14 @@ class NNZone(Compensator):
         h = float(self.h) if self.h is not None else 0.1 * half
         delta = float(self.delta) if self.delta is not None else 0.25 * h
         if not h > delta:
-            raise ValueError(f"compensator.delta: must be below h = {h}, got {delta}")
+            raise InputError(f"must be below h = {h}, got {delta}", key="compensator.delta")
         wc = math.sqrt(ctx.lead.wz * ctx.lead.wp)  # the lead's design crossover [rad/s]
         dwell = float(self.dwell) if self.dwell is not None else 2 * math.pi / wc
         shrink = float(self.shrink) if self.shrink is not None else 0.5 * h
         r0 = float(self.r0) if self.r0 is not None else half
         if self.wmin >= (b0 + self.span) - (a0 - self.span):
-            raise ValueError(f"compensator.wmin: must be below the projection range, "
-                             f"got {self.wmin}")
+            raise InputError("must be below the projection range, "
+                             f"got {self.wmin}", key="compensator.wmin")
         return {"gamma": gamma, "h": h, "delta": delta, "dwell": dwell, "shrink": shrink,
                 "r0": r0,
                 "lo": a0 - self.span, "hi": b0 + self.span, "a0": a0, "b0": b0}

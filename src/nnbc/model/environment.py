@@ -46,6 +46,8 @@ import math
 
 import numpy as np
 
+from nnbc.errors import InputError
+
 #: Rated current in model command units (assumption, see the module docstring).
 U_RATED = 1.0
 #: Temperature at which the identified zone holds [degC] (assumption).
@@ -215,20 +217,20 @@ def validate(vals: dict) -> None:
     whose message starts with the offending key."""
     for k in _NONNEG:
         if k in vals and vals[k] < 0:
-            raise ValueError(f"{k}: must be >= 0, got {vals[k]}")
+            raise InputError(f"must be >= 0, got {vals[k]}", key=k)
     for k in ("offset", "creep_rate"):
         if k in vals and abs(vals[k]) > MAX_SHIFT:
-            raise ValueError(f"{k}: |{k}| must be at most {MAX_SHIFT:g} (the rated current, "
+            raise InputError(f"|{k}| must be at most {MAX_SHIFT:g} (the rated current, "
                              f"in command units{' per s' if k == 'creep_rate' else ''}), "
-                             f"got {vals[k]}")
+                             f"got {vals[k]}", key=k)
     for k in ("temperature", "temperature_end"):
         if k in vals and not T_RANGE[0] <= vals[k] <= T_RANGE[1]:
-            raise ValueError(f"{k}: {vals[k]} degC is outside the modelled range "
-                             f"[{T_RANGE[0]:g}, {T_RANGE[1]:g}] degC")
+            raise InputError(f"{vals[k]} degC is outside the modelled range "
+                             f"[{T_RANGE[0]:g}, {T_RANGE[1]:g}] degC", key=k)
     for k in ("pressure", "pressure_step"):
         if k in vals and not P_RANGE[0] <= vals[k] <= P_RANGE[1]:
-            raise ValueError(f"{k}: relative supply pressure {vals[k]} is outside "
-                             f"[{P_RANGE[0]:g}, {P_RANGE[1]:g}]")
+            raise InputError(f"relative supply pressure {vals[k]} is outside "
+                             f"[{P_RANGE[0]:g}, {P_RANGE[1]:g}]", key=k)
     pairs = (("temperature_end", "temperature_ramp_start", "temperature_ramp_end"),
              ("pressure_step", "pressure_step_time"), ("creep_rate", "creep_start"),
              ("dropout_ms", "dropout_start", "dropout_period"),
@@ -237,33 +239,33 @@ def validate(vals: dict) -> None:
         lead, *deps = group
         for d in deps:
             if d in vals and lead not in vals:
-                raise ValueError(f"{d}: needs {lead}")
+                raise InputError(f"needs {lead}", key=d)
     if "temperature_end" in vals and "temperature" not in vals:
-        raise ValueError("temperature_end: needs temperature (the start of the ramp)")
+        raise InputError("needs temperature (the start of the ramp)", key="temperature_end")
     if ("temperature_ramp_start" in vals and "temperature_ramp_end" in vals
             and vals["temperature_ramp_end"] <= vals["temperature_ramp_start"]):
-        raise ValueError("temperature_ramp_end: must be after temperature_ramp_start")
+        raise InputError("must be after temperature_ramp_start", key="temperature_ramp_end")
     if "pressure_step" in vals and "pressure_step_time" not in vals:
-        raise ValueError("pressure_step: needs pressure_step_time")
+        raise InputError("needs pressure_step_time", key="pressure_step")
     if "dropout_ms" in vals:
         if vals["dropout_ms"] <= 0:
-            raise ValueError(f"dropout_ms: must be positive, got {vals['dropout_ms']}")
+            raise InputError(f"must be positive, got {vals['dropout_ms']}", key="dropout_ms")
         if "dropout_start" not in vals:
-            raise ValueError("dropout_ms: needs dropout_start")
+            raise InputError("needs dropout_start", key="dropout_ms")
         per = vals.get("dropout_period", 0.0)
         if 0 < per <= vals["dropout_ms"] * 1e-3:
-            raise ValueError("dropout_period: must be longer than the dropout")
+            raise InputError("must be longer than the dropout", key="dropout_period")
     if "spike_amplitude" in vals:
         if "spike_time" not in vals:
-            raise ValueError("spike_amplitude: needs spike_time")
+            raise InputError("needs spike_time", key="spike_amplitude")
         if vals.get("spike_samples", 1) < 1:
-            raise ValueError("spike_samples: must be at least 1")
+            raise InputError("must be at least 1", key="spike_samples")
     if "u_min" in vals and "u_max" in vals and not vals["u_min"] < vals["u_max"]:
-        raise ValueError("u_min: must be below u_max")
+        raise InputError("must be below u_max", key="u_min")
     if "width_scale" in vals and not (
             WIDTH_SCALE_RANGE[0] <= vals["width_scale"] <= WIDTH_SCALE_RANGE[1]):
-        raise ValueError(f"width_scale: must be in [{WIDTH_SCALE_RANGE[0]:g}, "
-                         f"{WIDTH_SCALE_RANGE[1]:g}], got {vals['width_scale']}")
+        raise InputError(f"must be in [{WIDTH_SCALE_RANGE[0]:g}, "
+                         f"{WIDTH_SCALE_RANGE[1]:g}], got {vals['width_scale']}", key="width_scale")
 
 
 def true_edges(vals: dict, a0: float, b0: float, shift):
@@ -357,7 +359,7 @@ def condition_inputs(vals: dict, plant, t, noise_std: float = 0.0, u_limits=None
     lo = vals.get("u_min", lo)
     hi = vals.get("u_max", hi)
     if not lo < hi:
-        raise ValueError(f"u_min: must be below u_max, got {lo} >= {hi}")
+        raise InputError(f"must be below u_max, got {lo} >= {hi}", key="u_min")
     limits = None if (lo == -math.inf and hi == math.inf) else (lo, hi)
     hyst = float(vals.get("hysteresis", 0.0))
     if hyst > 0:

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from nnbc.errors import InputError
 from nnbc.model import _lti
 
 
@@ -44,7 +45,7 @@ class Lead:
         for key in ("K", "wz", "wp"):
             v = getattr(self, key)
             if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"controller.{key}: must be positive and finite, got {v}")
+                raise InputError(f"must be positive and finite, got {v}", key=f"controller.{key}")
 
     @property
     def fz(self) -> float:
@@ -115,14 +116,14 @@ def design_lead(plant, fc: float = 5.0, pm: float = 60.0, x0: float = 0.0) -> Le
     than asked for (``phi < 0``), ``alpha < 1`` and the same form is a lag.
     """
     if not (np.isfinite(fc) and fc > 0):
-        raise ValueError(f"controller.fc: crossover must be positive, got {fc}")
+        raise InputError(f"crossover must be positive, got {fc}", key="controller.fc")
     if not (np.isfinite(pm) and 0 < pm < 90):
-        raise ValueError(f"controller.pm: phase margin must be in (0, 90) deg, got {pm}")
+        raise InputError(f"phase margin must be in (0, 90) deg, got {pm}", key="controller.pm")
     ts = plant.ts
     if fc >= 0.5 / ts:
-        raise ValueError(f"controller.fc: {fc:g} Hz is {'at' if fc == 0.5 / ts else 'above'} "
+        raise InputError(f"{fc:g} Hz is {'at' if fc == 0.5 / ts else 'above'} "
                          f"the Nyquist frequency 1/(2 Ts) = {0.5 / ts:g} Hz; a crossover "
-                         "must lie below it")
+                         "must lie below it", key="controller.fc")
     wc = 2 * np.pi * fc
     num = np.asarray(plant.pack().num) * plant.output_slope(x0)
     den = np.asarray(plant.pack().den)
@@ -130,8 +131,8 @@ def design_lead(plant, fc: float = 5.0, pm: float = 60.0, x0: float = 0.0) -> Le
     phi = np.radians(pm) - np.pi - np.angle(p)
     phi = (phi + np.pi) % (2 * np.pi) - np.pi
     if phi >= np.radians(75):
-        raise ValueError(f"controller.pm: {pm} deg at {fc} Hz needs {np.degrees(phi):.0f} deg "
-                         "of lead; a single lead gives at most 75")
+        raise InputError(f"{pm} deg at {fc} Hz needs {np.degrees(phi):.0f} deg "
+                         "of lead; a single lead gives at most 75", key="controller.pm")
 
     def lead_of(alpha):
         s = np.sqrt(alpha)
@@ -142,8 +143,8 @@ def design_lead(plant, fc: float = 5.0, pm: float = 60.0, x0: float = 0.0) -> Le
         return np.angle(_freq(bd, ad, wc, ts)) - phi
 
     if phi <= np.radians(-75):
-        raise ValueError(f"controller.pm: {pm} deg at {fc} Hz needs {np.degrees(phi):.0f} deg "
-                         "of lag; a single lag gives at most 75")
+        raise InputError(f"{pm} deg at {fc} Hz needs {np.degrees(phi):.0f} deg "
+                         "of lag; a single lag gives at most 75", key="controller.pm")
     # alpha > 1: lead; alpha < 1 (more phase than asked for): the same form acts as a lag.
     from scipy import optimize
 
@@ -243,8 +244,9 @@ def design_integral(plant, lead: Lead, min_pm: float = 45.0, x0: float = 0.0) ->
     :func:`loop_check` (python-control's numbers bit for bit) and scipy's brentq."""
     base = loop_check(plant, lead, x0)
     if base["phase_margin_deg"] < min_pm:
-        raise ValueError(f"controller: the lead alone has {base['phase_margin_deg']:.1f} deg "
-                         f"phase margin, below the {min_pm} deg asked of the integral design")
+        raise InputError(f"the lead alone has {base['phase_margin_deg']:.1f} deg "
+                         f"phase margin, below the {min_pm} deg asked of the integral design",
+                         key="controller")
 
     def pm_of(wi):
         m = loop_check(plant, lead, x0, wi=wi)

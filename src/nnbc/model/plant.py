@@ -256,10 +256,10 @@ def simulate_open_loop(model: HWModel, u, a=None, b=None, zi=None):
     """
     u = np.ascontiguousarray(u, dtype=np.float64)
     if u.ndim != 1:
-        raise ValueError("u: expected a 1-D command sequence")
+        raise InputError("expected a 1-D command sequence", key="u")
     if not np.all(np.isfinite(u)):
         k = int(np.flatnonzero(~np.isfinite(u))[0])
-        raise ValueError(f"u: non-finite command at sample {k}")
+        raise InputError(f"non-finite command at sample {k}", key="u")
     n = u.shape[0]
     a0, b0 = model.edges
     a = np.broadcast_to(np.asarray(a0 if a is None else a, dtype=np.float64), (n,)).copy()
@@ -282,25 +282,26 @@ def model_from_dict(d: dict, where: str = "model") -> HWModel:
     """Build an :class:`HWModel` from a mapping (a model file's ``[model]`` table),
     rejecting unknown keys and wrong types with a message naming the key."""
     if not isinstance(d, dict):
-        raise ValueError(f"{where}: expected a table")
+        raise InputError("expected a table", key=where)
     unknown = sorted(set(d) - set(MODEL_KEYS))
     if unknown:
-        raise ValueError(f"{where}.{unknown[0]}: unknown key (allowed: {', '.join(MODEL_KEYS)})")
+        raise InputError(f"unknown key (allowed: {', '.join(MODEL_KEYS)})",
+                         key=f"{where}.{unknown[0]}")
     kw = {}
     for key, val in d.items():
         if key in ("input_nl", "output_nl", "name"):
             if not isinstance(val, str):
-                raise ValueError(f"{where}.{key}: expected a string, got {val!r}")
+                raise InputError(f"expected a string, got {val!r}", key=f"{where}.{key}")
             kw[key] = val
         elif key == "ts":
             if isinstance(val, bool) or not isinstance(val, (int, float)):
-                raise ValueError(f"{where}.ts: expected a number, got {val!r}")
+                raise InputError(f"expected a number, got {val!r}", key=f"{where}.ts")
             kw[key] = float(val)
         else:
             if not isinstance(val, list) or not all(
                 isinstance(v, (int, float)) and not isinstance(v, bool) for v in val
             ):
-                raise ValueError(f"{where}.{key}: expected a list of numbers")
+                raise InputError("expected a list of numbers", key=f"{where}.{key}")
             kw[key] = tuple(float(v) for v in val)
     try:
         return HWModel(**kw)
@@ -327,15 +328,15 @@ def load_model(path) -> HWModel:
         with open(path, "rb") as fh:
             doc = tomllib.load(fh)
     except OSError as exc:
-        raise ValueError(f"{path}: cannot read model file ({exc.strerror})") from None
+        raise InputError(f"cannot read model file ({exc.strerror})", source=path) from None
     except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: malformed TOML ({exc})") from None
+        raise InputError(f"malformed TOML ({exc})", source=path) from None
     if "model" not in doc:
-        raise ValueError(f"{path}: no [model] table")
+        raise InputError("no [model] table", source=path)
     try:
         return model_from_dict(doc["model"])
-    except ValueError as exc:
-        raise ValueError(f"{path}: {exc}") from None
+    except InputError as exc:
+        raise exc.located(source=str(path)) from None
 
 
 def _toml_value(v) -> str:

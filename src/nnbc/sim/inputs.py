@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from nnbc.errors import InputError
 from nnbc.model.plant import HWModel
 
 
@@ -19,7 +20,7 @@ def _per_sample(v, n, name):
     if arr.ndim == 0:
         arr = np.full(n, float(arr))
     if arr.shape != (n,):
-        raise ValueError(f"{name}: expected a scalar or {n} samples, got shape {arr.shape}")
+        raise InputError(f"expected a scalar or {n} samples, got shape {arr.shape}", key=name)
     return np.ascontiguousarray(arr)
 
 
@@ -27,28 +28,28 @@ def check_settings(*, decim: int = 1, chunk: int = 0, noise_std: float = 0.0,
                    quant: float = 0.0, hysteresis: float = 0.0) -> None:
     """Check the settings shared by every run of a driver call."""
     if not (isinstance(decim, (int, np.integer)) and decim >= 1):
-        raise ValueError(f"simulation.decimate: must be a positive integer, got {decim}")
+        raise InputError(f"must be a positive integer, got {decim}", key="simulation.decimate")
     if chunk and chunk % decim:
-        raise ValueError("simulation.chunk: must be a multiple of decimate")
+        raise InputError("must be a multiple of decimate", key="simulation.chunk")
     if not (np.isfinite(noise_std) and noise_std >= 0):
-        raise ValueError(f"plant.noise_std: must be >= 0, got {noise_std}")
+        raise InputError(f"must be >= 0, got {noise_std}", key="plant.noise_std")
     for name, v in (("sensor.quantization", quant), ("plant.hysteresis", hysteresis)):
         if not (np.isfinite(v) and v >= 0):
-            raise ValueError(f"{name}: must be >= 0 and finite, got {v}")
+            raise InputError(f"must be >= 0 and finite, got {v}", key=name)
 
 
 def _check_edges(plant: HWModel, a, b, k0: int = 0) -> None:
     if plant.has_deadzone:
         bad = np.flatnonzero(~(np.isfinite(a) & np.isfinite(b) & (a < b)))
         if len(bad):
-            raise ValueError(f"plant: dead-zone edges need a < b, violated at "
-                             f"t = {(k0 + bad[0]) * plant.ts:.6g} s")
+            raise InputError(f"dead-zone edges need finite a < b, violated at "
+                             f"t = {(k0 + bad[0]) * plant.ts:.6g} s", key="edges")
 
 
 def _check_ref(plant: HWModel, ref, k0: int = 0) -> None:
     if not np.all(np.isfinite(ref)):
         k = int(np.flatnonzero(~np.isfinite(ref))[0])
-        raise ValueError(f"reference: non-finite value at t = {(k0 + k) * plant.ts:.6g} s")
+        raise InputError(f"non-finite value at t = {(k0 + k) * plant.ts:.6g} s", key="reference")
 
 
 class ArrayInputs:
@@ -71,7 +72,7 @@ class ArrayInputs:
     def __init__(self, plant: HWModel, ref, *, edges=None, extra_noise=None, hold=None):
         ref = np.ascontiguousarray(ref, dtype=np.float64)
         if ref.ndim != 1 or len(ref) < 2:
-            raise ValueError("reference: expected a 1-D array of at least two samples")
+            raise InputError("expected a 1-D array of at least two samples", key="reference")
         _check_ref(plant, ref)
         n = len(ref)
         a0, b0 = plant.edges
@@ -125,13 +126,13 @@ class StreamedInputs:
     def __init__(self, plant: HWModel, n: int, *, ref=None, ref_fn=None, edges_fn=None):
         n = int(n)
         if n < 2:
-            raise ValueError("reference: need at least two samples")
+            raise InputError("need at least two samples", key="reference")
         if (ref is None) == (ref_fn is None):
             raise ValueError("StreamedInputs: give either ref or ref_fn")
         if ref is not None:
             ref = np.ascontiguousarray(ref, dtype=np.float64)
             if ref.shape != (n,):
-                raise ValueError(f"reference: expected {n} samples, got shape {ref.shape}")
+                raise InputError(f"expected {n} samples, got shape {ref.shape}", key="reference")
             _check_ref(plant, ref)
         self.plant, self.n, self.ref, self.ref_fn, self.edges_fn = plant, n, ref, ref_fn, edges_fn
         self._const = None
@@ -146,8 +147,8 @@ class StreamedInputs:
             t = np.arange(k0, k1) * plant.ts
             ref = np.ascontiguousarray(self.ref_fn(t), dtype=np.float64)
             if ref.shape != (m,) or not np.all(np.isfinite(ref)):
-                raise ValueError(f"reference: expected {m} finite values for the chunk at "
-                                 f"t = {k0 * plant.ts:.6g} s")
+                raise InputError(f"expected {m} finite values for the chunk at "
+                                 f"t = {k0 * plant.ts:.6g} s", key="reference")
             if self._log is not None:
                 d, log = self._log
                 log[k0 // d:(k1 + d - 1) // d] = ref[::d]

@@ -14,6 +14,8 @@ import inspect
 
 import numpy as np
 
+from nnbc.errors import InputError
+
 
 def time_grid(duration: float, ts: float) -> np.ndarray:
     """The time grid of a run.
@@ -31,12 +33,12 @@ def time_grid(duration: float, ts: float) -> np.ndarray:
         ``n = round(duration / ts)`` samples ``k * ts``.
     """
     if not (np.isfinite(ts) and ts > 0):
-        raise ValueError(f"simulation.ts: must be positive and finite, got {ts}")
+        raise InputError(f"must be positive and finite, got {ts}", key="simulation.ts")
     if not (np.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration: must be positive and finite, got {duration}")
+        raise InputError(f"must be positive and finite, got {duration}", key="duration")
     n = int(round(duration / ts))
     if n < 2:
-        raise ValueError(f"duration: {duration} s is shorter than two samples")
+        raise InputError(f"{duration} s is shorter than two samples", key="duration")
     return np.arange(n) * ts
 
 
@@ -44,10 +46,12 @@ def pulse(t, amplitude=1.0, pos_start=1.0, pos_end=3.0, neg_start=5.0, neg_end=7
           period=0.0, offset=0.0):
     """``+amplitude`` on ``[pos_start, pos_end)``, ``-amplitude`` on ``[neg_start,
     neg_end)``, ``offset`` elsewhere; repeated every ``period`` s if ``period > 0``."""
-    if not (pos_start < pos_end and neg_start < neg_end):
-        raise ValueError("pulse: each pulse must start before it ends")
+    for start, end, key in ((pos_start, pos_end, "pos_end"), (neg_start, neg_end, "neg_end")):
+        if not start < end:
+            raise InputError(f"each pulse must start before it ends, got {key} = {end:g} <= "
+                             f"{key.replace('end', 'start')} = {start:g}", key=key)
     if period < 0 or (period > 0 and max(pos_end, neg_end) > period):
-        raise ValueError("pulse.period: must be 0 (no repetition) or cover both pulses")
+        raise InputError("must be 0 (no repetition) or cover both pulses", key="period")
     tt = np.mod(t, period) if period > 0 else np.asarray(t)
     # Compare on the sample index to avoid floating-point jitter at the edges.
     out = np.full(len(tt), float(offset))
@@ -81,21 +85,22 @@ def from_csv(t, path="", time_column="t", value_column="ref"):
     import csv
 
     if not path:
-        raise ValueError("reference.path: a CSV file is required for kind 'csv'")
+        raise InputError("a CSV file is required for kind 'csv'", key="path")
     try:
         with open(path, newline="") as fh:
             rows = list(csv.reader(fh))
     except OSError as exc:
-        raise ValueError(f"{path}: cannot read reference ({exc.strerror})") from None
+        raise InputError(f"cannot read reference ({exc.strerror})", source=path) from None
     if not rows:
-        raise ValueError(f"{path}: empty file")
+        raise InputError("empty file", source=path)
     header = [h.strip() for h in rows[0]]
     for col, key in ((time_column, "time_column"), (value_column, "value_column")):
         if col not in header:
-            raise ValueError(f"{path}: no column {col!r} (reference.{key}); header is {header}")
+            raise InputError(f"no column {col!r} ({key}); header is {header}", source=path,
+                             key=key)
     it, iv = header.index(time_column), header.index(value_column)
     if len(rows) < 3:
-        raise ValueError(f"{path}: need at least two data rows")
+        raise InputError("need at least two data rows", source=path)
     tv = np.empty(len(rows) - 1)
     vv = np.empty(len(rows) - 1)
     for i, row in enumerate(rows[1:]):
@@ -104,13 +109,14 @@ def from_csv(t, path="", time_column="t", value_column="ref"):
             tv[i] = float(row[it])
             vv[i] = float(row[iv])
         except (ValueError, IndexError):
-            raise ValueError(f"{path}:{line}: not a number in column "
-                             f"{time_column!r} or {value_column!r}") from None
+            raise InputError(f"not a number in column {time_column!r} or {value_column!r}",
+                             source=f"{path}:{line}") from None
         if not (np.isfinite(tv[i]) and np.isfinite(vv[i])):
-            raise ValueError(f"{path}:{line}: non-finite value (sample {i})")
+            raise InputError(f"non-finite value (sample {i})", source=f"{path}:{line}")
     if np.any(np.diff(tv) <= 0):
         i = int(np.flatnonzero(np.diff(tv) <= 0)[0]) + 1
-        raise ValueError(f"{path}:{i + 2}: time column must increase strictly (sample {i})")
+        raise InputError(f"time column must increase strictly (sample {i})",
+                         source=f"{path}:{i + 2}")
     return np.interp(t, tv, vv)
 
 
@@ -131,7 +137,7 @@ def staircase(t, level_min=-0.8, level_max=0.8, hold_min=1.0, hold_max=3.0, min_
         raise ValueError("staircase: need level_min < level_max, 0 < hold_min <= hold_max "
                          "and start >= 0")
     if not 0 <= min_jump < level_max - level_min:
-        raise ValueError("staircase.min_jump: must be in [0, level_max - level_min)")
+        raise InputError("must be in [0, level_max - level_min)", key="min_jump")
     t = np.asarray(t, dtype=float)
     ts = _dt(t)
     n = len(t)
@@ -174,7 +180,7 @@ def triangle(t, amplitude=0.25, frequency=0.1, offset=0.0, phase_deg=0.0):
     from scipy import signal as _sig
 
     if not frequency > 0:
-        raise ValueError("triangle.frequency: must be positive")
+        raise InputError("must be positive", key="frequency")
     t = np.asarray(t, dtype=float)
     return offset + amplitude * _sig.sawtooth(2 * np.pi * frequency * t
                                               + np.radians(phase_deg), width=0.5)
@@ -250,31 +256,33 @@ def make_reference(t, kind: str, options: dict | None = None, where: str = "refe
         One value per sample of ``t``.
     """
     if kind not in REFERENCES:
-        raise ValueError(f"{where}.kind: unknown reference {kind!r} "
-                         f"(known: {', '.join(REFERENCES)})")
+        raise InputError(f"unknown reference {kind!r} "
+                         f"(known: {', '.join(REFERENCES)})", key=f"{where}.kind")
     allowed = reference_options(kind)
     kw = {}
     for key, val in (options or {}).items():
         if key not in allowed:
-            raise ValueError(f"{where}.{key}: unknown option for {kind} "
-                             f"(allowed: {', '.join(allowed)})")
+            raise InputError(f"unknown option for {kind} "
+                             f"(allowed: {', '.join(allowed)})", key=f"{where}.{key}")
         default = allowed[key]
         if isinstance(default, str):
             if not isinstance(val, str):
-                raise ValueError(f"{where}.{key}: expected a string, got {val!r}")
+                raise InputError(f"expected a string, got {val!r}", key=f"{where}.{key}")
         else:
             if isinstance(val, bool) or not isinstance(val, (int, float)):
-                raise ValueError(f"{where}.{key}: expected a number, got {val!r}")
+                raise InputError(f"expected a number, got {val!r}", key=f"{where}.{key}")
             if not np.isfinite(val):
-                raise ValueError(f"{where}.{key}: must be finite, got {val}")
+                raise InputError(f"must be finite, got {val}", key=f"{where}.{key}")
             val = float(val)
         kw[key] = val
     try:
         out = REFERENCES[kind](t, **kw)
     except ValueError as exc:
-        raise ValueError(f"{where}: {exc}") from None
+        if isinstance(exc, InputError):
+            raise exc.located(key_prefix=where) from None
+        raise InputError(str(exc), key=where) from None
     out = np.ascontiguousarray(out, dtype=np.float64)
     if not np.all(np.isfinite(out)):
         k = int(np.flatnonzero(~np.isfinite(out))[0])
-        raise ValueError(f"{where}: non-finite reference at t = {t[k]:.6g} s")
+        raise InputError(f"non-finite reference at t = {t[k]:.6g} s", key=where)
     return out

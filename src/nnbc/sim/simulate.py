@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from nnbc.compensators.base import Compensator
+from nnbc.errors import InputError
 from nnbc.model import environment as env
 from nnbc.model.plant import HWModel
 from nnbc.sim.driver import RunSet, run_sets
@@ -174,7 +175,7 @@ def run_long(plant, lead, compensator, ref_fn, n: int, *, model=None, noise_std=
     if n < 2:
         raise ValueError("run_long: need at least two samples")
     if not (isinstance(decim, (int, np.integer)) and decim >= 1):
-        raise ValueError(f"simulation.decimate: must be a positive integer, got {decim}")
+        raise InputError(f"must be a positive integer, got {decim}", key="simulation.decimate")
     chunk = max(decim, (int(chunk) // decim) * decim)  # a multiple of decim
     edges_fn = None
     if edges is not None:

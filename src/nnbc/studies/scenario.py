@@ -21,7 +21,7 @@ import numpy as np
 
 from nnbc.compensators import make_compensator
 from nnbc.compensators.base import Compensator
-from nnbc.errors import NnbcError
+from nnbc.errors import InputError
 from nnbc.model import environment as _env
 from nnbc.model import plant as _plant
 from nnbc.model.lead import Lead, design_lead, loop_check
@@ -29,8 +29,22 @@ from nnbc.sim.signals import REFERENCES, make_reference, time_grid
 from nnbc.studies import budget as _budget
 
 
-class ScenarioError(NnbcError):
-    """A scenario that cannot be run; the message names the file and the key."""
+class ScenarioError(InputError):
+    """A scenario that cannot be run: ``source`` is the file, ``key`` the dotted key
+    (``experiments.pulse.pos_end``; None for the file as a whole), and the message reads
+    ``"<source>: <key>: <reason>"``."""
+
+
+def _located(exc: ValueError, src: str, prefix: str | None = None) -> ScenarioError:
+    """A lower layer's error as a :class:`ScenarioError` of the file ``src``: an
+    :class:`InputError`'s key gets ``prefix`` in front; any other error's text becomes the
+    reason, with ``prefix`` as the key."""
+    if isinstance(exc, InputError):
+        key = exc.key
+        if prefix:
+            key = f"{prefix}.{key}" if key else prefix
+        return ScenarioError(exc.reason, source=exc.source or src, key=key, text=exc.text)
+    return ScenarioError(str(exc), source=src, key=prefix)
 
 
 #: The built-in defaults: the paper's experiments.  ``scenarios/paper.toml`` is the same,
@@ -149,20 +163,26 @@ class Scenario:
         return list(range(self.seeds)) if comp.stochastic else [0]
 
 
-def _check(where: str, key: str, val, typ):
+def _check(src: str, where: str | None, key: str, val, typ):
+    """``val`` checked against ``typ``; errors name ``src`` and ``where.key``."""
+    full = f"{where}.{key}" if where else key
+
+    def bad(reason):
+        return ScenarioError(reason, source=src, key=full)
+
     if typ is float:
         if isinstance(val, bool) or not isinstance(val, (int, float)):
-            raise ScenarioError(f"{where}.{key}: expected a number, got {val!r}")
+            raise bad(f"expected a number, got {val!r}")
         if not math.isfinite(val):
-            raise ScenarioError(f"{where}.{key}: must be finite, got {val}")
+            raise bad(f"must be finite, got {val}")
         return float(val)
     if typ is int:
         if isinstance(val, bool) or not isinstance(val, int):
-            raise ScenarioError(f"{where}.{key}: expected an integer, got {val!r}")
+            raise bad(f"expected an integer, got {val!r}")
         return val
     if typ is str:
         if not isinstance(val, str):
-            raise ScenarioError(f"{where}.{key}: expected a string, got {val!r}")
+            raise bad(f"expected a string, got {val!r}")
         return val
     raise AssertionError(typ)
 
@@ -170,12 +190,13 @@ def _check(where: str, key: str, val, typ):
 def _table(doc: dict, key: str, spec: dict, src: str) -> dict:
     tab = doc.get(key, {})
     if not isinstance(tab, dict):
-        raise ScenarioError(f"{src}: {key}: expected a table")
+        raise ScenarioError("expected a table", source=src, key=key)
     out = {}
     for k, v in tab.items():
         if k not in spec:
-            raise ScenarioError(f"{src}: {key}.{k}: unknown key (allowed: {', '.join(spec)})")
-        out[k] = _check(f"{src}: {key}", k, v, spec[k])
+            raise ScenarioError(f"unknown key (allowed: {', '.join(spec)})", source=src,
+                                key=f"{key}.{k}")
+        out[k] = _check(src, key, k, v, spec[k])
     return out
 
 
@@ -225,27 +246,28 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
     """Validate a (raw, user-written) scenario document and build the scenario."""
     src = source
     if not isinstance(doc, dict):
-        raise ScenarioError(f"{src}: expected a TOML document")
+        raise ScenarioError("expected a TOML document", source=src)
     for key in doc:
         if key not in _SECTIONS:
-            raise ScenarioError(f"{src}: {key}: unknown section "
-                                f"(allowed: {', '.join(sorted(_SECTIONS))})")
+            raise ScenarioError(f"unknown section (allowed: {', '.join(sorted(_SECTIONS))})",
+                                source=src, key=key)
     full = merge_defaults(doc)
-    name = _check(src, "name", full.get("name", "scenario"), str)
+    name = _check(src, None, "name", full.get("name", "scenario"), str)
     bad = name_problem(name)
     if bad:
-        raise ScenarioError(f"{src}: name: {bad}")
+        raise ScenarioError(bad, source=src, key="name")
     if "description" in full:
-        _check(src, "description", full["description"], str)
+        _check(src, None, "description", full["description"], str)
     sim = _table(full, "simulation", _SIM_KEYS, src)
     if sim["seeds"] < 1:
-        raise ScenarioError(f"{src}: simulation.seeds: must be at least 1, got {sim['seeds']}")
+        raise ScenarioError(f"must be at least 1, got {sim['seeds']}", source=src,
+                            key="simulation.seeds")
     if sim["decimate"] < 1:
-        raise ScenarioError(f"{src}: simulation.decimate: must be at least 1")
+        raise ScenarioError("must be at least 1", source=src, key="simulation.decimate")
     pl = _table(full, "plant", _PLANT_KEYS, src)
     pl_user = doc.get("plant", {}) if isinstance(doc.get("plant", {}), dict) else {}
     if pl["ts"] <= 0:
-        raise ScenarioError(f"{src}: plant.ts: must be positive, got {pl['ts']}")
+        raise ScenarioError(f"must be positive, got {pl['ts']}", source=src, key="plant.ts")
     # the size guard first: nothing below builds a grid of a job beyond --max-memory
     exps_raw = full.get("experiments")
     for ename, etab in (exps_raw.items() if isinstance(exps_raw, dict) else ()):
@@ -256,15 +278,16 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
                 _budget.check_samples(d, pl["ts"], source=src, key="plant.ts" if "ts" in
                                       pl_user else f"experiments.{ename}.duration")
             except ValueError as exc:
-                raise ScenarioError(str(exc)) from None
+                raise _located(exc, src) from None
     if pl["noise_std"] < 0:
-        raise ScenarioError(f"{src}: plant.noise_std: must be >= 0, got {pl['noise_std']}")
+        raise ScenarioError(f"must be >= 0, got {pl['noise_std']}", source=src,
+                            key="plant.noise_std")
     try:
         if pl["model"] == "paper":
             if not pl["a"] < pl["b"]:
                 key = "plant.b" if "b" in pl_user and "a" not in pl_user else "plant.a"
-                raise ScenarioError(f"{src}: {key}: need a < b (the dead-zone edges), got "
-                                    f"a = {pl['a']:g}, b = {pl['b']:g}")
+                raise ScenarioError(f"need a < b (the dead-zone edges), got "
+                                    f"a = {pl['a']:g}, b = {pl['b']:g}", source=src, key=key)
             model = _plant.paper_model(pl["deadzone_form"])
             model = _plant.HWModel(**{**model.__dict__, "ts": pl["ts"],
                                       "input_params": (pl["a"], pl["b"])})
@@ -275,17 +298,17 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
             model = _plant.load_model(path)
             for k in ("a", "b", "ts", "deadzone_form"):
                 if k in pl_user:
-                    raise ScenarioError(f"{src}: plant.{k}: not allowed with a model file "
-                                        "(the file defines it)")
+                    raise ScenarioError("not allowed with a model file (the file defines it)",
+                                        source=src, key=f"plant.{k}")
     except ScenarioError:
         raise
     except ValueError as exc:
-        raise ScenarioError(f"{src}: {exc}") from None
+        raise _located(exc, src) from None
     u_limits = None
     if "u_min" in pl or "u_max" in pl:
         u_limits = (pl.get("u_min", -math.inf), pl.get("u_max", math.inf))
         if not u_limits[0] < u_limits[1]:
-            raise ScenarioError(f"{src}: plant.u_min: must be below plant.u_max")
+            raise ScenarioError("must be below plant.u_max", source=src, key="plant.u_min")
 
     ctrl_user = doc.get("controller", {}) if isinstance(doc.get("controller", {}), dict) else {}
     ctrl = _table(full, "controller", _CTRL_KEYS, src)
@@ -294,63 +317,68 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
         if explicit:
             if len(explicit) != 3:
                 missing = sorted({"K", "fz", "fp"} - set(explicit))[0]
-                raise ScenarioError(f"{src}: controller.{missing}: K, fz and fp go together")
+                raise ScenarioError("K, fz and fp go together", source=src,
+                                    key=f"controller.{missing}")
             lead = Lead(ctrl["K"], 2 * np.pi * ctrl["fz"], 2 * np.pi * ctrl["fp"])
         else:
             lead = design_lead(model, ctrl["fc"], ctrl["pm"])
     except ScenarioError:
         raise
     except ValueError as exc:
-        raise ScenarioError(f"{src}: {exc}") from None
+        raise _located(exc, src) from None
     mg = loop_check(model, lead)
     if not mg["closed_loop_stable"]:
-        raise ScenarioError(f"{src}: controller: the linearised closed loop is unstable "
-                            f"(largest pole radius {mg['max_pole_radius']:.4f})")
+        raise ScenarioError(f"the linearised closed loop is unstable "
+                            f"(largest pole radius {mg['max_pole_radius']:.4f})",
+                            source=src, key="controller")
 
     conditions = {}
     conds = full["conditions"]
     if not isinstance(conds, dict) or not conds:
-        raise ScenarioError(f"{src}: conditions: expected at least one [conditions.NAME] table")
+        raise ScenarioError("expected at least one [conditions.NAME] table", source=src,
+                            key="conditions")
     for cname, ctab in conds.items():
         where = f"conditions.{cname}"
         if not isinstance(ctab, dict):
-            raise ScenarioError(f"{src}: {where}: expected a table")
+            raise ScenarioError("expected a table", source=src, key=where)
         vals = {}
         for k, v in ctab.items():
             if k not in CONDITION_KEYS:
-                raise ScenarioError(f"{src}: {where}.{k}: unknown key "
-                                    f"(allowed: {', '.join(CONDITION_KEYS)})")
-            vals[k] = _check(f"{src}: {where}", k, v, CONDITION_KEYS[k])
+                raise ScenarioError(f"unknown key (allowed: {', '.join(CONDITION_KEYS)})",
+                                    source=src, key=f"{where}.{k}")
+            vals[k] = _check(src, where, k, v, CONDITION_KEYS[k])
         try:
             _env.validate(vals)
         except ValueError as exc:
-            raise ScenarioError(f"{src}: {where}.{exc}") from None
+            raise _located(exc, src, where) from None
         if u_limits is not None and ("u_min" in vals) != ("u_max" in vals):
             lo = vals.get("u_min", u_limits[0])
             hi = vals.get("u_max", u_limits[1])
             if not lo < hi:
                 key = "u_min" if "u_min" in vals else "u_max"
-                raise ScenarioError(f"{src}: {where}.{key}: the limits would be "
-                                    f"[{lo}, {hi}] with plant.u_min/u_max")
+                raise ScenarioError(f"the limits would be [{lo}, {hi}] with "
+                                    "plant.u_min/u_max", source=src, key=f"{where}.{key}")
         conditions[cname] = Condition(cname, offset=vals.pop("offset", 0.0), extra=vals)
 
     experiments = {}
     exps = full["experiments"]
     if not isinstance(exps, dict) or not exps:
-        raise ScenarioError(f"{src}: experiments: expected at least one [experiments.NAME] table")
+        raise ScenarioError("expected at least one [experiments.NAME] table", source=src,
+                            key="experiments")
     y_turn = model.output_turning_point()
     for ename, etab in exps.items():
         where = f"experiments.{ename}"
         if not isinstance(etab, dict):
-            raise ScenarioError(f"{src}: {where}: expected a table")
+            raise ScenarioError("expected a table", source=src, key=where)
         etab = dict(etab)
-        kind = _check(f"{src}: {where}", "kind", etab.pop("kind", "pulse"), str)
+        kind = _check(src, where, "kind", etab.pop("kind", "pulse"), str)
         if kind not in REFERENCES:
-            raise ScenarioError(f"{src}: {where}.kind: unknown reference {kind!r} "
-                                f"(known: {', '.join(REFERENCES)})")
-        duration = _check(f"{src}: {where}", "duration", etab.pop("duration", 8.0), float)
+            raise ScenarioError(f"unknown reference {kind!r} (known: {', '.join(REFERENCES)})",
+                                source=src, key=f"{where}.kind")
+        duration = _check(src, where, "duration", etab.pop("duration", 8.0), float)
         if duration <= 0:
-            raise ScenarioError(f"{src}: {where}.duration: must be positive, got {duration}")
+            raise ScenarioError(f"must be positive, got {duration}", source=src,
+                                key=f"{where}.duration")
         if kind == "csv" and "path" in etab and base_dir is not None:
             p = Path(etab["path"]) if isinstance(etab["path"], str) else None
             if p is not None and not p.is_absolute():
@@ -359,30 +387,31 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
             _budget.check_samples(duration, model.ts, source=src,
                                   key="plant.ts" if "ts" in pl_user else f"{where}.duration")
         except ValueError as exc:
-            raise ScenarioError(str(exc)) from None
+            raise _located(exc, src) from None
         exp = Experiment(ename, kind, duration, etab)
         try:
             t, ref = exp.reference(model.ts)
         except ValueError as exc:
-            raise ScenarioError(f"{src}: {exc}") from None
+            raise _located(exc, src) from None
         if math.isfinite(y_turn) and ref.min() <= y_turn:
             k = int(np.argmin(ref))
-            raise ScenarioError(f"{src}: {where}: reference {ref[k]:.4g} at t = {t[k]:.6g} s "
+            raise ScenarioError(f"reference {ref[k]:.4g} at t = {t[k]:.6g} s "
                                 f"is beyond the plant's valid range (the output polynomial "
-                                f"turns over at y = {y_turn:.3f})")
+                                f"turns over at y = {y_turn:.3f})", source=src, key=where)
         experiments[ename] = exp
 
     compensators = {}
     comps = full["compensators"]
     if not isinstance(comps, dict) or not comps:
-        raise ScenarioError(f"{src}: compensators: expected at least one [compensators.NAME]")
+        raise ScenarioError("expected at least one [compensators.NAME]", source=src,
+                            key="compensators")
     for cname, opts in comps.items():
         if not isinstance(opts, dict):
-            raise ScenarioError(f"{src}: compensators.{cname}: expected a table")
+            raise ScenarioError("expected a table", source=src, key=f"compensators.{cname}")
         try:
             compensators[cname] = make_compensator(cname, opts)
         except ValueError as exc:
-            raise ScenarioError(f"{src}: {exc}") from None
+            raise _located(exc, src) from None
 
     return Scenario(name=name, source=src, plant=model, lead=lead, noise_std=pl["noise_std"],
                     u_limits=u_limits, seeds=sim["seeds"], decimate=sim["decimate"],
@@ -410,7 +439,7 @@ def load(path) -> Scenario:
     from nnbc.io import read_toml
 
     path = Path(path)
-    doc = read_toml(path, "scenario file", ScenarioError, allow_empty=False)
+    doc = read_toml(path, "scenario file", ScenarioError.whole(str(path)), allow_empty=False)
     return build(doc, source=str(path), base_dir=path.parent)
 
 
