@@ -46,28 +46,77 @@ def dir_mode() -> int:
     return 0o777 & ~umask()
 
 
+def _cannot_write(path, exc: OSError, flag: str | None):
+    """The :class:`~nnbc.errors.InputError` for an output that cannot be written: it
+    names ``path`` (the output the user asked for, not a temporary beside it) and the
+    option ``flag`` it came from."""
+    from nnbc.errors import InputError
+
+    why = exc.strerror or type(exc).__name__
+    return InputError(f"cannot write {path} ({why})", source=flag)
+
+
+def _make_parents(folder: Path) -> list[Path]:
+    """``folder.mkdir(parents=True, exist_ok=True)``; returns the folders it created,
+    deepest first (for :func:`_remove_empty` to undo)."""
+    missing = []
+    p = folder
+    while not p.exists() and p != p.parent:
+        missing.append(p)
+        p = p.parent
+    folder.mkdir(parents=True, exist_ok=True)
+    return missing
+
+
+def _remove_empty(folders) -> None:
+    for d in folders:
+        try:
+            d.rmdir()
+        except OSError:
+            break
+
+
 @contextmanager
-def atomic_path(path):
+def atomic_path(path, flag: str | None = None):
     """Yield a temporary path beside ``path``; on success rename it onto ``path`` (with
-    the umask's permissions), on error or interrupt delete it."""
+    the umask's permissions), on error or interrupt delete it (and the folders made for
+    it).  If ``path`` cannot be written (its folder cannot be made, the temporary or the
+    rename fails) the error is an :class:`~nnbc.errors.InputError` naming ``path`` and
+    ``flag`` (e.g. ``"--out"``) instead of the temporary."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = None
+    made = []
+    done = False
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix or ".tmp",
-                                   dir=path.parent)
-        os.close(fd)
-        yield Path(tmp)
-        os.chmod(tmp, file_mode())
-        _hook("write", path)
-        os.replace(tmp, path)
+        try:
+            made = _make_parents(path.parent)
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix or ".tmp",
+                                       dir=path.parent)
+            os.close(fd)
+        except OSError as exc:
+            raise _cannot_write(path, exc, flag) from None
+        try:
+            yield Path(tmp)
+        except OSError as exc:
+            if exc.filename is not None and os.fspath(exc.filename) == tmp:
+                raise _cannot_write(path, exc, flag) from None
+            raise
+        try:
+            os.chmod(tmp, file_mode())
+            _hook("write", path)
+            os.replace(tmp, path)
+        except OSError as exc:
+            raise _cannot_write(path, exc, flag) from None
         tmp = None
+        done = True
     finally:
         if tmp is not None:
             try:
                 os.unlink(tmp)
             except FileNotFoundError:
                 pass
+        if not done:
+            _remove_empty(made)
 
 
 def atomic_write_text(path, text: str) -> None:
@@ -227,15 +276,23 @@ class OutputTransaction:
         self.out = check_out_dir(out, keep, flag)
         self.command = command
         self.keep = tuple(keep)
+        self.flag = flag
         self.path: Path | None = None
         self.committed = False
+        self._made: list[Path] = []
 
     def __enter__(self) -> "OutputTransaction":
-        recover(self.out)
-        parent = self.out.parent if str(self.out.parent) else Path(".")
-        parent.mkdir(parents=True, exist_ok=True)
-        self.path = Path(tempfile.mkdtemp(prefix=f".{self.out.name}{_TMP}{os.getpid()}.",
-                                          dir=parent))
+        # An output that cannot be written is the user's input error (naming the flag
+        # and the folder asked for, not the temporary): raised before any work is done.
+        try:
+            recover(self.out)
+            parent = self.out.parent if str(self.out.parent) else Path(".")
+            self._made = _make_parents(parent)
+            self.path = Path(tempfile.mkdtemp(prefix=f".{self.out.name}{_TMP}{os.getpid()}.",
+                                              dir=parent))
+        except OSError as exc:
+            _remove_empty(self._made)
+            raise _cannot_write(self.out, exc, self.flag) from None
         return self
 
     def _carry(self) -> None:
@@ -273,22 +330,29 @@ class OutputTransaction:
 
         if self.committed:
             return
-        self._carry()
-        atomic_write_text(self.path / MANIFEST, json.dumps(self.manifest(), indent=1) + "\n")
-        mode = dir_mode()
-        for d in [self.path, *(p for p in self.path.rglob("*") if p.is_dir())]:
-            os.chmod(d, mode)
+        try:
+            self._carry()
+            atomic_write_text(self.path / MANIFEST,
+                              json.dumps(self.manifest(), indent=1) + "\n")
+            mode = dir_mode()
+            for d in [self.path, *(p for p in self.path.rglob("*") if p.is_dir())]:
+                os.chmod(d, mode)
+        except OSError as exc:
+            raise _cannot_write(self.out, exc, self.flag) from None
         _hook("commit", self.out)
         old = None
         blocked = hasattr(signal, "pthread_sigmask")
         if blocked:
             signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
-            if self.out.exists():
-                old = self.out.parent / f".{self.out.name}{_OLD}{os.getpid()}"
-                os.rename(self.out, old)
-            _hook("swap", self.out)
-            os.rename(self.path, self.out)
+            try:
+                if self.out.exists():
+                    old = self.out.parent / f".{self.out.name}{_OLD}{os.getpid()}"
+                    os.rename(self.out, old)
+                _hook("swap", self.out)
+                os.rename(self.path, self.out)
+            except OSError as exc:
+                raise _cannot_write(self.out, exc, self.flag) from None
             self.committed = True
             if old is not None:
                 adopt(old, self.out)
@@ -310,6 +374,7 @@ class OutputTransaction:
         finally:
             if not self.committed and self.path is not None:
                 shutil.rmtree(self.path, ignore_errors=True)
+                _remove_empty(self._made)
         return False
 
 

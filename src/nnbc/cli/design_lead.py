@@ -39,11 +39,18 @@ def cmd_design_lead(args) -> int:
     model = paper_model() if args.model == "paper" else load_model(args.model)
     try:
         lead = design_lead(model, args.fc, args.pm)
-    except ValueError as exc:  # name the flags the user typed, not the scenario keys
-        msg = str(exc).replace("controller.fc: ", "").replace("controller.pm: ", "")
-        flag = "--pm" if str(exc).startswith("controller.pm") else "--fc"
-        raise InputError(msg, source=flag) from None
+    except InputError as exc:  # name the flags the user typed, not the scenario keys
+        flag = "--pm" if exc.key == "controller.pm" else "--fc"
+        raise InputError(exc.reason, source=flag) from None
     m = margins(model, lead)
+    from nnbc.report.plots import bode_figure
+
+    # the plot is written before anything is printed: an unwritable --out is one error
+    # line, not a design followed by an error
+    fig = bode_figure(model, lead)
+    path = out / "bode.png"
+    with atomic_path(path, flag="--out") as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
     kind = "lead" if lead.wz < lead.wp else "lag"
     print(f"{kind} C(s) = K (1 + s/wz) / (1 + s/wp), Tustin at Ts = {model.ts:g} s")
     if kind == "lag":
@@ -58,12 +65,6 @@ def cmd_design_lead(args) -> int:
     print(f"  gain margin      {m['gain_margin']:.4g} ({m['gain_margin_db']:.3g} dB) "
           f"at {m['phase_crossover_hz']:.4g} Hz")
     print(f"  closed loop      {'stable' if m['closed_loop_stable'] else 'UNSTABLE'}")
-    from nnbc.report.plots import bode_figure
-
-    fig = bode_figure(model, lead)
-    path = out / "bode.png"
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
     print(f"Bode plot written to {path} (--out {out})")
     bad = check_design(m, args.fc, args.pm)
     if bad:

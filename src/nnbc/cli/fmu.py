@@ -73,10 +73,14 @@ def cmd_export_fmu(args) -> int:
     if args.kind == "plant" and args.compensator:
         raise InputError("only for the controller and the loop", source="--compensator")
     model, scn = resolve_source(args.source, args.kind)
-    info = export_fmu(args.kind, model, out, scenario=scn, compensator=args.compensator,
-                      identifier=ident, binary=not args.no_binary, cc=args.cc,
-                      stop_time=args.stop_time, units=(args.u_unit, args.y_unit),
-                      seed=args.seed, fmi_version=args.fmi_version)
+    from nnbc.io import atomic_path
+
+    # the temporary beside --out is made first: an unwritable --out fails before the build
+    with atomic_path(out, flag="--out") as tmp:
+        info = export_fmu(args.kind, model, tmp, scenario=scn, compensator=args.compensator,
+                          identifier=ident, binary=not args.no_binary, cc=args.cc,
+                          stop_time=args.stop_time, units=(args.u_unit, args.y_unit),
+                          seed=args.seed, fmi_version=args.fmi_version)
     lib = info["binary"] or "none (source FMU only)"
     print(f"{out}: FMI {args.fmi_version} co-simulation FMU '{ident}' ({args.kind}, model "
           f"'{model.name}', Ts = {model.ts:g} s), guid {info['guid']}")

@@ -227,7 +227,7 @@ def run_cli(args) -> int:
                     atomic_write_text(tx.path / fname, content)
     except (ValueError, OSError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        print(f"nnbc identify: {msg}", file=sys.stderr)
+        print(f"nnbc identify: error: {msg}", file=sys.stderr)
         return 2
     for w in res.warnings:
         print(f"nnbc identify: warning: {w}", file=sys.stderr)
