@@ -39,7 +39,8 @@ def _oe_csv(path, n=600):
     rng = np.random.default_rng(0)
     u = np.repeat(rng.uniform(-1, 1, n // 20 + 1), 20)[:n]
     y = lfilter([0.0, 0.2], [1.0, -1.5, 0.7], u) + 0.01 * rng.standard_normal(n)
-    path.write_text("u,y\n" + "".join(f"{a!r},{b!r}\n" for a, b in zip(u.tolist(), y.tolist(), strict=True)))
+    rows = zip(u.tolist(), y.tolist(), strict=True)
+    path.write_text("u,y\n" + "".join(f"{a!r},{b!r}\n" for a, b in rows))
     return path
 
 
