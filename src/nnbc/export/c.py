@@ -29,6 +29,7 @@ from dataclasses import asdict, dataclass, is_dataclass
 import numpy as np
 
 from nnbc.compensators.base import Context
+from nnbc.errors import InputError
 from nnbc.kernels import fasttanh as ft
 from nnbc.kernels import nn as knn
 from nnbc.kernels import zone as kz
@@ -51,8 +52,9 @@ _LAW_NAMES = {knn.LAW_PAPER: "LAW_PAPER", knn.LAW_SAT: "LAW_SAT",
               knn.LAW_SELMIC: "LAW_SELMIC", knn.LAW_TRACKING: "LAW_TRACKING"}
 
 
-class ExportError(ValueError):
-    """A controller that cannot be exported (the message says why)."""
+class ExportError(InputError):
+    """A controller that cannot be exported: ``source`` is the option (``--compensator``,
+    ``--seed``, ``--real``) and the message says why."""
 
 
 @dataclass(frozen=True)
@@ -83,19 +85,19 @@ def pack_controller(scenario, compensator_name: str, seed: int = 0) -> Packed:
         If the compensator is not in the scenario or cannot be exported.
     """
     if compensator_name not in scenario.compensators:
-        raise ExportError(f"--compensator: {compensator_name!r} is not a compensator of "
+        raise ExportError(f"{compensator_name!r} is not a compensator of "
                           f"scenario {scenario.name!r} (there: "
-                          f"{', '.join(scenario.compensators)})")
+                          f"{', '.join(scenario.compensators)})", source="--compensator")
     comp = scenario.compensators[compensator_name]
     if comp.kind in NOT_EXPORTABLE:
-        raise ExportError(f"--compensator: {compensator_name} cannot be exported: "
-                          f"{NOT_EXPORTABLE[comp.kind]}")
+        raise ExportError(f"{compensator_name} cannot be exported: "
+                          f"{NOT_EXPORTABLE[comp.kind]}", source="--compensator")
     if comp.kind not in (KIND_CONSTANT_BIAS, KIND_LEAD_INTEGRAL, KIND_ADAPTIVE, knn.KIND_NN,
                          kz.KIND_ZONE):
-        raise ExportError(f"--compensator: {compensator_name}: no C generator for kind "
-                          f"{comp.kind}")
+        raise ExportError(f"{compensator_name}: no C generator for kind {comp.kind}",
+                          source="--compensator")
     if not (isinstance(seed, (int, np.integer)) and seed >= 0):
-        raise ExportError(f"--seed: must be a non-negative integer, got {seed!r}")
+        raise ExportError(f"must be a non-negative integer, got {seed!r}", source="--seed")
     plant, lead = scenario.plant, scenario.lead
     rng_comp, _ = rngs(int(seed))
     p, s = comp.pack(Context(plant=plant, lead=lead, ts=plant.ts), rng_comp)
@@ -793,7 +795,7 @@ def generate(scenario, compensator_name: str, real: str = "double", seed: int = 
         ``nnbc_export.json`` (what was exported, for ``nnbc verify-c``).
     """
     if real not in REALS:
-        raise ExportError(f"--real: 'double' or 'float', got {real!r}")
+        raise ExportError(f"'double' or 'float', got {real!r}", source="--real")
     pk = pack_controller(scenario, compensator_name, seed)
     return generate_packed(pk, real, scenario_info={"name": scenario.name,
                                                    "source": scenario.source,

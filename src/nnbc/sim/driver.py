@@ -69,7 +69,9 @@ def run_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0
         return []
     n = sets[0].inputs.n
     if any(st.inputs.n != n for st in sets):
-        raise ValueError("simulate: the references of a call need one length")
+        from nnbc.errors import InputError
+
+        raise InputError("the references of a call need one length", key="reference")
     runs = [(si, sd, m) for si, st in enumerate(sets)
             for sd, m in zip(st.seeds, st.metas, strict=True)]
     out = [[] for _ in sets]

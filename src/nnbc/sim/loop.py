@@ -8,6 +8,7 @@ import numpy as np
 
 from nnbc.compensators.base import FAULT_NAMES, Compensator, Context
 from nnbc.compensators.classical import ConstantBias
+from nnbc.errors import InputError
 from nnbc.kernels.loop import ACC_SIZE, ACC_U_PREV, closed_loop
 from nnbc.kernels.records import Inputs, Logs, LoopSettings, LoopState, PlantArrays
 from nnbc.model.plant import HWModel
@@ -30,6 +31,8 @@ def new_sensor_state() -> np.ndarray:
 def rngs(seed: int):
     """Independent generators for the compensator's initial weights and the sensor noise,
     both derived from one seed (same seed, same run, bit for bit)."""
+    if int(seed) < 0:
+        raise InputError(f"must be a non-negative integer, got {seed!r}", key="seed")
     comp_ss, noise_ss = np.random.SeedSequence(int(seed)).spawn(2)
     return np.random.default_rng(comp_ss), np.random.default_rng(noise_ss)
 
@@ -60,12 +63,12 @@ class Loop:
         self.n = int(n)
         self.pk = plant.pack()
         if self.pk.num[0] != 0.0:
-            raise ValueError("plant.num: the closed loop needs at least one sample of delay "
-                             "(num[0] = 0)")
+            raise InputError("the closed loop needs at least one sample of delay "
+                             "(num[0] = 0)", key="plant.num")
         lo, hi = ((-np.inf, np.inf) if u_limits is None
                   else (float(u_limits[0]), float(u_limits[1])))
         if not lo < hi:
-            raise ValueError(f"plant.u_limits: need lower < upper, got {u_limits}")
+            raise InputError(f"need lower < upper, got {u_limits}", key="u_limits")
         self.lo, self.hi = lo, hi
         rng_comp, self.rng_noise = rngs(seed)
         ctx = Context(plant=model if model is not None else plant, lead=lead, ts=plant.ts)

@@ -199,15 +199,16 @@ def run_suite(seeds: int = 5, workers: int = 1, quick: bool = False, quiet: bool
     import sys
 
     from nnbc.compensators import COMPENSATORS
+    from nnbc.errors import InputError
     from nnbc.parallel import Pool
 
     if seeds < 1:
-        raise ValueError(f"--seeds: must be at least 1, got {seeds}")
+        raise InputError(f"must be at least 1, got {seeds}", source="--seeds")
     names = list(compensators or COMPENSATORS)
     for n in names:
         if n not in COMPENSATORS:
-            raise ValueError(f"--compensators: unknown compensator {n!r} "
-                             f"(known: {', '.join(COMPENSATORS)})")
+            raise InputError(f"unknown compensator {n!r} (known: {', '.join(COMPENSATORS)})",
+                             source="--compensators")
     sd = list(range(seeds))
     tasks = []
     for fam in FAMILIES:

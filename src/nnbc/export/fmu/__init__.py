@@ -85,7 +85,9 @@ def export_fmu(kind: str, model, path, scenario=None, compensator: str | None = 
         spec = control_spec(kind, model, scenario, compensator, identifier=identifier,
                             stop_time=stop_time, units=units, seed=seed)
     else:
-        raise ValueError(f"export-fmu: unknown kind {kind!r} (plant, controller, loop)")
+        from nnbc.errors import InputError
+
+        raise InputError(f"unknown kind {kind!r} (plant, controller, loop)", key="kind")
     info = build_fmu(spec, path, binary=binary, cc=cc, fmi_version=fmi_version)
     info["variables"] = [v.name for v in spec.variables]
     return info

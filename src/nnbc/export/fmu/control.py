@@ -173,24 +173,23 @@ def control_spec(kind: str, model, scenario=None, compensator: str | None = None
         Seed of the initial weights of a stochastic compensator (the draw of ``nnbc
         run`` with this seed).
     """
+    from nnbc.errors import InputError
     from nnbc.export.c import generate
 
     if kind not in ("controller", "loop"):
-        raise ValueError(f"export-fmu: unknown kind {kind!r}")
+        raise InputError(f"unknown kind {kind!r} (controller, loop)", key="kind")
     if scenario is None:
-        raise ValueError(f"export-fmu {kind}: needs a scenario (lead, compensators), e.g. "
-                         "nnbc.studies.scenario.default()")
+        raise InputError(f"export-fmu {kind}: needs a scenario (lead, compensators), e.g. "
+                         "nnbc.studies.scenario.default()", key="scenario")
     scn = scenario
     name = compensator or DEFAULT_COMPENSATOR
     if name not in scn.compensators:
-        from nnbc.errors import InputError
-
         raise InputError(f"not a compensator of the scenario (it has: "
                          f"{', '.join(sorted(scn.compensators))})", source="--compensator")
     ctrl = generate(scn, name, real="double", seed=seed)
     if abs(model.ts - scn.plant.ts) > 0:
-        raise ValueError(f"export-fmu: the plant's Ts {model.ts} differs from the "
-                         f"controller's {scn.plant.ts}")
+        raise InputError(f"the plant's Ts {model.ts} differs from the "
+                         f"controller's {scn.plant.ts}", key="model.ts")
     u_unit, y_unit = units
     y0 = float(_f_out0(model))
     if kind == "controller":
@@ -211,7 +210,7 @@ def control_spec(kind: str, model, scenario=None, compensator: str | None = None
     else:
         a, b = model.edges
         if not model.has_deadzone:
-            raise ValueError("export-fmu loop: the plant has no dead zone (a, b)")
+            raise InputError("the plant has no dead zone (a, b)", key="model.input_nl")
         variables = (
             Variable("ref", "input", 0.0, "position reference", y_unit),
             Variable("y", "output", y0, "actuator (LVDT) position at the current sample",
