@@ -77,6 +77,9 @@ def run_and_report(scn, out: Path, args, long: bool = True) -> int:
     quiet = getattr(args, "quiet", False)
     t0 = time.perf_counter()
     with OutputTransaction(out, command_line()) as tx:
+        # after every check that can refuse the run: a refused run prints its one error
+        for w in scn.warnings:
+            print(f"nnbc {args.command}: warning: {w}", file=sys.stderr, flush=True)
         from nnbc.report.nn import nn_sections
         from nnbc.report.tables import text_table, write_outputs
         from nnbc.studies.experiments import init_worker, run_scenario

@@ -236,6 +236,26 @@ def reference_options(kind: str) -> dict:
     return {k: p.default for k, p in list(sig.parameters.items())[1:]}
 
 
+#: The frequency options [Hz] of each reference kind: at or above the Nyquist frequency
+#: 1/(2 Ts) the sampled reference aliases (a 6 kHz sine at Ts = 1e-4 s is a 4 kHz one).
+NYQUIST_KEYS = {"sine": ("frequency",), "chirp": ("f0", "f1"), "multisine": ("f_max",),
+                "triangle": ("frequency",)}
+
+
+def _check_nyquist(t, kind: str, opts: dict, where: str) -> None:
+    t = np.asarray(t, dtype=float)
+    if len(t) < 2 or not t[1] > t[0]:
+        return
+    nyq = 0.5 / float(t[1] - t[0])
+    for key in NYQUIST_KEYS.get(kind, ()):
+        f = opts.get(key)
+        if isinstance(f, (int, float)) and abs(f) >= nyq:
+            raise InputError(f"{f:g} Hz is {'at' if abs(f) == nyq else 'above'} the "
+                             f"Nyquist frequency {nyq:g} Hz (1/(2 Ts)): the sampled "
+                             "reference would alias; use a lower frequency or a smaller "
+                             "plant.ts", key=f"{where}.{key}")
+
+
 def make_reference(t, kind: str, options: dict | None = None, where: str = "reference"):
     """Evaluate a position reference on a time grid.
 
@@ -275,6 +295,7 @@ def make_reference(t, kind: str, options: dict | None = None, where: str = "refe
                 raise InputError(f"must be finite, got {val}", key=f"{where}.{key}")
             val = float(val)
         kw[key] = val
+    _check_nyquist(t, kind, {**allowed, **kw}, where)
     try:
         out = REFERENCES[kind](t, **kw)
     except ValueError as exc:

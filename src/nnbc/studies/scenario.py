@@ -145,6 +145,9 @@ class Scenario:
         Name -> :class:`Condition`, :class:`Experiment`, compensator instance.
     doc : dict
         The merged document it was built from.
+    warnings : tuple of str
+        ``"<source>: <key>: <text>"`` lines about entries that run but probably not as
+        meant (a pulse beyond the end of its experiment); ``nnbc run`` prints them.
     """
     name: str
     source: str
@@ -158,9 +161,35 @@ class Scenario:
     experiments: dict
     compensators: dict
     doc: dict = field(repr=False, compare=False, default_factory=dict)
+    warnings: tuple = field(repr=False, compare=False, default=())
 
     def seeds_for(self, comp: Compensator) -> list[int]:
         return list(range(self.seeds)) if comp.stochastic else [0]
+
+
+def pulse_warnings(where: str, duration: float, options: dict) -> list[tuple[str, str]]:
+    """``(key, text)`` for each pulse of a pulse experiment that the run's ``duration``
+    leaves out (it starts at or after the end: its plateau metrics are "-") or cuts
+    short (it ends after the end).  The key is the pulse's start/end option if the
+    scenario gives it, else the duration (the defaults are 1-3 s and 5-7 s)."""
+    from nnbc.sim.signals import reference_options
+
+    opts = {**reference_options("pulse"), **options}
+    out = []
+    for sign, start, end in (("positive", "pos_start", "pos_end"),
+                             ("negative", "neg_start", "neg_end")):
+        t0, t1 = float(opts[start]), float(opts[end])
+        if t0 >= duration:
+            key = f"{where}.{start}" if start in options else f"{where}.duration"
+            out.append((key, f"the {sign} pulse [{t0:g}, {t1:g}) s starts at or after the "
+                             f"end of the run (duration {duration:g} s): it never "
+                             "happens, its plateau metrics are '-'"))
+        elif t1 > duration:
+            key = f"{where}.{end}" if end in options else f"{where}.duration"
+            out.append((key, f"the {sign} pulse [{t0:g}, {t1:g}) s is cut short by the end "
+                             f"of the run (duration {duration:g} s): its plateau lasts "
+                             f"{duration - t0:g} s instead of {t1 - t0:g} s"))
+    return out
 
 
 def _check(src: str, where: str | None, key: str, val, typ):
@@ -361,6 +390,7 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
         conditions[cname] = Condition(cname, offset=vals.pop("offset", 0.0), extra=vals)
 
     experiments = {}
+    warnings = []
     exps = full["experiments"]
     if not isinstance(exps, dict) or not exps:
         raise ScenarioError("expected at least one [experiments.NAME] table", source=src,
@@ -399,6 +429,9 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
                                 f"is beyond the plant's valid range (the output polynomial "
                                 f"turns over at y = {y_turn:.3f})", source=src, key=where)
         experiments[ename] = exp
+        if kind == "pulse":
+            warnings += [f"{src}: {key}: {text}"
+                         for key, text in pulse_warnings(where, duration, etab)]
 
     compensators = {}
     comps = full["compensators"]
@@ -416,7 +449,7 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
     return Scenario(name=name, source=src, plant=model, lead=lead, noise_std=pl["noise_std"],
                     u_limits=u_limits, seeds=sim["seeds"], decimate=sim["decimate"],
                     conditions=conditions, experiments=experiments,
-                    compensators=compensators, doc=full)
+                    compensators=compensators, doc=full, warnings=tuple(warnings))
 
 
 def load(path) -> Scenario:
