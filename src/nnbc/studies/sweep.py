@@ -214,10 +214,18 @@ class Sweep:
         self.metrics = spec.get("metrics", list(DEFAULT_METRICS))
         from nnbc.sim.metrics import METRIC_NAMES
 
-        if not (isinstance(self.metrics, list) and self.metrics
-                and all(m in METRIC_NAMES for m in self.metrics)):
-            raise SweepError(f"{src}: metrics: expected a list of metric names "
-                             f"({', '.join(METRIC_NAMES)})")
+        if not (isinstance(self.metrics, list) and self.metrics):
+            raise SweepError(f"expected a non-empty list of metric names, got "
+                             f"{self.metrics!r} (valid: {', '.join(METRIC_NAMES)})",
+                             source=src, key="metrics")
+        for m in self.metrics:
+            if m not in METRIC_NAMES:
+                import difflib
+
+                near = difflib.get_close_matches(str(m), METRIC_NAMES, n=1)
+                hint = f"; did you mean {near[0]!r}?" if near else ""
+                raise SweepError(f"unknown metric {m!r}{hint} (valid: "
+                                 f"{', '.join(METRIC_NAMES)})", source=src, key="metrics")
 
         params = spec.get("parameters")
         if not isinstance(params, dict) or not params:
