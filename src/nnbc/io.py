@@ -186,7 +186,21 @@ def check_out_dir(out, keep=(), flag: str = "--out") -> Path:
             raise InputError(f"{out} exists and is not an nnbc output folder (no "
                              f"{MANIFEST}); choose a new folder or empty this one",
                              source=flag)
+    _probe_writable(out, flag)
     return out
+
+
+def _probe_writable(out: Path, flag: str) -> None:
+    """Refuse, before any work, an ``out`` whose folder cannot receive new entries
+    (``/sys/x``, a read-only folder): make and remove an empty folder in the nearest
+    existing ancestor, where the output's temporary will go."""
+    p = out.parent if str(out.parent) else Path(".")
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".nnbc-probe.", dir=p))
+    except OSError as exc:
+        raise _cannot_write(out, exc, flag) from None
 
 
 def recover(out) -> None:

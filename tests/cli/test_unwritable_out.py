@@ -58,6 +58,14 @@ def _argv(cmd, tmp_path, out):
         return ["identify", str(_oe_csv(tmp_path / "d.csv")), "--input", "u", "--output", "y",
                 "--ts", "0.01", "--input-nl", "none", "--output-nl", "none", "--orders", "2",
                 "2", "1", "--starts", "1", "--quiet", "--out", str(out)]
+    if cmd == "sweep":
+        _scenario(tmp_path)
+        spec = tmp_path / "sweep.toml"
+        spec.write_text('base = "tiny.toml"\n[parameters]\n'
+                        '"conditions.nominal.offset" = [0.0, 0.01]\n')
+        return ["sweep", str(spec), "--quiet", "--out", str(out)]
+    if cmd == "robustness":
+        return ["robustness", "--quick", "--quiet", "--out", str(out)]
     raise AssertionError(cmd)
 
 
@@ -73,7 +81,7 @@ def _os_reason(path: Path, folder: bool) -> str:
     raise AssertionError(f"{path} is writable here")
 
 
-COMMANDS = ["run", "design-lead", "export-c", "export-fmu", "identify"]
+COMMANDS = ["run", "design-lead", "export-c", "export-fmu", "identify", "sweep", "robustness"]
 
 
 @pytest.mark.parametrize("cmd", COMMANDS)
