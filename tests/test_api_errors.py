@@ -89,9 +89,9 @@ def test_csv_reference_names_the_csv(tmp_path, loop):
     _, _, t, _ = loop
     p = tmp_path / "r.csv"
     p.write_text("t,ref\n0,0\n0.5,nan\n")
-    err = _raises(lambda: nnbc.make_reference(t, "csv", {"path": str(p)}), "reference",
-                  source=f"{p}:3")
-    assert "non-finite" in str(err)
+    # the CSV's file and line lead the reason; the key is the reference's
+    _raises(lambda: nnbc.make_reference(t, "csv", {"path": str(p)}), "reference",
+            text=f"reference: {p}:3: non-finite value (sample 1)")
 
 
 def test_model_lead_and_exports(tmp_path, loop):

@@ -179,15 +179,15 @@ def settings_from_scenario(path) -> Settings:
     doc = scn.doc
     pl = doc.get("plant", {})
     if pl.get("model", "paper") != "paper":
-        raise ScenarioError(f"{src}: plant.model: the page runs the paper's model only")
+        raise ScenarioError("the page runs the paper's model only", source=src, key="plant.model")
     for k in ("deadzone_form", "ts", "u_min", "u_max"):
         if k in pl and pl[k] != DEFAULTS["plant"].get(k):
-            raise ScenarioError(f"{src}: plant.{k}: not adjustable in the page")
+            raise ScenarioError("not adjustable in the page", source=src, key=f"plant.{k}")
     ctrl = doc.get("controller", {})
     for k in ("K", "fz", "fp"):
         if k in ctrl:
-            raise ScenarioError(f"{src}: controller.{k}: the page designs the lead from fc "
-                                "and pm")
+            raise ScenarioError("the page designs the lead from fc "
+                                "and pm", source=src, key=f"controller.{k}")
     cname, cond = next(iter(doc["conditions"].items()))
     cond = dict(cond)
     offset = float(cond.pop("offset", 0.0))
@@ -199,8 +199,9 @@ def settings_from_scenario(path) -> Settings:
         if not fits:
             bad = sorted(set(cond) - set().union(*[set(k) for k in DRIFTS.values()]))
             key = bad[0] if bad else sorted(cond)[0]
-            raise ScenarioError(f"{src}: conditions.{cname}.{key}: not adjustable in the "
-                                f"page (drift profiles: {', '.join(DRIFTS)})")
+            raise ScenarioError(f"not adjustable in the "
+                                f"page (drift profiles: {', '.join(DRIFTS)})",
+                                source=src, key=f"conditions.{cname}.{key}")
         drift = fits[0]
     exp = next(iter(scn.experiments.values()))  # options checked, csv paths resolved
     kind, duration = exp.kind, exp.duration
@@ -217,7 +218,7 @@ def settings_from_scenario(path) -> Settings:
 def _error(msg):
     from nnbc.studies.scenario import ScenarioError
 
-    return ScenarioError(f"<page>: {msg}")
+    return ScenarioError(msg, source="<page>")
 
 
 def _num(v, key):

@@ -96,8 +96,7 @@ def from_csv(t, path="", time_column="t", value_column="ref"):
     header = [h.strip() for h in rows[0]]
     for col, key in ((time_column, "time_column"), (value_column, "value_column")):
         if col not in header:
-            raise InputError(f"no column {col!r} ({key}); header is {header}", source=path,
-                             key=key)
+            raise InputError(f"no column {col!r} ({key}); header is {header}", source=path)
     it, iv = header.index(time_column), header.index(value_column)
     if len(rows) < 3:
         raise InputError("need at least two data rows", source=path)
@@ -299,8 +298,9 @@ def make_reference(t, kind: str, options: dict | None = None, where: str = "refe
     try:
         out = REFERENCES[kind](t, **kw)
     except ValueError as exc:
-        if isinstance(exc, InputError):
+        if isinstance(exc, InputError) and exc.source is None:
             raise exc.located(key_prefix=where) from None
+        # about another file (a CSV reference: "ref.csv:3: ..."): that text is the reason
         raise InputError(str(exc), key=where) from None
     out = np.ascontiguousarray(out, dtype=np.float64)
     if not np.all(np.isfinite(out)):

@@ -84,57 +84,60 @@ def _number(v) -> bool:
 
 
 def _param_values(src, path, val, sampling):
-    where = f"{src}: parameters.{path}"
+    where = f"parameters.{path}"
     if isinstance(val, list):
         if not val:
-            raise SweepError(f"{where}: empty list of values")
+            raise SweepError("empty list of values", source=src, key=where)
         for v in val:
             if isinstance(v, (dict, list)):
-                raise SweepError(f"{where}: values must be numbers, strings or booleans")
+                raise SweepError("values must be numbers, strings or booleans",
+                                 source=src, key=where)
             if _number(v) and not math.isfinite(v):
-                raise SweepError(f"{where}: values must be finite, got {v}")
+                raise SweepError(f"values must be finite, got {v}", source=src, key=where)
         if len(set(map(json.dumps, val))) != len(val):
-            raise SweepError(f"{where}: repeated values")
+            raise SweepError("repeated values", source=src, key=where)
         return {"choice": list(val)}
     if isinstance(val, dict):
         if sampling == "grid":
             if set(val) != {"start", "stop", "num"}:
-                raise SweepError(f"{where}: a grid range is {{start, stop, num}}, "
-                                 f"got keys {sorted(val)}")
+                raise SweepError(f"a grid range is {{start, stop, num}}, "
+                                 f"got keys {sorted(val)}", source=src, key=where)
             if not (_number(val["start"]) and _number(val["stop"])
                     and math.isfinite(val["start"]) and math.isfinite(val["stop"])):
-                raise SweepError(f"{where}: start and stop must be finite numbers")
+                raise SweepError("start and stop must be finite numbers", source=src, key=where)
             if not (isinstance(val["num"], int) and not isinstance(val["num"], bool)
                     and val["num"] >= 1):
-                raise SweepError(f"{where}.num: must be a positive integer")
+                raise SweepError("must be a positive integer", source=src, key=f"{where}.num")
             from nnbc.studies import budget
 
             need = 100.0 * val["num"]  # a Python float in a list, its JSON, its point
             if need > budget.limit():
-                raise SweepError(f"{where}.num: {val['num']:,} values need about "
+                raise SweepError(f"{val['num']:,} values need about "
                                  f"{budget.human(need)} to list, beyond --max-memory "
-                                 f"{budget.human(budget.limit())}; use fewer values")
+                                 f"{budget.human(budget.limit())}; use fewer values",
+                                 source=src, key=f"{where}.num")
             xs = np.linspace(val["start"], val["stop"], val["num"])
             # 12 significant digits: -0.02, not -0.020000000000000004
             return {"choice": [float(f"{x:.12g}") for x in xs]}
         allowed = {"low", "high", "log", "integer"}
         if not {"low", "high"} <= set(val) or set(val) - allowed:
-            raise SweepError(f"{where}: a random range is {{low, high[, log][, integer]}}, "
-                             f"got keys {sorted(val)}")
+            raise SweepError(f"a random range is {{low, high[, log][, integer]}}, "
+                             f"got keys {sorted(val)}", source=src, key=where)
         lo, hi = val["low"], val["high"]
         if not (_number(lo) and _number(hi) and math.isfinite(lo) and math.isfinite(hi)):
-            raise SweepError(f"{where}: low and high must be finite numbers")
+            raise SweepError("low and high must be finite numbers", source=src, key=where)
         if not lo < hi:
-            raise SweepError(f"{where}: need low < high, got {lo}, {hi}")
+            raise SweepError(f"need low < high, got {lo}, {hi}", source=src, key=where)
         log, integer = val.get("log", False), val.get("integer", False)
         if not isinstance(log, bool) or not isinstance(integer, bool):
-            raise SweepError(f"{where}: log and integer are true or false")
+            raise SweepError("log and integer are true or false", source=src, key=where)
         if log and lo <= 0:
-            raise SweepError(f"{where}: log sampling needs low > 0")
+            raise SweepError("log sampling needs low > 0", source=src, key=where)
         if integer and not (isinstance(lo, int) and isinstance(hi, int)):
-            raise SweepError(f"{where}: integer sampling needs integer low and high")
+            raise SweepError("integer sampling needs integer low and high", source=src, key=where)
         return {"low": lo, "high": hi, "log": log, "integer": integer}
-    raise SweepError(f"{where}: expected a list of values or a range table, got {val!r}")
+    raise SweepError(f"expected a list of values or a range table, got {val!r}",
+                     source=src, key=where)
 
 
 def _get(doc, parts):
@@ -163,14 +166,14 @@ class Sweep:
 
         src = self.source = source
         if not isinstance(spec, dict):
-            raise SweepError(f"{src}: expected a TOML document")
+            raise SweepError("expected a TOML document", source=src)
         for key in spec:
             if key not in SPEC_KEYS:
-                raise SweepError(f"{src}: {key}: unknown key (allowed: "
-                                 f"{', '.join(sorted(SPEC_KEYS))})")
+                raise SweepError(f"unknown key (allowed: "
+                                 f"{', '.join(sorted(SPEC_KEYS))})", source=src, key=f"{key}")
         base = spec.get("base", "paper")
         if not isinstance(base, str) or not base:
-            raise SweepError(f"{src}: base: expected 'paper' or a scenario file path")
+            raise SweepError("expected 'paper' or a scenario file path", source=src, key="base")
         self.base_dir = None
         if base == "paper":
             raw, self.base_name = {}, "paper"
@@ -181,36 +184,38 @@ class Sweep:
             try:
                 raw = tomllib.loads(path.read_text(encoding="utf-8"))
             except OSError as exc:
-                raise SweepError(f"{src}: base: cannot read {path} ({exc.strerror})") from None
+                raise SweepError(f"cannot read {path} ({exc.strerror})",
+                                 source=src, key="base") from None
             except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-                raise SweepError(f"{src}: base: {path}: malformed TOML: {exc}") from None
+                raise SweepError(f"{path}: malformed TOML: {exc}", source=src, key="base") from None
             self.base_dir = str(path.parent.resolve())
             self.base_name = str(path)
         try:
             base_scn = _scn.build(raw, source=self.base_name,
                                   base_dir=Path(self.base_dir) if self.base_dir else None)
         except ScenarioError as exc:
-            raise SweepError(f"{src}: base: {exc}") from None
+            raise SweepError(f"{exc}", source=src, key="base") from None
         self.doc = base_scn.doc  # defaults filled in
         self.sampling = spec.get("sampling", "grid")
         if self.sampling not in ("grid", "random"):
-            raise SweepError(f"{src}: sampling: expected 'grid' or 'random', "
-                             f"got {self.sampling!r}")
+            raise SweepError(f"expected 'grid' or 'random', "
+                             f"got {self.sampling!r}", source=src, key="sampling")
         self.samples = spec.get("samples", 0)
         self.sampling_seed = spec.get("sampling_seed", 0)
         for key in ("samples", "sampling_seed"):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-                raise SweepError(f"{src}: {key}: expected a non-negative integer, got {v!r}")
+                raise SweepError(f"expected a non-negative integer, got {v!r}",
+                                 source=src, key=f"{key}")
         if self.sampling == "random" and self.samples < 1:
-            raise SweepError(f"{src}: samples: random sampling needs samples >= 1")
+            raise SweepError("random sampling needs samples >= 1", source=src, key="samples")
         if self.sampling == "grid" and "samples" in spec:
-            raise SweepError(f"{src}: samples: only for sampling = 'random'")
+            raise SweepError("only for sampling = 'random'", source=src, key="samples")
         self.decimate = spec.get("decimate")
         if self.decimate is not None and (isinstance(self.decimate, bool) or not
                                           isinstance(self.decimate, int)
                                           or self.decimate < 1):
-            raise SweepError(f"{src}: decimate: expected a positive integer")
+            raise SweepError("expected a positive integer", source=src, key="decimate")
         self.metrics = spec.get("metrics", list(DEFAULT_METRICS))
         from nnbc.sim.metrics import METRIC_NAMES
 
@@ -229,8 +234,8 @@ class Sweep:
 
         params = spec.get("parameters")
         if not isinstance(params, dict) or not params:
-            raise SweepError(f"{src}: parameters: expected a table of at least one "
-                             "parameter to sweep")
+            raise SweepError("expected a table of at least one "
+                             "parameter to sweep", source=src, key="parameters")
         self.params = {}
         for path, val in params.items():
             if path != "seed":
@@ -238,33 +243,37 @@ class Sweep:
                 found, cur = _get(self.doc, parts)
                 pfound, parent = _get(self.doc, parts[:-1])
                 if not pfound or not isinstance(parent, dict):
-                    raise SweepError(f"{src}: parameters.{path}: no such table in the base "
-                                     f"scenario ({'.'.join(parts[:-1]) or path})")
+                    raise SweepError(f"no such table in the base "
+                                     f"scenario ({'.'.join(parts[:-1]) or path})",
+                                     source=src, key=f"parameters.{path}")
                 if found and isinstance(cur, dict):
-                    raise SweepError(f"{src}: parameters.{path}: is a table, not a value")
+                    raise SweepError("is a table, not a value",
+                                     source=src, key=f"parameters.{path}")
             self.params[path] = _param_values(src, path, val, self.sampling)
         if "seed" in self.params:
             sv = self.params["seed"].get("choice")
             if sv is None or not all(isinstance(s, int) and not isinstance(s, bool)
                                      and s >= 0 for s in sv):
-                raise SweepError(f"{src}: parameters.seed: expected a list of "
-                                 "non-negative integers")
+                raise SweepError("expected a list of "
+                                 "non-negative integers", source=src, key="parameters.seed")
 
         sel = spec.get("select", {})
         if not isinstance(sel, dict):
-            raise SweepError(f"{src}: select: expected a table")
+            raise SweepError("expected a table", source=src, key="select")
         self.select = {}
         for key, val in sel.items():
             if key not in SELECT_KEYS:
-                raise SweepError(f"{src}: select.{key}: unknown key "
-                                 f"(allowed: {', '.join(SELECT_KEYS)})")
+                raise SweepError(f"unknown key "
+                                 f"(allowed: {', '.join(SELECT_KEYS)})",
+                                 source=src, key=f"select.{key}")
             if not (isinstance(val, list) and val and all(isinstance(v, str) for v in val)):
-                raise SweepError(f"{src}: select.{key}: expected a list of names")
+                raise SweepError("expected a list of names", source=src, key=f"select.{key}")
             known = self.doc[key]
             for v in val:
                 if v not in known:
-                    raise SweepError(f"{src}: select.{key}: {v!r} is not in the base "
-                                     f"scenario (known: {', '.join(known)})")
+                    raise SweepError(f"{v!r} is not in the base "
+                                     f"scenario (known: {', '.join(known)})",
+                                     source=src, key=f"select.{key}")
             self.select[key] = list(val)
         self.estimate = self._guard()
         self.points = self._expand()
@@ -307,11 +316,11 @@ class Sweep:
         if est["bytes"] > budget.limit():
             big = max(self.params, key=lambda k: len(self.params[k].get("choice", [])))
             key = "samples" if self.sampling == "random" else f"parameters.{big}"
-            raise SweepError(f"{self.source}: {key}: {n:,} points need about "
+            raise SweepError(f"{n:,} points need about "
                              f"{budget.human(est['bytes'])} to plan ({int(runs):,} runs, "
                              f"~{budget.human_time(seconds)}), beyond --max-memory "
                              f"{budget.human(budget.limit())}; use fewer values or "
-                             "random sampling with fewer samples")
+                             "random sampling with fewer samples", source=self.source, key=f"{key}")
         return est
 
     def _expand(self) -> list[dict]:
@@ -369,7 +378,8 @@ class Sweep:
                     _scn.build(doc, source=self.base_name,
                                base_dir=Path(self.base_dir) if self.base_dir else None)
                 except ScenarioError as exc:
-                    raise SweepError(f"{self.source}: parameters.{path} = {v!r}: {exc}") from None
+                    raise SweepError(f"parameters.{path} = {v!r}: {exc}",
+                                     source=self.source) from None
 
     def run_id(self, point: dict, case: tuple) -> str:
         key = json.dumps({"f": self.fingerprint, "p": point, "c": list(case)}, sort_keys=True)
