@@ -144,7 +144,9 @@ def test_read_only_folder(cmd, nested, tmp_path, monkeypatch, capsys):
 
 
 @pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() == 0,
-                    reason="root writes into a chmod 0555 folder anyway")
+                    reason="root writes into a chmod 0555 folder anyway: run as a normal "
+                           "user to exercise it (the monkeypatched read-only tests above "
+                           "cover the same path as root)")
 def test_chmod_read_only_folder(tmp_path, capsys):
     ro = tmp_path / "ro"
     ro.mkdir()
