@@ -613,3 +613,22 @@ def test_one_compiler_lookup_for_verify_c_and_export_fmu(tmp_path, capsys, monke
                    "(install one: apt-get install gcc), or export a source-only FMU with "
                    "--no-binary"), err
     assert not (tmp_path / "p.fmu").exists()
+
+
+@needs_cc
+def test_cli_verify_c_prints_the_scenario_warnings(tmp_path):
+    """verify-c runs the scenario's experiments, so it says what nnbc run says of them: a
+    pulse of 2 s cuts the positive step short and never reaches the negative one, one
+    warning line each, naming the scenario key."""
+    f = tmp_path / "short.toml"
+    f.write_text('name = "short"\n[experiments.pulse]\nkind = "pulse"\nduration = 2.0\n'
+                 '[compensators.constant-bias]\n')
+    d = tmp_path / "x"
+    r = _cli("export-c", str(f), "--compensator", "constant-bias", "--out", str(d))
+    assert r.returncode == 0, r.stderr
+    r = _cli("verify-c", str(d), "--long", "0", "--quiet")
+    assert r.returncode == 0, r.stdout + r.stderr
+    warnings = [x for x in r.stderr.splitlines() if "warning" in x]
+    assert len(warnings) == 2, r.stderr
+    assert all(w.startswith(f"nnbc verify-c: warning: {f}: experiments.pulse")
+               for w in warnings), warnings

@@ -49,3 +49,10 @@ def say(args, text: str) -> None:
     """A phase line on stderr with ``--verbose``."""
     if getattr(args, "verbose", False):
         print(f"  {text}", file=sys.stderr, flush=True)
+
+
+def warn(args, scn) -> None:
+    """The scenario's warnings (:attr:`nnbc.studies.scenario.Scenario.warnings`: what runs
+    but probably not as meant), one line each on stderr."""
+    for w in scn.warnings:
+        print(f"nnbc {args.command}: warning: {w}", file=sys.stderr, flush=True)

@@ -55,12 +55,13 @@ def export_scenario(info: dict):
 
 
 def cmd_verify_c(args) -> int:
-    from nnbc.cli.common import command_line
+    from nnbc.cli.common import command_line, warn
     from nnbc.export.sil import read_info, verify
 
     if not (args.long >= 0):
         raise ValueError(f"--long: must be >= 0 seconds, got {args.long}")
     scn = export_scenario(read_info(args.dir))
+    warn(args, scn)
     rep = verify(args.dir, scn, report=args.report, cc=args.cc, long_seconds=args.long,
                  conditions=args.condition, progress=not args.quiet,
                  command=command_line())

@@ -6,7 +6,14 @@ import sys
 import time
 from pathlib import Path
 
-from nnbc.cli.common import add_run_options, apply_run_options, command_line, say, workers
+from nnbc.cli.common import (
+    add_run_options,
+    apply_run_options,
+    command_line,
+    say,
+    warn,
+    workers,
+)
 
 LONG_DURATION = 60.0
 
@@ -78,8 +85,7 @@ def run_and_report(scn, out: Path, args, long: bool = True) -> int:
     t0 = time.perf_counter()
     with OutputTransaction(out, command_line()) as tx:
         # after every check that can refuse the run: a refused run prints its one error
-        for w in scn.warnings:
-            print(f"nnbc {args.command}: warning: {w}", file=sys.stderr, flush=True)
+        warn(args, scn)
         from nnbc.report.nn import nn_sections
         from nnbc.report.tables import text_table, write_outputs
         from nnbc.studies.experiments import init_worker, run_scenario
