@@ -76,7 +76,8 @@ def test_make_reference_and_time_grid(loop):
     _raises(lambda: nnbc.make_reference(t, "pulse", {"pos_start": 2.0, "pos_end": 1.0}),
             "reference.pos_end")
     _raises(lambda: nnbc.make_reference(t, "pulse", {"period": 2.0}), "reference.period")
-    _raises(lambda: nnbc.make_reference(t, "staircase", {"level_min": 1.0}), "reference")
+    _raises(lambda: nnbc.make_reference(t, "staircase", {"level_min": 1.0}),
+            "reference.level_min")
     _raises(lambda: nnbc.make_reference(t, "sine", {"frequency": float("nan")}),
             "reference.frequency")
     _raises(lambda: nnbc.make_reference(t, "pulse", where="experiments.p", options={

@@ -120,7 +120,7 @@ def from_csv(t, path="", time_column="t", value_column="ref"):
 def _dt(t) -> float:
     t = np.asarray(t)
     if len(t) < 2 or not t[1] > t[0]:
-        raise ValueError("reference: needs a time grid of at least two increasing samples")
+        raise InputError("needs a time grid of at least two increasing samples", key="t")
     return float(t[1] - t[0])
 
 
@@ -130,9 +130,12 @@ def staircase(t, level_min=-0.8, level_max=0.8, hold_min=1.0, hold_max=3.0, min_
     uniformly from ``[level_min, level_max]`` (each at least ``min_jump`` away from the
     previous one), each held for a time drawn uniformly from ``[hold_min, hold_max]`` s;
     levels and holds from ``numpy.random.default_rng(seed)`` (same seed, same staircase)."""
-    if not (level_min < level_max and 0 < hold_min <= hold_max and start >= 0):
-        raise ValueError("staircase: need level_min < level_max, 0 < hold_min <= hold_max "
-                         "and start >= 0")
+    if not level_min < level_max:
+        raise InputError(f"must be below level_max = {level_max:g}", key="level_min")
+    if not 0 < hold_min <= hold_max:
+        raise InputError(f"need 0 < hold_min <= hold_max = {hold_max:g}", key="hold_min")
+    if not start >= 0:
+        raise InputError("must be >= 0", key="start")
     if not 0 <= min_jump < level_max - level_min:
         raise InputError("must be in [0, level_max - level_min)", key="min_jump")
     t = np.asarray(t, dtype=float)
@@ -158,8 +161,10 @@ def multisine(t, amplitude=0.5, f_min=0.1, f_max=2.0, components=6.0, seed=0.0, 
     ``[f_min, f_max]`` Hz with random phases from ``default_rng(seed)``, scaled so that its
     largest value on ``t`` is ``amplitude`` in magnitude."""
     m = int(components)
-    if m < 1 or not 0 < f_min <= f_max:
-        raise ValueError("multisine: need components >= 1 and 0 < f_min <= f_max")
+    if m < 1:
+        raise InputError("must be >= 1", key="components")
+    if not 0 < f_min <= f_max:
+        raise InputError(f"need 0 < f_min <= f_max = {f_max:g}", key="f_min")
     t = np.asarray(t, dtype=float)
     rng = np.random.default_rng(int(seed))
     freqs = np.geomspace(f_min, f_max, m)
