@@ -29,6 +29,8 @@ CASES = [
     ("name = ''\n", "name"),
     ("[simulation]\nseeds = 0\n", "simulation.seeds"),
     ("[plant]\nts = -1.0\n", "plant.ts"),
+    # the paper's G(z) is identified at 1e-4 s: at 2e-4 s it would be another plant
+    ("[plant]\nts = 2e-4\n", "plant.ts"),
     ("[plant]\nnoise_std = -0.1\n", "plant.noise_std"),
     ("[plant]\na = 0.2\nb = 0.1\n", "plant.a"),
     ("[plant]\nmodel = 'missing-model.toml'\n", None),  # the model file is the source

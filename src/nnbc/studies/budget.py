@@ -113,8 +113,8 @@ def check_samples(duration: float, ts: float, *, source: str, key: str) -> int:
     if not math.isfinite(need) or need > limit():
         raise InputError(f"{duration:g} s at ts = {ts:g} s is {n:.3g} samples, about "
                          f"{human(need)} for one run (limit {_limit_text()}); shorten the "
-                         "duration or raise plant.ts (simulation.decimate thins the logs "
-                         "only)", source=source, key=key)
+                         "duration or use a model identified at a longer sample time "
+                         "(simulation.decimate thins the logs only)", source=source, key=key)
     return int(round(n))
 
 

@@ -297,6 +297,13 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
     pl_user = doc.get("plant", {}) if isinstance(doc.get("plant", {}), dict) else {}
     if pl["ts"] <= 0:
         raise ScenarioError(f"must be positive, got {pl['ts']}", source=src, key="plant.ts")
+    if pl["model"] == "paper" and pl["ts"] != _plant.TS:
+        # eq. (2)'s coefficients are the paper's identification at its sample time: the same
+        # G(z) at another Ts is another (slower or faster) plant, not a resampled one
+        raise ScenarioError(
+            f"the paper model's G(z) (eq. 2) was identified at Ts = {_plant.TS:g} s and does "
+            f"not hold at {pl['ts']:g} s; for another sample time use a model identified at "
+            "it (plant.model = FILE, e.g. from nnbc identify)", source=src, key="plant.ts")
     # the size guard first: nothing below builds a grid of a job beyond --max-memory
     exps_raw = full.get("experiments")
     for ename, etab in (exps_raw.items() if isinstance(exps_raw, dict) else ()):
