@@ -282,22 +282,44 @@ def test_estimate_accessors_equal_python_estimates(scn, built, name):
         ctrl.estimate("tau_hat")
 
 
-@pytest.mark.parametrize("name", ["constant-bias", "nn-tracking-sigma", "nn-zone"])
+@pytest.mark.parametrize("name", ["constant-bias", "lead-integral-gated",
+                                  "nn-tracking-sigma", "nn-zone"])
 def test_fault_latches_and_never_returns_nan(scn, built, name):
-    """A non-finite measurement faults the step (the kernel's codes) and the command
-    becomes the degraded-mode bias, never NaN, until init."""
+    """A non-finite measurement or reference latches NNBC_FAULT_POSITION (2) before any
+    state is touched; from then on, until init, the step is the degraded mode: the lead
+    keeps running on the valid samples and u = r + the identified zone centre, checked
+    against the lead filtered independently (scipy.signal.lfilter of Lead.discrete)
+    over the valid samples only. Never NaN; the estimates stay finite."""
+    from scipy import signal
+
     ctrl = built[name, "double"]
     ctrl.init()
-    u0 = ctrl.step(0.0, 0.0)
-    assert ctrl.fault() == 0 and np.isfinite(u0)
-    u = ctrl.step(0.0, float("nan"))
-    assert ctrl.fault() in (1, 4)  # FAULT_COMMAND (classical), FAULT_STATE (NN, zone)
-    assert u == scn.plant.null_bias
-    for _ in range(3):
-        assert np.isfinite(ctrl.step(0.5, 0.1))
-    assert ctrl.fault() in (1, 4)
+    rng = np.random.default_rng(5)
+    ref = rng.uniform(-1, 1, 40)
+    y = rng.uniform(-1, 1, 40)
+    u = [ctrl.step(ref[k], y[k]) for k in range(20)]
+    assert ctrl.fault() == 0 and np.all(np.isfinite(u))
+    (b0, b1), (_, a1) = scn.lead.discrete(scn.plant.ts)
+    e = ref - y
+    r_before = signal.lfilter([b0, b1], [1.0, a1], e[:20])
+    bias = scn.plant.null_bias
+    # the bad sample: fault 2, the degraded command on the last valid lead output
+    assert ctrl.step(0.0, float("nan")) == r_before[-1] + bias
+    assert ctrl.fault() == 2
+    assert ctrl.step(float("inf"), 0.0) == r_before[-1] + bias and ctrl.fault() == 2
+    # the valid samples after it: the lead continues from its state before the glitch
+    r_all = signal.lfilter([b0, b1], [1.0, a1], e)
+    for k in range(20, 40):
+        uk = ctrl.step(ref[k], y[k])
+        assert uk == pytest.approx(r_all[k] + bias, rel=1e-12, abs=1e-12), k
+    assert ctrl.fault() == 2
+    for acc in ("null_bias", "edge_lo", "edge_hi"):
+        try:
+            assert np.isfinite(ctrl.estimate(acc)), acc
+        except AttributeError:
+            pass
     ctrl.init()
-    assert ctrl.fault() == 0 and ctrl.step(0.0, 0.0) == u0
+    assert ctrl.fault() == 0 and ctrl.step(ref[0], y[0]) == u[0]
 
 
 def test_sil_detects_one_ulp(scn, tmp_path):
