@@ -691,11 +691,11 @@ def _gen_nn(pk: Packed, c: _Consts):
     ci = NNBC_T * E;
     li = NNBC_K2 * NNBC_T;"""
         decl_extra = ""
-    # E (eq. 13) drives the laws (15)-(16) as printed; |rf| the leakage of the
-    # Selmic-type and tracking laws (the kernel computes both always; unused ones are
-    # not emitted: they change no result)
-    e_line = ("    E = r - tau_hat; /* eq. (13), the learning signal of (15)-(16) */\n"
-              if law != knn.LAW_SELMIC else "")
+    # E = r - tau_hat (unnumbered, after eq. 16) drives the laws (15)-(16) as printed;
+    # |rf| the leakage of the Selmic-type and tracking laws (the kernel computes both
+    # always; unused ones are not emitted: they change no result)
+    e_line = ("    E = r - tau_hat; /* E of Section III.B (unnumbered), the learning "
+              "signal of (15)-(16) */\n" if law != knn.LAW_SELMIC else "")
     arf_line = ("    arf = NNBC_FABS(rf);\n"
                 if law in (knn.LAW_SELMIC, knn.LAW_TRACKING) else "")
     body = f"""    /* 1. de/dt: backward difference, low-passed (backward Euler):
