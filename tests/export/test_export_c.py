@@ -654,3 +654,51 @@ def test_cli_verify_c_prints_the_scenario_warnings(tmp_path):
     assert len(warnings) == 2, r.stderr
     assert all(w.startswith(f"nnbc verify-c: warning: {f}: experiments.pulse")
                for w in warnings), warnings
+
+
+@needs_cc
+def test_zone_warm_start_equals_python_option(scn, built):
+    """nnbc_ctrl_init_estimates(edge_lo, edge_hi) is nn-zone's a_init, b_init: the end
+    estimates of a run on the shifted zone, fed back as the start of the next run (a
+    warm start after power-down), give the same u as the Python kernel started there,
+    bit for bit; values outside the projection set, unordered or NaN are refused (-1,
+    plain init) as the Python option refuses them."""
+    import ctypes
+
+    from nnbc.compensators.zone import NNZone
+    from nnbc.errors import InputError
+
+    ctrl = built["nn-zone", "double"]
+    fn = ctrl.lib.nnbc_ctrl_init_estimates
+    fn.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double]
+    fn.restype = ctypes.c_int
+    t, ref = scn.experiments["pulse"].reference(scn.plant.ts)
+    edges = scn.conditions["bias-offset-plus"].edges(scn.plant, t)
+    first = simulate(scn.plant, scn.lead, scn.compensators["nn-zone"], ref, edges=edges)
+    lo, hi = first.metrics["edge_lower_estimate"], first.metrics["edge_upper_estimate"]
+    warm = NNZone(a_init=lo, b_init=hi)
+    py = simulate(scn.plant, scn.lead, warm, ref, edges=edges)
+    # it starts where it ended: a smaller transient error than the cold start's, and
+    # end estimates nearer the true edges (the steady-state error is not the measure:
+    # it is at the 1e-4 level with the true zone known too, docs/zone.md "Warm start")
+    assert py.metrics["iae"] < first.metrics["iae"]
+    true_lo, true_hi = (float(np.ravel(e)[0]) for e in edges)
+    err = lambda m: max(abs(m["edge_lower_estimate"] - true_lo),  # noqa: E731
+                        abs(m["edge_upper_estimate"] - true_hi))
+    assert err(py.metrics) < err(first.metrics)
+    a = np.full(len(ref), edges[0])
+    b = np.full(len(ref), edges[1])
+    ctrl.init = lambda: fn(ctrl.ptr, lo, hi)  # run_loop's init, the warm one
+    try:
+        y, u, *_, fault, k = sil.run_loop(ctrl, scn.plant, ref, a, b)
+    finally:
+        del ctrl.init
+    assert fault == 0 and k == len(ref)
+    assert np.array_equal(u.view(np.uint64), py.u.view(np.uint64))
+    a0, b0 = scn.plant.edges
+    for bad in ((np.nan, hi), (hi, lo), (a0 - 0.31, b0), (a0, b0 + 0.31)):
+        assert fn(ctrl.ptr, *bad) == -1
+        assert (ctrl.estimate("edge_lo"), ctrl.estimate("edge_hi")) == (a0, b0)
+        with pytest.raises(InputError, match="compensator.[ab]_init"):
+            NNZone(a_init=bad[0], b_init=bad[1]).pack(
+                Context(plant=scn.plant, lead=scn.lead, ts=scn.plant.ts), rngs(0)[0])

@@ -56,6 +56,14 @@ def _alpha(fc: float, ts: float) -> float:
     return wc / (1.0 + wc)
 
 
+def init_admissible(a, b, lo, hi, wmin) -> bool:
+    """Whether ``[a, b]`` may start the estimates: finite, ``a < b``, inside the projection
+    set of Z6 (``lo <= a``, ``b <= hi``, ``b - a >= wmin``); the same test as the C
+    export's ``nnbc_ctrl_init_estimates``."""
+    return (math.isfinite(a) and math.isfinite(b) and lo <= a and b <= hi
+            and b - a >= wmin and a < b)
+
+
 @dataclass(frozen=True)
 class NNZone(Compensator):
     """Dead-zone-learning network: a bistable recurrent tanh unit selects the side, two
@@ -70,7 +78,10 @@ class NNZone(Compensator):
     the learning signal; ``dwell`` [s] (default one period of the lead's design
     crossover, 2 pi / sqrt(wz wp)); ``shrink`` (default ``h / 2``); ``r0`` near-rest gate
     scale [command units] (default the identified half width); ``span`` projection margin
-    around the identified edges; ``wmin`` smallest width allowed."""
+    around the identified edges; ``wmin`` smallest width allowed; ``a_init``, ``b_init``
+    the edge estimates to start from (default the identified edges; e.g. the estimates
+    saved at the end of an earlier run or flight: a warm start), inside the projection
+    set Z6."""
 
     name: ClassVar[str] = "nn-zone"
     kind: ClassVar[int] = KIND_ZONE
@@ -86,6 +97,8 @@ class NNZone(Compensator):
     span: float = 0.3
     wmin: float = 0.0
     min_pm: float = 45.0
+    a_init: float | None = None
+    b_init: float | None = None
 
     def __post_init__(self):
         for key in ("gamma", "h", "delta", "dwell", "shrink", "r0"):
@@ -122,9 +135,19 @@ class NNZone(Compensator):
         if self.wmin >= (b0 + self.span) - (a0 - self.span):
             raise InputError("must be below the projection range, "
                              f"got {self.wmin}", key="compensator.wmin")
+        lo, hi = a0 - self.span, b0 + self.span
+        a_init = a0 if self.a_init is None else float(self.a_init)
+        b_init = b0 if self.b_init is None else float(self.b_init)
+        given = self.a_init is not None or self.b_init is not None
+        # the default start (the identified edges) may lie outside the set: Z6 moves it
+        # there at the first sample, as always; a given start must be inside it
+        if given and not init_admissible(a_init, b_init, lo, hi, self.wmin):
+            key = "compensator.a_init" if self.a_init is not None else "compensator.b_init"
+            raise InputError(f"the start [{a_init:g}, {b_init:g}] must be finite, ordered "
+                             f"and inside the projection set (Z6: [{lo:g}, {hi:g}], width "
+                             f">= wmin = {self.wmin:g})", key=key)
         return {"gamma": gamma, "h": h, "delta": delta, "dwell": dwell, "shrink": shrink,
-                "r0": r0,
-                "lo": a0 - self.span, "hi": b0 + self.span, "a0": a0, "b0": b0}
+                "r0": r0, "lo": lo, "hi": hi, "a_init": a_init, "b_init": b_init}
 
     def pack(self, ctx, rng):
         ts = ctx.ts
@@ -139,7 +162,7 @@ class NNZone(Compensator):
         p[ZP_NDWELL] = float(max(1, int(round(rv["dwell"] / ts))))
         p[ZP_SHRINK] = rv["shrink"]
         s = np.zeros(ZS_SIZE)
-        s[ZS_A], s[ZS_B] = rv["a0"], rv["b0"]
+        s[ZS_A], s[ZS_B] = rv["a_init"], rv["b_init"]
         s[ZS_RHO] = 0.0
         return p, s
 

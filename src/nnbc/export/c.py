@@ -442,6 +442,31 @@ def _gen_adaptive(pk: Packed, c: _Consts):
     return fields, init, decl, body, est, ("compensation", "b_hat")
 
 
+#: nn-zone's warm start: the header declaration and the definition (the test of
+#: nnbc.compensators.zone.init_admissible, the same comparisons in the same order).
+_WARM_H = """/* nnbc_ctrl_init, then start from the edge estimates edge_lo < edge_hi (e.g. read
+   with nnbc_ctrl_edge_lo/_hi and saved before power-down): nn-zone's options a_init,
+   b_init. Returns 0, or -1 and leaves the plain init if they are not finite or not
+   inside the projection set Z6 (lo <= edge_lo, edge_hi <= hi, width >= wmin). */
+int nnbc_ctrl_init_estimates(nnbc_ctrl_state *s, nnbc_real edge_lo, nnbc_real edge_hi);
+
+"""
+_WARM_C = """
+int nnbc_ctrl_init_estimates(nnbc_ctrl_state *s, nnbc_real edge_lo, nnbc_real edge_hi)
+{
+    nnbc_ctrl_init(s);
+    /* nnbc.compensators.zone.init_admissible: finite, inside Z6's set, ordered */
+    if (!(isfinite(edge_lo) && isfinite(edge_hi) && NNBC_LO <= edge_lo
+          && edge_hi <= NNBC_HI && edge_hi - edge_lo >= NNBC_WMIN && edge_lo < edge_hi)) {
+        return -1;
+    }
+    s->a_hat = edge_lo;
+    s->b_hat = edge_hi;
+    return 0;
+}
+"""
+
+
 def _gen_zone(pk: Packed, c: _Consts):
     p, s0 = pk.p, pk.s
     R = c.real
@@ -860,8 +885,11 @@ def generate_packed(pk: Packed, real: str, scenario_info: dict | None = None) ->
     clip_c = ("\n".join(clip) if clip else
               "    /* no command limits in the scenario (plant.u_min/u_max): no clip */")
     state_bytes_note = state_bytes(fields, real, extra)
-    header = _header(pk, real, fields, est, diag_names, scenario_info or {}, extra)
-    src = _source(pk, real, c, helpers, decl, body, init, est, clip_c, fabs_name, libm)
+    api_h, api_c = (_WARM_H, _WARM_C) if pk.kind == kz.KIND_ZONE else ("", "")
+    header = _header(pk, real, fields, est, diag_names, scenario_info or {}, extra) \
+        .replace("#ifdef __cplusplus\n}", api_h + "#ifdef __cplusplus\n}")
+    src = _source(pk, real, c, helpers, decl, body, init, est, clip_c, fabs_name,
+                  libm) + api_c
     if is_float:
         src = _floatify(src)
     info = {
@@ -1127,6 +1155,16 @@ def _readme(pk, real, est, diag_names, scn, extra, libm, flops, state_note,
               "seeded weights, so only the rational branch of nnbc.kernels.fasttanh runs, "
               "the same bits).\n")
     fl = "\n".join(f"| {k} | {v} |" for k, v in flops.items())
+    warm = ("\n- `int nnbc_ctrl_init_estimates(nnbc_ctrl_state *s, nnbc_real edge_lo, "
+            "nnbc_real edge_hi)`:\n  a warm start. `nnbc_ctrl_init`, then the learned "
+            "zone starts from `edge_lo`, `edge_hi`\n  (e.g. read with the accessors above "
+            "and saved in non-volatile memory before\n  power-down, so the null bias "
+            "learned in one flight is not learned again in the next);\n  the same as "
+            "nn-zone's options `a_init`, `b_init` in nnbc. Returns 0, or -1 (and leaves the"
+            "\n  plain init) if the values are not finite, not ordered or outside the "
+            "projection\n  set (the identified edges -+ span, width >= wmin): a corrupted "
+            "store cannot start it\n  outside what it could learn."
+            if pk.kind == kz.KIND_ZONE else "")
     fault_list = ", ".join(f"{FAULTS[f]} ({FAULT_TEXT[f]})" for f in faults)
     libm_note = ("" if not libm else
                  " (newlib's `tanh` also links `expm1` and may set `errno`, the C "
@@ -1171,7 +1209,7 @@ u = nnbc_ctrl_step(&st, ref, y_meas);  /* once per sample */
   sensor glitch, which discards what was learned).
 - `nnbc_real nnbc_ctrl_compensation(const nnbc_ctrl_state *s)`: `u - r` of the last
   sample before the clip (the simulation's diagnostic `{diag_names[0]}`).
-{acc}
+{acc}{warm}
 
 ## Sample time and calling from an interrupt
 
