@@ -702,3 +702,13 @@ def test_zone_warm_start_equals_python_option(scn, built):
         with pytest.raises(InputError, match="compensator.[ab]_init"):
             NNZone(a_init=bad[0], b_init=bad[1]).pack(
                 Context(plant=scn.plant, lead=scn.lead, ts=scn.plant.ts), rngs(0)[0])
+
+
+def test_verify_refuses_a_long_run_beyond_the_memory_limit(scn):
+    """verify-c --long 1e7 (1e11 samples, terabytes of logs): refused before any array
+    exists, naming --long (the size guard of nnbc run), not a MemoryError."""
+    from nnbc.errors import InputError
+
+    with pytest.raises(InputError, match=r"^--long: 1e\+07 s at ts = 0.0001 s") as exc:
+        sil.cases(scn, long_seconds=1e7)
+    assert exc.value.source == "--long"

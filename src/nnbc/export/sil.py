@@ -373,6 +373,10 @@ def cases(scn, long_seconds: float = 60.0, conditions=None):
             out.append((f"{cname}/{ename}", t, ref,
                         kw.get("edges") or cond.edges(scn.plant, t), _run_inputs(kw)))
     if long_seconds > 0:
+        from nnbc.studies.budget import check_samples
+
+        # the long run's logs, C and Python side, before any of them exists
+        check_samples(long_seconds, scn.plant.ts, source="--long", key=None)
         cname = names[0]
         t = time_grid(long_seconds, scn.plant.ts)
         ref = make_reference(t, "pulse", {"amplitude": 1.0, "period": 8.0})
