@@ -37,17 +37,17 @@ DRIFTS: dict[str, dict] = {
 
 #: Metrics shown in the table, in this order: (key, label).
 TABLE_METRICS = (
-    ("iae", "IAE [position s]"),
-    ("sse_mean", "steady-state error, mean of plateaus"),
-    ("sse_pos", "steady-state error, positive plateaus"),
-    ("sse_neg", "steady-state error, negative plateaus"),
-    ("sse_zero", "steady-state error, zero plateaus"),
+    ("iae", "IAE [LVDT units · s]"),
+    ("sse_mean", "steady-state error, mean of plateaus [LVDT units]"),
+    ("sse_pos", "steady-state error, positive plateaus [LVDT units]"),
+    ("sse_neg", "steady-state error, negative plateaus [LVDT units]"),
+    ("sse_zero", "steady-state error, zero plateaus [LVDT units]"),
     ("overshoot_pct", "overshoot [%] (worst jump)"),
-    ("tv_command", "command total variation"),
-    ("rms_command", "RMS command"),
-    ("a_hat", "lower edge estimate a_hat"),
-    ("b_hat", "upper edge estimate b_hat"),
-    ("null_bias_hat", "null-bias estimate (a_hat + b_hat)/2"),
+    ("tv_command", "command total variation [command units]"),
+    ("rms_command", "RMS command [command units]"),
+    ("a_hat", "lower edge estimate a_hat [command units]"),
+    ("b_hat", "upper edge estimate b_hat [command units]"),
+    ("null_bias_hat", "null-bias estimate (a_hat + b_hat)/2 [command units]"),
 )
 
 CONDITION = "explore"
