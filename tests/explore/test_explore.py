@@ -229,3 +229,58 @@ def test_cli_bad_input_exits_2_with_one_line(tmp_path):
         assert p.returncode == 2, p.stderr
         lines = p.stderr.strip().splitlines()
         assert len(lines) == 1 and words in lines[0] and "Traceback" not in p.stderr
+
+
+def test_compared_shifts_are_the_conditions_nnbc_run_runs(page, tmp_path):
+    """'compare: also at true-zone shifts': each compensator also runs with the true zone
+    shifted by each value (same settings otherwise); the exported TOML holds one
+    condition per shift, nnbc run on it gives the same metrics bit for bit, the table's
+    worst-of row is the max over the conditions, and the dashed error lines show the
+    shifted runs' errors."""
+    w = page.w
+    w["compensators"].value = ["constant-bias", "nn-zone"]
+    w["shifts"].value = "-0.05, 0.05"
+    assert page.message.text == ""
+    out = page.outcome
+    for run in out.runs.values():
+        assert list(run.shifted) == [-0.05, 0.05]
+    # the shifted runs are other runs: the zone moved under the same controller, whose
+    # settings (built from the identified zone) stay
+    cb = out.runs["constant-bias"]
+    iae = [cb.result.metrics["iae"]] + [r.metrics["iae"] for r, _ in cb.shifted.values()]
+    assert len(set(iae)) == 3
+    assert all(r.meta["condition"] == S.shift_condition(v) for v, (r, _) in
+               cb.shifted.items())
+    rows = S.metric_rows(out)
+    i = next(k for k, lab in enumerate(rows["metric"]) if lab.startswith("IAE")
+             and "worst" in lab)
+    for name, run in out.runs.items():
+        worst = max([run.result.metrics["iae"]] + [r.metrics["iae"] for r, _ in
+                                                  run.shifted.values()])
+        assert rows[name][i] == f"{worst:.4g}"
+        srcs, rs = page.src[name], page.rend[name]
+        assert rs[4].visible and rs[5].visible and not rs[6].visible
+        x, y = run.shifted[0.05][1]
+        assert np.array_equal(srcs["e1"].data["y"], np.asarray(y))
+    page._export()
+    folder = tmp_path / "export"
+    doc = tomllib.loads((folder / "scenario.toml").read_text())
+    assert set(doc["conditions"]) == {"explore", "explore-shift-0.05", "explore-shift+0.05"}
+    assert doc["conditions"]["explore-shift+0.05"] == {"offset": 0.05}
+    run_dir = tmp_path / "run"
+    p = subprocess.run([sys.executable, "-m", "nnbc", "run", str(folder / "scenario.toml"),
+                        "--out", str(run_dir), "--workers", "1", "--quiet"], env=_env(),
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    recs = json.loads((run_dir / "metrics.json").read_text())
+    for name, run in out.runs.items():
+        for v, (res, _) in run.shifted.items():
+            rec = [r for r in recs if r["compensator"] == name and r["seed"] == run.seed
+                   and r["condition"] == S.shift_condition(v)]
+            assert len(rec) == 1 and rec[0]["iae"] == res.metrics["iae"], (name, v)
+    # the page starts again from its own export, shifts included
+    assert S.settings_from_scenario(folder / "scenario.toml").shifts == (-0.05, 0.05)
+    w["shifts"].value = "0.1, x"
+    assert "compare shifts" in page.message.text
+    w["shifts"].value = "0.01, 0.02, 0.03, 0.04, 0.05"
+    assert "at most 4" in page.message.text

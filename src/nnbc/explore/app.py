@@ -118,6 +118,10 @@ class Page:
                                 format="0.0000", name="noise_std")
         w["drift"] = Select(title="drift profile", value=s.drift, options=list(_s.DRIFTS),
                             name="drift")
+        w["shifts"] = TextInput(
+            title=f"compare: also at true-zone shifts (comma list, up to {_s.MAX_SHIFTS}; "
+                  "dashed in the error plot)", value=", ".join(f"{v:g}" for v in s.shifts),
+            placeholder="e.g. -0.05, 0.05", name="shifts", width=CONTROL_WIDTH)
         self.drift_box = column(width=CONTROL_WIDTH)
         w["fc"] = Slider(title="lead crossover fc [Hz]", start=min(1.0, s.fc),
                          end=max(20.0, s.fc), step=0.1, value=s.fc, name="fc")
@@ -141,7 +145,7 @@ class Page:
         self._rebuild_drift_options()
         self._rebuild_comp_options()
         for key in ("duration", "offset", "width", "width_scale", "noise_std", "fc", "pm",
-                    "seed"):
+                    "seed", "shifts"):
             w[key].on_change("value", self._changed)
         w["zoom"].on_change("value", lambda _a, _o, _n: self._apply_zoom())
         w["kind"].on_change("value", self._kind_changed)
@@ -193,10 +197,16 @@ class Page:
         for i, name in enumerate(COMPENSATORS):
             c = PALETTE[i % len(PALETTE)]
             srcs = {k: ColumnDataSource({"x": [], "y": []}) for k in ("y", "e", "u", "inv")}
+            for j in range(_s.MAX_SHIFTS):
+                srcs[f"e{j}"] = ColumnDataSource({"x": [], "y": []})
             rs = [f_y.line("x", "y", source=srcs["y"], color=c, line_width=1.3),
                   f_e.line("x", "y", source=srcs["e"], color=c, line_width=1.0),
                   f_u.line("x", "y", source=srcs["u"], color=c, line_width=0.8),
                   f_i.scatter("x", "y", source=srcs["inv"], color=c, size=2, alpha=0.4)]
+            # the compared shifts: the same colour, dashed, in the error plot
+            rs += [f_e.line("x", "y", source=srcs[f"e{j}"], color=c, line_width=0.9,
+                            line_dash=("dashed", "dotted", "dashdot", "dotdash")[j],
+                            alpha=0.8) for j in range(_s.MAX_SHIFTS)]
             for r in rs:
                 r.visible = False
             self.src[name], self.rend[name] = srcs, rs
@@ -231,7 +241,7 @@ class Page:
             w["kind"], w["duration"], self.ref_box,
             Div(text="<b>conditions</b>", width=CONTROL_WIDTH),
             w["offset"], w["width_scale"], w["width"], w["noise_std"], w["drift"],
-            self.drift_box,
+            self.drift_box, w["shifts"],
             Div(text="<b>lead design</b>", width=CONTROL_WIDTH),
             w["fc"], w["pm"], self.margins_div,
             Div(text="<b>compensators</b>", width=CONTROL_WIDTH),
@@ -347,6 +357,7 @@ class Page:
         s.seed = 0 if seed is None else int(seed) if float(seed).is_integer() else seed
         s.compensators = {name: dict(self.comp_text.get(name, {}))
                           for name in w["compensators"].value}
+        s.shifts = tuple(x for x in (t.strip() for t in w["shifts"].value.split(",")) if x)
         return s
 
     def request(self):
@@ -416,6 +427,14 @@ class Page:
                 for key, src_key in (("y", "y"), ("e", "e"), ("u", "u"), ("inverse", "inv")):
                     x, y = tr[key]
                     self.src[name][src_key].data = {"x": np.asarray(x), "y": np.asarray(y)}
+                shifted = list(out.runs[name].shifted.values())
+                for j in range(_s.MAX_SHIFTS):
+                    on_j = j < len(shifted)
+                    rs[4 + j].visible = on_j
+                    x, y = shifted[j][1] if on_j else ([], [])
+                    if on_j or len(self.src[name][f"e{j}"].data["x"]):
+                        self.src[name][f"e{j}"].data = {"x": np.asarray(x),
+                                                        "y": np.asarray(y)}
             elif len(self.src[name]["y"].data["x"]):
                 for src in self.src[name].values():
                     src.data = {"x": [], "y": []}

@@ -50,8 +50,14 @@ TABLE_METRICS = (
     ("null_bias_hat", "null-bias estimate (a_hat + b_hat)/2 [command units]"),
 )
 
+#: Metrics also shown as their worst over the compared shifts.
+SHIFT_METRICS = (("iae", "IAE [LVDT units · s]"),
+                 ("sse_mean", "steady-state error, mean of plateaus [LVDT units]"))
+
 CONDITION = "explore"
 EXPERIMENT = "explore"
+#: At most this many extra true-zone shifts compared with the main condition.
+MAX_SHIFTS = 4
 #: Longest run the page simulates [s]; and most samples logged per run (longer runs are
 #: logged every ``simulation.decimate``-th sample, written into the exported file too, so
 #: that ``nnbc run`` computes the same step metrics; integral metrics are exact anyway).
@@ -82,9 +88,13 @@ class Settings:
     compensators: dict = field(default_factory=lambda: {"constant-bias": {},
                                                         "nn-tracking-sigma": {}})
     seed: int = 0
+    #: further true-zone shifts (offsets [command units]) run with the same settings and
+    #: overlaid: does a tuning hold when the zone drifts?
+    shifts: tuple = ()
 
     def copy(self) -> "Settings":
         return dataclasses.replace(self, ref_options=dict(self.ref_options),
+                                   shifts=tuple(self.shifts),
                                    drift_options=dict(self.drift_options),
                                    compensators={k: dict(v) for k, v in
                                                  self.compensators.items()})
@@ -150,6 +160,8 @@ def scenario_doc(s: Settings) -> dict:
         raise _error(f"drift: unknown profile {s.drift!r} (known: {', '.join(DRIFTS)})")
     cond.update(_clean({k: v for k, v in s.drift_options.items() if k in DRIFTS[s.drift]}))
     doc["conditions"] = {CONDITION: cond}
+    for v in shift_values(s.shifts):
+        doc["conditions"][shift_condition(v)] = {**cond, "offset": v}
     if isinstance(s.duration, (int, float)) and not isinstance(s.duration, bool) and \
             math.isfinite(s.duration) and s.duration > MAX_DURATION:
         raise _error(f"experiments.{EXPERIMENT}.duration: at most {MAX_DURATION:g} s in the "
@@ -165,6 +177,26 @@ def scenario_doc(s: Settings) -> dict:
         raise _error("compensators: choose at least one")
     doc["compensators"] = {name: _clean(opts) for name, opts in s.compensators.items()}
     return doc
+
+
+def shift_condition(offset: float) -> str:
+    """The condition name of a compared shift (``explore-shift+0.05``)."""
+    return f"{CONDITION}-shift{offset:+g}"
+
+
+def shift_values(shifts) -> list[float]:
+    """The compared shifts, checked: finite numbers, at most :data:`MAX_SHIFTS`, each
+    once, in the order given."""
+    vals = [parse_value(v) for v in shifts]
+    vals = [v for v in vals if v is not None]
+    if len(vals) > MAX_SHIFTS:
+        raise _error(f"compare shifts: at most {MAX_SHIFTS}, got {len(vals)}")
+    out = []
+    for v in vals:
+        v = _num(v, "compare shifts")
+        if v not in out:
+            out.append(v)
+    return out
 
 
 def settings_from_scenario(path) -> Settings:
@@ -189,6 +221,9 @@ def settings_from_scenario(path) -> Settings:
             raise ScenarioError("the page designs the lead from fc "
                                 "and pm", source=src, key=f"controller.{k}")
     cname, cond = next(iter(doc["conditions"].items()))
+    # conditions written by the page's own export: the compared shifts
+    shifts = tuple(c["offset"] for n, c in doc["conditions"].items()
+                   if n.startswith(f"{CONDITION}-shift") and "offset" in c)
     cond = dict(cond)
     offset = float(cond.pop("offset", 0.0))
     width_scale = float(cond.pop("width_scale", 1.0))
@@ -212,7 +247,7 @@ def settings_from_scenario(path) -> Settings:
                     drift_options=cond, fc=float(ctrl.get("fc", 5.0)),
                     pm=float(ctrl.get("pm", 60.0)),
                     compensators={k: dict(v) for k, v in doc["compensators"].items()},
-                    seed=0)
+                    seed=0, shifts=shifts)
 
 
 def _error(msg):
@@ -243,6 +278,8 @@ class Run:
     result: object  # SimResult
     estimates: dict
     traces: dict  # name -> (x, y) arrays, decimated
+    #: the compared shifts: offset -> (SimResult, decimated error trace (x, y))
+    shifted: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -333,7 +370,11 @@ def compute(s: Settings, cache: dict | None = None) -> Outcome:
         y = res.u[half] - res.r[half] - c0
         step = max(1, len(x) // 3000)
         tr["inverse"] = (x[::step], y[::step])
-        runs[name] = Run(name, seed, res, est, tr)
+        shifted = {}
+        for v in shift_values(s.shifts):
+            rv = run_seeds(scn, shift_condition(v), EXPERIMENT, name, [seed])[0]
+            shifted[v] = (rv, envelope(rv.t, rv.error, PLOT_BUCKETS))
+        runs[name] = Run(name, seed, res, est, tr, shifted)
     return Outcome(settings=s, scenario=scn, runs=runs, margins=cache["margins"],
                    bode=cache["bode"], true_edges=(ta_end, tb_end), bias0=scn.plant.null_bias,
                    ss_band=0.5 * (b0 - a0) / scn.lead.K,
@@ -353,6 +394,18 @@ def metric_rows(out: Outcome) -> dict:
             col = [f"diverged at {run.result.fault_time:.3g} s"] + col[1:]
         cols[name] = col
     cols["true"] = [_fmt(truth.get(k)) for k, _ in TABLE_METRICS]
+    shifts = shift_values(out.settings.shifts)
+    if shifts:  # the compared shifts: each metric's worst over them (with the main one)
+        where = ", ".join(f"{v:+g}" for v in [out.settings.offset, *shifts])
+        for key, lab in SHIFT_METRICS:
+            cols["metric"].append(f"{lab}, worst of offsets {where}")
+            for name, run in out.runs.items():
+                vals = [run.result.metrics.get(key)] + [r.metrics.get(key) for r, _ in
+                                                         run.shifted.values()]
+                bad = any(r.diverged for r, _ in run.shifted.values()) or run.result.diverged
+                vals = [v for v in vals if v is not None]
+                cols[name].append("diverged" if bad else _fmt(max(vals) if vals else None))
+            cols["true"].append("-")
     return cols
 
 
