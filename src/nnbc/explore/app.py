@@ -164,10 +164,10 @@ class Page:
         tools = "pan,box_zoom,wheel_zoom,reset,save"
         f_y = figure(title="position y and reference", width=PLOT_W, height=PLOT_H,
                      tools=tools, x_axis_label="time [s]",
-                     y_axis_label="position [model units]", name="fig_position")
+                     y_axis_label="position [LVDT units]", name="fig_position")
         f_e = figure(title="tracking error, zoomed (shaded: constant-bias steady-state band)",
                      width=PLOT_W, height=PLOT_H, tools=tools, x_range=f_y.x_range,
-                     x_axis_label="time [s]", y_axis_label="error ref - y [model units]",
+                     x_axis_label="time [s]", y_axis_label="error ref - y [LVDT units]",
                      y_range=Range1d(-0.05, 0.05), name="fig_error")
         f_u = figure(title="valve command u", width=PLOT_W, height=PLOT_H, tools=tools,
                      x_range=f_y.x_range, x_axis_label="time [s]",
