@@ -257,6 +257,7 @@ def identifiability_figure(path, family: str = "staircase", seed: int = 0):
     against the true edges, with the reference and position: which edge is learned when."""
     import matplotlib.pyplot as plt
 
+    from nnbc.report.plots import REF_STYLE
     from nnbc.studies.heldout import estimate_traces
 
     tr = estimate_traces(family, seed)
@@ -274,7 +275,7 @@ def identifiability_figure(path, family: str = "staircase", seed: int = 0):
         a.set_title(f"{zone}: edge estimates (grey: +-15 % of the true width)", fontsize=9)
         a.grid(True, alpha=0.3)
         b = ax[i, 1]
-        b.plot(tl, ref, "k--", lw=0.8)
+        b.plot(tl, ref, lw=0.8, **REF_STYLE)
         b.plot(tl, y, "g-", lw=0.8)
         b.set_title(f"{zone}: reference (dashed) and position", fontsize=9)
         b.grid(True, alpha=0.3)

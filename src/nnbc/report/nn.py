@@ -16,6 +16,7 @@ import numpy as np
 from nnbc.compensators.base import Context
 from nnbc.compensators.nn import NNPaper
 from nnbc.kernels.nn import layout
+from nnbc.kernels.zone import KIND_ZONE
 from nnbc.sim.signals import make_reference, time_grid
 from nnbc.sim.simulate import simulate
 
@@ -25,8 +26,10 @@ SIGMA = "nn-tracking-sigma"
 
 
 def best_nn(results, scn) -> str:
-    """The NN variant with the lowest pulse steady-state error, mean over conditions
-    and seeds (the figures and the targets table show it; ``BEST`` if none ran)."""
+    """The variant of the paper's NN (eqs. 9-16: ``NNPaper`` and its corrections) with the
+    lowest pulse steady-state error, mean over conditions and seeds (the figures and the
+    targets table show it; ``BEST`` if none ran).  ``nn-zone`` is another network, not a
+    variant of the paper's: it is shown beside it."""
     scores = {}
     for name, comp in scn.compensators.items():
         if not isinstance(comp, NNPaper):
@@ -63,7 +66,10 @@ def paper_figures(results, scn, out: Path, jobs: list) -> list[str]:
     md = ["## Paper Fig. 5 / Fig. 6: constant bias vs NN bias compensator", "",
           "Reference and positions, error, EHSV command and compensation u - r (for the NN "
           "variants c + w_NN, c = 0.6946 the kept constant bias); representative seed 0.", ""]
-    order = list(dict.fromkeys([BASE, PAPER, best_nn(results, scn)]))
+    # the paper's comparison, its best corrected variant, and the zone-learning network
+    order = list(dict.fromkeys([BASE, PAPER, best_nn(results, scn)]
+                               + [n for n in scn.compensators
+                                  if scn.compensators[n].kind == KIND_ZONE]))
     for ename, fig in (("pulse", "fig5"), ("sine", "fig6")):
         if ename not in scn.experiments:
             continue
@@ -95,7 +101,7 @@ def learned_figure(results, scn, out: Path, jobs: list) -> list[str]:
         w = res.r[keep] + wnn
         off = scn.conditions[cname].offset
         entries.append({"label": f"{comp}, {cname}", "w": w, "wnn": wnn, "a": a0 + off,
-                        "b": b0 + off, "c": c})
+                        "b": b0 + off, "c": c, "compensator": comp})
     if not entries:
         return []
     jobs.append(("nnbc.report.plots", "learned_png",
@@ -170,7 +176,9 @@ def targets_table(results, scn) -> list[str]:
     if "pulse" not in scn.experiments:
         return []
     best = best_nn(results, scn)
-    lines = ["## Targets (best NN variant: `%s`, lowest mean pulse sse)" % best, "",
+    lines = ["## Targets (best variant of the paper's NN: `%s`, lowest mean pulse sse; "
+             "nn-zone, the zone-learning network, is a separate design: its rows are "
+             "among the others)" % best, "",
              "Mean over seeds of the pulse steady-state error (sse_mean) and IAE; target: "
              "sse at most 1/5 of constant-bias, IAE within 1.5x of oracle-inverse.", "",
              "| condition | compensator | seeds | sse_mean | sse / constant-bias | IAE | "
@@ -186,7 +194,7 @@ def targets_table(results, scn) -> list[str]:
                 continue
             rs = f"{sse / base:.3g}" if base else "-"
             ri = f"{iae / orc:.3g}" if orc else "-"
-            mark = " **(best NN)**" if comp == best else ""
+            mark = " **(best paper-NN variant)**" if comp == best else ""
             lines.append(f"| {cname} | {comp}{mark} | {n} | {sse:.3g} | {rs} | {iae:.4g} | "
                          f"{ri} |")
     return lines + [""]

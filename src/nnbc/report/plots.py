@@ -17,8 +17,12 @@ import numpy as np
 
 from nnbc.io import atomic_path
 
-COLORS = ["tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown",
-          "tab:pink", "tab:olive", "tab:cyan", "tab:gray", "k"]
+#: One colour per built-in compensator, in the registry's order (:func:`color_of`):
+#: constant-bias red, lead-integral blue, lead-integral-gated cyan, oracle-inverse grey,
+#: adaptive-inverse orange, nn-paper purple, nn-sat pink, nn-selmic-lewis olive,
+#: nn-tracking brown, nn-tracking-sigma green, nn-zone black.
+COLORS = ["tab:red", "tab:blue", "tab:cyan", "tab:gray", "tab:orange", "tab:purple",
+          "tab:pink", "tab:olive", "tab:brown", "tab:green", "k"]
 
 POS = "position y [LVDT units]"
 ERR = "error e = ref - y [LVDT units]"
@@ -26,8 +30,24 @@ CMD = "EHSV command u [command units]"
 TIME = "time [s]"
 
 
-def color_of(name: str, order: list[str]) -> str:
-    return COLORS[order.index(name) % len(COLORS)] if name in order else "k"
+#: The reference's line in every figure: dashed grey (black is nn-zone's colour).
+REF_STYLE = {"color": "0.45", "ls": "--"}
+
+
+def color_of(name: str, order: list[str] | None = None) -> str:
+    """One colour per compensator, the same in every figure and report of nnbc: its place
+    in the registry (:data:`nnbc.compensators.COMPENSATORS`, the order of
+    :data:`~nnbc.compensators.BUILT_IN`; 11 distinct colours for the 11 built-in ones).
+    A name outside the registry takes the colours after those, by its place in
+    ``order``."""
+    from nnbc.compensators import COMPENSATORS
+
+    names = list(COMPENSATORS)
+    if name in names:
+        return COLORS[names.index(name) % len(COLORS)]
+    if order is not None and name in order:
+        return COLORS[(len(names) + order.index(name)) % len(COLORS)]
+    return "0.3"
 
 
 def envelope(t, y, n: int = 2500):
@@ -82,18 +102,22 @@ def _finish(fig, path):
     return fig
 
 
-def steady_zoom(results) -> float:
-    """Half height of the zoomed error panel: 2.5 x the largest steady-state error of the
-    runs that did not diverge (at least 0.005, at most 0.2)."""
+#: The smallest |error| the log-scale error panel shows [LVDT units].
+ABS_FLOOR = 1e-6
+
+
+def zoom_floor(results) -> float:
+    """The smallest steady-state error of the runs that did not diverge (the bottom of
+    the log-scale error panel is a fiftieth of it, at least :data:`ABS_FLOOR`)."""
     vals = []
     for r in results:
         if r.diverged:
             continue
         for k in ("sse_pos", "sse_neg", "sse_mean", "sse_zero"):
             v = r.metrics.get(k)
-            if v is not None and np.isfinite(v):
+            if v is not None and np.isfinite(v) and v > 0:
                 vals.append(abs(v))
-    return float(np.clip(2.5 * max(vals, default=0.002), 0.005, 0.2))
+    return float(min(vals, default=1e-3))
 
 
 def experiment_figure(results, path=None, title: str = "", order=None):
@@ -118,8 +142,7 @@ def experiment_figure(results, path=None, title: str = "", order=None):
     fig = new_figure(figsize=(11, 11))
     ax = fig.subplots(5, 1, sharex=True, gridspec_kw={"height_ratios": [3, 1.5, 1.5, 1.5, 1.5]})
     ref = results[0]
-    ax[0].plot(*envelope(ref.t, ref.ref), "k--", lw=1.2, label="reference")
-    zoom = steady_zoom(results)
+    ax[0].plot(*envelope(ref.t, ref.ref), lw=1.2, label="reference", **REF_STYLE)
     for res in results:
         name = res.meta["compensator"]
         c = color_of(name, order)
@@ -127,7 +150,8 @@ def experiment_figure(results, path=None, title: str = "", order=None):
         ax[0].plot(*envelope(res.t, res.y), color=c, lw=1.1, label=lab)
         te, ee = envelope(res.t, res.error)
         ax[1].plot(te, ee, color=c, lw=0.9)
-        ax[2].plot(te, ee, color=c, lw=0.9)
+        ta, aa = envelope(res.t, np.abs(res.error))
+        ax[2].semilogy(ta, np.maximum(aa, ABS_FLOOR), color=c, lw=0.9)
         ax[3].plot(*envelope(res.t, res.u), color=c, lw=0.7)
         ax[4].plot(*envelope(res.t, res.diag[:, 0]), color=c, lw=0.9)
     lo, hi = float(np.min(ref.ref)), float(np.max(ref.ref))
@@ -136,9 +160,11 @@ def experiment_figure(results, path=None, title: str = "", order=None):
     ax[0].set_ylabel(POS)
     ax[1].set_ylabel("error e\n[LVDT units]")
     ax[1].set_ylim(-1.1 * (hi - lo + 0.1), 1.1 * (hi - lo + 0.1))
-    ax[2].set_ylim(-zoom, zoom)
-    ax[2].set_ylabel(f"error e, zoom\n±{zoom:.3g} [LVDT units]")
-    ax[2].axhline(0, color="k", lw=0.5)
+    # |e| on a log scale: the steady states of every compensator (1e-4 to 1e-2) are
+    # visible at once, whatever the worst one's transient (a linear zoom showed only the
+    # scale of the largest steady error)
+    ax[2].set_ylim(max(ABS_FLOOR, 0.02 * zoom_floor(results)), 2.0)
+    ax[2].set_ylabel("|error|, log scale\n[LVDT units]")
     ax[3].set_ylabel("EHSV command u\n[command units]")
     ax[4].set_ylabel("compensation u - r\n[command units]")
     ax[4].set_xlabel(TIME)
@@ -184,8 +210,8 @@ def learned_compensation_figure(entries, path=None, title: str = ""):
     fig = new_figure(figsize=(4.2 * len(entries), 4.2))
     axs = fig.subplots(1, len(entries), squeeze=False)
     for ax, ent in zip(axs[0], entries, strict=True):
-        ax.plot(ent["w"], ent["wnn"], ".", ms=1.5, alpha=0.4, color="tab:blue",
-                label="learned w_NN (last 4 s)")
+        ax.plot(ent["w"], ent["wnn"], ".", ms=1.5, alpha=0.4,
+                color=color_of(ent.get("compensator", "")), label="learned w_NN (last 4 s)")
         lim = max(0.2, float(np.max(np.abs(ent["w"]))) if len(ent["w"]) else 0.2)
         ww = np.linspace(-lim, lim, 401)
         true = np.where(ww > 0, ent["b"] - ent["c"], ent["a"] - ent["c"])

@@ -14,7 +14,17 @@ import numpy as np
 
 from nnbc.io import atomic_write_text, to_json
 from nnbc.model import environment as env
-from nnbc.report.plots import ERR, POS, TIME, band, color_of, envelope, new_figure, savefig
+from nnbc.report.plots import (
+    ERR,
+    POS,
+    REF_STYLE,
+    TIME,
+    band,
+    color_of,
+    envelope,
+    new_figure,
+    savefig,
+)
 from nnbc.report.tables import md_table, table_csv
 from nnbc.studies.robustness import (
     FLIGHT_DECIM,
@@ -147,7 +157,7 @@ def flight_figure(base, traces, order, path=None):
         az = fig.add_subplot(gs[i + 1, 1], sharex=topz)
         zz = zoom[: len(tt)]
         if np.any(zz):
-            az.plot(tt[zz], ref[: len(tt)][zz], "k--", lw=0.7)
+            az.plot(tt[zz], ref[: len(tt)][zz], lw=0.7, **REF_STYLE)
             az.plot(tt[zz], y[zz], color=c, lw=0.9)
         az.set_ylim(lo - pad, hi + pad)
         az.tick_params(labelsize=7)

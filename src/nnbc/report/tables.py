@@ -143,8 +143,8 @@ def write_outputs(results, out_dir, scn, extra_sections=None, pool=None) -> dict
             extra = "".join(f", {k} = {v:g}" for k, v in getattr(cond, "extra", {}).items())
             jobs.append(("nnbc.report.plots", "experiment_png", (reps, out / fname),
                          {"order": order, "title": f"{ename} reference, condition {cname} "
-                                                   f"(true zone shifted by {cond.offset:+g}"
-                                                   f"{extra})"}))
+                                                   f"(true zone shifted by "
+                                                   f"{cond.offset:+g} command units{extra})"}))
             figs.append((cname, ename, fname))
     run_jobs(jobs, pool)
     atomic_write_text(out / "metrics.csv", metrics_csv(recs))
