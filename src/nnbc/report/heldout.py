@@ -90,11 +90,12 @@ def targets(rows, flights, paper, names) -> list[dict]:
     for zone in TARGET_ZONES:
         r = _row(rows, "staircase", zone, "noise0", NEW)
         if r and r["null_bias_err_max"] is not None:
-            add("null-bias estimate within 10 % of the true width (worst seed)", zone,
-                r["null_bias_err_max"], 0.10, r["null_bias_err_max"] <= 0.10)
+            # in % of the true width, as the zone-estimates table
+            add("null-bias estimate error [% of the true width] <= 10 (worst seed)", zone,
+                100 * r["null_bias_err_max"], 10.0, r["null_bias_err_max"] <= 0.10)
             e = max(r["edge_lower_err_max"], r["edge_upper_err_max"])
-            add("each edge estimate within 15 % of the true width (worst seed)", zone, e,
-                0.15, e <= 0.15)
+            add("each edge estimate error [% of the true width] <= 15 (worst seed)", zone,
+                100 * e, 15.0, e <= 0.15)
     for fam in FAMILIES:
         for zone in TARGET_ZONES:
             r = _row(rows, fam, zone, "noise1e-3", NEW)
@@ -212,14 +213,16 @@ def _estimates_figure(recs, names, path):
             aa.set_xticklabels(zones, fontsize=8)
             aa.grid(True, alpha=0.3)
         ae.axhspan(-15, 15, color="0.9", zorder=0)
-        a.set_title(f"edge estimates after a 40 s staircase, {noise}\n(black: true edges; "
-                    "axis clipped at +-0.25 around the centre)", fontsize=9)
+        dur = max((r.get("duration") or 0.0 for r in recs if r["family"] == "staircase"),
+                  default=0.0)
+        a.set_title(f"edge estimates after a {dur:g} s staircase, {noise}\n(black: true "
+                    "edges; axis clipped at +-0.25 around the centre)", fontsize=9)
         a.set_ylim(0.5 * (a0 + b0) - 0.25, 0.5 * (a0 + b0) + 0.25)
         ae.set_title("estimate error [% of the true width] (grey: +-15 %; clipped at "
                      "+-120 %)", fontsize=9)
         ae.set_ylim(-120, 120)
-        a.set_ylabel("command")
-        ae.set_ylabel("%")
+        a.set_ylabel("edge estimate [command units]\n(v: lower edge, ^: upper edge)")
+        ae.set_ylabel("estimate error [% of the true width]")
     if ax[0, 0].get_legend_handles_labels()[0]:  # none without an estimating compensator
         ax[0, 0].legend(fontsize=7)
     fig.tight_layout()

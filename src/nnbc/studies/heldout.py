@@ -122,7 +122,7 @@ def run_task(task):
         a, b = (float(np.mean(x)) for x in edges)
         recs.append(_record(r, family=family, zone=zname, noise=noise_name, compensator=cname,
                             seed=s, ref_seed=REF_SEED0 + s if family in SEEDED else None,
-                            true_a=a, true_b=b))
+                            true_a=a, true_b=b, duration=round(len(t) * ts, 9)))
         if s == seeds[0]:
             traces[(family, zname, noise_name, cname)] = (r.t, r.ref, r.y, r.u)
     return recs, traces
