@@ -141,32 +141,49 @@ def _save(fig, path):
         plt.close(fig)
 
 
+#: Units of the suite's main metrics (the y axes of errors.png).
+MAIN_UNITS = {"sse_mean": "plateau error [LVDT units]", "iae": "IAE [LVDT units · s]"}
+
+
 def _errors_figure(rows, names, path):
+    """Per family and noise: each compensator's mean over seeds (a dot) with +-1 std
+    (whiskers) per zone condition, on a log axis (dots, not bars: a bar's height on a
+    log axis depends on where the axis starts); nn-zone drawn larger; the legend below
+    the panels."""
     import matplotlib.pyplot as plt
 
     from nnbc.report.plots import color_of
 
     fams = list(FAMILIES)
-    fig, ax = plt.subplots(2, len(fams), figsize=(5 * len(fams), 7.5), squeeze=False)
+    fig, ax = plt.subplots(2, len(fams), figsize=(5 * len(fams), 8.0), squeeze=False,
+                           layout="constrained")
     zones = list(ZONES)
     x = np.arange(len(zones))
-    wbar = 0.8 / max(1, len(names))
+    step = 0.8 / max(1, len(names))
     for j, fam in enumerate(fams):
         for i, noise in enumerate(NOISES):
             a = ax[i, j]
             for k, comp in enumerate(names):
-                vals = [(_row(rows, fam, z, noise, comp) or {}).get(MAIN[fam]) for z in zones]
-                y = np.array([np.nan if v is None else v for v in vals])
-                a.bar(x - 0.4 + (k + 0.5) * wbar, y, wbar, color=color_of(comp, names),
-                      label=comp, edgecolor="k" if comp == NEW else "none", linewidth=0.8)
+                got = [_row(rows, fam, z, noise, comp) or {} for z in zones]
+                y = np.array([np.nan if g.get(MAIN[fam]) is None else g[MAIN[fam]]
+                              for g in got])
+                sd = np.array([np.nan if g.get(MAIN[fam] + "_std") is None
+                               else g[MAIN[fam] + "_std"] for g in got])
+                lo = np.where(np.isfinite(sd), np.minimum(sd, 0.9 * y), 0.0)  # log axis
+                a.errorbar(x - 0.4 + (k + 0.5) * step, y, yerr=[lo, np.nan_to_num(sd)],
+                           fmt="o", ms=6 if comp == NEW else 3.5, color=color_of(comp),
+                           elinewidth=0.8, capsize=1.5, label=comp,
+                           mec="k" if comp == NEW else "none")
             a.set_yscale("log")
             a.set_xticks(x)
             a.set_xticklabels(zones, fontsize=8)
-            a.set_title(f"{fam}, {noise}: {MAIN[fam]}", fontsize=9)
+            a.set_title(f"{fam}, {noise}", fontsize=9)
+            a.set_ylabel(MAIN_UNITS.get(MAIN[fam], MAIN[fam]), fontsize=8)
             a.grid(True, axis="y", alpha=0.3)
-    ax[0, 0].legend(fontsize=6, ncol=2)
-    fig.suptitle("Held-out suite: mean over seeds (staircase: plateau error; others: IAE)")
-    fig.tight_layout()
+    h, lab = ax[0, 0].get_legend_handles_labels()
+    fig.legend(h, lab, loc="outside lower center", ncols=min(6, len(lab)), fontsize=8)
+    fig.suptitle("Held-out suite: mean over seeds, +-1 std (staircase: plateau error; "
+                 "others: IAE); lower is better")
     _save(fig, path)
 
 

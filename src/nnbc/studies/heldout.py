@@ -196,7 +196,6 @@ def run_suite(seeds: int = 5, workers: int = 1, quick: bool = False, quiet: bool
         ``{"records", "flights", "paper", "traces", "names", "elapsed"}`` (the report is
         :func:`nnbc.report.heldout.write_report`).
     """
-    import sys
 
     from nnbc.compensators import COMPENSATORS
     from nnbc.errors import InputError
@@ -209,20 +208,26 @@ def run_suite(seeds: int = 5, workers: int = 1, quick: bool = False, quiet: bool
         if n not in COMPENSATORS:
             raise InputError(f"unknown compensator {n!r} (known: {', '.join(COMPENSATORS)})",
                              source="--compensators")
+    from nnbc.studies.progress import Progress
+
     sd = list(range(seeds))
-    tasks = []
+    tasks, work = [], []  # work: simulated seconds of each task (the progress weights)
     for fam in FAMILIES:
         dur = (8.0 if fam == "staircase" else 6.0) if quick else None
         for cname in names:
             for nz in NOISES:
                 tasks.append(("suite", (fam, cname, nz, sd, dur)))
+                work.append((dur or FAMILIES[fam][1]) * len(ZONES) * seeds)
     fdur = 60.0 if quick else 600.0
     for cname in FLIGHT_COMPS:
         if cname in names:  # every seed: the noise differs per seed
             tasks.append(("flight", (cname, sd, fdur)))
+            work.append(fdur * seeds)
     for cname in names:
         tasks.append(("paper", (cname, seeds)))
+        work.append(8.0 * 6 * seeds)  # two 8 s experiments x three conditions
     t0 = time.perf_counter()
+    prog = Progress(sum(work), "heldout", enabled=not quiet, runs=len(tasks))
     recs, flights, paper, traces = [], [], [], {}
     with Pool(workers, _init_worker) as pool:
         for i, ((kind, _), res) in enumerate(pool.imap(_call, tasks), 1):
@@ -233,12 +238,8 @@ def run_suite(seeds: int = 5, workers: int = 1, quick: bool = False, quiet: bool
                 flights += res
             else:
                 paper += res
-            if not quiet:
-                el = time.perf_counter() - t0
-                sys.stderr.write(f"\r  heldout: group {i}/{len(tasks)}  {el:6.1f} s ")
-                sys.stderr.flush()
-    if not quiet:
-        sys.stderr.write("\n")
+            prog.advance(work[i - 1], what=f"{kind} group")
+    prog.done()
     order = {n: i for i, n in enumerate(names)}
     fams = list(FAMILIES)
     zones = list(ZONES)
