@@ -259,7 +259,13 @@ def long_summary(plan, seeds, duration, results, elapsed) -> tuple[list[str], li
     """Markdown table and records of the divergence check from its runs (plan order)."""
     done = iter([r for group in results for r in group])
     recs = []
+    comps = list(dict.fromkeys(c for c, _ in plan))
     lines = [f"## Divergence check: {duration:g} s repeated pulse train, {seeds} seeds", "",
+             f"The 8 s experiments above end before a slow drift of the weights shows: "
+             f"this check runs {', '.join(f'`{c}`' for c in comps)} (the conditions "
+             f"below) for {duration:g} s. A law that keeps its 8 s runs (0 diverged in the "
+             "table above) can still diverge here; compensators not listed are not "
+             "checked here (docs/robustness.md has 10-minute flights of the others).", "",
              "| compensator | condition | runs | diverged | cause: divergence times [s] | "
              "mean sse_mean | max sse_mean | mean IAE |", "|---|---|---|---|---|---|---|---|"]
 

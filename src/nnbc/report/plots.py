@@ -212,12 +212,13 @@ def learned_compensation_figure(entries, path=None, title: str = ""):
     for ax, ent in zip(axs[0], entries, strict=True):
         ax.plot(ent["w"], ent["wnn"], ".", ms=1.5, alpha=0.4,
                 color=color_of(ent.get("compensator", "")), label="learned w_NN (last 4 s)")
-        lim = max(0.2, float(np.max(np.abs(ent["w"]))) if len(ent["w"]) else 0.2)
+        # only the neighbourhood of w = 0 sets the steady state (the text of the report)
+        lim = 0.2
         ww = np.linspace(-lim, lim, 401)
         true = np.where(ww > 0, ent["b"] - ent["c"], ent["a"] - ent["c"])
         ax.plot(ww, true, "k-", lw=1.5, label="true modified inverse (7)")
         ax.set_xlim(-lim, lim)
-        ax.set_xlabel("NN2 input w = r + w_NN [command units]")
+        ax.set_xlabel("NN2 input w = r + w_NN [command units] (|w| <= 0.2 shown)")
         ax.set_ylabel("w_NN = u - r - c [command units]")
         ax.set_title(ent["label"], fontsize=9)
         ax.grid(True, alpha=0.3)

@@ -131,7 +131,7 @@ def flight_figure(base, traces, order, path=None):
     z1 = z0 + min(20.0, 0.1 * t_end)
     zoom = (t >= z0) & (t <= z1)
     topz = fig.add_subplot(gs[0, 1])
-    topz.plot(t[zoom], ref[zoom], "k-", lw=0.8)
+    topz.plot(t[zoom], ref[zoom], lw=0.8, **REF_STYLE)
     topz.set_title(f"zoom {z0:.0f}-{z1:.0f} s", fontsize=9)
     lo, hi = float(np.min(ref)), float(np.max(ref))
     pad = 0.15 * (hi - lo) + 0.05
@@ -159,6 +159,10 @@ def flight_figure(base, traces, order, path=None):
         if np.any(zz):
             az.plot(tt[zz], ref[: len(tt)][zz], lw=0.7, **REF_STYLE)
             az.plot(tt[zz], y[zz], color=c, lw=0.9)
+        else:  # the run ended (diverged) before the zoom window
+            az.text(0.5, 0.5, f"{pname}: diverged at {tt[-1]:.3g} s, before this window",
+                    transform=az.transAxes, ha="center", va="center", fontsize=8,
+                    color="0.3")
         az.set_ylim(lo - pad, hi + pad)
         az.tick_params(labelsize=7)
         if i < n - 1:
