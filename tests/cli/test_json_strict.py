@@ -77,22 +77,10 @@ def test_identify_json_strict_and_edges_null(tmp_path, capsys):
     assert s["deadzone_edges"] is None
 
 
-TINY = """name = "tiny"
-[simulation]
-seeds = 1
-[conditions.nominal]
-offset = 0.0
-[experiments.s]
-kind = "step"
-duration = 0.05
-[compensators.constant-bias]
-[compensators.lead-integral]
-"""
-
-
-def test_run_metrics_json_strict(tmp_path, capsys):
+def test_run_metrics_json_strict(tmp_path, tiny_scenario, capsys):
     """A 0.05 s step: metrics that need a longer record (sse_mean, ...) are null."""
-    (tmp_path / "tiny.toml").write_text(TINY)
+    with tiny_scenario.open("a") as f:
+        f.write("[compensators.lead-integral]\n")
     out = tmp_path / "run"
     assert main(["run", str(tmp_path / "tiny.toml"), "--quiet", "--out", str(out)]) == 0
     files = _files(out)

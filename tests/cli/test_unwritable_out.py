@@ -14,21 +14,12 @@ from nnbc import io
 from nnbc.cli.main import main
 from nnbc.errors import InputError, NnbcError
 
-TINY = """name = "tiny"
-[simulation]
-seeds = 1
-[conditions.nominal]
-offset = 0.0
-[experiments.s]
-kind = "step"
-duration = 0.05
-[compensators.constant-bias]
-"""
-
 
 def _scenario(tmp_path):
+    from conftest import TINY_SCENARIO
+
     p = tmp_path / "tiny.toml"
-    p.write_text(TINY)
+    p.write_text(TINY_SCENARIO)
     return p
 
 

@@ -39,6 +39,15 @@ def page(tmp_path):
     return Page(Document(), out_dir=tmp_path / "export", threaded=False)
 
 
+def _nnbc_run(scenario, out) -> list:
+    """``nnbc run`` on the exported file, in a subprocess: its metrics.json records."""
+    p = subprocess.run([sys.executable, "-m", "nnbc", "run", str(scenario), "--out",
+                        str(out), "--workers", "1", "--quiet"], env=_env(),
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    return json.loads((Path(out) / "metrics.json").read_text())
+
+
 def _input(box, key):
     return next(c for c in box.children if (c.name or "").endswith("." + key))
 
@@ -75,12 +84,7 @@ def test_callbacks_give_the_metrics_of_nnbc_run(page, tmp_path):
     assert doc["compensators"]["nn-tracking-sigma"] == {"gamma": 0.5}
     assert doc["controller"]["fc"] == 6.0
 
-    run_dir = tmp_path / "run"
-    p = subprocess.run([sys.executable, "-m", "nnbc", "run", str(folder / "scenario.toml"),
-                        "--out", str(run_dir), "--workers", "1", "--quiet"], env=_env(),
-                       capture_output=True, text=True, timeout=300)
-    assert p.returncode == 0, p.stderr
-    recs = json.loads((run_dir / "metrics.json").read_text())
+    recs = _nnbc_run(folder / "scenario.toml", tmp_path / "run")
     for name, run in out.runs.items():
         rec = [r for r in recs if r["compensator"] == name and r["seed"] == run.seed]
         assert len(rec) == 1, name
@@ -267,12 +271,7 @@ def test_compared_shifts_are_the_conditions_nnbc_run_runs(page, tmp_path):
     doc = tomllib.loads((folder / "scenario.toml").read_text())
     assert set(doc["conditions"]) == {"explore", "explore-shift-0.05", "explore-shift+0.05"}
     assert doc["conditions"]["explore-shift+0.05"] == {"offset": 0.05}
-    run_dir = tmp_path / "run"
-    p = subprocess.run([sys.executable, "-m", "nnbc", "run", str(folder / "scenario.toml"),
-                        "--out", str(run_dir), "--workers", "1", "--quiet"], env=_env(),
-                       capture_output=True, text=True, timeout=300)
-    assert p.returncode == 0, p.stderr
-    recs = json.loads((run_dir / "metrics.json").read_text())
+    recs = _nnbc_run(folder / "scenario.toml", tmp_path / "run")
     for name, run in out.runs.items():
         for v, (res, _) in run.shifted.items():
             rec = [r for r in recs if r["compensator"] == name and r["seed"] == run.seed
