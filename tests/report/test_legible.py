@@ -317,7 +317,7 @@ def test_sweep_figure_colours_units_and_legend_fit():
     from nnbc.report.sweep import parameter_figure
 
     p = "conditions.nominal.offset"
-    sw = SimpleNamespace(metrics=["iae"], source="s.toml")
+    sw = SimpleNamespace(metrics=["iae"], source="s.toml", params=[p, "seed"])
     flat = [{"reference": "pulse", "compensator": c, p: x, "iae": 0.1 + 0.01 * i + x,
              "diverged": False, "error": None}
             for i, c in enumerate(COMPENSATORS) for x in (-0.05, 0.0, 0.05)]
@@ -332,3 +332,36 @@ def test_sweep_figure_colours_units_and_legend_fit():
     box = fig.legends[0].get_window_extent(r)
     W, H = fig.bbox.width, fig.bbox.height
     assert box.x0 >= 0 and box.y0 >= 0 and box.x1 <= W and box.y1 <= H, (box, W, H)
+
+
+def test_sweep_figure_splits_a_second_parameter_and_logs_wide_metrics():
+    """With one other swept parameter of two values, each compensator gets a line per
+    value (solid, dashed) averaged over seeds only, the legend names the values, and a
+    metric spanning more than two decades is drawn on a log axis (matplotlib's own
+    state after the draw)."""
+    from types import SimpleNamespace
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from nnbc.report.sweep import parameter_figure
+
+    p, q = "conditions.nominal.offset", "experiments.pulse.amplitude"
+    sw = SimpleNamespace(metrics=["sse_mean"], source="s.toml", params=[p, q, "seed"])
+    flat = [{"reference": "pulse", "compensator": c, p: x, q: a, "seed": sd,
+             "sse_mean": (1e-2 if c == "constant-bias" else 1e-5) * (1 + x) * a * (1 + sd),
+             "diverged": False, "error": None}
+            for c in ("constant-bias", "nn-zone") for x in (-0.05, 0.0, 0.05)
+            for a in (0.5, 1.0) for sd in (0, 1)]
+    fig = parameter_figure(sw, flat, p)
+    FigureCanvasAgg(fig).draw()
+    ax = fig.axes[0]
+    lines = ax.get_lines()
+    assert len(lines) == 4
+    assert sorted(str(line.get_linestyle()) for line in lines) == ["-", "-", "--", "--"]
+    # the solid constant-bias line: amplitude 0.5, mean over the two seeds
+    cb = [line for line in lines if line.get_linestyle() == "-" and
+          line.get_color() == lines[0].get_color()][0]
+    assert np.allclose(cb.get_ydata(), [1e-2 * (1 + x) * 0.5 * 1.5 for x in (-0.05, 0.0, 0.05)])
+    assert ax.get_yscale() == "log"
+    texts = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert f"{q} = 0.5" in texts and f"{q} = 1.0" in texts

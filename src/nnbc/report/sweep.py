@@ -105,10 +105,34 @@ def _number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
+#: Line styles of the values of a second swept parameter (at most this many are split).
+_DASHES = ("-", "--", ":", "-.")
+
+
+def _split_parameter(sw, ok: list[dict], p: str):
+    """The one other swept parameter whose values get a line each in ``p``'s figure: the
+    only other non-seed parameter, if it has at most ``len(_DASHES)`` values; else None
+    (the others are averaged over, as the title says)."""
+    others = [q for q in sw.params if q not in (p, "seed")]
+    if len(others) != 1:
+        return None, []
+    vals = sorted({r.get(others[0]) for r in ok}, key=lambda v: (str(type(v)), v))
+    return (others[0], vals) if 1 < len(vals) <= len(_DASHES) else (None, [])
+
+
+def _log_scale(values) -> bool:
+    """A log axis for a metric whose positive values span more than two decades."""
+    v = np.asarray([x for x in values if x is not None and x > 0], dtype=float)
+    return len(v) > 1 and len(v) == len([x for x in values if x is not None]) \
+        and v.max() / v.min() > 100
+
+
 def parameter_figure(sw, flat: list[dict], p: str):
-    """Metrics (rows) against swept parameter ``p`` per experiment (columns): one line
-    per compensator, mean and +-1 std band over every other swept value, condition and
-    seed; None if ``p`` has no numeric values or no run succeeded."""
+    """Metrics (rows) against swept parameter ``p`` per experiment (columns): one colour
+    per compensator; with one other swept parameter of at most four values, one line
+    style per value of it (mean and +-1 std band over seeds and conditions), else the
+    mean and band over every other swept value too; a log axis where a metric spans more
+    than two decades.  None if ``p`` has no numeric values or no run succeeded."""
     ok = [r for r in flat if not r.get("error")]
     exps = list(dict.fromkeys(r["reference"] for r in ok))
     comps = list(dict.fromkeys(r["compensator"] for r in ok))
@@ -119,30 +143,40 @@ def parameter_figure(sw, flat: list[dict], p: str):
                if any(r.get(m) is not None and not r["diverged"] for r in ok)]
     if not metrics:
         return None
+    q, qvals = _split_parameter(sw, ok, p)
+    splits = [(None, "-")] if q is None else list(zip(qvals, _DASHES, strict=False))
     # one colour per compensator, the same in every figure of nnbc (registry order)
     order = [n for n in COMPENSATORS if n in comps] + [c for c in comps if c not in COMPENSATORS]
     width = max(6.0, 4.4 * len(exps))
-    fig = new_figure(figsize=(width, 2.6 * len(metrics) + 1.4))
+    fig = new_figure(figsize=(width, 2.6 * len(metrics) + 1.6))
     axes = fig.subplots(len(metrics), len(exps), squeeze=False, sharex=True)
+    from matplotlib.lines import Line2D
     from matplotlib.ticker import MaxNLocator
 
     for j, e in enumerate(exps):
         for i, m in enumerate(metrics):
             ax = axes[i, j]
+            plotted = []
             for c in comps:
-                groups: dict = {}
-                for r in ok:
-                    if r["reference"] == e and r["compensator"] == c and \
-                            r.get(m) is not None and not r["diverged"]:
-                        groups.setdefault(r[p], []).append(r[m])
-                if not groups:
-                    continue
-                x = np.array(sorted(groups))
-                mean = np.array([np.mean(groups[v]) for v in x])
-                std = np.array([np.std(groups[v]) for v in x])
                 col = color_of(c, order)
-                ax.plot(x, mean, marker="o", ms=3, label=c, color=col)
-                ax.fill_between(x, mean - std, mean + std, color=col, alpha=0.12, lw=0)
+                for qv, dash in splits:
+                    groups: dict = {}
+                    for r in ok:
+                        if r["reference"] == e and r["compensator"] == c and \
+                                r.get(m) is not None and not r["diverged"] and \
+                                (q is None or r.get(q) == qv):
+                            groups.setdefault(r[p], []).append(r[m])
+                    if not groups:
+                        continue
+                    x = np.array(sorted(groups))
+                    mean = np.array([np.mean(groups[v]) for v in x])
+                    std = np.array([np.std(groups[v]) for v in x])
+                    ax.plot(x, mean, marker="o", ms=3, ls=dash, color=col,
+                            label=c if dash == splits[0][1] else None)
+                    ax.fill_between(x, mean - std, mean + std, color=col, alpha=0.12, lw=0)
+                    plotted += list(mean)
+            if _log_scale(plotted):
+                ax.set_yscale("log")
             ax.xaxis.set_major_locator(MaxNLocator(nbins=5))
             if i == len(metrics) - 1:
                 ax.set_xlabel(param_label(p))
@@ -157,11 +191,16 @@ def parameter_figure(sw, flat: list[dict], p: str):
             if lab not in handles:
                 handles[lab] = h
                 labels.append(lab)
+    if q is not None:  # the line styles: the other parameter's values
+        for qv, dash in splits:
+            handles[f"{q} = {qv}"] = Line2D([], [], color="0.3", ls=dash)
+            labels.append(f"{q} = {qv}")
     if labels:
         fig.legend([handles[k] for k in labels], labels, loc="outside lower center",
                    ncols=max(1, min(len(labels), int(width / 1.6))), fontsize=8)
-    fig.suptitle(f"{Path(sw.source).name}: {p}\nmean and ±1 std over seeds and the other "
-                 "parameters", fontsize=9)
+    over = "seeds" if q is not None else "seeds and the other parameters"
+    fig.suptitle(f"{Path(sw.source).name}: {p}\nmean and ±1 std over {over}"
+                 + (f"; line style: {q}" if q is not None else ""), fontsize=9)
     return fig
 
 
