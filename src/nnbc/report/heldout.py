@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from nnbc.io import atomic_write_text, to_json
+from nnbc.report.fmt import NOISE_FLOOR, pm
 from nnbc.sim.results import clean_value as _clean
 from nnbc.studies.heldout import CONSTANT, FAMILIES, LEAD_INTEGRAL, NEW, NOISES, ZONES, stats
 
@@ -24,9 +25,28 @@ TARGET_ZONES = list(ZONES)
 
 
 def _f(v, std=None):
-    if v is None:
-        return "-"
-    return f"{v:.3g}" + (f" ± {std:.2g}" if std else "")
+    """An error or metric cell (3 significant figures, ``<1e-9`` below the solver's
+    rounding, the std only where the seeds differ): :func:`nnbc.report.fmt.pm`."""
+    return pm(v, std, sig=3, floor=NOISE_FLOOR)
+
+
+#: Units of the tables' quantities (docs/model.md: positions and errors in LVDT units,
+#: the valve command in command units).
+UNITS = {"sse_mean": "LVDT units", "iae": "LVDT units · s", "rms_error": "LVDT units",
+         "max_abs_error": "LVDT units", "tv_command": "command units"}
+
+
+def _target_unit(target: str) -> str:
+    """The unit of a target check's measured value and bound (from its wording)."""
+    if "% of the true width" in target:
+        return "% of the true width"
+    if "divergence" in target:
+        return "runs"
+    if "TV" in target:
+        return UNITS["tv_command"]
+    if "iae" in target.lower():
+        return UNITS["iae"]
+    return UNITS["sse_mean"]  # plateau error / pulse sse_mean
 
 
 def summarize(recs) -> list[dict]:
@@ -311,8 +331,11 @@ def identifiability_figure(path, family: str = "staircase", seed: int = 0):
 # ------------------------------------------------------------------------- markdown
 def _md_family(rows, names, fam, noise, metric):
     zones = list(ZONES)
-    out = [f"**{fam}, {noise}: {metric}** (mean ± std over seeds; `(n div)` diverged runs)",
-           "", "| compensator | " + " | ".join(zones) + " |", "|---|" + "---|" * len(zones)]
+    unit = UNITS[metric]
+    out = [f"**{fam}, {noise}: {metric} [{unit}]** (mean ± std over seeds, no ± part where "
+           "every seed gave the same value; `(n div)` diverged runs)",
+           "", "| compensator | " + " | ".join(f"{z} [{unit}]" for z in zones) + " |",
+           "|---|" + "---|" * len(zones)]
     for c in names:
         cells = []
         for z in zones:
@@ -325,7 +348,8 @@ def _md_family(rows, names, fam, noise, metric):
 
 
 def _md_estimates(rows, names):
-    out = ["| compensator | noise | " + " | ".join(ZONES) + " |", "|---|---|" + "---|" * len(ZONES)]
+    out = ["| compensator | noise | " + " | ".join(f"{z} [% of the true width]" for z in ZONES)
+           + " |", "|---|---|" + "---|" * len(ZONES)]
     for c in names:
         for noise in NOISES:
             cells = []
@@ -337,16 +361,16 @@ def _md_estimates(rows, names):
                     continue
                 any_ = True
                 lo, up = r["edge_lower_err_max"], r["edge_upper_err_max"]
-                cells.append(f"{100 * r['null_bias_err_max']:.1f} / "
-                             + ("-" if lo is None else f"{100 * lo:.1f}") + " / "
-                             + ("-" if up is None else f"{100 * up:.1f}"))
+                cells.append(" / ".join(_f(None if e is None else 100 * e)
+                                        for e in (r["null_bias_err_max"], lo, up)))
             if any_:
                 out.append(f"| {c} | {noise} | " + " | ".join(cells) + " |")
     return out + [""]
 
 
 def _md_flight(flights, names):
-    out = ["| compensator | seeds | diverged | IAE | RMS error | max abs error | TV command |",
+    out = ["| compensator | seeds | diverged | IAE [LVDT units · s] | RMS error [LVDT units] "
+           "| max abs error [LVDT units] | TV command [command units] |",
            "|---|---|---|---|---|---|---|"]
     for c in names:
         rs = [f for f in flights if f["compensator"] == c]
@@ -359,10 +383,21 @@ def _md_flight(flights, names):
     return out + [""]
 
 
+def _paper_conditions(paper) -> list[str]:
+    """The paper experiments' conditions in the scenario's order (nominal first), any
+    other condition after them in order of appearance."""
+    from nnbc.studies.scenario import default
+
+    seen = list(dict.fromkeys(p["zone"] for p in paper))
+    order = [c for c in default().conditions if c in seen]
+    return order + [c for c in seen if c not in order]
+
+
 def _md_paper(paper, names):
-    conds = sorted({p["zone"] for p in paper})
-    out = ["| compensator | " + " | ".join(f"pulse sse, {c}" for c in conds)
-           + " | pulse IAE (mean) | sine IAE (mean) | diverged |",
+    conds = _paper_conditions(paper)
+    out = ["| compensator | " + " | ".join(f"pulse sse, {c} [LVDT units]" for c in conds)
+           + " | pulse IAE (mean) [LVDT units · s] | sine IAE (mean) [LVDT units · s] "
+           "| diverged |",
            "|---|" + "---|" * (len(conds) + 3)]
     for c in names:
         def m(fam, key, cond=None, c=c):
@@ -422,9 +457,9 @@ def write_report(out, data: dict, command: str = "nnbc heldout") -> dict:
           f"Seed i draws the NN weights, the noise and the reference realisation "
           f"{1000}+i (staircase levels and holds, multisine phases).", "",
           "## Targets for nn-zone", "",
-          "| target | where | measured | bound | met |", "|---|---|---|---|---|"]
+          "| target | where | measured | bound | unit | met |", "|---|---|---|---|---|---|"]
     md += [f"| {c['target']} | {c['where']} | {_f(c['value'])} | {_f(c['bound'])} | "
-           f"{'yes' if c['ok'] else 'NO'} |" for c in checks]
+           f"{_target_unit(c['target'])} | {'yes' if c['ok'] else 'NO'} |" for c in checks]
     met = sum(bool(c["ok"]) for c in checks)
     md += ["", f"{met} of {len(checks)} checks met.", "",
            "## Errors", "", "![errors](errors.png)", ""]
@@ -436,7 +471,8 @@ def write_report(out, data: dict, command: str = "nnbc heldout") -> dict:
         md += _md_family(rows, names, fam, "noise1e-3", "tv_command")
     md += ["## Zone estimates after the staircase", "",
            "Worst seed: |null-bias estimate - true centre| / true width, |lower edge "
-           "estimate - a| / width, |upper - b| / width, in % (targets 10 / 15 / 15). "
+           "estimate - a| / width, |upper - b| / width, in % of the true width (targets "
+           "10 / 15 / 15). "
            "lead-integral's null-bias estimate is bias + integral; the NN variants' edges "
            "are NN2 evaluated at a normalised first input of -1 / +1 with de/dt = 0.", "",
            "![estimates](estimates.png)", ""] + _md_estimates(rows, names)

@@ -17,6 +17,7 @@ from nnbc.compensators.base import Context
 from nnbc.compensators.nn import NNPaper
 from nnbc.kernels.nn import layout
 from nnbc.kernels.zone import KIND_ZONE
+from nnbc.report.fmt import err, num
 from nnbc.sim.signals import make_reference, time_grid
 from nnbc.sim.simulate import simulate
 
@@ -150,10 +151,9 @@ def diagnosis(scn, out: Path, duration: float = 60.0) -> list[str]:
         last = np.abs(E[res.t >= res.t[-1] - 8.0])
         dv = (f"diverged at {res.fault_time:.3g} s ({res.cause})" if res.diverged
               else "no")
-        rows.append(f"| {comp.name} | {float(np.sqrt(np.mean(first**2))):.4g} | "
-                    f"{float(np.sqrt(np.mean(last**2))):.4g} | {nW[0]:.3g} | {nW.max():.3g} | "
-                    f"{nWi.max():.3g} | "
-                    f"{dv} |")
+        rows.append(f"| {comp.name} | {err(float(np.sqrt(np.mean(first**2))), 4)} | "
+                    f"{err(float(np.sqrt(np.mean(last**2))), 4)} | {num(nW[0])} | "
+                    f"{num(nW.max())} | {num(nWi.max())} | {dv} |")
         traces.append({"label": f"{comp.name}, nominal, seed 0", "t": res.t, "r": res.r,
                        "tau_hat": res.diag[:, 1], "tw": tw, "W": nW, "Wi": nWi})
     weight_trace_figure(traces, out / "diagnosis_weights.png",
@@ -192,10 +192,10 @@ def targets_table(results, scn) -> list[str]:
             if sse is None:
                 lines.append(f"| {cname} | {comp} | 0 | - | - | - | - |")
                 continue
-            rs = f"{sse / base:.3g}" if base else "-"
-            ri = f"{iae / orc:.3g}" if orc else "-"
+            rs = num(sse / base) if base else "-"
+            ri = num(iae / orc) if orc else "-"
             mark = " **(best paper-NN variant)**" if comp == best else ""
-            lines.append(f"| {cname} | {comp}{mark} | {n} | {sse:.3g} | {rs} | {iae:.4g} | "
+            lines.append(f"| {cname} | {comp}{mark} | {n} | {err(sse)} | {rs} | {err(iae, 4)} | "
                          f"{ri} |")
     return lines + [""]
 
@@ -269,9 +269,6 @@ def long_summary(plan, seeds, duration, results, elapsed) -> tuple[list[str], li
              "| compensator | condition | runs | diverged | cause: divergence times [s] | "
              "mean sse_mean | max sse_mean | mean IAE |", "|---|---|---|---|---|---|---|---|"]
 
-    def g(v, fmt):
-        return "-" if v is None else format(v, fmt)
-
     for comp_name, cname in plan:
         res_list = [next(done) for _ in range(seeds)]
         div = [r for r in res_list if r.diverged]
@@ -281,12 +278,12 @@ def long_summary(plan, seeds, duration, results, elapsed) -> tuple[list[str], li
         by_cause: dict = {}
         for r in div:
             by_cause.setdefault(r.cause, []).append(r.fault_time)
-        causes = "; ".join(f"{c}: " + ", ".join(f"{x:.3g}" for x in sorted(ts))
+        causes = "; ".join(f"{c}: " + ", ".join(num(x) for x in sorted(ts))
                            for c, ts in sorted(by_cause.items()))
         lines.append(f"| {comp_name} | {cname} | {len(res_list)} | {len(div)} | "
-                     f"{causes or '-'} | {g(float(np.mean(sse)) if sse else None, '.3g')} | "
-                     f"{g(float(np.max(sse)) if sse else None, '.3g')} | "
-                     f"{g(float(np.mean(iae)) if iae else None, '.4g')} |")
+                     f"{causes or '-'} | {err(float(np.mean(sse)) if sse else None)} | "
+                     f"{err(float(np.max(sse)) if sse else None)} | "
+                     f"{err(float(np.mean(iae)) if iae else None, 4)} |")
         for r in res_list:
             recs.append({"compensator": comp_name, "condition": cname, "seed": r.meta["seed"],
                          "diverged": r.diverged, "fault_time": r.fault_time,

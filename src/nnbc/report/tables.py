@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from nnbc.io import atomic_write_text, to_json
+from nnbc.report.fmt import NOISE_FLOOR, pm
 from nnbc.sim.metrics import ESTIMATE_NAMES, METRIC_NAMES
 from nnbc.sim.results import clean_value as _clean
 
@@ -90,12 +91,9 @@ def summarize(recs, metrics=SUMMARY_METRICS + ("max_abs_error", "tv_command")):
 
 
 def _fmt(v, std=None):
-    if v is None or not math.isfinite(v):
-        return "-"
-    s = f"{v:.4g}"
-    if std:
-        s += f" ± {std:.2g}"
-    return s
+    """A summary cell: 4 significant figures, errors below 1e-9 as ``<1e-9``, the std
+    only where the seeds differ (:func:`nnbc.report.fmt.pm`)."""
+    return pm(v, std, sig=4, floor=NOISE_FLOOR)
 
 
 def summary_table(rows, metrics=SUMMARY_METRICS) -> str:
@@ -154,7 +152,9 @@ def write_outputs(results, out_dir, scn, extra_sections=None, pool=None) -> dict
           f"[{scn.plant.edges[0]:.4f}, {scn.plant.edges[1]:.4f}], Ts = {scn.plant.ts:g} s. "
           f"Lead: K = {scn.lead.K:.4g}, zero {scn.lead.fz:.3g} Hz, pole {scn.lead.fp:.3g} Hz.",
           "",
-          "Mean over seeds (± standard deviation where a compensator has several seeds); "
+          "Mean over seeds (± standard deviation where a compensator has several seeds and "
+          "they differ: a deterministic compensator's identical runs print no ± part); "
+          "4 significant figures, `<1e-9`: an error below 1e-9 (solver rounding); "
           "IAE in LVDT units · s, errors in LVDT units; sse = mean |error| over the last 10 % "
           "of each plateau (pos / neg / zero: plateaus at positive / negative / zero reference; "
           "`-`: no such plateau or every run diverged). "
