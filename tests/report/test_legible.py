@@ -332,3 +332,89 @@ def test_sweep_figure_colours_units_and_legend_fit():
     box = fig.legends[0].get_window_extent(r)
     W, H = fig.bbox.width, fig.bbox.height
     assert box.x0 >= 0 and box.y0 >= 0 and box.x1 <= W and box.y1 <= H, (box, W, H)
+
+
+# ------------------------------------------------------------ number formatting
+def test_formatter_keeps_significant_figures_and_floors_noise():
+    from nnbc.report.fmt import err, num, pm
+
+    # trailing zeros kept, no trailing "."; rounding carries into the next digit
+    assert [num(0.12), num(1.0), num(100.0), num(1234.5), num(-0.02)] == [
+        "0.120", "1.00", "100", "1.23e+03", "-0.0200"]
+    assert num(0.99951) == "1.00" and num(9.9996, 4) == "10.00"
+    assert num(0.0) == "0" and num(3) == "3" and num(None) == "-"
+    assert num(float("nan")) == "-" and num(np.float64("inf")) == "-"
+    # solver noise in an error prints as such; an estimate keeps its value
+    assert err(1.49e-13) == "<1e-9" and err(-2e-10) == "<1e-9" and err(2e-9) == "2.00e-09"
+    assert num(1.49e-13) == "1.49e-13"
+    # the std: two significant figures, none for identical runs (rounding noise)
+    assert pm(1.0, 0.0036) == "1.00 ± 0.0036"
+    assert pm(0.0269, 0.002) == "0.0269 ± 0.0020"
+    assert pm(0.0269, 3.5e-18) == "0.0269" and pm(0.0269, 0.0) == "0.0269"
+    assert pm(0.0269, None) == "0.0269" and pm(None, 0.1) == "-"
+    # a spread below the noise floor of an error is noise too; without a floor it shows
+    assert pm(5e-6, 1e-10, floor=1e-9) == "5.00e-06"
+    assert pm(5e-6, 1e-10) == "5.00e-06 ± 1.0e-10"
+    for v in np.geomspace(1e-8, 1e8, 97):  # every value keeps 3 significant figures
+        s = num(float(v))
+        assert float(s) == pytest.approx(float(f"{v:.3g}"), rel=1e-12)
+        assert len(s.split("e")[0].replace("-", "").replace(".", "").lstrip("0")) == 3, s
+
+
+def _heldout_rows():
+    """Summary rows of two compensators on every zone: one deterministic (a std of
+    rounding noise), one with a real spread."""
+    from nnbc.studies.heldout import ZONES
+
+    rows = []
+    for c, std in (("constant-bias", 3.5e-18), ("nn-zone", 0.0011)):
+        for z in ZONES:
+            row = {"family": "staircase", "zone": z, "noise": "noise0", "compensator": c,
+                   "runs": 5, "diverged": 0, "null_bias_err_max": 0.02,
+                   "edge_lower_err_max": 0.031, "edge_upper_err_max": None}
+            for m in ("sse_mean", "iae", "tv_command", "max_abs_error"):
+                row[m], row[m + "_std"] = 0.0269, std
+            rows.append(row)
+    return rows
+
+
+def test_heldout_tables_have_units_and_no_noise_std():
+    from nnbc.report import heldout as h
+    from nnbc.studies.scenario import default
+
+    rows = _heldout_rows()
+    names = ["constant-bias", "nn-zone"]
+    flights = [{"compensator": c, "diverged": False, "iae": 2.84, "rms_error": 0.0841,
+                "max_abs_error": 1.03, "tv_command": 3250.0} for c in names for _ in range(3)]
+    scn_conds = list(default().conditions)
+    paper = [{"family": fam, "zone": z, "compensator": c, "diverged": False,
+              "sse_mean": 1.49e-13, "iae": 0.12}
+             for fam in ("paper-pulse", "paper-sine") for z in sorted(scn_conds)
+             for c in names]
+    md = "\n".join(h._md_family(rows, names, "staircase", "noise0", "sse_mean")
+                   + h._md_family(rows, names, "staircase", "noise0", "iae")
+                   + h._md_family(rows, names, "staircase", "noise0", "tv_command")
+                   + h._md_estimates(rows, names) + h._md_flight(flights, names)
+                   + h._md_paper(paper, names))
+    found = assert_tables_render(md, 6)
+    want = ["[LVDT units]", "[LVDT units · s]", "[command units]", "[% of the true width]"]
+    for (head, _), unit in zip(found, want + [None, None], strict=True):
+        if unit:  # every zone column of the per-zone tables
+            assert all(unit in x for x in head[-5:]), head
+    fl_head = found[4][0]
+    assert [u for x in fl_head for u in ("[LVDT units · s]", "[LVDT units]", "[command units]")
+            if x.endswith(u)] == ["[LVDT units · s]", "[LVDT units]", "[LVDT units]",
+                                  "[command units]"]
+    for _, body in found[:3]:
+        cells = dict((r[0].strip("*"), r[1:]) for r in body)
+        assert all(c == "0.0269" for c in cells["constant-bias"])  # no "± 3.5e-18"
+        assert all(c == "0.0269 ± 0.0011" for c in cells["nn-zone"])
+    assert "e-18" not in md and "e-13" not in md
+    # the estimates in % of the true width, 3 significant figures, "-" where none
+    assert found[3][1][0][2] == "2.00 / 3.10 / -"
+    # the paper table: the scenario's condition order (nominal first), noise floored
+    head, body = found[5]
+    conds = [x.split(", ")[1].split(" [")[0] for x in head if x.startswith("pulse sse")]
+    assert conds[0] == "nominal" and conds == scn_conds
+    assert body[0][1:1 + len(conds)] == ["<1e-9"] * len(conds)
+    assert body[0][1 + len(conds)] == "0.120"
