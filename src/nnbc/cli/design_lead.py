@@ -47,7 +47,7 @@ def cmd_design_lead(args) -> int:
 
     # the plot is written before anything is printed: an unwritable --out is one error
     # line, not a design followed by an error
-    fig = bode_figure(model, lead)
+    fig = bode_figure(model, lead, spec=(args.fc, args.pm))
     path = out / "bode.png"
     with atomic_path(path, flag="--out") as tmp:
         fig.savefig(tmp, dpi=110, format="png")

@@ -106,16 +106,24 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-def _summary_md(s: dict, cmd: str, ranking_md: str | None) -> str:
+def _summary_md(s: dict, cmd: str, ranking_md: str | None, out_unit: str | None = None,
+                output: str = "output") -> str:
+    from nnbc.report.identify import unit_of
+
     def f(v, fmt=".3f"):
         return "-" if v is None else format(v, fmt)
 
+    unit = unit_of(out_unit)
     lines = [f"# Identification: {s['structure']}", "", f"Command: `{cmd}`", "",
              "| measure | estimation | validation |", "|---|---|---|",
              f"| fit % | {f(s['estimation_fit_percent'])} | "
              f"{f(s['validation_fit_percent'])} |",
-             f"| RMS error | {f(s['estimation_rms'], '.6g')} | "
+             f"| RMS error [{unit}] | {f(s['estimation_rms'], '.6g')} | "
              f"{f(s['validation_rms'], '.6g')} |", "",
+             f"RMS error: of measured minus simulated {output}, in the {output} column's "
+             + ("own units (no --units given)" if not out_unit else f"unit {out_unit}")
+             + ".", "",
+             "![measured and simulated output, residual, zoom](fit.png)", "",
              "| segment | source | first sample | samples | fit % | initial state |",
              "|---|---|---|---|---|---|"]
     for g in s["segments"]:
@@ -228,7 +236,7 @@ def run_cli(args) -> int:
         toml = model_to_toml(res.model, extra={"fit": fit_table})
         png = figure_png(fit_figure(res, args.input, args.output, tuple(args.units)))
         files = {"model.toml": toml, "identify.json": to_json(s, indent=2) + "\n",
-                 "summary.md": _summary_md(s, cmd, ranking_md),
+                 "summary.md": _summary_md(s, cmd, ranking_md, args.units[1], args.output),
                  "simulated.csv": simulated_csv(res, args.input, args.output),
                  "fit.png": png}
         with OutputTransaction(out, cmd) as tx:

@@ -6,9 +6,17 @@ import math
 
 import numpy as np
 
+#: The unit an axis states when ``--units`` gave none: the record's own.
+DATA_UNITS = "data units"
+
+
+def unit_of(unit: str | None) -> str:
+    """``unit``, or :data:`DATA_UNITS` when none was given."""
+    return unit if unit else DATA_UNITS
+
 
 def _label(name: str, unit: str | None) -> str:
-    return f"{name} [{unit}]" if unit else name
+    return f"{name} [{unit_of(unit)}]"
 
 
 def zoom_window(n: int, start: int) -> tuple[int, int]:
@@ -31,7 +39,7 @@ def fit_figure(result, input_name: str = "input", output_name: str = "output",
     input_name, output_name : str
         Column names for the axis labels.
     units : (str or None, str or None)
-        Units of input and output.
+        Units of input and output (``None``: the axes say ``[data units]``).
     title : str, optional
     path : path-like, optional
         Also write the figure as PNG (atomically) there.
@@ -62,7 +70,7 @@ def fit_figure(result, input_name: str = "input", output_name: str = "output",
     ylab = _label(output_name, units[1])
     ulab = _label(input_name, units[0])
 
-    fig = Figure(figsize=(9, 8), constrained_layout=True)
+    fig = Figure(figsize=(9, 8.4), layout="constrained")
     gs = fig.add_gridspec(4, 1, height_ratios=[2, 1, 2, 1])
     ax1 = fig.add_subplot(gs[0])
     ax2 = fig.add_subplot(gs[1], sharex=ax1)
@@ -80,7 +88,6 @@ def fit_figure(result, input_name: str = "input", output_name: str = "output",
     ax1.set_ylabel(ylab)
     ax2.set_ylabel(_label(f"{output_name} residual", units[1]))
     ax2.set_xlabel(f"time [{tunit}] (segments one after another)")
-    ax1.legend(loc="upper right", fontsize=8, framealpha=0.7)
 
     val = [(k0, s) for k0, s in bounds if s.role == "validation"]
     k0, s = val[0] if val else bounds[0]
@@ -91,7 +98,10 @@ def fit_figure(result, input_name: str = "input", output_name: str = "output",
     first = lo - k0 + s.start
     ax3.set_title(f"zoom: samples {first}-{first + hi - lo - 1} of {s.source} ({s.role} data)",
                   fontsize=9)
-    ax3.legend(loc="upper right", fontsize=8, framealpha=0.7)
+    # one legend for both output panels, outside the axes: inside, it covered the
+    # largest peaks of the record
+    fig.legend(*ax1.get_legend_handles_labels(), loc="outside lower center", ncols=2,
+               fontsize=8)
     ax4.plot(t[lo:hi], u[lo:hi], color="C2", lw=1.0)
     ax4.set_ylabel(ulab)
     ax4.set_xlabel(f"time [{tunit}]")

@@ -176,28 +176,77 @@ def experiment_figure(results, path=None, title: str = "", order=None):
     return _finish(fig, path)
 
 
-def bode_figure(plant, lead, path=None, extra=None):
+def bode_figure(plant, lead, path=None, extra=None, spec=None, title: str | None = None):
     """Bode plot of the plant linearised at x = 0, the lead, and the loop; returns the
-    :class:`~matplotlib.figure.Figure` (written to ``path`` if given)."""
+    :class:`~matplotlib.figure.Figure` (written to ``path`` if given).
+
+    The margins of the loop, from :func:`nnbc.model.lead.margins` (python-control), are
+    marked: the gain crossover by a vertical line on both panels with the phase margin
+    drawn on the phase panel from -180 deg to -180 + PM, and the phase crossover by a
+    vertical line with the gain margin drawn on the magnitude panel from the loop's
+    magnitude up to 0 dB.  ``spec``: ``(fc [Hz], pm [deg])`` asked of the design, put in
+    the title (default: no spec).  ``title``: replaces the default title (plant, lead K,
+    fz, fp, spec).  The markers' artists carry ``gid`` ``"pm"`` and ``"gm"`` and the
+    numbers in their labels."""
+    from nnbc.model.lead import margins
+
     P = plant.linearize()
     C = lead.tf(plant.ts)
     L = C * P if extra is None else C * P * extra
+    m = margins(plant, lead, extra=extra)
     f = np.logspace(-1, np.log10(0.45 / plant.ts), 600)
     w = 2 * np.pi * f
-    fig = new_figure(figsize=(8, 6.5))
+    fig = new_figure(figsize=(8, 7))
     ax = fig.subplots(2, 1, sharex=True)
+    loop_ph = None
     for sys, lab, ls in ((P, "plant P (x = 0)", "-"), (C, "lead C", "--"), (L, "loop C P", "-")):
         h = np.array([sys(np.exp(1j * wi * plant.ts)) for wi in w]).ravel()
+        ph = np.degrees(np.unwrap(np.angle(h)))
         ax[0].semilogx(f, 20 * np.log10(np.abs(h)), ls, label=lab)
-        ax[1].semilogx(f, np.degrees(np.unwrap(np.angle(h))), ls, label=lab)
+        ax[1].semilogx(f, ph, ls, label=lab)
+        loop_ph = ph
     ax[0].axhline(0, color="k", lw=0.6)
-    ax[1].axhline(-180, color="k", lw=0.6)
+    fc, pm = m["crossover_hz"], m["phase_margin_deg"]
+    fpc, gm, gm_db = m["phase_crossover_hz"], m["gain_margin"], m["gain_margin_db"]
+    if np.isfinite(fc) and np.isfinite(pm) and fc > 0:
+        # the unwrapped loop phase may sit a multiple of 360 deg away from (-180, 180]:
+        # draw the margin from the -180 deg line the curve crosses
+        k = np.round((np.interp(np.log(fc), np.log(f), loop_ph) - (pm - 180.0)) / 360.0)
+        base = -180.0 + 360.0 * k
+        ax[1].axhline(base, color="k", lw=0.6)
+        for a in ax:
+            a.axvline(fc, color="tab:red", lw=0.8, ls=":")
+        ax[1].plot([fc, fc], [base, base + pm], color="tab:red", lw=2.5, gid="pm",
+                   label=f"PM = {pm:.4g} deg at {fc:.4g} Hz")
+        ax[1].annotate(f"gain crossover {fc:.4g} Hz\nPM = {pm:.4g} deg", (fc, base + pm),
+                       xytext=(-8, 12), textcoords="offset points", ha="right",
+                       fontsize=8, color="tab:red")
+    else:
+        ax[1].axhline(-180, color="k", lw=0.6)
+    if np.isfinite(fpc) and np.isfinite(gm) and gm > 0 and fpc > 0:
+        for a in ax:
+            a.axvline(fpc, color="tab:purple", lw=0.8, ls=":")
+        ax[0].plot([fpc, fpc], [-gm_db, 0.0], color="tab:purple", lw=2.5, gid="gm",
+                   label=f"GM = {gm:.4g} ({gm_db:.3g} dB) at {fpc:.4g} Hz")
+        ax[0].annotate(f"phase crossover {fpc:.4g} Hz\nGM = {gm:.4g} ({gm_db:.3g} dB)",
+                       (fpc, -gm_db / 2), xytext=(8, 0), textcoords="offset points",
+                       ha="left", va="center", fontsize=8, color="tab:purple")
     ax[0].set_ylabel("magnitude [dB]")
     ax[1].set_ylabel("phase [deg]")
     ax[1].set_xlabel("frequency [Hz]")
-    ax[0].legend(fontsize=8)
+    ax[0].legend(fontsize=8, loc="lower left")
+    ax[1].legend(fontsize=8, loc="lower left")
     for a in ax:
         a.grid(True, which="both", alpha=0.3)
+    if title is None:
+        kind = "lead" if lead.wz < lead.wp else "lag"
+        title = (f"plant {getattr(plant, 'name', '') or 'model'} (linearised at x = 0), "
+                 f"{kind} K = {lead.K:.4g}, fz = {lead.fz:.4g} Hz, fp = {lead.fp:.4g} Hz")
+        if spec is not None:
+            title += f"\nspec: crossover {spec[0]:g} Hz, phase margin {spec[1]:g} deg"
+        if extra is not None:
+            title += " (loop with an extra term in series)"
+    fig.suptitle(title, fontsize=10)
     return _finish(fig, path)
 
 
