@@ -33,10 +33,13 @@ from nnbc.studies.robustness import (
     RECOVERY_DURATION,
     RECOVERY_TOL,
     STEP_LEVEL,
+    TRACE_SEED,
     _stats,
 )
 
 ZONE = "true zone offset [command units]"
+LVDT = "LVDT units"
+CMD_UNITS = "command units"
 
 
 # ------------------------------------------------------------------------ figures
@@ -76,7 +79,9 @@ def sweep_figure(rows, order, path=None):
 
 def recovery_figure(traces, order, path=None):
     """Error after each pressure step (one panel per step and sign), on the scale of
-    the disturbance; legend below."""
+    the disturbance; legend below.  The traces are those of seed
+    :data:`~nnbc.studies.robustness.TRACE_SEED` (the title says so); a compensator whose
+    run of that seed diverged is not drawn (the table counts it)."""
     keys = [(c, e) for c in PRESSURE_STEPS for e in ("step+", "step-")]
     fig = new_figure(figsize=(12, 2.8 * len(PRESSURE_STEPS) + 1.0))
     ax = fig.subplots(len(PRESSURE_STEPS), 2, sharex=True, squeeze=False)
@@ -89,8 +94,8 @@ def recovery_figure(traces, order, path=None):
         a.axvline(PRESSURE_STEP_TIME, color="k", ls=":", lw=0.8)
         a.set_xlim(PRESSURE_STEP_TIME - 1.0, RECOVERY_DURATION)
         a.set_title(f"supply pressure {PRESSURE_STEPS[cname]:.0%} of nominal at "
-                    f"{PRESSURE_STEP_TIME:g} s (zone {env.K_P * (PRESSURE_STEPS[cname] - 1):+.3f}"
-                    f"), step to {ename[-1]}{STEP_LEVEL}", fontsize=9)
+                    f"{PRESSURE_STEP_TIME:g} s, step to {ename[-1]}{STEP_LEVEL}\n(zone shift "
+                    f"{env.K_P * (PRESSURE_STEPS[cname] - 1):+.3f} {CMD_UNITS})", fontsize=9)
         a.set_ylabel("error e [LVDT units]")
         a.grid(True, alpha=0.3)
         lim = max(0.01, max((np.max(np.abs(traces[k][1][traces[k][0] > 2.0]))
@@ -105,6 +110,9 @@ def recovery_figure(traces, order, path=None):
             labels[lab] = lab
     fig.legend(list(handles.values()), list(labels), loc="outside lower center", ncols=6,
                fontsize=8)
+    fig.suptitle(f"Error after a supply-pressure step: seed {TRACE_SEED} of the stochastic "
+                 "compensators (the table: all seeds); a run that diverged is not drawn",
+                 fontsize=10)
     if path is not None:
         savefig(fig, path)
     return fig
@@ -122,7 +130,8 @@ def flight_figure(base, traces, order, path=None):
     top = fig.add_subplot(gs[0, 0])
     top.plot(*envelope(t, ref, 4000), "k-", lw=0.4)
     top.set_ylabel("reference\n[LVDT units]", fontsize=8)
-    top.set_title("Flight-like profile: fluid 20 -> 110 degC, LVDT noise 0.001", fontsize=10)
+    top.set_title(f"Flight-like profile: fluid 20 -> 110 degC, LVDT noise 0.001 {LVDT}; "
+                  f"seed {TRACE_SEED} of the stochastic compensators", fontsize=10)
     tw = top.twinx()
     tw.plot(t, shift, color="tab:orange", lw=1.2)
     tw.set_ylabel("zone shift\n[command units]", color="tab:orange", fontsize=8)
@@ -208,7 +217,7 @@ def md_sweep(rows, order) -> list[str]:
 
 
 def md_recovery(rows) -> list[str]:
-    head = ["compensator", "pressure after", "zone shift", "level", "|e| before",
+    head = ["compensator", "pressure after", f"zone shift [{CMD_UNITS}]", "level", "|e| before",
             "peak |e| after", "|e| final", "recovery time [s]", "not recovered"]
     body = []
     for r in rows:
@@ -220,18 +229,52 @@ def md_recovery(rows) -> list[str]:
     return md_table(head, body)
 
 
-def md_flight(rows, order) -> list[str]:
-    head = ["compensator", "runs", "diverged", "IAE [LVDT units · s]", "RMS error", "max |e|",
-            "hold error", "hold error, first third", "hold error, last third"]
-    body = []
+#: Columns of the flight table after runs and diverged: (row key, header).
+FLIGHT_COLUMNS = (("iae", f"IAE [{LVDT} · s]"), ("rms_error", f"RMS error [{LVDT}]"),
+                  ("max_abs_error", f"max |e| [{LVDT}]"), ("hold_error", f"hold error [{LVDT}]"),
+                  ("hold_error_first_third", f"hold error, first third [{LVDT}]"),
+                  ("hold_error_last_third", f"hold error, last third [{LVDT}]"))
+
+
+def md_flight(rows, order, duration: float | None = None) -> list[str]:
+    """The flight table, then a note for what it leaves out: a hold-error column that no
+    run that did not diverge has a value for (no hold of the profile ends in that third)
+    is dropped and named, and a compensator whose every flight diverged is named with
+    the times and causes (its row is all '-')."""
+    ok_rows = [r for r in rows if not r["diverged"]]
+    dropped = [(k, h) for k, h in FLIGHT_COLUMNS if k.startswith("hold_error_") and ok_rows
+               and all(r.get(k) is None for r in ok_rows)]
+    cols = [(k, h) for k, h in FLIGHT_COLUMNS if (k, h) not in dropped]
+    head = ["compensator", "runs", "diverged"] + [h for _, h in cols]
+    body, lost = [], []
     for p in order:
         rs = [r for r in rows if r["compensator"] == p]
         ok = [r for r in rs if not r["diverged"]]
-        cells = [_f(*_stats([r[m] for r in ok])) for m in
-                 ("iae", "rms_error", "max_abs_error", "hold_error", "hold_error_first_third",
-                  "hold_error_last_third")]
+        cells = [_f(*_stats([r[k] for r in ok])) for k, _ in cols]
         body.append([p, len(rs), len(rs) - len(ok)] + cells)
-    return md_table(head, body)
+        if rs and not ok:
+            lost.append((p, rs))
+    out = md_table(head, body)
+    notes = []
+    spans = {"hold_error_first_third": ("first third", 0.0, 1 / 3),
+             "hold_error_last_third": ("last third", 2 / 3, 1.0)}
+    for k, h in dropped:
+        which, a, b = spans[k]
+        span = f" ({a * duration:g}-{b * duration:g} s)" if duration else ""
+        notes.append(f"No '{h.split(' [')[0]}' column: no hold of the profile ends in the "
+                     f"{which} of the flight{span}, so no run has that value.")
+    for p, rs in lost:
+        times = [r["fault_time"] for r in rs if r.get("fault_time") is not None]
+        causes = sorted({r["cause"] for r in rs if r.get("cause")})
+        when = (f" between {min(times):.3g} s and {max(times):.3g} s" if len(times) > 1
+                else f" at {times[0]:.3g} s" if times else "")
+        notes.append(f"**{p}**: every flight ({len(rs)} of {len(rs)}) diverged{when}"
+                     + (f" ({'; '.join(causes)})" if causes else "")
+                     + "; its row has no metrics (they are of the runs that did not "
+                       "diverge).")
+    if notes:
+        out += [""] + [f"- {n}" for n in notes]
+    return out
 
 
 # ------------------------------------------------------------------------ writing
@@ -280,7 +323,7 @@ def write_outputs(res: dict, out, command: str = "nnbc robustness") -> list[Path
           f"{float(fl_base[2][0]):+.3f} -> {float(fl_base[2][-1]):+.3f}), LVDT noise "
           f"0.001; logs every {FLIGHT_DECIM}th sample; hold error = mean |e| over the last "
           "20 % of each hold.", "", "![flight](flight.png)", ""] + md_flight(res["flight"],
-                                                                             order)
+                                                                             order, duration)
     atomic_write_text(out / "robustness.md", "\n".join(md) + "\n")
     return sorted(out.iterdir())
 

@@ -31,6 +31,10 @@ import numpy as np
 from nnbc.model import environment as env
 from nnbc.sim.simulate import simulate_streamed, simulate_streamed_seeds  # noqa: F401
 
+#: The seed whose traces the recovery and flight figures draw (deterministic compensators
+#: run only this one).
+TRACE_SEED = 0
+
 RECOVERY_TOL = 0.002
 FLIGHT_DECIM = 10
 STEP_LEVEL = 0.5
@@ -166,7 +170,7 @@ def pressure_recovery(comps, seeds: int, prog):
                     ev = [e for e in res.meta["events"] if e["kind"] == "pressure_step"]
                     m["shift"] = ev[0]["shift"] if ev else None
                     recs.append(m)
-                    if seed == 0:
+                    if seed == TRACE_SEED:
                         traces[(pname, cname, ename)] = (res.t, res.error)
                 ok = [r for r in recs if not r.get("diverged")]
                 row = {"compensator": pname, "condition": cname, "pressure_after": p,
@@ -244,7 +248,7 @@ def flight(comps, seeds: int, duration: float, prog):
             row["hold_error_first_third"] = float(np.mean(early)) if early else None
             row["hold_error_last_third"] = float(np.mean(late)) if late else None
             rows.append(row)
-            if seed == 0:
+            if seed == TRACE_SEED:
                 traces[pname] = (res.t, res.y, res.error, res.u)
             del res
     return rows, (t_log, ref[::FLIGHT_DECIM], shift), traces
