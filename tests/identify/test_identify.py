@@ -470,6 +470,14 @@ def test_cli_end_to_end_outputs(tmp_path, truth, capsys):
     np.testing.assert_array_equal(sim["pos_measured"], y)
     fv = ident.fit_percent(y[15000:], y_ind[15000:])
     assert s["validation_fit_percent"] == pytest.approx(fv, abs=1e-6)
+    # summary.md shows the figure and gives the RMS error in the output's unit (--units)
+    md = (out / "summary.md").read_text()
+    assert "](fit.png)" in md
+    row = next(ln for ln in md.splitlines() if ln.startswith("| RMS error"))
+    assert row.startswith("| RMS error [mm] |")
+    rms_val = float(row.split("|")[3])
+    assert rms_val == pytest.approx(np.sqrt(np.mean((y[15000:] - y_ind[15000:]) ** 2)),
+                                    rel=1e-5)
 
 
 def test_figure_has_names_units_and_zoom(fit_clean):
@@ -480,6 +488,23 @@ def test_figure_has_names_units_and_zoom(fit_clean):
     assert labels == ["pos [mm]", "pos residual [mm]", "pos [mm]", "cmd [mA]"]
     zoom = fig.axes[2].get_lines()[0].get_xdata()
     assert 200 <= zoom.size <= 2000 and zoom[0] == pytest.approx(fit_clean.n_est * 1e-4)
+    # one legend, outside the axes (inside it covered the record's peaks)
+    assert all(ax.get_legend() is None for ax in fig.axes) and len(fig.legends) == 1
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert labels == ["measured", "simulated model"]
+
+
+def test_figure_and_summary_without_units_say_data_units(fit_clean):
+    from nnbc.cli.identify import _summary_md
+    from nnbc.report.identify import fit_figure
+
+    fig = fit_figure(fit_clean, "cmd", "pos")
+    assert [ax.get_ylabel() for ax in fig.axes] == [
+        "pos [data units]", "pos residual [data units]", "pos [data units]",
+        "cmd [data units]"]
+    assert all("[" in ax.get_xlabel() for ax in fig.axes if ax.get_xlabel())
+    md = _summary_md(fit_clean.summary(), "nnbc identify x", None)
+    assert "| RMS error [data units] |" in md and "![" in md and "](fit.png)" in md
 
 
 def test_unstable_model_never_returned_as_converged():

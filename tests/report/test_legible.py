@@ -245,6 +245,51 @@ def test_plot_helpers_return_figures_without_a_path():
         assert "[" in ax.get_ylabel()
 
 
+def test_bode_figure_title_and_margin_markers_are_those_of_margins():
+    """The title names the plant, the lead and the spec; the PM marker spans -180 deg to
+    -180 + PM at the crossover and the GM marker the loop's magnitude to 0 dB at the phase
+    crossover, with margins()' numbers; the loop computed here (independently of the
+    figure) has |L| = 1 at that crossover and |L| = 1/GM where its phase is -180 deg."""
+    from nnbc.model.lead import design_lead, margins
+    from nnbc.model.plant import paper_model
+    from nnbc.report import plots
+
+    m = paper_model()
+    lead = design_lead(m, 5.0, 60.0)
+    mg = margins(m, lead)
+    fig = plots.bode_figure(m, lead, spec=(5.0, 60.0))
+    title = fig.get_suptitle()
+    assert m.name in title and f"K = {lead.K:.4g}" in title
+    assert f"fz = {lead.fz:.4g} Hz" in title and f"fp = {lead.fp:.4g} Hz" in title
+    assert "crossover 5 Hz" in title and "phase margin 60 deg" in title
+    mag, ph = fig.axes
+    (pm_line,) = [ln for ln in ph.get_lines() if ln.get_gid() == "pm"]
+    (gm_line,) = [ln for ln in mag.get_lines() if ln.get_gid() == "gm"]
+    fc, pm = mg["crossover_hz"], mg["phase_margin_deg"]
+    fpc, gm_db = mg["phase_crossover_hz"], mg["gain_margin_db"]
+    np.testing.assert_allclose(pm_line.get_xdata(), [fc, fc])
+    lo, hi = pm_line.get_ydata()
+    assert (lo + 180.0) % 360.0 == pytest.approx(0.0, abs=1e-9)
+    assert hi - lo == pytest.approx(pm)
+    np.testing.assert_allclose(gm_line.get_xdata(), [fpc, fpc])
+    np.testing.assert_allclose(gm_line.get_ydata(), [-gm_db, 0.0])
+    texts = " ".join(t.get_text() for a in fig.axes for t in a.texts)
+    assert f"PM = {pm:.4g} deg" in texts and f"GM = {mg['gain_margin']:.4g}" in texts
+    # the loop from the lead's Tustin coefficients and the plant's linearisation
+    bd, ad = lead.discrete(m.ts)
+    P = m.linearize()
+
+    def loop(f):
+        z = np.exp(2j * np.pi * f * m.ts)
+        c = (bd[0] + bd[1] / z) / (ad[0] + ad[1] / z)
+        return c * complex(np.ravel(P(z))[0])
+
+    assert abs(loop(fc)) == pytest.approx(1.0, rel=1e-4)
+    assert 180 + np.degrees(np.angle(loop(fc))) == pytest.approx(pm, abs=1e-3)
+    assert 20 * np.log10(abs(loop(fpc))) == pytest.approx(-gm_db, abs=1e-3)
+    assert abs(np.degrees(np.angle(loop(fpc)))) == pytest.approx(180.0, abs=1e-3)
+
+
 def _imports(path: Path):
     tree = ast.parse(path.read_text())
     for node in ast.walk(tree):

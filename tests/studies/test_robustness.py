@@ -121,3 +121,52 @@ def test_streamed_flight_seeds_in_lanes_equal_single_streamed_runs():
             for k in ("y", "r", "u", "diag"):
                 assert np.array_equal(getattr(g, k), getattr(w, k)), (comp, s, k)
             assert (g.metrics, g.fault) == (w.metrics, w.fault)
+
+
+def _flight_row(name, seed, diverged=False, value=0.01, first=None):
+    return {"compensator": name, "seed": seed, "diverged": diverged,
+            "cause": "weight norm beyond bound" if diverged else "",
+            "fault_time": 30.0 + seed if diverged else None, "iae": 2.0 + seed,
+            "rms_error": value, "max_abs_error": 1.0, "tv_command": 1.0,
+            "hold_error": value, "hold_error_first_third": first,
+            "hold_error_last_third": value}
+
+
+def test_flight_table_units_dropped_column_and_all_diverged_compensator():
+    from nnbc.report.robustness import md_flight
+
+    rows = ([_flight_row("a", 0, value=0.01), _flight_row("a", 1, value=0.03)]
+            + [_flight_row("b", s, diverged=True) for s in range(3)])
+    md = md_flight(rows, ["a", "b"], 60.0)
+    head = md[0]
+    for col in ("RMS error [LVDT units]", "max \\|e\\| [LVDT units]",
+                "hold error [LVDT units]", "hold error, last third [LVDT units]"):
+        assert col in head, col
+    # no run that did not diverge has a first-third value: the column is gone, and said so
+    assert "first third" not in head
+    notes = [ln for ln in md if ln.startswith("- ")]
+    assert any("first third" in n and "0-20 s" in n for n in notes)
+    b_note = next(n for n in notes if "**b**" in n)
+    assert "3 of 3" in b_note and "30 s" in b_note and "32 s" in b_note
+    assert "weight norm beyond bound" in b_note
+    a_row = next(ln for ln in md if ln.startswith("| a |"))
+    cells = [c.strip() for c in a_row.strip("|").split("|")]
+    assert len(cells) == len(head.strip("|").split("|")) - 2  # the two escaped |e| pipes
+    assert cells[4] == "0.02 ± 0.01"  # RMS error: mean and (population) std of 0.01, 0.03
+    # a first-third value in one run keeps the column, and no note about it
+    rows[0]["hold_error_first_third"] = 0.02
+    md2 = md_flight(rows, ["a", "b"], 60.0)
+    assert "hold error, first third [LVDT units]" in md2[0]
+    assert not any("first third" in ln for ln in md2 if ln.startswith("- "))
+
+
+def test_recovery_figure_names_its_seed_and_zone_units():
+    from nnbc.report.robustness import recovery_figure
+
+    t = np.linspace(0, robustness.RECOVERY_DURATION, 601)
+    traces = {("x", c, e): (t, 0.001 * np.sin(t)) for c in robustness.PRESSURE_STEPS
+              for e in ("step+", "step-")}
+    fig = recovery_figure(traces, ["x"])
+    assert f"seed {robustness.TRACE_SEED}" in fig.get_suptitle()
+    titles = [a.get_title() for a in fig.axes]
+    assert titles and all("command units" in tt for tt in titles)
