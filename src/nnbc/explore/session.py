@@ -455,7 +455,8 @@ def export(out: Outcome, folder) -> list[Path]:
     atomic_write_text(files[0], text)
     results = [r.result for r in out.runs.values()]
     experiment_figure(results, files[1], title=f"{out.settings.kind}, seed {out.settings.seed}")
-    bode_figure(out.scenario.plant, out.scenario.lead, files[2])
+    bode_figure(out.scenario.plant, out.scenario.lead, files[2],
+                spec=(out.settings.fc, out.settings.pm))
     a, b = out.true_edges
     entries = [{"label": name, "w": run.traces["inverse"][0], "wnn": run.traces["inverse"][1],
                 "a": a, "b": b, "c": out.bias0} for name, run in out.runs.items()]

@@ -219,7 +219,7 @@ def bode_figure(plant, lead, path=None, extra=None, spec=None, title: str | None
         ax[1].plot([fc, fc], [base, base + pm], color="tab:red", lw=2.5, gid="pm",
                    label=f"PM = {pm:.4g} deg at {fc:.4g} Hz")
         ax[1].annotate(f"gain crossover {fc:.4g} Hz\nPM = {pm:.4g} deg", (fc, base + pm),
-                       xytext=(-8, 12), textcoords="offset points", ha="right",
+                       xytext=(6, 10), textcoords="offset points", ha="left",
                        fontsize=8, color="tab:red")
     else:
         ax[1].axhline(-180, color="k", lw=0.6)
