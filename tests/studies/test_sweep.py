@@ -179,3 +179,32 @@ def test_local_processes_and_dask_give_the_same_rows(spec, tmp_path, monkeypatch
     assert _rows(tmp_path / "dask") == rows1
     info = json.loads((tmp_path / "dask" / "sweep.json").read_text())
     assert info["scheduler"].startswith("tcp://127.0.0.1:")
+
+
+def test_sweep_md_means_and_renders(spec, tmp_path):
+    """sweep.md: one table per swept parameter and metric; each cell is the mean over
+    everything else of runs.csv's values at that parameter value (recomputed here from
+    the CSV with csv and statistics, not from the code that wrote it); the tables render
+    (markdown-it) and the figures it names exist."""
+    import re
+    import statistics
+
+    markdown_it = pytest.importorskip("markdown_it", reason="pip install markdown-it-py")
+    sw = sweep.load_spec(spec)
+    out = tmp_path / "s"
+    report.run_sweep(sw, out, workers=1, progress=False)
+    md = (out / "sweep.md").read_text()
+    rows = list(csv.DictReader((out / "runs.csv").open()))
+    p = "conditions.nominal.offset"
+    vals = sorted({float(r[p]) for r in rows})
+    html = markdown_it.MarkdownIt("commonmark").enable("table").render(md)
+    assert html.count("<table>") >= len(sw.metrics)
+    line = next(x for x in md.splitlines() if x.startswith("| constant-bias |"))
+    cells = [c.strip() for c in line.strip("|").split("|")][1:]
+    first_metric = sw.metrics[0]
+    expect = [statistics.fmean(float(r[first_metric]) for r in rows
+                               if r["compensator"] == "constant-bias" and float(r[p]) == v
+                               and r["diverged"] == "False") for v in vals]
+    assert [float(c) for c in cells] == pytest.approx(expect, rel=5e-3)
+    for name in re.findall(r"\]\((plots/[^)]+)\)", md):
+        assert (out / name).is_file(), name

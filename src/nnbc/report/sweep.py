@@ -61,8 +61,12 @@ def write_outputs(sw, rows: list[dict], out, summary: dict) -> list[str]:
         written.append("runs.parquet")
     else:
         summary["parquet"] = "not written: pyarrow is not installed (pip install 'nnbc[sweep]')"
-    if plot_summary(sw, flat, out / "plots"):
+    figs = plot_summary(sw, flat, out / "plots")
+    if figs:
         written.append("plots/")
+    atomic_write_text(out / "sweep.md", summary_md(sw, flat, summary,
+                                                  [f.name for f in figs]))
+    written.append("sweep.md")
     info = {k: v for k, v in summary.items() if k != "rows"}
     info["spec"] = {"base": sw.base_name, "sampling": sw.sampling, "parameters": sw.params,
                     "select": sw.select}
@@ -202,6 +206,46 @@ def parameter_figure(sw, flat: list[dict], p: str):
     fig.suptitle(f"{Path(sw.source).name}: {p}\nmean and ±1 std over {over}"
                  + (f"; line style: {q}" if q is not None else ""), fontsize=9)
     return fig
+
+
+def summary_md(sw, flat: list[dict], summary: dict, figures: list[str]) -> str:
+    """``sweep.md``: what was swept, how many runs failed or diverged, and per swept
+    parameter a table of each compensator's mean metrics at each value (over seeds,
+    conditions and the other parameters), with the figures."""
+    from nnbc.report.fmt import err
+
+    ok = [r for r in flat if not r.get("error")]
+    failed = len(flat) - len(ok)
+    diverged = sum(1 for r in ok if r.get("diverged"))
+    lines = [f"# nnbc sweep: `{Path(sw.source).name}`", "",
+             f"Base scenario `{sw.base_name}`, {sw.sampling} sampling; "
+             f"{len(flat)} runs ({failed} failed, {diverged} diverged). Every run is in "
+             "`runs.csv`; the numbers below are means over seeds, conditions and the "
+             "other swept parameters (diverged runs left out). Units: "
+             + ", ".join(f"{m} [{UNITS[m]}]" for m in sw.metrics if m in UNITS) + ".", ""]
+    comps = list(dict.fromkeys(r["compensator"] for r in ok))
+    for p in sw.params:
+        if p == "seed":
+            continue
+        vals = sorted({r.get(p) for r in ok if _number(r.get(p))})
+        if not vals:
+            continue
+        lines += [f"## {param_label(p)}", ""]
+        for m in sw.metrics:
+            head = f"| {m} | " + " | ".join(f"{p.rsplit('.', 1)[-1]} = {v:g}" for v in vals)
+            lines += [head + " |", "|---|" + "---|" * len(vals)]
+            for c in comps:
+                cells = []
+                for v in vals:
+                    xs = [r[m] for r in ok if r["compensator"] == c and r.get(p) == v
+                          and not r["diverged"] and r.get(m) is not None]
+                    cells.append(err(float(np.mean(xs))) if xs else "-")
+                lines.append(f"| {c} | " + " | ".join(cells) + " |")
+            lines.append("")
+        fig = f"{p.replace('/', '_')}.png"
+        if fig in figures:
+            lines += [f"![{p}](plots/{fig})", ""]
+    return "\n".join(lines)
 
 
 def plot_summary(sw, flat: list[dict], folder) -> list[Path]:
