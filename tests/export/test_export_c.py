@@ -416,7 +416,8 @@ def test_verify_refuses_a_scenario_with_nothing_to_verify(tmp_path):
         sil.verify(d, scn6, long_seconds=1.0)
     assert sorted(p.name for p in d.iterdir()) == before
     cases, skipped = sil.cases(scn6, long_seconds=1.0)
-    assert cases == [] and len(skipped) == len(scn6.experiments)
+    assert cases == [] and len(skipped) == len(scn6.experiments) + 1  # and the train
+    assert skipped[-1].startswith("tight/pulse-train-1s: command limits")
 
 
 @needs_cc

@@ -381,10 +381,14 @@ def cases(scn, long_seconds: float = 60.0, conditions=None):
         t = time_grid(long_seconds, scn.plant.ts)
         ref = make_reference(t, "pulse", {"amplitude": 1.0, "period": 8.0})
         kw, _ = scn.conditions[cname].inputs(scn.plant, t, scn.noise_std, scn.u_limits)
+        label = f"{cname}/pulse-train-{long_seconds:g}s"
         if kw.get("u_limits") == scn.u_limits:
-            out.append((f"{cname}/pulse-train-{long_seconds:g}s", t, ref,
+            out.append((label, t, ref,
                         kw.get("edges") or scn.conditions[cname].edges(scn.plant, t),
                         _run_inputs(kw)))
+        else:  # listed like the experiments it shares the condition with
+            skipped.append(f"{label}: command limits {kw.get('u_limits')} differ from the "
+                           f"export's {scn.u_limits}")
     return out, skipped
 
 
@@ -548,9 +552,8 @@ def write_report(rep: dict, path) -> None:
                     f"{'n/a' if rel is None else f'{100 * rel:.2f} %'} | "
                     f"{'n/a' if bd is None else f'{bd[0]:.6g} .. {bd[1]:.6g}'} | "
                     f"{'yes' if ok else 'NO'} |")
-        strict = all(r.get("pass_strict", False) for r in rep["experiments"])
         lines += ["", f"Strict {FLOAT_REL_BOUND:.0%} of the undisturbed double run on "
-                  f"every metric: {'yes' if strict else 'no'}."]
+                  f"every metric: {'yes' if rep['pass_strict'] else 'no'}."]
     if any("estimates" in r for r in rep["experiments"]):
         names = [a for a, _ in ESTIMATES
                  if any(a in r.get("estimates", {}) for r in rep["experiments"])]
