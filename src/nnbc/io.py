@@ -56,14 +56,21 @@ def _cannot_write(path, exc: OSError, flag: str | None):
     return InputError(f"cannot write {path} ({why})", source=flag)
 
 
-def _make_parents(folder: Path) -> list[Path]:
-    """``folder.mkdir(parents=True, exist_ok=True)``; returns the folders it created,
-    deepest first (for :func:`_remove_empty` to undo)."""
+def _missing_folders(folder: Path) -> list[Path]:
+    """``folder`` and its ancestors that do not exist yet, deepest first (the last
+    one's parent is the nearest existing folder)."""
     missing = []
     p = folder
     while not p.exists() and p != p.parent:
         missing.append(p)
         p = p.parent
+    return missing
+
+
+def _make_parents(folder: Path) -> list[Path]:
+    """``folder.mkdir(parents=True, exist_ok=True)``; returns the folders it created,
+    deepest first (for :func:`_remove_empty` to undo)."""
+    missing = _missing_folders(folder)
     folder.mkdir(parents=True, exist_ok=True)
     return missing
 
@@ -194,9 +201,8 @@ def _probe_writable(out: Path, flag: str) -> None:
     """Refuse, before any work, an ``out`` whose folder cannot receive new entries
     (``/sys/x``, a read-only folder): make and remove an empty folder in the nearest
     existing ancestor, where the output's temporary will go."""
-    p = out.parent if str(out.parent) else Path(".")
-    while not p.exists() and p != p.parent:
-        p = p.parent
+    missing = _missing_folders(out.parent)
+    p = missing[-1].parent if missing else out.parent
     try:
         os.rmdir(tempfile.mkdtemp(prefix=".nnbc-probe.", dir=p))
     except OSError as exc:
