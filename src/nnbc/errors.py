@@ -69,12 +69,16 @@ class InputError(NnbcError):
         return type(self)(self.reason, source=self.source,
                           key=f"{root}.{rest}" if rest else root)
 
+    def prefixed_key(self, key_prefix: str | None) -> str | None:
+        """The key with ``key_prefix`` in front (the prefix alone if there is no key)."""
+        if not key_prefix:
+            return self.key
+        return f"{key_prefix}.{self.key}" if self.key else key_prefix
+
     def located(self, source: str | None = None, key_prefix: str | None = None) -> "InputError":
         """A copy with ``source`` set (if given) and ``key_prefix`` prepended to the key."""
-        key = self.key
-        if key_prefix:
-            key = f"{key_prefix}.{key}" if key else key_prefix
-        return type(self)(self.reason, source=source or self.source, key=key)
+        return type(self)(self.reason, source=source or self.source,
+                          key=self.prefixed_key(key_prefix))
 
 
 class FaultCause(enum.IntEnum):

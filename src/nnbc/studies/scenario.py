@@ -40,10 +40,8 @@ def _located(exc: ValueError, src: str, prefix: str | None = None) -> ScenarioEr
     :class:`InputError`'s key gets ``prefix`` in front; any other error's text becomes the
     reason, with ``prefix`` as the key."""
     if isinstance(exc, InputError):
-        key = exc.key
-        if prefix:
-            key = f"{prefix}.{key}" if key else prefix
-        return ScenarioError(exc.reason, source=exc.source or src, key=key, text=exc.text)
+        return ScenarioError(exc.reason, source=exc.source or src,
+                             key=exc.prefixed_key(prefix), text=exc.text)
     return ScenarioError(str(exc), source=src, key=prefix)
 
 
