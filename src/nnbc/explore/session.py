@@ -357,6 +357,7 @@ def compute(s: Settings, cache: dict | None = None) -> Outcome:
     ta_end = float(np.atleast_1d(ta)[-1])
     tb_end = float(np.atleast_1d(tb)[-1])
     runs = {}
+    shifts = shift_values(s.shifts)  # checked by build_scenario above
     for name, comp in scn.compensators.items():
         seed = scn.seeds_for(comp)[-1]
         res = run_seeds(scn, CONDITION, EXPERIMENT, name, [seed])[0]
@@ -371,7 +372,7 @@ def compute(s: Settings, cache: dict | None = None) -> Outcome:
         step = max(1, len(x) // 3000)
         tr["inverse"] = (x[::step], y[::step])
         shifted = {}
-        for v in shift_values(s.shifts):
+        for v in shifts:
             rv = run_seeds(scn, shift_condition(v), EXPERIMENT, name, [seed])[0]
             shifted[v] = (rv, envelope(rv.t, rv.error, PLOT_BUCKETS))
         runs[name] = Run(name, seed, res, est, tr, shifted)
