@@ -85,7 +85,7 @@ import json, sys
 sys.path.insert(0, sys.argv[3])
 sys.path.insert(0, sys.argv[4])
 import _loops
-from nnbc.studies import scenario
+from nnbc.scenario import spec as scenario
 scn = scenario.default()
 out = {}
 for name in sys.argv[1].split(","):
@@ -153,6 +153,6 @@ def machine() -> dict:
 
 
 def write_json(path: Path, data: dict) -> None:
-    from nnbc.io import atomic_write_text
+    from nnbc.fileio import atomic_write_text
 
     atomic_write_text(path, json.dumps(data, indent=2) + "\n")

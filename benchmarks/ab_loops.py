@@ -33,7 +33,7 @@ import numpy as np
 try:
     from nnbc.sim.loop import Loop
     from nnbc.sim.lanes import Lanes
-    from nnbc.studies import scenario
+    from nnbc.scenario import spec as scenario
 except ImportError:  # the flat layout before the layers
     from nnbc.simulate import Loop
     from nnbc.lanes import Lanes

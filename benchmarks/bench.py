@@ -48,7 +48,7 @@ experiments = ["pulse"]
 _MEMORY = r"""
 import json, resource, sys, time
 import numpy as np
-from nnbc.studies import scenario
+from nnbc.scenario import spec as scenario
 from nnbc.sim.longrun import run_long
 scn = scenario.default()
 comp = scn.compensators[sys.argv[1]]
@@ -189,7 +189,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(HERE / "results.json"))
     args = ap.parse_args(argv)
     skip = set(filter(None, args.skip.split(",")))
-    from nnbc.studies import scenario
+    from nnbc.scenario import spec as scenario
 
     scn = scenario.default()
     res = {"machine": _loops.machine(), "quick": args.quick}

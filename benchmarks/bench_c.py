@@ -40,7 +40,7 @@ def measure(names=None, steps: int = 2_000_000, repeats: int = 5) -> dict:
     checked) and the numba closed loop's ns per step, measured one after the other."""
     from nnbc.export import pil, sil
     from nnbc.export.c import generate, write_export
-    from nnbc.studies.scenario import default
+    from nnbc.scenario.spec import default
 
     scn = default()
     rows = {}
@@ -89,7 +89,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(HERE / "bench_c.json"))
     args = ap.parse_args(argv)
     rows = measure(args.compensator, args.steps, args.repeats)
-    from nnbc.io import atomic_write_text
+    from nnbc.fileio import atomic_write_text
 
     atomic_write_text(args.out, json.dumps(rows, indent=2) + "\n")
     print_rows(rows)

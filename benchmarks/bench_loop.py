@@ -23,7 +23,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer and shorter repeats")
     ap.add_argument("--out", default=str(Path(__file__).parent / "bench_loop.json"))
     args = ap.parse_args(argv)
-    from nnbc.studies import scenario
+    from nnbc.scenario import spec as scenario
 
     scn = scenario.default()
     comp = scn.compensators["constant-bias"]

@@ -97,7 +97,7 @@ def run_one(scn, name: str, target: str, n: int, work: Path) -> dict:
 
 def main(argv=None) -> int:
     from nnbc.export import pil
-    from nnbc.studies.scenario import default
+    from nnbc.scenario.spec import default
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--compensator", action="append", default=None)
@@ -115,7 +115,7 @@ def main(argv=None) -> int:
         for name in names:
             for target in pil.TARGETS:
                 rows.append(run_one(scn, name, target, args.samples, Path(tmp)))
-    from nnbc.io import atomic_write_text
+    from nnbc.fileio import atomic_write_text
 
     atomic_write_text(args.out, json.dumps(rows, indent=2) + "\n")
     print(f"{'compensator':22s} {'target':11s} {'real':6s} {'code B':>7s} {'rodata B':>8s} "

@@ -11,7 +11,7 @@ import numpy as np
 import nnbc
 from nnbc.kernels.nn import HDR, KIND_NN
 from nnbc.sim.loop import Loop
-from nnbc.studies.scenario import default
+from nnbc.scenario.spec import default
 
 
 def main() -> None:

@@ -27,7 +27,7 @@ def main() -> int:
     from nnbc.export import sil
     from nnbc.export.c import generate, write_export
     from nnbc.kernels.plant import input_nl, lin_step, output_nl
-    from nnbc.studies.scenario import default
+    from nnbc.scenario.spec import default
 
     scn = default()
     comp = scn.compensators["nn-tracking-sigma"]

@@ -26,7 +26,7 @@ def main() -> None:
     from nnbc.export.fmu import export_fmu
     from nnbc.model.plant import simulate_open_loop
     from nnbc.studies.experiments import run_case
-    from nnbc.studies.scenario import default
+    from nnbc.scenario.spec import default
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--compensator", default="nn-tracking-sigma")

@@ -47,9 +47,9 @@ _API = {
     "time_grid": ("nnbc.sim.signals", "time_grid"),
     "make_reference": ("nnbc.sim.signals", "make_reference"),
     # studies
-    "Scenario": ("nnbc.studies.scenario", "Scenario"),
-    "load_scenario": ("nnbc.studies.scenario", "load"),
-    "paper_scenario": ("nnbc.studies.scenario", "default"),
+    "Scenario": ("nnbc.scenario.spec", "Scenario"),
+    "load_scenario": ("nnbc.scenario.spec", "load"),
+    "paper_scenario": ("nnbc.scenario.spec", "default"),
     "run_scenario": ("nnbc.studies.experiments", "run_scenario"),
     "run_heldout": ("nnbc.studies.heldout", "run_suite"),
     # export
@@ -62,7 +62,7 @@ _API = {
     "NnbcError": ("nnbc.errors", "NnbcError"),
     "InputError": ("nnbc.errors", "InputError"),
     "FaultCause": ("nnbc.errors", "FaultCause"),
-    "ScenarioError": ("nnbc.studies.scenario", "ScenarioError"),
+    "ScenarioError": ("nnbc.scenario.spec", "ScenarioError"),
 }
 
 __all__ = sorted(_API)

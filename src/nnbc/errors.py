@@ -37,7 +37,7 @@ class InputError(NnbcError):
         The dotted key path inside it, e.g. ``"compensators.nn-tracking.gamma"``.
     text : str, optional
         The whole message, when a helper has already written it with the source in it
-        (e.g. :func:`nnbc.io.read_toml`'s ``"FILE: cannot read ..."``); the message is
+        (e.g. :func:`nnbc.fileio.read_toml`'s ``"FILE: cannot read ..."``); the message is
         then ``text`` instead of ``"<source>: <key>: <reason>"``.
     """
 

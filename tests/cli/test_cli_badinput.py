@@ -125,14 +125,14 @@ def test_good_scenario_writes_outputs(tmp_path, capsys):
 @pytest.mark.parametrize("path", sorted((ROOT / "scenarios").glob("*.toml")),
                          ids=lambda p: p.name)
 def test_shipped_scenarios_load(path):
-    from nnbc.studies.scenario import load
+    from nnbc.scenario.spec import load
 
     scn = load(path)
     assert scn.conditions and scn.experiments
 
 
 def test_atomic_write_leaves_no_partial_file(tmp_path, monkeypatch):
-    from nnbc.io import atomic_write_text
+    from nnbc.fileio import atomic_write_text
 
     target = tmp_path / "x.md"
     atomic_write_text(target, "old")

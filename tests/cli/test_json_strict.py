@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from nnbc.cli.main import main
-from nnbc.io import to_json
+from nnbc.fileio import to_json
 
 
 def _strict(text: str):

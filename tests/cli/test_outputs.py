@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from nnbc import io
+from nnbc import fileio as io
 from nnbc.cli.main import main
 
 SRC = str(Path(__file__).resolve().parents[2] / "src")
@@ -201,7 +201,7 @@ def test_stray_temporaries_are_cleaned_and_a_half_swap_undone(tmp_path):
 
 HOOKED = """
 import sys, time
-import nnbc.io as io
+import nnbc.fileio as io
 
 def hook(event, path):
     sys.stderr.write(f"HOOK {event}\\n")

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from nnbc import io
+from nnbc import fileio as io
 from nnbc.cli.main import main
 from nnbc.errors import InputError, NnbcError
 

@@ -16,7 +16,7 @@ from nnbc.kernels.records import nn_settings
 from nnbc.model.plant import paper_model
 from nnbc.sim.signals import make_reference, time_grid
 from nnbc.sim.simulate import simulate
-from nnbc.studies.scenario import DEFAULTS, default
+from nnbc.scenario.spec import DEFAULTS, default
 
 SRC = str(Path(__file__).resolve().parents[2] / "src")
 

@@ -12,7 +12,7 @@ from nnbc.errors import FaultCause
 from nnbc.kernels import classical
 from nnbc.model.environment import condition_inputs
 from nnbc.sim.simulate import rngs, simulate, simulate_lanes
-from nnbc.studies.scenario import default
+from nnbc.scenario.spec import default
 
 NAMES = sorted(COMPENSATORS)
 N = 2000

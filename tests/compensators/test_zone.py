@@ -17,7 +17,7 @@ from nnbc.sim.simulate import simulate
 
 @pytest.fixture(scope="module")
 def scn():
-    from nnbc.studies.scenario import default
+    from nnbc.scenario.spec import default
 
     return default()
 
@@ -182,7 +182,7 @@ def test_width_scale_scales_about_the_shifted_centre(scn):
 
 @pytest.mark.parametrize("bad", [0.0, -1.0, 20.0])
 def test_width_scale_rejected(bad, tmp_path):
-    from nnbc.studies.scenario import ScenarioError, load
+    from nnbc.scenario.spec import ScenarioError, load
 
     with pytest.raises(ValueError, match="width_scale"):
         env.validate({"width_scale": bad})
@@ -245,7 +245,7 @@ def test_divergence_check_applies_the_whole_condition(scn):
     import dataclasses
 
     from nnbc.report.nn import long_check, pulse_train
-    from nnbc.studies.scenario import Condition
+    from nnbc.scenario.spec import Condition
 
     conds = {"noisy": Condition("noisy", 0.02, {"noise_std": 2e-3}),
              "quiet": Condition("quiet", 0.02, {})}

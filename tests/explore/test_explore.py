@@ -213,7 +213,7 @@ def test_reference_kinds_come_from_the_registry(page):
 def test_start_from_a_scenario_file():
     s = S.settings_from_scenario(ROOT / "scenarios" / "thermal-ramp.toml")
     doc = S.scenario_doc(s)
-    from nnbc.studies.scenario import build, load
+    from nnbc.scenario.spec import build, load
 
     scn = build(doc)
     ref = load(ROOT / "scenarios" / "thermal-ramp.toml")

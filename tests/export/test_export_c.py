@@ -24,7 +24,7 @@ from nnbc.export import c as cexp
 from nnbc.export import pil, sil
 from nnbc.kernels import nn as knn
 from nnbc.sim.simulate import rngs, simulate
-from nnbc.studies.scenario import default
+from nnbc.scenario.spec import default
 
 ROOT = Path(__file__).resolve().parents[2]
 EXPORTABLE = ("constant-bias", "lead-integral", "lead-integral-gated", "adaptive-inverse",
@@ -407,7 +407,7 @@ def test_float_band_is_the_kernel_under_binary32_rounding(scn):
 def test_verify_refuses_a_scenario_with_nothing_to_verify(tmp_path):
     """Every condition with command limits of its own: nothing the export can be
     compared on; one error naming the export's info file, and no report written."""
-    from nnbc.studies.scenario import build
+    from nnbc.scenario.spec import build
 
     scn6 = build({"name": "sat", "conditions": {"tight": {"u_min": 0.45, "u_max": 0.95}}})
     d = _export(scn6, tmp_path, "constant-bias")
@@ -427,7 +427,7 @@ def test_sil_sensor_and_valve_bit_identical(tmp_path, name):
     generator), quantisation, a dropout, a spike and valve hysteresis, with the zone
     shifted; double stays bit-identical in u, y and the diagnostics, for seed 3, and the
     sensor really acts (the same export with an ideal sensor gives another u)."""
-    from nnbc.studies.scenario import build
+    from nnbc.scenario.spec import build
 
     scn5 = build({"name": "sensor", "conditions": {"rig": {
         "noise_std": 0.002, "quantization": 0.001, "dropout_start": 0.6, "dropout_ms": 20.0,
@@ -456,7 +456,7 @@ def test_full_tanh_and_libm_branches_bit_identical(tmp_path):
     """The kernel's other tanh branches: pre-activations beyond fasttanh.SMALL (full fast
     tanh, wider init ranges) and ``tanh = "libm"``, through verify() on a scenario built
     in memory (rebuilt from the document stored in the export)."""
-    from nnbc.studies.scenario import build
+    from nnbc.scenario.spec import build
 
     scn2 = build({"name": "wide", "conditions": {"nominal": {}},
                   "experiments": {"pulse": {"kind": "pulse", "duration": 3.0,
@@ -481,7 +481,7 @@ def test_full_tanh_and_libm_branches_bit_identical(tmp_path):
 def test_command_limits_bit_identical(tmp_path):
     """With plant.u_min/u_max the exported clip is the kernel's: the limits are hit
     (hundreds of samples) and u stays bit-identical."""
-    from nnbc.studies.scenario import build
+    from nnbc.scenario.spec import build
 
     scn3 = build({"plant": {"u_min": -1.5, "u_max": 2.5}})
     d = _export(scn3, tmp_path, "nn-tracking-sigma")
@@ -502,7 +502,7 @@ def test_zone_projection_branches_bit_identical(tmp_path):
     width the midpoint branch acts from the first sample (width = wmin), and with the true
     zone 0.3 above the identified one ``b_hat`` is held at ``b0 + span``; u and the
     diagnostics stay bit-identical and the C estimates end where the kernel's do."""
-    from nnbc.studies.scenario import build
+    from nnbc.scenario.spec import build
 
     scn4 = build({"name": "zone-proj", "conditions": {"far": {"offset": 0.3}},
                   "experiments": {"pulse": {"kind": "pulse", "duration": 4.0,

@@ -392,7 +392,7 @@ def test_cli_bad_input_one_line_exit_2_nothing_written(tmp_path, case, capsys):
 # ================================================================ controller, loop
 @pytest.fixture(scope="module")
 def scn():
-    from nnbc.studies.scenario import default
+    from nnbc.scenario.spec import default
 
     return default()
 

@@ -173,7 +173,7 @@ def test_identified_model_reproduces_closed_loop_metrics(tmp_path, fit_clean):
     """The identified model, written as a model file and loaded back as the plant of a
     scenario, gives the pulse metrics of the true model within 5 %."""
     from nnbc.model.plant import save_model
-    from nnbc.studies import scenario
+    from nnbc.scenario import spec as scenario
     from nnbc.studies.experiments import run_case
 
     save_model(fit_clean.model, tmp_path / "identified.toml")

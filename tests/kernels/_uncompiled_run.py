@@ -12,7 +12,7 @@ from nnbc.compensators import BUILT_IN, COMPENSATORS, NN_VARIANTS
 from nnbc.model.environment import condition_inputs
 from nnbc.model.plant import HWModel
 from nnbc.sim.simulate import run_long, simulate, simulate_lanes
-from nnbc.studies.scenario import default
+from nnbc.scenario.spec import default
 
 N = 1000
 #: every disturbance of the condition models at once

@@ -6,7 +6,7 @@ import pytest
 from nnbc.compensators.classical import ConstantBias
 from nnbc.model.pyctrl import python_control_loop
 from nnbc.sim.simulate import simulate
-from nnbc.studies import scenario
+from nnbc.scenario import spec as scenario
 
 
 @pytest.fixture(scope="module")

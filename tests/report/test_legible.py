@@ -143,7 +143,7 @@ def test_divergence_table_lists_every_time():
 
 # --------------------------------------------------------------------- progress
 def test_progress_no_carriage_return_off_a_tty_and_weighted_eta(monkeypatch):
-    from nnbc.studies import progress as pg
+    from nnbc import progress as pg
 
     clock = {"t": 0.0}
     monkeypatch.setattr(pg.time, "perf_counter", lambda: clock["t"])
@@ -329,8 +329,8 @@ def test_help_imports_no_heavy_library():
 def test_guard_estimate_bounds_the_measured_memory(tmp_path):
     """The size guard's estimate is an upper bound of the measured peak (VmHWM of a
     subprocess) and not wildly above it, for a long single run."""
-    from nnbc.studies import budget
-    from nnbc.studies.scenario import load
+    from nnbc.scenario import budget
+    from nnbc.scenario.spec import load
 
     scn_path = tmp_path / "m.toml"
     scn_path.write_text('name = "m"\n[simulation]\nseeds = 1\n[conditions.c]\noffset = 0.0\n'
@@ -458,7 +458,7 @@ def _heldout_rows():
 
 def test_heldout_tables_have_units_and_no_noise_std():
     from nnbc.report import heldout as h
-    from nnbc.studies.scenario import default
+    from nnbc.scenario.spec import default
 
     rows = _heldout_rows()
     names = ["constant-bias", "nn-zone"]

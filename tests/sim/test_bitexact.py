@@ -4,7 +4,7 @@
 import numpy as np
 
 from nnbc.studies.experiments import run_case
-from nnbc.studies.scenario import build
+from nnbc.scenario.spec import build
 
 
 def _scn():

@@ -15,7 +15,7 @@ from nnbc.model import environment as env
 from nnbc.sim.lanes import Lanes
 from nnbc.sim.signals import make_reference, time_grid
 from nnbc.sim.simulate import Loop, simulate, simulate_lanes
-from nnbc.studies.scenario import default
+from nnbc.scenario.spec import default
 
 SRC = os.path.join(os.path.dirname(__file__), "..", "..", "src")
 
@@ -142,7 +142,7 @@ def test_run_scenario_groups_equal_run_case(scn):
     import dataclasses
 
     from nnbc.studies.experiments import run_case, run_scenario
-    from nnbc.studies.scenario import Condition
+    from nnbc.scenario.spec import Condition
 
     conds = {"nominal": scn.conditions["nominal"],
              "bias-offset-plus": scn.conditions["bias-offset-plus"],

@@ -8,7 +8,7 @@ from nnbc.compensators.base import Context
 from nnbc.compensators.nn import NNTrackingSigma
 from nnbc.kernels.nn import layout, nn_step
 from nnbc.kernels.records import nn_settings
-from nnbc.studies import scenario
+from nnbc.scenario import spec as scenario
 from nnbc.studies.robustness import flight_reference, simulate_streamed
 
 

@@ -85,7 +85,7 @@ def test_cli_quick(tmp_path, capsys):
 def test_streamed_flight_run_equals_simulate():
     from nnbc.model.environment import condition_inputs
     from nnbc.sim.simulate import simulate
-    from nnbc.studies.scenario import default
+    from nnbc.scenario.spec import default
 
     scn = default()
     t, ref, _ = robustness.flight_reference(0.8, scn.plant.ts, seed=3)
@@ -105,7 +105,7 @@ def test_streamed_flight_run_equals_simulate():
 def test_streamed_flight_seeds_in_lanes_equal_single_streamed_runs():
     """The flight study's NN seeds run in lanes: each equals its own streamed run (and
     the classical compensators fall back to one run per seed)."""
-    from nnbc.studies.scenario import default
+    from nnbc.scenario.spec import default
 
     scn = default()
     t, ref, _ = robustness.flight_reference(0.8, scn.plant.ts, seed=3)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from nnbc.studies import scenario as S
+from nnbc.scenario import spec as S
 
 ROOT = Path(__file__).resolve().parents[2]
 

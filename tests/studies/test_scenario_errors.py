@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 import nnbc
-from nnbc.studies.scenario import ScenarioError
+from nnbc.scenario.spec import ScenarioError
 
 BASE = """
 [simulation]

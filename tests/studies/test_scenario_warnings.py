@@ -9,7 +9,7 @@ import pytest
 import nnbc
 from nnbc.cli.main import main
 from nnbc.studies import sweep
-from nnbc.studies.scenario import ScenarioError, pulse_warnings
+from nnbc.scenario.spec import ScenarioError, pulse_warnings
 
 HEAD = """name = "w"
 [simulation]

@@ -24,7 +24,7 @@ def add_run_options(p, workers_help: str = "local processes (default: all cores)
 def apply_run_options(args) -> None:
     """Validate the shared options (one :class:`InputError` naming the flag)."""
     from nnbc.errors import InputError
-    from nnbc.studies import budget
+    from nnbc.scenario import budget
 
     mm = getattr(args, "max_memory", None)
     budget.set_limit(None if mm is None else budget.parse_size(mm))
@@ -52,7 +52,7 @@ def say(args, text: str) -> None:
 
 
 def warn(args, scn) -> None:
-    """The scenario's warnings (:attr:`nnbc.studies.scenario.Scenario.warnings`: what runs
+    """The scenario's warnings (:attr:`nnbc.scenario.spec.Scenario.warnings`: what runs
     but probably not as meant), one line each on stderr."""
     for w in scn.warnings:
         print(f"nnbc {args.command}: warning: {w}", file=sys.stderr, flush=True)

@@ -29,7 +29,7 @@ def check_design(m: dict, fc: float, pm: float) -> list[str]:
 
 def cmd_design_lead(args) -> int:
     from nnbc.errors import InputError
-    from nnbc.io import atomic_path
+    from nnbc.fileio import atomic_path
     from nnbc.model.lead import design_lead, margins
     from nnbc.model.plant import load_model, paper_model
 

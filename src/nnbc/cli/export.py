@@ -10,7 +10,7 @@ REALS = ("double", "float")
 
 
 def _scenario(arg: str):
-    from nnbc.studies.scenario import default, load
+    from nnbc.scenario.spec import default, load
 
     if arg == "paper":
         return default()
@@ -23,7 +23,7 @@ def _scenario(arg: str):
 def cmd_export_c(args) -> int:
     from nnbc.cli.common import command_line
     from nnbc.export.c import generate, write_export
-    from nnbc.io import check_out_dir
+    from nnbc.fileio import check_out_dir
 
     out = check_out_dir(Path(args.out))
     scn = _scenario(args.scenario)
@@ -43,7 +43,7 @@ def export_scenario(info: dict):
     """The scenario an export was generated from, rebuilt from the scenario document
     stored in its ``nnbc_export.json`` (a later edit of the file does not change what is
     verified; relative paths resolve beside the original file)."""
-    from nnbc.studies.scenario import build, default
+    from nnbc.scenario.spec import build, default
 
     scn_info = info.get("scenario") or {}
     src = scn_info.get("source", "") or ""

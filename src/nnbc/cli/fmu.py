@@ -17,7 +17,7 @@ KINDS = ("plant", "controller", "loop")
 
 
 def _is_model_file(path: Path) -> bool:
-    from nnbc.io import read_toml
+    from nnbc.fileio import read_toml
 
     doc = read_toml(path, "model or scenario file", InputError, allow_empty=False)
     return "model" in doc
@@ -28,7 +28,7 @@ def resolve_source(source: str, kind: str = "plant"):
     For a model file, ``scenario`` is ``None`` for the plant, and the built-in scenario
     with that plant (lead designed on it) for the controller and the loop."""
     from nnbc.model.plant import load_model
-    from nnbc.studies.scenario import build, default, load
+    from nnbc.scenario.spec import build, default, load
 
     if source == "paper":
         scn = default()
@@ -73,7 +73,7 @@ def cmd_export_fmu(args) -> int:
     if args.kind == "plant" and args.compensator:
         raise InputError("only for the controller and the loop", source="--compensator")
     model, scn = resolve_source(args.source, args.kind)
-    from nnbc.io import atomic_path
+    from nnbc.fileio import atomic_path
 
     # the temporary beside --out is made first: an unwritable --out fails before the build
     with atomic_path(out, flag="--out") as tmp:

@@ -1,5 +1,5 @@
 """``nnbc heldout``: the held-out evaluation suite (docs/heldout.md); its output folder is
-one :class:`nnbc.io.OutputTransaction` (docs/outputs.md)."""
+one :class:`nnbc.fileio.OutputTransaction` (docs/outputs.md)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 
 def cmd_heldout(args) -> int:
     from nnbc.cli.common import command_line
-    from nnbc.io import OutputTransaction, check_out_dir
+    from nnbc.fileio import OutputTransaction, check_out_dir
     from nnbc.parallel import default_workers
     from nnbc.report.heldout import write_report
     from nnbc.studies.heldout import run_suite

@@ -2,7 +2,7 @@
 
 Bad input prints one line ``nnbc identify: error: <file or option>: <key>: <reason>`` on stderr
 and exits 2 with the output folder unchanged; the outputs are one output transaction
-(:class:`nnbc.io.OutputTransaction`: built in a temporary sibling folder with a
+(:class:`nnbc.fileio.OutputTransaction`: built in a temporary sibling folder with a
 ``manifest.json``, swapped in whole, docs/outputs.md).
 """
 
@@ -162,7 +162,7 @@ def run_cli(args) -> int:
     from nnbc.identify.results import simulated_csv
     from nnbc.identify.search import ranking_table, search
     from nnbc.identify.structures import Structure, parse_nl
-    from nnbc.io import (
+    from nnbc.fileio import (
         OutputTransaction,
         atomic_write_bytes,
         atomic_write_text,

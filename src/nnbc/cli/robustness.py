@@ -10,8 +10,8 @@ from nnbc.cli.common import add_run_options, apply_run_options, command_line
 
 def cmd_robustness(args) -> int:
     from nnbc.errors import InputError
-    from nnbc.io import OutputTransaction, check_out_dir
-    from nnbc.studies import budget
+    from nnbc.fileio import OutputTransaction, check_out_dir
+    from nnbc.scenario import budget
 
     apply_run_options(args)
     if args.seeds < 1:
@@ -19,7 +19,7 @@ def cmd_robustness(args) -> int:
     out = check_out_dir(Path(args.out))
     from nnbc.report.robustness import write_outputs
     from nnbc.studies import robustness as study
-    from nnbc.studies.progress import Progress
+    from nnbc.progress import Progress
 
     comps, _ = study.registered_compensators()
     est = study.estimate(comps, args.seeds, args.quick)

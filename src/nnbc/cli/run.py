@@ -33,7 +33,7 @@ def _with_seeds(scn, seeds):
 def guard(scn, args, long: bool, n_workers: int) -> dict:
     """Estimate the job; refuse it beyond ``--max-memory`` (naming the key); print the
     estimate of a long job."""
-    from nnbc.studies import budget
+    from nnbc.scenario import budget
 
     n_long = 0
     if long:
@@ -75,9 +75,9 @@ def _long_runs(scn) -> int:
 
 
 def run_and_report(scn, out: Path, args, long: bool = True) -> int:
-    from nnbc.io import OutputTransaction
+    from nnbc.fileio import OutputTransaction
     from nnbc.parallel import Pool
-    from nnbc.studies.progress import Progress
+    from nnbc.progress import Progress
 
     n_workers = workers(args)
     est = guard(scn, args, long, n_workers)
@@ -118,7 +118,7 @@ def run_and_report(scn, out: Path, args, long: bool = True) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from nnbc.studies.scenario import default
+    from nnbc.scenario.spec import default
 
     apply_run_options(args)
     scn = _with_seeds(default(), args.seeds)
@@ -126,7 +126,7 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from nnbc.studies.scenario import load, safe_name
+    from nnbc.scenario.spec import load, safe_name
 
     apply_run_options(args)
     scn = _with_seeds(load(args.scenario), args.seeds)

@@ -23,8 +23,8 @@ def check_extras(args) -> None:
 
 def cmd_sweep(args) -> int:
     from nnbc.errors import InputError
-    from nnbc.io import check_out_dir
-    from nnbc.studies import budget
+    from nnbc.fileio import check_out_dir
+    from nnbc.scenario import budget
     from nnbc.studies.sweep import PartStore, load_spec
 
     apply_run_options(args)

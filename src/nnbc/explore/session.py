@@ -2,8 +2,8 @@
 
 A :class:`Settings` is what the page's controls say; :func:`scenario_doc` turns it into a
 scenario document (the dict of a scenario TOML file), :func:`compute` builds that scenario
-with :func:`nnbc.studies.scenario.build` (every value checked, a bad one gives one
-:class:`~nnbc.studies.scenario.ScenarioError` naming the key) and runs each chosen
+with :func:`nnbc.scenario.spec.build` (every value checked, a bad one gives one
+:class:`~nnbc.scenario.spec.ScenarioError` naming the key) and runs each chosen
 compensator through :func:`nnbc.studies.experiments.run_seeds`, the function that
 ``nnbc run`` uses, so the page shows the metrics that ``nnbc run`` computes for the exported
 file.  :func:`export` writes that file (and PNG figures).
@@ -204,7 +204,7 @@ def settings_from_scenario(path) -> Settings:
     its compensators (seed 0).  What the page cannot show (a model file, an explicit
     K/fz/fp lead, condition keys outside the drift profiles) is a ``ScenarioError``
     naming the file and the key."""
-    from nnbc.studies.scenario import DEFAULTS, ScenarioError, load
+    from nnbc.scenario.spec import DEFAULTS, ScenarioError, load
 
     scn = load(path)
     src = scn.source
@@ -251,7 +251,7 @@ def settings_from_scenario(path) -> Settings:
 
 
 def _error(msg):
-    from nnbc.studies.scenario import ScenarioError
+    from nnbc.scenario.spec import ScenarioError
 
     return ScenarioError(msg, source="<page>")
 
@@ -263,8 +263,8 @@ def _num(v, key):
 
 
 def build_scenario(s: Settings):
-    """Validate the settings and build the :class:`~nnbc.studies.scenario.Scenario`."""
-    from nnbc.studies.scenario import build
+    """Validate the settings and build the :class:`~nnbc.scenario.spec.Scenario`."""
+    from nnbc.scenario.spec import build
 
     return build(scenario_doc(s), source="<page>")
 
@@ -334,7 +334,7 @@ def _bode(plant, lead, n: int = 400) -> dict:
 def compute(s: Settings, cache: dict | None = None) -> Outcome:
     """Build the scenario of ``s`` and run every chosen compensator (seed ``s.seed`` for
     the stochastic ones, 0 for the others, as ``nnbc run`` does).  Raises
-    :class:`~nnbc.studies.scenario.ScenarioError` (a ``ValueError``) for bad settings.
+    :class:`~nnbc.scenario.spec.ScenarioError` (a ``ValueError``) for bad settings.
 
     ``cache``: a dict kept between calls; the margins and Bode data are reused while the
     plant and the lead do not change."""
@@ -423,7 +423,7 @@ def scenario_toml(s: Settings) -> str:
     ``tomli_w``; reading it back gives the same document."""
     import tomllib
 
-    from nnbc.studies.scenario import build
+    from nnbc.scenario.spec import build
 
     doc = scenario_doc(s)
     build(doc, source="<page>")
@@ -445,7 +445,7 @@ def toml_text(doc: dict, seed: int = 0) -> str:
 def export(out: Outcome, folder) -> list[Path]:
     """Write ``scenario.toml`` and the figures (``response.png``, ``bode.png``,
     ``inverse.png``, matplotlib) of the outcome into ``folder``, each file atomically."""
-    from nnbc.io import atomic_write_text
+    from nnbc.fileio import atomic_write_text
     from nnbc.report.plots import bode_figure, experiment_figure, learned_compensation_figure
 
     folder = Path(folder)

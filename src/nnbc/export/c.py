@@ -29,7 +29,7 @@ import numpy as np
 
 from nnbc.compensators.base import Context
 from nnbc.errors import InputError
-from nnbc.io import to_json
+from nnbc.fileio import to_json
 from nnbc.kernels import fasttanh as ft
 from nnbc.kernels import nn as knn
 from nnbc.kernels import zone as kz
@@ -803,7 +803,7 @@ def generate(scenario, compensator_name: str, real: str = "double", seed: int = 
 
     Parameters
     ----------
-    scenario : nnbc.studies.scenario.Scenario
+    scenario : nnbc.scenario.spec.Scenario
         The plant (identified model), lead and command limits come from it, the
         compensator and its options from ``scenario.compensators[compensator_name]``.
     compensator_name : str
@@ -1260,12 +1260,12 @@ stage; comparisons, |x| and negation not counted):
 
 def write_export(files: dict, out_dir, command: str = "nnbc export-c") -> list:
     """Write the generated files into ``out_dir`` as one output transaction
-    (:class:`nnbc.io.OutputTransaction`: built in a temporary sibling folder with a
+    (:class:`nnbc.fileio.OutputTransaction`: built in a temporary sibling folder with a
     ``manifest.json`` recording ``command``, swapped in whole; a folder nnbc did not write
     is refused); returns the paths of the files."""
     from pathlib import Path
 
-    from nnbc.io import OutputTransaction, atomic_write_text
+    from nnbc.fileio import OutputTransaction, atomic_write_text
 
     out = Path(out_dir)
     with OutputTransaction(out, command) as tx:

@@ -373,7 +373,7 @@ def cases(scn, long_seconds: float = 60.0, conditions=None):
             out.append((f"{cname}/{ename}", t, ref,
                         kw.get("edges") or cond.edges(scn.plant, t), _run_inputs(kw)))
     if long_seconds > 0:
-        from nnbc.studies.budget import check_samples
+        from nnbc.scenario.budget import check_samples
 
         # the long run's logs, C and Python side, before any of them exists
         check_samples(long_seconds, scn.plant.ts, source="--long", key=None)
@@ -461,14 +461,14 @@ def verify(export_dir, scenario, report=None, cc: str | None = None,
 def write_into_export(rep: dict, export_dir, name: str = "verification.md",
                       command: str = "nnbc verify-c") -> None:
     """The report ``name`` (and its ``.json``) in the export folder, as one output
-    transaction of that folder (:class:`nnbc.io.OutputTransaction`, docs/outputs.md):
+    transaction of that folder (:class:`nnbc.fileio.OutputTransaction`, docs/outputs.md):
     the export's files (those in its ``manifest.json``; every entry of an export
     written without one) are carried into the new folder, the report is added, the
     manifest lists both and records ``command``; entries someone put there are carried
     over unlisted, as every transaction does.  An interrupt leaves the folder as it was:
     never the C sources of one export beside the report of another, nor a new ``.md``
     beside an old ``.json``."""
-    from nnbc.io import MANIFEST, OutputTransaction
+    from nnbc.fileio import MANIFEST, OutputTransaction
 
     d = Path(export_dir)
     try:
@@ -488,7 +488,7 @@ def _g(x) -> str:
 
 def write_report(rep: dict, path) -> None:
     """The report as markdown (``path``) and JSON (same name, ``.json``)."""
-    from nnbc.io import atomic_write_text, to_json
+    from nnbc.fileio import atomic_write_text, to_json
 
     path = Path(path)
     real = rep["real"]

@@ -380,6 +380,6 @@ def save_model(model: HWModel, path, extra: dict | None = None) -> None:
     extra : dict, optional
         Table name -> flat dict of further tables (e.g. ``{"fit": {...}}``).
     """
-    from nnbc.io import atomic_write_text
+    from nnbc.fileio import atomic_write_text
 
     atomic_write_text(path, model_to_toml(model, extra))

@@ -1,7 +1,7 @@
 """Report of ``nnbc heldout`` (docs/heldout.md): tables, targets, figures, heldout.md.
 
 Outputs (atomic writes, the report last; ``nnbc heldout`` writes them into the temporary
-folder of an :class:`nnbc.io.OutputTransaction`, which adds ``manifest.json``):
+folder of an :class:`nnbc.fileio.OutputTransaction`, which adds ``manifest.json``):
 ``heldout_runs.csv/.json`` (one record per run), ``heldout_summary.csv`` (mean and std
 over seeds per family x zone x noise x compensator), ``flight.csv``, ``paper.csv``,
 ``targets.json``, ``errors.png``, ``estimates.png``, ``traces.png``,
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nnbc.io import atomic_write_text, to_json
+from nnbc.fileio import atomic_write_text, to_json
 from nnbc.report.fmt import NOISE_FLOOR, pm
 from nnbc.sim.results import clean_value as _clean
 from nnbc.studies.heldout import CONSTANT, FAMILIES, LEAD_INTEGRAL, NEW, NOISES, ZONES, stats
@@ -386,7 +386,7 @@ def _md_flight(flights, names):
 def _paper_conditions(paper) -> list[str]:
     """The paper experiments' conditions in the scenario's order (nominal first), any
     other condition after them in order of appearance."""
-    from nnbc.studies.scenario import default
+    from nnbc.scenario.spec import default
 
     seen = list(dict.fromkeys(p["zone"] for p in paper))
     order = [c for c in default().conditions if c in seen]

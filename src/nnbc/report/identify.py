@@ -110,7 +110,7 @@ def fit_figure(result, input_name: str = "input", output_name: str = "output",
                             + (f", {fv:.1f} % (val.)" if math.isfinite(fv) else "")),
                   fontsize=10, pad=14)
     if path is not None:
-        from nnbc.io import atomic_write_bytes
+        from nnbc.fileio import atomic_write_bytes
 
         atomic_write_bytes(path, figure_png(fig))
     return fig
@@ -129,7 +129,7 @@ def plot_fit(result, path=None, title: str | None = None, **kw) -> bytes:
     """PNG bytes of :func:`fit_figure` (written to ``path`` if given)."""
     data = figure_png(fit_figure(result, title=title, **kw))
     if path is not None:
-        from nnbc.io import atomic_write_bytes
+        from nnbc.fileio import atomic_write_bytes
 
         atomic_write_bytes(path, data)
     return data

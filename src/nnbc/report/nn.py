@@ -329,7 +329,7 @@ def nn_sections(results, scn, out_dir, long: bool = True, pool=None) -> list[str
         lines, recs = long_summary(plan, seeds, 60.0, done[:len(long_jobs)],
                                    time.perf_counter() - t0)
         md += lines
-        from nnbc.io import atomic_write_text, to_json
+        from nnbc.fileio import atomic_write_text, to_json
         from nnbc.sim.results import clean_value as _clean
 
         atomic_write_text(out / "long_check.json", to_json(

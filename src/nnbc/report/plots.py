@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from nnbc.io import atomic_path
+from nnbc.fileio import atomic_path
 
 #: One colour per built-in compensator, in the registry's order (:func:`color_of`):
 #: constant-bias red, lead-integral blue, lead-integral-gated cyan, oracle-inverse grey,

@@ -3,7 +3,7 @@
 
 Outputs: ``offset_sweep.png/.csv/.json``, ``recovery.png/.csv/.json``,
 ``flight.png/.csv/.json``, ``robustness.md`` (every file atomic; the command wraps them
-in an output transaction, :class:`nnbc.io.OutputTransaction`).
+in an output transaction, :class:`nnbc.fileio.OutputTransaction`).
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nnbc.io import atomic_write_text, to_json
+from nnbc.fileio import atomic_write_text, to_json
 from nnbc.model import environment as env
 from nnbc.report.plots import (
     ERR,
@@ -332,9 +332,9 @@ def run(out, seeds: int = 5, quick: bool = False, quiet: bool = True,
         command: str = "nnbc robustness") -> dict:
     """:func:`~nnbc.studies.robustness.compute` and :func:`write_outputs` in one output
     transaction (the previous contents of ``out`` stay whole until the new ones are)."""
-    from nnbc.io import OutputTransaction
+    from nnbc.fileio import OutputTransaction
     from nnbc.studies import robustness as study
-    from nnbc.studies.progress import Progress
+    from nnbc.progress import Progress
 
     comps, _ = study.registered_compensators()
     est = study.estimate(comps, seeds, quick)

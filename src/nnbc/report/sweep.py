@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from nnbc.compensators import COMPENSATORS
-from nnbc.io import atomic_path, atomic_write_text, to_json
+from nnbc.fileio import atomic_path, atomic_write_text, to_json
 from nnbc.report.plots import color_of, new_figure, savefig
 from nnbc.report.tables import RECORD_KEYS, metrics_csv
 
@@ -269,7 +269,7 @@ def run_sweep(sw, out, workers: int = 1, scheduler: str | None = None,
               command: str = "nnbc sweep") -> dict:
     """:func:`nnbc.studies.sweep.run_sweep`, then (when complete) the tables and plots,
     swapped into ``out`` as a whole with the resume state ``parts/``."""
-    from nnbc.io import OutputTransaction, check_out_dir
+    from nnbc.fileio import OutputTransaction, check_out_dir
     from nnbc.studies import sweep as study
 
     out = check_out_dir(Path(out), keep=("parts",))

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nnbc.io import atomic_write_text, to_json
+from nnbc.fileio import atomic_write_text, to_json
 from nnbc.report.fmt import NOISE_FLOOR, pm
 from nnbc.sim.metrics import ESTIMATE_NAMES, METRIC_NAMES
 from nnbc.sim.results import clean_value as _clean

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nnbc.errors import FaultCause
-from nnbc.io import atomic_write_bytes
+from nnbc.fileio import atomic_write_bytes
 
 
 def clean_value(v):

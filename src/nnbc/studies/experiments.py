@@ -6,7 +6,7 @@ import numpy as np
 
 from nnbc.parallel import Pool, get_state, set_state
 from nnbc.sim.simulate import simulate, simulate_sets
-from nnbc.studies.scenario import Scenario
+from nnbc.scenario.spec import Scenario
 
 
 def run_cases(scn: Scenario):
@@ -104,8 +104,8 @@ def run_scenario(scn: Scenario, progress: bool = True, workers: int = 1,
     Parameters
     ----------
     scn : Scenario
-        From :func:`~nnbc.studies.scenario.load` or :func:`~nnbc.studies.scenario.default`.
-    progress : bool or nnbc.studies.progress.Progress
+        From :func:`~nnbc.scenario.spec.load` or :func:`~nnbc.scenario.spec.default`.
+    progress : bool or nnbc.progress.Progress
         A progress line on stderr (True, False, or a Progress to advance).
     workers : int
         Local processes.
@@ -144,9 +144,9 @@ def run_scenario(scn: Scenario, progress: bool = True, workers: int = 1,
 
 def _collect(groups, total, progress, samples=None):
     """Pass the results through, advancing ``progress`` (True: a new
-    :class:`~nnbc.studies.progress.Progress`; a Progress: that one) by each group's
+    :class:`~nnbc.progress.Progress`; a Progress: that one) by each group's
     samples."""
-    from nnbc.studies.progress import Progress
+    from nnbc.progress import Progress
 
     samples = samples or {}
     if progress is True:

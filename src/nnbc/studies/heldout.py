@@ -62,7 +62,7 @@ def family_reference(family: str, ts: float, ref_seed: int, duration: float | No
 
 
 def _base():
-    from nnbc.studies.scenario import default
+    from nnbc.scenario.spec import default
 
     return default()
 
@@ -208,7 +208,7 @@ def run_suite(seeds: int = 5, workers: int = 1, quick: bool = False, quiet: bool
         if n not in COMPENSATORS:
             raise InputError(f"unknown compensator {n!r} (known: {', '.join(COMPENSATORS)})",
                              source="--compensators")
-    from nnbc.studies.progress import Progress
+    from nnbc.progress import Progress
 
     sd = list(range(seeds))
     tasks, work = [], []  # work: simulated seconds of each task (the progress weights)

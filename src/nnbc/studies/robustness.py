@@ -67,7 +67,7 @@ def registered_compensators():
 
 
 def base_scenario(seeds: int, conditions: dict, experiments: dict):
-    from nnbc.studies.scenario import build
+    from nnbc.scenario.spec import build
 
     return build({"name": "robustness", "simulation": {"seeds": int(seeds)},
                   "conditions": conditions, "experiments": experiments,
@@ -205,7 +205,7 @@ FLIGHT_CONDITION = {"temperature": 20.0, "temperature_end": 110.0,
 
 
 def flight(comps, seeds: int, duration: float, prog):
-    from nnbc.studies.scenario import Condition
+    from nnbc.scenario.spec import Condition
 
     scn = base_scenario(seeds, {"flight": FLIGHT_CONDITION}, {"pulse": {"kind": "pulse"}})
     t, ref, holds = flight_reference(duration, scn.plant.ts)
@@ -257,7 +257,7 @@ def flight(comps, seeds: int, duration: float, prog):
 # ---------------------------------------------------------------------------- main
 def estimate(comps, seeds: int, quick: bool) -> dict:
     """Runs, samples, time and memory of the study (before anything is allocated)."""
-    from nnbc.studies import budget
+    from nnbc.scenario import budget
 
     n_off = 5 if quick else 11
     duration = 60.0 if quick else 600.0
@@ -286,8 +286,8 @@ def compute(seeds: int = 5, quick: bool = False, progress=None) -> dict:
     (``sweep``, ``sweep_runs``, ``recovery``, ``recovery_traces``, ``flight``,
     ``flight_base``, ``flight_traces``, ``order``, ``skipped``, ``offsets``,
     ``duration``, ``elapsed``, ``peak_mb``, ``runs``).  ``progress``: a
-    :class:`~nnbc.studies.progress.Progress` (or None)."""
-    from nnbc.studies.progress import Progress
+    :class:`~nnbc.progress.Progress` (or None)."""
+    from nnbc.progress import Progress
 
     comps, skipped = registered_compensators()
     if not comps:

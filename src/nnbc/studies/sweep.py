@@ -61,9 +61,9 @@ from pathlib import Path
 
 import numpy as np
 
-from nnbc import io as _io
+from nnbc import fileio as _io
 from nnbc.sim.results import clean_value as _clean
-from nnbc.studies.scenario import ScenarioError
+from nnbc.scenario.spec import ScenarioError
 
 SPEC_KEYS = {"base", "sampling", "samples", "sampling_seed", "parameters", "select",
              "metrics", "decimate", "description"}
@@ -108,7 +108,7 @@ def _param_values(src, path, val, sampling):
             if not (isinstance(val["num"], int) and not isinstance(val["num"], bool)
                     and val["num"] >= 1):
                 raise SweepError("must be a positive integer", source=src, key=f"{where}.num")
-            from nnbc.studies import budget
+            from nnbc.scenario import budget
 
             need = 100.0 * val["num"]  # a Python float in a list, its JSON, its point
             if need > budget.limit():
@@ -162,7 +162,7 @@ class Sweep:
     """A validated sweep: the base scenario document and the list of points."""
 
     def __init__(self, spec: dict, source: str = "<sweep>", base_dir: Path | None = None):
-        from nnbc.studies import scenario as _scn
+        from nnbc.scenario import spec as _scn
 
         src = self.source = source
         if not isinstance(spec, dict):
@@ -293,7 +293,7 @@ class Sweep:
         """Estimate the plan (one scenario document per point) and the runs before any
         point exists; refuse beyond the memory limit, naming the key that makes it big."""
         from nnbc.compensators import COMPENSATORS
-        from nnbc.studies import budget
+        from nnbc.scenario import budget
 
         n = self.n_points()
         doc_bytes = 8 * len(json.dumps(self.doc))  # a parsed document, measured ~6-8x
@@ -360,7 +360,7 @@ class Sweep:
     def _validate_values(self):
         """Build the base with every single swept value (catches bad values before any
         output); combinations that only fail together fail as rows with an error."""
-        from nnbc.studies import scenario as _scn
+        from nnbc.scenario import spec as _scn
 
         seen = set()
         for path, p in self.params.items():
@@ -397,7 +397,7 @@ class Sweep:
 
 
 def load_spec(path) -> Sweep:
-    from nnbc.io import read_toml
+    from nnbc.fileio import read_toml
 
     path = Path(path)
     spec = read_toml(path, "sweep file", SweepError)
@@ -407,7 +407,7 @@ def load_spec(path) -> Sweep:
 # ===================================================================== workers
 @functools.lru_cache(maxsize=32)
 def _build_cached(doc_json: str, base_dir, source):
-    from nnbc.studies import scenario as _scn
+    from nnbc.scenario import spec as _scn
 
     return _scn.build(json.loads(doc_json), source=source,
                       base_dir=Path(base_dir) if base_dir else None)
@@ -451,7 +451,7 @@ def warm_up():
     """Load (or compile) the kernels once, so the first task does not pay for it."""
     from nnbc.compensators.classical import ConstantBias
     from nnbc.sim.simulate import simulate
-    from nnbc.studies.scenario import default
+    from nnbc.scenario.spec import default
 
     scn = default()
     simulate(scn.plant, scn.lead, ConstantBias(), np.zeros(16))
@@ -459,7 +459,7 @@ def warm_up():
 
 # ===================================================================== storage
 #: Finished rows, one JSON-lines file per flushed batch in ``out/parts``
-#: (:class:`nnbc.io.PartStore`: the sweep's resume state, each file atomic).
+#: (:class:`nnbc.fileio.PartStore`: the sweep's resume state, each file atomic).
 PartStore = _io.PartStore
 
 
@@ -607,11 +607,11 @@ def _ordered_rows(sw: Sweep, tasks, done: dict) -> list[dict] | None:
 
 
 class _Lines:
-    """tqdm's ``update``/``close`` over :class:`~nnbc.studies.progress.Progress` (plain
+    """tqdm's ``update``/``close`` over :class:`~nnbc.progress.Progress` (plain
     lines when stderr is not a terminal, or when tqdm is not installed)."""
 
     def __init__(self, total):
-        from nnbc.studies.progress import Progress
+        from nnbc.progress import Progress
 
         self.p = Progress(total, "sweep", runs=total)
 

@@ -55,7 +55,7 @@ def export_fmu(kind: str, model, path, scenario=None, compensator: str | None = 
         The ``.fmu`` file.
     scenario : Scenario, optional
         Lead design and compensators, required for ``"controller"`` and ``"loop"`` (e.g.
-        ``nnbc.studies.scenario.default()``).
+        ``nnbc.scenario.spec.default()``).
     compensator : str, optional
         Name of the scenario's compensator (default ``"constant-bias"``).
     identifier : str, optional

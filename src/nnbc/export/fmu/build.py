@@ -86,7 +86,7 @@ def build_fmu(spec: FmuSpec, path, binary: bool = True, cc: str | None = None,
         ``guid``, ``files`` (the archive's member names), ``binary`` (member name of the
         library or ``None``), ``cflags``, ``fmi_version``.
     """
-    from nnbc.io import atomic_path
+    from nnbc.fileio import atomic_path
 
     if fmi_version not in FMI_VERSIONS:
         raise NnbcError(f"--fmi-version: 2.0 or 3.0, got {fmi_version!r}")

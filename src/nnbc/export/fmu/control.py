@@ -159,7 +159,7 @@ def control_spec(kind: str, model, scenario=None, compensator: str | None = None
         The plant closed in the loop FMU (the scenario's plant).
     scenario : Scenario
         Lead, command limits and compensator options (e.g.
-        ``nnbc.studies.scenario.default()``, the paper's); the export layer does not
+        ``nnbc.scenario.spec.default()``, the paper's); the export layer does not
         import :mod:`nnbc.studies`, the caller passes it.
     compensator : str, optional
         The scenario's compensator to export (default ``"constant-bias"``).
@@ -180,7 +180,7 @@ def control_spec(kind: str, model, scenario=None, compensator: str | None = None
         raise InputError(f"unknown kind {kind!r} (controller, loop)", key="kind")
     if scenario is None:
         raise InputError(f"export-fmu {kind}: needs a scenario (lead, compensators), e.g. "
-                         "nnbc.studies.scenario.default()", key="scenario")
+                         "nnbc.scenario.spec.default()", key="scenario")
     scn = scenario
     name = compensator or DEFAULT_COMPENSATOR
     if name not in scn.compensators:

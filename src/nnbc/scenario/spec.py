@@ -26,7 +26,7 @@ from nnbc.model import environment as _env
 from nnbc.model import plant as _plant
 from nnbc.model.lead import Lead, design_lead, loop_check
 from nnbc.sim.signals import REFERENCES, make_reference, time_grid
-from nnbc.studies import budget as _budget
+from nnbc.scenario import budget as _budget
 
 
 class ScenarioError(InputError):
@@ -474,7 +474,7 @@ def load(path) -> Scenario:
     ScenarioError
         With the file and the key, on any malformed or impossible entry.
     """
-    from nnbc.io import read_toml
+    from nnbc.fileio import read_toml
 
     path = Path(path)
     doc = read_toml(path, "scenario file", ScenarioError.whole(str(path)), allow_empty=False)
