@@ -10,8 +10,8 @@ import numpy as np
 
 import nnbc
 from nnbc.kernels.nn import HDR, KIND_NN
-from nnbc.sim.loop import Loop
 from nnbc.scenario.spec import default
+from nnbc.sim.loop import Loop
 
 
 def main() -> None:

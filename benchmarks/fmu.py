@@ -25,8 +25,8 @@ def main() -> None:
 
     from nnbc.export.fmu import export_fmu
     from nnbc.model.plant import simulate_open_loop
-    from nnbc.studies.experiments import run_case
     from nnbc.scenario.spec import default
+    from nnbc.studies.experiments import run_case
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--compensator", default="nn-tracking-sigma")

@@ -14,9 +14,9 @@ from nnbc.kernels.classical import FAULT_NONE, FAULT_WEIGHTS
 from nnbc.kernels.nn import layout, nn_step
 from nnbc.kernels.records import nn_settings
 from nnbc.model.plant import paper_model
+from nnbc.scenario.spec import DEFAULTS, default
 from nnbc.sim.signals import make_reference, time_grid
 from nnbc.sim.simulate import simulate
-from nnbc.scenario.spec import DEFAULTS, default
 
 SRC = str(Path(__file__).resolve().parents[2] / "src")
 

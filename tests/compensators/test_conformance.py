@@ -11,8 +11,8 @@ from nnbc.compensators import COMPENSATORS, Context
 from nnbc.errors import FaultCause
 from nnbc.kernels import classical
 from nnbc.model.environment import condition_inputs
-from nnbc.sim.simulate import rngs, simulate, simulate_lanes
 from nnbc.scenario.spec import default
+from nnbc.sim.simulate import rngs, simulate, simulate_lanes
 
 NAMES = sorted(COMPENSATORS)
 N = 2000

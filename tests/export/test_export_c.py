@@ -23,8 +23,8 @@ from nnbc.compensators.base import Context
 from nnbc.export import c as cexp
 from nnbc.export import pil, sil
 from nnbc.kernels import nn as knn
-from nnbc.sim.simulate import rngs, simulate
 from nnbc.scenario.spec import default
+from nnbc.sim.simulate import rngs, simulate
 
 ROOT = Path(__file__).resolve().parents[2]
 EXPORTABLE = ("constant-bias", "lead-integral", "lead-integral-gated", "adaptive-inverse",

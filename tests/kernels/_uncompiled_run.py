@@ -11,8 +11,8 @@ import numpy as np
 from nnbc.compensators import BUILT_IN, COMPENSATORS, NN_VARIANTS
 from nnbc.model.environment import condition_inputs
 from nnbc.model.plant import HWModel
-from nnbc.sim.simulate import run_long, simulate, simulate_lanes
 from nnbc.scenario.spec import default
+from nnbc.sim.simulate import run_long, simulate, simulate_lanes
 
 N = 1000
 #: every disturbance of the condition models at once

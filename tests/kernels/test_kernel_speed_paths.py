@@ -8,9 +8,9 @@ import pytest
 
 from nnbc.compensators.classical import ConstantBias, LeadIntegral
 from nnbc.model.plant import HWModel
+from nnbc.scenario import spec as scenario
 from nnbc.sim.longrun import experiment_reference, run_long
 from nnbc.sim.simulate import simulate
-from nnbc.scenario import spec as scenario
 
 SRC = str(Path(__file__).resolve().parents[2] / "src")
 

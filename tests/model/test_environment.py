@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from nnbc.model import environment as env
+from nnbc.scenario.spec import CONDITION_KEYS, ScenarioError, build
 from nnbc.sim.simulate import simulate
 from nnbc.studies.experiments import run_case
-from nnbc.scenario.spec import CONDITION_KEYS, ScenarioError, build
 
 PULSE = {"kind": "pulse", "duration": 1.2, "pos_start": 0.1, "pos_end": 0.6,
          "neg_start": 0.7, "neg_end": 1.1}

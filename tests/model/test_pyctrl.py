@@ -5,8 +5,8 @@ import pytest
 
 from nnbc.compensators.classical import ConstantBias
 from nnbc.model.pyctrl import python_control_loop
-from nnbc.sim.simulate import simulate
 from nnbc.scenario import spec as scenario
+from nnbc.sim.simulate import simulate
 
 
 @pytest.fixture(scope="module")

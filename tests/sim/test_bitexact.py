@@ -3,8 +3,8 @@
 
 import numpy as np
 
-from nnbc.studies.experiments import run_case
 from nnbc.scenario.spec import build
+from nnbc.studies.experiments import run_case
 
 
 def _scn():

@@ -12,10 +12,10 @@ from nnbc.compensators.baselines import AdaptiveInverse
 from nnbc.compensators.classical import ConstantBias
 from nnbc.compensators.nn import NN_VARIANTS, NNPaper, NNTracking
 from nnbc.model import environment as env
+from nnbc.scenario.spec import default
 from nnbc.sim.lanes import Lanes
 from nnbc.sim.signals import make_reference, time_grid
 from nnbc.sim.simulate import Loop, simulate, simulate_lanes
-from nnbc.scenario.spec import default
 
 SRC = os.path.join(os.path.dirname(__file__), "..", "..", "src")
 
@@ -141,8 +141,8 @@ def test_run_scenario_groups_equal_run_case(scn):
     """The scenario runner's seed groups (lanes) give what run_case gives run by run."""
     import dataclasses
 
-    from nnbc.studies.experiments import run_case, run_scenario
     from nnbc.scenario.spec import Condition
+    from nnbc.studies.experiments import run_case, run_scenario
 
     conds = {"nominal": scn.conditions["nominal"],
              "bias-offset-plus": scn.conditions["bias-offset-plus"],

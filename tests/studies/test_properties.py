@@ -11,8 +11,8 @@ from hypothesis import strategies as st
 
 from nnbc.kernels.plant import input_nl
 from nnbc.model import environment as env
-from nnbc.sim.signals import REFERENCES, make_reference, reference_options, time_grid
 from nnbc.scenario.spec import CONDITION_KEYS, ScenarioError, build, load
+from nnbc.sim.signals import REFERENCES, make_reference, reference_options, time_grid
 
 FAST = settings(max_examples=60, deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])

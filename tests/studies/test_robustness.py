@@ -84,8 +84,8 @@ def test_cli_quick(tmp_path, capsys):
 
 def test_streamed_flight_run_equals_simulate():
     from nnbc.model.environment import condition_inputs
-    from nnbc.sim.simulate import simulate
     from nnbc.scenario.spec import default
+    from nnbc.sim.simulate import simulate
 
     scn = default()
     t, ref, _ = robustness.flight_reference(0.8, scn.plant.ts, seed=3)

@@ -8,8 +8,8 @@ import pytest
 
 import nnbc
 from nnbc.cli.main import main
-from nnbc.studies import sweep
 from nnbc.scenario.spec import ScenarioError, pulse_warnings
+from nnbc.studies import sweep
 
 HEAD = """name = "w"
 [simulation]

@@ -157,11 +157,6 @@ def _command_line(args) -> str:
 
 def run_cli(args) -> int:
     """Run ``nnbc identify``; returns the exit status (2 on any error, nothing written)."""
-    from nnbc.identify.data import load_record, plan
-    from nnbc.identify.estimate import IdentificationError, Options, evaluate, fit_structure
-    from nnbc.identify.results import simulated_csv
-    from nnbc.identify.search import ranking_table, search
-    from nnbc.identify.structures import Structure, parse_nl
     from nnbc.fileio import (
         OutputTransaction,
         atomic_write_bytes,
@@ -169,6 +164,11 @@ def run_cli(args) -> int:
         check_out_dir,
         to_json,
     )
+    from nnbc.identify.data import load_record, plan
+    from nnbc.identify.estimate import IdentificationError, Options, evaluate, fit_structure
+    from nnbc.identify.results import simulated_csv
+    from nnbc.identify.search import ranking_table, search
+    from nnbc.identify.structures import Structure, parse_nl
     from nnbc.model.plant import model_to_toml
     from nnbc.parallel import default_workers
     from nnbc.report.identify import figure_png, fit_figure

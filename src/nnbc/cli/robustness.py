@@ -17,9 +17,9 @@ def cmd_robustness(args) -> int:
     if args.seeds < 1:
         raise InputError(f"must be at least 1, got {args.seeds}", source="--seeds")
     out = check_out_dir(Path(args.out))
+    from nnbc.progress import Progress
     from nnbc.report.robustness import write_outputs
     from nnbc.studies import robustness as study
-    from nnbc.progress import Progress
 
     comps, _ = study.registered_compensators()
     est = study.estimate(comps, args.seeds, args.quick)

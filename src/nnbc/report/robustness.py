@@ -333,8 +333,8 @@ def run(out, seeds: int = 5, quick: bool = False, quiet: bool = True,
     """:func:`~nnbc.studies.robustness.compute` and :func:`write_outputs` in one output
     transaction (the previous contents of ``out`` stay whole until the new ones are)."""
     from nnbc.fileio import OutputTransaction
-    from nnbc.studies import robustness as study
     from nnbc.progress import Progress
+    from nnbc.studies import robustness as study
 
     comps, _ = study.registered_compensators()
     est = study.estimate(comps, seeds, quick)

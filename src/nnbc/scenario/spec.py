@@ -25,8 +25,8 @@ from nnbc.errors import InputError
 from nnbc.model import environment as _env
 from nnbc.model import plant as _plant
 from nnbc.model.lead import Lead, design_lead, loop_check
-from nnbc.sim.signals import REFERENCES, make_reference, time_grid
 from nnbc.scenario import budget as _budget
+from nnbc.sim.signals import REFERENCES, make_reference, time_grid
 
 
 class ScenarioError(InputError):

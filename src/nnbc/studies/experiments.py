@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from nnbc.parallel import Pool, get_state, set_state
-from nnbc.sim.simulate import simulate, simulate_sets
 from nnbc.scenario.spec import Scenario
+from nnbc.sim.simulate import simulate, simulate_sets
 
 
 def run_cases(scn: Scenario):

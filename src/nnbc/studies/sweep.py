@@ -62,8 +62,8 @@ from pathlib import Path
 import numpy as np
 
 from nnbc import fileio as _io
-from nnbc.sim.results import clean_value as _clean
 from nnbc.scenario.spec import ScenarioError
+from nnbc.sim.results import clean_value as _clean
 
 SPEC_KEYS = {"base", "sampling", "samples", "sampling_seed", "parameters", "select",
              "metrics", "decimate", "description"}
@@ -450,8 +450,8 @@ def run_task(task: dict) -> list[dict]:
 def warm_up():
     """Load (or compile) the kernels once, so the first task does not pay for it."""
     from nnbc.compensators.classical import ConstantBias
-    from nnbc.sim.simulate import simulate
     from nnbc.scenario.spec import default
+    from nnbc.sim.simulate import simulate
 
     scn = default()
     simulate(scn.plant, scn.lead, ConstantBias(), np.zeros(16))
