@@ -36,7 +36,7 @@ DEFAULT = ("nn-tracking-sigma", "constant-bias", "lead-integral-gated", "adaptiv
 
 
 def short_pulse(ts: float, n: int):
-    from nnbc.sim.signals import make_reference
+    from nnbc.scenario.references import make_reference
 
     t = np.arange(n) * ts
     dur = n * ts

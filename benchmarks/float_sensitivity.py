@@ -9,7 +9,8 @@ uniform measurement disturbance of +-2^-24, binary32's resolution of a position 
 import numpy as np
 
 import nnbc
-from nnbc.kernels.nn import HDR, KIND_NN
+from nnbc.kernels.codes import Kind
+from nnbc.kernels.nn import HDR
 from nnbc.scenario.spec import default
 from nnbc.sim.loop import Loop
 
@@ -29,7 +30,7 @@ def main() -> None:
         for k in range(5):
             lp = Loop(scn.plant, scn.lead, comp, n, seed=0)
             rng = np.random.default_rng(100 + k)
-            if comp.kind == KIND_NN:  # the weights only: the header holds the settings
+            if comp.kind == Kind.NN:  # the weights only: the header holds the settings
                 lp.cp[HDR:] *= 1 + rng.choice([-1, 1], lp.cp[HDR:].shape) * 2.0**-24
                 m = comp.n1 + comp.n2
                 lp.cs[:m] *= 1 + rng.choice([-1, 1], m) * 2.0**-24

@@ -14,7 +14,7 @@ import sys
 import numpy as np
 
 from nnbc.scenario import spec as scenario
-from nnbc.sim.signals import make_reference, time_grid
+from nnbc.scenario.references import make_reference, time_grid
 from nnbc.studies.robustness import flight_reference, simulate_streamed
 
 NAME = sys.argv[1] if len(sys.argv) > 1 else "nn-tracking"

@@ -9,7 +9,7 @@ PKG = Path(__file__).resolve().parents[1] / "src" / "nnbc"
 #: sub-package -> rank; a module may import only its own or lower ranks.  The top-level
 #: utility modules (errors, io, parallel, _jitcache) are rank 0.5: below everything but
 #: the kernels, importing no sub-package.
-RANK = {"kernels": 0, "model": 1, "compensators": 2, "sim": 3, "scenario": 3.5,
+RANK = {"kernels": 0, "model": 1, "compensators": 2, "scenario": 2.5, "sim": 3,
         "studies": 4, "identify": 4,
         "export": 4, "report": 5, "explore": 6, "cli": 7}
 UTIL = 0.5

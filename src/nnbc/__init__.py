@@ -44,8 +44,8 @@ _API = {
     # simulation
     "simulate": ("nnbc.sim.simulate", "simulate"),
     "SimResult": ("nnbc.sim.results", "SimResult"),
-    "time_grid": ("nnbc.sim.signals", "time_grid"),
-    "make_reference": ("nnbc.sim.signals", "make_reference"),
+    "time_grid": ("nnbc.scenario.references", "time_grid"),
+    "make_reference": ("nnbc.scenario.references", "make_reference"),
     # studies
     "Scenario": ("nnbc.scenario.spec", "Scenario"),
     "load_scenario": ("nnbc.scenario.spec", "load"),
@@ -61,7 +61,7 @@ _API = {
     # errors
     "NnbcError": ("nnbc.errors", "NnbcError"),
     "InputError": ("nnbc.errors", "InputError"),
-    "FaultCause": ("nnbc.errors", "FaultCause"),
+    "FaultCause": ("nnbc.kernels.codes", "Fault"),
     "ScenarioError": ("nnbc.scenario.spec", "ScenarioError"),
 }
 

@@ -7,9 +7,7 @@ path it is about as attributes, and its message reads ``"<source>: <key>: <reaso
 
 from __future__ import annotations
 
-import enum
-
-__all__ = ["NnbcError", "InputError", "FaultCause"]
+__all__ = ["NnbcError", "InputError"]
 
 
 class NnbcError(ValueError):
@@ -79,26 +77,3 @@ class InputError(NnbcError):
         """A copy with ``source`` set (if given) and ``key_prefix`` prepended to the key."""
         return type(self)(self.reason, source=source or self.source,
                           key=self.prefixed_key(key_prefix))
-
-
-class FaultCause(enum.IntEnum):
-    """Why a run stopped early (the codes the compiled loops return)."""
-
-    NONE = 0
-    COMMAND = 1    #: non-finite EHSV command
-    POSITION = 2   #: non-finite position
-    WEIGHTS = 3    #: weight norm beyond bound
-    STATE = 4      #: non-finite compensator state
-
-    @property
-    def description(self) -> str:
-        return _FAULT_TEXT[self]
-
-
-_FAULT_TEXT = {
-    FaultCause.NONE: "",
-    FaultCause.COMMAND: "non-finite EHSV command",
-    FaultCause.POSITION: "non-finite position",
-    FaultCause.WEIGHTS: "weight norm beyond bound",
-    FaultCause.STATE: "non-finite compensator state",
-}

@@ -117,12 +117,13 @@ class Pool:
 
 
 def call(job):
-    """Run a deferred call ``(module, function, args, kwargs)`` (a picklable task for
-    :meth:`Pool.imap`: figures, studies)."""
-    import importlib
-
-    mod, name, args, kwargs = job
-    return getattr(importlib.import_module(mod), name)(*args, **kwargs)
+    """Run a deferred call ``(function, args, kwargs)`` (a picklable task for
+    :meth:`Pool.imap`: figures, studies); ``function`` is a module-level function (pickled
+    by reference: its module is imported in the worker like any import)."""
+    func, args, kwargs = job
+    if not callable(func):
+        raise TypeError(f"parallel.call: expected a function, got {func!r}")
+    return func(*args, **kwargs)
 
 
 def run_jobs(jobs, pool: Pool | None = None) -> list:

@@ -1,5 +1,5 @@
 """Checks of a data file's time column (shared by the CSV reference reader
-:func:`nnbc.sim.signals.from_csv` and the identification data reader
+:func:`nnbc.scenario.references.from_csv` and the identification data reader
 :mod:`nnbc.identify.data`; a utility module, importable from every layer).
 
 A time column must increase strictly; with a sample time ``ts`` every step must equal

@@ -10,12 +10,12 @@ from nnbc.compensators.base import Context
 from nnbc.compensators.baselines import AdaptiveInverse
 from nnbc.compensators.nn import NNPaper, NNSat, forward_numpy
 from nnbc.kernels.baselines import oracle_step
-from nnbc.kernels.classical import FAULT_NONE, FAULT_WEIGHTS
+from nnbc.kernels.codes import Fault
 from nnbc.kernels.nn import layout, nn_step
 from nnbc.kernels.records import nn_settings
 from nnbc.model.plant import paper_model
+from nnbc.scenario.references import make_reference, time_grid
 from nnbc.scenario.spec import DEFAULTS, default
-from nnbc.sim.signals import make_reference, time_grid
 from nnbc.sim.simulate import simulate
 
 SRC = str(Path(__file__).resolve().parents[2] / "src")
@@ -44,7 +44,7 @@ def test_forward_and_one_euler_step_match_numpy(scn, cls):
     diag = np.zeros(2)
     u, fault = nn_step(nn_settings(p), p, s, r, e, diag)
     wnn, u_np, tau_np, sig, sig_i, E, _ = forward_numpy(comp, w, r, 0.0, 0.0, 0.0, c)
-    assert fault == FAULT_NONE
+    assert fault == Fault.NONE
     assert u == pytest.approx(u_np, rel=1e-13, abs=1e-15)
     assert diag[0] == pytest.approx(c + wnn, rel=1e-13)
     assert diag[1] == pytest.approx(tau_np, rel=1e-12, abs=1e-15)
@@ -107,7 +107,7 @@ def test_adaptive_inverse_centre_moves_to_shifted_zone(scn):
     ref = make_reference(t, "pulse", {"period": 8.0})
     a, b = scn.plant.edges
     res = simulate(scn.plant, scn.lead, AdaptiveInverse(), ref, edges=(a + 0.05, b + 0.05))
-    ah, bh = res.final_state["compensator"]
+    ah, bh = res.final_state.comp_state
     assert abs(0.5 * (ah + bh) - (0.5 * (a + b) + 0.05)) < 0.02
     assert ah < bh
 
@@ -123,7 +123,7 @@ def test_chunked_equals_single(scn, name):
     many = simulate(scn.plant, scn.lead, comp, ref, edges=(a + 0.05, b + 0.05), seed=4,
                     chunk=1000)
     assert np.array_equal(one.u, many.u) and np.array_equal(one.diag, many.diag)
-    assert np.array_equal(one.final_state["compensator"], many.final_state["compensator"])
+    assert np.array_equal(one.final_state.comp_state, many.final_state.comp_state)
 
 
 def test_seeds_fix_the_weights(scn):
@@ -144,7 +144,7 @@ def test_divergence_guard_trips_with_cause_and_time(scn):
     ref = make_reference(t, "pulse", {"pos_start": 0.2, "pos_end": 1.0, "neg_start": 1.2,
                                       "neg_end": 1.8})
     res = simulate(scn.plant, scn.lead, NNPaper(S=1e5, T=1e5), ref)
-    assert res.diverged and res.fault == FAULT_WEIGHTS
+    assert res.diverged and res.fault == Fault.WEIGHTS
     assert res.cause == "weight norm beyond bound"
     assert 0 < res.fault_time < 2.0
     assert np.all(np.isfinite(res.u)) and len(res.u) == len(res.t)

@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 
 from nnbc.compensators import COMPENSATORS, Context
-from nnbc.errors import FaultCause
-from nnbc.kernels import classical
+from nnbc.kernels.codes import Fault as FaultCause
 from nnbc.model.environment import condition_inputs
 from nnbc.scenario.spec import default
 from nnbc.sim.simulate import rngs, simulate, simulate_lanes
@@ -35,8 +34,9 @@ def _same(a, b):
     for k in ("t", "ref", "y", "r", "u", "diag"):
         assert np.array_equal(getattr(a, k), getattr(b, k)), k
     assert a.metrics == b.metrics and a.fault == b.fault
-    for k in a.final_state:
-        assert np.array_equal(a.final_state[k], b.final_state[k], equal_nan=True), k
+    for k in a.final_state.ARRAYS:
+        assert np.array_equal(getattr(a.final_state, k), getattr(b.final_state, k),
+                              equal_nan=True), k
 
 
 def test_registry_is_complete_and_ordered():
@@ -49,17 +49,10 @@ def test_registry_is_complete_and_ordered():
         assert cls.name == name and dataclasses.is_dataclass(cls)
 
 
-def test_fault_codes_are_the_fault_causes():
-    assert [FaultCause.NONE, FaultCause.COMMAND, FaultCause.POSITION, FaultCause.WEIGHTS,
-            FaultCause.STATE] == [classical.FAULT_NONE, classical.FAULT_COMMAND,
-                                  classical.FAULT_POSITION, classical.FAULT_WEIGHTS,
-                                  classical.FAULT_STATE]
-
-
 @pytest.mark.parametrize("name", NAMES)
 def test_chunked_equals_one_call(scn, name):
     ref = _ref(scn.plant.ts)
-    kw, _ = condition_inputs(VALS, scn.plant, np.arange(N) * scn.plant.ts)
+    kw = condition_inputs(VALS, scn.plant, np.arange(N) * scn.plant.ts).kwargs()
     comp = COMPENSATORS[name]()
     one = simulate(scn.plant, scn.lead, comp, ref, seed=4, decim=3, **kw)
     for chunk in (3, 300, 999):

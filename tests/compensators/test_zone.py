@@ -10,8 +10,8 @@ from scipy import signal as sps
 from nnbc.compensators import Context, make_compensator
 from nnbc.kernels import zone as kz
 from nnbc.model import environment as env
+from nnbc.scenario.references import make_reference, time_grid
 from nnbc.sim.metrics import ESTIMATE_NAMES
-from nnbc.sim.signals import make_reference, time_grid
 from nnbc.sim.simulate import simulate
 
 
@@ -172,11 +172,11 @@ def test_nn_estimate_is_the_network_evaluated_at_rest(scn):
 def test_width_scale_scales_about_the_shifted_centre(scn):
     t = np.arange(10) * scn.plant.ts
     a0, b0 = scn.plant.edges
-    kw, _ = env.condition_inputs({"offset": 0.03, "width_scale": 1.5}, scn.plant, t)
+    kw = env.condition_inputs({"offset": 0.03, "width_scale": 1.5}, scn.plant, t).kwargs()
     a, b = kw["edges"]
     assert 0.5 * (a + b) == pytest.approx(0.5 * (a0 + b0) + 0.03)
     assert b - a == pytest.approx(1.5 * (b0 - a0))
-    kw1, _ = env.condition_inputs({"offset": 0.03, "width_scale": 1.0}, scn.plant, t)
+    kw1 = env.condition_inputs({"offset": 0.03, "width_scale": 1.0}, scn.plant, t).kwargs()
     assert kw1["edges"] == (a0 + 0.03, b0 + 0.03)  # 1: bit for bit the old edges
 
 
@@ -244,18 +244,20 @@ def test_divergence_check_applies_the_whole_condition(scn):
     its run equals a direct simulate() with every input of the condition."""
     import dataclasses
 
-    from nnbc.report.nn import long_check, pulse_train
-    from nnbc.scenario.spec import Condition
+    from nnbc.report.nn import long_summary
+    from nnbc.scenario.conditions import Condition
+    from nnbc.studies.divergence import long_check, pulse_train
 
-    conds = {"noisy": Condition("noisy", 0.02, {"noise_std": 2e-3}),
-             "quiet": Condition("quiet", 0.02, {})}
+    conds = {"noisy": Condition("noisy", offset=0.02, noise_std=2e-3),
+             "quiet": Condition("quiet", offset=0.02)}
     s2 = dataclasses.replace(scn, conditions=conds, seeds=1,
                              compensators={"nn-tracking": make_compensator("nn-tracking")})
-    _, recs = long_check(s2, seeds=1, duration=2.0,
-                         plan=[("nn-tracking", "noisy"), ("nn-tracking", "quiet")])
+    done = long_check(s2, seeds=1, duration=2.0,
+                      plan=[("nn-tracking", "noisy"), ("nn-tracking", "quiet")])
+    _, recs = long_summary(done[0], done[1], 2.0, done[2], done[3])
     t, ref = pulse_train(2.0, scn.plant.ts)
     for rec, cname in zip(recs, ("noisy", "quiet"), strict=True):
-        kw, _ = conds[cname].inputs(scn.plant, t)
+        kw = conds[cname].inputs(scn.plant, t).kwargs()
         direct = simulate(scn.plant, scn.lead, make_compensator("nn-tracking"), ref, seed=0,
                           decim=50, **kw)
         assert rec["iae"] == direct.metrics["iae"]
@@ -273,7 +275,7 @@ def test_streamed_run_scales_the_width_like_condition_inputs(scn):
     ref = make_reference(t, "staircase", {"hold_min": 0.2, "hold_max": 0.3, "seed": 2})
     comp = make_compensator("nn-zone")
     a = simulate_streamed(scn.plant, scn.lead, comp, ref, vals, seed=3, chunk=3000)
-    kw, _ = env.condition_inputs(vals, scn.plant, t)
+    kw = env.condition_inputs(vals, scn.plant, t).kwargs()
     b = simulate(scn.plant, scn.lead, comp, ref, seed=3, **kw)
     assert np.array_equal(a.y, b.y) and np.array_equal(a.u, b.u)
     assert a.metrics == b.metrics

@@ -201,7 +201,7 @@ def test_a_good_value_clears_the_message(page):
 
 
 def test_reference_kinds_come_from_the_registry(page):
-    from nnbc.sim.signals import REFERENCES, reference_options
+    from nnbc.scenario.references import REFERENCES, reference_options
 
     assert page.w["kind"].options == list(REFERENCES)
     page.w["kind"].value = "sine"

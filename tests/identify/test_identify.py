@@ -771,7 +771,7 @@ def test_no_time_column_is_not_checked(tmp_path):
 
 
 def test_reference_csv_reader_shares_the_time_check(tmp_path):
-    from nnbc.sim.signals import from_csv
+    from nnbc.scenario.references import from_csv
 
     (tmp_path / "r.csv").write_text("t,ref\n0,0\n1,1\n1,2\n3,3\n")
     with pytest.raises(ValueError, match=r"r\.csv: t: time column must increase strictly "

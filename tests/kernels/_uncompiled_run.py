@@ -27,15 +27,15 @@ def _put(out, key, res):
     for k in ("y", "r", "u", "diag"):
         out[f"{key}.{k}"] = getattr(res, k)
     out[f"{key}.metrics"] = np.array(json.dumps(res.metrics, sort_keys=True))  # exact reprs
-    for k, v in res.final_state.items():
-        out[f"{key}.state.{k}"] = v
+    for k in res.final_state.ARRAYS:
+        out[f"{key}.state.{k}"] = getattr(res.final_state, k)
 
 
 def runs() -> dict:
     scn = default()
     t = np.arange(N) * scn.plant.ts
     ref = 0.5 * np.sin(2 * np.pi * 5 * t) + 0.3 * (t > 0.05)
-    kw, _ = condition_inputs(VALS, scn.plant, t)
+    kw = condition_inputs(VALS, scn.plant, t).kwargs()
     out = {}
     for cls in BUILT_IN:  # (not COMPENSATORS: a test may have registered its own)
         name = cls.name

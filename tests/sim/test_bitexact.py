@@ -35,7 +35,7 @@ def test_chunked_equals_one_call():
     scn = _scn()
     cond = scn.conditions["drift"]
     t, ref = scn.experiments["pulse"].reference(scn.plant.ts)
-    kw, _ = cond.inputs(scn.plant, t)
+    kw = cond.inputs(scn.plant, t).kwargs()
     comp = scn.compensators["lead-integral"]
     a = simulate(scn.plant, scn.lead, comp, ref, seed=1, decim=5, **kw)
     b = simulate(scn.plant, scn.lead, comp, ref, seed=1, decim=5, chunk=1000, **kw)

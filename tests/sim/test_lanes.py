@@ -12,9 +12,9 @@ from nnbc.compensators.baselines import AdaptiveInverse
 from nnbc.compensators.classical import ConstantBias
 from nnbc.compensators.nn import NN_VARIANTS, NNPaper, NNTracking
 from nnbc.model import environment as env
+from nnbc.scenario.references import make_reference, time_grid
 from nnbc.scenario.spec import default
 from nnbc.sim.lanes import Lanes
-from nnbc.sim.signals import make_reference, time_grid
 from nnbc.sim.simulate import Loop, simulate, simulate_lanes
 
 SRC = os.path.join(os.path.dirname(__file__), "..", "..", "src")
@@ -39,8 +39,9 @@ def assert_same(a, b):
     assert json.dumps(a.metrics, sort_keys=True) == json.dumps(b.metrics, sort_keys=True)
     assert json.dumps(a.plateaus) == json.dumps(b.plateaus)
     assert a.meta == b.meta
-    for k in a.final_state:
-        np.testing.assert_array_equal(a.final_state[k], b.final_state[k], err_msg=k)
+    for k in a.final_state.ARRAYS:
+        np.testing.assert_array_equal(getattr(a.final_state, k), getattr(b.final_state, k),
+                                      err_msg=k)
 
 
 @pytest.mark.parametrize("cls", NN_VARIANTS, ids=lambda c: c.name)
@@ -52,7 +53,7 @@ def test_lanes_equal_single_runs_with_every_disturbance(scn, cls):
     vals = {"offset": 0.02, "creep_rate": 0.05, "noise_std": 2e-3, "quantization": 1e-3,
             "hysteresis": 0.01, "dropout_start": 0.3, "dropout_ms": 20.0,
             "dropout_period": 0.4, "u_min": -2.0, "u_max": 2.5}
-    kw, _ = env.condition_inputs(vals, scn.plant, t, 0.0, None)
+    kw = env.condition_inputs(vals, scn.plant, t, 0.0, None).kwargs()
     comp = cls()
     seeds = [0, 3, 5, 11, 12]
     metas = [{"seed": s, "k": i} for i, s in enumerate(seeds)]
@@ -146,7 +147,7 @@ def test_run_scenario_groups_equal_run_case(scn):
 
     conds = {"nominal": scn.conditions["nominal"],
              "bias-offset-plus": scn.conditions["bias-offset-plus"],
-             "noisy": Condition("noisy", 0.01, {"noise_std": 1e-3})}  # cannot share lanes
+             "noisy": Condition("noisy", offset=0.01, noise_std=1e-3)}  # cannot share lanes
     small = dataclasses.replace(
         scn, seeds=6, conditions=conds,
         experiments={"pulse": dataclasses.replace(scn.experiments["pulse"], duration=0.6)},

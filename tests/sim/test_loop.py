@@ -8,7 +8,7 @@ from scipy import signal
 
 from nnbc.compensators.classical import ConstantBias, LeadIntegral
 from nnbc.model import plant as P
-from nnbc.sim.signals import pulse, time_grid
+from nnbc.scenario.references import pulse, time_grid
 from nnbc.sim.simulate import simulate
 
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
+from nnbc.scenario.references import pulse, sine, time_grid
 from nnbc.sim.metrics import compute_metrics, plateaus, step_metrics
-from nnbc.sim.signals import pulse, sine, time_grid
 from nnbc.sim.simulate import new_accumulator
 
 

@@ -11,8 +11,8 @@ from hypothesis import strategies as st
 
 from nnbc.kernels.plant import input_nl
 from nnbc.model import environment as env
+from nnbc.scenario.references import REFERENCES, make_reference, reference_options, time_grid
 from nnbc.scenario.spec import CONDITION_KEYS, ScenarioError, build, load
-from nnbc.sim.signals import REFERENCES, make_reference, reference_options, time_grid
 
 FAST = settings(max_examples=60, deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
@@ -42,7 +42,8 @@ def test_condition_tables_load_or_raise_scenario_error(cond):
         return
     t = np.arange(100) * scn.plant.ts
     c = scn.conditions["c"]
-    kw, events = c.inputs(scn.plant, t, scn.noise_std, scn.u_limits)
+    ci = c.inputs(scn.plant, t, scn.noise_std, scn.u_limits)
+    kw, events = ci.kwargs(), ci.events
     a, b = (np.broadcast_to(x, t.shape) for x in kw["edges"])
     assert np.all(np.isfinite(a)) and np.all(a < b)
     assert kw["noise_std"] >= 0 and kw["quant"] >= 0 and kw["hysteresis"] >= 0

@@ -93,7 +93,7 @@ def test_streamed_flight_run_equals_simulate():
                 quantization=0.001, u_min=0.0, u_max=1.4, creep_rate=0.01)
     for comp in ("constant-bias", "lead-integral"):
         c = compensators.make_compensator(comp)
-        kw, _ = condition_inputs(vals, scn.plant, t)
+        kw = condition_inputs(vals, scn.plant, t).kwargs()
         a = simulate(scn.plant, scn.lead, c, ref, seed=5, decim=10, **kw)
         b = robustness.simulate_streamed(scn.plant, scn.lead, c, ref, vals, seed=5, decim=10,
                                          chunk=1234)

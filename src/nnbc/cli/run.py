@@ -68,10 +68,45 @@ def _long_runs(scn) -> int:
 
     if not any(isinstance(c, NNPaper) for c in scn.compensators.values()):
         return 0
-    from nnbc.report.nn import long_plan
+    from nnbc.studies.divergence import long_plan
 
     plan, _, _ = long_plan(scn, seeds=1, duration=LONG_DURATION)  # no seed lists yet
     return len(plan) * scn.seeds
+
+
+def _diagnosis_job(scn, out: Path) -> list[str]:
+    """The sign diagnosis, run and drawn in one worker."""
+    from nnbc.report.nn import diagnosis_section
+    from nnbc.studies.divergence import sign_diagnosis
+
+    return diagnosis_section(sign_diagnosis(scn), out)
+
+
+def nn_report(results, scn, out: Path, long: bool, pool) -> list[str]:
+    """The NN sections of report.md: the comparison's figures, the sign diagnosis and
+    (``long``) the divergence check, all on ``pool`` at once (the workers draw figures
+    while they run the long check)."""
+    from nnbc.parallel import run_jobs
+    from nnbc.report import nn
+    from nnbc.studies import divergence
+
+    if not divergence.has_paper_nn(scn):
+        return []
+    jobs: list = []
+    md = nn.nn_sections(results, scn, out, jobs)
+    i_diag = len(jobs)
+    jobs.append((_diagnosis_job, (scn, out), {}))
+    plan, seeds, long_jobs = (divergence.long_plan(scn, duration=LONG_DURATION) if long
+                              else ([], 0, []))
+    t0 = time.perf_counter()
+    done = run_jobs(long_jobs + jobs, pool)
+    md += done[len(long_jobs) + i_diag]
+    if long:
+        lines, recs = nn.long_summary(plan, seeds, LONG_DURATION, done[:len(long_jobs)],
+                                      time.perf_counter() - t0)
+        md += lines
+        nn.write_long_check(recs, out)
+    return ["\n".join(md)]
 
 
 def run_and_report(scn, out: Path, args, long: bool = True) -> int:
@@ -86,7 +121,6 @@ def run_and_report(scn, out: Path, args, long: bool = True) -> int:
     with OutputTransaction(out, command_line()) as tx:
         # after every check that can refuse the run: a refused run prints its one error
         warn(args, scn)
-        from nnbc.report.nn import nn_sections
         from nnbc.report.tables import text_table, write_outputs
         from nnbc.studies.experiments import init_worker, run_scenario
 
@@ -105,7 +139,7 @@ def run_and_report(scn, out: Path, args, long: bool = True) -> int:
                 what = (f"divergence check ({n_long} runs of {LONG_DURATION:g} s) and "
                         if n_long else "")
                 print(f"  {what}figures ...", file=sys.stderr, flush=True)
-            extra = nn_sections(results, scn, tx.path, long=long, pool=pool)
+            extra = nn_report(results, scn, tx.path, long, pool)
             rows = write_outputs(results, tx.path, scn, extra_sections=extra, pool=pool)
             say(args, f"figures and tables in {time.perf_counter() - t1:.1f} s")
     print(text_table(rows))

@@ -20,11 +20,9 @@ from typing import ClassVar
 
 import numpy as np
 
-from nnbc.errors import FaultCause, InputError
+from nnbc.errors import InputError
 from nnbc.kernels.records import NO_NN
 
-#: fault code -> description (the kernels' codes are :class:`nnbc.FaultCause` values)
-FAULT_NAMES = {int(c): c.description for c in FaultCause}
 
 def rest_error_scale(ctx: "Context") -> float:
     """The constant-bias loop's worst rest error, half the identified zone width over the

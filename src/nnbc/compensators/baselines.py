@@ -17,7 +17,7 @@ import numpy as np
 
 from nnbc.compensators.base import Compensator, rest_error_scale
 from nnbc.errors import InputError
-from nnbc.kernels.baselines import KIND_ADAPTIVE, KIND_ORACLE
+from nnbc.kernels.codes import Kind
 
 
 @dataclass(frozen=True)
@@ -29,7 +29,7 @@ class OracleInverse(Compensator):
     ``|r| >> delta``)."""
 
     name: ClassVar[str] = "oracle-inverse"
-    kind: ClassVar[int] = KIND_ORACLE
+    kind: ClassVar[int] = Kind.ORACLE
     diag_names: ClassVar[tuple] = ("valve_flow",)
     delta: float = 1e-3
 
@@ -63,7 +63,7 @@ class AdaptiveInverse(Compensator):
     """
 
     name: ClassVar[str] = "adaptive-inverse"
-    kind: ClassVar[int] = KIND_ADAPTIVE
+    kind: ClassVar[int] = Kind.ADAPTIVE
     diag_names: ClassVar[tuple] = ("b_hat",)
     gamma: float | None = None
     e0: float | None = None

@@ -9,7 +9,7 @@ import numpy as np
 
 from nnbc.compensators.base import Compensator, rest_error_scale
 from nnbc.errors import InputError
-from nnbc.kernels.classical import KIND_CONSTANT_BIAS, KIND_LEAD_INTEGRAL
+from nnbc.kernels.codes import Kind
 
 
 def _bias_or_default(bias, ctx):
@@ -23,7 +23,7 @@ class ConstantBias(Compensator):
     ``bias`` defaults to the identified zone centre (0.6946 for the paper's model)."""
 
     name: ClassVar[str] = "constant-bias"
-    kind: ClassVar[int] = KIND_CONSTANT_BIAS
+    kind: ClassVar[int] = Kind.CONSTANT_BIAS
     bias: float | None = None
 
     def pack(self, ctx, rng):
@@ -41,7 +41,7 @@ class LeadIntegral(Compensator):
     then acts near rest only, where the null bias matters, and not during large steps."""
 
     name: ClassVar[str] = "lead-integral"
-    kind: ClassVar[int] = KIND_LEAD_INTEGRAL
+    kind: ClassVar[int] = Kind.LEAD_INTEGRAL
     diag_names: ClassVar[tuple] = ("integral",)
     bias: float | None = None
     wi: float | None = None

@@ -36,14 +36,10 @@ import numpy as np
 
 from nnbc.compensators.base import Compensator, rest_error_scale
 from nnbc.errors import InputError
+from nnbc.kernels.codes import Kind, Law
 from nnbc.kernels.fasttanh import SMALL
 from nnbc.kernels.nn import (
     HDR,
-    KIND_NN,
-    LAW_PAPER,
-    LAW_SAT,
-    LAW_SELMIC,
-    LAW_TRACKING,
     P_BIAS,
     P_DALPHA,
     P_DEW,
@@ -95,8 +91,8 @@ class NNPaper(Compensator):
     diverged, when the Euclidean norm of W or Wi exceeds it)."""
 
     name: ClassVar[str] = "nn-paper"
-    kind: ClassVar[int] = KIND_NN
-    law: ClassVar[int] = LAW_PAPER
+    kind: ClassVar[int] = Kind.NN
+    law: ClassVar[int] = Law.PAPER
     diag_names: ClassVar[tuple] = ("tau_hat",)
     stochastic: ClassVar[bool] = True
     n1: int = 20
@@ -207,7 +203,7 @@ class NNPaper(Compensator):
         p[P_SELF] = 1.0 if self.self_ref else 0.0
         p[P_DALPHA], p[P_LAM], p[P_WMAX] = dalpha, self.lam, self.w_bound
         p[P_IN1] = 0.0 if self.nn1_input == "deviation" else 1.0
-        if self.law == LAW_TRACKING:
+        if self.law == Law.TRACKING:
             p[P_GAMMA], p[P_E0] = self.resolved_gamma(ctx), self.resolved_e0(ctx)
         p[P_DEW], p[P_MU] = self.de_weight, self.mu
         p[P_TANH] = TANH_MODES[self.tanh]
@@ -252,7 +248,7 @@ class NNSat(NNPaper):
     which makes (15) gradient descent on E^2/2."""
 
     name: ClassVar[str] = "nn-sat"
-    law: ClassVar[int] = LAW_SAT
+    law: ClassVar[int] = Law.SAT
 
 
 @dataclass(frozen=True)
@@ -264,7 +260,7 @@ class NNSelmicLewis(NNPaper):
     NN1 models the saturation part as in ``nn-sat``."""
 
     name: ClassVar[str] = "nn-selmic-lewis"
-    law: ClassVar[int] = LAW_SELMIC
+    law: ClassVar[int] = Law.SELMIC
 
 
 @dataclass(frozen=True)
@@ -279,7 +275,7 @@ class NNTracking(NNPaper):
     weights up).  NN1 and tau_hat as in ``nn-sat`` (a diagnostic only)."""
 
     name: ClassVar[str] = "nn-tracking"
-    law: ClassVar[int] = LAW_TRACKING
+    law: ClassVar[int] = Law.TRACKING
 
 
 @dataclass(frozen=True)
@@ -316,5 +312,5 @@ def forward_numpy(comp: NNPaper, wts: dict, r: float, e_prev_dedt: float, wnn_pr
     xn = x / (max(rmax_prev, abs(x)) + comp.eps1)
     sig = np.tanh(wts["V"] * xn + wts["v0"])
     nn1 = float(wts["W"] @ sig)
-    tau_hat = nn1 if comp.law == LAW_PAPER else x - nn1
+    tau_hat = nn1 if comp.law == Law.PAPER else x - nn1
     return wnn, u, tau_hat, sig, sig_i, r - tau_hat, xn

@@ -27,8 +27,8 @@ import numpy as np
 
 from nnbc.compensators.base import Compensator
 from nnbc.errors import InputError
+from nnbc.kernels.codes import Kind
 from nnbc.kernels.zone import (
-    KIND_ZONE,
     ZP_ALPHA_L,
     ZP_ALPHA_R,
     ZP_DELTA,
@@ -84,7 +84,7 @@ class NNZone(Compensator):
     set Z6."""
 
     name: ClassVar[str] = "nn-zone"
-    kind: ClassVar[int] = KIND_ZONE
+    kind: ClassVar[int] = Kind.ZONE
     diag_names: ClassVar[tuple] = ("direction",)
     gamma: float | None = None
     h: float | None = None

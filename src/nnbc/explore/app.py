@@ -74,7 +74,7 @@ class Page:
     def __init__(self, doc, settings: _s.Settings | None = None, out_dir="nnbc-explore",
                  threaded: bool = True):
         from nnbc.compensators import COMPENSATORS
-        from nnbc.sim.signals import REFERENCES
+        from nnbc.scenario.references import REFERENCES
 
         self.doc = doc
         self.out_dir = Path(out_dir)
@@ -276,7 +276,7 @@ class Page:
         return out
 
     def _rebuild_ref_options(self):
-        from nnbc.sim.signals import reference_options
+        from nnbc.scenario.references import reference_options
 
         kind = self.w["kind"].value
         opts = reference_options(kind)

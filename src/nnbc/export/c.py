@@ -33,8 +33,7 @@ from nnbc.fileio import to_json
 from nnbc.kernels import fasttanh as ft
 from nnbc.kernels import nn as knn
 from nnbc.kernels import zone as kz
-from nnbc.kernels.baselines import KIND_ADAPTIVE, KIND_ORACLE
-from nnbc.kernels.classical import KIND_CONSTANT_BIAS, KIND_LEAD_INTEGRAL
+from nnbc.kernels.codes import Kind, Law
 from nnbc.sim.simulate import rngs
 
 REALS = ("double", "float")
@@ -44,12 +43,12 @@ FAULTS = {"NONE": 0, "COMMAND": 1, "POSITION": 2, "WEIGHTS": 3, "STATE": 4}
 
 #: Compensators that cannot be exported, and why.
 NOT_EXPORTABLE = {
-    KIND_ORACLE: "it reads the true dead-zone edges of every sample (an upper bound in "
+    Kind.ORACLE: "it reads the true dead-zone edges of every sample (an upper bound in "
                  "simulation, not realisable on an actuator)",
 }
 
-_LAW_NAMES = {knn.LAW_PAPER: "LAW_PAPER", knn.LAW_SAT: "LAW_SAT",
-              knn.LAW_SELMIC: "LAW_SELMIC", knn.LAW_TRACKING: "LAW_TRACKING"}
+_LAW_NAMES = {Law.PAPER: "LAW_PAPER", Law.SAT: "LAW_SAT",
+              Law.SELMIC: "LAW_SELMIC", Law.TRACKING: "LAW_TRACKING"}
 
 
 class ExportError(InputError):
@@ -92,8 +91,8 @@ def pack_controller(scenario, compensator_name: str, seed: int = 0) -> Packed:
     if comp.kind in NOT_EXPORTABLE:
         raise ExportError(f"{compensator_name} cannot be exported: "
                           f"{NOT_EXPORTABLE[comp.kind]}", source="--compensator")
-    if comp.kind not in (KIND_CONSTANT_BIAS, KIND_LEAD_INTEGRAL, KIND_ADAPTIVE, knn.KIND_NN,
-                         kz.KIND_ZONE):
+    if comp.kind not in (Kind.CONSTANT_BIAS, Kind.LEAD_INTEGRAL, Kind.ADAPTIVE, Kind.NN,
+                         Kind.ZONE):
         raise ExportError(f"{compensator_name}: no C generator for kind {comp.kind}",
                           source="--compensator")
     if not (isinstance(seed, (int, np.integer)) and seed >= 0):
@@ -181,17 +180,17 @@ def flops_per_step(pk: Packed) -> dict:
     calls of the libm (adaptive-inverse, ``tanh = "libm"``) count as one."""
     # e = ref - y (1); r = b0 e + z (2); z = b1 e - a1 r (3)
     stages = {"error + lead": 6}
-    if pk.kind == KIND_CONSTANT_BIAS:
+    if pk.kind == Kind.CONSTANT_BIAS:
         stages["compensator"] = 1 + 1  # u = r + bias; diag u - r
-    elif pk.kind == KIND_LEAD_INTEGRAL:
+    elif pk.kind == Kind.LEAD_INTEGRAL:
         gate = 4 if pk.p[3] > 0.0 else 0  # q = e/e0; g = 1/(1 + q q)
         # I = s + wi g (r + r_prev) (4); u = r + bias + I (2); diag u - r (1)
         stages["compensator"] = gate + 4 + 2 + 1
-    elif pk.kind == KIND_ADAPTIVE:
+    elif pk.kind == Kind.ADAPTIVE:
         # rho = tanh(r/delta) (2); phi_r (2); phi_l (1); u (4); ee, rr (2);
         # en (6); a_hat, b_hat updates (3 + 3); diag u - r (1)
         stages["compensator"] = 2 + 2 + 1 + 4 + 2 + 6 + 3 + 3 + 1
-    elif pk.kind == kz.KIND_ZONE:
+    elif pk.kind == Kind.ZONE:
         # Z1 r_f (3); Z2 tanh((r_f + h rho)/delta) (3 + libm tanh 1); Z3 sr, sl (4),
         # w (3); Z4 u (1); Z1 r_l (3); Z5a q, g (4), g rp, r_l - rp, g (..) (3);
         # b_hat, a_hat updates (2 x 3); Z5b shrink (1, taken on a flip only: counted);
@@ -214,8 +213,8 @@ def flops_per_step(pk: Packed) -> dict:
         stages["command (14)"] = 2
         # x (1 if deviation); scale, x_n (2); layer; dot; tau_hat (1 unless paper)
         stages["NN1 forward (9)"] = ((1 if p[knn.P_IN1] == 0.0 else 0) + 2 + n1 * (2 + th)
-                                     + _dot_flops(n1) + (0 if law == knn.LAW_PAPER else 1))
-        if law == knn.LAW_SELMIC:
+                                     + _dot_flops(n1) + (0 if law == Law.PAPER else 1))
+        if law == Law.SELMIC:
             stages["learning signal"] = 2  # rf = de/dt + Lambda e
             # slope (5 n1 + 1); |Wi| (dot + sqrt); cw (3); lw (2); W (8 n1); ci (2);
             # li (6); Wi (5 n2)
@@ -223,9 +222,9 @@ def flops_per_step(pk: Packed) -> dict:
                 + 2 + 6 + n2 * 5
         else:
             # E = r - tau_hat (1); LAW_TRACKING: ee (1), rf (5)
-            stages["learning signal"] = 1 + (6 if law == knn.LAW_TRACKING else 0)
+            stages["learning signal"] = 1 + (6 if law == Law.TRACKING else 0)
             upd = 2 + n1 * 5  # cw, lw; W
-            upd += (_dot_flops(n2) + 3 + 3) if law == knn.LAW_TRACKING else 2  # ci, li
+            upd += (_dot_flops(n2) + 3 + 3) if law == Law.TRACKING else 2  # ci, li
             stages["tuning laws (15)-(16)"] = upd + n2 * 5  # Wi
         stages["norms + diag"] = _dot_flops(n1) + _dot_flops(n2) + 1
     stages["total"] = sum(stages.values())
@@ -614,13 +613,13 @@ def _gen_nn(pk: Packed, c: _Consts):
     c.add("NNBC_K1", p[knn.P_K1], "leakage k1, p[P_K1]")
     c.add("NNBC_K2", p[knn.P_K2], "leakage k2, p[P_K2]")
     c.add("NNBC_WMAX", p[knn.P_WMAX], "weight-norm bound, p[P_WMAX]")
-    if law == knn.LAW_TRACKING:
+    if law == Law.TRACKING:
         c.add("NNBC_GAMMA", p[knn.P_GAMMA], "NN2 learning rate gamma, p[P_GAMMA]")
         c.add("NNBC_E0", p[knn.P_E0], "error normalisation e0, p[P_E0]")
         c.add("NNBC_DEW", p[knn.P_DEW], "de/dt weight of the learning signal, p[P_DEW]")
         c.add("NNBC_MU", p[knn.P_MU], "normalisation mu, p[P_MU]")
         c.add("NNBC_SIGMA", p[knn.P_SIGMA], "constant leakage sigma [1/s], p[P_SIGMA]")
-    elif law == knn.LAW_SELMIC:
+    elif law == Law.SELMIC:
         c.add("NNBC_LAM", p[knn.P_LAM], "Lambda of the filtered tracking error, p[P_LAM]")
     c.array("NNBC_V", p[lay["V"]:lay["v0"]], "NN1 input weights V (seeded draw), p[V]")
     c.array("NNBC_V0", p[lay["v0"]:lay["Vi0"]], "NN1 biases v0 (seeded draw), p[v0]")
@@ -666,19 +665,19 @@ def _gen_nn(pk: Packed, c: _Consts):
           if p[knn.P_SELF] != 0.0 else "r; /* self_ref = false */")
     xin = ("r + wnn; /* nn1_input = deviation */" if p[knn.P_IN1] == 0.0
            else "u; /* nn1_input = command */")
-    tau = ("nn1; /* LAW_PAPER: tau_hat = W^T sigma */" if law == knn.LAW_PAPER
+    tau = ("nn1; /* LAW_PAPER: tau_hat = W^T sigma */" if law == Law.PAPER
            else "x - nn1; /* NN1 models the saturation part: tau_hat = x - W^T sigma */")
-    if law == knn.LAW_TRACKING:
+    if law == Law.TRACKING:
         rf = """    /* learning signal eps = (de_weight de/dt + e)/(1 + (e/e0)^2), LAW_TRACKING */
     ee = e / NNBC_E0;
     rf = (NNBC_DEW * dedt + e) / (1.0 + ee * ee);"""
-    elif law == knn.LAW_SELMIC:
+    elif law == Law.SELMIC:
         rf = """    /* filtered tracking error rf = de/dt + Lambda e */
     rf = dedt + NNBC_LAM * e;"""
     else:
         rf = ("    /* the kernel's filtered tracking error rf is unused by the laws "
               "(15)-(16) as printed */\n    (void)e;")
-    if law == knn.LAW_SELMIC:
+    if law == Law.SELMIC:
         laws = """    /* 6. tuning laws of Selmic & Lewis (2000), forward Euler (LAW_SELMIC):
        nnbc.kernels.nn.nn_step step 6 */
     slope = 0.0; /* NN1's slope d tau_hat/dx, weights before the update */
@@ -706,7 +705,7 @@ def _gen_nn(pk: Packed, c: _Consts):
         s->W[j] = s->W[j] + NNBC_TS * (cw * s->sig[j] - lw * s->W[j]);
     }
 """
-        if law == knn.LAW_TRACKING:
+        if law == Law.TRACKING:
             laws += """    /* tuning law of Wi: normalised gradient on the tracking error, leakage
        k2 T |eps| + sigma (LAW_TRACKING), forward Euler */
     ci = NNBC_GAMMA / (nnbc_dot(s->sig_i, s->sig_i, NNBC_N2) + NNBC_MU) * rf;
@@ -720,9 +719,9 @@ def _gen_nn(pk: Packed, c: _Consts):
     # |rf| the leakage of the Selmic-type and tracking laws (the kernel computes both
     # always; unused ones are not emitted: they change no result)
     e_line = ("    E = r - tau_hat; /* E of Section III.B (unnumbered), the learning "
-              "signal of (15)-(16) */\n" if law != knn.LAW_SELMIC else "")
+              "signal of (15)-(16) */\n" if law != Law.SELMIC else "")
     arf_line = ("    arf = NNBC_FABS(rf);\n"
-                if law in (knn.LAW_SELMIC, knn.LAW_TRACKING) else "")
+                if law in (Law.SELMIC, Law.TRACKING) else "")
     body = f"""    /* 1. de/dt: backward difference, low-passed (backward Euler):
        nnbc.kernels.nn.nn_step step 1 */
     if (s->started == 0) {{
@@ -787,7 +786,7 @@ def _gen_nn(pk: Packed, c: _Consts):
             + ("    nnbc_real rf;\n" if arf_line else "")
             + ("    nnbc_real E;\n" if e_line else "")
             + ("    nnbc_real arf;\n" if arf_line else "")
-            + ("    nnbc_real ee;\n" if law == knn.LAW_TRACKING else "")
+            + ("    nnbc_real ee;\n" if law == Law.TRACKING else "")
             + "    int j;\n")
     est = [("null_bias", "the learned null-bias command c + w_NN of the last sample",
             "NNBC_BIAS + s->wnn_prev"),
@@ -842,13 +841,13 @@ def generate_packed(pk: Packed, real: str, scenario_info: dict | None = None) ->
     if math.isfinite(hi):
         c.add("NNBC_U_MAX", hi, "command upper limit (plant.u_max)")
     extra = {}
-    if pk.kind == KIND_CONSTANT_BIAS:
+    if pk.kind == Kind.CONSTANT_BIAS:
         parts = _gen_constant_bias(pk, c)
-    elif pk.kind == KIND_LEAD_INTEGRAL:
+    elif pk.kind == Kind.LEAD_INTEGRAL:
         parts = _gen_lead_integral(pk, c)
-    elif pk.kind == KIND_ADAPTIVE:
+    elif pk.kind == Kind.ADAPTIVE:
         parts = _gen_adaptive(pk, c)
-    elif pk.kind == kz.KIND_ZONE:
+    elif pk.kind == Kind.ZONE:
         parts = _gen_zone(pk, c)
     else:
         parts = _gen_nn(pk, c)
@@ -856,7 +855,7 @@ def generate_packed(pk: Packed, real: str, scenario_info: dict | None = None) ->
     fields, init, decl, body, est, diag_names = parts[:6]
     needs_tanh_small = extra.get("tanh") == "small"
     needs_tanh_full = extra.get("tanh") == "full"
-    needs_dot = pk.kind == knn.KIND_NN
+    needs_dot = pk.kind == Kind.NN
     helpers = ""
     if needs_tanh_small or needs_tanh_full:
         _tanh_consts(c)
@@ -868,7 +867,7 @@ def generate_packed(pk: Packed, real: str, scenario_info: dict | None = None) ->
     if needs_dot:
         helpers += _DOT_C
     libm = []
-    if pk.kind in (KIND_ADAPTIVE, kz.KIND_ZONE) or extra.get("tanh") == "libm":
+    if pk.kind in (Kind.ADAPTIVE, Kind.ZONE) or extra.get("tanh") == "libm":
         libm.append("tanh" if real == "double" else "tanhf")
     if extra.get("law") == "LAW_SELMIC":
         libm.append("sqrt" if real == "double" else "sqrtf")
@@ -885,7 +884,7 @@ def generate_packed(pk: Packed, real: str, scenario_info: dict | None = None) ->
     clip_c = ("\n".join(clip) if clip else
               "    /* no command limits in the scenario (plant.u_min/u_max): no clip */")
     state_bytes_note = state_bytes(fields, real, extra)
-    api_h, api_c = (_WARM_H, _WARM_C) if pk.kind == kz.KIND_ZONE else ("", "")
+    api_h, api_c = (_WARM_H, _WARM_C) if pk.kind == Kind.ZONE else ("", "")
     header = _header(pk, real, fields, est, diag_names, scenario_info or {}, extra, api_h)
     src = _source(pk, real, c, helpers, decl, body, init, est, clip_c, fabs_name,
                   libm) + api_c
@@ -1160,7 +1159,7 @@ def _readme(pk, real, est, diag_names, scn, extra, libm, flops, state_note,
             "\n  plain init) if the values are not finite, not ordered or outside the "
             "projection\n  set (the identified edges -+ span, width >= wmin): a corrupted "
             "store cannot start it\n  outside what it could learn."
-            if pk.kind == kz.KIND_ZONE else "")
+            if pk.kind == Kind.ZONE else "")
     fault_list = ", ".join(f"{FAULTS[f]} ({FAULT_TEXT[f]})" for f in faults)
     libm_note = ("" if not libm else
                  " (newlib's `tanh` also links `expm1` and may set `errno`, the C "

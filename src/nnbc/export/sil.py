@@ -28,10 +28,10 @@ from nnbc.export._cc import find_cc
 from nnbc.kernels.loop import ACC_SIZE
 from nnbc.kernels.plant import input_nl, lin_step, output_nl
 from nnbc.kernels.sensor import hysteresis_play, measure
+from nnbc.scenario.references import make_reference, time_grid
 from nnbc.sim.driver import draw_noise
 from nnbc.sim.loop import rngs
 from nnbc.sim.metrics import compute_metrics
-from nnbc.sim.signals import make_reference, time_grid
 from nnbc.sim.simulate import simulate
 
 #: Host build flags of the verification (and the warning set the export must pass).
@@ -365,7 +365,7 @@ def cases(scn, long_seconds: float = 60.0, conditions=None):
         cond = scn.conditions[cname]
         for ename, exp in scn.experiments.items():
             t, ref = exp.reference(scn.plant.ts)
-            kw, _ = cond.inputs(scn.plant, t, scn.noise_std, scn.u_limits)
+            kw = cond.inputs(scn.plant, t, scn.noise_std, scn.u_limits).kwargs()
             if kw.get("u_limits") != scn.u_limits:
                 skipped.append(f"{cname}/{ename}: command limits {kw.get('u_limits')} "
                                f"differ from the export's {scn.u_limits}")
@@ -380,7 +380,7 @@ def cases(scn, long_seconds: float = 60.0, conditions=None):
         cname = names[0]
         t = time_grid(long_seconds, scn.plant.ts)
         ref = make_reference(t, "pulse", {"amplitude": 1.0, "period": 8.0})
-        kw, _ = scn.conditions[cname].inputs(scn.plant, t, scn.noise_std, scn.u_limits)
+        kw = scn.conditions[cname].inputs(scn.plant, t, scn.noise_std, scn.u_limits).kwargs()
         label = f"{cname}/pulse-train-{long_seconds:g}s"
         if kw.get("u_limits") == scn.u_limits:
             out.append((label, t, ref,

@@ -6,13 +6,8 @@ import math
 
 from numba import njit
 
-from nnbc.kernels.classical import FAULT_NONE, FAULT_STATE
+from nnbc.kernels.codes import Fault
 from nnbc.kernels.plant import eq1_dead_zone
-
-KIND_ORACLE = 3
-
-
-KIND_ADAPTIVE = 4
 
 
 @njit(cache=True)
@@ -20,7 +15,7 @@ def oracle_step(p, s, r, e, a, b, diag):
     u = r + 0.5 * (a + b) + 0.5 * (b - a) * math.tanh(r / p[0])
     diag[0] = u - r
     diag[1] = eq1_dead_zone(u, a, b)  # the valve flow of the true zone
-    return u, FAULT_NONE
+    return u, Fault.NONE
 
 
 @njit(cache=True)
@@ -45,5 +40,5 @@ def adaptive_step(p, s, r, e, a, b, diag):
     diag[0] = u - r
     diag[1] = bh
     if not (math.isfinite(ah) and math.isfinite(bh)):
-        return u, FAULT_STATE
-    return u, FAULT_NONE
+        return u, Fault.STATE
+    return u, Fault.NONE

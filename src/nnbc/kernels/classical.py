@@ -1,30 +1,11 @@
-"""Fault codes and the compiled steps of the classical compensators (constant bias,
-lead + integral)."""
+"""The compiled steps of the classical compensators: constant bias (the paper's Fig. 3)
+and lead + integral."""
 
 from __future__ import annotations
 
 from numba import njit
 
-# Fault codes returned by steps and by the loop.
-FAULT_NONE = 0
-
-
-FAULT_COMMAND = 1
-
-
-FAULT_POSITION = 2
-
-
-FAULT_WEIGHTS = 3
-
-
-FAULT_STATE = 4
-
-
-KIND_CONSTANT_BIAS = 0
-
-
-KIND_LEAD_INTEGRAL = 1
+from nnbc.kernels.codes import Fault
 
 
 @njit(cache=True)
@@ -32,7 +13,7 @@ def constant_bias_step(p, s, r, e, a, b, diag):
     u = r + p[0]
     diag[0] = u - r
     diag[1] = 0.0
-    return u, FAULT_NONE
+    return u, Fault.NONE
 
 
 @njit(cache=True)
@@ -48,4 +29,4 @@ def lead_integral_step(p, s, r, e, a, b, diag):
     u = r + p[0] + integ
     diag[0] = u - r
     diag[1] = integ
-    return u, FAULT_NONE
+    return u, Fault.NONE

@@ -5,15 +5,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from nnbc.kernels.baselines import KIND_ADAPTIVE, KIND_ORACLE, adaptive_step, oracle_step
+from nnbc.kernels.baselines import adaptive_step, oracle_step
 from nnbc.kernels.classical import (
-    FAULT_COMMAND,
-    KIND_CONSTANT_BIAS,
-    KIND_LEAD_INTEGRAL,
     constant_bias_step,
     lead_integral_step,
 )
-from nnbc.kernels.zone import KIND_ZONE, zone_step
+from nnbc.kernels.codes import Fault, Kind
+from nnbc.kernels.zone import zone_step
 
 
 @njit(cache=True)
@@ -21,14 +19,14 @@ def comp_step(kind, p, s, r, e, a, b, diag):
     """Dispatch to the compensator step of ``kind`` (every kind but the NN one, which the
     loop calls directly with its settings record: a record passed through one more call
     costs ~15 % of the NN loop's time)."""
-    if kind == KIND_CONSTANT_BIAS:
+    if kind == Kind.CONSTANT_BIAS:
         return constant_bias_step(p, s, r, e, a, b, diag)
-    if kind == KIND_LEAD_INTEGRAL:
+    if kind == Kind.LEAD_INTEGRAL:
         return lead_integral_step(p, s, r, e, a, b, diag)
-    if kind == KIND_ORACLE:
+    if kind == Kind.ORACLE:
         return oracle_step(p, s, r, e, a, b, diag)
-    if kind == KIND_ADAPTIVE:
+    if kind == Kind.ADAPTIVE:
         return adaptive_step(p, s, r, e, a, b, diag)
-    if kind == KIND_ZONE:
+    if kind == Kind.ZONE:
         return zone_step(p, s, r, e, a, b, diag)
-    return np.nan, FAULT_COMMAND
+    return np.nan, Fault.COMMAND

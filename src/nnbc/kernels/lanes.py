@@ -30,11 +30,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from nnbc.kernels.classical import (
-    FAULT_COMMAND,
-    FAULT_NONE,
-    FAULT_POSITION,
-)
+from nnbc.kernels.codes import Fault
 from nnbc.kernels.lead import lead_tustin
 from nnbc.kernels.nn import (
     N_WORK,
@@ -211,7 +207,7 @@ def closed_loop_lanes(inp, col, plant, ls, cp, nn, st, started, j0, logs, fault,
     alive = np.ones(nb, dtype=np.bool_)
     n_alive = nb
     for i in range(nb):
-        if fault[i] != FAULT_NONE:
+        if fault[i] != Fault.NONE:
             alive[i] = False
             n_alive -= 1
             _reset(i, lsw, W, Wi)
@@ -269,7 +265,7 @@ def closed_loop_lanes(inp, col, plant, ls, cp, nn, st, started, j0, logs, fault,
         if nbad:
             for i in range(nb):
                 if not np.isfinite(y[i]):
-                    n_alive -= _stop(i, FAULT_POSITION, k, alive, fault, kstop, lsw, W, Wi,
+                    n_alive -= _stop(i, Fault.POSITION, k, alive, fault, kstop, lsw, W, Wi,
                                      sg, sgi, z, lz, hs, acc, cs, n1, n2, started)
                     y[i] = 0.0
             if n_alive == 0:
@@ -301,11 +297,11 @@ def closed_loop_lanes(inp, col, plant, ls, cp, nn, st, started, j0, logs, fault,
         started = True
         nbad = 0
         for i in range(nb):
-            nbad += 0 if (cf[i] == FAULT_NONE and abs(u[i]) <= 1.7976931348623157e308) else 1
+            nbad += 0 if (cf[i] == Fault.NONE and abs(u[i]) <= 1.7976931348623157e308) else 1
         if nbad:
             for i in range(nb):
-                if cf[i] != FAULT_NONE or not np.isfinite(u[i]):
-                    code = cf[i] if cf[i] != FAULT_NONE else FAULT_COMMAND
+                if cf[i] != Fault.NONE or not np.isfinite(u[i]):
+                    code = cf[i] if cf[i] != Fault.NONE else Fault.COMMAND
                     n_alive -= _stop(i, code, k, alive, fault, kstop, lsw, W, Wi, sg, sgi, z,
                                      lz, hs, acc, cs, n1, n2, started)
                     u[i] = 0.0

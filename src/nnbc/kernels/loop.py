@@ -27,17 +27,13 @@ import numpy as np
 from numba import njit
 
 from nnbc.kernels.classical import (
-    FAULT_COMMAND,
-    FAULT_NONE,
-    FAULT_POSITION,
-    KIND_CONSTANT_BIAS,
-    KIND_LEAD_INTEGRAL,
     constant_bias_step,
     lead_integral_step,
 )
+from nnbc.kernels.codes import Fault, InputNL, Kind, OutputNL
 from nnbc.kernels.dispatch import comp_step
 from nnbc.kernels.lead import lead_tustin
-from nnbc.kernels.nn import KIND_NN, nn_step
+from nnbc.kernels.nn import nn_step
 from nnbc.kernels.plant import (
     eq1_dead_zone,
     eq2_last_row,
@@ -93,8 +89,9 @@ def closed_loop(inp, plant, ls, cp, nn, st, logs):
     den = plant.den
     out_par = plant.out_par
     nz = z.shape[0]
-    fast = (nz == 4 and num.shape[0] == 5 and den.shape[0] == 5 and plant.in_kind == 1
-            and plant.out_kind == 1 and out_par.shape[0] == 3)
+    fast = (nz == 4 and num.shape[0] == 5 and den.shape[0] == 5
+            and plant.in_kind == InputNL.DEADZONE and plant.out_kind == OutputNL.POLY
+            and out_par.shape[0] == 3)
     n0 = n1 = n2 = n3 = n4 = d1 = d2 = d3 = d4 = c0 = c1 = c2 = 0.0
     z0 = z1 = z2 = z3 = 0.0
     if fast:
@@ -117,7 +114,7 @@ def closed_loop(inp, plant, ls, cp, nn, st, logs):
     cs = st.cs
     quant = ls.quant
     hyst = ls.hyst
-    fault = FAULT_NONE
+    fault = Fault.NONE
     k_stop = n
     left = 0  # samples until the next logged one
     j = 0
@@ -128,7 +125,7 @@ def closed_loop(inp, plant, ls, cp, nn, st, logs):
         else:
             y = output_nl(plant.out_kind, out_par, z[0])
         if not np.isfinite(y):
-            fault = FAULT_POSITION
+            fault = Fault.POSITION
             k_stop = k
             break
         # 2. measurement and error
@@ -140,20 +137,20 @@ def closed_loop(inp, plant, ls, cp, nn, st, logs):
         # 4. compensator, command limits
         ak = a[k]
         bk = b[k]
-        if kind == KIND_CONSTANT_BIAS:
+        if kind == Kind.CONSTANT_BIAS:
             u, cf = constant_bias_step(cp, cs, r, e, ak, bk, diag)
-        elif kind == KIND_LEAD_INTEGRAL:
+        elif kind == Kind.LEAD_INTEGRAL:
             u, cf = lead_integral_step(cp, cs, r, e, ak, bk, diag)
-        elif kind == KIND_NN:
+        elif kind == Kind.NN:
             u, cf = nn_step(nn, cp, cs, r, e, diag)
         else:
             u, cf = comp_step(kind, cp, cs, r, e, ak, bk, diag)
-        if cf != FAULT_NONE:
+        if cf != Fault.NONE:
             fault = cf
             k_stop = k
             break
         if not np.isfinite(u):
-            fault = FAULT_COMMAND
+            fault = Fault.COMMAND
             k_stop = k
             break
         u = clip_command(u, u_lo, u_hi)

@@ -42,16 +42,9 @@ import math
 
 from numba import njit
 
-from nnbc.kernels.classical import FAULT_NONE, FAULT_STATE, FAULT_WEIGHTS
+from nnbc.kernels.codes import Fault, Law, Tanh
 from nnbc.kernels.fasttanh import tanh, tanh_small
-from nnbc.kernels.records import NN_HEADER, Law
-
-KIND_NN = 2
-
-LAW_PAPER = int(Law.PAPER)
-LAW_SAT = int(Law.SAT)
-LAW_SELMIC = int(Law.SELMIC)
-LAW_TRACKING = int(Law.TRACKING)
+from nnbc.kernels.records import NN_HEADER
 
 #: Offsets of the settings in the flat parameter array (named by NNSettings' fields).
 (P_LAW, P_N1, P_N2, P_S, P_T, P_K1, P_K2, P_TS, P_EPS1, P_EPSW, P_EPSDE, P_BIAS, P_SELF,
@@ -59,7 +52,7 @@ LAW_TRACKING = int(Law.TRACKING)
  P_SIGMA) = range(len(NN_HEADER))
 HDR = len(NN_HEADER)
 #: ``tanh`` option -> NNSettings.tanh code
-TANH_MODES = {"fast": 0.0, "libm": 1.0}
+TANH_MODES = {t.spelled: float(t) for t in Tanh}
 
 #: The scalars of the state after the weights (offsets relative to n1 + n2).
 S_WNN, S_EPREV, S_DEDT, S_RMAX, S_STARTED = range(5)
@@ -139,14 +132,14 @@ def eq9_preactivation(v, v0, xn):
 def eq9_tau_hat(law, x, nn1):
     """Eq. (9): ``tau_hat = W^T sigma`` (printed law) or ``x - W^T sigma`` (NN1 models
     the saturation part ``x - D(x)``, the reading under which (15) is a descent)."""
-    return nn1 if law == LAW_PAPER else x - nn1
+    return nn1 if law == Law.PAPER else x - nn1
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def learning_signal(law, e, dedt, e0, de_weight, lam):
     """The filtered tracking error of the corrected laws: ``(w de/dt + e) / (1 +
     (e/e0)^2)`` (tracking law: gated near rest) or Selmic & Lewis' ``de/dt + Lambda e``."""
-    if law == LAW_TRACKING:
+    if law == Law.TRACKING:
         q = e / e0
         return (de_weight * dedt + e) / (1.0 + q * q)
     return dedt + lam * e
@@ -209,11 +202,11 @@ def nn_fault(nw, nwi, u, dedt, w_bound):
     ``w_bound`` (``nw``, ``nwi`` are squared norms)."""
     if not (math.isfinite(nw) and math.isfinite(nwi) and math.isfinite(u)
             and math.isfinite(dedt)):
-        return FAULT_STATE
+        return Fault.STATE
     wmax2 = w_bound * w_bound
     if nw > wmax2 or nwi > wmax2:
-        return FAULT_WEIGHTS
-    return FAULT_NONE
+        return Fault.WEIGHTS
+    return Fault.NONE
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -254,11 +247,11 @@ def _nn2_hidden(n, tanh_mode, small, p, ow1, ow2, ob, x1n, x2n, s, oo):
     """NN2's hidden layer, eq. (11): ``s[oo + j] = tanh(pre_j)`` with the tanh of
     ``nn.tanh`` (``small``: every pre-activation is known to be in the rational branch,
     the same bits at a tenth of the work)."""
-    if tanh_mode == 0 and small:
+    if tanh_mode == Tanh.FAST and small:
         for j in range(n):
             s[oo + j] = tanh_small(eq11_preactivation(p[ow1 + j], p[ow2 + j], p[ob + j],
                                                       x1n, x2n))
-    elif tanh_mode == 0:
+    elif tanh_mode == Tanh.FAST:
         for j in range(n):
             s[oo + j] = tanh(eq11_preactivation(p[ow1 + j], p[ow2 + j], p[ob + j], x1n, x2n))
     else:
@@ -270,10 +263,10 @@ def _nn2_hidden(n, tanh_mode, small, p, ow1, ow2, ob, x1n, x2n, s, oo):
 @njit(cache=True, error_model="numpy")
 def _nn1_hidden(n, tanh_mode, small, p, ow, ob, xn, s, oo):
     """NN1's hidden layer, eq. (9) (tanh as in :func:`_nn2_hidden`)."""
-    if tanh_mode == 0 and small:
+    if tanh_mode == Tanh.FAST and small:
         for j in range(n):
             s[oo + j] = tanh_small(eq9_preactivation(p[ow + j], p[ob + j], xn))
-    elif tanh_mode == 0:
+    elif tanh_mode == Tanh.FAST:
         for j in range(n):
             s[oo + j] = tanh(eq9_preactivation(p[ow + j], p[ob + j], xn))
     else:
@@ -322,7 +315,7 @@ def nn_step(nn, p, s, r, e, diag):
     E = r - tau_hat
     rf = learning_signal(law, e, dedt, nn.e0, nn.de_weight, nn.lam)
     # 6. tuning laws, forward Euler (one loop per law, no branch inside: they vectorise)
-    if law == LAW_SELMIC:
+    if law == Law.SELMIC:
         slope = 0.0  # NN1's slope estimate (the weights before the update)
         for j in range(n1):
             slope += selmic_slope_term(s[j], s[osg + j], p[oV + j])
@@ -336,7 +329,7 @@ def nn_step(nn, p, s, r, e, diag):
         cw, lw = eq15_gains(nn.S, nn.k1, E)
         for j in range(n1):
             s[j] = euler_update(s[j], cw, s[osg + j], lw, ts)
-        if law == LAW_TRACKING:
+        if law == Law.TRACKING:
             ci, li = eq16_gains_tracking(nn.gamma, _dot(s, osi, s, osi, n2), nn.mu, rf,
                                          nn.k2, nn.T, nn.sigma)
         else:
@@ -493,7 +486,7 @@ def nn_step_lanes(nn, p, started, W, Wi, sg, sgi, eprev, dedt, wnn, rmax,
     for i in range(nb):
         rf[i] = learning_signal(law, e[i], dedt[i], nn.e0, nn.de_weight, nn.lam)
     # 6. tuning laws (each weight update also accumulates the new squared norm)
-    if law == LAW_SELMIC:
+    if law == Law.SELMIC:
         for i in range(nb):
             q[i] = 0.0
         for j in range(n1):
@@ -526,7 +519,7 @@ def nn_step_lanes(nn, p, started, W, Wi, sg, sgi, eprev, dedt, wnn, rmax,
         for i in range(nb):
             cw[i] = eq15_gains(nn.S, nn.k1, ee[i])[0]
         _update_lanes(W, sg, cw, none, lw, ts, n1, ac, nw)
-        if law == LAW_TRACKING:
+        if law == Law.TRACKING:
             _sq_dot_lanes(sgi, n2, ac, q)
             for i in range(nb):
                 c, lk = eq16_gains_tracking(nn.gamma, q[i], nn.mu, rf[i], nn.k2, nn.T,

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from numba import njit
 
+from nnbc.kernels.codes import InputNL, OutputNL
+
 
 @njit(cache=True, inline="always")
 def eq1_dead_zone(u, a, b):
@@ -89,37 +91,39 @@ def _horner(par, x):
 def input_nl(kind, par, u, a, b):
     """Input nonlinearity; for the dead zones the edges ``a, b`` are given per call
     (time-varying edges), ``par`` is used by the other kinds."""
-    if kind == 1:  # continuous dead zone
+    if kind == InputNL.DEADZONE:
         return eq1_dead_zone(u, a, b)
-    if kind == 2:  # eq. (1) as printed
+    if kind == InputNL.DEADZONE_PRINTED:
         return eq1_dead_zone_printed(u, a, b)
-    if kind == 3:
+    if kind == InputNL.SATURATION:
         return min(max(u, par[0]), par[1])
-    if kind == 4:
+    if kind == InputNL.PWL:
         return _pwl(par, u)
-    if kind == 5:
+    if kind == InputNL.POLY:
         return _horner(par, u)
     return u
 
 
 @njit(cache=True)
 def output_nl(kind, par, x):
-    if kind == 1:
+    """Output nonlinearity (:class:`~nnbc.kernels.codes.OutputNL`); eq. (3) is the
+    polynomial."""
+    if kind == OutputNL.POLY:
         return _horner(par, x)
-    if kind == 2:
+    if kind == OutputNL.PWL:
         return _pwl(par, x)
     return x
 
 
 @njit(cache=True)
 def _out_slope(kind, par, x):
-    if kind == 1:
+    if kind == OutputNL.POLY:
         acc = 0.0
         n = par.shape[0]
         for i in range(n - 1):
             acc = acc * x + par[i] * (n - 1 - i)
         return acc
-    if kind == 2:
+    if kind == OutputNL.PWL:
         h = 1e-6 * max(1.0, abs(x))
         return (_pwl(par, x + h) - _pwl(par, x - h)) / (2 * h)
     return 1.0

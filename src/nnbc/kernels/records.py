@@ -15,32 +15,15 @@ A loop call takes a handful of these instead of thirty positional arguments:
 
 from __future__ import annotations
 
-import enum
 from typing import NamedTuple
 
 import numpy as np
 
 
-class Law(enum.IntEnum):
-    """Tuning laws of the NN compensators (:class:`NNSettings.law`)."""
-
-    PAPER = 0      #: (15), (16) as printed, tau_hat = W^T sigma
-    SAT = 1        #: (15), (16) as printed, tau_hat = x - W^T sigma (NN1: saturation part)
-    SELMIC = 2     #: Selmic & Lewis (2000) laws with the filtered tracking error
-    TRACKING = 3   #: NN2 driven by the filtered tracking error, NN1 as in SAT
-
-
-class Tanh(enum.IntEnum):
-    """The hidden layers' tanh (:class:`NNSettings.tanh`)."""
-
-    FAST = 0   #: ``fasttanh.tanh``, branch-free, vectorised (``tanh_small`` if ``small``)
-    LIBM = 1   #: the C library's tanh
-
-
 class NNSettings(NamedTuple):
     """Scalar settings of an NN compensator step (``nnbc.kernels.nn``)."""
 
-    law: int              #: :class:`Law`
+    law: int              #: :class:`~nnbc.kernels.codes.Law`
     n1: int               #: hidden units of NN1
     n2: int               #: hidden units of NN2
     S: float              #: gain of law (15) (diagonal of S)
@@ -61,7 +44,7 @@ class NNSettings(NamedTuple):
     e0: float             #: error scale of the tracking law's gate
     de_weight: float      #: weight of de/dt in the tracking law's signal
     mu: float             #: normalisation floor of the tracking law
-    tanh: int             #: :class:`Tanh`
+    tanh: int             #: :class:`~nnbc.kernels.codes.Tanh`
     small: bool           #: every pre-activation is below ``fasttanh.SMALL`` (same bits)
     sigma: float          #: constant leakage of the tracking law
 
@@ -98,11 +81,11 @@ class Inputs(NamedTuple):
 class PlantArrays(NamedTuple):
     """A Hammerstein-Wiener model packed for the kernels."""
 
-    in_kind: int         #: input nonlinearity code (``nnbc.model.plant.INPUT_NL``)
+    in_kind: int         #: :class:`~nnbc.kernels.codes.InputNL`
     in_par: np.ndarray   #: its parameters
     num: np.ndarray      #: linear block numerator, coefficients of z^-k
     den: np.ndarray      #: linear block denominator (den[0] = 1)
-    out_kind: int        #: output nonlinearity code (``nnbc.model.plant.OUTPUT_NL``)
+    out_kind: int        #: :class:`~nnbc.kernels.codes.OutputNL`
     out_par: np.ndarray  #: its parameters
 
 
@@ -117,7 +100,7 @@ class LoopSettings(NamedTuple):
     u_lo: float    #: command limits
     u_hi: float
     decim: int     #: log every decim-th sample
-    kind: int      #: compensator kind (``nnbc.kernels.dispatch``)
+    kind: int      #: :class:`~nnbc.kernels.codes.Kind`
 
 
 class LoopState(NamedTuple):

@@ -18,9 +18,7 @@ import math
 
 from numba import njit
 
-from nnbc.kernels.classical import FAULT_NONE, FAULT_STATE
-
-KIND_ZONE = 5
+from nnbc.kernels.codes import Fault
 
 # Parameters
 (ZP_GAMMA_TS, ZP_H, ZP_DELTA, ZP_ALPHA_R, ZP_ALPHA_L, ZP_R0, ZP_LO, ZP_HI, ZP_WMIN,
@@ -146,5 +144,5 @@ def zone_step(p, s, r, e, a, b, diag):
     diag[1] = rho
     if not (math.isfinite(u) and math.isfinite(a_hat) and math.isfinite(b_hat)
             and math.isfinite(r_l) and math.isfinite(r_f)):
-        return u, FAULT_STATE
-    return u, FAULT_NONE
+        return u, Fault.STATE
+    return u, Fault.NONE

@@ -36,13 +36,15 @@ the command: for a rising command the zone appears at ``[a + h/2, b + h/2]``, fo
 falling one at ``[a - h/2, b - h/2]``.
 
 Profiles are plain functions of the time grid; :func:`condition_inputs` turns a scenario
-condition into the per-sample arrays and options of :func:`nnbc.simulate.simulate` and the
-list of the events it injects (recorded in each result's ``meta["events"]``).
+condition into a :class:`ConditionInputs` record: the per-sample arrays and options of
+:func:`nnbc.sim.simulate.simulate` and the list of the events it injects (recorded in each
+result's ``meta["events"]``).
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -314,12 +316,32 @@ def zone_shift(vals: dict, t) -> np.ndarray | float:
     return float(shift)
 
 
-def condition_inputs(vals: dict, plant, t, noise_std: float = 0.0, u_limits=None):
-    """Keyword arguments of :func:`nnbc.simulate.simulate` for a condition with values
-    ``vals`` on the time grid ``t``, and the list of events it injects.
+class ConditionInputs(NamedTuple):
+    """What a condition does to one run on a time grid: the per-sample inputs and options
+    of :func:`nnbc.sim.simulate.simulate` (:meth:`kwargs`) and the events it injects."""
 
-    Returns ``(kwargs, events)``; ``kwargs`` has ``edges, noise_std, u_limits, hold,
-    extra_noise, quant, hysteresis``; each event is a dict with ``kind`` and times."""
+    edges: tuple          #: true zone edges ``(a, b)``: scalars or one value per sample
+    noise_std: float      #: LVDT white-noise standard deviation [position]
+    u_limits: tuple | None  #: command limits ``(lo, hi)``, None for none
+    hold: np.ndarray | None  #: bool per sample: sensor dropout (hold the measurement)
+    extra_noise: np.ndarray | None  #: further additive disturbance per sample (spikes)
+    quant: float          #: LVDT quantisation step (0: none)
+    hysteresis: float     #: valve play-operator width (0: none)
+    events: list          #: dicts with ``kind`` and times (``meta["events"]`` of a result)
+
+    def kwargs(self) -> dict:
+        """The keyword arguments of :func:`nnbc.sim.simulate.simulate`."""
+        d = self._asdict()
+        del d["events"]
+        return d
+
+
+def condition_inputs(vals: dict, plant, t, noise_std: float = 0.0,
+                     u_limits=None) -> ConditionInputs:
+    """The :class:`ConditionInputs` of a condition with values ``vals`` (checked by
+    :func:`validate`) on the time grid ``t``, for ``plant`` (its identified edges are
+    shifted), the scenario's ``noise_std`` and ``u_limits`` (a condition's own keys
+    replace them)."""
     t = np.asarray(t, dtype=float)
     n = len(t)
     ts = plant.ts
@@ -364,8 +386,8 @@ def condition_inputs(vals: dict, plant, t, noise_std: float = 0.0, u_limits=None
     hyst = float(vals.get("hysteresis", 0.0))
     if hyst > 0:
         events.append({"kind": "hysteresis", "width": hyst})
-    kw = {"edges": true_edges(vals, a, b, shift),
-          "noise_std": float(vals.get("noise_std", noise_std)),
-          "u_limits": limits, "hold": hold, "extra_noise": extra,
-          "quant": float(vals.get("quantization", 0.0)), "hysteresis": hyst}
-    return kw, events
+    return ConditionInputs(edges=true_edges(vals, a, b, shift),
+                           noise_std=float(vals.get("noise_std", noise_std)),
+                           u_limits=limits, hold=hold, extra_noise=extra,
+                           quant=float(vals.get("quantization", 0.0)), hysteresis=hyst,
+                           events=events)

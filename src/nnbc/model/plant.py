@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nnbc.errors import InputError
+from nnbc.kernels.codes import InputNL, OutputNL
 from nnbc.kernels.plant import _out_slope, open_loop_kernel
 
 #: Sample time of the identified model [s] (paper: "0.0001 sec").
@@ -31,10 +32,10 @@ LIN_DEN = (1.0, -1.0104, -0.9678, 0.9782)
 #: Output polynomial of eq. (3), highest power first (numpy.polyval order).
 OUT_POLY = (6.4162e-8, 7.0066e-4, 0.0115)
 
-# Integer codes used inside the compiled kernels.
-
-INPUT_NL = {"none": 0, "deadzone": 1, "deadzone-printed": 2, "saturation": 3, "pwl": 4, "poly": 5}
-OUTPUT_NL = {"none": 0, "poly": 1, "pwl": 2}
+#: model-file spelling -> the kernels' codes (:class:`~nnbc.kernels.codes.InputNL`,
+#: :class:`~nnbc.kernels.codes.OutputNL`)
+INPUT_NL = {k.spelled: k for k in InputNL}
+OUTPUT_NL = {k.spelled: k for k in OutputNL}
 
 
 @dataclass(frozen=True)

@@ -429,15 +429,12 @@ def write_report(out, data: dict, command: str = "nnbc heldout") -> dict:
     names = data["names"]
     rows = summarize(recs)
     checks = targets(rows, flights, paper, names)
-    run_jobs([("nnbc.report.heldout", "_errors_figure", (rows, names, out / "errors.png"), {}),
-              ("nnbc.report.heldout", "_estimates_figure", (recs, names, out / "estimates.png"),
+    run_jobs([(_errors_figure, (rows, names, out / "errors.png"), {}),
+              (_estimates_figure, (recs, names, out / "estimates.png"),
                {}),
-              ("nnbc.report.heldout", "_traces_figure",
-               (data["traces"], names, out / "traces.png"), {})]
-             + ([("nnbc.report.heldout", "identifiability_figure",
-                  (out / "identifiability.png",), {}),
-                 ("nnbc.report.heldout", "identifiability_figure",
-                  (out / "identifiability_triangle.png", "triangle"), {})]
+              (_traces_figure, (data["traces"], names, out / "traces.png"), {})]
+             + ([(identifiability_figure, (out / "identifiability.png",), {}),
+                 (identifiability_figure, (out / "identifiability_triangle.png", "triangle"), {})]
                 if NEW in names and not data.get("quick") else []))
     atomic_write_text(out / "heldout_runs.csv", _csv(recs))
     atomic_write_text(out / "heldout_runs.json", to_json(

@@ -1,29 +1,25 @@
-"""NN-specific parts of the report: the paper's Fig. 5 / Fig. 6 comparisons, the learned
-compensation against the true modified inverse, the sign diagnosis of law (15), the
-targets table and the 60 s repeated-pulse divergence check.
+"""NN-specific parts of the report (rendering only; the runs are
+:mod:`nnbc.studies.divergence`'s): the paper's Fig. 5 / Fig. 6 comparisons, the learned
+compensation against the true modified inverse, the targets table, the sign diagnosis of
+law (15) and the 60 s repeated-pulse divergence check.
 
-:func:`nn_sections` writes the figures into the output folder and returns markdown
-sections for :func:`report.write_outputs` (``extra_sections``).
+:func:`nn_sections` returns the markdown of the comparison and appends its figures to a
+job list (drawn by the caller's pool); :func:`diagnosis_section` and
+:func:`long_summary` render the two studies' results.
 """
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
 
 from nnbc.compensators.base import Context
 from nnbc.compensators.nn import NNPaper
-from nnbc.kernels.nn import layout
-from nnbc.kernels.zone import KIND_ZONE
+from nnbc.kernels.codes import Kind
+from nnbc.report import plots
 from nnbc.report.fmt import err, num
-from nnbc.sim.signals import make_reference, time_grid
-from nnbc.sim.simulate import simulate
-
-BEST = "nn-tracking"
-#: nn-tracking with constant leakage: the long-horizon fix (docs/robustness.md)
-SIGMA = "nn-tracking-sigma"
+from nnbc.studies.divergence import BEST, PAPER
 
 
 def best_nn(results, scn) -> str:
@@ -39,7 +35,8 @@ def best_nn(results, scn) -> str:
         if vals and all(v is not None for v in vals):
             scores[name] = float(np.mean(vals))
     return min(scores, key=scores.get) if scores else BEST
-PAPER = "nn-paper"
+
+
 BASE = "constant-bias"
 ORACLE = "oracle-inverse"
 
@@ -70,7 +67,7 @@ def paper_figures(results, scn, out: Path, jobs: list) -> list[str]:
     # the paper's comparison, its best corrected variant, and the zone-learning network
     order = list(dict.fromkeys([BASE, PAPER, best_nn(results, scn)]
                                + [n for n in scn.compensators
-                                  if scn.compensators[n].kind == KIND_ZONE]))
+                                  if scn.compensators[n].kind == Kind.ZONE]))
     for ename, fig in (("pulse", "fig5"), ("sine", "fig6")):
         if ename not in scn.experiments:
             continue
@@ -79,7 +76,7 @@ def paper_figures(results, scn, out: Path, jobs: list) -> list[str]:
             if len(reps) < 2:
                 continue
             fname = f"{fig}_{ename}_{cname}.png"
-            jobs.append(("nnbc.report.plots", "experiment_png", (reps, out / fname),
+            jobs.append((plots.experiment_png, (reps, out / fname),
                          {"order": order,
                           "title": f"{fig.upper()}-style: {ename}, condition {cname}"}))
             md += [f"![{fig} {cname}]({fname})", ""]
@@ -105,8 +102,7 @@ def learned_figure(results, scn, out: Path, jobs: list) -> list[str]:
                         "b": b0 + off, "c": c, "compensator": comp})
     if not entries:
         return []
-    jobs.append(("nnbc.report.plots", "learned_png",
-                 (entries, out / "learned_compensation.png"),
+    jobs.append((plots.learned_png, (entries, out / "learned_compensation.png"),
                  {"title": "Learned compensation vs the true modified inverse (pulse, seed 0)"}))
     return ["## Learned compensation w_NN against w", "",
             "w_NN (relative to the kept constant bias) against NN2's input w = r + w_NN over "
@@ -116,48 +112,21 @@ def learned_figure(results, scn, out: Path, jobs: list) -> list[str]:
             "![learned compensation](learned_compensation.png)", ""]
 
 
-def pulse_train(duration: float, ts: float, period: float = 8.0):
-    t = time_grid(duration, ts)
-    return t, make_reference(t, "pulse", {"amplitude": 1.0, "period": period})
-
-
-def trace_run(scn, comp, ref, edges, seed=0, chunk=1000):
-    """Run with the weight norms sampled every ``chunk`` samples."""
-    lay = layout(comp.n1, comp.n2)
-    tw, nW, nWi = [], [], []
-
-    def hook(k, cs):
-        tw.append(k * scn.plant.ts)
-        nW.append(float(np.linalg.norm(cs[lay["W"]:lay["Wi"]])))
-        nWi.append(float(np.linalg.norm(cs[lay["Wi"]:lay["tail"]])))
-
-    res = simulate(scn.plant, scn.lead, comp, ref, edges=edges, seed=seed, chunk=chunk,
-                   on_chunk=hook, decim=10)
-    return res, np.array(tw), np.array(nW), np.array(nWi)
-
-
-def diagnosis(scn, out: Path, duration: float = 60.0) -> list[str]:
-    """Sign diagnosis of law (15): nn-paper (tau_hat = W^T sigma) vs nn-sat."""
-    from nnbc.compensators.nn import NNSat
-    from nnbc.report.plots import weight_trace_figure
-
-    t, ref = pulse_train(duration, scn.plant.ts)
-    a0, b0 = scn.plant.edges
-    traces, rows = [], []
-    for comp in (NNPaper(), NNSat()):
-        res, tw, nW, nWi = trace_run(scn, comp, ref, (a0, b0))
-        E = res.r - res.diag[:, 1]
-        first = np.abs(E[res.t < 8.0])
-        last = np.abs(E[res.t >= res.t[-1] - 8.0])
-        dv = (f"diverged at {res.fault_time:.3g} s ({res.cause})" if res.diverged
+def diagnosis_section(diag: list[dict], out: Path) -> list[str]:
+    """The sign diagnosis of law (15) (:func:`nnbc.studies.divergence.sign_diagnosis`'s
+    results): ``diagnosis_weights.png`` and the markdown section."""
+    rows, traces = [], []
+    duration = diag[0]["duration"] if diag else 60.0
+    for d in diag:
+        dv = (f"diverged at {d['fault_time']:.3g} s ({d['cause']})" if d["diverged"]
               else "no")
-        rows.append(f"| {comp.name} | {err(float(np.sqrt(np.mean(first**2))), 4)} | "
-                    f"{err(float(np.sqrt(np.mean(last**2))), 4)} | {num(nW[0])} | "
-                    f"{num(nW.max())} | {num(nWi.max())} | {dv} |")
-        traces.append({"label": f"{comp.name}, nominal, seed 0", "t": res.t, "r": res.r,
-                       "tau_hat": res.diag[:, 1], "tw": tw, "W": nW, "Wi": nWi})
-    weight_trace_figure(traces, out / "diagnosis_weights.png",
-                        title=f"Law (15) sign diagnosis, {duration:g} s repeated pulse")
+        rows.append(f"| {d['name']} | {err(d['rms_E_first'], 4)} | "
+                    f"{err(d['rms_E_last'], 4)} | {num(d['W'][0])} | "
+                    f"{num(d['W'].max())} | {num(d['Wi'].max())} | {dv} |")
+        traces.append({"label": f"{d['name']}, nominal, seed 0", "t": d["t"], "r": d["r"],
+                       "tau_hat": d["tau_hat"], "tw": d["tw"], "W": d["W"], "Wi": d["Wi"]})
+    plots.weight_trace_figure(traces, out / "diagnosis_weights.png",
+                              title=f"Law (15) sign diagnosis, {duration:g} s repeated pulse")
     return ["## Diagnosis of the printed tuning laws", "",
             "With tau_hat = W^T sigma, law (15) dW/dt = -S sigma E - k1 S W with "
             "E = r - tau_hat is gradient *ascent* on E^2/2 (dE/dW = -sigma): along the "
@@ -200,61 +169,6 @@ def targets_table(results, scn) -> list[str]:
     return lines + [""]
 
 
-def _long_task(task):
-    """The runs of one compensator of the divergence check, for its conditions and every
-    seed, in lanes (:mod:`nnbc.lanes`; the conditions differ only in the zone edges), in a
-    worker initialised by :func:`experiments.init_worker` (the pulse train is built once
-    per worker).  Returns the runs' summaries, condition by condition."""
-    from nnbc.parallel import get_state, set_state
-    from nnbc.sim.simulate import simulate_sets
-
-    comp_name, cnames, seeds, duration = task
-    scn = get_state("scenario")
-    key = f"pulse_train_{duration!r}"
-    if get_state(key) is None:
-        set_state(**{key: pulse_train(duration, scn.plant.ts)})
-    t, ref = get_state(key)
-    # every input of each condition (noise, quantisation, hysteresis, saturation, dropout,
-    # spikes), not only its zone edges; conditions that differ only in the edges share
-    # one call (the check used to apply the edges alone)
-    from nnbc.studies.experiments import _same_inputs
-
-    kws = [scn.conditions[c].inputs(scn.plant, t, scn.noise_std, scn.u_limits)[0]
-           for c in cnames]
-    out = [None] * len(cnames)
-    todo = list(range(len(cnames)))
-    while todo:
-        batch = [i for i in todo if _same_inputs(kws[todo[0]], kws[i])]
-        todo = [i for i in todo if i not in batch]
-        kw = dict(kws[batch[0]])
-        kw.pop("edges")
-        sets = [{"ref": ref, "edges": kws[i]["edges"], "seeds": seeds,
-                 "metas": [{"seed": s} for s in seeds]} for i in batch]
-        for i, rs in zip(batch, simulate_sets(scn.plant, scn.lead, scn.compensators[comp_name],
-                                              sets, decim=50, **kw), strict=True):
-            out[i] = rs
-    return [r.summary() for rs in out for r in rs]
-
-
-def long_plan(scn, seeds: int | None = None, duration: float = 60.0, plan=None):
-    """``(plan, seeds, jobs)`` of the divergence check on a ``duration`` s repeated pulse
-    train (period 8 s): one deferred call per compensator (consecutive entries of the
-    plan; all their conditions and seeds), for :func:`parallel.run_jobs` on a pool
-    initialised with :func:`experiments.init_worker`."""
-    seeds = scn.seeds if seeds is None else seeds
-    plan = plan or ([(BEST, c) for c in scn.conditions] + [(SIGMA, c) for c in scn.conditions]
-                    + [(PAPER, "nominal")])
-    plan = [(c, n) for c, n in plan if c in scn.compensators and n in scn.conditions]
-    jobs = []
-    for comp, cname in plan:
-        if jobs and jobs[-1][2][0][0] == comp:
-            jobs[-1][2][0][1].append(cname)
-        else:
-            jobs.append(("nnbc.report.nn", "_long_task",
-                         ((comp, [cname], list(range(seeds)), duration),), {}))
-    return plan, seeds, jobs
-
-
 def long_summary(plan, seeds, duration, results, elapsed) -> tuple[list[str], list[dict]]:
     """Markdown table and records of the divergence check from its runs (plan order)."""
     done = iter([r for group in results for r in group])
@@ -293,45 +207,26 @@ def long_summary(plan, seeds, duration, results, elapsed) -> tuple[list[str], li
     return lines, recs
 
 
-def long_check(scn, seeds: int | None = None, duration: float = 60.0, plan=None, pool=None):
-    """The divergence check on its own: ``(markdown lines, records)``."""
-    from nnbc.parallel import Pool, run_jobs
-    from nnbc.studies.experiments import init_worker
+def write_long_check(recs: list[dict], out: Path) -> None:
+    """``long_check.json``: one record per run of the divergence check."""
+    from nnbc.fileio import atomic_write_text, to_json
+    from nnbc.sim.results import clean_value
 
-    plan, seeds, jobs = long_plan(scn, seeds, duration, plan)
-    t0 = time.perf_counter()
-    res = run_jobs(jobs, pool or Pool(1, init_worker, (scn,)))
-    return long_summary(plan, seeds, duration, res, time.perf_counter() - t0)
+    atomic_write_text(out / "long_check.json", to_json(
+        [{k: clean_value(v) for k, v in r.items()} for r in recs], indent=1) + "\n")
 
 
-def nn_sections(results, scn, out_dir, long: bool = True, pool=None) -> list[str]:
-    """Figures and markdown of the NN comparison (only if the scenario has NN variants)."""
+def nn_sections(results, scn, out_dir, jobs: list) -> list[str]:
+    """Markdown of the NN comparison (targets table, Fig. 5/6-style figures, the learned
+    compensation) for a scenario with variants of the paper's NN (else ``[]``); the
+    figures are appended to ``jobs`` (:func:`nnbc.parallel.run_jobs`)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if not any(isinstance(c, NNPaper) for c in scn.compensators.values()):
         return []
-    from nnbc.parallel import run_jobs
-
-    jobs = []
     md = targets_table(results, scn)
     if PAPER in scn.compensators and BASE in scn.compensators:
         md += paper_figures(results, scn, out, jobs)
     if PAPER in scn.compensators:
         md += learned_figure(results, scn, out, jobs)
-    i_diag = len(jobs)
-    jobs.append(("nnbc.report.nn", "diagnosis", (scn, out), {}))
-    plan, seeds, long_jobs = long_plan(scn) if long else ([], 0, [])
-    t0 = time.perf_counter()
-    # everything at once: the pool draws figures while it runs the long check
-    done = run_jobs(long_jobs + jobs, pool)
-    md += done[len(long_jobs) + i_diag]
-    if long:
-        lines, recs = long_summary(plan, seeds, 60.0, done[:len(long_jobs)],
-                                   time.perf_counter() - t0)
-        md += lines
-        from nnbc.fileio import atomic_write_text, to_json
-        from nnbc.sim.results import clean_value as _clean
-
-        atomic_write_text(out / "long_check.json", to_json(
-            [{k: _clean(v) for k, v in r.items()} for r in recs], indent=1) + "\n")
-    return ["\n".join(md)]
+    return md

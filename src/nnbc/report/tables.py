@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from nnbc.fileio import atomic_write_text, to_json
+from nnbc.report import plots
 from nnbc.report.fmt import NOISE_FLOOR, pm
 from nnbc.sim.metrics import ESTIMATE_NAMES, METRIC_NAMES
 from nnbc.sim.results import clean_value as _clean
@@ -138,8 +139,8 @@ def write_outputs(results, out_dir, scn, extra_sections=None, pool=None) -> dict
                 continue
             fname = f"{cname}_{ename}.png"
             cond = scn.conditions[cname]
-            extra = "".join(f", {k} = {v:g}" for k, v in getattr(cond, "extra", {}).items())
-            jobs.append(("nnbc.report.plots", "experiment_png", (reps, out / fname),
+            extra = "".join(f", {k} = {v:g}" for k, v in cond.values.items() if k != "offset")
+            jobs.append((plots.experiment_png, (reps, out / fname),
                          {"order": order, "title": f"{ename} reference, condition {cname} "
                                                    f"(true zone shifted by "
                                                    f"{cond.offset:+g} command units{extra})"}))

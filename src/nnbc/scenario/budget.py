@@ -132,7 +132,7 @@ def scenario_estimate(scn, seeds: int | None = None, workers: int = 1,
     decim = max(1, scn.decimate)
     n_cond = len(scn.conditions)
     task_max, kept, seconds, runs = 0.0, 0.0, 0.0, 0
-    noisy = scn.noise_std > 0 or any("noise_std" in c.extra for c in scn.conditions.values())
+    noisy = scn.noise_std > 0 or any(c.noise_std is not None for c in scn.conditions.values())
     for exp in scn.experiments.values():
         n = exp.duration / ts
         n_log = math.ceil(n / decim)

@@ -26,7 +26,8 @@ from nnbc.model import environment as _env
 from nnbc.model import plant as _plant
 from nnbc.model.lead import Lead, design_lead, loop_check
 from nnbc.scenario import budget as _budget
-from nnbc.sim.signals import REFERENCES, make_reference, time_grid
+from nnbc.scenario.conditions import CONDITION_KEYS, Condition, check_value
+from nnbc.scenario.references import REFERENCES, make_reference, time_grid
 
 
 class ScenarioError(InputError):
@@ -76,8 +77,6 @@ _SIM_KEYS = {"seeds": int, "decimate": int}
 _PLANT_KEYS = {"model": str, "deadzone_form": str, "ts": float, "a": float, "b": float,
                "noise_std": float, "u_min": float, "u_max": float}
 _CTRL_KEYS = {"fc": float, "pm": float, "K": float, "fz": float, "fp": float}
-#: Condition keys: the environment and fault models of :mod:`nnbc.environment`.
-CONDITION_KEYS = {k: typ for k, (typ, _) in _env.KEYS.items()}
 
 
 @dataclass(frozen=True)
@@ -91,29 +90,6 @@ class Experiment:
         t = time_grid(self.duration, ts)
         return t, make_reference(t, self.kind, self.options,
                                  where=where or f"experiments.{self.name}")
-
-
-@dataclass(frozen=True)
-class Condition:
-    name: str
-    offset: float = 0.0
-    extra: dict = field(default_factory=dict)
-
-    @property
-    def values(self) -> dict:
-        """Every key given in the scenario (offset included)."""
-        return {"offset": self.offset, **self.extra}
-
-    def edges(self, plant: _plant.HWModel, t: np.ndarray):
-        """True dead-zone edges per sample under this condition."""
-        a, b = plant.edges
-        shift = _env.zone_shift(self.values, t)
-        return _env.true_edges(self.values, a, b, shift)
-
-    def inputs(self, plant: _plant.HWModel, t: np.ndarray, noise_std: float = 0.0,
-               u_limits=None):
-        """``(simulate keyword arguments, injected events)`` on the time grid ``t``."""
-        return _env.condition_inputs(self.values, plant, t, noise_std, u_limits)
 
 
 @dataclass(frozen=True)
@@ -170,7 +146,7 @@ def pulse_warnings(where: str, duration: float, options: dict) -> list[tuple[str
     leaves out (it starts at or after the end: its plateau metrics are "-") or cuts
     short (it ends after the end).  The key is the pulse's start/end option if the
     scenario gives it, else the duration (the defaults are 1-3 s and 5-7 s)."""
-    from nnbc.sim.signals import reference_options
+    from nnbc.scenario.references import reference_options
 
     opts = {**reference_options("pulse"), **options}
     out = []
@@ -193,25 +169,7 @@ def pulse_warnings(where: str, duration: float, options: dict) -> list[tuple[str
 def _check(src: str, where: str | None, key: str, val, typ):
     """``val`` checked against ``typ``; errors name ``src`` and ``where.key``."""
     full = f"{where}.{key}" if where else key
-
-    def bad(reason):
-        return ScenarioError(reason, source=src, key=full)
-
-    if typ is float:
-        if isinstance(val, bool) or not isinstance(val, (int, float)):
-            raise bad(f"expected a number, got {val!r}")
-        if not math.isfinite(val):
-            raise bad(f"must be finite, got {val}")
-        return float(val)
-    if typ is int:
-        if isinstance(val, bool) or not isinstance(val, int):
-            raise bad(f"expected an integer, got {val!r}")
-        return val
-    if typ is str:
-        if not isinstance(val, str):
-            raise bad(f"expected a string, got {val!r}")
-        return val
-    raise AssertionError(typ)
+    return check_value(full, val, typ, ScenarioError, source=src)
 
 
 def _table(doc: dict, key: str, spec: dict, src: str) -> dict:
@@ -392,7 +350,7 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
                 key = "u_min" if "u_min" in vals else "u_max"
                 raise ScenarioError(f"the limits would be [{lo}, {hi}] with "
                                     "plant.u_min/u_max", source=src, key=f"{where}.{key}")
-        conditions[cname] = Condition(cname, offset=vals.pop("offset", 0.0), extra=vals)
+        conditions[cname] = Condition(cname, **vals)
 
     experiments = {}
     warnings = []

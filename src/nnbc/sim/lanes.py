@@ -36,9 +36,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from nnbc.kernels.classical import FAULT_NONE
+from nnbc.kernels.codes import Fault, InputNL, Kind, OutputNL
 from nnbc.kernels.lanes import closed_loop_lanes
-from nnbc.kernels.nn import HDR, KIND_NN, P_N1, P_N2, P_SMALL, P_TANH, S_STARTED
+from nnbc.kernels.nn import HDR, P_N1, P_N2, P_SMALL, P_TANH, S_STARTED
 from nnbc.kernels.records import Inputs, Logs, LoopState
 from nnbc.sim.loop import writable
 
@@ -55,9 +55,10 @@ def lanes_supported(loop) -> bool:
     ~9 s of compilation; the rare other runs go through the single-run kernel, with the
     same results.)"""
     pk = loop.pk
-    return (loop.comp.kind == KIND_NN and loop.cp[P_TANH] == 0.0 and loop.cp[P_SMALL] != 0.0
+    return (loop.comp.kind == Kind.NN and loop.cp[P_TANH] == 0.0 and loop.cp[P_SMALL] != 0.0
             and loop.z.shape[0] == 4 and pk.num.shape[0] == 5 and pk.den.shape[0] == 5
-            and pk.in_kind == 1 and pk.out_kind == 1 and pk.out_par.shape[0] == 3)
+            and pk.in_kind == InputNL.DEADZONE and pk.out_kind == OutputNL.POLY
+            and pk.out_par.shape[0] == 3)
 
 
 class Lanes:
@@ -138,11 +139,11 @@ class Lanes:
             k0 // l0.decim, Logs(self.log_y, self.log_r, self.log_u, self.log_d),
             self.fault, self.kstop)
         for i, lp in enumerate(self.loops):
-            if before[i] == FAULT_NONE:
+            if before[i] == Fault.NONE:
                 lp.k_done = k0 + int(self.kstop[i])
-                if self.fault[i] != FAULT_NONE:
+                if self.fault[i] != Fault.NONE:
                     lp.fault, lp.k_stop = int(self.fault[i]), k0 + int(self.kstop[i])
-        return bool(np.any(self.fault == FAULT_NONE))
+        return bool(np.any(self.fault == Fault.NONE))
 
     def finish(self):
         """Write every lane's states and metric sums back into its loop; returns the

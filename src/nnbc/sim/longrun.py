@@ -28,7 +28,7 @@ __all__ = ["experiment_reference", "run_long"]
 def experiment_reference(exp, ts: float, n: int | None = None):
     """``ref_fn(t)`` for a scenario experiment, usable chunk by chunk (a chirp without
     ``t1`` ends at the end of the run), and its number of samples."""
-    from nnbc.sim.signals import make_reference
+    from nnbc.scenario.references import make_reference
 
     n = int(round(exp.duration / ts)) if n is None else int(n)
     opts = dict(exp.options)

@@ -6,14 +6,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from nnbc.compensators.base import FAULT_NAMES, Compensator, Context
+from nnbc.compensators.base import Compensator, Context
 from nnbc.compensators.classical import ConstantBias
 from nnbc.errors import InputError
+from nnbc.kernels.codes import Fault
 from nnbc.kernels.loop import ACC_SIZE, ACC_U_PREV, closed_loop
 from nnbc.kernels.records import Inputs, Logs, LoopSettings, LoopState, PlantArrays
 from nnbc.model.plant import HWModel
 from nnbc.sim.metrics import compute_metrics, estimate_fields
-from nnbc.sim.results import SimResult
+from nnbc.sim.results import RunState, SimResult
 
 
 def new_accumulator() -> np.ndarray:
@@ -83,11 +84,53 @@ class Loop:
         m = (self.n + self.decim - 1) // self.decim
         self.log_y, self.log_r, self.log_u = np.empty(m), np.empty(m), np.empty(m)
         self.log_d = np.empty((m, 2))
-        self.fault, self.k_stop = 0, self.n
+        self.fault, self.k_stop = Fault.NONE, self.n
+        self.k_offset = 0  # samples run before this loop's first (a continuation)
         pk = self.pk
         self.nn = self.comp.kernel_settings(self.cp)
         self.plant_arrays = PlantArrays(pk.in_kind, pk.in_par, pk.num, pk.den, pk.out_kind,
                                         pk.out_par)
+
+    def restore(self, st: RunState) -> None:
+        """Continue the run whose last states are ``st`` (a result's ``final_state``):
+        the plant, lead, sensor and compensator states, the compensator's parameters, the
+        last command and the noise generator's position."""
+        if not isinstance(st, RunState):
+            raise InputError(f"expected a result's final_state, got {type(st).__name__}",
+                             key="initial_state")
+        if st.compensator != self.comp.name:
+            raise InputError(f"is a state of {st.compensator!r}, not of "
+                             f"{self.comp.name!r}", key="initial_state")
+        if st.seed != self.seed:
+            raise InputError(f"the state is of seed {st.seed}, the continuation's seed is "
+                             f"{self.seed}", key="seed")
+        if st.k % self.decim:
+            raise InputError(f"the first run has {st.k} samples, not a multiple of the "
+                             f"logging decimation {self.decim}", key="initial_state")
+        for name, mine in (("plant", self.z), ("comp_params", self.cp),
+                           ("comp_state", self.cs)):
+            if np.shape(getattr(st, name)) != mine.shape:
+                raise InputError(f"{name} has shape {np.shape(getattr(st, name))}, this "
+                                 f"loop's {mine.shape} (another plant or compensator "
+                                 "options)", key="initial_state")
+        self.z[:] = st.plant
+        self.lz[:] = st.lead
+        self.hs[:] = st.sensor
+        self.cp = np.array(st.comp_params, dtype=np.float64)
+        self.cs = np.array(st.comp_state, dtype=np.float64)
+        self.nn = self.comp.kernel_settings(self.cp)
+        self.acc[ACC_U_PREV] = st.u_prev
+        self.rng_noise.bit_generator.state = st.noise
+        self.k_offset = int(st.k)
+
+    def snapshot(self) -> RunState:
+        """The run's states after its last sample (copies)."""
+        return RunState(k=self.k_offset + int(self.k_stop),
+                        seed=self.seed, compensator=self.comp.name, plant=self.z.copy(),
+                        lead=self.lz.copy(), sensor=self.hs.copy(),
+                        comp_params=self.cp.copy(), comp_state=self.cs.copy(),
+                        u_prev=float(self.acc[ACC_U_PREV]),
+                        noise=self.rng_noise.bit_generator.state)
 
     def settings(self, quant: float, hysteresis: float) -> LoopSettings:
         """The loop settings record of this run for a chunk with these disturbances."""
@@ -121,7 +164,7 @@ class Loop:
         samples), cut at the fault if there was one."""
         d, ts = self.decim, self.plant.ts
         mlog = (self.k_stop + d - 1) // d
-        t = np.arange(mlog) * (ts * d)
+        t = (self.k_offset + np.arange(mlog) * d) * ts
         ref_log = np.asarray(ref_log)[:mlog]
         res = SimResult(t=t, ref=ref_log, y=self.log_y[:mlog], r=self.log_r[:mlog],
                         u=self.log_u[:mlog], diag=self.log_d[:mlog], meta=dict(meta or {}),
@@ -130,12 +173,11 @@ class Loop:
         res.meta.setdefault("seed", self.seed)
         res.fault = self.fault
         if self.fault:
-            res.fault_time = float(self.k_stop * ts)
-            res.cause = FAULT_NAMES.get(self.fault, f"fault {self.fault}")
+            res.fault_time = float((self.k_offset + self.k_stop) * ts)
+            res.cause = Fault(self.fault).description
         if self.acc[6] > 0:
             res.metrics, res.plateaus = compute_metrics(t, ref_log, res.y, self.acc, ts)
             # the compensator's final zone estimates, next to the metrics
             res.metrics.update(estimate_fields(self.comp, self.cp, self.cs))
-        res.final_state = {"plant": self.z, "lead": self.lz, "compensator": self.cs,
-                           "sensor": self.hs}
+        res.final_state = self.snapshot()
         return res

@@ -9,8 +9,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nnbc.errors import FaultCause
 from nnbc.fileio import atomic_write_bytes
+from nnbc.kernels.codes import Fault
 
 
 def clean_value(v):
@@ -24,6 +24,47 @@ def clean_value(v):
     if isinstance(v, np.bool_):
         return bool(v)
     return v
+
+
+@dataclass(frozen=True)
+class RunState:
+    """Everything a run carries from its last sample to the next: give it to
+    ``simulate(ref[n:], ..., initial_state=first.final_state)`` to continue the run bit for
+    bit (the same logs, the same noise stream, the same compensator state as one call over
+    the whole reference).
+
+    Attributes
+    ----------
+    k : int
+        Samples run so far (the continuation's time axis starts at ``k * ts``).
+    seed : int
+        The run's seed.
+    compensator : str
+        The compensator's registry name (a continuation must use the same options).
+    plant, lead, sensor : ndarray
+        Linear-block state (DF-II transposed), lead state, sensor state ``[hysteresis
+        play output, last measurement]``.
+    comp_params, comp_state : ndarray
+        The compensator's flat parameters (fixed first layers included) and state.
+    u_prev : float
+        The last command (the command total variation continues across the cut).
+    noise : dict
+        The noise generator's ``bit_generator.state``.
+    """
+
+    k: int
+    seed: int
+    compensator: str
+    plant: np.ndarray
+    lead: np.ndarray
+    sensor: np.ndarray
+    comp_params: np.ndarray
+    comp_state: np.ndarray
+    u_prev: float
+    noise: dict
+
+    #: The state arrays, by name (for comparisons).
+    ARRAYS = ("plant", "lead", "sensor", "comp_params", "comp_state")
 
 
 @dataclass
@@ -52,6 +93,9 @@ class SimResult:
         Simulated time at which a diverged run was stopped.
     cause : str
         The fault's description ("" for a complete run).
+    final_state : RunState or None
+        The states after the last sample run (None for a loaded or summarised result);
+        ``initial_state`` of a continuation.
 
     Unpacks as ``t, y = result``; :meth:`to_pandas` gives the time series as a
     DataFrame (pandas optional).
@@ -70,6 +114,7 @@ class SimResult:
     fault: int = 0
     fault_time: float | None = None
     cause: str = ""
+    final_state: RunState | None = field(default=None, repr=False, compare=False)
 
     @property
     def diverged(self) -> bool:
@@ -82,9 +127,10 @@ class SimResult:
         return self.ref - self.y
 
     @property
-    def fault_cause(self) -> FaultCause:
-        """Why the run stopped (:attr:`FaultCause.NONE` for a complete run)."""
-        return FaultCause(self.fault)
+    def fault_cause(self) -> Fault:
+        """Why the run stopped (:class:`~nnbc.kernels.codes.Fault`; ``NONE`` for a
+        complete run)."""
+        return Fault(self.fault)
 
     def to_pandas(self):
         """The logged time series as a :class:`pandas.DataFrame` indexed by ``t`` [s]:

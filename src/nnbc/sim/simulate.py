@@ -15,22 +15,24 @@ from nnbc.compensators.base import Compensator
 from nnbc.errors import InputError
 from nnbc.model import environment as env
 from nnbc.model.plant import HWModel
+from nnbc.scenario.conditions import Condition
 from nnbc.sim.driver import RunSet, run_sets
 from nnbc.sim.inputs import ArrayInputs, StreamedInputs
 from nnbc.sim.lanes import MIN_LANES
 from nnbc.sim.loop import Loop, new_accumulator, new_sensor_state, rngs, writable
-from nnbc.sim.results import SimResult
+from nnbc.sim.results import RunState, SimResult
 
 __all__ = ["simulate", "simulate_lanes", "simulate_sets", "simulate_streamed",
            "simulate_streamed_seeds", "run_long", "Loop", "rngs", "writable",
            "new_accumulator", "new_sensor_state", "MIN_LANES"]
 
 
-def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, model=None,
-             edges=None, noise_std: float = 0.0, u_limits=None, seed: int = 0,
-             decim: int = 1, chunk: int = 0, meta: dict | None = None,
-             extra_noise=None, hold=None, quant: float = 0.0,
-             hysteresis: float = 0.0, on_chunk=None) -> SimResult:
+def simulate(plant: HWModel, lead, compensator: Compensator | str | None, ref, *,
+             model=None, edges=None, noise_std: float = 0.0, u_limits=None,
+             seed: int | None = None, decim: int = 1, chunk: int = 0,
+             meta: dict | None = None, extra_noise=None, hold=None, quant: float = 0.0,
+             hysteresis: float = 0.0, on_chunk=None, condition=None,
+             initial_state: RunState | None = None) -> SimResult:
     """Simulate the loop lead + compensator + plant for the position reference ``ref``.
 
     Parameters
@@ -38,8 +40,10 @@ def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, mode
     plant : HWModel
         The true plant that is simulated.
     lead : nnbc.model.lead.Lead
-    compensator : Compensator or None
-        Default: :class:`ConstantBias` at the identified zone centre.
+    compensator : Compensator, str or None
+        A compensator, or a registry name with its default options
+        (:func:`nnbc.compensators.make_compensator`); default: :class:`ConstantBias` at
+        the identified zone centre.
     ref : ndarray
         Position reference, one value per sample of ``plant.ts``.
     model : HWModel, optional
@@ -51,8 +55,9 @@ def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, mode
         Standard deviation of white Gaussian noise added to the measured position.
     u_limits : (lo, hi), optional
         Command saturation (default: none).
-    seed : int
-        Seeds the compensator's random initial weights and the noise.
+    seed : int, optional
+        Seeds the compensator's random initial weights and the noise (default 0, or the
+        seed of ``initial_state``).
     decim : int
         Keep every ``decim``-th sample in the logs (integral metrics stay exact).
     extra_noise : array, optional
@@ -71,17 +76,65 @@ def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, mode
     on_chunk : callable, optional
         Called as ``on_chunk(k_end, compensator_state)`` after every chunk (e.g. to trace
         the NN weights).
+    condition : dict or Condition, optional
+        A scenario condition: any keys of a ``[conditions.NAME]`` table (``offset``,
+        ``width_scale``, ``noise_std``, ``quantization``, ``creep_rate``, ``pressure``,
+        ``hysteresis``, ...; :data:`nnbc.model.environment.KEYS`), checked as a scenario
+        file is (an :class:`~nnbc.errors.InputError` naming the key).  It sets the true
+        edges, the sensor and valve disturbances and the command limits of the run, as
+        ``nnbc run`` does; ``noise_std`` and ``u_limits`` are then the defaults its own
+        keys replace, and ``edges``, ``hold``, ``extra_noise``, ``quant``,
+        ``hysteresis`` must not be given too.
+    initial_state : RunState, optional
+        ``first.final_state`` of an earlier run: this run continues it bit for bit (the
+        same seed, compensator and options; ``ref`` is the rest of the reference; the
+        noise stream, the compensator's learning and time-varying conditions continue;
+        the metrics are of this part).
 
     Returns
     -------
     SimResult
         Logs, metrics, fault and final states of the run.
+
+    Examples
+    --------
+    Continue a run in two parts, the same bits as one call:
+
+    >>> whole = simulate(plant, lead, "nn-zone", ref, seed=3)          # doctest: +SKIP
+    >>> first = simulate(plant, lead, "nn-zone", ref[:40000], seed=3)  # doctest: +SKIP
+    >>> rest = simulate(plant, lead, "nn-zone", ref[40000:],
+    ...                 initial_state=first.final_state)               # doctest: +SKIP
     """
+    from nnbc.compensators import make_compensator
+
+    if isinstance(compensator, str):
+        compensator = make_compensator(compensator)
+    if seed is None:
+        seed = initial_state.seed if isinstance(initial_state, RunState) else 0
+    meta = dict(meta or {})
+    if condition is not None:
+        explicit = {"edges": edges, "hold": hold, "extra_noise": extra_noise,
+                    "quant": quant or None, "hysteresis": hysteresis or None}
+        for key, val in explicit.items():
+            if val is not None:
+                raise InputError("give it in the condition, not beside it (the condition "
+                                 "sets it)", key=key)
+        if not isinstance(condition, Condition):
+            condition = Condition.from_values("condition", condition,
+                                              key_prefix="condition")
+        k0 = initial_state.k if isinstance(initial_state, RunState) else 0
+        t = (k0 + np.arange(len(np.asarray(ref)))) * plant.ts
+        ci = condition.inputs(plant, t, noise_std, u_limits)
+        edges, noise_std, u_limits = ci.edges, ci.noise_std, ci.u_limits
+        hold, extra_noise, quant, hysteresis = (ci.hold, ci.extra_noise, ci.quant,
+                                                ci.hysteresis)
+        meta.setdefault("condition", condition.name)
+        meta.setdefault("events", ci.events)
     inputs = ArrayInputs(plant, ref, edges=edges, extra_noise=extra_noise, hold=hold)
     return run_sets(plant, lead, compensator, [RunSet(inputs, [seed], [meta])], model=model,
                     noise_std=noise_std, u_limits=u_limits, decim=decim, chunk=chunk,
                     quant=quant, hysteresis=hysteresis, use_lanes=False,
-                    on_chunk=on_chunk)[0][0]
+                    on_chunk=on_chunk, initial_state=initial_state)[0][0]
 
 
 def simulate_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0.0,
@@ -150,7 +203,7 @@ def simulate_streamed_seeds(plant, lead, comp, ref, vals: dict, seeds, *, decim:
     chunk = max(decim, chunk - chunk % decim)
     ref = np.ascontiguousarray(ref, dtype=np.float64)
     n = len(ref)
-    probe, _ = env.condition_inputs(vals, plant, np.arange(2) * plant.ts)
+    probe = env.condition_inputs(vals, plant, np.arange(2) * plant.ts).kwargs()
     inputs = StreamedInputs(plant, n, ref=ref, edges_fn=_condition_edges(plant, vals, n))
     return run_sets(plant, lead, comp, [RunSet(inputs, seeds, metas)], decim=decim,
                     chunk=chunk, noise_std=probe["noise_std"], quant=probe["quant"],

@@ -59,7 +59,8 @@ def run_conditions(scn: Scenario, ename: str, pname: str, cond_seeds, decim=None
     entries = []
     for cname, seeds in cond_seeds:
         cond = scn.conditions[cname]
-        kw, events = cond.inputs(scn.plant, t, scn.noise_std, scn.u_limits)
+        ci = cond.inputs(scn.plant, t, scn.noise_std, scn.u_limits)
+        kw, events = ci.kwargs(), ci.events
         metas = [{"scenario": scn.name, "condition": cname, "reference": ename,
                   "reference_kind": exp.kind, "compensator": pname, "seed": int(seed),
                   "offset": cond.offset, "events": events} for seed in seeds]

@@ -51,7 +51,7 @@ CONSTANT = "constant-bias"
 
 def family_reference(family: str, ts: float, ref_seed: int, duration: float | None = None):
     """``(t, ref)`` of a held-out family for one reference seed."""
-    from nnbc.sim.signals import make_reference, time_grid
+    from nnbc.scenario.references import make_reference, time_grid
 
     kind, dur, opts = FAMILIES[family]
     opts = dict(opts)
@@ -132,7 +132,7 @@ def flight_task(task):
     """The 10-minute flight of one compensator, every seed (``robustness``'s profile and
     condition, streamed)."""
     from nnbc.parallel import get_state
-    from nnbc.sim.signals import flight_profile
+    from nnbc.scenario.references import flight_profile
     from nnbc.studies.robustness import FLIGHT_CONDITION, FLIGHT_DECIM, simulate_streamed_seeds
 
     cname, seeds, duration = task

@@ -191,7 +191,7 @@ def flight_reference(duration: float, ts: float, seed: int = 0):
     """A flight-like position reference: blocks of holds, pulses and sines with amplitudes
     and timings drawn from a fixed-seed generator (the same profile for every run).
     Returns ``(t, ref, holds)``; ``holds`` are ``(t0, t1)`` of the constant segments."""
-    from nnbc.sim.signals import flight_profile
+    from nnbc.scenario.references import flight_profile
 
     n = int(round(duration / ts))
     ref, holds = flight_profile(n, ts, seed)
@@ -205,7 +205,7 @@ FLIGHT_CONDITION = {"temperature": 20.0, "temperature_end": 110.0,
 
 
 def flight(comps, seeds: int, duration: float, prog):
-    from nnbc.scenario.spec import Condition
+    from nnbc.scenario.conditions import Condition
 
     scn = base_scenario(seeds, {"flight": FLIGHT_CONDITION}, {"pulse": {"kind": "pulse"}})
     t, ref, holds = flight_reference(duration, scn.plant.ts)
@@ -217,8 +217,8 @@ def flight(comps, seeds: int, duration: float, prog):
         raise ValueError(f"flight profile: reference {ref.min():.3f} beyond y = {ymin:.3f}")
     vals = dict(FLIGHT_CONDITION, temperature_ramp_end=0.75 * duration)
     env.validate(vals)
-    cond = Condition("flight", extra=vals)
-    _, events = cond.inputs(scn.plant, t_first, scn.noise_std, scn.u_limits)
+    cond = Condition("flight", **vals)
+    events = cond.inputs(scn.plant, t_first, scn.noise_std, scn.u_limits).events
     shift = np.broadcast_to(env.zone_shift(vals, t_log), t_log.shape)
     rows, traces = [], {}
     for pname, comp in comps.items():
