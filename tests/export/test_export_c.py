@@ -94,9 +94,9 @@ def test_constants_exact_and_float_rounded(scn):
     (b0, b1), (_, a1) = scn.lead.discrete(scn.plant.ts)
     for real, cast in (("double", float), ("float", lambda v: float(np.float32(v)))):
         src = cexp.generate(scn, "nn-tracking-sigma", real, 0)["nnbc_ctrl.c"]
-        for name, v in (("NNBC_GAMMA", p[knn.P_GAMMA]), ("NNBC_E0", p[knn.P_E0]),
-                        ("NNBC_TS", p[knn.P_TS]), ("NNBC_SIGMA", p[knn.P_SIGMA]),
-                        ("NNBC_DALPHA", p[knn.P_DALPHA]), ("NNBC_LEAD_B0", b0),
+        for name, v in (("NNBC_GAMMA", p[knn.NP.gamma]), ("NNBC_E0", p[knn.NP.e0]),
+                        ("NNBC_TS", p[knn.NP.ts]), ("NNBC_SIGMA", p[knn.NP.sigma]),
+                        ("NNBC_DALPHA", p[knn.NP.de_alpha]), ("NNBC_LEAD_B0", b0),
                         ("NNBC_LEAD_B1", b1), ("NNBC_LEAD_A1", a1)):
             assert _define(src, name) == cast(v), (real, name)
         if real == "float":  # no double literal or double libm call in a float build
@@ -113,16 +113,16 @@ def test_zone_constants_are_pack_exactly(scn):
 
     comp = scn.compensators["nn-zone"]
     p, s = comp.pack(Context(plant=scn.plant, lead=scn.lead, ts=scn.plant.ts), rngs(0)[0])
-    names = {"NNBC_GAMMA_TS": kz.ZP_GAMMA_TS, "NNBC_H": kz.ZP_H, "NNBC_DELTA": kz.ZP_DELTA,
-             "NNBC_ALPHA_R": kz.ZP_ALPHA_R, "NNBC_ALPHA_L": kz.ZP_ALPHA_L,
-             "NNBC_R0": kz.ZP_R0, "NNBC_LO": kz.ZP_LO, "NNBC_HI": kz.ZP_HI,
-             "NNBC_WMIN": kz.ZP_WMIN, "NNBC_NDWELL": kz.ZP_NDWELL,
-             "NNBC_SHRINK": kz.ZP_SHRINK}
+    names = {"NNBC_GAMMA_TS": kz.ZP.gamma_ts, "NNBC_H": kz.ZP.h, "NNBC_DELTA": kz.ZP.delta,
+             "NNBC_ALPHA_R": kz.ZP.alpha_r, "NNBC_ALPHA_L": kz.ZP.alpha_l,
+             "NNBC_R0": kz.ZP.r0, "NNBC_LO": kz.ZP.lo, "NNBC_HI": kz.ZP.hi,
+             "NNBC_WMIN": kz.ZP.wmin, "NNBC_NDWELL": kz.ZP.n_dwell,
+             "NNBC_SHRINK": kz.ZP.shrink}
     assert len(names) == kz.ZP_SIZE
     # independent of pack(): the documented rules (docs/zone.md) from the identified zone
     a0, b0 = scn.plant.edges
-    assert p[kz.ZP_H] == pytest.approx(0.1 * 0.5 * (b0 - a0))
-    assert p[kz.ZP_NDWELL] == round(2 * np.pi / np.sqrt(scn.lead.wz * scn.lead.wp)
+    assert p[kz.ZP.h] == pytest.approx(0.1 * 0.5 * (b0 - a0))
+    assert p[kz.ZP.n_dwell] == round(2 * np.pi / np.sqrt(scn.lead.wz * scn.lead.wp)
                                     / scn.plant.ts)
     for real, cast in (("double", float), ("float", lambda v: float(np.float32(v)))):
         src = cexp.generate(scn, "nn-zone", real, 0)["nnbc_ctrl.c"]

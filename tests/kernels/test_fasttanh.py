@@ -10,7 +10,7 @@ from nnbc.compensators.base import Context
 from nnbc.compensators.nn import NNPaper, NNTracking
 from nnbc.kernels.fasttanh import SMALL, tanh_array
 from nnbc.kernels.fasttanh import tanh_small as _tanh_small
-from nnbc.kernels.nn import P_SMALL, nn_step
+from nnbc.kernels.nn import NP, nn_step
 from nnbc.kernels.records import nn_settings
 
 
@@ -49,9 +49,9 @@ def test_nn_step_small_path_equals_general_path(model, lead, cls):
     takes the range-reduced layers; forcing the general fast tanh gives the same bits."""
     ctx = Context(model, lead, model.ts)
     p, s = cls().pack(ctx, np.random.default_rng(4))
-    assert p[P_SMALL] == 1.0
+    assert p[NP.small] == 1.0
     p_gen = p.copy()
-    p_gen[P_SMALL] = 0.0
+    p_gen[NP.small] = 0.0
     s_gen = s.copy()
     d1, d2 = np.zeros(2), np.zeros(2)
     rng = np.random.default_rng(5)
@@ -66,4 +66,4 @@ def test_nn_step_small_path_equals_general_path(model, lead, cls):
 def test_wide_ranges_take_the_general_path(model, lead):
     p, _ = NNPaper(v_range=1.0, v0_range=1.0).pack(Context(model, lead, model.ts),
                                                  np.random.default_rng(0))
-    assert p[P_SMALL] == 0.0
+    assert p[NP.small] == 0.0

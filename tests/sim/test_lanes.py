@@ -11,6 +11,7 @@ import pytest
 from nnbc.compensators.baselines import AdaptiveInverse
 from nnbc.compensators.classical import ConstantBias
 from nnbc.compensators.nn import NN_VARIANTS, NNPaper, NNTracking
+from nnbc.kernels.nn import NP
 from nnbc.model import environment as env
 from nnbc.scenario.references import make_reference, time_grid
 from nnbc.scenario.spec import default
@@ -101,7 +102,7 @@ def test_lanes_tanh_paths(scn, monkeypatch):
     t, ref = _ref(0.5, ts)
     wide = NNTracking(v_range=0.25, v0_range=0.25)
     lp = [Loop(scn.plant, scn.lead, wide, len(ref), seed=s) for s in range(8)]
-    small = [bool(x.cp[22]) for x in lp]  # nn.P_SMALL
+    small = [bool(x.cp[NP.small]) for x in lp]
     assert any(small) and not all(small)  # a mix
     sizes = []
     real = lanes_mod.Lanes

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from nnbc import cli
-from nnbc.report import sweep as report
+from nnbc.cli.sweep import sweep_and_write
 from nnbc.studies import sweep
 
 BASE = """
@@ -144,14 +144,14 @@ def test_interrupt_keeps_rows_and_resume_skips_them(spec, tmp_path, monkeypatch,
 
     done = []
     monkeypatch.setattr(sweep, "run_task", lambda t: done.append(t["index"]) or real(t))
-    s = report.run_sweep(sweep.load_spec(spec), out, progress=False)
+    s = sweep_and_write(sweep.load_spec(spec), out, progress=False)
     assert s["skipped_runs"] == 6 and s["new_runs"] == 10 and s["complete"]
     assert sorted(done) == [3, 4, 5, 6, 7]
     assert _rows(out) == ref_rows
     assert (out / "runs.parquet").is_file()
     assert list((out / "plots").glob("*.png"))
     # a third run does nothing new
-    s = report.run_sweep(sweep.load_spec(spec), out, progress=False)
+    s = sweep_and_write(sweep.load_spec(spec), out, progress=False)
     assert s["new_runs"] == 0 and s["skipped_runs"] == 16
     assert _rows(out) == ref_rows
 
@@ -161,8 +161,8 @@ def test_local_processes_and_dask_give_the_same_rows(spec, tmp_path, monkeypatch
     from distributed import LocalCluster
 
     sw = sweep.load_spec(spec)
-    one = report.run_sweep(sw, tmp_path / "one", workers=1, progress=False)
-    two = report.run_sweep(sw, tmp_path / "two", workers=2, progress=False)
+    one = sweep_and_write(sw, tmp_path / "one", workers=1, progress=False)
+    two = sweep_and_write(sw, tmp_path / "two", workers=2, progress=False)
     assert one["complete"] and two["complete"]
     rows1 = _rows(tmp_path / "one")
     assert _rows(tmp_path / "two") == rows1
@@ -173,7 +173,7 @@ def test_local_processes_and_dask_give_the_same_rows(spec, tmp_path, monkeypatch
     with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1",
                       dashboard_address=None) as cluster:
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
-        d = report.run_sweep(sw, tmp_path / "dask", scheduler=cluster.scheduler_address,
+        d = sweep_and_write(sw, tmp_path / "dask", scheduler=cluster.scheduler_address,
                             progress=False)
     assert d["complete"] and d["new_runs"] == 16
     assert _rows(tmp_path / "dask") == rows1
@@ -192,7 +192,7 @@ def test_sweep_md_means_and_renders(spec, tmp_path):
     markdown_it = pytest.importorskip("markdown_it", reason="pip install markdown-it-py")
     sw = sweep.load_spec(spec)
     out = tmp_path / "s"
-    report.run_sweep(sw, out, workers=1, progress=False)
+    sweep_and_write(sw, out, workers=1, progress=False)
     md = (out / "sweep.md").read_text()
     rows = list(csv.DictReader((out / "runs.csv").open()))
     p = "conditions.nominal.offset"

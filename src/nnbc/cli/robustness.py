@@ -26,10 +26,8 @@ def cmd_robustness(args) -> int:
     budget.check(est, source="--seeds", key=None,
                  hint="use fewer --seeds or --quick (a 60 s flight instead of 600 s)")
     if not args.quiet:
-        budget.ANNOUNCE_SECONDS, keep = (0.0 if args.verbose else budget.ANNOUNCE_SECONDS,
-                                         budget.ANNOUNCE_SECONDS)
-        budget.announce(est, "robustness")
-        budget.ANNOUNCE_SECONDS = keep
+        budget.announce(est, "robustness",
+                        threshold=0.0 if args.verbose else budget.ANNOUNCE_SECONDS)
     cmd = "nnbc robustness" + (" --quick" if args.quick else "") + f" --seeds {args.seeds}"
     prog = Progress(est["samples"], "robustness", enabled=not args.quiet, runs=est["runs"])
     res = study.compute(args.seeds, args.quick, progress=prog)

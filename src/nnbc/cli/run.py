@@ -54,9 +54,7 @@ def guard(scn, args, long: bool, n_workers: int) -> dict:
                 "sample) or use fewer --workers")
     budget.check(est, source=src, key=key, hint=hint)
     if getattr(args, "verbose", False):
-        budget.ANNOUNCE_SECONDS, old = 0.0, budget.ANNOUNCE_SECONDS
-        budget.announce(est, "estimate")
-        budget.ANNOUNCE_SECONDS = old
+        budget.announce(est, "estimate", threshold=0.0)
     elif not getattr(args, "quiet", False):
         budget.announce(est, "estimate")
     est["long_runs"] = n_long

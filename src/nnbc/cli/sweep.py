@@ -38,20 +38,14 @@ def cmd_sweep(args) -> int:
         from nnbc.report.sweep import have_parquet
 
         est = dict(sw.estimate, seconds=sw.estimate["seconds"] / max(1, args.workers or 1))
-        if args.verbose:
-            budget.ANNOUNCE_SECONDS, keep = 0.0, budget.ANNOUNCE_SECONDS
-            budget.announce(est, f"sweep ({est['points']:,} points)")
-            budget.ANNOUNCE_SECONDS = keep
-        else:
-            budget.announce(est, f"sweep ({est['points']:,} points)")
+        budget.announce(est, f"sweep ({est['points']:,} points)",
+                        threshold=0.0 if args.verbose else budget.ANNOUNCE_SECONDS)
         if not have_parquet():
             print(f"  note: pyarrow is not installed: no runs.parquet ({EXTRA})",
                   file=sys.stderr)
-    from nnbc.report.sweep import run_sweep
-
     workers = args.workers if args.workers is not None else 1
     try:
-        s = run_sweep(sw, out, workers=workers, scheduler=args.scheduler,
+        s = sweep_and_write(sw, out, workers=workers, scheduler=args.scheduler,
                       progress=not args.quiet, command=command_line())
     except KeyboardInterrupt:
         n = len(PartStore(out).load())
@@ -80,3 +74,22 @@ def add_parser(subparsers) -> None:
                         "(e.g. tcp://127.0.0.1:8786; needs the sweep extra)")
     add_run_options(r, workers_help="local worker processes (default 1: in this process)")
     r.set_defaults(func=cmd_sweep)
+
+
+def sweep_and_write(sw, out, workers: int = 1, scheduler: str | None = None,
+                    progress: bool = True, max_tasks: int | None = None,
+                    command: str = "nnbc sweep") -> dict:
+    """:func:`nnbc.studies.sweep.run_sweep`, then (when complete) the tables and plots,
+    swapped into ``out`` as a whole with the resume state ``parts/``."""
+    from nnbc.fileio import OutputTransaction, check_out_dir
+    from nnbc.report.sweep import write_outputs
+    from nnbc.studies import sweep as study
+
+    out = check_out_dir(Path(out), keep=("parts",))
+    summary = study.run_sweep(sw, out, workers=workers, scheduler=scheduler,
+                              progress=progress, max_tasks=max_tasks)
+    rows = summary.pop("rows")
+    if rows is not None:
+        with OutputTransaction(out, command, keep=("parts",)) as tx:
+            summary["written"] = write_outputs(sw, rows, tx.path, summary)
+    return summary

@@ -51,10 +51,16 @@ class Context:
 class Compensator:
     """Base class. Subclasses set ``name``, ``kind`` and ``diag_names``."""
 
+    #: Registry name (setting it registers the class in :data:`COMPENSATORS`).
     name: ClassVar[str] = ""
+    #: The compiled step it runs (:class:`~nnbc.kernels.codes.Kind`).
     kind: ClassVar[int] = -1
+    #: Names of the two logged diagnostics (the first is always ``u - r``).
     diag_names: ClassVar[tuple] = ()
+    #: Whether its initial state is random (then it runs every seed of a scenario).
     stochastic: ClassVar[bool] = False
+    #: Why it cannot be exported to C / an FMU ("" if it can): the export's allow-list.
+    not_exportable: ClassVar[str] = ""
 
     def __init_subclass__(cls, **kw):
         super().__init_subclass__(**kw)

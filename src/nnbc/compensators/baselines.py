@@ -18,6 +18,7 @@ import numpy as np
 from nnbc.compensators.base import Compensator, rest_error_scale
 from nnbc.errors import InputError
 from nnbc.kernels.codes import Kind
+from nnbc.kernels.records import AS, AdaptiveParams, AdaptiveState, OracleParams
 
 
 @dataclass(frozen=True)
@@ -30,6 +31,9 @@ class OracleInverse(Compensator):
 
     name: ClassVar[str] = "oracle-inverse"
     kind: ClassVar[int] = Kind.ORACLE
+    not_exportable: ClassVar[str] = (
+        "it reads the true dead-zone edges of every sample (an upper bound in simulation, "
+        "not realisable on an actuator)")
     diag_names: ClassVar[tuple] = ("valve_flow",)
     delta: float = 1e-3
 
@@ -38,7 +42,7 @@ class OracleInverse(Compensator):
             raise InputError(f"must be positive, got {self.delta}", key="compensator.delta")
 
     def pack(self, ctx, rng):
-        return np.array([self.delta]), np.zeros(1)
+        return np.array(OracleParams(delta=self.delta)), np.zeros(1)
 
 
 
@@ -91,13 +95,14 @@ class AdaptiveInverse(Compensator):
     def pack(self, ctx, rng):
         a0, b0 = ctx.plant.edges
         e0 = float(self.e0) if self.e0 is not None else rest_error_scale(ctx)
-        p = np.array([self.resolved_gamma(ctx) * ctx.ts, self.delta, a0 - self.span,
-                      b0 + self.span, e0, 0.5 * (b0 - a0)])
-        return p, np.array([a0, b0])
+        p = np.array(AdaptiveParams(gamma_ts=self.resolved_gamma(ctx) * ctx.ts,
+                                    delta=self.delta, lo=a0 - self.span, hi=b0 + self.span,
+                                    e0=e0, r0=0.5 * (b0 - a0)))
+        return p, np.array(AdaptiveState(a_hat=a0, b_hat=b0))
 
     def estimates(self, cp, cs) -> dict:
         """The adapted edges ``a_hat, b_hat`` and their midpoint."""
-        a, b = float(cs[0]), float(cs[1])
+        a, b = float(cs[AS.a_hat]), float(cs[AS.b_hat])
         return {"null_bias_estimate": 0.5 * (a + b), "edge_lower_estimate": a,
                 "edge_upper_estimate": b}
 

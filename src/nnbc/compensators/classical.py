@@ -10,6 +10,7 @@ import numpy as np
 from nnbc.compensators.base import Compensator, rest_error_scale
 from nnbc.errors import InputError
 from nnbc.kernels.codes import Kind
+from nnbc.kernels.records import LI, LIS, ConstantBiasParams, LeadIntegralParams, LeadIntegralState
 
 
 def _bias_or_default(bias, ctx):
@@ -27,7 +28,7 @@ class ConstantBias(Compensator):
     bias: float | None = None
 
     def pack(self, ctx, rng):
-        return np.array([_bias_or_default(self.bias, ctx)]), np.zeros(1)
+        return np.array(ConstantBiasParams(_bias_or_default(self.bias, ctx))), np.zeros(1)
 
 
 @dataclass(frozen=True)
@@ -73,14 +74,15 @@ class LeadIntegral(Compensator):
         return rest_error_scale(ctx)
 
     def pack(self, ctx, rng):
-        p = np.array([_bias_or_default(self.bias, ctx), self.resolved_wi(ctx) * ctx.ts / 2,
-                      self.i_limit, self.resolved_e0(ctx)])
-        return p, np.zeros(2)  # integral, previous r
+        p = np.array(LeadIntegralParams(bias=_bias_or_default(self.bias, ctx),
+                                        wi_ts2=self.resolved_wi(ctx) * ctx.ts / 2,
+                                        limit=self.i_limit, e0=self.resolved_e0(ctx)))
+        return p, np.array(LeadIntegralState(integ=0.0, r_prev=0.0))
 
     def estimates(self, cp, cs) -> dict:
         """The command at rest it would give for ``r = 0``, bias plus integral: its estimate
         of the null bias (no edges)."""
-        return {"null_bias_estimate": float(cp[0] + cs[0])}
+        return {"null_bias_estimate": float(cp[LI.bias] + cs[LIS.integ])}
 
 
 @dataclass(frozen=True)

@@ -38,40 +38,8 @@ from nnbc.compensators.base import Compensator, rest_error_scale
 from nnbc.errors import InputError
 from nnbc.kernels.codes import Kind, Law
 from nnbc.kernels.fasttanh import SMALL
-from nnbc.kernels.nn import (
-    HDR,
-    P_BIAS,
-    P_DALPHA,
-    P_DEW,
-    P_E0,
-    P_EPS1,
-    P_EPSDE,
-    P_EPSW,
-    P_GAMMA,
-    P_IN1,
-    P_K1,
-    P_K2,
-    P_LAM,
-    P_LAW,
-    P_MU,
-    P_N1,
-    P_N2,
-    P_S,
-    P_SELF,
-    P_SIGMA,
-    P_SMALL,
-    P_T,
-    P_TANH,
-    P_TS,
-    P_WMAX,
-    TANH_MODES,
-    layout,
-)
+from nnbc.kernels.nn import HDR, NP, TANH_MODES, layout
 from nnbc.kernels.records import nn_settings
-
-# After these: work arrays sigma[n1], sigma_i[n2] (overwritten every sample).
-
-
 
 
 @dataclass(frozen=True)
@@ -196,24 +164,24 @@ class NNPaper(Compensator):
             dalpha = wc / (1.0 + wc)
         else:
             dalpha = 1.0
-        p[P_LAW], p[P_N1], p[P_N2] = self.law, n1, n2
-        p[P_S], p[P_T], p[P_K1], p[P_K2], p[P_TS] = self.S, self.T, self.k1, self.k2, ts
-        p[P_EPS1], p[P_EPSW], p[P_EPSDE] = self.eps1, self.eps_w, self.eps_de
-        p[P_BIAS] = self.bias_value(ctx)
-        p[P_SELF] = 1.0 if self.self_ref else 0.0
-        p[P_DALPHA], p[P_LAM], p[P_WMAX] = dalpha, self.lam, self.w_bound
-        p[P_IN1] = 0.0 if self.nn1_input == "deviation" else 1.0
+        p[NP.law], p[NP.n1], p[NP.n2] = self.law, n1, n2
+        p[NP.S], p[NP.T], p[NP.k1], p[NP.k2], p[NP.ts] = self.S, self.T, self.k1, self.k2, ts
+        p[NP.eps1], p[NP.eps_w], p[NP.eps_de] = self.eps1, self.eps_w, self.eps_de
+        p[NP.bias] = self.bias_value(ctx)
+        p[NP.self_ref] = 1.0 if self.self_ref else 0.0
+        p[NP.de_alpha], p[NP.lam], p[NP.w_bound] = dalpha, self.lam, self.w_bound
+        p[NP.nn1_command] = 0.0 if self.nn1_input == "deviation" else 1.0
         if self.law == Law.TRACKING:
-            p[P_GAMMA], p[P_E0] = self.resolved_gamma(ctx), self.resolved_e0(ctx)
-        p[P_DEW], p[P_MU] = self.de_weight, self.mu
-        p[P_TANH] = TANH_MODES[self.tanh]
+            p[NP.gamma], p[NP.e0] = self.resolved_gamma(ctx), self.resolved_e0(ctx)
+        p[NP.de_weight], p[NP.mu] = self.de_weight, self.mu
+        p[NP.tanh] = TANH_MODES[self.tanh]
         # The normalised inputs are below 1 in magnitude (x / (max|x| + eps1),
         # w / (|w| + eps)), so the pre-activations are bounded by these sums: with the
         # paper's ranges (0.1, 0.2) by 0.3 and 0.4, where tanh is its rational branch.
         b1 = float(np.max(np.abs(wts["V"]) + np.abs(wts["v0"])))
         b2 = float(np.max(np.abs(wts["Vi"][0]) + np.abs(wts["Vi"][1]) + np.abs(wts["v0i"])))
-        p[P_SMALL] = 1.0 if max(b1, b2) < SMALL * (1 - 1e-12) else 0.0
-        p[P_SIGMA] = self.sigma
+        p[NP.small] = 1.0 if max(b1, b2) < SMALL * (1 - 1e-12) else 0.0
+        p[NP.sigma] = self.sigma
         p[lay["V"]:lay["v0"]] = wts["V"]
         p[lay["v0"]:lay["Vi0"]] = wts["v0"]
         p[lay["Vi0"]:lay["Vi1"]] = wts["Vi"][0]
@@ -229,12 +197,12 @@ class NNPaper(Compensator):
         compensation NN2 gives for a normalised first input of +1 (``r + w_NN > 0``,
         upper edge) or -1 (lower edge) with ``de/dt = 0`` (libm tanh), and their
         midpoint."""
-        n1, n2 = int(cp[P_N1]), int(cp[P_N2])
+        n1, n2 = int(cp[NP.n1]), int(cp[NP.n2])
         lay = layout(n1, n2)
         vi0 = cp[lay["Vi0"]:lay["Vi1"]]
         v0i = cp[lay["v0i"]:lay["p_size"]]
         wi = cs[n1:n1 + n2]
-        c = float(cp[P_BIAS])
+        c = float(cp[NP.bias])
         up = c + float(wi @ np.tanh(vi0 + v0i))
         lo = c + float(wi @ np.tanh(-vi0 + v0i))
         return {"null_bias_estimate": 0.5 * (up + lo), "edge_lower_estimate": lo,

@@ -28,24 +28,7 @@ import numpy as np
 from nnbc.compensators.base import Compensator
 from nnbc.errors import InputError
 from nnbc.kernels.codes import Kind
-from nnbc.kernels.zone import (
-    ZP_ALPHA_L,
-    ZP_ALPHA_R,
-    ZP_DELTA,
-    ZP_GAMMA_TS,
-    ZP_H,
-    ZP_HI,
-    ZP_LO,
-    ZP_NDWELL,
-    ZP_R0,
-    ZP_SHRINK,
-    ZP_SIZE,
-    ZP_WMIN,
-    ZS_A,
-    ZS_B,
-    ZS_RHO,
-    ZS_SIZE,
-)
+from nnbc.kernels.records import ZS, ZoneParams, ZoneState
 
 
 def _alpha(fc: float, ts: float) -> float:
@@ -152,23 +135,18 @@ class NNZone(Compensator):
     def pack(self, ctx, rng):
         ts = ctx.ts
         rv = self.resolved(ctx)
-        p = np.zeros(ZP_SIZE)
-        p[ZP_GAMMA_TS] = rv["gamma"] * ts
-        p[ZP_H], p[ZP_DELTA] = rv["h"], rv["delta"]
-        p[ZP_ALPHA_R] = _alpha(self.switch_cutoff, ts)
-        p[ZP_ALPHA_L] = _alpha(self.learn_cutoff, ts)
-        p[ZP_R0] = rv["r0"]
-        p[ZP_LO], p[ZP_HI], p[ZP_WMIN] = rv["lo"], rv["hi"], self.wmin
-        p[ZP_NDWELL] = float(max(1, int(round(rv["dwell"] / ts))))
-        p[ZP_SHRINK] = rv["shrink"]
-        s = np.zeros(ZS_SIZE)
-        s[ZS_A], s[ZS_B] = rv["a_init"], rv["b_init"]
-        s[ZS_RHO] = 0.0
+        p = np.array(ZoneParams(
+            gamma_ts=rv["gamma"] * ts, h=rv["h"], delta=rv["delta"],
+            alpha_r=_alpha(self.switch_cutoff, ts), alpha_l=_alpha(self.learn_cutoff, ts),
+            r0=rv["r0"], lo=rv["lo"], hi=rv["hi"], wmin=self.wmin,
+            n_dwell=float(max(1, int(round(rv["dwell"] / ts)))), shrink=rv["shrink"]))
+        s = np.array(ZoneState(a_hat=rv["a_init"], b_hat=rv["b_init"], rho=0.0, r_f=0.0,
+                               r_l=0.0, k_flip=0.0))
         return p, s
 
     def estimates(self, cp, cs) -> dict:
         """Final estimates: the output weights are the edges."""
-        a, b = float(cs[ZS_A]), float(cs[ZS_B])
+        a, b = float(cs[ZS.a_hat]), float(cs[ZS.b_hat])
         return {"null_bias_estimate": 0.5 * (a + b), "edge_lower_estimate": a,
                 "edge_upper_estimate": b}
 
@@ -176,4 +154,4 @@ class NNZone(Compensator):
         """The learned compensation ``u - r`` as a function of the switch input, on its
         saturated branches (``rho = sign(w)``), for figures: the learned inverse."""
         w = np.asarray(w, dtype=float)
-        return np.where(w > 0, float(cs[ZS_B]), float(cs[ZS_A]))
+        return np.where(w > 0, float(cs[ZS.b_hat]), float(cs[ZS.a_hat]))

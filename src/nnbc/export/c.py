@@ -41,11 +41,6 @@ REALS = ("double", "float")
 #: Fault codes of the generated library (the kernels' codes, nnbc.kernels.classical).
 FAULTS = {"NONE": 0, "COMMAND": 1, "POSITION": 2, "WEIGHTS": 3, "STATE": 4}
 
-#: Compensators that cannot be exported, and why.
-NOT_EXPORTABLE = {
-    Kind.ORACLE: "it reads the true dead-zone edges of every sample (an upper bound in "
-                 "simulation, not realisable on an actuator)",
-}
 
 _LAW_NAMES = {Law.PAPER: "LAW_PAPER", Law.SAT: "LAW_SAT",
               Law.SELMIC: "LAW_SELMIC", Law.TRACKING: "LAW_TRACKING"}
@@ -88,9 +83,9 @@ def pack_controller(scenario, compensator_name: str, seed: int = 0) -> Packed:
                           f"scenario {scenario.name!r} (there: "
                           f"{', '.join(scenario.compensators)})", source="--compensator")
     comp = scenario.compensators[compensator_name]
-    if comp.kind in NOT_EXPORTABLE:
+    if comp.not_exportable:
         raise ExportError(f"{compensator_name} cannot be exported: "
-                          f"{NOT_EXPORTABLE[comp.kind]}", source="--compensator")
+                          f"{comp.not_exportable}", source="--compensator")
     if comp.kind not in (Kind.CONSTANT_BIAS, Kind.LEAD_INTEGRAL, Kind.ADAPTIVE, Kind.NN,
                          Kind.ZONE):
         raise ExportError(f"{compensator_name}: no C generator for kind {comp.kind}",
@@ -202,17 +197,17 @@ def flops_per_step(pk: Packed) -> dict:
         stages["projection (Z6) + diag"] = 2 + 1 + 1
     else:
         p = pk.p
-        n1, n2 = int(p[knn.P_N1]), int(p[knn.P_N2])
-        law = int(p[knn.P_LAW])
-        fast = p[knn.P_TANH] == 0.0
-        small = p[knn.P_SMALL] != 0.0
+        n1, n2 = int(p[knn.NP.n1]), int(p[knn.NP.n2])
+        law = int(p[knn.NP.law])
+        fast = p[knn.NP.tanh] == 0.0
+        small = p[knn.NP.small] != 0.0
         th = _tanh_flops(small) if fast else 1
         stages["de/dt"] = 2 + 3
-        stages["NN2 input (12)"] = (1 if p[knn.P_SELF] != 0.0 else 0) + 2 + 2
+        stages["NN2 input (12)"] = (1 if p[knn.NP.self_ref] != 0.0 else 0) + 2 + 2
         stages["NN2 forward (11)"] = n2 * (4 + th) + _dot_flops(n2)
         stages["command (14)"] = 2
         # x (1 if deviation); scale, x_n (2); layer; dot; tau_hat (1 unless paper)
-        stages["NN1 forward (9)"] = ((1 if p[knn.P_IN1] == 0.0 else 0) + 2 + n1 * (2 + th)
+        stages["NN1 forward (9)"] = ((1 if p[knn.NP.nn1_command] == 0.0 else 0) + 2 + n1 * (2 + th)
                                      + _dot_flops(n1) + (0 if law == Law.PAPER else 1))
         if law == Law.SELMIC:
             stages["learning signal"] = 2  # rf = de/dt + Lambda e
@@ -469,20 +464,20 @@ int nnbc_ctrl_init_estimates(nnbc_ctrl_state *s, nnbc_real edge_lo, nnbc_real ed
 def _gen_zone(pk: Packed, c: _Consts):
     p, s0 = pk.p, pk.s
     R = c.real
-    c.add("NNBC_GAMMA_TS", p[kz.ZP_GAMMA_TS], "learning rate gamma Ts (Z5a), p[ZP_GAMMA_TS]")
-    c.add("NNBC_H", p[kz.ZP_H], "hysteresis h of the direction neuron (Z2), p[ZP_H]")
-    c.add("NNBC_DELTA", p[kz.ZP_DELTA], "tanh scale delta of the direction neuron (Z2), "
+    c.add("NNBC_GAMMA_TS", p[kz.ZP.gamma_ts], "learning rate gamma Ts (Z5a), p[ZP_GAMMA_TS]")
+    c.add("NNBC_H", p[kz.ZP.h], "hysteresis h of the direction neuron (Z2), p[ZP_H]")
+    c.add("NNBC_DELTA", p[kz.ZP.delta], "tanh scale delta of the direction neuron (Z2), "
           "p[ZP_DELTA]")
-    c.add("NNBC_ALPHA_R", p[kz.ZP_ALPHA_R], "switch-input low-pass coefficient (Z1), "
+    c.add("NNBC_ALPHA_R", p[kz.ZP.alpha_r], "switch-input low-pass coefficient (Z1), "
           "p[ZP_ALPHA_R]")
-    c.add("NNBC_ALPHA_L", p[kz.ZP_ALPHA_L], "learning-signal low-pass coefficient (Z1), "
+    c.add("NNBC_ALPHA_L", p[kz.ZP.alpha_l], "learning-signal low-pass coefficient (Z1), "
           "p[ZP_ALPHA_L]")
-    c.add("NNBC_R0", p[kz.ZP_R0], "near-rest gate scale r0 (Z5a, Z5b), p[ZP_R0]")
-    c.add("NNBC_LO", p[kz.ZP_LO], "projection lower bound a0 - span (Z6), p[ZP_LO]")
-    c.add("NNBC_HI", p[kz.ZP_HI], "projection upper bound b0 + span (Z6), p[ZP_HI]")
-    c.add("NNBC_WMIN", p[kz.ZP_WMIN], "smallest zone width wmin (Z6), p[ZP_WMIN]")
-    c.add("NNBC_NDWELL", p[kz.ZP_NDWELL], "dwell time in samples (Z5a, Z5b), p[ZP_NDWELL]")
-    c.add("NNBC_SHRINK", p[kz.ZP_SHRINK], "chatter shrink step (Z5b), p[ZP_SHRINK]")
+    c.add("NNBC_R0", p[kz.ZP.r0], "near-rest gate scale r0 (Z5a, Z5b), p[ZP_R0]")
+    c.add("NNBC_LO", p[kz.ZP.lo], "projection lower bound a0 - span (Z6), p[ZP_LO]")
+    c.add("NNBC_HI", p[kz.ZP.hi], "projection upper bound b0 + span (Z6), p[ZP_HI]")
+    c.add("NNBC_WMIN", p[kz.ZP.wmin], "smallest zone width wmin (Z6), p[ZP_WMIN]")
+    c.add("NNBC_NDWELL", p[kz.ZP.n_dwell], "dwell time in samples (Z5a, Z5b), p[ZP_NDWELL]")
+    c.add("NNBC_SHRINK", p[kz.ZP.shrink], "chatter shrink step (Z5b), p[ZP_SHRINK]")
     fields = ["    nnbc_real a_hat;  /* lower edge estimate (weight of sigma_L), s[ZS_A] */",
               "    nnbc_real b_hat;  /* upper edge estimate (weight of sigma_R), s[ZS_B] */",
               "    nnbc_real rho;    /* direction neuron, s[ZS_RHO] */",
@@ -490,12 +485,12 @@ def _gen_zone(pk: Packed, c: _Consts):
               "    nnbc_real r_l;    /* low-passed lead output, learning signal, s[ZS_RL] */",
               "    nnbc_real k_flip; /* samples since the last flip (<= NNBC_NDWELL), "
               "s[ZS_KFLIP] */"]
-    init = [f"    s->a_hat = {lit(s0[kz.ZS_A], R)};",
-            f"    s->b_hat = {lit(s0[kz.ZS_B], R)};",
-            f"    s->rho = {lit(s0[kz.ZS_RHO], R)};",
-            f"    s->r_f = {lit(s0[kz.ZS_RF], R)};",
-            f"    s->r_l = {lit(s0[kz.ZS_RL], R)};",
-            f"    s->k_flip = {lit(s0[kz.ZS_KFLIP], R)};"]
+    init = [f"    s->a_hat = {lit(s0[kz.ZS.a_hat], R)};",
+            f"    s->b_hat = {lit(s0[kz.ZS.b_hat], R)};",
+            f"    s->rho = {lit(s0[kz.ZS.rho], R)};",
+            f"    s->r_f = {lit(s0[kz.ZS.r_f], R)};",
+            f"    s->r_l = {lit(s0[kz.ZS.r_l], R)};",
+            f"    s->k_flip = {lit(s0[kz.ZS.k_flip], R)};"]
     # min(x, y) / max(x, y) of the kernels (numba, Python's algorithm): min = y if y < x
     # else x, max = y if y > x else x
     body = """    /* nnbc.kernels.zone.zone_step (docs/zone.md); the true edges are not read */
@@ -597,30 +592,31 @@ def _gen_zone(pk: Packed, c: _Consts):
 
 def _gen_nn(pk: Packed, c: _Consts):
     p, s0 = pk.p, pk.s
-    law = int(p[knn.P_LAW])
-    n1, n2 = int(p[knn.P_N1]), int(p[knn.P_N2])
+    law = int(p[knn.NP.law])
+    n1, n2 = int(p[knn.NP.n1]), int(p[knn.NP.n2])
     lay = knn.layout(n1, n2)
-    fast = p[knn.P_TANH] == 0.0
-    small = p[knn.P_SMALL] != 0.0
-    c.add("NNBC_TS", p[knn.P_TS], "sample time Ts [s], p[P_TS]")
-    c.add("NNBC_DALPHA", p[knn.P_DALPHA], "de/dt low-pass coefficient, p[P_DALPHA]")
-    c.add("NNBC_EPS_W", p[knn.P_EPSW], "NN2 input normalisation eps_w, p[P_EPSW]")
-    c.add("NNBC_EPS_DE", p[knn.P_EPSDE], "NN2 input normalisation eps_de, p[P_EPSDE]")
-    c.add("NNBC_BIAS", p[knn.P_BIAS], "constant bias kept in the command, p[P_BIAS]")
-    c.add("NNBC_EPS1", p[knn.P_EPS1], "NN1 input normalisation eps1, p[P_EPS1]")
-    c.add("NNBC_S", p[knn.P_S], "NN1 learning gain S, p[P_S]")
-    c.add("NNBC_T", p[knn.P_T], "NN2 learning gain T, p[P_T]")
-    c.add("NNBC_K1", p[knn.P_K1], "leakage k1, p[P_K1]")
-    c.add("NNBC_K2", p[knn.P_K2], "leakage k2, p[P_K2]")
-    c.add("NNBC_WMAX", p[knn.P_WMAX], "weight-norm bound, p[P_WMAX]")
+    fast = p[knn.NP.tanh] == 0.0
+    small = p[knn.NP.small] != 0.0
+    c.add("NNBC_TS", p[knn.NP.ts], "sample time Ts [s], p[NP.ts]")
+    c.add("NNBC_DALPHA", p[knn.NP.de_alpha], "de/dt low-pass coefficient, p[NP.de_alpha]")
+    c.add("NNBC_EPS_W", p[knn.NP.eps_w], "NN2 input normalisation eps_w, p[NP.eps_w]")
+    c.add("NNBC_EPS_DE", p[knn.NP.eps_de], "NN2 input normalisation eps_de, p[NP.eps_de]")
+    c.add("NNBC_BIAS", p[knn.NP.bias], "constant bias kept in the command, p[NP.bias]")
+    c.add("NNBC_EPS1", p[knn.NP.eps1], "NN1 input normalisation eps1, p[NP.eps1]")
+    c.add("NNBC_S", p[knn.NP.S], "NN1 learning gain S, p[NP.S]")
+    c.add("NNBC_T", p[knn.NP.T], "NN2 learning gain T, p[NP.T]")
+    c.add("NNBC_K1", p[knn.NP.k1], "leakage k1, p[NP.k1]")
+    c.add("NNBC_K2", p[knn.NP.k2], "leakage k2, p[NP.k2]")
+    c.add("NNBC_WMAX", p[knn.NP.w_bound], "weight-norm bound, p[NP.w_bound]")
     if law == Law.TRACKING:
-        c.add("NNBC_GAMMA", p[knn.P_GAMMA], "NN2 learning rate gamma, p[P_GAMMA]")
-        c.add("NNBC_E0", p[knn.P_E0], "error normalisation e0, p[P_E0]")
-        c.add("NNBC_DEW", p[knn.P_DEW], "de/dt weight of the learning signal, p[P_DEW]")
-        c.add("NNBC_MU", p[knn.P_MU], "normalisation mu, p[P_MU]")
-        c.add("NNBC_SIGMA", p[knn.P_SIGMA], "constant leakage sigma [1/s], p[P_SIGMA]")
+        c.add("NNBC_GAMMA", p[knn.NP.gamma], "NN2 learning rate gamma, p[NP.gamma]")
+        c.add("NNBC_E0", p[knn.NP.e0], "error normalisation e0, p[NP.e0]")
+        c.add("NNBC_DEW", p[knn.NP.de_weight],
+              "de/dt weight of the learning signal, p[NP.de_weight]")
+        c.add("NNBC_MU", p[knn.NP.mu], "normalisation mu, p[NP.mu]")
+        c.add("NNBC_SIGMA", p[knn.NP.sigma], "constant leakage sigma [1/s], p[NP.sigma]")
     elif law == Law.SELMIC:
-        c.add("NNBC_LAM", p[knn.P_LAM], "Lambda of the filtered tracking error, p[P_LAM]")
+        c.add("NNBC_LAM", p[knn.NP.lam], "Lambda of the filtered tracking error, p[NP.lam]")
     c.array("NNBC_V", p[lay["V"]:lay["v0"]], "NN1 input weights V (seeded draw), p[V]")
     c.array("NNBC_V0", p[lay["v0"]:lay["Vi0"]], "NN1 biases v0 (seeded draw), p[v0]")
     c.array("NNBC_VI0", p[lay["Vi0"]:lay["Vi1"]],
@@ -656,14 +652,14 @@ def _gen_nn(pk: Packed, c: _Consts):
             f"    s->started = {int(s0[t0 + knn.S_STARTED] != 0.0)};"]
     if fast and small:
         th, thwhat = "nnbc_tanh_small", ("nnbc.kernels.fasttanh.layer{n}_small (every "
-                                         "pre-activation below fasttanh.SMALL: p[P_SMALL])")
+                                         "pre-activation below fasttanh.SMALL: p[NP.small])")
     elif fast:
         th, thwhat = "nnbc_tanh", "nnbc.kernels.fasttanh.layer{n}"
     else:
-        th, thwhat = "NNBC_TANH_LIBM", "the C library's tanh (p[P_TANH] = libm)"
+        th, thwhat = "NNBC_TANH_LIBM", "the C library's tanh (p[NP.tanh] = libm)"
     x1 = ("r + s->wnn_prev; /* self_ref: r + w_NN of the previous sample */"
-          if p[knn.P_SELF] != 0.0 else "r; /* self_ref = false */")
-    xin = ("r + wnn; /* nn1_input = deviation */" if p[knn.P_IN1] == 0.0
+          if p[knn.NP.self_ref] != 0.0 else "r; /* self_ref = false */")
+    xin = ("r + wnn; /* nn1_input = deviation */" if p[knn.NP.nn1_command] == 0.0
            else "u; /* nn1_input = command */")
     tau = ("nn1; /* LAW_PAPER: tau_hat = W^T sigma */" if law == Law.PAPER
            else "x - nn1; /* NN1 models the saturation part: tau_hat = x - W^T sigma */")
@@ -921,8 +917,8 @@ def _header(pk, real, fields, est, diag_names, scn, extra, api: str = "") -> str
     acc = "\n".join(f"/* {what} */\nnnbc_real nnbc_ctrl_{name}(const nnbc_ctrl_state *s);"
                     for name, what, _ in est)
     fl = "\n".join(fields)
-    dims = (f"#define NNBC_N1 {extra['n1']} /* NN1 hidden units, p[P_N1] */\n"
-            f"#define NNBC_N2 {extra['n2']} /* NN2 hidden units, p[P_N2] */\n"
+    dims = (f"#define NNBC_N1 {extra['n1']} /* NN1 hidden units, p[NP.n1] */\n"
+            f"#define NNBC_N2 {extra['n2']} /* NN2 hidden units, p[NP.n2] */\n"
             if extra else "")
     return f"""/* nnbc_ctrl.h: the controller of one loop ({title}), generated by
    nnbc export-c from scenario {scn.get('name', '?')!s} ({scn.get('source', '?')!s}).

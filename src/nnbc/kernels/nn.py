@@ -44,12 +44,10 @@ from numba import njit
 
 from nnbc.kernels.codes import Fault, Law, Tanh
 from nnbc.kernels.fasttanh import tanh, tanh_small
-from nnbc.kernels.records import NN_HEADER
+from nnbc.kernels.records import NN_HEADER, NNSettings, slots
 
-#: Offsets of the settings in the flat parameter array (named by NNSettings' fields).
-(P_LAW, P_N1, P_N2, P_S, P_T, P_K1, P_K2, P_TS, P_EPS1, P_EPSW, P_EPSDE, P_BIAS, P_SELF,
- P_DALPHA, P_LAM, P_WMAX, P_IN1, P_GAMMA, P_E0, P_DEW, P_MU, P_TANH, P_SMALL,
- P_SIGMA) = range(len(NN_HEADER))
+#: Slots of the settings in the flat parameter array's header (``p[NP.n1]``).
+NP = slots(NNSettings)
 HDR = len(NN_HEADER)
 #: ``tanh`` option -> NNSettings.tanh code
 TANH_MODES = {t.spelled: float(t) for t in Tanh}

@@ -120,3 +120,96 @@ class Logs(NamedTuple):
     r: np.ndarray
     u: np.ndarray
     d: np.ndarray   #: (m, 2)
+
+
+# ------------------------------------------------- compensator parameter and state layouts
+def slots(record):
+    """Where each field of the layout ``record`` sits in its flat array: an instance of
+    ``record`` whose values are the indices (``ZP = slots(ZoneParams)``; a kernel reads
+    ``p[ZP.h]``, a compile-time constant).  A compensator's ``pack`` builds the array from
+    the record itself (``np.array(ZoneParams(...))``), so the two cannot disagree."""
+    return record(*range(len(record._fields)))
+
+
+class ConstantBiasParams(NamedTuple):
+    """Parameters of ``classical.constant_bias_step``."""
+
+    bias: float   #: the constant null bias c [command units]
+
+
+class LeadIntegralParams(NamedTuple):
+    """Parameters of ``classical.lead_integral_step``."""
+
+    bias: float   #: the constant null bias kept in the command [command units]
+    wi_ts2: float  #: integral gain times Ts/2 (trapezoidal integration of r)
+    limit: float  #: anti-windup bound of the integral |I| <= limit [command units]
+    e0: float     #: error scale of the gate 1 / (1 + (e/e0)^2); 0: no gate
+
+
+class LeadIntegralState(NamedTuple):
+    """State of ``classical.lead_integral_step``."""
+
+    integ: float   #: the integral I [command units]
+    r_prev: float  #: the previous lead output
+
+
+class OracleParams(NamedTuple):
+    """Parameters of ``baselines.oracle_step``."""
+
+    delta: float  #: smoothing of the inverse's switch, tanh(r / delta)
+
+
+class AdaptiveParams(NamedTuple):
+    """Parameters of ``baselines.adaptive_step`` (Tao-Kokotovic smooth inverse)."""
+
+    gamma_ts: float  #: adaptation gain times Ts
+    delta: float     #: smoothing of the side switch, tanh(r / delta)
+    lo: float        #: projection: lower bound of both edges
+    hi: float        #: projection: upper bound of both edges
+    e0: float        #: error scale of the rest gate
+    r0: float        #: lead-output scale of the rest gate
+
+
+class AdaptiveState(NamedTuple):
+    """State of ``baselines.adaptive_step``."""
+
+    a_hat: float  #: lower edge estimate
+    b_hat: float  #: upper edge estimate
+
+
+class ZoneParams(NamedTuple):
+    """Parameters of ``zone.zone_step`` (nn-zone, equations Z1-Z6 of docs/zone.md)."""
+
+    gamma_ts: float  #: learning rate times Ts (Z5a)
+    h: float         #: self-feedback of the direction neuron (Z2)
+    delta: float     #: its input scale (Z2)
+    alpha_r: float   #: low-pass coefficient of the switching input r_f (Z1)
+    alpha_l: float   #: low-pass coefficient of the learning input r_l (Z1)
+    r0: float        #: rest scale of the lead output (Z5a, Z5b)
+    lo: float        #: projection: lower bound of a_hat (Z6)
+    hi: float        #: projection: upper bound of b_hat (Z6)
+    wmin: float      #: projection: smallest width b_hat - a_hat (Z6)
+    n_dwell: float   #: samples the direction neuron must hold its side before learning
+    shrink: float    #: edge decrement on a relay flip (Z5b)
+
+
+class ZoneState(NamedTuple):
+    """State of ``zone.zone_step``."""
+
+    a_hat: float   #: lower edge estimate
+    b_hat: float   #: upper edge estimate
+    rho: float     #: direction neuron output
+    r_f: float     #: low-passed lead output for switching (Z1)
+    r_l: float     #: low-passed lead output for learning (Z1)
+    k_flip: float  #: samples since the last flip of the direction neuron (capped)
+
+
+#: The slots of each layout (``p[LI.wi_ts2]``, ``s[ZS.rho]``).
+CB = slots(ConstantBiasParams)
+LI = slots(LeadIntegralParams)
+LIS = slots(LeadIntegralState)
+OP = slots(OracleParams)
+AP = slots(AdaptiveParams)
+AS = slots(AdaptiveState)
+ZP = slots(ZoneParams)
+ZS = slots(ZoneState)

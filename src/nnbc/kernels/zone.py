@@ -19,15 +19,12 @@ import math
 from numba import njit
 
 from nnbc.kernels.codes import Fault
+from nnbc.kernels.records import ZP, ZS
 
-# Parameters
-(ZP_GAMMA_TS, ZP_H, ZP_DELTA, ZP_ALPHA_R, ZP_ALPHA_L, ZP_R0, ZP_LO, ZP_HI, ZP_WMIN,
- ZP_NDWELL, ZP_SHRINK) = range(11)
-ZP_SIZE = 11
-
-# State
-(ZS_A, ZS_B, ZS_RHO, ZS_RF, ZS_RL, ZS_KFLIP) = range(6)
-ZS_SIZE = 6
+#: Slots of the parameter and state arrays (:class:`~nnbc.kernels.records.ZoneParams`,
+#: :class:`~nnbc.kernels.records.ZoneState`).
+ZP_SIZE = len(ZP)
+ZS_SIZE = len(ZS)
 
 
 @njit(cache=True, inline="always")
@@ -116,30 +113,30 @@ def projection_z6(a_hat, b_hat, lo, hi, wmin):
 def zone_step(p, s, r, e, a, b, diag):
     """One sample of ``nn-zone`` (eqs. Z1-Z6); does not read the true edges ``a, b``."""
     # direction neuron on the low-passed lead output (Z1, Z2)
-    r_f = lowpass_z1(s[ZS_RF], r, p[ZP_ALPHA_R])
-    s[ZS_RF] = r_f
-    rho_prev = s[ZS_RHO]
-    rho = direction_neuron_z2(r_f, rho_prev, p[ZP_H], p[ZP_DELTA])
-    s[ZS_RHO] = rho
-    a_hat = s[ZS_A]
-    b_hat = s[ZS_B]
+    r_f = lowpass_z1(s[ZS.r_f], r, p[ZP.alpha_r])
+    s[ZS.r_f] = r_f
+    rho_prev = s[ZS.rho]
+    rho = direction_neuron_z2(r_f, rho_prev, p[ZP.h], p[ZP.delta])
+    s[ZS.rho] = rho
+    a_hat = s[ZS.a_hat]
+    b_hat = s[ZS.b_hat]
     w, sr, sl = output_layer_z3(rho, a_hat, b_hat)
     u = command_z4(r, w)
     # learning (Z5a, Z5b) and projection (Z6)
-    r_l = lowpass_z1(s[ZS_RL], r, p[ZP_ALPHA_L])
-    s[ZS_RL] = r_l
-    k_flip = s[ZS_KFLIP]
-    n_dwell = p[ZP_NDWELL]
-    er, el = rest_law_z5(r_l, p[ZP_R0], k_flip >= n_dwell)
-    gts = p[ZP_GAMMA_TS]
+    r_l = lowpass_z1(s[ZS.r_l], r, p[ZP.alpha_l])
+    s[ZS.r_l] = r_l
+    k_flip = s[ZS.k_flip]
+    n_dwell = p[ZP.n_dwell]
+    er, el = rest_law_z5(r_l, p[ZP.r0], k_flip >= n_dwell)
+    gts = p[ZP.gamma_ts]
     b_hat = b_hat + gts * sr * er
     a_hat = a_hat + gts * sl * el
-    a_hat, b_hat, flipped = chatter_law_z5b(rho_prev, rho, r_f, p[ZP_R0], k_flip, n_dwell,
-                                            a_hat, b_hat, p[ZP_SHRINK])
-    s[ZS_KFLIP] = 0.0 if flipped else min(k_flip + 1.0, n_dwell)
-    a_hat, b_hat = projection_z6(a_hat, b_hat, p[ZP_LO], p[ZP_HI], p[ZP_WMIN])
-    s[ZS_A] = a_hat
-    s[ZS_B] = b_hat
+    a_hat, b_hat, flipped = chatter_law_z5b(rho_prev, rho, r_f, p[ZP.r0], k_flip, n_dwell,
+                                            a_hat, b_hat, p[ZP.shrink])
+    s[ZS.k_flip] = 0.0 if flipped else min(k_flip + 1.0, n_dwell)
+    a_hat, b_hat = projection_z6(a_hat, b_hat, p[ZP.lo], p[ZP.hi], p[ZP.wmin])
+    s[ZS.a_hat] = a_hat
+    s[ZS.b_hat] = b_hat
     diag[0] = u - r
     diag[1] = rho
     if not (math.isfinite(u) and math.isfinite(a_hat) and math.isfinite(b_hat)

@@ -326,20 +326,3 @@ def write_outputs(res: dict, out, command: str = "nnbc robustness") -> list[Path
                                                                              order, duration)
     atomic_write_text(out / "robustness.md", "\n".join(md) + "\n")
     return sorted(out.iterdir())
-
-
-def run(out, seeds: int = 5, quick: bool = False, quiet: bool = True,
-        command: str = "nnbc robustness") -> dict:
-    """:func:`~nnbc.studies.robustness.compute` and :func:`write_outputs` in one output
-    transaction (the previous contents of ``out`` stay whole until the new ones are)."""
-    from nnbc.fileio import OutputTransaction
-    from nnbc.progress import Progress
-    from nnbc.studies import robustness as study
-
-    comps, _ = study.registered_compensators()
-    est = study.estimate(comps, seeds, quick)
-    prog = Progress(est["samples"], "robustness", enabled=not quiet, runs=est["runs"])
-    res = study.compute(seeds, quick, progress=prog)
-    with OutputTransaction(out, command) as tx:
-        write_outputs(res, tx.path, command)
-    return res

@@ -1,7 +1,7 @@
 """Files of ``nnbc sweep``: ``runs.csv``, ``runs.parquet`` (with pyarrow), one figure per
 swept parameter in ``plots/`` and ``sweep.json``, from the rows that
-:func:`nnbc.studies.sweep.run_sweep` returns.  :func:`run_sweep` runs a sweep and writes
-them in one output transaction (the resume state ``parts/`` is carried over)."""
+:func:`nnbc.studies.sweep.run_sweep` returns (:func:`nnbc.cli.sweep.sweep_and_write` runs
+a sweep and writes them in one output transaction, carrying the resume state ``parts/``)."""
 
 from __future__ import annotations
 
@@ -262,21 +262,3 @@ def plot_summary(sw, flat: list[dict], folder) -> list[Path]:
         savefig(fig, path, dpi=90)
         written.append(path)
     return written
-
-
-def run_sweep(sw, out, workers: int = 1, scheduler: str | None = None,
-              progress: bool = True, max_tasks: int | None = None,
-              command: str = "nnbc sweep") -> dict:
-    """:func:`nnbc.studies.sweep.run_sweep`, then (when complete) the tables and plots,
-    swapped into ``out`` as a whole with the resume state ``parts/``."""
-    from nnbc.fileio import OutputTransaction, check_out_dir
-    from nnbc.studies import sweep as study
-
-    out = check_out_dir(Path(out), keep=("parts",))
-    summary = study.run_sweep(sw, out, workers=workers, scheduler=scheduler,
-                              progress=progress, max_tasks=max_tasks)
-    rows = summary.pop("rows")
-    if rows is not None:
-        with OutputTransaction(out, command, keep=("parts",)) as tx:
-            summary["written"] = write_outputs(sw, rows, tx.path, summary)
-    return summary

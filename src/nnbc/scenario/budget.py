@@ -164,10 +164,12 @@ def check(est: dict, *, source: str, key: str, hint: str) -> dict:
     return est
 
 
-def announce(est: dict, what: str, stream=None) -> None:
-    """Print the estimate of a long job (one line on stderr)."""
+def announce(est: dict, what: str, stream=None,
+             threshold: float = ANNOUNCE_SECONDS) -> None:
+    """Print the estimate of a job estimated to take at least ``threshold`` seconds (one
+    line on stderr; ``threshold=0``: always, as ``--verbose`` does)."""
     import sys
 
-    if est["seconds"] >= ANNOUNCE_SECONDS:
+    if est["seconds"] >= threshold:
         print(f"  {what}: {est['runs']:,} runs, estimated {human_time(est['seconds'])} and "
               f"{human(est['bytes'])} peak memory", file=stream or sys.stderr, flush=True)

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nnbc.compensators import make_compensator
+from nnbc.compensators import BUILT_IN, make_compensator
 from nnbc.compensators.base import Compensator
 from nnbc.errors import InputError
 from nnbc.model import environment as _env
@@ -64,11 +64,8 @@ DEFAULTS: dict = {
                   "pos_end": 3.0, "neg_start": 5.0, "neg_end": 7.0},
         "sine": {"kind": "sine", "duration": 8.0, "amplitude": 1.0, "frequency": 0.5},
     },
-    "compensators": {"constant-bias": {}, "lead-integral": {}, "lead-integral-gated": {},
-                     "oracle-inverse": {},
-                     "adaptive-inverse": {}, "nn-paper": {}, "nn-sat": {},
-                     "nn-selmic-lewis": {}, "nn-tracking": {}, "nn-tracking-sigma": {},
-                     "nn-zone": {}},
+    # every built-in compensator with its defaults, in the registry's order
+    "compensators": {c.name: {} for c in BUILT_IN},
 }
 
 _SECTIONS = {"name", "description", "simulation", "plant", "controller", "conditions",

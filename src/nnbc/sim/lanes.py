@@ -38,7 +38,7 @@ import numpy as np
 
 from nnbc.kernels.codes import Fault, InputNL, Kind, OutputNL
 from nnbc.kernels.lanes import closed_loop_lanes
-from nnbc.kernels.nn import HDR, P_N1, P_N2, P_SMALL, P_TANH, S_STARTED
+from nnbc.kernels.nn import HDR, NP, S_STARTED
 from nnbc.kernels.records import Inputs, Logs, LoopState
 from nnbc.sim.loop import writable
 
@@ -50,12 +50,12 @@ MIN_LANES = 12
 def lanes_supported(loop) -> bool:
     """Whether a :class:`simulate.Loop` can run in lanes: an NN compensator with the fast
     tanh whose initial weights keep every pre-activation in the rational branch
-    (``nn.P_SMALL``: the default ranges always do), on the paper's plant structure.
+    (``nn.NP.small``: the default ranges always do), on the paper's plant structure.
     (The lanes kernel has only that tanh: vectorising the general one across lanes cost
     ~9 s of compilation; the rare other runs go through the single-run kernel, with the
     same results.)"""
     pk = loop.pk
-    return (loop.comp.kind == Kind.NN and loop.cp[P_TANH] == 0.0 and loop.cp[P_SMALL] != 0.0
+    return (loop.comp.kind == Kind.NN and loop.cp[NP.tanh] == 0.0 and loop.cp[NP.small] != 0.0
             and loop.z.shape[0] == 4 and pk.num.shape[0] == 5 and pk.den.shape[0] == 5
             and pk.in_kind == InputNL.DEADZONE and pk.out_kind == OutputNL.POLY
             and pk.out_par.shape[0] == 3)
@@ -83,7 +83,7 @@ class Lanes:
             if not lanes_supported(lp):
                 raise ValueError("lanes: only NN compensators (fast tanh, small initial "
                                  "weights) on the paper's plant structure")
-        t0 = int(l0.cp[P_N1]) + int(l0.cp[P_N2])
+        t0 = int(l0.cp[NP.n1]) + int(l0.cp[NP.n2])
         for lp in loops:
             if (lp.n, lp.decim, lp.lo, lp.hi, lp.lb0, lp.lb1, lp.la1) != (
                     l0.n, l0.decim, l0.lo, l0.hi, l0.lb0, l0.lb1, l0.la1):

@@ -496,7 +496,7 @@ def run_sweep(sw: Sweep, out, workers: int = 1, scheduler: str | None = None,
     """Run the sweep, resuming from and saving finished rows to ``out/parts``
     (:class:`PartStore`).  Returns a summary dict; ``summary["rows"]`` holds every row
     in plan order when the sweep is complete (else None).  The tables and plots are
-    written by :func:`nnbc.report.sweep.run_sweep` / :func:`~nnbc.report.sweep.write_outputs`.
+    written by :func:`nnbc.cli.sweep.sweep_and_write` / :func:`~nnbc.report.sweep.write_outputs`.
 
     ``max_tasks`` stops after that many new points (used to simulate an interruption)."""
     out = Path(out)
