@@ -87,8 +87,8 @@ def test_every_njit_is_in_kernels():
 
 def test_kernels_hold_only_compiled_code_and_records():
     """Every function defined in nnbc.kernels is compiled, but for the documented
-    helpers that describe the kernels' memory (layout, nn_settings)."""
-    allowed = {"layout", "nn_settings"}
+    helpers that describe the kernels' memory (layout, nn_settings, slots)."""
+    allowed = {"layout", "nn_settings", "slots"}
     bad = []
     for path in sorted((PKG / "kernels").glob("*.py")):
         for node in ast.parse(path.read_text()).body:
@@ -97,3 +97,154 @@ def test_kernels_hold_only_compiled_code_and_records():
                 if not any(d.startswith("njit") for d in decos):
                     bad.append(f"{path.name}: {node.name}")
     assert not bad, bad
+
+
+#: Sub-packages of one rank that may import each other: none (studies, identify and export
+#: are independent rooms; what two of them share lives in a lower layer).  An edge here
+#: would be ``("studies", "export")``: studies may import export.
+ALLOWED_PEER_EDGES: set = set()
+
+
+def _module_targets(path: Path):
+    """``(line, module)`` for every nnbc module ``path`` imports: ``from a.b import c``
+    names ``a.b.c`` where that is a module (a submodule imported through its package),
+    else ``a.b``."""
+    tree = ast.parse(path.read_text(), str(path))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                yield node.lineno, a.name
+        elif isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("nnbc"):
+            for a in node.names:
+                cand = f"{node.module}.{a.name}"
+                rel = Path(*cand.split(".")[1:])
+                if (PKG / f"{rel}.py").is_file() or (PKG / rel / "__init__.py").is_file():
+                    yield node.lineno, cand
+                else:
+                    yield node.lineno, node.module
+
+
+def test_peer_layers_do_not_import_each_other():
+    """studies, identify and export share a rank; none imports another (an export that
+    needs a study's result takes it as an argument)."""
+    bad = []
+    for path in sorted(PKG.rglob("*.py")):
+        mod = _module(path).split(".")
+        for line, target in _imports(path):
+            tgt = target.split(".")
+            if (len(mod) > 1 and len(tgt) > 1 and mod[1] != tgt[1]
+                    and mod[1] in RANK and tgt[1] in RANK
+                    and RANK[mod[1]] == RANK[tgt[1]]
+                    and (mod[1], tgt[1]) not in ALLOWED_PEER_EDGES):
+                bad.append(f"{'.'.join(mod)}:{line} imports its peer {target}")
+    assert not bad, "\n".join(bad)
+
+
+def test_no_import_cycles_inside_a_package():
+    """The modules of each sub-package import each other without a cycle (function-level
+    imports included: a cycle deferred into a function is still a cycle of the design)."""
+    graph: dict[str, set] = {}
+    for path in sorted(PKG.rglob("*.py")):
+        mod = _module(path)
+        graph.setdefault(mod, set())
+        for _, target in _module_targets(path):
+            same = target.split(".")[:2] == mod.split(".")[:2]
+            pkg_init = target == ".".join(mod.split(".")[:2])  # the package's own __init__
+            if same and target != mod and not pkg_init:
+                graph[mod].add(target)
+    cycles = []
+    state: dict[str, int] = {}
+
+    def visit(u, stack):
+        state[u] = 1
+        stack.append(u)
+        for v in sorted(graph.get(u, ())):
+            if state.get(v) == 1:
+                cycles.append(" -> ".join(stack[stack.index(v):] + [v]))
+            elif v in graph and state.get(v) is None:
+                visit(v, stack)
+        stack.pop()
+        state[u] = 2
+
+    for m in sorted(graph):
+        if state.get(m) is None:
+            visit(m, [])
+    assert not cycles, "\n".join(cycles)
+
+
+#: What a renderer may not import: the driver, the loop, the kernels (their codes and
+#: records describe results and may be read).
+RENDER_FORBIDDEN = ("nnbc.sim.driver", "nnbc.sim.loop", "nnbc.sim.lanes", "nnbc.sim.simulate",
+                    "nnbc.sim.inputs", "nnbc.kernels")
+RENDER_ALLOWED = ("nnbc.kernels.codes", "nnbc.kernels.records")
+
+
+def test_report_renders_only():
+    bad = []
+    for path in sorted((PKG / "report").rglob("*.py")):
+        for line, target in _module_targets(path):
+            if (target.startswith(RENDER_FORBIDDEN)
+                    and not target.startswith(RENDER_ALLOWED)):
+                bad.append(f"{_module(path)}:{line} imports {target}")
+    assert not bad, "report/ renders results; it runs nothing:\n" + "\n".join(bad)
+
+
+def _stage_calls(func: ast.FunctionDef, stages: set, skip_general: bool) -> list[str]:
+    """The stage calls of the sample loop ``for k in range(n)`` of ``func``, in source
+    order; with ``skip_general`` the ``else`` branches of ``if fast:`` (the general plant
+    structure, which the lanes loop does not run) are left out; an ``if``/``else`` whose
+    branches call the same stages (two variants of one call) counts once."""
+    loop = next(n for n in ast.walk(func) if isinstance(n, ast.For)
+                and isinstance(n.target, ast.Name) and n.target.id == "k")
+    out = []
+
+    def walk(node):
+        if (skip_general and isinstance(node, ast.If) and isinstance(node.test, ast.Name)
+                and node.test.id == "fast"):
+            for child in node.body:
+                walk(child)
+            return
+        if isinstance(node, ast.If) and node.orelse:  # two variants of one stage call
+            body, orelse = _calls_of(node.body), _calls_of(node.orelse)
+            if body == orelse:
+                walk(node.test)
+                out.extend(body)
+                return
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) \
+                and node.func.id in stages:
+            out.append(node.func.id)
+        for child in ast.iter_child_nodes(node):
+            walk(child)
+
+    def _calls_of(stmts):
+        saved = out[:]
+        del out[:]
+        for st in stmts:
+            walk(st)
+        got = out[:]
+        out[:] = saved
+        return got
+
+    for stmt in loop.body:
+        walk(stmt)
+    return out
+
+
+def test_single_run_and_lanes_loops_call_the_same_stages_in_order():
+    """The two loops are compositions of the same stages (plant, sensor, lead): the same
+    calls in the same order (a stage restated in one loop would be missing here)."""
+    stages = set()
+    for name in ("plant", "sensor", "lead"):
+        for node in ast.parse((PKG / "kernels" / f"{name}.py").read_text()).body:
+            if isinstance(node, ast.FunctionDef) and any(
+                    "inline" in ast.unparse(d) for d in node.decorator_list):
+                stages.add(node.name)
+
+    def func(mod, name):
+        tree = ast.parse((PKG / "kernels" / f"{mod}.py").read_text())
+        return next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == name)
+
+    single = _stage_calls(func("loop", "closed_loop"), stages, skip_general=True)
+    lanes = _stage_calls(func("lanes", "closed_loop_lanes"), stages, skip_general=False)
+    assert len(single) >= 10, single  # the test sees the loop
+    assert single == lanes
