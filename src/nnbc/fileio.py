@@ -6,6 +6,7 @@ umask gives (0644 / 0755 under umask 022), not ``mkstemp``'s private 0600."""
 
 from __future__ import annotations
 
+import errno
 import os
 import tempfile
 from contextlib import contextmanager
@@ -53,7 +54,46 @@ def _cannot_write(path, exc: OSError, flag: str | None):
     from nnbc.errors import InputError
 
     why = exc.strerror or type(exc).__name__
+    if _full_disk(exc):
+        free = disk_free(path)
+        if free is not None:
+            why += f", {_mb(free)} free"
     return InputError(f"cannot write {path} ({why})", source=flag)
+
+
+def _mb(nbytes: float) -> str:
+    return f"{nbytes / 1e6:.3g} MB"
+
+
+def disk_free(path) -> float | None:
+    """Free bytes on the file system that holds ``path`` (its nearest existing folder);
+    None if that cannot be told."""
+    import shutil
+
+    p = Path(path)
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    try:
+        return float(shutil.disk_usage(p).free)
+    except OSError:
+        return None
+
+
+#: Free space [bytes] a command needs at least, beyond its estimate (the manifest, the
+#: temporaries of the atomic writes).
+MIN_FREE = 5e6
+
+
+def check_free_space(path, need: float, flag: str | None = "--out") -> None:
+    """Refuse, before any work, an output of about ``need`` bytes where the disk has not
+    that much free (one :class:`~nnbc.errors.InputError` naming the path and ``flag``)."""
+    from nnbc.errors import InputError
+
+    free = disk_free(path)
+    need = float(need) + MIN_FREE
+    if free is not None and free < need:
+        raise InputError(f"cannot write {path}: about {_mb(need)} needed, {_mb(free)} free "
+                         "on its disk; free some space or choose another folder", source=flag)
 
 
 def _missing_folders(folder: Path) -> list[Path]:
@@ -83,14 +123,32 @@ def _remove_empty(folders) -> None:
             break
 
 
+#: errno values of a full disk or quota: reported with the path, never a bare [Errno 28]
+_FULL = {errno.ENOSPC, getattr(errno, "EDQUOT", errno.ENOSPC), errno.EFBIG}
+
+
+def _full_disk(exc: BaseException) -> bool:
+    return isinstance(exc, OSError) and exc.errno in _FULL
+
+
+def real_target(path) -> Path:
+    """``path`` with a symlink as its last component replaced by what it points to (nnbc
+    writes into a symlinked output, never replaces the link, docs/outputs.md)."""
+    path = Path(path)
+    if path.is_symlink():
+        return Path(os.path.realpath(path))
+    return path
+
+
 @contextmanager
 def atomic_path(path, flag: str | None = None):
     """Yield a temporary path beside ``path``; on success rename it onto ``path`` (with
     the umask's permissions), on error or interrupt delete it (and the folders made for
     it).  If ``path`` cannot be written (its folder cannot be made, the temporary or the
-    rename fails) the error is an :class:`~nnbc.errors.InputError` naming ``path`` and
-    ``flag`` (e.g. ``"--out"``) instead of the temporary."""
-    path = Path(path)
+    rename fails, the disk is full) the error is an :class:`~nnbc.errors.InputError`
+    naming ``path`` and ``flag`` (e.g. ``"--out"``) instead of the temporary.  A symlink
+    ``path`` is written through: its target gets the new file, the link stays."""
+    path = real_target(path)
     tmp = None
     made = []
     done = False
@@ -105,7 +163,8 @@ def atomic_path(path, flag: str | None = None):
         try:
             yield Path(tmp)
         except OSError as exc:
-            if exc.filename is not None and os.fspath(exc.filename) == tmp:
+            if _full_disk(exc) or (exc.filename is not None
+                                   and os.fspath(exc.filename) == tmp):
                 raise _cannot_write(path, exc, flag) from None
             raise
         try:
@@ -173,28 +232,274 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
-def check_out_dir(out, keep=(), flag: str = "--out") -> Path:
-    """Check that ``out`` can receive a command's output folder: absent, empty, an
-    earlier nnbc output (it has a ``manifest.json``), or holding only the entries in
-    ``keep`` (a sweep's ``parts/``).  Anything else is refused with an
-    :class:`~nnbc.errors.InputError` naming ``flag``, so a command never replaces a
-    folder it did not write."""
+_LOCK = ".nnbc-lock"
+
+
+def _own_entry(name: str) -> bool:
+    """A hidden entry nnbc itself puts beside an output (its lock, temporary, old copy)."""
+    return name.startswith(".") and (name.endswith(_LOCK) or _TMP in name or _OLD in name)
+
+
+def check_out_dir(out, keep=(), flag: str = "--out", *, lock: bool = True,
+                  need: float = 0.0, command: str | None = None) -> Path:
+    """Check that ``out`` can receive a command's output folder, before any work: absent,
+    empty, an earlier nnbc output (it has a ``manifest.json``), or holding only the
+    entries in ``keep`` (a sweep's ``parts/``); not a mount point; on a disk with
+    ``need`` bytes (and :data:`MIN_FREE`) free; writable; and no other nnbc writing it.
+    Anything else is refused with an :class:`~nnbc.errors.InputError` naming ``flag``,
+    so a command never replaces a folder it did not write.
+
+    A symlink ``out`` is followed: the output goes to its target and the link stays
+    (the returned path is the target).  With ``lock`` the folder's lock is taken
+    (:func:`claim`) and held by this process until :func:`release_locks` (the command
+    line's end) or its exit; a second nnbc writing the same folder is refused."""
     from nnbc.errors import InputError
 
+    if not str(out):
+        raise InputError("empty path", source=flag)
     out = Path(out)
     if len(out.name.encode()) > 255:
         raise InputError(f"folder name of {len(out.name.encode())} bytes (at most 255)",
                          source=flag)
-    if out.exists() or out.is_symlink():
+    if out.is_symlink():
+        target = real_target(out)
+        if target.exists() and not target.is_dir():
+            raise InputError(f"{out} is a symlink to {target}, which is not a folder",
+                             source=flag)
+        out = target
+    if out.exists():
         if not out.is_dir():
             raise InputError(f"{out} exists and is not a folder", source=flag)
-        entries = {p.name for p in out.iterdir() if not (p / MANIFEST).is_file()}
+        if os.path.ismount(out):
+            raise InputError(f"{out} is a mount point: nnbc builds an output folder beside "
+                             "it and swaps it in whole, which cannot replace a mount point; "
+                             f"use a folder inside it (--out {out / 'results'})", source=flag)
+        entries = {p.name for p in out.iterdir()
+                   if not _own_entry(p.name) and not (p / MANIFEST).is_file()}
         if entries and MANIFEST not in entries and not entries <= set(keep):
             raise InputError(f"{out} exists and is not an nnbc output folder (no "
                              f"{MANIFEST}); choose a new folder or empty this one",
                              source=flag)
     _probe_writable(out, flag)
+    check_free_space(out, need, flag)
+    if lock:
+        claim(out, flag=flag, command=command)
     return out
+
+
+def check_out_file(path, flag: str = "--out", *, force: bool = False, need: float = 0.0,
+                   command: str | None = None, lock: bool = True) -> Path:
+    """Check a single-file output (``design-lead``'s ``bode.png``, ``export-fmu``'s
+    ``.fmu``) before any work: not a folder, writable, ``need`` bytes free, no other nnbc
+    writing it, and, unless ``force``, not an existing file nnbc did not write
+    (:func:`written_by_nnbc`).  A symlink is followed (its target is returned and gets
+    the file; the link stays)."""
+    from nnbc.errors import InputError
+
+    if not str(path):
+        raise InputError("empty path", source=flag)
+    path = real_target(path)
+    if path.is_dir():
+        raise InputError(f"{path} is a folder", source=flag)
+    if path.exists() and not force and not written_by_nnbc(path):
+        raise InputError(f"{path} exists and was not written by nnbc; choose another name, "
+                         "or --force to replace it", source=flag)
+    _probe_writable(path, flag)
+    check_free_space(path, need, flag)
+    if lock:
+        claim(path, flag=flag, command=command)
+    return path
+
+
+# ------------------------------------------------------------------ what nnbc wrote
+#: The ``Software`` text of the PNG files nnbc writes as single files (its mark).
+PNG_SOFTWARE = "nnbc"
+
+
+def png_metadata() -> dict:
+    """``savefig(metadata=...)`` of a PNG nnbc writes: its mark (:func:`written_by_nnbc`)."""
+    from nnbc import __version__
+
+    return {"Software": f"{PNG_SOFTWARE} {__version__}"}
+
+
+def _png_texts(path: Path) -> dict:
+    out = {}
+    with open(path, "rb") as f:
+        if f.read(8) != b"\x89PNG\r\n\x1a\n":
+            return out
+        while True:
+            head = f.read(8)
+            if len(head) < 8:
+                break
+            n, kind = int.from_bytes(head[:4], "big"), head[4:]
+            if kind == b"IEND":
+                break
+            if kind == b"tEXt" and n < 1 << 16:
+                key, _, val = f.read(n).partition(b"\0")
+                out[key.decode("latin-1")] = val.decode("latin-1")
+                f.seek(4, 1)
+            else:
+                f.seek(n + 4, 1)
+    return out
+
+
+def _fmu_tool(path: Path) -> str:
+    import re
+    import zipfile
+
+    with zipfile.ZipFile(path) as zf:
+        head = zf.read("modelDescription.xml")[:4096].decode("utf-8", "replace")
+    m = re.search(r'generationTool\s*=\s*"([^"]*)"', head)
+    return m.group(1) if m else ""
+
+
+def written_by_nnbc(path) -> bool:
+    """Whether the existing file ``path`` carries nnbc's mark: a PNG whose ``Software``
+    text is nnbc's (:func:`png_metadata`), an FMU whose ``generationTool`` is nnbc, a
+    ``verify-c`` report (``# SIL verification`` / its JSON).  Anything unreadable or
+    unmarked is the user's."""
+    import json
+
+    path = Path(path)
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".png":
+            return _png_texts(path).get("Software", "").split(" ")[0] == PNG_SOFTWARE
+        if suffix == ".fmu":
+            return _fmu_tool(path).split(" ")[0] == "nnbc"
+        if suffix == ".md":
+            with open(path, encoding="utf-8") as f:
+                return f.readline().startswith("# SIL verification:")
+        if suffix == ".json":
+            doc = json.loads(path.read_text(encoding="utf-8"))
+            return isinstance(doc, dict) and {"export", "compiler", "experiments"} <= set(doc)
+    except (OSError, ValueError, KeyError, UnicodeDecodeError, Exception):
+        return False
+    return False
+
+
+# ------------------------------------------------------------------ one writer per output
+_HELD: dict = {}
+
+
+class Busy(Exception):
+    pass
+
+
+def lock_path(out) -> Path:
+    """The lock file of the output ``out``: ``.NAME.nnbc-lock`` beside it."""
+    out = Path(out)
+    parent = out.parent if str(out.parent) else Path(".")
+    return parent / f".{out.name}{_LOCK}"
+
+
+def _lock_key(out) -> str:
+    p = lock_path(out)
+    return os.path.join(os.path.realpath(p.parent), p.name)
+
+
+def _holder(path: Path) -> str:
+    import json
+
+    try:
+        info = json.loads(path.read_text(encoding="utf-8") or "{}")
+        return f"PID {int(info['pid'])}: {info.get('command') or 'nnbc'}"
+    except (OSError, ValueError, KeyError, TypeError):
+        return "another nnbc process"
+
+
+def claim(out, flag: str | None = "--out", command: str | None = None) -> None:
+    """Take the lock of the output ``out`` (a folder or a single file) for this process:
+    ``.NAME.nnbc-lock`` beside it, holding an ``flock`` and the holder's PID and command.
+    A lock of another live process is refused with one
+    :class:`~nnbc.errors.InputError` naming the holder; a lock file whose holder is
+    gone (killed, power loss) is taken over (the kernel released its ``flock``).
+    Taking a lock this process holds already only counts it (:func:`release`)."""
+    import fcntl
+    import json
+    import sys
+    import time
+
+    from nnbc.errors import InputError
+
+    key = _lock_key(out)
+    if key in _HELD:
+        _HELD[key]["count"] += 1
+        return
+    path = Path(key)
+    made = []
+    try:
+        made = _make_parents(path.parent)
+        for _ in range(20):
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, file_mode())
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                _remove_empty(made)
+                raise InputError(f"{out} is being written by another nnbc ({_holder(path)}); "
+                                 "wait for it to finish or choose another folder",
+                                 source=flag) from None
+            try:
+                same = os.stat(path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)  # the file was replaced while we waited for it: try again
+            time.sleep(0.01)
+        else:  # pragma: no cover - a lock file replaced 20 times in a row
+            raise InputError(f"{out}: cannot take its lock {path}", source=flag)
+        cmd = command or "nnbc " + " ".join(sys.argv[1:])
+        os.ftruncate(fd, 0)
+        os.write(fd, (json.dumps({"pid": os.getpid(), "command": cmd,
+                                  "since": time.strftime("%Y-%m-%d %H:%M:%S")}) + "\n").encode())
+    except OSError as exc:
+        _remove_empty(made)
+        raise _cannot_write(out, exc, flag) from None
+    _HELD[key] = {"fd": fd, "count": 1, "path": path, "made": made}
+
+
+def release(out) -> None:
+    """Undo one :func:`claim` of ``out``; the last removes the lock file."""
+    key = _lock_key(out)
+    held = _HELD.get(key)
+    if held is None:
+        return
+    held["count"] -= 1
+    if held["count"] <= 0:
+        _drop(key)
+
+
+def _drop(key: str) -> None:
+    held = _HELD.pop(key, None)
+    if held is None:
+        return
+    try:
+        os.unlink(held["path"])  # before the close: a waiting process retries (claim)
+    except OSError:
+        pass
+    try:
+        os.close(held["fd"])
+    except OSError:
+        pass
+    _remove_empty(held["made"])
+
+
+def release_locks() -> None:
+    """Release every output lock this process holds (the end of a command)."""
+    for key in list(_HELD):
+        _drop(key)
+
+
+def held_locks() -> list[str]:
+    return sorted(_HELD)
+
+
+import atexit  # noqa: E402
+
+atexit.register(release_locks)
 
 
 def _probe_writable(out: Path, flag: str) -> None:
@@ -277,9 +582,10 @@ class OutputTransaction:
 
     On success :meth:`commit` writes ``manifest.json`` (every file with its size and
     SHA-256), gives the tree the umask's permissions and swaps the folders with two
-    renames while SIGINT is blocked; the previous folder is then deleted.  On an error or
-    interrupt the temporary folder is deleted.  Temporaries left by a killed process are
-    removed (and a half-done swap undone) the next time a command writes there.
+    renames while SIGINT, SIGTERM and SIGHUP are blocked; the previous folder is then
+    deleted.  On an error or interrupt the temporary folder is deleted.  Temporaries left
+    by a killed process are removed (and a half-done swap undone) the next time a command
+    writes there.
 
     Parameters
     ----------
@@ -292,8 +598,11 @@ class OutputTransaction:
         a sweep's resume state ``parts/``.
     """
 
-    def __init__(self, out, command: str = "", keep=(), flag: str = "--out"):
-        self.out = check_out_dir(out, keep, flag)
+    def __init__(self, out, command: str = "", keep=(), flag: str = "--out",
+                 need: float = 0.0):
+        self.out = check_out_dir(out, keep, flag, lock=False, need=need)
+        claim(self.out, flag=flag, command=command)  # released at __exit__
+        self._claimed = True
         self.command = command
         self.keep = tuple(keep)
         self.flag = flag
@@ -304,6 +613,18 @@ class OutputTransaction:
     def __enter__(self) -> "OutputTransaction":
         # An output that cannot be written is the user's input error (naming the flag
         # and the folder asked for, not the temporary): raised before any work is done.
+        try:
+            return self._enter()
+        except BaseException:
+            self._unclaim()
+            raise
+
+    def _unclaim(self) -> None:
+        if self._claimed:
+            self._claimed = False
+            release(self.out)
+
+    def _enter(self) -> "OutputTransaction":
         try:
             recover(self.out)
             parent = self.out.parent if str(self.out.parent) else Path(".")
@@ -360,8 +681,10 @@ class OutputTransaction:
         _hook("commit", self.out)
         old = None
         blocked = hasattr(signal, "pthread_sigmask")
+        stops = {getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
+                 if hasattr(signal, n)}
         if blocked:
-            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+            signal.pthread_sigmask(signal.SIG_BLOCK, stops)
         try:
             try:
                 if self.out.exists():
@@ -379,7 +702,7 @@ class OutputTransaction:
                 os.rename(old, self.out)  # put the previous result back
                 old = None
             if blocked:
-                signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+                signal.pthread_sigmask(signal.SIG_UNBLOCK, stops)
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
 
@@ -389,10 +712,15 @@ class OutputTransaction:
         try:
             if exc_type is None:
                 self.commit()
+            elif _full_disk(exc):
+                raise _cannot_write(self.out, exc, self.flag) from None
         finally:
-            if not self.committed and self.path is not None:
-                shutil.rmtree(self.path, ignore_errors=True)
-                _remove_empty(self._made)
+            try:
+                if not self.committed and self.path is not None:
+                    shutil.rmtree(self.path, ignore_errors=True)
+                    _remove_empty(self._made)
+            finally:
+                self._unclaim()
         return False
 
 

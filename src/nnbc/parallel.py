@@ -29,10 +29,59 @@ def start_method() -> str:
     return os.environ.get("NNBC_START_METHOD", default)
 
 
-def _init(initializer, initargs):
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's
+#: The signals a command handles as an interrupt (nnbc.cli.interrupt): blocked while the
+#: workers start, then ignored by them (the parent stops them) but for SIGTERM, which
+#: ends a worker at once (:meth:`Pool.terminate` sends it).
+_STOPS = tuple(s for s in (getattr(signal, n, None) for n in ("SIGINT", "SIGTERM", "SIGHUP"))
+               if s is not None)
+#: Seconds between two looks of a worker's watchdog at its parent.
+WATCHDOG_SECONDS = 0.5
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent(parent: int) -> None:
+    """End this worker when its parent ends, however it ends (SIGKILL included): the
+    Linux parent-death signal (``prctl(PR_SET_PDEATHSIG, SIGKILL)``) and, everywhere, a
+    watchdog thread that sees the parent gone (``os.getppid()`` changes)."""
+    import sys
+    import threading
+
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):  # pragma: no cover - no libc prctl
+            pass
+    if os.getppid() != parent:  # the parent died before the prctl above
+        os._exit(1)
+
+    def watch():
+        import time
+
+        while True:
+            time.sleep(WATCHDOG_SECONDS)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="nnbc-parent-watchdog", daemon=True).start()
+
+
+def _init(initializer, initargs, parent=None):
+    for s in _STOPS:  # the parent's: it stops the workers (and SIGTERM ends one now)
+        signal.signal(s, signal.SIG_DFL if s == getattr(signal, "SIGTERM", None)
+                      else signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOPS)  # blocked by Pool at the fork
+    if parent is not None:
+        _die_with_parent(parent)
     if initializer is not None:
         initializer(*initargs)
+
+
+def _noop():
+    return None
 
 
 def set_state(**kw) -> None:
@@ -57,9 +106,23 @@ class Pool:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
-        self._ex = ProcessPoolExecutor(max_workers=self.workers,
-                                       mp_context=mp.get_context(start_method()),
-                                       initializer=_init, initargs=(initializer, initargs))
+        # The workers start with the interrupt signals blocked (a Ctrl-C during the fork
+        # would otherwise reach a child still running the parent's Python handler and
+        # print its traceback); each unblocks them in _init once it ignores them.
+        masked = hasattr(signal, "pthread_sigmask")
+        if masked:
+            signal.pthread_sigmask(signal.SIG_BLOCK, _STOPS)
+        try:
+            self._ex = ProcessPoolExecutor(
+                max_workers=self.workers, mp_context=mp.get_context(start_method()),
+                initializer=_init, initargs=(initializer, initargs, os.getpid()))
+            self._ex.submit(_noop)  # starts the workers now, under the mask (fork)
+        except BaseException:
+            self.terminate()
+            raise
+        finally:
+            if masked:
+                signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOPS)
 
     def imap(self, func, tasks):
         """Yield ``(task, func(task))`` for every task, in completion order."""
@@ -93,13 +156,16 @@ class Pool:
         if self._ex is None:
             return
         procs = list((getattr(self._ex, "_processes", None) or {}).values())
-        self._ex.shutdown(wait=False, cancel_futures=True)
+        ex, self._ex = self._ex, None
+        ex.shutdown(wait=False, cancel_futures=True)
         for proc in procs:
             if proc.is_alive():
                 proc.terminate()
         for proc in procs:  # gone before the caller cleans up what they were writing
             proc.join(timeout=5.0)
-        self._ex = None
+            if proc.is_alive():  # pragma: no cover - a worker stuck in a system call
+                proc.kill()
+                proc.join(timeout=1.0)
 
     def close(self):
         if self._ex is not None:

@@ -16,9 +16,20 @@ def add_run_options(p, workers_help: str = "local processes (default: all cores)
     g.add_argument("--quiet", action="store_true", help="no progress line")
     g.add_argument("--verbose", action="store_true",
                    help="print the size estimate, each phase and its time")
+    add_memory_option(p)
+
+
+def add_memory_option(p) -> None:
+    """``--max-memory`` alone (commands without workers or progress options)."""
     p.add_argument("--max-memory", default=None, metavar="SIZE",
                    help="refuse jobs estimated beyond SIZE (e.g. 2G, 500M; default: half "
                         "of the available memory)")
+
+
+def add_force_option(p, what: str) -> None:
+    """``--force``: replace an existing file nnbc did not write (single-file outputs)."""
+    p.add_argument("--force", action="store_true",
+                   help=f"replace {what} even if nnbc did not write it")
 
 
 def apply_run_options(args) -> None:

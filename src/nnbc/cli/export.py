@@ -20,13 +20,23 @@ def _scenario(arg: str):
     return load(path)
 
 
+#: Peak memory of generating the C [bytes] beyond the process's: the sources as text and
+#: the scenario's compensator built once (measured well below 10 MB for every
+#: registered compensator).
+EXPORT_BYTES = 20e6
+
+
 def cmd_export_c(args) -> int:
-    from nnbc.cli.common import command_line
+    from nnbc.cli.common import apply_run_options, command_line
     from nnbc.export.c import generate, write_export
     from nnbc.fileio import check_out_dir
+    from nnbc.scenario import budget
 
-    out = check_out_dir(Path(args.out))
-    scn = _scenario(args.scenario)
+    apply_run_options(args)
+    out = check_out_dir(Path(args.out), need=1e6, command=command_line())
+    scn = _scenario(args.scenario)  # its durations are checked against the limit
+    budget.check({"bytes": budget.BASE_BYTES + EXPORT_BYTES, "seconds": 0.0, "runs": 0},
+                 source=None, key=None, hint="raise --max-memory")
     files = generate(scn, args.compensator, args.real, args.seed)  # validates everything
     write_export(files, out, command=command_line())
     size = files["nnbc_export.json"]
@@ -54,13 +64,48 @@ def export_scenario(info: dict):
     return build(doc, source=src or "<export>", base_dir=base)
 
 
-def cmd_verify_c(args) -> int:
-    from nnbc.cli.common import command_line, warn
-    from nnbc.export.sil import read_info, verify
+def verify_estimate(scn, long_seconds: float) -> tuple[dict, str, str | None]:
+    """Peak memory of ``verify-c`` [bytes] and the source and key that make it big: the
+    largest case (an experiment, or the ``--long`` pulse train) is held at once as
+    inputs, the compiled Python kernel's full logs and the C run's logs."""
+    import math
 
+    from nnbc.scenario import budget
+
+    ts = scn.plant.ts
+    per = budget.INPUT_BYTES + 3 * budget.LOG_BYTES
+    cases = {f"experiments.{e.name}.duration": e.duration for e in scn.experiments.values()}
+    worst = max(cases, key=cases.get)
+    n = cases[worst] / ts
+    source, key = scn.source, worst
+    n_long = long_seconds / ts if long_seconds > 0 else 0.0
+    if n_long > n:
+        n, source, key = n_long, "--long", None
+    nbytes = budget.BASE_BYTES + n * per
+    return ({"bytes": nbytes if math.isfinite(nbytes) else math.inf, "seconds": 0.0,
+             "runs": len(cases) * len(scn.conditions) + (1 if n_long else 0)}, source, key)
+
+
+def cmd_verify_c(args) -> int:
+    from nnbc.cli.common import apply_run_options, command_line, warn
+    from nnbc.export.sil import read_info, verify
+    from nnbc.fileio import check_out_file, real_target
+    from nnbc.scenario import budget
+
+    apply_run_options(args)
     if not (args.long >= 0):
         raise ValueError(f"--long: must be >= 0 seconds, got {args.long}")
     scn = export_scenario(read_info(args.dir))
+    est, source, key = verify_estimate(scn, args.long)
+    budget.check(est, source=source, key=key,
+                 hint="use a shorter --long or shorter experiments")
+    if args.report:
+        rep = real_target(args.report)
+        if rep.parent.resolve() != Path(args.dir).resolve():
+            # a report outside the export folder: two single files, never over a user's
+            for p in (rep, rep.with_suffix(".json")):
+                check_out_file(p, "--report", force=args.force, need=1e6,
+                               command=command_line())
     warn(args, scn)
     rep = verify(args.dir, scn, report=args.report, cc=args.cc, long_seconds=args.long,
                  conditions=args.condition, progress=not args.quiet,
@@ -91,6 +136,9 @@ def add_parser(sub) -> None:
     r.add_argument("--seed", type=int, default=0,
                    help="seed of the initial weights (default 0: the draw of nnbc run seed 0)")
     r.add_argument("--out", required=True, help="output folder")
+    from nnbc.cli.common import add_memory_option
+
+    add_memory_option(r)
     r.set_defaults(func=cmd_export_c)
 
     r = sub.add_parser("verify-c", help="software-in-the-loop check of an export",
@@ -108,4 +156,8 @@ def add_parser(sub) -> None:
     r.add_argument("--report", default=None,
                    help="report path (default DIR/verification.md, and .json)")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
+    from nnbc.cli.common import add_force_option, add_memory_option
+
+    add_force_option(r, "an existing --report file (and its .json)")
+    add_memory_option(r)
     r.set_defaults(func=cmd_verify_c)

@@ -46,13 +46,24 @@ def resolve_source(source: str, kind: str = "plant"):
     return scn.plant, scn
 
 
-def _check_out(out: str, kind: str) -> Path:
+def _check_out(out: str, kind: str, force: bool = False) -> Path:
+    """``--out``: a ``.fmu`` name; an existing file only if nnbc wrote it (its
+    ``generationTool``) or with ``--force``; locked, writable, with room (checked before
+    the build, :func:`nnbc.fileio.check_out_file`).  Returns the path written (a
+    symlink's target)."""
+    from nnbc.cli.common import command_line
+    from nnbc.fileio import check_out_file
+
     p = Path(out)
     if p.suffix != ".fmu":
         raise InputError(f"must end in .fmu, got {out!r}", source="--out")
     if p.is_dir():
         raise InputError(f"{out} is a folder", source="--out")
-    return p
+    return check_out_file(p, force=force, need=FMU_BYTES, command=command_line())
+
+
+#: Free space [bytes] an FMU needs (sources and one binary: about 0.2 MB; with margin).
+FMU_BYTES = 5e6
 
 
 def _check_identifier(ident: str) -> str:
@@ -62,9 +73,12 @@ def _check_identifier(ident: str) -> str:
 
 
 def cmd_export_fmu(args) -> int:
+    from nnbc.cli.common import apply_run_options
     from nnbc.export.fmu import export_fmu
 
-    out = _check_out(args.out or f"nnbc_{args.kind}.fmu", args.kind)
+    apply_run_options(args)
+    out = _check_out(args.out if args.out is not None else f"nnbc_{args.kind}.fmu", args.kind,
+                     force=args.force)
     ident = _check_identifier(args.identifier or f"nnbc_{args.kind}")
     if not (args.stop_time > 0):
         raise InputError(f"must be positive, got {args.stop_time}", source="--stop-time")
@@ -119,4 +133,8 @@ def add_parser(sub) -> None:
                    help="FMI version (default %(default)s)")
     r.add_argument("--no-binary", action="store_true", help="source FMU only (no compiler)")
     r.add_argument("--cc", default=None, help="C compiler (default $CC or cc)")
+    from nnbc.cli.common import add_force_option, add_memory_option
+
+    add_force_option(r, "an existing --out file")
+    add_memory_option(r)
     r.set_defaults(func=cmd_export_fmu)

@@ -6,13 +6,49 @@ from __future__ import annotations
 from pathlib import Path
 
 
+def estimate(seeds: int, quick: bool, names, workers: int) -> dict:
+    """Peak memory [bytes] and time of the suite (``nnbc.scenario.budget``'s model): per
+    worker its largest task (a family x compensator x noise with every zone and seed in
+    lanes; a flight with every seed), plus the traces kept for the figures."""
+    from nnbc.compensators import COMPENSATORS
+    from nnbc.scenario import budget
+    from nnbc.studies import heldout as h
+
+    ts = 1e-4
+    lanes_z = len(h.ZONES) * seeds
+    task, kept, seconds, runs = 0.0, 0.0, 0.0, 0
+    for fam, (_, dur, _) in h.FAMILIES.items():
+        d = (8.0 if fam == "staircase" else 6.0) if quick else dur
+        n = d / ts
+        for c in names:
+            ns = budget._ns(COMPENSATORS[c])
+            for noise in h.NOISES.values():
+                t = (n * budget.INPUT_BYTES * (1 + len(h.ZONES))
+                     + lanes_z * n / h.DECIM * budget.LOG_BYTES + (lanes_z * n * 8 if noise else 0))
+                task = max(task, t)
+                seconds += lanes_z * n * ns
+                runs += lanes_z
+            kept += len(h.ZONES) * n / h.DECIM * budget.TRACE_BYTES
+    n = (60.0 if quick else 600.0) / ts
+    for c in h.FLIGHT_COMPS:
+        if c in names:
+            task = max(task, n * budget.INPUT_BYTES * 2 + seeds * n / h.DECIM * budget.LOG_BYTES)
+            seconds += seeds * n * budget._ns(COMPENSATORS[c])
+            runs += seeds
+    runs += 6 * seeds * len(names)
+    w = max(1, workers)
+    return {"bytes": budget.BASE_BYTES + w * task + kept, "seconds": seconds / w, "runs": runs}
+
+
 def cmd_heldout(args) -> int:
-    from nnbc.cli.common import command_line
+    from nnbc.cli.common import apply_run_options, command_line
     from nnbc.fileio import OutputTransaction, check_out_dir
     from nnbc.parallel import default_workers
     from nnbc.report.heldout import write_report
+    from nnbc.scenario import budget
     from nnbc.studies.heldout import run_suite
 
+    apply_run_options(args)
     if args.seeds < 1:
         raise ValueError(f"--seeds: must be at least 1, got {args.seeds}")
     workers = default_workers() if args.workers is None else args.workers
@@ -22,7 +58,17 @@ def cmd_heldout(args) -> int:
              if args.compensators else None)
     if comps is not None and not comps:
         raise ValueError("--compensators: expected a comma-separated list of names")
-    out = check_out_dir(Path(args.out))  # a foreign folder is refused before the suite runs
+    from nnbc.compensators import COMPENSATORS
+
+    names = comps or list(COMPENSATORS)
+    unknown = [c for c in names if c not in COMPENSATORS]
+    if unknown:
+        raise ValueError(f"--compensators: unknown compensator {unknown[0]!r} (known: "
+                         f"{', '.join(COMPENSATORS)})")
+    budget.check(estimate(args.seeds, args.quick, names, workers), source="--seeds", key=None,
+                 hint="use fewer --seeds, --quick, fewer --workers or fewer --compensators")
+    # a foreign folder is refused (and the folder locked) before the suite runs
+    out = check_out_dir(Path(args.out), need=20e6, command=command_line())
     cmd = ("nnbc heldout" + (" --quick" if args.quick else "") + f" --seeds {args.seeds}"
            + (f" --compensators {','.join(comps)}" if comps else ""))
     data = run_suite(seeds=args.seeds, workers=workers, quick=args.quick, quiet=args.quiet,
@@ -56,4 +102,7 @@ def add_parser(sub) -> None:
     r.add_argument("--quick", action="store_true",
                    help="shortened references and 60 s flights (a smoke test, not the suite)")
     r.add_argument("--quiet", action="store_true", help="no progress line")
+    from nnbc.cli.common import add_memory_option
+
+    add_memory_option(r)
     r.set_defaults(func=cmd_heldout)

@@ -5,8 +5,9 @@ with ``add_parser(subparsers)`` and its ``cmd_*``.
 
 Errors in the input (scenario files, data, options) print one line on stderr naming the
 file and key and exit with status 2; nothing is written before the inputs are validated,
-and a command's output folder is swapped in whole at the end (docs/outputs.md).  Ctrl-C
-prints one line and exits with status 130.  Building the parser imports no numerical
+and a command's output folder is swapped in whole at the end (docs/outputs.md).  Ctrl-C,
+SIGTERM and SIGHUP print one line and exit with status 128 + the signal number (130, 143,
+129; :mod:`nnbc.cli.interrupt`).  Building the parser imports no numerical
 library (``nnbc --help`` loads neither numba's kernels, scipy nor matplotlib).
 """
 
@@ -42,17 +43,87 @@ def _one_line(exc: BaseException) -> str:
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 2
+    from nnbc.cli import interrupt
+
+    old_handlers = interrupt.install()  # SIGTERM and SIGHUP as SIGINT, from here on
+    command = "?"
     try:
-        return int(args.func(args) or 0)
-    except KeyboardInterrupt:
-        print(f"nnbc {args.command}: interrupted (the output folder is unchanged)",
-              file=sys.stderr)
-        return 130
+        try:
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            command = args.command or "?"
+            if not getattr(args, "func", None):
+                parser.print_help()
+                return 2
+            return _run(args)
+        finally:
+            from nnbc import fileio
+
+            fileio.release_locks()  # the --out locks this command holds
+            budget = sys.modules.get("nnbc.scenario.budget")
+            if budget is not None:
+                budget.set_limit(None)  # --max-memory is this command's
+    except KeyboardInterrupt as exc:
+        # an interrupt before the command started or while its error was reported
+        code = interrupt.status(exc)
+        interrupt.calm()
+        _interrupted(command, code)
+        return code
+    finally:
+        interrupt.restore(old_handlers)
+
+
+def _interrupted(command: str, code: int) -> None:
+    from nnbc.cli import interrupt
+
+    how = "" if code == 130 else f" by {interrupt.name(code - 128)}"
+    try:
+        print(f"nnbc {command}: interrupted{how} (the output folder is unchanged)",
+              file=sys.stderr, flush=True)
+    except (OSError, ValueError):  # stderr gone with the terminal (SIGHUP)
+        pass
+
+
+#: Options naming a file or folder to write: an empty value is an error, not the default.
+PATH_OPTIONS = ("out", "report")
+
+
+def _check_paths(args) -> None:
+    from nnbc.errors import InputError
+
+    for name in PATH_OPTIONS:
+        if getattr(args, name, None) == "":
+            raise InputError("empty path (leave the option out for the default)",
+                             source=f"--{name}")
+
+
+def _run(args) -> int:
+    """The command with its error boundary: one line per error, no traceback."""
+    from concurrent.futures import BrokenExecutor
+
+    from nnbc.cli import interrupt
+
+    try:
+        try:
+            _check_paths(args)
+            return int(args.func(args) or 0)
+        except BrokenExecutor:
+            # a worker killed by the same signal as this process (a process group's
+            # SIGTERM) can be noticed before the signal's handler runs here
+            import time
+
+            time.sleep(0.2)
+            raise
+    except KeyboardInterrupt as exc:
+        code = interrupt.status(exc)
+        interrupt.calm()
+        _interrupted(args.command, code)
+        return code
+    except BrokenExecutor as exc:
+        interrupt.calm()
+        print(f"nnbc {args.command}: error: a worker process ended unexpectedly "
+              f"({_one_line(exc)}); the output folder is unchanged", file=sys.stderr)
+        return 1
     except MemoryError:
         print(f"nnbc {args.command}: error: out of memory (use --max-memory, fewer seeds, "
               "shorter experiments or simulation.decimate)", file=sys.stderr)
@@ -64,7 +135,6 @@ def main(argv=None) -> int:
             traceback.print_exc()
         print(f"nnbc {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
-
 
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())

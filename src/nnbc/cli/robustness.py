@@ -16,7 +16,7 @@ def cmd_robustness(args) -> int:
     apply_run_options(args)
     if args.seeds < 1:
         raise InputError(f"must be at least 1, got {args.seeds}", source="--seeds")
-    out = check_out_dir(Path(args.out))
+    out = check_out_dir(Path(args.out), need=10e6, command=command_line())
     from nnbc.progress import Progress
     from nnbc.report.robustness import write_outputs
     from nnbc.studies import robustness as study

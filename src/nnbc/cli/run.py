@@ -74,8 +74,22 @@ def _long_runs(scn) -> int:
     return len(plan) * scn.seeds
 
 
+#: Output size estimate [bytes] of ``nnbc run``: the report, tables and manifest, each
+#: experiment's figure per condition, the NN sections' figures, one metrics row per run
+#: (measured: the paper's scenario writes about 3 MB).
+OUT_BASE_BYTES = 2e6
+OUT_FIGURE_BYTES = 2e5
+OUT_ROW_BYTES = 2e3
+
+
+def output_bytes(scn, est: dict) -> float:
+    """The free disk space ``nnbc run`` checks for before it starts (docs/outputs.md)."""
+    figs = len(scn.experiments) * (len(scn.conditions) + 2) + 10
+    return OUT_BASE_BYTES + figs * OUT_FIGURE_BYTES + est["runs"] * OUT_ROW_BYTES
+
+
 def run_and_report(scn, out: Path, args, long: bool = True) -> int:
-    from nnbc.fileio import OutputTransaction
+    from nnbc.fileio import OutputTransaction, check_out_dir
     from nnbc.parallel import Pool
     from nnbc.progress import Progress
 
@@ -83,6 +97,8 @@ def run_and_report(scn, out: Path, args, long: bool = True) -> int:
     est = guard(scn, args, long, n_workers)
     quiet = getattr(args, "quiet", False)
     t0 = time.perf_counter()
+    # --out checked (and locked: one writer per folder) before any work
+    out = check_out_dir(out, need=output_bytes(scn, est), command=command_line())
     with OutputTransaction(out, command_line()) as tx:
         # after every check that can refuse the run: a refused run prints its one error
         warn(args, scn)
@@ -111,8 +127,9 @@ def run_and_report(scn, out: Path, args, long: bool = True) -> int:
     print(text_table(rows))
     n_div = sum(r.diverged for r in results)
     long_txt = f" + {n_long} divergence-check runs of {LONG_DURATION:g} s" if n_long else ""
+    shown = Path(args.out) if getattr(args, "out", None) else out  # as typed (a symlink)
     print(f"\n{len(results)} runs{long_txt} in {time.perf_counter() - t0:.1f} s"
-          f"{f', {n_div} diverged' if n_div else ''}; results in {out}/ "
+          f"{f', {n_div} diverged' if n_div else ''}; results in {shown}/ "
           "(report.md, metrics.csv, metrics.json, figures, manifest.json)")
     return 0
 
@@ -130,7 +147,8 @@ def cmd_run(args) -> int:
 
     apply_run_options(args)
     scn = _with_seeds(load(args.scenario), args.seeds)
-    out = Path(args.out) if args.out else Path("nnbc-results") / safe_name(scn.name)
+    out = (Path(args.out) if args.out is not None
+           else Path("nnbc-results") / safe_name(scn.name))
     return run_and_report(scn, out, args, long=not args.no_long)
 
 

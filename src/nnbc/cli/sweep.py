@@ -33,7 +33,8 @@ def cmd_sweep(args) -> int:
     check_extras(args)
     sw = load_spec(args.spec)
     out = Path(args.out) if args.out else Path("nnbc-results") / f"sweep-{Path(args.spec).stem}"
-    check_out_dir(out, keep=("parts",))
+    check_out_dir(out, keep=("parts",), need=2e6 + 2e3 * sw.estimate.get("runs", 0),
+                  command=command_line())
     if not args.quiet:
         from nnbc.report.sweep import have_parquet
 
@@ -53,11 +54,16 @@ def cmd_sweep(args) -> int:
     try:
         s = run_sweep(sw, out, workers=workers, scheduler=args.scheduler,
                       progress=not args.quiet, command=command_line())
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        from nnbc.cli import interrupt
+
+        code = interrupt.status(exc)
+        interrupt.calm()
         n = len(PartStore(out).load())
-        print(f"nnbc sweep: interrupted; {n} finished rows kept in {out}/parts "
+        how = "" if code == 130 else f" by {interrupt.name(code - 128)}"
+        print(f"nnbc sweep: interrupted{how}; {n} finished rows kept in {out}/parts "
               "(rerun the same command to resume)", file=sys.stderr)
-        return 130
+        return code
     rate = f", {s['runs_per_second']:.1f} runs/s" if s["runs_per_second"] else ""
     files = ", ".join(s.get("written", [])) or "nothing new"
     print(f"{s['new_runs']} runs in {s['seconds']:.1f} s{rate} "

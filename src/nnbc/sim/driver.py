@@ -48,6 +48,23 @@ def draw_noise(rng: np.random.Generator, m: int, noise_std: float, extra=None) -
     return noise
 
 
+def as_compensator(compensator):
+    """``compensator`` as a :class:`~nnbc.compensators.base.Compensator`: a configuration
+    as it is, ``None`` as it is (the loop's default, constant bias at the identified zone
+    centre), a registered name (``"nn-tracking-sigma"``) built with its default options by
+    :func:`~nnbc.compensators.base.make_compensator`; anything else is an
+    :class:`~nnbc.errors.InputError` naming the argument."""
+    from nnbc.compensators.base import Compensator, make_compensator
+    from nnbc.errors import InputError
+
+    if compensator is None or isinstance(compensator, Compensator):
+        return compensator
+    if isinstance(compensator, str):
+        return make_compensator(compensator)
+    raise InputError(f"expected a Compensator (nnbc.make_compensator) or a registered name, "
+                     f"got {type(compensator).__name__} {compensator!r:.60}", key="compensator")
+
+
 def run_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0.0,
              u_limits=None, decim: int = 1, chunk: int = 0, quant: float = 0.0,
              hysteresis: float = 0.0, lanes: int = 0, min_lanes: int = MIN_LANES,
@@ -65,6 +82,7 @@ def run_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0
     """
     check_settings(decim=decim, chunk=chunk, noise_std=noise_std, quant=quant,
                    hysteresis=hysteresis)
+    compensator = as_compensator(compensator)
     if not sets:
         return []
     n = sets[0].inputs.n

@@ -258,7 +258,8 @@ def _check_nyquist(t, kind: str, opts: dict, where: str) -> None:
                              "plant.ts", key=f"{where}.{key}")
 
 
-def make_reference(t, kind: str, options: dict | None = None, where: str = "reference"):
+def make_reference(t, kind: str, options: dict | None = None, where: str = "reference",
+                   **kw):
     """Evaluate a position reference on a time grid.
 
     Parameters
@@ -268,9 +269,12 @@ def make_reference(t, kind: str, options: dict | None = None, where: str = "refe
     kind : str
         A key of :data:`REFERENCES` (``"pulse"``, ``"sine"``, ...).
     options : dict, optional
-        The reference's keyword options (see its function in this module).
+        The reference's options (see its function in this module), as a scenario table.
     where : str
         The key path named in error messages.
+    **kw
+        Further options, as keywords (``make_reference(t, "sine", amplitude=0.5)``, as
+        :func:`nnbc.make_compensator`); a keyword wins over the same key in ``options``.
 
     Returns
     -------
@@ -281,8 +285,9 @@ def make_reference(t, kind: str, options: dict | None = None, where: str = "refe
         raise InputError(f"unknown reference {kind!r} "
                          f"(known: {', '.join(REFERENCES)})", key=f"{where}.kind")
     allowed = reference_options(kind)
+    options = {**(options or {}), **kw}
     kw = {}
-    for key, val in (options or {}).items():
+    for key, val in options.items():
         if key not in allowed:
             raise InputError(f"unknown option for {kind} "
                              f"(allowed: {', '.join(allowed)})", key=f"{where}.{key}")

@@ -26,7 +26,7 @@ __all__ = ["simulate", "simulate_lanes", "simulate_sets", "simulate_streamed",
            "new_accumulator", "new_sensor_state", "MIN_LANES"]
 
 
-def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, model=None,
+def simulate(plant: HWModel, lead, compensator: Compensator | str | None, ref, *, model=None,
              edges=None, noise_std: float = 0.0, u_limits=None, seed: int = 0,
              decim: int = 1, chunk: int = 0, meta: dict | None = None,
              extra_noise=None, hold=None, quant: float = 0.0,
@@ -38,8 +38,10 @@ def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, mode
     plant : HWModel
         The true plant that is simulated.
     lead : nnbc.model.lead.Lead
-    compensator : Compensator or None
-        Default: :class:`ConstantBias` at the identified zone centre.
+    compensator : Compensator, str or None
+        A configuration (:func:`nnbc.make_compensator`), or a registered name
+        (``"nn-tracking-sigma"``: that compensator with its default options).  Default:
+        :class:`ConstantBias` at the identified zone centre.
     ref : ndarray
         Position reference, one value per sample of ``plant.ts``.
     model : HWModel, optional
