@@ -198,7 +198,7 @@ def atomic_write_bytes(path, data: bytes) -> None:
 def read_toml(path, what: str, error=ValueError, allow_empty: bool = True) -> dict:
     """Parse the TOML file ``path`` (a ``what``: "scenario", "sweep file"); every failure
     is one ``error`` naming the file: unreadable, empty (unless ``allow_empty``), not
-    UTF-8, malformed."""
+    UTF-8, malformed.  A UTF-8 byte-order mark (Windows editors save one) is accepted."""
     import tomllib
 
     path = Path(path)
@@ -206,10 +206,10 @@ def read_toml(path, what: str, error=ValueError, allow_empty: bool = True) -> di
         raw = path.read_bytes()
     except OSError as exc:
         raise error(f"{path}: cannot read {what} ({exc.strerror})") from None
-    if not allow_empty and not raw.strip():
+    if not allow_empty and not raw.removeprefix(b"\xef\xbb\xbf").strip():
         raise error(f"{path}: empty {what}")
     try:
-        return tomllib.loads(raw.decode("utf-8"))
+        return tomllib.loads(raw.decode("utf-8-sig"))
     except UnicodeDecodeError:
         raise error(f"{path}: not UTF-8 text") from None
     except tomllib.TOMLDecodeError as exc:

@@ -36,5 +36,37 @@ def cmd_explore(args) -> int:
             raise ValueError(f"explore: needs the package {exc.name.split('.')[0]!r}: "
                              "pip install 'nnbc[explore]' (bokeh, tomli-w)") from None
         raise
-    serve(settings, port=args.port, open_browser=not args.no_browser, out_dir=Path(args.out))
+    _check_port(args.port)
+    try:
+        serve(settings, port=args.port, open_browser=not args.no_browser,
+              out_dir=Path(args.out))
+    except OSError as exc:
+        if exc.errno in _IN_USE:
+            raise _port_in_use(args.port) from None
+        raise
     return 0
+
+
+def _port_in_use(port: int):
+    from nnbc.errors import InputError
+
+    return InputError(f"port {port} on 127.0.0.1 is in use (another nnbc explore, or another "
+                      "server); choose another --port", source="--port")
+
+
+def _check_port(port: int) -> None:
+    """Refuse a port another server listens on, before the page is built (one line
+    naming ``--port``, not the server's ``[Errno 98] Address already in use``)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as the Bokeh server does
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError as exc:
+            if exc.errno in _IN_USE:
+                raise _port_in_use(port) from None
+            raise
+
+
+_IN_USE = {98, 48, 10048}  # EADDRINUSE on Linux, macOS, Windows

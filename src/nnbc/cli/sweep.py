@@ -54,6 +54,12 @@ def cmd_sweep(args) -> int:
     try:
         s = run_sweep(sw, out, workers=workers, scheduler=args.scheduler,
                       progress=not args.quiet, command=command_line())
+    except (OSError, TimeoutError) as exc:
+        if args.scheduler is not None and "connect" in str(exc).lower():
+            raise InputError(f"cannot reach the Dask scheduler {args.scheduler} "
+                             f"({' '.join(str(exc).split())}); is it running? (nothing was "
+                             "run)", source="--scheduler") from None
+        raise
     except KeyboardInterrupt as exc:
         from nnbc.cli import interrupt
 

@@ -326,9 +326,11 @@ def load_model(path) -> HWModel:
 
     try:
         with open(path, "rb") as fh:
-            doc = tomllib.load(fh)
+            doc = tomllib.loads(fh.read().decode("utf-8-sig"))  # a byte-order mark is fine
     except OSError as exc:
         raise InputError(f"cannot read model file ({exc.strerror})", source=path) from None
+    except UnicodeDecodeError:
+        raise InputError("not UTF-8 text", source=path) from None
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"malformed TOML ({exc})", source=path) from None
     if "model" not in doc:

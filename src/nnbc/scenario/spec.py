@@ -329,6 +329,11 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
             path = Path(pl["model"])
             if not path.is_absolute() and base_dir is not None:
                 path = base_dir / path
+            if not path.is_file():
+                where = "" if Path(pl["model"]).is_absolute() else " (beside the scenario)"
+                raise ScenarioError(f"no model file {path}{where}: give a model TOML file "
+                                    "(e.g. from nnbc identify) or 'paper'",
+                                    source=src, key="plant.model")
             model = _plant.load_model(path)
             for k in ("a", "b", "ts", "deadzone_form"):
                 if k in pl_user:

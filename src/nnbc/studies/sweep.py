@@ -182,7 +182,7 @@ class Sweep:
             if not path.is_absolute() and base_dir is not None:
                 path = base_dir / path
             try:
-                raw = tomllib.loads(path.read_text(encoding="utf-8"))
+                raw = tomllib.loads(path.read_text(encoding="utf-8-sig"))
             except OSError as exc:
                 raise SweepError(f"cannot read {path} ({exc.strerror})",
                                  source=src, key="base") from None
