@@ -131,6 +131,11 @@ def _full_disk(exc: BaseException) -> bool:
     return isinstance(exc, OSError) and exc.errno in _FULL
 
 
+def _full(exc: OSError, path) -> OSError:
+    """The full-disk error ``exc`` about ``path`` (not the temporary beside it)."""
+    return OSError(exc.errno, exc.strerror or os.strerror(exc.errno), str(path))
+
+
 def real_target(path) -> Path:
     """``path`` with a symlink as its last component replaced by what it points to (nnbc
     writes into a symlinked output, never replaces the link, docs/outputs.md)."""
@@ -163,6 +168,9 @@ def atomic_path(path, flag: str | None = None):
         try:
             yield Path(tmp)
         except OSError as exc:
+            if _full_disk(exc) and flag is None:
+                # inside an output transaction: it reports the folder asked for
+                raise _full(exc, path) from None
             if _full_disk(exc) or (exc.filename is not None
                                    and os.fspath(exc.filename) == tmp):
                 raise _cannot_write(path, exc, flag) from None
@@ -172,6 +180,8 @@ def atomic_path(path, flag: str | None = None):
             _hook("write", path)
             os.replace(tmp, path)
         except OSError as exc:
+            if _full_disk(exc) and flag is None:
+                raise _full(exc, path) from None
             raise _cannot_write(path, exc, flag) from None
         tmp = None
         done = True

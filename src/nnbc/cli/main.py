@@ -128,7 +128,20 @@ def _run(args) -> int:
         print(f"nnbc {args.command}: error: out of memory (use --max-memory, fewer seeds, "
               "shorter experiments or simulation.decimate)", file=sys.stderr)
         return 2
-    except (ValueError, OSError) as exc:
+    except OSError as exc:
+        if getattr(args, "verbose", False):
+            import traceback
+
+            traceback.print_exc()
+        if exc.filename is not None and exc.strerror:  # the file, without [Errno N]
+            print(f"nnbc {args.command}: error: cannot write {exc.filename} ({exc.strerror})"
+                  if exc.errno in (28, 122, 27) else
+                  f"nnbc {args.command}: error: {exc.filename}: {exc.strerror}",
+                  file=sys.stderr)
+        else:
+            print(f"nnbc {args.command}: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except ValueError as exc:
         if getattr(args, "verbose", False):
             import traceback
 
