@@ -95,12 +95,21 @@ def test_design_lead_model_order_is_guarded(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
-def test_heldout_estimate_scales_with_seeds():
+def test_heldout_many_seeds_refused_at_the_default_limit(tmp_path, capsys):
+    """1000 seeds of the full suite hold ~1000 lanes per task: refused at once with the
+    default limit (half the available memory of this machine), naming --seeds."""
     from nnbc.cli.heldout import estimate
     from nnbc.compensators import COMPENSATORS
+    from nnbc.scenario import budget
 
     names = list(COMPENSATORS)
-    one = estimate(1, False, names, 1)
-    many = estimate(1000, False, names, 1)
-    assert many["bytes"] > 100 * (one["bytes"] - 250e6)
-    assert many["runs"] > 900 * one["runs"] / 2
+    one, two, many = (estimate(k, False, names, 1)["bytes"] for k in (1, 2, 1000))
+    assert one < two < many
+    assert many - one == pytest.approx(999 * (two - one), rel=0.05)  # linear in seeds
+    if many <= budget.default_limit():
+        pytest.skip("this machine could hold 1000 seeds")
+    out = tmp_path / "h"
+    assert main(["heldout", "--seeds", "1000", "--quiet", "--out", str(out)]) == 2
+    line = capsys.readouterr().err.strip().splitlines()
+    assert len(line) == 1 and line[0].startswith("nnbc heldout: error: --seeds: "), line
+    assert not out.exists()

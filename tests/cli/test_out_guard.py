@@ -320,3 +320,21 @@ def test_scheduler_timeout_names_the_flag(tmp_path, capsys, monkeypatch):
                  "--out", str(out)]) == 2
     line = _err_line(capsys)
     assert "--scheduler: cannot reach the Dask scheduler tcp://127.0.0.1:1" in line
+
+
+def test_verify_c_report_never_overwrites_a_users_file(tmp_path, capsys):
+    """``verify-c --report PATH`` outside the export folder: a file of the user's at PATH
+    (or at its ``.json``) is refused before anything is compiled."""
+    exp = tmp_path / "exp"
+    assert main(["export-c", str(_scenario(tmp_path)), "--compensator", "constant-bias",
+                 "--out", str(exp)]) == 0
+    capsys.readouterr()
+    notes = tmp_path / "notes.md"
+    notes.write_text("# my notes\n")
+    assert main(["verify-c", str(exp), "--report", str(notes), "--quiet"]) == 2
+    line = _err_line(capsys)
+    assert line.startswith("nnbc verify-c: error: --report: ") and "not written by nnbc" in line
+    assert notes.read_text() == "# my notes\n"
+    (tmp_path / "r.json").write_text('{"mine": 1}')
+    assert main(["verify-c", str(exp), "--report", str(tmp_path / "r.md"), "--quiet"]) == 2
+    assert "r.json exists and was not written by nnbc" in _err_line(capsys)

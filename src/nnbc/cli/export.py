@@ -99,13 +99,14 @@ def cmd_verify_c(args) -> int:
     est, source, key = verify_estimate(scn, args.long)
     budget.check(est, source=source, key=key,
                  hint="use a shorter --long or shorter experiments")
-    if args.report:
-        rep = real_target(args.report)
-        if rep.parent.resolve() != Path(args.dir).resolve():
-            # a report outside the export folder: two single files, never over a user's
-            for p in (rep, rep.with_suffix(".json")):
-                check_out_file(p, "--report", force=args.force, need=1e6,
-                               command=command_line())
+    rep = real_target(args.report) if args.report else Path(args.dir) / "verification.md"
+    if rep.parent.resolve() == Path(args.dir).resolve():
+        from nnbc.fileio import claim
+
+        claim(Path(args.dir), flag="DIR", command=command_line())  # before the compile
+    else:  # a report outside the export folder: two single files, never over a user's
+        for p in (rep, rep.with_suffix(".json")):
+            check_out_file(p, "--report", force=args.force, need=1e6, command=command_line())
     warn(args, scn)
     rep = verify(args.dir, scn, report=args.report, cc=args.cc, long_seconds=args.long,
                  conditions=args.condition, progress=not args.quiet,
