@@ -122,7 +122,9 @@ def _leftovers(out: Path) -> list[str]:
                   if p.name.startswith(f".{out.name}."))
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT])
+@pytest.mark.parametrize("sig", [signal.SIGTERM,
+                                 pytest.param(signal.SIGHUP, marks=pytest.mark.slow),
+                                 pytest.param(signal.SIGINT, marks=pytest.mark.slow)])
 def test_signal_to_the_main_process_only(tmp_path, sig):
     """What ``timeout``, ``kill PID`` or a closed terminal do: the signal reaches the
     main process only.  One line naming the signal, status 128 + n, the temporary
@@ -182,6 +184,29 @@ def test_workers_die_with_a_killed_parent(tmp_path):
     assert r.returncode == 0, r.stderr
     assert _leftovers(out) == []
     assert _manifest_ok(out)
+
+
+@pytest.mark.slow
+def test_a_worker_killed_alone_is_one_line(tmp_path):
+    """A worker that dies on its own (the OOM killer's SIGKILL): one line, status 1, no
+    traceback, no temporary, no process left."""
+    out = tmp_path / "res"
+    long = _scenario(tmp_path, "long", duration=120.0)
+    proc = _start(["run", str(long), "--out", str(out), "--quiet", "--workers", "2"])
+    t_end = time.monotonic() + 120
+    while time.monotonic() < t_end and len(_processes_with(str(out))) < 3:
+        assert proc.poll() is None, proc.stderr.read()
+        time.sleep(0.05)
+    time.sleep(1.0)
+    worker = [p for p in _processes_with(str(out)) if p != proc.pid][0]
+    os.kill(worker, signal.SIGKILL)
+    err = proc.stderr.read()
+    code = proc.wait(timeout=60)
+    assert code == 1, err
+    assert "Traceback" not in err
+    assert err.strip().splitlines() == [err.strip()] and "worker process ended" in err, err
+    assert _leftovers(out) == [] and not out.exists()
+    assert _no_orphans(str(out)) == []
 
 
 def test_worker_watchdog_without_the_parent_death_signal():
