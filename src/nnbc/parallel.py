@@ -116,7 +116,8 @@ class Pool:
             self._ex = ProcessPoolExecutor(
                 max_workers=self.workers, mp_context=mp.get_context(start_method()),
                 initializer=_init, initargs=(initializer, initargs, os.getpid()))
-            self._ex.submit(_noop)  # starts the workers now, under the mask (fork)
+            for _ in range(self.workers):  # starts the workers now, under the mask (a
+                self._ex.submit(_noop)     # fork starts all at once, a spawn one per task)
         except BaseException:
             self.terminate()
             raise
