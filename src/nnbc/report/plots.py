@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from nnbc.fileio import atomic_path
+from nnbc.scenario.units import Units
 
 #: One colour per built-in compensator, in the registry's order (:func:`color_of`):
 #: constant-bias red, lead-integral blue, lead-integral-gated cyan, oracle-inverse grey,
@@ -120,10 +121,60 @@ def zoom_floor(results) -> float:
     return float(min(vals, default=1e-3))
 
 
-def experiment_figure(results, path=None, title: str = "", order=None):
-    """Reference and positions, error, a zoom of the error on the steady-state scale,
+#: Panels of a many-compensator experiment figure: at most this many compensators per
+#: column (plus the constant-bias baseline, drawn thin in every column).
+MAX_LINES = 4
+
+#: The columns of a many-compensator figure, by family (names not listed go to the last
+#: column whose prefix rule matches: ``nn-`` names after the paper's laws, others first).
+FAMILIES = (
+    ("classical and model-based", ("constant-bias", "lead-integral", "lead-integral-gated",
+                                   "oracle-inverse", "adaptive-inverse")),
+    ("NN laws as printed and variants", ("nn-paper", "nn-sat", "nn-selmic-lewis")),
+    ("corrected and new NN", ("nn-tracking", "nn-tracking-sigma", "nn-zone")),
+)
+
+#: The baseline every column of a many-compensator figure repeats.
+BASELINE = "constant-bias"
+
+
+def _columns(names: list[str], max_lines: int) -> list[tuple[str, list[str]]]:
+    """Compensator names in columns of at most ``max_lines`` (besides the baseline), by
+    :data:`FAMILIES`; a single column when everything fits."""
+    if len(names) <= max_lines + (BASELINE in names):
+        return [("", list(names))]
+    groups: list[tuple[str, list[str]]] = [(title, []) for title, _ in FAMILIES]
+    for n in names:
+        if n == BASELINE:
+            continue
+        for i, (_, members) in enumerate(FAMILIES):
+            if n in members:
+                groups[i][1].append(n)
+                break
+        else:
+            groups[2 if n.startswith("nn-") else 0][1].append(n)
+    cols = []
+    for title, members in groups:
+        chunks = [members[i:i + max_lines] for i in range(0, len(members), max_lines)]
+        for j, chunk in enumerate(chunks):
+            cols.append((title + (f" ({j + 1})" if len(chunks) > 1 else ""), chunk))
+    return [c for c in cols if c[1]]
+
+
+#: Line styles within one column, so lines of similar colour still differ.
+_STYLES = ("-", "--", "-.", ":")
+
+
+def experiment_figure(results, path=None, title: str = "", order=None, units=None,
+                      max_lines: int = MAX_LINES):
+    """Reference and positions, error, |error| on a log scale (the steady states),
     EHSV command and compensation ``u - r`` (paper Figs. 5-6); one line per compensator
-    (its representative seed); the legend outside the axes, on the right.
+    (its representative seed).
+
+    With more than ``max_lines`` compensators the figure becomes small multiples: one
+    column per family of :data:`FAMILIES` (at most ``max_lines`` lines each, each its
+    own line style), the constant-bias baseline drawn thin and grey-red in every column
+    so the columns compare, shared axes per row; each column has its legend on top.
 
     Parameters
     ----------
@@ -133,46 +184,76 @@ def experiment_figure(results, path=None, title: str = "", order=None):
     title : str
     order : list of str, optional
         Compensator order (fixes the colours).
+    units : Units, optional
+        Display units (:class:`nnbc.scenario.units.Units`, a scenario's ``[units]``);
+        default: LVDT units, command units, seconds.
+    max_lines : int
+        Most compensators per column.
 
     Returns
     -------
     matplotlib.figure.Figure
     """
+    u = units or Units()
     order = order or [r.meta["compensator"] for r in results]
-    fig = new_figure(figsize=(11, 11))
-    ax = fig.subplots(5, 1, sharex=True, gridspec_kw={"height_ratios": [3, 1.5, 1.5, 1.5, 1.5]})
+    by_name = {r.meta["compensator"]: r for r in results}
+    cols = _columns(list(by_name), max_lines)
+    ncol = len(cols)
+    fig = new_figure(figsize=(11 if ncol == 1 else 5.6 * ncol + 1.0, 11))
+    ax = fig.subplots(5, ncol, sharex=True, sharey="row", squeeze=False,
+                      gridspec_kw={"height_ratios": [3, 1.5, 1.5, 1.5, 1.5]})
     ref = results[0]
-    ax[0].plot(*envelope(ref.t, ref.ref), lw=1.2, label="reference", **REF_STYLE)
-    for res in results:
-        name = res.meta["compensator"]
-        c = color_of(name, order)
-        lab = name + (f" (diverged at {res.fault_time:.3g} s)" if res.diverged else "")
-        ax[0].plot(*envelope(res.t, res.y), color=c, lw=1.1, label=lab)
-        te, ee = envelope(res.t, res.error)
-        ax[1].plot(te, ee, color=c, lw=0.9)
-        ta, aa = envelope(res.t, np.abs(res.error))
-        ax[2].semilogy(ta, np.maximum(aa, ABS_FLOOR), color=c, lw=0.9)
-        ax[3].plot(*envelope(res.t, res.u), color=c, lw=0.7)
-        ax[4].plot(*envelope(res.t, res.diag[:, 0]), color=c, lw=0.9)
-    lo, hi = float(np.min(ref.ref)), float(np.max(ref.ref))
-    pad = 0.2 * (hi - lo) + 0.05
-    ax[0].set_ylim(lo - pad, hi + pad)
-    ax[0].set_ylabel(POS)
-    ax[1].set_ylabel("error e\n[LVDT units]")
-    ax[1].set_ylim(-1.1 * (hi - lo + 0.1), 1.1 * (hi - lo + 0.1))
+    ps, cs, ts = u.position_scale, u.command_scale, u.time_scale
+    tref = ref.t * ts
+    for j, (ctitle, names) in enumerate(cols):
+        a = ax[:, j]
+        a[0].plot(*envelope(tref, ref.ref * ps), lw=1.2, label="reference", **REF_STYLE)
+        draw = list(names)
+        if ncol > 1 and BASELINE in by_name:
+            draw = [BASELINE] + draw
+        for k, name in enumerate(draw):
+            res = by_name[name]
+            base = ncol > 1 and name == BASELINE
+            c = "#d9a0a0" if base else color_of(name, order)
+            ls = "-" if base or ncol == 1 else _STYLES[(k - (BASELINE in draw)) % len(_STYLES)]
+            lw = 0.8 if base else 1.1
+            lab = name + (" (baseline)" if base else "")
+            lab += f" (diverged at {res.fault_time:.3g} s)" if res.diverged else ""
+            tt = res.t * ts
+            a[0].plot(*envelope(tt, res.y * ps), color=c, ls=ls, lw=lw, label=lab)
+            a[1].plot(*envelope(tt, res.error * ps), color=c, ls=ls, lw=0.9 * lw)
+            ta, aa = envelope(tt, np.abs(res.error) * ps)
+            a[2].semilogy(ta, np.maximum(aa, ABS_FLOOR * ps), color=c, ls=ls, lw=0.9 * lw)
+            a[3].plot(*envelope(tt, res.u * cs), color=c, ls=ls, lw=0.7 * lw)
+            a[4].plot(*envelope(tt, res.diag[:, 0] * cs), color=c, ls=ls, lw=0.9 * lw)
+        if ncol > 1:
+            a[0].set_title(ctitle, fontsize=10)
+            a[0].legend(loc="lower center", bbox_to_anchor=(0.5, 1.08), ncols=2, fontsize=8,
+                        frameon=False)
+        a[4].set_xlabel(u.t())
+    lo, hi = float(np.min(ref.ref)) * ps, float(np.max(ref.ref)) * ps
+    pad = 0.2 * (hi - lo) + 0.05 * ps
+    ax[0, 0].set_ylim(lo - pad, hi + pad)
+    ax[0, 0].set_ylabel(u.pos("position y"))
+    ax[1, 0].set_ylabel(f"error e\n[{u.position}]")
+    span = 1.1 * (hi - lo + 0.1 * ps)
+    ax[1, 0].set_ylim(-span, span)
     # |e| on a log scale: the steady states of every compensator (1e-4 to 1e-2) are
     # visible at once, whatever the worst one's transient (a linear zoom showed only the
     # scale of the largest steady error)
-    ax[2].set_ylim(max(ABS_FLOOR, 0.02 * zoom_floor(results)), 2.0)
-    ax[2].set_ylabel("|error|, log scale\n[LVDT units]")
-    ax[3].set_ylabel("EHSV command u\n[command units]")
-    ax[4].set_ylabel("compensation u - r\n[command units]")
-    ax[4].set_xlabel(TIME)
-    for a in ax:
+    ax[2, 0].set_ylim(max(ABS_FLOOR, 0.02 * zoom_floor(results)) * ps, 2.0 * ps)
+    ax[2, 0].set_ylabel(f"|error|, log scale\n[{u.position}]")
+    ax[3, 0].set_ylabel(f"EHSV command u\n[{u.command}]")
+    ax[4, 0].set_ylabel(f"compensation u - r\n[{u.command}]")
+    for a in ax.ravel():
         a.grid(True, alpha=0.3)
-    if title:
-        ax[0].set_title(title)
-    fig.legend(*ax[0].get_legend_handles_labels(), loc="outside right upper", fontsize=8)
+    if ncol == 1:
+        if title:
+            ax[0, 0].set_title(title)
+        fig.legend(*ax[0, 0].get_legend_handles_labels(), loc="outside right upper",
+                   fontsize=8)
+    elif title:
+        fig.suptitle(title)
     return _finish(fig, path)
 
 

@@ -26,6 +26,7 @@ from nnbc.model import environment as _env
 from nnbc.model import plant as _plant
 from nnbc.model.lead import Lead, design_lead, loop_check
 from nnbc.scenario import budget as _budget
+from nnbc.scenario import units as _units
 from nnbc.sim.signals import REFERENCES, make_reference, time_grid
 
 
@@ -71,7 +72,7 @@ DEFAULTS: dict = {
 }
 
 _SECTIONS = {"name", "description", "simulation", "plant", "controller", "conditions",
-             "experiments", "compensators"}
+             "experiments", "compensators", "units"}
 _SIM_KEYS = {"seeds": int, "decimate": int}
 _PLANT_KEYS = {"model": str, "deadzone_form": str, "ts": float, "a": float, "b": float,
                "noise_std": float, "u_min": float, "u_max": float}
@@ -146,6 +147,9 @@ class Scenario:
     warnings : tuple of str
         ``"<source>: <key>: <text>"`` lines about entries that run but probably not as
         meant (a pulse beyond the end of its experiment); ``nnbc run`` prints them.
+    units : Units
+        Display labels and scales of figures and tables (``[units]``,
+        :mod:`nnbc.scenario.units`); the simulation stays in model units.
     """
     name: str
     source: str
@@ -160,6 +164,7 @@ class Scenario:
     compensators: dict
     doc: dict = field(repr=False, compare=False, default_factory=dict)
     warnings: tuple = field(repr=False, compare=False, default=())
+    units: _units.Units = field(repr=False, compare=False, default=_units.Units())
 
     def seeds_for(self, comp: Compensator) -> list[int]:
         return list(range(self.seeds)) if comp.stochastic else [0]
@@ -454,7 +459,18 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
     return Scenario(name=name, source=src, plant=model, lead=lead, noise_std=pl["noise_std"],
                     u_limits=u_limits, seeds=sim["seeds"], decimate=sim["decimate"],
                     conditions=conditions, experiments=experiments,
-                    compensators=compensators, doc=full, warnings=tuple(warnings))
+                    compensators=compensators, doc=full, warnings=tuple(warnings),
+                    units=_display_units(full, src))
+
+
+# ---- [units]: display labels and scales of figures and tables (nnbc.scenario.units)
+def _display_units(full: dict, src: str) -> _units.Units:
+    tab = _table(full, "units", _units.UNIT_KEYS, src)
+    try:
+        return _units.units_from(tab)
+    except ValueError as exc:
+        key, reason = exc.args
+        raise ScenarioError(reason, source=src, key=f"units.{key}") from None
 
 
 def load(path) -> Scenario:
