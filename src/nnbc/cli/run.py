@@ -108,7 +108,7 @@ def run_and_report(scn, out: Path, args, long: bool = True) -> int:
             extra = nn_sections(results, scn, tx.path, long=long, pool=pool)
             rows = write_outputs(results, tx.path, scn, extra_sections=extra, pool=pool)
             say(args, f"figures and tables in {time.perf_counter() - t1:.1f} s")
-    print(text_table(rows))
+    print(text_table(rows, units=scn.units))
     n_div = sum(r.diverged for r in results)
     long_txt = f" + {n_long} divergence-check runs of {LONG_DURATION:g} s" if n_long else ""
     print(f"\n{len(results)} runs{long_txt} in {time.perf_counter() - t0:.1f} s"

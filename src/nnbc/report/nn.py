@@ -80,7 +80,7 @@ def paper_figures(results, scn, out: Path, jobs: list) -> list[str]:
                 continue
             fname = f"{fig}_{ename}_{cname}.png"
             jobs.append(("nnbc.report.plots", "experiment_png", (reps, out / fname),
-                         {"order": order,
+                         {"order": order, "units": scn.units,
                           "title": f"{fig.upper()}-style: {ename}, condition {cname}"}))
             md += [f"![{fig} {cname}]({fname})", ""]
     return md
@@ -107,7 +107,8 @@ def learned_figure(results, scn, out: Path, jobs: list) -> list[str]:
         return []
     jobs.append(("nnbc.report.plots", "learned_png",
                  (entries, out / "learned_compensation.png"),
-                 {"title": "Learned compensation vs the true modified inverse (pulse, seed 0)"}))
+                 {"title": "Learned compensation vs the true modified inverse (pulse, seed 0)",
+                  "units": scn.units}))
     return ["## Learned compensation w_NN against w", "",
             "w_NN (relative to the kept constant bias) against NN2's input w = r + w_NN over "
             "the last 4 s of the pulse run, with the true modified inverse of eq. (7) for "

@@ -331,32 +331,46 @@ def bode_figure(plant, lead, path=None, extra=None, spec=None, title: str | None
     return _finish(fig, path)
 
 
-def learned_compensation_figure(entries, path=None, title: str = ""):
+def learned_compensation_figure(entries, path=None, title: str = "", units=None):
     """Learned compensation ``w_NN`` against NN2's input ``w = r + w_NN`` (one panel per
     entry), next to the true modified inverse of the (possibly shifted) zone relative to
     the constant bias, eq. (7): ``b - c`` for ``w > 0``, ``a - c`` for ``w < 0``.
 
-    ``entries``: list of dicts with keys ``label, w, wnn, a, b, c``.  Returns the Figure."""
-    fig = new_figure(figsize=(4.2 * len(entries), 4.2))
+    ``entries``: list of dicts with keys ``label, w, wnn, a, b, c``; ``units``: display
+    units (:class:`nnbc.scenario.units.Units`).  The axis labels are written once for the
+    row (``supxlabel``/``supylabel``): one per panel overlapped its neighbours.  Returns
+    the Figure."""
+    u = units or Units()
+    cs = u.command_scale
+    fig = new_figure(figsize=(4.2 * len(entries), 4.4))
     axs = fig.subplots(1, len(entries), squeeze=False)
+    # only the neighbourhood of w = 0 sets the steady state (the text of the report)
+    lim = 0.2
     for ax, ent in zip(axs[0], entries, strict=True):
-        ax.plot(ent["w"], ent["wnn"], ".", ms=1.5, alpha=0.4,
-                color=color_of(ent.get("compensator", "")), label="learned w_NN (last 4 s)")
-        # only the neighbourhood of w = 0 sets the steady state (the text of the report)
-        lim = 0.2
+        ax.plot(np.asarray(ent["w"]) * cs, np.asarray(ent["wnn"]) * cs, ".", ms=1.5,
+                alpha=0.4, color=color_of(ent.get("compensator", "")),
+                label="learned w_NN (last 4 s)")
         ww = np.linspace(-lim, lim, 401)
         true = np.where(ww > 0, ent["b"] - ent["c"], ent["a"] - ent["c"])
-        ax.plot(ww, true, "k-", lw=1.5, label="true modified inverse (7)")
-        ax.set_xlim(-lim, lim)
-        ax.set_xlabel("NN2 input w = r + w_NN [command units] (|w| <= 0.2 shown)")
-        ax.set_ylabel("w_NN = u - r - c [command units]")
+        ax.plot(ww * cs, true * cs, "k-", lw=1.5, label="true modified inverse (7)")
+        ax.set_xlim(-lim * cs, lim * cs)
+        ax.xaxis.set_major_locator(_ticker().MaxNLocator(4, steps=[1, 2, 5, 10]))
         ax.set_title(ent["label"], fontsize=9)
         ax.grid(True, alpha=0.3)
-    fig.legend(*axs[0, 0].get_legend_handles_labels(), loc="outside lower center", ncols=2,
+    fig.supxlabel(f"NN2 input w = r + w_NN [{u.command}]  (|w| <= {lim * cs:g} shown)",
+                  fontsize=9)
+    fig.supylabel(f"w_NN = u - r - c [{u.command}]", fontsize=9)
+    fig.legend(*axs[0, 0].get_legend_handles_labels(), loc="outside right center", ncols=1,
                fontsize=8)
     if title:
         fig.suptitle(title, fontsize=10)
     return _finish(fig, path)
+
+
+def _ticker():
+    import matplotlib.ticker
+
+    return matplotlib.ticker
 
 
 def weight_trace_figure(traces, path=None, title: str = ""):
@@ -365,7 +379,9 @@ def weight_trace_figure(traces, path=None, title: str = ""):
     output weights over time, one column per variant.
 
     ``traces``: list of dicts with keys ``label, t, r, tau_hat, tw, W, Wi`` (``tw`` the
-    times of the weight samples).  Returns the Figure."""
+    times of the weight samples).  The network's signals are drawn in model command
+    units (the units the weights see), whatever a scenario's ``[units]``.  Returns the
+    Figure."""
     fig = new_figure(figsize=(5.5 * len(traces), 8))
     axs = fig.subplots(3, len(traces), sharex="col", squeeze=False)
     for j, tr in enumerate(traces):

@@ -13,6 +13,7 @@ import numpy as np
 
 from nnbc.fileio import atomic_write_text, to_json
 from nnbc.report.fmt import NOISE_FLOOR, pm
+from nnbc.scenario.units import Units
 from nnbc.sim.metrics import ESTIMATE_NAMES, METRIC_NAMES
 from nnbc.sim.results import clean_value as _clean
 
@@ -96,23 +97,34 @@ def _fmt(v, std=None):
     return pm(v, std, sig=4, floor=NOISE_FLOOR)
 
 
-def summary_table(rows, metrics=SUMMARY_METRICS) -> str:
-    """Markdown table of :func:`summarize` rows."""
+def _scaled(v, k):
+    return None if v is None else v * k
+
+
+def summary_table(rows, metrics=SUMMARY_METRICS, units=None) -> str:
+    """Markdown table of :func:`summarize` rows; values in the display ``units``
+    (:class:`nnbc.scenario.units.Units`, a scenario's ``[units]``; default: model units)."""
+    u = units or Units()
     head = ["condition", "reference", "compensator", "runs", "diverged"] + list(metrics)
     body = []
     for r in rows:
         cells = [r["condition"], r["reference"], r["compensator"], str(r["runs"]),
                  str(r["diverged"])]
-        cells += [_fmt(r[m], r.get(m + "_std") if r["runs"] > 1 else None) for m in metrics]
+        cells += [_fmt(_scaled(r[m], u.scale_of(m)),
+                       _scaled(r.get(m + "_std"), u.scale_of(m)) if r["runs"] > 1 else None)
+                  for m in metrics]
         body.append(cells)
     return "\n".join(md_table(head, body))
 
 
-def text_table(rows, metrics=SUMMARY_METRICS) -> str:
-    """Plain-text version of the summary for the terminal."""
+def text_table(rows, metrics=SUMMARY_METRICS, units=None) -> str:
+    """Plain-text version of the summary for the terminal (values in ``units``, as
+    :func:`summary_table`)."""
+    u = units or Units()
     head = ["condition", "reference", "compensator", "runs", "div"] + list(metrics)
     body = [[r["condition"], r["reference"], r["compensator"], str(r["runs"]),
-             str(r["diverged"])] + [_fmt(r[m]) for m in metrics] for r in rows]
+             str(r["diverged"])] + [_fmt(_scaled(r[m], u.scale_of(m))) for m in metrics]
+            for r in rows]
     widths = [max(len(x) for x in col) for col in zip(head, *body, strict=True)]
     fmt = "  ".join("{:<%d}" % w for w in widths)
     return "\n".join([fmt.format(*head)] + [fmt.format(*b) for b in body])
@@ -140,9 +152,10 @@ def write_outputs(results, out_dir, scn, extra_sections=None, pool=None) -> dict
             cond = scn.conditions[cname]
             extra = "".join(f", {k} = {v:g}" for k, v in getattr(cond, "extra", {}).items())
             jobs.append(("nnbc.report.plots", "experiment_png", (reps, out / fname),
-                         {"order": order, "title": f"{ename} reference, condition {cname} "
-                                                   f"(true zone shifted by "
-                                                   f"{cond.offset:+g} command units{extra})"}))
+                         {"order": order, "units": scn.units,
+                          "title": f"{ename} reference, condition {cname} (true zone "
+                                   f"shifted by {cond.offset * scn.units.command_scale:+g} "
+                                   f"{scn.units.command}{extra})"}))
             figs.append((cname, ename, fname))
     run_jobs(jobs, pool)
     atomic_write_text(out / "metrics.csv", metrics_csv(recs))
@@ -155,11 +168,12 @@ def write_outputs(results, out_dir, scn, extra_sections=None, pool=None) -> dict
           "Mean over seeds (± standard deviation where a compensator has several seeds and "
           "they differ: a deterministic compensator's identical runs print no ± part); "
           "4 significant figures, `<1e-9`: an error below 1e-9 (solver rounding); "
-          "IAE in LVDT units · s, errors in LVDT units; sse = mean |error| over the last 10 % "
+          f"IAE in {scn.units.iae}, errors in {scn.units.position}; "
+          "sse = mean |error| over the last 10 % "
           "of each plateau (pos / neg / zero: plateaus at positive / negative / zero reference; "
           "`-`: no such plateau or every run diverged). "
           "Every run is in `metrics.csv` / `metrics.json`.", "",
-          summary_table(rows), ""]
+          summary_table(rows, units=scn.units), ""]
     for section in extra_sections or []:
         md += [section, ""]
     for cname, ename, fname in figs:
