@@ -15,11 +15,9 @@ import numpy as np
 from nnbc.fileio import atomic_write_text, to_json
 from nnbc.model import environment as env
 from nnbc.report.plots import (
-    ERR,
     POS,
     REF_STYLE,
     TIME,
-    band,
     color_of,
     envelope,
     new_figure,
@@ -43,6 +41,30 @@ CMD_UNITS = "command units"
 
 
 # ------------------------------------------------------------------------ figures
+def _abs_band(t, e, n: int):
+    """``(t_mid, median, max)`` of ``|e|`` in ``n`` equal buckets: the median shows the
+    hold error, the maximum the transients (a signed min/max band at a fixed range hid
+    both: the pulses' transients of about 1 were clipped in 26-89 % of the buckets)."""
+    a = np.abs(np.asarray(e))
+    n = max(1, min(n, len(a)))
+    k = (len(a) // n) * n
+    ab = a[:k].reshape(n, -1)
+    tb = np.asarray(t)[:k].reshape(n, -1)
+    return tb.mean(axis=1), np.median(ab, axis=1), ab.max(axis=1)
+
+
+def _abs_range(errors) -> tuple[float, float]:
+    """The shared log range of the flight's |error| panels: from a decade below the
+    smallest bucket median (at least 1e-5) to above the largest |error|, so that no
+    band is clipped at the top (below the floor, a median is drawn at the floor)."""
+    peaks = [float(np.max(np.abs(e))) for e in errors if len(e)]
+    meds = [float(np.min(_abs_band(np.arange(len(e)), e, 800)[1])) for e in errors if len(e)]
+    top = 1.5 * max([p for p in peaks if np.isfinite(p)], default=1.0)
+    pos = [m for m in meds if m > 0]
+    floor = max(1e-5, 0.5 * min(pos, default=1e-5))
+    return min(floor, top / 10), top
+
+
 def sweep_figure(rows, order, path=None):
     """Steady-state error (log axis) and IAE against the zone offset, one line per
     compensator (mean, band of +-1 std over seeds); legend below the axes."""
@@ -144,25 +166,23 @@ def flight_figure(base, traces, order, path=None):
     topz.set_title(f"zoom {z0:.0f}-{z1:.0f} s", fontsize=9)
     lo, hi = float(np.min(ref)), float(np.max(ref))
     pad = 0.15 * (hi - lo) + 0.05
+    floor, ceil = _abs_range([traces[p][2] for p in names])
     first = None
     for i, pname in enumerate(names):
         tt, y, e, _u = traces[pname]
         c = color_of(pname, order)
         a = fig.add_subplot(gs[i + 1, 0], sharex=top if first is None else first)
         first = first or a
-        tm, elo, ehi = band(tt, e, 800)
-        a.fill_between(tm, elo, ehi, color=c, lw=0, alpha=0.7)
-        a.axhline(0, color="k", lw=0.4)
-        a.set_ylim(-0.06, 0.06)
-        a.set_yticks([-0.05, 0, 0.05])
+        tm, emed, emax = _abs_band(tt, e, 800)
+        a.fill_between(tm, np.maximum(emed, floor), np.maximum(emax, floor), color=c, lw=0,
+                       alpha=0.3)
+        a.semilogy(tm, np.maximum(emed, floor), color=c, lw=0.9)
+        a.set_ylim(floor, ceil)
+        a.set_yticks([v for v in (1e-4, 1e-3, 1e-2, 1e-1, 1.0) if floor <= v <= ceil])
         a.tick_params(labelsize=7)
         div = "" if len(tt) == len(t) else f" (diverged at {tt[-1]:.3g} s)"
         a.text(0.005, 0.92, pname + div, transform=a.transAxes, fontsize=8, va="top",
                bbox={"fc": "white", "ec": "none", "alpha": 0.8, "pad": 1})
-        clipped = np.mean((elo < -0.06) | (ehi > 0.06))
-        if clipped > 0:
-            a.text(0.995, 0.92, f"clipped: {clipped:.0%} of buckets beyond ±0.06",
-                   transform=a.transAxes, fontsize=7, ha="right", va="top", color="0.3")
         az = fig.add_subplot(gs[i + 1, 1], sharex=topz)
         zz = zoom[: len(tt)]
         if np.any(zz):
@@ -182,7 +202,8 @@ def flight_figure(base, traces, order, path=None):
     if first is not None:
         first.figure.axes[-2].set_xlabel(TIME)
         first.figure.axes[-1].set_xlabel(TIME)
-    fig.supylabel(f"left: {ERR} (min/max band);   right: {POS}, dashed: reference",
+    fig.supylabel(f"left: |error| [{LVDT}], log scale (line: median, band: median to maximum "
+                  f"of each {t_end / 800:.2g} s bucket);   right: {POS}, dashed: reference",
                   fontsize=8)
     if path is not None:
         savefig(fig, path)
