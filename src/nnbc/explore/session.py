@@ -45,9 +45,9 @@ TABLE_METRICS = (
     ("overshoot_pct", "overshoot [%] (worst jump)"),
     ("tv_command", "command total variation [command units]"),
     ("rms_command", "RMS command [command units]"),
-    ("a_hat", "lower edge estimate a_hat [command units]"),
-    ("b_hat", "upper edge estimate b_hat [command units]"),
-    ("null_bias_hat", "null-bias estimate (a_hat + b_hat)/2 [command units]"),
+    ("a_hat", "effective lower edge a_hat, median u - r at small r < 0 [command units]"),
+    ("b_hat", "effective upper edge b_hat, median u - r at small r > 0 [command units]"),
+    ("null_bias_hat", "effective null bias (a_hat + b_hat)/2, from the command [command units]"),
 )
 
 #: Metrics also shown as their worst over the compared shifts.
