@@ -12,7 +12,8 @@ The public API, for scripts and notebooks::
     res.metrics["sse_mean"]
 
 Layers (docs/architecture.md): ``kernels`` (compiled) <- ``model``, ``compensators`` <-
-``sim`` <- ``studies``, ``identify`` <- ``report`` <- ``cli``.  The names below are loaded
+``scenario`` <- ``sim`` <- ``studies``, ``identify``, ``export`` <- ``report`` <-
+``explore``, ``cli``.  The names below are loaded
 on first use, so ``import nnbc`` stays cheap (the command line's start-up imports
 neither numba's kernels nor scipy nor matplotlib).
 """
@@ -44,6 +45,12 @@ _API = {
     # simulation
     "simulate": ("nnbc.sim.simulate", "simulate"),
     "SimResult": ("nnbc.sim.results", "SimResult"),
+    "SimResults": ("nnbc.sim.results", "SimResults"),
+    "RunState": ("nnbc.sim.results", "RunState"),
+    "simulate_lanes": ("nnbc.sim.simulate", "simulate_lanes"),
+    "simulate_sets": ("nnbc.sim.simulate", "simulate_sets"),
+    "ReferenceSet": ("nnbc.sim.simulate", "ReferenceSet"),
+    "Condition": ("nnbc.scenario.conditions", "Condition"),
     "time_grid": ("nnbc.scenario.references", "time_grid"),
     "make_reference": ("nnbc.scenario.references", "make_reference"),
     # studies

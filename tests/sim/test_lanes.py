@@ -11,6 +11,7 @@ import pytest
 from nnbc.compensators.baselines import AdaptiveInverse
 from nnbc.compensators.classical import ConstantBias
 from nnbc.compensators.nn import NN_VARIANTS, NNPaper, NNTracking
+from nnbc.errors import InputError
 from nnbc.kernels.nn import NP
 from nnbc.model import environment as env
 from nnbc.scenario.references import make_reference, time_grid
@@ -164,26 +165,31 @@ def test_run_scenario_groups_equal_run_case(scn):
 def test_sets_with_their_own_edges_share_lanes(scn):
     """simulate_sets: runs of several zone conditions (and references) in one call, each
     equal to its single run."""
-    from nnbc.sim.simulate import simulate_sets
+    from nnbc.sim.simulate import ReferenceSet, simulate_sets
 
     ts = scn.plant.ts
     t, ref = _ref(0.8, ts)
     a0, b0 = scn.plant.edges
     ramp = np.linspace(0.0, 0.04, len(t))
-    sets = [{"ref": ref, "edges": None, "seeds": [0, 1]},
-            {"ref": ref, "edges": (a0 + 0.05, b0 + 0.05), "seeds": [2], "metas": [{"x": 1}]},
-            {"ref": 0.5 * ref, "edges": (a0 - ramp, b0 - ramp), "seeds": [0, 4, 5]}]
+    sets = [ReferenceSet(ref, [0, 1]),
+            ReferenceSet(ref, [2], (a0 + 0.05, b0 + 0.05), [{"x": 1}]),
+            ReferenceSet(0.5 * ref, [0, 4, 5], (a0 - ramp, b0 - ramp))]
     comp = NNTracking()
     got = simulate_sets(scn.plant, scn.lead, comp, sets, decim=3, noise_std=1e-3, lanes=4,
                         min_lanes=1)
     assert [len(g) for g in got] == [2, 1, 3]
     for st, res in zip(sets, got, strict=True):
-        metas = st.get("metas") or [None] * len(st["seeds"])
-        for s, m, g in zip(st["seeds"], metas, res, strict=True):
-            assert_same(g, simulate(scn.plant, scn.lead, comp, st["ref"], edges=st["edges"],
+        metas = st.metas or [None] * len(st.seeds)
+        for s, m, g in zip(st.seeds, metas, res, strict=True):
+            assert_same(g, simulate(scn.plant, scn.lead, comp, st.ref, edges=st.edges,
                                     seed=s, meta=m, decim=3, noise_std=1e-3))
+    table = got[0].to_pandas()  # one row per run, the runs' own records
+    assert list(table["seed"]) == [0, 1]
+    assert list(table["iae"]) == [g.metrics["iae"] for g in got[0]]
     with pytest.raises(ValueError, match="one length"):
-        simulate_sets(scn.plant, scn.lead, comp, [sets[0], {"ref": ref[:-5], "seeds": [0]}])
+        simulate_sets(scn.plant, scn.lead, comp, [sets[0], ReferenceSet(ref[:-5], [0])])
+    with pytest.raises(InputError, match="set 0 is a dict"):
+        simulate_sets(scn.plant, scn.lead, comp, [{"ref": ref, "seeds": [0]}])
 
 
 def test_few_runs_go_one_by_one(scn, monkeypatch):

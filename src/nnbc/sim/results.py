@@ -186,3 +186,30 @@ class SimResult:
                        metrics=h["metrics"], meta=h["meta"], plateaus=h["plateaus"],
                        diag_names=tuple(h["diag_names"]), fault=h["fault"],
                        fault_time=h["fault_time"], cause=h["cause"])
+
+
+class SimResults(list):
+    """A list of :class:`SimResult` (what :func:`~nnbc.sim.simulate.simulate_lanes` and
+    each set of :func:`~nnbc.sim.simulate.simulate_sets` return) with a table view.
+
+    Indexing, iteration and ``len`` are the list's; :meth:`records` gives one flat record
+    per run and :meth:`to_pandas` the same as a DataFrame.
+    """
+
+    def records(self) -> list[dict]:
+        """One :meth:`SimResult.record` per run, in order."""
+        return [r.record() for r in self]
+
+    def to_pandas(self):
+        """One row per run (meta, divergence, every metric) as a :class:`pandas.DataFrame`.
+
+        Raises
+        ------
+        ImportError
+            If pandas is not installed (``pip install pandas``).
+        """
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("SimResults.to_pandas needs pandas: pip install pandas") from None
+        return pd.DataFrame(self.records())

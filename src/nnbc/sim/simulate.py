@@ -9,6 +9,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import NamedTuple
+
 import numpy as np
 
 from nnbc.compensators.base import Compensator
@@ -20,9 +23,9 @@ from nnbc.sim.driver import RunSet, run_sets
 from nnbc.sim.inputs import ArrayInputs, StreamedInputs
 from nnbc.sim.lanes import MIN_LANES
 from nnbc.sim.loop import Loop, new_accumulator, new_sensor_state, rngs, writable
-from nnbc.sim.results import RunState, SimResult
+from nnbc.sim.results import RunState, SimResult, SimResults
 
-__all__ = ["simulate", "simulate_lanes", "simulate_sets", "simulate_streamed",
+__all__ = ["simulate", "simulate_lanes", "simulate_sets", "ReferenceSet", "simulate_streamed",
            "simulate_streamed_seeds", "run_long", "Loop", "rngs", "writable",
            "new_accumulator", "new_sensor_state", "MIN_LANES"]
 
@@ -137,36 +140,68 @@ def simulate(plant: HWModel, lead, compensator: Compensator | str | None, ref, *
                     on_chunk=on_chunk, initial_state=initial_state)[0][0]
 
 
+class ReferenceSet(NamedTuple):
+    """Runs of :func:`simulate_sets` that share a reference and true zone edges and differ
+    in their seed.
+
+    Attributes
+    ----------
+    ref : ndarray
+        Position reference, one value per sample (every set of one call: one length).
+    seeds : sequence of int
+        One run per seed.
+    edges : (ndarray or float, ndarray or float), optional
+        The true zone edges (default: the plant's).
+    metas : sequence of dict, optional
+        One meta dict per seed (copied into each result's ``meta``).
+    """
+
+    ref: np.ndarray
+    seeds: Sequence[int]
+    edges: tuple | None = None
+    metas: Sequence[dict] | None = None
+
+
 def simulate_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0.0,
                   u_limits=None, decim: int = 1, chunk: int = 0, extra_noise=None,
                   hold=None, quant: float = 0.0, hysteresis: float = 0.0,
-                  lanes: int = 0, min_lanes: int = MIN_LANES) -> list:
-    """Many runs at once: ``sets`` is a list of ``{"ref": ..., "edges": ..., "seeds":
-    [...], "metas": [...] or None}`` (references of one length; each set its own
-    reference and true zone edges, e.g. the conditions of a scenario), everything else
-    shared.  Returns one list of results per set, each equal to ``simulate(...,
-    seed=s)`` of its set bit for bit; runs the lanes kernel supports advance together
-    (``lanes``: the most runs per group, 0 all; groups below ``min_lanes`` run one by
-    one; more lanes per call amortise the lane loops' per-sample overhead,
-    docs/performance.md)."""
-    run = [RunSet(ArrayInputs(plant, st["ref"], edges=st.get("edges"),
-                              extra_noise=extra_noise, hold=hold),
-                  st["seeds"], st.get("metas")) for st in sets]
-    return run_sets(plant, lead, compensator, run, model=model, noise_std=noise_std,
-                    u_limits=u_limits, decim=decim, chunk=chunk, quant=quant,
-                    hysteresis=hysteresis, lanes=lanes, min_lanes=min_lanes)
+                  lanes: int = 0, min_lanes: int = MIN_LANES) -> list[SimResults]:
+    """Many runs at once: ``sets`` is a list of :class:`ReferenceSet` (references of one
+    length; each set its own reference and true zone edges, e.g. the conditions of a
+    scenario), everything else shared.
+
+    Returns one :class:`~nnbc.sim.results.SimResults` per set, each result equal to
+    ``simulate(..., seed=s)`` of its set bit for bit; runs the lanes kernel supports
+    advance together (``lanes``: the most runs per group, 0 all; groups below
+    ``min_lanes`` run one by one; more lanes per call amortise the lane loops' per-sample
+    overhead, docs/performance.md).
+
+    Raises
+    ------
+    InputError
+        If a set is not a :class:`ReferenceSet`.
+    """
+    for i, st in enumerate(sets):
+        if not isinstance(st, ReferenceSet):
+            raise InputError(f"simulate_sets: set {i} is a {type(st).__name__}, not a "
+                             "ReferenceSet(ref, seeds, edges=None, metas=None)")
+    run = [RunSet(ArrayInputs(plant, st.ref, edges=st.edges, extra_noise=extra_noise,
+                              hold=hold), st.seeds, st.metas) for st in sets]
+    out = run_sets(plant, lead, compensator, run, model=model, noise_std=noise_std,
+                   u_limits=u_limits, decim=decim, chunk=chunk, quant=quant,
+                   hysteresis=hysteresis, lanes=lanes, min_lanes=min_lanes)
+    return [SimResults(res) for res in out]
 
 
 def simulate_lanes(plant, lead, compensator, ref, seeds, *, model=None, edges=None,
                    noise_std: float = 0.0, u_limits=None, decim: int = 1, chunk: int = 0,
                    metas=None, extra_noise=None, hold=None, quant: float = 0.0,
                    hysteresis: float = 0.0, lanes: int = 0,
-                   min_lanes: int = MIN_LANES) -> list:
+                   min_lanes: int = MIN_LANES) -> SimResults:
     """``[simulate(..., seed=s) for s in seeds]``, the same results bit for bit, with the
     runs advanced together in lanes when the compensator allows it (:func:`simulate_sets`
     with one set)."""
-    return simulate_sets(plant, lead, compensator,
-                         [{"ref": ref, "edges": edges, "seeds": seeds, "metas": metas}],
+    return simulate_sets(plant, lead, compensator, [ReferenceSet(ref, seeds, edges, metas)],
                          model=model, noise_std=noise_std, u_limits=u_limits, decim=decim,
                          chunk=chunk, extra_noise=extra_noise, hold=hold, quant=quant,
                          hysteresis=hysteresis, lanes=lanes, min_lanes=min_lanes)[0]
