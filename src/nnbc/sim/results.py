@@ -194,6 +194,11 @@ class SimResults(list):
 
     Indexing, iteration and ``len`` are the list's; :meth:`records` gives one flat record
     per run and :meth:`to_pandas` the same as a DataFrame.
+
+    Parameters
+    ----------
+    iterable : iterable of SimResult, optional
+        The results (empty by default).
     """
 
     def records(self) -> list[dict]:

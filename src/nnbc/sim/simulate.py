@@ -166,15 +166,31 @@ def simulate_sets(plant, lead, compensator, sets, *, model=None, noise_std: floa
                   u_limits=None, decim: int = 1, chunk: int = 0, extra_noise=None,
                   hold=None, quant: float = 0.0, hysteresis: float = 0.0,
                   lanes: int = 0, min_lanes: int = MIN_LANES) -> list[SimResults]:
-    """Many runs at once: ``sets`` is a list of :class:`ReferenceSet` (references of one
-    length; each set its own reference and true zone edges, e.g. the conditions of a
-    scenario), everything else shared.
+    """Many runs at once, each equal to its :func:`simulate` bit for bit.
 
-    Returns one :class:`~nnbc.sim.results.SimResults` per set, each result equal to
-    ``simulate(..., seed=s)`` of its set bit for bit; runs the lanes kernel supports
-    advance together (``lanes``: the most runs per group, 0 all; groups below
-    ``min_lanes`` run one by one; more lanes per call amortise the lane loops' per-sample
-    overhead, docs/performance.md).
+    Runs the lanes kernel supports advance together (more lanes per call amortise the
+    lane loops' per-sample overhead, docs/performance.md).
+
+    Parameters
+    ----------
+    sets : list of ReferenceSet
+        References of one length; each set its own reference, true zone edges and seeds
+        (e.g. the conditions of a scenario); everything else is shared.
+    lanes : int
+        The most runs per lanes group (0: all).
+    min_lanes : int
+        Groups of fewer runs run one by one (the lanes loop would be slower).
+
+    Other Parameters
+    ----------------
+    plant, lead, compensator, model, noise_std, u_limits, decim, chunk, extra_noise, \
+hold, quant, hysteresis
+        As in :func:`simulate`.
+
+    Returns
+    -------
+    list of SimResults
+        One list of results per set, in the order of its seeds.
 
     Raises
     ------
@@ -200,7 +216,28 @@ def simulate_lanes(plant, lead, compensator, ref, seeds, *, model=None, edges=No
                    min_lanes: int = MIN_LANES) -> SimResults:
     """``[simulate(..., seed=s) for s in seeds]``, the same results bit for bit, with the
     runs advanced together in lanes when the compensator allows it (:func:`simulate_sets`
-    with one set)."""
+    with one set).
+
+    Parameters
+    ----------
+    seeds : sequence of int
+        One run per seed.
+    metas : sequence of dict, optional
+        One meta dict per seed.
+    lanes, min_lanes : int
+        As in :func:`simulate_sets`.
+
+    Other Parameters
+    ----------------
+    plant, lead, compensator, ref, model, edges, noise_std, u_limits, decim, chunk, \
+extra_noise, hold, quant, hysteresis
+        As in :func:`simulate`.
+
+    Returns
+    -------
+    SimResults
+        The runs' results in the order of ``seeds``.
+    """
     return simulate_sets(plant, lead, compensator, [ReferenceSet(ref, seeds, edges, metas)],
                          model=model, noise_std=noise_std, u_limits=u_limits, decim=decim,
                          chunk=chunk, extra_noise=extra_noise, hold=hold, quant=quant,
