@@ -38,6 +38,8 @@ def _cache_dirs(pkg: Path) -> list[Path]:
 
 
 def check() -> None:
+    """Drop the numba caches of nnbc.kernels when the kernels' sources changed since they
+    were built (a stamp file holds the sources' hash)."""
     pkg = Path(__file__).resolve().parent / "kernels"
     try:
         digest = _source_hash(pkg)

@@ -196,11 +196,15 @@ def atomic_path(path, flag: str | None = None):
 
 
 def atomic_write_text(path, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically: a reader sees the old file or the
+    whole new one."""
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
 
 
 def atomic_write_bytes(path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically: a reader sees the old file or the whole new
+    one."""
     with atomic_path(path) as tmp:
         tmp.write_bytes(data)
 
@@ -394,6 +398,7 @@ _HELD: dict = {}
 
 
 class Busy(Exception):
+    """Another process holds the lock."""
     pass
 
 
@@ -504,6 +509,7 @@ def release_locks() -> None:
 
 
 def held_locks() -> list[str]:
+    """The lock files this process holds (sorted)."""
     return sorted(_HELD)
 
 
@@ -664,6 +670,8 @@ class OutputTransaction:
                 shutil.copy2(src, dst)
 
     def manifest(self) -> dict:
+        """The manifest of the folder being built: nnbc's version, the command and each
+        file's size and SHA-256."""
         from nnbc import __version__
 
         files = {}
@@ -756,6 +764,8 @@ class PartStore:
         return rows
 
     def write(self, rows: list[dict]) -> None:
+        """Append ``rows`` as one new part file (written atomically; nothing for no
+        rows)."""
         import json
         import time
 

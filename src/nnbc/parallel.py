@@ -23,6 +23,8 @@ def default_workers() -> int:
 
 
 def start_method() -> str:
+    """The multiprocessing start method: ``NNBC_START_METHOD``, else fork on Linux and spawn
+    elsewhere."""
     import sys
 
     default = "fork" if sys.platform.startswith("linux") else "spawn"
@@ -90,6 +92,7 @@ def set_state(**kw) -> None:
 
 
 def get_state(key, default=None):
+    """A value a worker's initialiser stored under ``key`` (``default`` when absent)."""
     return _STATE.get(key, default)
 
 
@@ -169,6 +172,7 @@ class Pool:
                 proc.join(timeout=1.0)
 
     def close(self):
+        """Wait for the workers and shut them down."""
         if self._ex is not None:
             self._ex.shutdown(wait=True)
             self._ex = None

@@ -27,6 +27,7 @@ def _isatty(stream) -> bool:
 
 
 def fmt_seconds(s: float) -> str:
+    """A duration for a progress line: seconds, minutes or hours."""
     if s < 90:
         return f"{s:.0f} s" if s >= 10 else f"{s:.1f} s"
     if s < 5400:
@@ -67,6 +68,7 @@ class Progress:
         self._first = None  # (time, done work) at the first advance: the end of start-up
 
     def line(self, what: str = "") -> str:
+        """The progress line: done/total, elapsed time and an ETA once the rate is known."""
         now = time.perf_counter()
         el = now - self.t0
         frac = self.done_work / self.total if self.total > 0 else 1.0
@@ -81,6 +83,7 @@ class Progress:
         return f"  {self.label}{count} {100 * frac:3.0f} %{what}  {fmt_seconds(el)} elapsed{eta}"
 
     def advance(self, work: float, n: int = 1, what: str = "") -> None:
+        """Count ``n`` finished items of ``work`` units and redraw the line when due."""
         self.i += n
         self.done_work += work
         if self._first is None:
@@ -111,6 +114,7 @@ class Progress:
         self.stream.flush()
 
     def done(self) -> None:
+        """End the progress line (a newline if one was drawn)."""
         if self.enabled and self._drawn:
             self.stream.write("\n")
             self.stream.flush()

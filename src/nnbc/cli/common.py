@@ -45,6 +45,7 @@ def apply_run_options(args) -> None:
 
 
 def workers(args) -> int:
+    """The number of worker processes: ``--workers`` or the machine's default."""
     from nnbc.parallel import default_workers
 
     w = getattr(args, "workers", None)

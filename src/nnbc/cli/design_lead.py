@@ -55,6 +55,8 @@ def estimate(model_file: str | None, order: int | None = None) -> dict:
 
 
 def cmd_design_lead(args) -> int:
+    """``nnbc design-lead``: design the lead, print margins, write the Bode plot; exit 1
+    when the design misses its targets."""
     from nnbc.cli.common import apply_run_options, command_line
     from nnbc.errors import InputError
     from nnbc.fileio import atomic_path, check_out_file, png_metadata
@@ -119,6 +121,7 @@ def cmd_design_lead(args) -> int:
 
 
 def add_parser(sub) -> None:
+    """Register ``nnbc design-lead`` and its options."""
     r = sub.add_parser("design-lead", help="design the lead controller, print margins",
                        description="Design C(s) = K (1 + s/wz)/(1 + s/wp) for a crossover "
                                    "and phase margin on the plant linearised at x = 0; "

@@ -6,6 +6,7 @@ from pathlib import Path
 
 
 def add_parser(sub) -> None:
+    """Register ``nnbc explore`` and its options."""
     r = sub.add_parser(
         "explore", help="interactive tuning page in the browser (Bokeh server, 127.0.0.1)",
         description="Serve a local page (http://127.0.0.1:PORT/) with the reference, the "
@@ -24,6 +25,7 @@ def add_parser(sub) -> None:
 
 
 def cmd_explore(args) -> int:
+    """``nnbc explore``: serve the tuning page on 127.0.0.1 until interrupted."""
     from nnbc.explore.session import settings_from_scenario
 
     if not 0 < args.port < 65536:

@@ -27,6 +27,8 @@ EXPORT_BYTES = 20e6
 
 
 def cmd_export_c(args) -> int:
+    """``nnbc export-c``: write the C controller, its header, test vectors and info into
+    ``--out``."""
     from nnbc.cli.common import apply_run_options, command_line
     from nnbc.export.c import generate, write_export
     from nnbc.fileio import check_out_dir
@@ -87,6 +89,8 @@ def verify_estimate(scn, long_seconds: float) -> tuple[dict, str, str | None]:
 
 
 def cmd_verify_c(args) -> int:
+    """``nnbc verify-c``: compile an export and run it in the loop against the kernel (SIL);
+    exit 1 on a mismatch."""
     from nnbc.cli.common import apply_run_options, command_line, warn
     from nnbc.export.sil import read_info, verify
     from nnbc.fileio import check_out_file, real_target

@@ -73,6 +73,7 @@ def _check_identifier(ident: str) -> str:
 
 
 def cmd_export_fmu(args) -> int:
+    """``nnbc export-fmu``: write a plant, controller or loop FMU."""
     from nnbc.cli.common import apply_run_options
     from nnbc.export.fmu import export_fmu
 

@@ -41,6 +41,7 @@ def estimate(seeds: int, quick: bool, names, workers: int) -> dict:
 
 
 def cmd_heldout(args) -> int:
+    """``nnbc heldout``: run the held-out suite and write its report."""
     from nnbc.cli.common import apply_run_options, command_line
     from nnbc.fileio import OutputTransaction, check_out_dir
     from nnbc.parallel import default_workers
@@ -84,6 +85,7 @@ def cmd_heldout(args) -> int:
 
 
 def add_parser(sub) -> None:
+    """Register ``nnbc heldout`` and its options."""
     r = sub.add_parser("heldout", help="held-out evaluation: references nobody tuned to",
                        description="Every compensator on random staircases, multisines and a "
                                    "small slow triangle, with the true zone shifted by "

@@ -62,6 +62,7 @@ def install() -> dict | None:
 
 
 def restore(old: dict | None) -> None:
+    """Put back the signal handlers ``install`` replaced."""
     if not old:
         return
     for s, h in old.items():
@@ -74,6 +75,7 @@ def status(exc: BaseException) -> int:
 
 
 def name(signum: int) -> str:
+    """The name of signal ``signum`` (``SIGTERM``), or ``signal N`` for an unknown one."""
     try:
         return signal.Signals(signum).name
     except ValueError:

@@ -24,6 +24,7 @@ COMMANDS = ("run", "design_lead", "identify", "sweep", "robustness", "heldout", 
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``nnbc`` argument parser with every sub-command."""
     import importlib
 
     p = argparse.ArgumentParser(
@@ -43,6 +44,8 @@ def _one_line(exc: BaseException) -> str:
 
 
 def main(argv=None) -> int:
+    """Run the command line ``argv``; returns the exit status (2 for bad input, 128+n on a
+    signal)."""
     from nnbc.cli import interrupt
 
     old_handlers = interrupt.install()  # SIGTERM and SIGHUP as SIGINT, from here on

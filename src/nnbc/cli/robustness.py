@@ -9,6 +9,8 @@ from nnbc.cli.common import add_run_options, apply_run_options, command_line
 
 
 def cmd_robustness(args) -> int:
+    """``nnbc robustness``: run the drift, recovery and flight studies and write their
+    report."""
     from nnbc.errors import InputError
     from nnbc.fileio import OutputTransaction, check_out_dir
     from nnbc.scenario import budget
@@ -41,6 +43,7 @@ def cmd_robustness(args) -> int:
 
 
 def add_parser(sub) -> None:
+    """Register ``nnbc robustness`` and its options."""
     r = sub.add_parser("robustness", help="drift, recovery and flight-profile studies",
                        description="Steady-state error and IAE against the null-bias offset, "
                                    "recovery after a supply-pressure step and a 10-minute "

@@ -122,6 +122,8 @@ def output_bytes(scn, est: dict) -> float:
 
 
 def run_and_report(scn, out: Path, args, long: bool = True) -> int:
+    """Run scenario ``scn`` and write its report into ``out`` (one transaction: the folder
+    is swapped in when complete); returns the exit status."""
     from nnbc.fileio import OutputTransaction, check_out_dir
     from nnbc.parallel import Pool
     from nnbc.progress import Progress
@@ -167,6 +169,7 @@ def run_and_report(scn, out: Path, args, long: bool = True) -> int:
 
 
 def cmd_reproduce(args) -> int:
+    """``nnbc reproduce``: the built-in paper scenario."""
     from nnbc.scenario.spec import default
 
     apply_run_options(args)
@@ -175,6 +178,7 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_run(args) -> int:
+    """``nnbc run SCENARIO``: a scenario file."""
     from nnbc.scenario.spec import load, safe_name
 
     apply_run_options(args)
@@ -193,6 +197,7 @@ def _common(r) -> None:
 
 
 def add_parser(sub) -> None:
+    """Register ``nnbc reproduce`` and ``nnbc run`` and their options."""
     r = sub.add_parser("reproduce", help="run the paper's experiments with built-in defaults",
                        description="Run the paper's pulse and sine experiments for every "
                                    "compensator and condition of the built-in scenario; write "

@@ -22,6 +22,8 @@ def check_extras(args) -> None:
 
 
 def cmd_sweep(args) -> int:
+    """``nnbc sweep``: run (or resume) every point of a sweep file and write its tables and
+    plots."""
     from nnbc.errors import InputError
     from nnbc.fileio import check_out_dir
     from nnbc.scenario import budget
@@ -72,6 +74,7 @@ def cmd_sweep(args) -> int:
 
 
 def add_parser(subparsers) -> None:
+    """Register ``nnbc sweep`` and its options."""
     r = subparsers.add_parser(
         "sweep", help="run a parameter sweep (grid or random) over scenario parameters",
         description="Run every point of a sweep file (see nnbc.studies.sweep) over local "

@@ -86,6 +86,8 @@ class AdaptiveInverse(Compensator):
             raise InputError(f"must be positive, got {self.gamma}", key="compensator.gamma")
 
     def resolved_gamma(self, ctx) -> float:
+        """The adaptation gain [1/s]: the option, or the lead's gain times the integral gain
+        designed for ``min_pm``."""
         if self.gamma is not None:
             return float(self.gamma)
         from nnbc.model.lead import design_integral

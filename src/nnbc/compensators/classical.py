@@ -60,6 +60,8 @@ class LeadIntegral(Compensator):
             raise InputError(f"must be positive, got {self.i_limit}", key="compensator.i_limit")
 
     def resolved_wi(self, ctx) -> float:
+        """The integral corner frequency [rad/s]: the option, or the one designed for
+        ``min_pm`` (:func:`nnbc.model.lead.design_integral`)."""
         from nnbc.model.lead import design_integral
 
         return float(self.wi) if self.wi is not None else design_integral(

@@ -130,6 +130,7 @@ class NNPaper(Compensator):
         }
 
     def bias_value(self, ctx) -> float:
+        """The constant bias kept beside the networks (0 without ``keep_bias``)."""
         if not self.keep_bias:
             return 0.0
         return float(ctx.plant.null_bias if self.bias is None else self.bias)
@@ -151,6 +152,8 @@ class NNPaper(Compensator):
         return rest_error_scale(ctx)
 
     def kernel_settings(self, cp):
+        """The :class:`~nnbc.kernels.records.NNSettings` record read from the header of the
+        packed parameters ``cp``."""
         return nn_settings(cp[:HDR])
 
     def pack(self, ctx, rng):

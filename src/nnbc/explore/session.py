@@ -93,6 +93,7 @@ class Settings:
     shifts: tuple = ()
 
     def copy(self) -> "Settings":
+        """A deep copy (the option dicts are copied too)."""
         return dataclasses.replace(self, ref_options=dict(self.ref_options),
                                    shifts=tuple(self.shifts),
                                    drift_options=dict(self.drift_options),

@@ -342,6 +342,7 @@ def nn_step(nn, p, s, r, e, diag):
 # ========================================================================= lanes
 @njit(cache=True, error_model="numpy", inline="always")
 def _zero4(ac):
+    """Clear the four partial sums of every lane (the order of :func:`dot_slot`)."""
     for q in range(4):
         for i in range(ac.shape[1]):
             ac[q, i] = 0.0
@@ -349,6 +350,7 @@ def _zero4(ac):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _combine4(ac, out):
+    """Each lane's dot product from its four partial sums (:func:`combine4`)."""
     for i in range(out.shape[0]):
         out[i] = combine4(ac[0, i], ac[1, i], ac[2, i], ac[3, i])
 

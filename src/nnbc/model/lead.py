@@ -49,13 +49,16 @@ class Lead:
 
     @property
     def fz(self) -> float:
+        """The zero's frequency [Hz]."""
         return self.wz / (2 * np.pi)
 
     @property
     def fp(self) -> float:
+        """The pole's frequency [Hz]."""
         return self.wp / (2 * np.pi)
 
     def continuous(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(num, den)`` of C(s) = K (1 + s/wz)/(1 + s/wp), highest power first."""
         return np.array([self.K / self.wz, self.K]), np.array([1.0 / self.wp, 1.0])
 
     def discrete(self, ts: float) -> tuple[np.ndarray, np.ndarray]:

@@ -115,6 +115,7 @@ class HWModel:
     # ------------------------------------------------------------------ packing
     @property
     def has_deadzone(self) -> bool:
+        """Whether the input nonlinearity is a dead zone (eq. 1 or its printed form)."""
         return self.input_nl in ("deadzone", "deadzone-printed")
 
     @property
@@ -172,9 +173,11 @@ class HWModel:
         return pk.num.copy(), pk.den.copy()
 
     def poles(self) -> np.ndarray:
+        """Poles of the linear block in z."""
         return np.roots(self.tf_z()[1])
 
     def zeros(self) -> np.ndarray:
+        """Zeros of the linear block in z."""
         return np.roots(np.trim_zeros(self.tf_z()[0], "f"))
 
     def output_turning_point(self) -> float:
@@ -187,6 +190,7 @@ class HWModel:
         return float("nan")
 
     def with_edges(self, a: float, b: float) -> "HWModel":
+        """The same model with dead-zone edges ``a``, ``b``."""
         from dataclasses import replace
 
         return replace(self, input_params=(float(a), float(b)))
@@ -194,6 +198,8 @@ class HWModel:
 
 @dataclass(frozen=True)
 class PackedPlant:
+    """The model as the compiled kernels read it: nonlinearity codes and parameters, the
+    linear block's coefficients."""
     in_kind: int
     in_par: np.ndarray
     num: np.ndarray

@@ -84,6 +84,7 @@ def paper_figures(results, scn, out: Path, jobs: list) -> list[str]:
 
 
 def learned_figure(results, scn, out: Path, jobs: list) -> list[str]:
+    """The learned-compensation figure's section; its drawing is appended to ``jobs``."""
     if "pulse" not in scn.experiments:
         return []
     entries = []

@@ -219,6 +219,8 @@ def _f(v, std=None, fmt="{:.3g}"):
 
 
 def md_sweep(rows, order) -> list[str]:
+    """Markdown tables of the offset sweep: steady-state error and IAE per compensator and
+    offset."""
     offs = sorted({r["offset"] for r in rows})
     out = []
     for m, label in (("sse", "steady-state error [LVDT units]"), ("iae", "IAE [LVDT units · s]")):
@@ -238,6 +240,7 @@ def md_sweep(rows, order) -> list[str]:
 
 
 def md_recovery(rows) -> list[str]:
+    """Markdown table of the pressure-step recovery per compensator and step."""
     head = ["compensator", "pressure after", f"zone shift [{CMD_UNITS}]", "level", "|e| before",
             "peak |e| after", "|e| final", "recovery time [s]", "not recovered"]
     body = []

@@ -16,6 +16,7 @@ from nnbc.report.tables import RECORD_KEYS, metrics_csv
 
 
 def have_parquet() -> bool:
+    """Whether pyarrow is installed (Parquet output)."""
     import importlib.util
 
     return importlib.util.find_spec("pyarrow") is not None
@@ -96,6 +97,7 @@ PARAM_UNITS = {"offset": "command units", "a": "command units", "b": "command un
 
 
 def metric_label(m: str) -> str:
+    """An axis label for metric ``m`` with its unit."""
     return f"{m} [{UNITS[m]}]" if m in UNITS else m
 
 

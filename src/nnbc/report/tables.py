@@ -23,6 +23,7 @@ RECORD_KEYS = ("scenario", "condition", "reference", "compensator", "seed", "off
 
 
 def records(results) -> list[dict]:
+    """One JSON-ready record per result, the standard keys first."""
     out = []
     for res in results:
         rec = res.record()
@@ -32,6 +33,7 @@ def records(results) -> list[dict]:
 
 
 def metrics_csv(recs) -> str:
+    """``metrics.csv`` of ``recs`` (the header alone for no records)."""
     return table_csv(recs, None if recs else list(RECORD_KEYS))
 
 

@@ -63,6 +63,8 @@ def limit() -> float:
 
 
 def set_limit(nbytes: float | None) -> None:
+    """Set the memory limit [bytes] the checks refuse above (None: the default share of
+    RAM)."""
     global _LIMIT
     _LIMIT = None if nbytes is None else float(nbytes)
 
@@ -85,6 +87,7 @@ def parse_size(text: str, flag: str = "--max-memory") -> float:
 
 
 def human(nbytes: float) -> str:
+    """A byte count as kB, MB, GB or TB with three digits."""
     for unit, f in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6)):
         if nbytes >= f:
             return f"{nbytes / f:.3g} {unit}"
@@ -92,6 +95,7 @@ def human(nbytes: float) -> str:
 
 
 def human_time(seconds: float) -> str:
+    """A duration as s, min, h or days."""
     if seconds < 120:
         return f"{seconds:.0f} s"
     if seconds < 7200:

@@ -62,11 +62,13 @@ def pulse(t, amplitude=1.0, pos_start=1.0, pos_end=3.0, neg_start=5.0, neg_end=7
 
 
 def sine(t, amplitude=1.0, frequency=0.5, phase_deg=0.0, offset=0.0):
+    """``offset + amplitude sin(2 pi frequency t + phase)``."""
     return offset + amplitude * np.sin(2 * np.pi * frequency * np.asarray(t)
                                        + np.radians(phase_deg))
 
 
 def step(t, amplitude=1.0, start=1.0, offset=0.0):
+    """``offset``, then ``offset + amplitude`` from ``start`` [s]."""
     t = np.asarray(t)
     return np.where(t >= start - 1e-12, offset + amplitude, offset).astype(float)
 

@@ -79,12 +79,14 @@ _CTRL_KEYS = {"fc": float, "pm": float, "K": float, "fz": float, "fp": float}
 
 @dataclass(frozen=True)
 class Experiment:
+    """One reference of a scenario: its name, kind, duration [s] and options."""
     name: str
     kind: str
     duration: float
     options: dict
 
     def reference(self, ts: float, where: str = "") -> tuple[np.ndarray, np.ndarray]:
+        """``(t, ref)`` on the grid of step ``ts``; a bad option names ``where``."""
         t = time_grid(self.duration, ts)
         return t, make_reference(t, self.kind, self.options,
                                  where=where or f"experiments.{self.name}")
@@ -140,6 +142,7 @@ class Scenario:
     units: _units.Units = field(repr=False, compare=False, default=_units.Units())
 
     def seeds_for(self, comp: Compensator) -> list[int]:
+        """The seeds run for ``comp``: all for a stochastic compensator, else ``[0]``."""
         return list(range(self.seeds)) if comp.stochastic else [0]
 
 

@@ -102,6 +102,8 @@ class ArrayInputs:
         return self.ref[::decim]
 
     def same_hold(self, other) -> bool:
+        """Whether ``other`` holds the sensor on the same samples (runs that can share
+        lanes)."""
         return isinstance(other, ArrayInputs) and np.array_equal(self.hold, other.hold)
 
 
@@ -174,4 +176,5 @@ class StreamedInputs:
         return self.ref[::decim] if self.ref is not None else self._log[1]
 
     def same_hold(self, other) -> bool:  # streamed inputs never hold the sensor
+        """Whether ``other`` is streamed too (streamed inputs never hold the sensor)."""
         return isinstance(other, StreamedInputs)

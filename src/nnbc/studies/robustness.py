@@ -67,6 +67,8 @@ def registered_compensators():
 
 
 def base_scenario(seeds: int, conditions: dict, experiments: dict):
+    """The study's scenario: the paper's plant and lead with these conditions and
+    experiments."""
     from nnbc.scenario.spec import build
 
     return build({"name": "robustness", "simulation": {"seeds": int(seeds)},
@@ -97,6 +99,8 @@ def _stats(vals):
 
 # ------------------------------------------------------------------ 1. offset sweep
 def offset_sweep(comps, seeds: int, offsets, prog):
+    """Steady-state error and IAE on the pulse against the null-bias offset, for each
+    compensator and seed."""
     conds = {f"offset{i}": {"offset": float(o)} for i, o in enumerate(offsets)}
     scn = base_scenario(seeds, conds, {"pulse": {"kind": "pulse"}})
     runs, rows = [], []
@@ -146,6 +150,8 @@ def recovery_metrics(t, err, t_step, tol=RECOVERY_TOL, pre_window=0.2):
 
 
 def pressure_recovery(comps, seeds: int, prog):
+    """Recovery after a supply-pressure step under a held step reference, for each
+    compensator and seed."""
     conds = {name: {"pressure": 1.0, "pressure_step": p, "pressure_step_time":
                     PRESSURE_STEP_TIME} for name, p in PRESSURE_STEPS.items()}
     exps = {f"step{sgn}": {"kind": "step", "amplitude": STEP_LEVEL * (1 if sgn == "+" else -1),
@@ -205,6 +211,8 @@ FLIGHT_CONDITION = {"temperature": 20.0, "temperature_end": 110.0,
 
 
 def flight(comps, seeds: int, duration: float, prog):
+    """A flight-like profile of ``duration`` s with thermal drift, for each compensator and
+    seed."""
     from nnbc.scenario.conditions import Condition
 
     scn = base_scenario(seeds, {"flight": FLIGHT_CONDITION}, {"pulse": {"kind": "pulse"}})

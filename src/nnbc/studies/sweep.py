@@ -284,6 +284,8 @@ class Sweep:
 
     # ----------------------------------------------------------------- points
     def n_points(self) -> int:
+        """The number of sweep points (grid: the product of the choices; random: samples
+        times seeds)."""
         if self.sampling == "grid":
             return math.prod(len(p["choice"]) for p in self.params.values())
         return self.samples * (len(self.params["seed"]["choice"]) if "seed" in self.params
@@ -382,6 +384,8 @@ class Sweep:
                                      source=self.source) from None
 
     def run_id(self, point: dict, case: tuple) -> str:
+        """A stable id of one run (point and case under this sweep's fingerprint): resumed
+        sweeps skip ids already stored."""
         key = json.dumps({"f": self.fingerprint, "p": point, "c": list(case)}, sort_keys=True)
         return hashlib.sha256(key.encode()).hexdigest()[:20]
 
@@ -397,6 +401,7 @@ class Sweep:
 
 
 def load_spec(path) -> Sweep:
+    """Read and check the sweep file ``path``."""
     from nnbc.fileio import read_toml
 
     path = Path(path)
