@@ -49,7 +49,7 @@ _MEMORY = r"""
 import json, resource, sys, time
 import numpy as np
 from nnbc.scenario import spec as scenario
-from nnbc.sim.longrun import run_long
+from nnbc.sim.simulate import run_long
 scn = scenario.default()
 comp = scn.compensators[sys.argv[1]]
 n = int(sys.argv[2])

@@ -4,6 +4,8 @@ compiled function lives in nnbc.kernels."""
 import ast
 from pathlib import Path
 
+import pytest
+
 PKG = Path(__file__).resolve().parents[1] / "src" / "nnbc"
 
 #: sub-package -> rank; a module may import only its own or lower ranks.  The top-level
@@ -248,3 +250,17 @@ def test_single_run_and_lanes_loops_call_the_same_stages_in_order():
     lanes = _stage_calls(func("lanes", "closed_loop_lanes"), stages, skip_general=False)
     assert len(single) >= 10, single  # the test sees the loop
     assert single == lanes
+
+
+#: Packages whose tests mirror their modules: tests/<pkg>/test_<module>.py per module
+#: (a private module ``_x`` is tested through its users).
+MIRRORED = ("sim",)
+
+
+@pytest.mark.parametrize("pkg", MIRRORED)
+def test_tests_mirror_the_modules(pkg):
+    tests = Path(__file__).parent / pkg
+    missing = [m.name for m in sorted((PKG / pkg).glob("*.py"))
+               if not m.name.startswith("_")
+               and not (tests / f"test_{m.name}").is_file()]
+    assert not missing, f"modules of nnbc/{pkg} without tests/{pkg}/test_<module>.py: {missing}"

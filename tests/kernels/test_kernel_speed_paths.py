@@ -9,7 +9,7 @@ import pytest
 from nnbc.compensators.classical import ConstantBias, LeadIntegral
 from nnbc.model.plant import HWModel
 from nnbc.scenario import spec as scenario
-from nnbc.sim.longrun import experiment_reference, run_long
+from nnbc.sim.simulate import run_long
 from nnbc.sim.simulate import simulate
 
 SRC = str(Path(__file__).resolve().parents[2] / "src")
@@ -38,7 +38,7 @@ def test_fast_path_equals_generic_path(comp):
 def test_long_run_in_chunks_equals_simulate(noise):
     scn = scenario.default()
     exp = scn.experiments["pulse"]
-    ref_fn, n = experiment_reference(exp, scn.plant.ts)
+    ref_fn, n = exp.reference_fn(scn.plant.ts)
     t, ref = exp.reference(scn.plant.ts)
     assert len(ref) == n
     comp = LeadIntegral()

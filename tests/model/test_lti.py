@@ -159,7 +159,7 @@ def test_run_path_does_not_import_scipy_signal_or_control():
     """Building the default scenario and running a loop loads neither scipy.signal nor
     python-control (nor matplotlib, which python-control imports)."""
     code = ("import sys, numpy as np\n"
-            "from nnbc.scenario import spec as scenario\nfrom nnbc.sim.longrun import run_long\n"
+            "from nnbc.scenario import spec as scenario\nfrom nnbc.sim.simulate import run_long\n"
             "scn = scenario.default()\n"
             "for name in ('lead-integral', 'nn-tracking'):\n"
             "    run_long(scn.plant, scn.lead, scn.compensators[name], np.sin, 2000, decim=100)\n"

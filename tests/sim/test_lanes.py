@@ -192,19 +192,6 @@ def test_sets_with_their_own_edges_share_lanes(scn):
         simulate_sets(scn.plant, scn.lead, comp, [{"ref": ref, "seeds": [0]}])
 
 
-def test_few_runs_go_one_by_one(scn, monkeypatch):
-    """Below MIN_LANES runs the lanes kernel is not used (it would be slower)."""
-    import nnbc.sim.driver as lanes_mod
-
-    calls = []
-    monkeypatch.setattr(lanes_mod, "Lanes", lambda *a, **k: calls.append(1) or 1 / 0)
-    t, ref = _ref(0.2, scn.plant.ts)
-    got = simulate_lanes(scn.plant, scn.lead, NNTracking(), ref, range(lanes_mod.MIN_LANES - 1))
-    assert not calls and len(got) == lanes_mod.MIN_LANES - 1
-    with pytest.raises(ZeroDivisionError):
-        simulate_lanes(scn.plant, scn.lead, NNTracking(), ref, range(lanes_mod.MIN_LANES))
-
-
 def test_read_only_inputs_reuse_the_compiled_loops(scn):
     """Read-only arrays (np.broadcast_to views, frozen user arrays) must not make numba
     compile a second specialisation of the loops (~7 s each on a cold cache)."""

@@ -96,15 +96,6 @@ def test_same_seed_same_noise_different_seed_differs(model, lead):
     assert not np.array_equal(a.y, c.y)
 
 
-def test_result_save_load(tmp_path, model, lead):
-    t = time_grid(0.5, P.TS)
-    res = simulate(model, lead, None, pulse(t, 1.0, 0.1, 0.3, 0.35, 0.45), meta={"x": 1})
-    res.save(tmp_path / "r.npz")
-    back = type(res).load(tmp_path / "r.npz")
-    np.testing.assert_array_equal(back.u, res.u)
-    assert back.metrics == res.metrics and back.meta == res.meta
-
-
 @pytest.mark.parametrize("kw,match", [
     ({"edges": (0.8, 0.7)}, "a < b"),
     ({"noise_std": -1.0}, "noise_std"),

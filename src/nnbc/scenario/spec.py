@@ -91,6 +91,17 @@ class Experiment:
         return t, make_reference(t, self.kind, self.options,
                                  where=where or f"experiments.{self.name}")
 
+    def reference_fn(self, ts: float, n: int | None = None):
+        """``(ref_fn, n)``: ``ref_fn(t)`` evaluates the reference chunk by chunk (a chirp
+        without ``t1`` ends at the end of the run, as on the whole grid) for long runs
+        (:func:`nnbc.sim.simulate.run_long`); ``n`` samples (default: the duration's)."""
+        n = int(round(self.duration / ts)) if n is None else int(n)
+        opts = dict(self.options)
+        if self.kind == "chirp" and opts.get("t1", 0.0) <= 0:
+            opts["t1"] = (n - 1) * ts
+        where = f"experiments.{self.name}"
+        return (lambda t: make_reference(t, self.kind, opts, where=where)), n
+
 
 @dataclass(frozen=True)
 class Scenario:
