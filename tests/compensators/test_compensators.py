@@ -4,11 +4,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from oracles import forward_numpy
 
 from nnbc.compensators import COMPENSATORS, make_compensator
 from nnbc.compensators.base import Context
 from nnbc.compensators.baselines import AdaptiveInverse
-from nnbc.compensators.nn import NNPaper, NNSat, forward_numpy
+from nnbc.compensators.nn import NNPaper, NNSat
 from nnbc.kernels.baselines import oracle_step
 from nnbc.kernels.codes import Fault
 from nnbc.kernels.nn import layout, nn_step

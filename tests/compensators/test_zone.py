@@ -153,7 +153,7 @@ def test_every_record_has_the_estimate_fields(scn):
 def test_nn_estimate_is_the_network_evaluated_at_rest(scn):
     """The NN variants' edge estimate is NN2's output at w_n = +-1, de/dt = 0: compare with
     the module's independent numpy forward pass."""
-    from nnbc.compensators.nn import forward_numpy
+    from oracles import forward_numpy
 
     comp = make_compensator("nn-tracking")
     ctx = Context(scn.plant, scn.lead, scn.plant.ts)

@@ -708,7 +708,7 @@ def test_time_check_tolerance_binary_floats():
     """Binary float64 times: a step 2e-7 relative off --ts passes every step and the span
     (< 1e-6); one step 4e-4 (8e-4 relative) long is named by its sample; a time
     column equal to k * ts accumulated by repeated addition passes."""
-    from nnbc.timegrid import check_time
+    from nnbc.timecolumn import check_time
 
     k = np.arange(300)
     assert check_time(k * 0.5000001, "f", "t", ts=0.5) is None
@@ -780,7 +780,7 @@ def test_reference_csv_reader_shares_the_time_check(tmp_path):
 
 
 def test_text_rounding_of_written_numbers():
-    from nnbc.timegrid import text_rounding
+    from nnbc.timecolumn import text_rounding
 
     np.testing.assert_allclose(text_rounding(["0.25", "1e-4", "12", "-3.10", "2.5E+2", "x"]),
                                [0.005, 0.5e-4, 0.5, 0.005, 5.0, 0.0])

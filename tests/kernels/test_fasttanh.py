@@ -5,13 +5,22 @@ import math
 
 import numpy as np
 import pytest
+from numba import njit
 
 from nnbc.compensators.base import Context
 from nnbc.compensators.nn import NNPaper, NNTracking
-from nnbc.kernels.fasttanh import SMALL, tanh_array
+from nnbc.kernels.fasttanh import SMALL, tanh
 from nnbc.kernels.fasttanh import tanh_small as _tanh_small
 from nnbc.kernels.nn import NP, nn_step
 from nnbc.kernels.records import nn_settings
+
+
+@njit(cache=False, error_model="numpy")
+def tanh_array(x, out):
+    """``out[i] = tanh(x[i])``: the kernel's tanh over an array."""
+    for i in range(x.shape[0]):
+        out[i] = tanh(x[i])
+    return out
 
 
 def ulps(a, b):

@@ -9,8 +9,7 @@ import pytest
 from nnbc.compensators.classical import ConstantBias, LeadIntegral
 from nnbc.model.plant import HWModel
 from nnbc.scenario import spec as scenario
-from nnbc.sim.simulate import run_long
-from nnbc.sim.simulate import simulate
+from nnbc.sim.simulate import run_long, simulate
 
 SRC = str(Path(__file__).resolve().parents[2] / "src")
 

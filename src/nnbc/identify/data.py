@@ -6,7 +6,7 @@ column (and, for bad values, the sample index and the CSV line).
 
 A file's time column (``--time COL``; by default a column/variable named ``t``,
 ``time`` or ``time_s``) must increase strictly, and its steps must equal the sample time
-(:func:`nnbc.timegrid.check_time`): a gap, a dropped sample or a wrong ``--ts`` is an
+(:func:`nnbc.timecolumn.check_time`): a gap, a dropped sample or a wrong ``--ts`` is an
 error (a warning with ``strict=False``, ``--no-strict``).  Without a time column the
 samples are taken as spaced by the sample time, unchecked.  CSV: a blank line between
 data rows, a row with another number of fields than the header and a requested column
@@ -189,7 +189,7 @@ def _read(path: Path, input_col: str, output_col: str, ts, time):
             for col in cols + ([tname] if tname else []):
                 raw[col], texts = _csv_column(src, header, rows, lines, col)
                 if col == tname:
-                    from nnbc.timegrid import text_rounding
+                    from nnbc.timecolumn import text_rounding
 
                     rounding = text_rounding(texts)
         elif ext in (".mat", ".npz"):
@@ -223,7 +223,7 @@ def _read(path: Path, input_col: str, output_col: str, ts, time):
                          f"{y.size}", source=src, key=input_col)
     problem = None
     if tname:
-        from nnbc.timegrid import check_time
+        from nnbc.timecolumn import check_time
 
         t = raw[tname]
         if t.dtype.kind not in "fiu" or t.size != max(t.shape, default=0):
@@ -251,7 +251,7 @@ def load_data(path, input_col: str, output_col: str, *, ts: float | None = None,
     input_col, output_col : str
         Column (CSV) or variable/array names; they must differ.
     ts : float, optional
-        Sample time: the time column's steps must equal it (``nnbc.timegrid``).
+        Sample time: the time column's steps must equal it (``nnbc.timecolumn``).
     time : str, optional
         The time column/variable; ``"auto"`` (default): the one named ``t``, ``time``
         or ``time_s`` (any case) if there is one; ``None`` or ``"none"``: no time check.

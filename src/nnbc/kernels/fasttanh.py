@@ -104,11 +104,3 @@ def tanh_small(x):
     num = (_P0 * z + _P1) * z + _P2
     den = ((z + _Q0) * z + _Q1) * z + _Q2
     return x + x * z * (num / den)
-
-
-@njit(cache=True, error_model="numpy")
-def tanh_array(x, out):
-    """``out[i] = tanh(x[i])`` (a vectorised loop; for tests and benchmarks)."""
-    for i in range(x.shape[0]):
-        out[i] = tanh(x[i])
-    return out

@@ -4,9 +4,10 @@ Structure: EHSV command ``u`` -> input nonlinearity (dead zone, eq. 1) -> ``w``
 -> discrete linear block ``G(z)`` (eq. 2) -> ``x`` -> output polynomial (eq. 3)
 -> LVDT position ``y``. Sample time 1e-4 s.
 
-The numeric kernels at the bottom of this module are plain functions over floats and
-arrays, compiled with ``numba.njit(cache=True)``; :class:`HWModel` packs a model into the
-arrays they take.  See ``docs/model.md`` for the equations and the reading of eq. (1).
+The compiled stages of eqs. (1)-(3) live in :mod:`nnbc.kernels.plant` (with the open-loop
+kernel); :class:`HWModel` packs a model into the arrays they take
+(:class:`PackedPlant`).  See ``docs/model.md`` for the equations and the reading of
+eq. (1).
 """
 
 from __future__ import annotations
@@ -227,20 +228,6 @@ def paper_model(form: str = "continuous") -> HWModel:
                          key="plant.deadzone_form")
     kind = "deadzone" if form == "continuous" else "deadzone-printed"
     return HWModel(input_nl=kind, name=f"paper-{form}")
-
-
-
-
-
-
-
-
-
-
-
-
-
-
 
 
 def simulate_open_loop(model: HWModel, u, a=None, b=None, zi=None):

@@ -15,7 +15,7 @@ import inspect
 import numpy as np
 
 from nnbc.errors import InputError
-from nnbc.timegrid import check_time
+from nnbc.timecolumn import check_time
 
 
 def time_grid(duration: float, ts: float) -> np.ndarray:

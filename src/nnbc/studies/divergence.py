@@ -18,7 +18,7 @@ import numpy as np
 from nnbc.compensators.nn import NNPaper, NNSat
 from nnbc.kernels.nn import layout
 from nnbc.scenario.references import make_reference, time_grid
-from nnbc.sim.simulate import simulate, simulate_sets
+from nnbc.sim.simulate import ReferenceSet, simulate, simulate_sets
 
 __all__ = ["BEST", "SIGMA", "PAPER", "has_paper_nn", "pulse_train", "trace_run",
            "sign_diagnosis", "long_plan", "long_check", "long_task"]
@@ -104,8 +104,8 @@ def long_task(comp_name, cnames, seeds, duration):
         todo = [i for i in todo if i not in batch]
         kw = dict(kws[batch[0]])
         kw.pop("edges")
-        sets = [{"ref": ref, "edges": kws[i]["edges"], "seeds": seeds,
-                 "metas": [{"seed": s} for s in seeds]} for i in batch]
+        sets = [ReferenceSet(ref, seeds, kws[i]["edges"], [{"seed": s} for s in seeds])
+                for i in batch]
         for i, rs in zip(batch, simulate_sets(scn.plant, scn.lead, scn.compensators[comp_name],
                                               sets, decim=50, **kw), strict=True):
             out[i] = rs

@@ -6,7 +6,7 @@ import numpy as np
 
 from nnbc.parallel import Pool, get_state, set_state
 from nnbc.scenario.spec import Scenario
-from nnbc.sim.simulate import simulate, simulate_sets
+from nnbc.sim.simulate import ReferenceSet, simulate, simulate_sets
 
 
 def run_cases(scn: Scenario):
@@ -73,8 +73,8 @@ def run_conditions(scn: Scenario, ename: str, pname: str, cond_seeds, decim=None
         todo = [i for i in todo if i not in batch]
         kw = dict(entries[first][2])
         kw.pop("edges", None)
-        sets = [{"ref": ref, "edges": entries[i][2].get("edges"), "seeds": entries[i][0],
-                 "metas": entries[i][1]} for i in batch]
+        sets = [ReferenceSet(ref, entries[i][0], entries[i][2].get("edges"), entries[i][1])
+                for i in batch]
         for i, res in zip(batch, simulate_sets(scn.plant, scn.lead, comp, sets, decim=decim,
                                                **kw), strict=True):
             out[i] = res

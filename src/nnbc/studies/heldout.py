@@ -97,7 +97,7 @@ def run_task(task):
     (decimated t, ref, y, u) for seed 0 only."""
     from nnbc.model import environment as env
     from nnbc.parallel import get_state
-    from nnbc.sim.simulate import simulate_sets
+    from nnbc.sim.simulate import ReferenceSet, simulate_sets
 
     family, cname, noise_name, seeds, duration = task
     scn = get_state("heldout_scn") or _base()
@@ -112,8 +112,7 @@ def run_task(task):
         shift = env.zone_shift(vals, t)
         edges = env.true_edges(vals, a0, b0, shift)
         for s in seeds:
-            sets.append({"ref": refs[s][1], "edges": edges, "seeds": [s],
-                         "metas": [{"condition": zname}]})
+            sets.append(ReferenceSet(refs[s][1], [s], edges, [{"condition": zname}]))
             keys.append((zname, s, edges))
     res = simulate_sets(scn.plant, scn.lead, comp, sets, noise_std=NOISES[noise_name],
                         decim=DECIM)
