@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from nnbc.errors import InputError, NnbcError
+
 
 def add_parser(sub) -> None:
     """Register ``nnbc explore`` and its options."""
@@ -29,14 +31,14 @@ def cmd_explore(args) -> int:
     from nnbc.explore.session import settings_from_scenario
 
     if not 0 < args.port < 65536:
-        raise ValueError(f"--port: must be in 1..65535, got {args.port}")
+        raise InputError(f"must be in 1..65535, got {args.port}", source="--port")
     settings = settings_from_scenario(args.scenario) if args.scenario else None
     try:
         from nnbc.explore.app import serve
     except ModuleNotFoundError as exc:
         if exc.name and exc.name.split(".")[0] in ("bokeh", "tomli_w"):
-            raise ValueError(f"explore: needs the package {exc.name.split('.')[0]!r}: "
-                             "pip install 'nnbc[explore]' (bokeh, tomli-w)") from None
+            raise NnbcError(f"explore: needs the package {exc.name.split('.')[0]!r}: "
+                            "pip install 'nnbc[explore]' (bokeh, tomli-w)") from None
         raise
     _check_port(args.port)
     try:

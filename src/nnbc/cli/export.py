@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from nnbc.errors import InputError
+
 #: the scalar types of the export (``nnbc.export.c.REALS``)
 REALS = ("double", "float")
 
@@ -16,7 +18,7 @@ def _scenario(arg: str):
         return default()
     path = Path(arg)
     if not path.is_file():
-        raise ValueError(f"{arg}: neither a scenario file nor the built-in name 'paper'")
+        raise InputError("neither a scenario file nor the built-in name 'paper'", source=arg)
     return load(path)
 
 
@@ -98,7 +100,7 @@ def cmd_verify_c(args) -> int:
 
     apply_run_options(args)
     if not (args.long >= 0):
-        raise ValueError(f"--long: must be >= 0 seconds, got {args.long}")
+        raise InputError(f"must be >= 0 seconds, got {args.long}", source="--long")
     scn = export_scenario(read_info(args.dir))
     est, source, key = verify_estimate(scn, args.long)
     budget.check(est, source=source, key=key,

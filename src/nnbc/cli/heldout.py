@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from nnbc.errors import InputError
+
 
 def estimate(seeds: int, quick: bool, names, workers: int) -> dict:
     """Peak memory [bytes] and time of the suite (``nnbc.scenario.budget``'s model): per
@@ -51,21 +53,21 @@ def cmd_heldout(args) -> int:
 
     apply_run_options(args)
     if args.seeds < 1:
-        raise ValueError(f"--seeds: must be at least 1, got {args.seeds}")
+        raise InputError(f"must be at least 1, got {args.seeds}", source="--seeds")
     workers = default_workers() if args.workers is None else args.workers
     if workers < 1:
-        raise ValueError(f"--workers: must be at least 1, got {workers}")
+        raise InputError(f"must be at least 1, got {workers}", source="--workers")
     comps = ([c.strip() for c in args.compensators.split(",") if c.strip()]
              if args.compensators else None)
     if comps is not None and not comps:
-        raise ValueError("--compensators: expected a comma-separated list of names")
+        raise InputError("expected a comma-separated list of names", source="--compensators")
     from nnbc.compensators import COMPENSATORS
 
     names = comps or list(COMPENSATORS)
     unknown = [c for c in names if c not in COMPENSATORS]
     if unknown:
-        raise ValueError(f"--compensators: unknown compensator {unknown[0]!r} (known: "
-                         f"{', '.join(COMPENSATORS)})")
+        raise InputError(f"unknown compensator {unknown[0]!r} (known: "
+                         f"{', '.join(COMPENSATORS)})", source="--compensators")
     budget.check(estimate(args.seeds, args.quick, names, workers), source="--seeds", key=None,
                  hint="use fewer --seeds, --quick, fewer --workers or fewer --compensators")
     # a foreign folder is refused (and the folder locked) before the suite runs

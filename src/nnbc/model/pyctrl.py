@@ -23,16 +23,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from nnbc.errors import InputError
 from nnbc.model.plant import HWModel
 
 
 def _check_plant(plant: HWModel):
     if plant.input_nl not in ("deadzone", "deadzone-printed", "none"):
-        raise ValueError(f"pyctrl: input nonlinearity {plant.input_nl!r} not supported")
+        raise InputError(f"pyctrl: {plant.input_nl!r} not supported", key="plant.input_nl")
     if plant.output_nl not in ("poly", "none"):
-        raise ValueError(f"pyctrl: output nonlinearity {plant.output_nl!r} not supported")
+        raise InputError(f"pyctrl: {plant.output_nl!r} not supported", key="plant.output_nl")
     if plant.pack().num[0] != 0.0:
-        raise ValueError("pyctrl: the plant needs at least one sample of delay (num[0] = 0)")
+        raise InputError("pyctrl: the plant needs at least one sample of delay (num[0] = 0)",
+                         key="plant.num")
 
 
 def plant_nlsys(plant: HWModel):

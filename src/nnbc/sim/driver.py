@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from nnbc.errors import InputError
 from nnbc.sim.inputs import check_settings
 from nnbc.sim.lanes import MIN_LANES, Lanes, lanes_supported
 from nnbc.sim.loop import Loop
@@ -35,7 +36,8 @@ class RunSet:
         self.seeds = [int(s) for s in self.seeds]
         self.metas = list(self.metas) if self.metas is not None else [None] * len(self.seeds)
         if len(self.metas) != len(self.seeds):
-            raise ValueError("simulate: one meta per seed")
+            raise InputError(f"one meta per seed: {len(self.metas)} metas for "
+                             f"{len(self.seeds)} seeds", key="metas")
 
 
 def draw_noise(rng: np.random.Generator, m: int, noise_std: float, extra=None) -> np.ndarray:
@@ -102,7 +104,7 @@ def run_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0
                   u_limits=u_limits) for _, sd, _ in runs]
     if initial_state is not None:
         if len(loops) != 1:
-            raise ValueError("run_sets: initial_state continues one run only")
+            raise InputError("continues one run only", key="initial_state")
         loops[0].restore(initial_state)
         use_lanes = False
     step = chunk if chunk else n

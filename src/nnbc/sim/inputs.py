@@ -130,7 +130,7 @@ class StreamedInputs:
         if n < 2:
             raise InputError("need at least two samples", key="reference")
         if (ref is None) == (ref_fn is None):
-            raise ValueError("StreamedInputs: give either ref or ref_fn")
+            raise InputError("give either ref or ref_fn, not both or neither", key="reference")
         if ref is not None:
             ref = np.ascontiguousarray(ref, dtype=np.float64)
             if ref.shape != (n,):

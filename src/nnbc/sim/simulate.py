@@ -271,7 +271,7 @@ def simulate_streamed_seeds(plant, lead, comp, ref, vals: dict, seeds, *, decim:
     in lanes when the compensator allows it and there are at least ``min_lanes``
     (default :data:`MIN_LANES`) of them."""
     if "dropout_ms" in vals or "spike_amplitude" in vals:
-        raise ValueError("simulate_streamed: dropout and spikes are not streamed")
+        raise InputError("dropout and spikes are not streamed (use simulate)", key="condition")
     chunk = max(decim, chunk - chunk % decim)
     ref = np.ascontiguousarray(ref, dtype=np.float64)
     n = len(ref)
@@ -298,7 +298,7 @@ def run_long(plant, lead, compensator, ref_fn, n: int, *, model=None, noise_std=
     logging every ``decim``-th sample: memory independent of ``n`` but for the logs."""
     n = int(n)
     if n < 2:
-        raise ValueError("run_long: need at least two samples")
+        raise InputError("need at least two samples", key="reference")
     if not (isinstance(decim, (int, np.integer)) and decim >= 1):
         raise InputError(f"must be a positive integer, got {decim}", key="simulation.decimate")
     chunk = max(decim, (int(chunk) // decim) * decim)  # a multiple of decim
