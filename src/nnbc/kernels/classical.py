@@ -37,10 +37,11 @@ def constant_bias_step(p, s, r, e, a, b, diag):
 
 @njit(cache=True)
 def lead_integral_step(p, s, r, e, a, b, diag):
-    g = 1.0
-    if p[3] > 0.0:
+    if p[3] > 0.0:  # the error gate 1 / (1 + (e/e0)^2)
         q = e / p[3]
         g = 1.0 / (1.0 + q * q)
+    else:
+        g = 1.0
     integ = s[0] + p[1] * g * (r + s[1])
     integ = min(max(integ, -p[2]), p[2])
     s[0] = integ

@@ -1,0 +1,178 @@
+"""What the C export needs to know of each kernel kind: its step (the stage that is
+translated), the names of the regions of its flat parameter and state arrays, its
+estimate accessors and its diagnostics.  A small declarative entry per kind; the C
+itself is translated from the stages (:mod:`nnbc.export.translate`).
+
+To export a new kind: write its kernel stages (named offsets into ``p`` and ``s`` as
+module constants, e.g. ``ZP_*`` / ``ZS_*``), then add one :class:`KindExport` here:
+``params`` and ``state`` give the regions (:func:`prefixed` reads them from the
+module's constants), ``estimates`` are Python expressions over ``p``, ``s``, ``diag``
+(and ``nn``) translated like the stages.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from typing import Callable
+
+from nnbc.export.translate import Region
+from nnbc.kernels import baselines as kb
+from nnbc.kernels import classical as kc
+from nnbc.kernels import nn as knn
+from nnbc.kernels import zone as kz
+from nnbc.kernels.records import NNSettings, nn_settings
+
+
+@dataclass(frozen=True)
+class KindExport:
+    """The export entry of one kernel kind."""
+
+    step: object                      #: the kernel's step (its stages are translated)
+    module: object                    #: the kernel module (globals of the estimates)
+    params: Callable                  #: p -> [Region]: the parameter array
+    state: Callable                   #: (p, s) -> [Region]: the state array
+    estimates: tuple                  #: (accessor, what, Python expression)
+    diag: tuple                       #: names of diag[0], diag[1]
+    settings: Callable | None = None  #: p -> settings record (passed as ``nn``)
+    api: tuple = ()                   #: extra templates: (header part, source part)
+    describe: Callable | None = None  #: p -> dict of extra facts (README, json)
+    fault_text: dict = field(default_factory=dict)
+
+
+def prefixed(module, prefix: str, names=None, what: str = "") -> list[Region]:
+    """One scalar region per module constant ``PREFIX_NAME`` (an offset), named
+    ``names.get(NAME, NAME)`` (the ``_SIZE`` constant excluded)."""
+    names = names or {}
+    out = []
+    for k, v in vars(module).items():
+        if k.startswith(prefix) and k != prefix + "SIZE" and isinstance(v, int):
+            short = k[len(prefix):]
+            out.append(Region(names.get(short, short), v,
+                              what=f"{what}[{k}] of {module.__name__}"))
+    return out
+
+
+def _indexed(names_what, what="p") -> list[Region]:
+    return [Region(n, i, what=f"{w}, pack() {what}[{i}]")
+            for i, (n, w) in enumerate(names_what)]
+
+
+# ------------------------------------------------------------------ NN
+_NN_ALIASES = {"de_alpha": "DALPHA", "w_bound": "WMAX", "de_weight": "DEW"}
+
+
+def _nn_params(p):
+    st = nn_settings(p)
+    lay = knn.layout(st.n1, st.n2)
+    return [Region("V", lay["V"], st.n1, "NN1 input weights V (seeded draw), p[V]", False),
+            Region("v0", lay["v0"], st.n1, "NN1 biases v0 (seeded draw), p[v0]", False),
+            Region("Vi0", lay["Vi0"], st.n2, "NN2 input weights Vi, row 0 (times the first "
+                   "input), p[Vi0]", False),
+            Region("Vi1", lay["Vi1"], st.n2, "NN2 input weights Vi, row 1 (times de/dt), "
+                   "p[Vi1]", False),
+            Region("v0i", lay["v0i"], st.n2, "NN2 biases v0i (seeded draw), p[v0i]", False)]
+
+
+def _nn_state(p, s):
+    st = nn_settings(p)
+    n1, n2 = st.n1, st.n2
+    lay = knn.layout(n1, n2)
+    t0 = lay["tail"]
+    return [Region("W", 0, n1, "NN1 output weights W, s[0:n1]", False),
+            Region("Wi", n1, n2, "NN2 output weights Wi, s[n1:n1+n2]", False),
+            Region("wnn_prev", t0 + knn.S_WNN, what="previous w_NN, s[S_WNN]"),
+            Region("e_prev", t0 + knn.S_EPREV, what="previous error, s[S_EPREV]"),
+            Region("dedt", t0 + knn.S_DEDT, what="filtered de/dt, s[S_DEDT]"),
+            Region("rmax", t0 + knn.S_RMAX, what="running max |x| (NN1 normalisation), "
+                   "s[S_RMAX]"),
+            Region("started", t0 + knn.S_STARTED, what="first sample done, s[S_STARTED]"),
+            Region("sig", lay["sig"], n1, "NN1 hidden outputs sigma (work)", False),
+            Region("sig_i", lay["sig_i"], n2, "NN2 hidden outputs sigma_i (work)", False)]
+
+
+_LAW_NAMES = {int(v): f"LAW_{v.name}" for v in knn.Law}
+
+
+def _nn_describe(p):
+    st = nn_settings(p)
+    fast = st.tanh == 0
+    return {"tanh": "small" if (fast and st.small) else ("full" if fast else "libm"),
+            "law": _LAW_NAMES[st.law], "n1": st.n1, "n2": st.n2}
+
+
+def record_docs(cls) -> dict:
+    """The ``#:`` comments of a ``NamedTuple``'s fields, by field name."""
+    import inspect
+
+    try:
+        src = inspect.getsource(cls)
+    except (OSError, TypeError):
+        return {}
+    return {m.group(1): m.group(2).strip()
+            for m in re.finditer(r"^\s*(\w+): [\w.]+\s*(?:=[^#]*)?#: (.*)$", src, re.M)}
+
+
+NN_FIELD_DOCS = record_docs(NNSettings)
+
+#: The export entry of each exportable kernel kind.
+KINDS = {
+    kc.KIND_CONSTANT_BIAS: KindExport(
+        step=kc.constant_bias_step, module=kc,
+        params=lambda p: _indexed([("BIAS", "constant null-bias command (Fig. 3)")]),
+        state=lambda p, s: [],
+        estimates=(("null_bias", "the null-bias command (constant)", "p[0]"),),
+        diag=("compensation", "zero")),
+    kc.KIND_LEAD_INTEGRAL: KindExport(
+        step=kc.lead_integral_step, module=kc,
+        params=lambda p: _indexed([("BIAS", "constant part of the command"),
+                                   ("WI_TS_2", "wi Ts / 2 (Tustin integral gain)"),
+                                   ("I_LIMIT", "anti-windup clamp of |I|"),
+                                   ("E0", "error gate scale e0 (0: no gate)")]),
+        state=lambda p, s: _indexed([("integ", "the integral I"),
+                                     ("r_prev", "previous lead output")], "s"),
+        estimates=(("null_bias", "the learned null-bias command bias + I", "p[0] + s[0]"),
+                   ("integral", "the integral I", "s[0]")),
+        diag=("compensation", "integral")),
+    kb.KIND_ADAPTIVE: KindExport(
+        step=kb.adaptive_step, module=kb,
+        params=lambda p: _indexed([("GAMMA_TS", "adaptation gain gamma Ts"),
+                                   ("DELTA", "smooth-switch width delta"),
+                                   ("EDGE_MIN", "projection lower bound a0 - span"),
+                                   ("EDGE_MAX", "projection upper bound b0 + span"),
+                                   ("E0", "error normalisation e0"),
+                                   ("H", "identified half width (gate)")]),
+        state=lambda p, s: _indexed([("a_hat", "left edge estimate"),
+                                     ("b_hat", "right edge estimate")], "s"),
+        estimates=(("edge_lo", "the left dead-zone edge estimate a_hat", "s[0]"),
+                   ("edge_hi", "the right dead-zone edge estimate b_hat", "s[1]"),
+                   ("null_bias", "the null-bias estimate (a_hat + b_hat)/2",
+                    "0.5 * (s[0] + s[1])")),
+        diag=("compensation", "b_hat")),
+    kz.KIND_ZONE: KindExport(
+        step=kz.zone_step, module=kz,
+        params=lambda p: prefixed(kz, "ZP_", what="p"),
+        state=lambda p, s: prefixed(kz, "ZS_", {"A": "a_hat", "B": "b_hat", "RHO": "rho",
+                                               "RF": "r_f", "RL": "r_l",
+                                               "KFLIP": "k_flip"}, what="s"),
+        estimates=(("edge_lo", "the lower dead-zone edge estimate a_hat (output weight of "
+                    "sigma_L)", "s[ZS_A]"),
+                   ("edge_hi", "the upper dead-zone edge estimate b_hat (output weight of "
+                    "sigma_R)", "s[ZS_B]"),
+                   ("null_bias", "the null-bias estimate (a_hat + b_hat)/2",
+                    "0.5 * (s[ZS_A] + s[ZS_B])")),
+        diag=("compensation", "direction"),
+        api=("zone_warm.h.in", "zone_warm.c.in")),
+    knn.KIND_NN: KindExport(
+        step=knn.nn_step, module=knn,
+        params=_nn_params, state=_nn_state,
+        estimates=(("null_bias", "the learned null-bias command c + w_NN of the last sample",
+                    "nn.bias + s[nn.n1 + nn.n2 + S_WNN]"),
+                   ("wnn", "w_NN, NN2's output (eq. 11) of the last sample",
+                    "s[nn.n1 + nn.n2 + S_WNN]"),
+                   ("tau_hat", "NN1's dead-zone estimate tau_hat of the last sample",
+                    "diag[1]")),
+        diag=("compensation", "tau_hat"),
+        settings=lambda p: nn_settings(p),
+        describe=_nn_describe),
+}
