@@ -141,25 +141,42 @@ def test_zone_constants_are_pack_exactly(scn):
 
 @pytest.mark.parametrize("name", EXPORTABLE)
 def test_traceability_comments(scn, name):
-    """Every block of the compensator step names the Python stage it comes from."""
+    """Every generated function is headed by the kernel stage it is translated from
+    (module, name, first paragraph of its docstring), each of those is a real function
+    of nnbc.kernels that the loop composes, and every constant says what it is."""
+    import importlib
+    import inspect
+
     src = cexp.generate(scn, name, "double", 0)["nnbc_ctrl.c"]
-    body = src[src.index("static nnbc_real nnbc_comp_step"):src.index("size_t nnbc_ctrl")]
-    assert "nnbc.kernels." in body
+    heads = re.findall(r"^/\* (nnbc\.kernels\.(\w+)\.(\w+))(?:: (.*?))?(?: \[special|"
+                       r" \*/)", src.replace("\n   ", " "), re.S | re.M)
+    funcs = re.findall(r"^static inline \w+ (nnbc_\w+)\(", src, re.M)
+    assert heads and len(heads) == len([f for f in funcs if f not in ("nnbc_min",
+                                                                    "nnbc_max")])
+    for stage, mod, fn, doc in heads:
+        obj = getattr(importlib.import_module(f"nnbc.kernels.{mod}"), fn)
+        first = (inspect.getdoc(obj.py_func) or "").split("\n\n")[0]
+        assert " ".join(first.split())[:40] in " ".join(doc.split()), stage
     for line in src.splitlines():
         if line.startswith("#define NNBC_"):
             assert "/*" in line, line  # every constant says what it is
     step = src[src.index("nnbc_real nnbc_ctrl_step("):]
-    assert "nnbc.kernels.lead.lead_step" in step and "closed_loop" in step
-    if name == "nn-zone":  # docs/zone.md: one block per equation, named with its stage
+    assert "nnbc.kernels.lead.lead_tustin" in step and "closed_loop" in step
+    assert "lead_step" not in src  # the loop uses lead_tustin (issue #20: traces drifted)
+    stages = {h[0] for h in heads}
+    if name == "nn-zone":  # docs/zone.md: one function per equation, named with its stage
         for eq, stage in (("Z1", "lowpass_z1"), ("Z2", "direction_neuron_z2"),
                           ("Z3", "output_layer_z3"), ("Z4", "command_z4"),
                           ("Z5a", "rest_law_z5"), ("Z5b", "chatter_law_z5b"),
                           ("Z6", "projection_z6")):
-            assert f"eq. ({eq})" in body and f"zone.{stage}" in body, eq
-    elif name.startswith("nn-"):
+            assert f"nnbc.kernels.zone.{stage}" in stages
+            assert f"Eq. ({eq})" in src, eq
+    elif name.startswith("nn-"):  # the kernel's own step comments are carried over
+        body = src[src.index("/* nnbc.kernels.nn.nn_step:"):]
         for k in range(1, 7):
-            assert f"{k}. " in body and f"step {k}" in body, k
+            assert re.search(rf"/\* {k}\. ", body), k
         assert "eq. (11)" in body and "eq. (9)" in body and "eq. (14)" in body
+        assert "nnbc.kernels.nn._dot" in stages and "nnbc.kernels.nn.euler_update" in stages
 
 
 def test_errors(scn, tmp_path):
@@ -713,3 +730,148 @@ def test_verify_refuses_a_long_run_beyond_the_memory_limit(scn):
     with pytest.raises(InputError, match=r"^--long: 1e\+07 s at ts = 0.0001 s") as exc:
         sil.cases(scn, long_seconds=1e7)
     assert exc.value.source == "--long"
+
+
+# ------------------------------------------------------------------ translation
+_FOLLOW = r'''
+import json, sys
+from pathlib import Path
+import numpy as np
+from nnbc.export import c as cexp, sil
+from nnbc.scenario.spec import default
+from nnbc.sim.simulate import simulate
+scn = default()
+out = Path(sys.argv[1])
+files = cexp.generate(scn, "nn-zone", "double", 0)
+cexp.write_export(files, out / "export")
+ctrl = sil.CController(sil.build_shared(out / "export", out / "b", "gcc"), "double")
+t, ref = scn.experiments["pulse"].reference(scn.plant.ts)
+t, ref = t[:30000], ref[:30000]
+edges = scn.conditions["bias-offset-plus"].edges(scn.plant, t)
+rec = sil.compare_case(ctrl, scn, "nn-zone", 0, "pulse", t, ref, edges, "double")
+py = simulate(scn.plant, scn.lead, scn.compensators["nn-zone"], ref, edges=edges, seed=0)
+print(json.dumps({"identical": bool(rec["bit_identical_u"] and rec["bit_identical_diag"]),
+                  "u": [float(v) for v in py.u[::500]]}))
+'''
+
+
+@needs_cc
+def test_generated_c_follows_a_changed_stage(tmp_path):
+    """Scale one constant in nn-zone's rest law (Z5a) in a copy of the package: the
+    generated C of the copy changes in that stage only, with no other edit, and still
+    equals the changed kernel bit for bit (software in the loop; both sides run
+    uncompiled, NUMBA_DISABLE_JIT=1, which the kernels document as the same bits)."""
+    src = tmp_path / "src"
+    shutil.copytree(ROOT / "src" / "nnbc", src / "nnbc",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    zone = src / "nnbc" / "kernels" / "zone.py"
+    text = zone.read_text()
+    old = "    g = 1.0 / (1.0 + q * q)\n    rp = r_l if r_l > 0.0 else 0.0\n"
+    assert text.count(old) == 1
+    zone.write_text(text.replace(old, old.replace("g = 1.0 /", "g = 1.5 /")))
+    (tmp_path / "follow.py").write_text(_FOLLOW)
+    runs = {}
+    for label, path in (("original", ROOT / "src"), ("changed", src)):
+        env = dict(os.environ, PYTHONPATH=str(path), NUMBA_DISABLE_JIT="1")
+        r = subprocess.run([sys.executable, str(tmp_path / "follow.py"),
+                            str(tmp_path / label)], capture_output=True, text=True,
+                           env=env, timeout=900)
+        assert r.returncode == 0, r.stderr[-2000:]
+        runs[label] = json.loads(r.stdout.strip().splitlines()[-1])
+        runs[label]["c"] = (tmp_path / label / "export" / "nnbc_ctrl.c").read_text()
+    a, b = runs["original"], runs["changed"]
+    assert a["identical"] and b["identical"]
+    assert a["u"] != b["u"]  # the change matters to the kernel's run
+    import difflib
+
+    diff = [ln for ln in difflib.unified_diff(a["c"].splitlines(), b["c"].splitlines(),
+                                              lineterm="", n=0)
+            if ln[:1] in "+-" and not ln.startswith(("+++", "---"))]
+    assert diff == ["-    g = 1.0 / (1.0 + (q * q));", "+    g = 1.5 / (1.0 + (q * q));"]
+
+
+def test_translator_names_stage_and_line_of_what_it_cannot_express():
+    """A stage using something outside the translated subset: one error naming the
+    stage, its file and the line."""
+    from numba import njit
+
+    from nnbc.export.translate import TranslateError, Translator
+
+    @njit
+    def bad_stage(x):
+        y = x ** 2
+        return y
+
+    with pytest.raises(TranslateError, match=r"bad_stage \(.*test_export_c.py:\d+\): "
+                                             r"operator Pow"):
+        Translator().translate(bad_stage, {})
+
+
+@needs_cc
+def test_absurd_input_latches_the_position_fault(scn, built):
+    """A finite but absurd measurement (1e300, 1e30) or reference beyond the export's
+    physical range latches NNBC_FAULT_POSITION at once and the loop stays closed in the
+    degraded mode (u = r + the zone centre, finite); the range is 10 x the largest |ref|
+    of the scenario's experiments, stated in the README."""
+    ctrl = built["nn-zone", "double"]
+    info = json.loads(cexp.generate(scn, "nn-zone", "double", 0)["nnbc_export.json"])
+    top = max(np.max(np.abs(e.reference(scn.plant.ts)[1])) for e in scn.experiments.values())
+    assert info["input_limit"] == 10 * top and info["input_range_factor"] == 10
+    for bad in ((0.0, 1e300), (0.0, 1e30), (10 * top * (1 + 1e-12), 0.0)):
+        ctrl.init()
+        for _ in range(5):
+            ctrl.step(0.5, 0.4)
+        assert ctrl.fault() == 0
+        u = ctrl.step(*bad)
+        assert ctrl.fault() == 2 and np.isfinite(u) and abs(u) < 10, bad
+        for _ in range(50):
+            assert np.isfinite(ctrl.step(0.5, 0.5)) and ctrl.fault() == 2
+    ctrl.init()
+    ctrl.step(10 * top, -10 * top)  # at the range: valid
+    assert ctrl.fault() == 0
+    files = cexp.generate(scn, "nn-zone", "double", 0, input_range_factor=100.0)
+    assert "NNBC_REF_LIMIT" in files["nnbc_ctrl.c"] and "100 times" in files["README.md"]
+    with pytest.raises(cexp.ExportError, match="--input-range-factor"):
+        cexp.generate(scn, "nn-zone", "double", 0, input_range_factor=0.5)
+
+
+def _has_fma() -> bool:
+    try:
+        return " fma " in Path("/proc/cpuinfo").read_text().replace("\n", " ")
+    except OSError:
+        return False
+
+
+@needs_cc
+@pytest.mark.parametrize("name", ["nn-tracking-sigma", "nn-zone"])
+def test_contraction_off_by_the_file_itself(scn, tmp_path, name):
+    """The generated C switches contraction off itself: built by gcc WITH
+    -ffp-contract=fast -march=native (fused multiply-add available on this host) it
+    still equals the kernel bit for bit, and the same file without its pragmas does not
+    (so the host does contract); clang compiles the pragma cleanly."""
+    if not _has_fma():
+        pytest.skip("the host CPU has no FMA: contraction cannot change bits here")
+    d = _export(scn, tmp_path, name)
+    src = (d / "nnbc_ctrl.c").read_text()
+    assert "#pragma STDC FP_CONTRACT OFF" in src and '#pragma GCC optimize ("fp-contract=off")' in src
+    flags = [*sil.WARN_FLAGS, "-O2", "-ffp-contract=fast", "-march=native"]
+    t, ref = scn.experiments["pulse"].reference(scn.plant.ts)
+    t, ref = t[:30000], ref[:30000]
+    edges = scn.conditions["bias-offset-plus"].edges(scn.plant, t)
+    ctrl = sil.CController(sil.build_shared(d, d / "fast", "gcc", flags=flags), "double")
+    rec = sil.compare_case(ctrl, scn, name, 0, "pulse", t, ref, edges, "double")
+    assert rec["bit_identical_u"] and rec["bit_identical_diag"], rec
+    nop = tmp_path / "nopragma"
+    nop.mkdir()
+    (nop / "nnbc_ctrl.h").write_text((d / "nnbc_ctrl.h").read_text())
+    (nop / "nnbc_ctrl.c").write_text(re.sub(r"#pragma (STDC FP_CONTRACT OFF|GCC optimize.*)",
+                                            "", src))
+    ctrl2 = sil.CController(sil.build_shared(nop, nop / "fast", "gcc", flags=flags),
+                            "double")
+    rec2 = sil.compare_case(ctrl2, scn, name, 0, "pulse", t, ref, edges, "double")
+    assert not rec2["bit_identical_u"]
+    if shutil.which("clang"):
+        r = subprocess.run(["clang", *sil.HOST_FLAGS, "-ffp-contract=on", "-c",
+                            str(d / "nnbc_ctrl.c"), "-o", str(tmp_path / "c.o")],
+                           capture_output=True, text=True)
+        assert r.returncode == 0 and not r.stderr, r.stderr

@@ -312,10 +312,10 @@ def _translate(pk: Packed, real: str) -> _Translated:
     faults = sorted({f for f in re.findall(r"NNBC_FAULT_(\w+)", tr.source()) if f != "NONE"}
                     | {"COMMAND", "POSITION"}, key=FAULTS.get)
     stages = tr.source()
-    stages += (f"\n/* the lead of the frame: {lead.stage} */\n"
-               f"#define NNBC_LEAD_STEP {lead.name}\n"
-               f"/* the compensator step of this export: {comp.stage} */\n"
-               f"#define NNBC_COMP_STEP {comp.name}\n")
+    stages += (f"\n#define NNBC_LEAD_STEP {lead.name} /* the lead of the frame, "
+               f"{lead.stage} */\n"
+               f"#define NNBC_COMP_STEP {comp.name} /* the compensator step of this "
+               f"export, {comp.stage} */\n")
     extra = entry.describe(pk.p) if entry.describe else {}
     return _Translated(stages=stages, constants=consts, tables=tables, init=init,
                        fields=fields, accessors_h="\n".join(acc_h) + "\n",

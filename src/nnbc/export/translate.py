@@ -29,6 +29,7 @@ raises :class:`TranslateError` naming the stage, the file and the line.
 from __future__ import annotations
 
 import ast
+import functools
 import inspect
 import io
 import math
@@ -215,12 +216,29 @@ _PYBIN = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b,
           ast.BitOr: lambda a, b: a | b}
 
 
+@functools.lru_cache(maxsize=None)
+def _parsed(py):
+    """The source of a stage, its file and first line, its AST and its comments."""
+    try:
+        src = textwrap.dedent(inspect.getsource(py))
+        file = inspect.getsourcefile(py)
+        line0 = inspect.getsourcelines(py)[1]
+    except (OSError, TypeError) as exc:
+        raise TranslateError(f"{py.__module__}.{py.__qualname__}: no source "
+                             f"({exc})") from None
+    return src, file, line0, ast.parse(src).body[0], _comments(src)
+
+
 def _pyfunc(f):
     return getattr(f, "py_func", f)
 
 
 def _is_stage(v) -> bool:
-    return hasattr(v, "py_func") and callable(v.py_func)
+    """A compiled stage, or one of nnbc.kernels' functions as plain Python (numba's JIT
+    disabled)."""
+    if hasattr(v, "py_func") and callable(v.py_func):
+        return True
+    return inspect.isfunction(v) and (v.__module__ or "").startswith("nnbc.kernels")
 
 
 class Translator:
@@ -292,21 +310,13 @@ class Translator:
         n = self._names.get(base, 0) + 1
         self._names[base] = n
         cname = base if n == 1 else f"{base}_{n}"
-        try:
-            src = textwrap.dedent(inspect.getsource(py))
-            file = inspect.getsourcefile(py)
-            line0 = inspect.getsourcelines(py)[1]
-        except (OSError, TypeError) as exc:
-            raise TranslateError(f"{py.__module__}.{py.__qualname__}: no source "
-                                 f"({exc})") from None
-        tree = ast.parse(src)
-        fdef = tree.body[0]
+        src, file, line0, fdef, comments = _parsed(py)
         if not isinstance(fdef, ast.FunctionDef):
             raise TranslateError(f"{py.__module__}.{py.__qualname__}: not a function")
         stage = f"{py.__module__}.{py.__qualname__}"
         ctx = _Ctx(fn=py, stage=stage, file=file, line0=line0, env={})
         ctx.globals = py.__globals__
-        ctx.comments = _comments(src)
+        ctx.comments = {k: dict(v) for k, v in comments.items()}
         ctx.assigned = _assign_counts(fdef)
         argnames = [a.arg for a in fdef.args.args]
         if fdef.args.vararg or fdef.args.kwonlyargs or fdef.args.kwarg:
