@@ -150,7 +150,7 @@ def test_traceability_comments(scn, name):
     src = cexp.generate(scn, name, "double", 0)["nnbc_ctrl.c"]
     heads = re.findall(r"^/\* (nnbc\.kernels\.(\w+)\.(\w+))(?:: (.*?))?(?: \[special|"
                        r" \*/)", src.replace("\n   ", " "), re.S | re.M)
-    funcs = re.findall(r"^static inline \w+ (nnbc_\w+)\(", src, re.M)
+    funcs = re.findall(r"^static (?:inline )?\w+ \*?(nnbc_\w+)\(", src, re.M)
     assert heads and len(heads) == len([f for f in funcs if f not in ("nnbc_min",
                                                                     "nnbc_max")])
     for stage, mod, fn, doc in heads:

@@ -235,7 +235,7 @@ def _translate(pk: Packed, real: str) -> _Translated:
     from nnbc.kernels import sensor as ksensor
 
     entry = KINDS[pk.kind]
-    tr = Translator(real, known_ints=_fault_names())
+    tr = Translator(real, known_ints=_fault_names(), generic=entry.generic)
     pregs = entry.params(pk.p)
     sregs = entry.state(pk.p, pk.s)
     P = ArrayMap("p", "const", pregs, pk.p)

@@ -37,6 +37,7 @@ class KindExport:
     settings: Callable | None = None  #: p -> settings record (passed as ``nn``)
     api: tuple = ()                   #: extra templates: (header part, source part)
     describe: Callable | None = None  #: p -> dict of extra facts (README, json)
+    generic: tuple = ()               #: stages written once (pointers), not specialised
     fault_text: dict = field(default_factory=dict)
 
 
@@ -174,5 +175,5 @@ KINDS = {
                     "diag[1]")),
         diag=("compensation", "tau_hat"),
         settings=lambda p: nn_settings(p),
-        describe=_nn_describe),
+        describe=_nn_describe, generic=(knn._dot,)),
 }

@@ -158,6 +158,13 @@ class Unavailable:
 
 
 @dataclass(frozen=True)
+class _Ptr:
+    """An array parameter of a stage written once: a C pointer."""
+
+    name: str
+
+
+@dataclass(frozen=True)
 class _Mod:
     name: str     # math or numpy
 
@@ -247,10 +254,15 @@ class Translator:
     ``real``: ``"double"`` or ``"float"``; ``known_ints``: global int names with their C
     spelling (the fault codes: ``{"FAULT_STATE": "NNBC_FAULT_STATE", ...}``)."""
 
-    def __init__(self, real: str = "double", known_ints=None, prefix: str = "nnbc"):
+    def __init__(self, real: str = "double", known_ints=None, prefix: str = "nnbc",
+                 generic=()):
         self.real = real
         self.known_ints = dict(known_ints or {})
         self.prefix = prefix
+        #: stages written once, their arrays passed as pointers and their integers as
+        #: parameters, instead of one specialisation per call (code size: a dot product
+        #: called five times)
+        self.generic = {_pyfunc(f) for f in generic}
         self.functions: list[CFunction] = []     # in definition order (callees first)
         self._spec: dict = {}
         self._names: dict = {}
@@ -290,6 +302,10 @@ class Translator:
         return "\n".join(helpers + [f.text for f in self.functions])
 
     def ctype(self, typ: str) -> str:
+        if typ == "ptr":
+            return "nnbc_real *"
+        if typ == "cptr":
+            return "const nnbc_real *"
         return "nnbc_real" if typ == "real" else "int"
 
     # ---------------------------------------------------------------- errors
@@ -336,9 +352,10 @@ class Translator:
                 if isinstance(v, ArrayMap) and v.kind == "state":
                     self._use_array(ctx, v)
             else:
-                typ = "int" if rt_types.get(a, "real") in ("int", "bool") else "real"
+                typ = rt_types.get(a, "real")
+                typ = "int" if typ in ("int", "bool") else typ
                 ctx.runtime_params.append((a, typ))
-                ctx.env[a] = RT(a, typ)
+                ctx.env[a] = _Ptr(a) if typ == "ptr" else RT(a, typ)
                 ctx.types[a] = typ
         ctx.params = set(argnames)
         doc = ast.get_docstring(fdef)
@@ -355,10 +372,16 @@ class Translator:
             const = "" if arr.ptr in ctx.writes else "const "
             params.append(f"{const}{arr.ptr_type} *{arr.ptr}")
         for a, typ in ctx.runtime_params:
-            params.append(f"{self.ctype(ctx.types.get(a, typ))} {a}")
+            t = ctx.types.get(a, typ)
+            if t == "ptr" and a not in ctx.writes:
+                t = "cptr"
+            sep = "" if t in ("ptr", "cptr") else " "
+            params.append(f"{self.ctype(t)}{sep}{a}")
         for i, t in enumerate(ret[1:], 1):
             params.append(f"{self.ctype(t)} *out{i}")
-        sig = f"static inline {first} {cname}({', '.join(params) or 'void'})"
+        # a stage written once is called from several places: let the compiler choose
+        storage = "static" if py in self.generic else "static inline"
+        sig = f"{storage} {first} {cname}({', '.join(params) or 'void'})"
         locals_ = {k: t for k, t in ctx.types.items()
                    if k not in {a for a, _ in ctx.runtime_params}}
         decl = []
@@ -593,6 +616,9 @@ class Translator:
 
     def _lvalue(self, node, ctx):
         arr = self._expr(node.value, ctx)
+        if isinstance(arr, _Ptr):
+            ctx.writes.add(arr.name)
+            return f"{arr.name}[{_strip(self._index_code(node.slice, ctx))}]"
         if not isinstance(arr, ArrayMap) or arr.kind != "state":
             self._err(ctx, node, "assignment to something other than a state array")
         ctx.writes.add(arr.ptr)
@@ -830,6 +856,9 @@ class Translator:
             base = self._expr(node.value, ctx)
             if isinstance(base, ArrayMap):
                 return self._read(base, node, ctx)
+            if isinstance(base, _Ptr):
+                return RT(f"{base.name}[{_strip(self._index_code(node.slice, ctx))}]",
+                          "real")
             if isinstance(base, Known) and isinstance(base.value, tuple):
                 i = self._expr(node.slice, ctx)
                 if not isinstance(i, Known):
@@ -859,9 +888,10 @@ class Translator:
         name = node.id
         if name in ctx.env:
             v = ctx.env[name]
-            if isinstance(v, RT):
+            if isinstance(v, (RT, _Ptr)):
                 ctx.reads.add(name)
-                self._use(ctx, name)
+                if isinstance(v, RT):
+                    self._use(ctx, name)
             if isinstance(v, Unavailable):
                 self._err(ctx, node, f"reads {name!r}: {v.why}")
             return v
@@ -962,6 +992,12 @@ class Translator:
         return RT("(" + " && ".join(out) + ")", "bool")
 
     # ---------------------------------------------------------------- arrays
+    def _index_code(self, node, ctx):
+        v = self._expr(node, ctx)
+        if self._typ(v) not in ("int", "bool"):
+            self._err(ctx, node, "an index that is not an integer")
+        return self._code(v, ctx, node)
+
     def _affine(self, node, ctx):
         """``(constant, run-time part or None)`` of an index expression."""
         if isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Add, ast.Sub)):
@@ -1051,6 +1087,9 @@ class Translator:
         if len(pnames) != len(args):
             self._err(ctx, node, f"{py.__name__}: {len(args)} arguments for "
                                  f"{len(pnames)} parameters")
+        if py in self.generic:
+            return self._generic_call(f, py, pnames, args, node, ctx, targets, out, ind,
+                                      st, stmt)
         bind = {}
         rt = []
         for pn, a in zip(pnames, args, strict=True):
@@ -1099,6 +1138,72 @@ class Translator:
                 self._err(ctx, node, f"{py.__name__} returns nothing")
             return RT(code, "int")
         return RT(code, cf.ret[0])
+
+    def _generic_call(self, f, py, pnames, args, node, ctx, targets, out, ind, st, stmt):
+        """A call of a stage written once (:attr:`generic`): each array argument is
+        passed as a pointer to its region, with its offset (``x[ox + j]``: the
+        parameter ``ox``) relative to the region's start."""
+        _, _, _, fdef, _ = _parsed(py)
+        offsets = {}
+        for sub in ast.walk(fdef):
+            if isinstance(sub, ast.Subscript) and isinstance(sub.value, ast.Name):
+                for n in ast.walk(sub.slice):
+                    if isinstance(n, ast.Name) and n.id in pnames and n.id != sub.value.id:
+                        offsets.setdefault(sub.value.id, n.id)
+                        break
+        vals = dict(zip(pnames, args, strict=True))
+        rt, types, writes_from = [], {}, {}
+        for pn in pnames:
+            a = vals[pn]
+            if isinstance(a, ArrayMap):
+                off = offsets.get(pn)
+                c = vals[off].value if off and isinstance(vals[off], Known) else 0
+                try:
+                    r = a.region(c)
+                except KeyError:
+                    self._err(ctx, node, f"offset {c} is in no named region of {a.label}")
+                if r.scalar:
+                    self._err(ctx, node, f"{a.label}: a pointer to the scalar {r.name}")
+                if a.kind == "const":
+                    name = a.cname(r)
+                    if name not in self.tables:
+                        self.tables[name] = (a.values[r.start:r.start + r.size], r.what)
+                else:
+                    self._use_array(ctx, a)
+                rt.append((pn, RT(a.cname(r), "ptr")))
+                types[pn] = "ptr"
+                writes_from[pn] = a
+                if off:
+                    vals[off] = Known(c - r.start)
+            elif isinstance(a, (RecordMap, Unavailable)):
+                self._err(ctx, node, f"{py.__name__} is written once: no records")
+        for pn in pnames:
+            if pn in types:
+                continue
+            a = vals[pn]
+            if isinstance(a, Known):
+                a = RT(self._code(a, ctx, node), "int" if self._typ(a) != "real" else "real")
+            rt.append((pn, a))
+            types[pn] = self._typ(a)
+        order = {pn: i for i, pn in enumerate(pnames)}
+        rt.sort(key=lambda x: order[x[0]])
+        cf = self._specialise(f, {}, types)
+        for pn, a in writes_from.items():
+            if pn in cf.writes and a.kind == "state":
+                ctx.writes.add(a.ptr)
+        # flops: those of the call's own trip counts (a scratch specialisation)
+        scratch = Translator(self.real, self.known_ints, self.prefix)
+        known = {pn: v for pn, v in zip(pnames, args, strict=True)
+                 if isinstance(v, (Known, ArrayMap))}
+        ctx.flops += scratch._specialise(f, known, {pn: self._typ(v) for pn, v in
+                                                   zip(pnames, args, strict=True)
+                                                   if pn not in known}).flops
+        rtmap = dict(rt)
+        cargs = [_strip(self._code(rtmap[pn], ctx, node)) for pn, _ in cf.params]
+        if targets is not None or len(cf.ret) > 1:
+            self._err(ctx, node, f"{py.__name__} is written once: one return value only")
+        code = f"{cf.name}({', '.join(cargs)})"
+        return RT(code, cf.ret[0] if cf.ret else "int")
 
     def _builtin(self, name, node, ctx):
         args = [self._expr(a, ctx) for a in node.args]
