@@ -27,7 +27,8 @@ def cmd_export_c(args) -> int:
 
     out = check_out_dir(Path(args.out))
     scn = _scenario(args.scenario)
-    files = generate(scn, args.compensator, args.real, args.seed)  # validates everything
+    files = generate(scn, args.compensator, args.real, args.seed,  # validates everything
+                     input_range_factor=args.input_range_factor)
     write_export(files, out, command=command_line())
     size = files["nnbc_export.json"]
     import json
@@ -91,6 +92,10 @@ def add_parser(sub) -> None:
     r.add_argument("--seed", type=int, default=0,
                    help="seed of the initial weights (default 0: the draw of nnbc run seed 0)")
     r.add_argument("--out", required=True, help="output folder")
+    r.add_argument("--input-range-factor", type=float, default=10.0,
+                   help="physical range of the inputs: |ref| and |y_meas| up to this "
+                        "multiple of the largest |ref| of the scenario's experiments; "
+                        "beyond it the C step latches fault 2 (default 10)")
     r.set_defaults(func=cmd_export_c)
 
     r = sub.add_parser("verify-c", help="software-in-the-loop check of an export",

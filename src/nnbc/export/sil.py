@@ -423,7 +423,8 @@ def verify(export_dir, scenario, report=None, cc: str | None = None,
     # is the export what this nnbc would generate? (stale exports are still verified)
     from nnbc.export.c import generate
 
-    fresh = generate(scn, comp, real, seed)
+    fresh = generate(scn, comp, real, seed,
+                     input_range_factor=float(info.get("input_range_factor", 10.0)))
     stale = [f for f in ("nnbc_ctrl.c", "nnbc_ctrl.h")
              if (d / f).read_text(encoding="utf-8") != fresh[f]]
     todo, skipped = cases(scn, long_seconds, conditions)

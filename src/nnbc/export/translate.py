@@ -255,8 +255,9 @@ class Translator:
     spelling (the fault codes: ``{"FAULT_STATE": "NNBC_FAULT_STATE", ...}``)."""
 
     def __init__(self, real: str = "double", known_ints=None, prefix: str = "nnbc",
-                 generic=()):
+                 generic=(), real_name: str = "nnbc_real"):
         self.real = real
+        self.real_name = real_name
         self.known_ints = dict(known_ints or {})
         self.prefix = prefix
         #: stages written once, their arrays passed as pointers and their integers as
@@ -297,16 +298,17 @@ class Translator:
                 helpers.append(
                     f"/* {name} of the kernels (numba, Python's algorithm): "
                     f"{name}(a, b) = b {op} a ? b : a */\n"
-                    f"static inline nnbc_real nnbc_{name}(nnbc_real a, nnbc_real b)\n"
+                    f"static inline {self.real_name} {self.prefix}_{name}("
+                    f"{self.real_name} a, {self.real_name} b)\n"
                     f"{{\n    return (b {op} a) ? b : a;\n}}\n")
         return "\n".join(helpers + [f.text for f in self.functions])
 
     def ctype(self, typ: str) -> str:
         if typ == "ptr":
-            return "nnbc_real *"
+            return f"{self.real_name} *"
         if typ == "cptr":
-            return "const nnbc_real *"
-        return "nnbc_real" if typ == "real" else "int"
+            return f"const {self.real_name} *"
+        return self.real_name if typ == "real" else "int"
 
     # ---------------------------------------------------------------- errors
     def _err(self, ctx, node, msg):
@@ -316,6 +318,10 @@ class Translator:
     # ---------------------------------------------------------------- functions
     def _specialise(self, fn, bindings: dict, rt_types: dict) -> CFunction:
         py = _pyfunc(fn)
+        src, file, line0, fdef, comments = _parsed(py)
+        rt_types = {a.arg: rt_types.get(a.arg, "real") for a in fdef.args.args
+                    if a.arg not in bindings}
+        rt_types = {k: ("int" if v == "bool" else v) for k, v in rt_types.items()}
         key = (py.__module__, py.__qualname__,
                tuple(sorted((k, self._key(v)) for k, v in bindings.items())),
                tuple(sorted(rt_types.items())))
@@ -326,7 +332,6 @@ class Translator:
         n = self._names.get(base, 0) + 1
         self._names[base] = n
         cname = base if n == 1 else f"{base}_{n}"
-        src, file, line0, fdef, comments = _parsed(py)
         if not isinstance(fdef, ast.FunctionDef):
             raise TranslateError(f"{py.__module__}.{py.__qualname__}: not a function")
         stage = f"{py.__module__}.{py.__qualname__}"
@@ -721,21 +726,20 @@ class Translator:
             return
         arr = self._expr(it, ctx)
         if isinstance(arr, ArrayMap):
-            # for c in par: an index over the whole array
+            # for c in par: an index over the whole array, c = par[i_c] in the body
             idx = f"i_{var}"
             ctx.loopvars.add(idx)
             ctx.types[idx] = "int"
             ctx.reads.add(idx)
             self._use(ctx, idx)
-            self._use(ctx, var)
-            ctx.types[var] = "real"
-            ctx.env[var] = RT(var, "real")
-            ctx.loopvars.add(var)
-            elem = self._element(arr, ast.Name(id=idx, ctx=ast.Load()), ctx, st,
-                                 dyn=RT(idx, "int"))
-            sub = [f"{pad}    {var} = {elem};"]
+            ctx.env[idx] = RT(idx, "int")
+            first = ast.copy_location(ast.Assign(
+                targets=[ast.Name(id=var, ctx=ast.Store())],
+                value=ast.Subscript(value=it, slice=ast.Name(id=idx, ctx=ast.Load()),
+                                    ctx=ast.Load())), st)
+            sub = []
             f0 = ctx.flops
-            self._block(st.body, ctx, sub, ind + 1)
+            self._block([first, *st.body], ctx, sub, ind + 1)
             ctx.flops = f0 + (ctx.flops - f0) * arr.length
             out.append(f"{pad}for ({idx} = 0; {idx} < {arr.length}; ++{idx}) {{")
             out += sub
@@ -1220,13 +1224,13 @@ class Translator:
             if "real" not in (self._typ(args[0]), self._typ(args[1])):
                 self._err(ctx, node, f"{name} of integers")
             self.helpers.add(name)
-            return RT(f"nnbc_{name}({code(0)}, {code(1)})", "real")
+            return RT(f"{self.prefix}_{name}({code(0)}, {code(1)})", "real")
         if name == "abs":
             return RT(f"fabs{f}({code(0)})", "real")
         if name == "int":
             return RT(f"((int)({code(0)}))", "int")
         if name == "float":
-            return RT(f"((nnbc_real)({code(0)}))", "real")
+            return RT(f"(({self.real_name})({code(0)}))", "real")
         if name in ("math.tanh", "math.exp", "math.sqrt", "np.floor", "math.floor",
                     "np.sqrt", "np.exp", "np.tanh"):
             fn = name.split(".")[1]

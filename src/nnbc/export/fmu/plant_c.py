@@ -1,11 +1,12 @@
 """C source of a Hammerstein-Wiener plant (:class:`nnbc.model.plant.HWModel`).
 
-The generated ``nnbc_plant.h`` / ``nnbc_plant.c`` perform, operation for operation, what
-the compiled kernels of :mod:`nnbc.kernels.plant` do: the input nonlinearity of
-``input_nl``, the linear block in scipy.signal.lfilter's DF-II transposed form of
-``lin_step`` (with the numerator and denominator normalised and padded by
-:meth:`HWModel.pack`), the output polynomial by Horner's rule as ``_horner`` and the
-piecewise-linear maps as ``_pwl``.  Compiled without contraction of multiply-adds
+The generated ``nnbc_plant.c`` is translated from the compiled stages of
+:mod:`nnbc.kernels.plant` (:mod:`nnbc.export.translate`): ``input_nl`` (eq. 1 and the
+other input nonlinearities), ``lin_step`` (eq. 2, scipy.signal.lfilter's DF-II
+transposed form, with the numerator and denominator normalised and padded by
+:meth:`HWModel.pack`) and ``output_nl`` (eq. 3 by Horner's rule, ``_horner``, or the
+piecewise-linear ``_pwl``), each specialised for the model's kinds and sizes; the
+interface around them is the template ``nnbc/export/templates/nnbc_plant.c.in``.  Compiled without contraction of multiply-adds
 (``-ffp-contract=off``) and without fast-math, the results are those of nnbc in double
 precision bit for bit.  The coefficients are written with ``repr`` (shortest round-trip
 decimal), so the C compiler reads back the very same doubles.
@@ -42,81 +43,37 @@ def _array(name: str, vals) -> str:
     return f"static const double {name}[{max(len(vals), 1)}] = {{{body}}};"
 
 
-_HORNER = """\
-/* _horner: acc = acc * x + c over the coefficients, highest power first */
-static double horner(const double *c, int n, double x)
-{
-    double acc = 0.0;
-    int i;
-    for (i = 0; i < n; i++) acc = acc * x + c[i];
-    return acc;
-}
-"""
-
-_PWL = """\
-/* _pwl: breakpoints par[0..n-1], values par[n..2n-1]; linear extrapolation outside */
-static double pwl(const double *par, int n, double x)
-{
-    int i;
-    double x0, x1, y0, y1;
-    if (x <= par[0]) {
-        i = 0;
-    } else if (x >= par[n - 1]) {
-        i = n - 2;
-    } else {
-        i = 0;
-        while (par[i + 1] < x) i++;
-    }
-    x0 = par[i];
-    x1 = par[i + 1];
-    y0 = par[n + i];
-    y1 = par[n + i + 1];
-    return y0 + (y1 - y0) * (x - x0) / (x1 - x0);
-}
-"""
+def _table(name: str, vals) -> str:
+    return _array(name, vals)
 
 
-def _input_nl(model: HWModel, in_par) -> tuple[str, set]:
-    kind = model.input_nl
-    need = set()
-    if kind == "deadzone":
-        body = ("    /* continuous dead zone (eq. 1 read as the toolbox block) */\n"
-                "    if (u < a) return u - a;\n"
-                "    if (u > b) return u - b;\n"
-                "    return 0.0;")
-    elif kind == "deadzone-printed":
-        body = ("    /* eq. (1) as printed: w = u outside [a, b] */\n"
-                "    if (a <= u && u <= b) return 0.0;\n"
-                "    return u;")
-    elif kind == "saturation":
-        body = ("    /* saturation: min(max(u, lo), hi) with Python's min/max */\n"
-                "    double m = u;\n"
-                "    (void)a;\n    (void)b;\n"
-                "    if (IN_PAR[0] > m) m = IN_PAR[0];\n"
-                "    if (IN_PAR[1] < m) m = IN_PAR[1];\n"
-                "    return m;")
-    elif kind == "pwl":
-        need.add("pwl")
-        body = ("    (void)a;\n    (void)b;\n"
-                f"    return pwl(IN_PAR, {len(in_par) // 2}, u);")
-    elif kind == "poly":
-        need.add("horner")
-        body = ("    (void)a;\n    (void)b;\n"
-                f"    return horner(IN_PAR, {len(in_par)}, u);")
-    elif kind == "none":
-        body = "    (void)a;\n    (void)b;\n    return u;"
-    else:  # pragma: no cover - HWModel validates the kind
-        raise ValueError(f"plant.input_nl: no C code for {kind!r}")
-    return body, need
+def _translate(model: HWModel, pk):
+    """The plant's stages in C: ``input_nl``, ``lin_step``, ``output_nl`` of
+    :mod:`nnbc.kernels.plant`, specialised for the model's kinds and sizes."""
+    from nnbc.export.translate import ArrayMap, Known, Region, TranslateError, Translator
+    from nnbc.kernels import plant as kp
 
+    nz = len(pk.num) - 1
+    tr = Translator("double", prefix="nnbc_hw", real_name="double")
 
-def _output_nl(model: HWModel, out_par) -> tuple[str, set]:
-    kind = model.output_nl
-    if kind == "poly":
-        return f"    return horner(OUT_PAR, {len(out_par)}, x);", {"horner"}
-    if kind == "pwl":
-        return f"    return pwl(OUT_PAR, {len(out_par) // 2}, x);", {"pwl"}
-    return "    return x;", set()
+    def table(label, cname, vals):
+        return ArrayMap(label, "const", [Region(cname, 0, len(vals), label, False)],
+                        vals, prefix="")
+
+    num = table("num", "NUM", pk.num)
+    den = table("den", "DEN", pk.den)
+    in_par = table("in_par", "IN_PAR", pk.in_par)
+    out_par = table("out_par", "OUT_PAR", pk.out_par)
+    z = ArrayMap("z", "state", [Region("z", 0, nz, "linear-block state", False)], ptr="p",
+                 ptr_type="nnbc_plant_t")
+    try:
+        w = tr.translate(kp.input_nl, {"kind": Known(int(pk.in_kind)), "par": in_par})
+        lin = tr.translate(kp.lin_step, {"num": num, "den": den, "z": z})
+        x0 = tr.translate(kp.eq2_output, {})
+        out = tr.translate(kp.output_nl, {"kind": Known(int(pk.out_kind)), "par": out_par})
+    except TranslateError as exc:
+        raise ValueError(f"plant {model.name}: cannot be written as C: {exc}") from None
+    return tr, w, lin, x0, out
 
 
 def plant_sources(model: HWModel) -> dict[str, str]:
@@ -146,9 +103,6 @@ def plant_sources(model: HWModel) -> dict[str, str]:
     nz = len(num) - 1
     in_par = [float(v) for v in pk.in_par]
     out_par = [float(v) for v in pk.out_par]
-    in_body, need_in = _input_nl(model, in_par)
-    out_body, need_out = _output_nl(model, out_par)
-    need = need_in | need_out
     strictly_proper = num[0] == 0.0
     from nnbc import __version__
 
@@ -168,6 +122,7 @@ def plant_sources(model: HWModel) -> dict[str, str]:
 
 #define NNBC_PLANT_TS {c_double(model.ts)}
 #define NNBC_PLANT_NZ {nz}
+#define NNBC_PLANT_NZ_ALLOC {max(nz, 1)} /* the length of z (one unused element if nz = 0) */
 #define NNBC_PLANT_HAS_DEADZONE {1 if model.has_deadzone else 0}
 #define NNBC_PLANT_STRICTLY_PROPER {1 if strictly_proper else 0}
 /* the model's dead-zone edges (lower and upper limit for a saturation) */
@@ -187,76 +142,27 @@ double nnbc_plant_y(const nnbc_plant_t *p);
 
 #endif
 """
-    parts = [
-        f"/* nnbc_plant.c: generated by nnbc {__version__} from the model "
-        f"'{title}'. */",
-        '#include "nnbc_plant.h"',
-        "",
-        "/* linear block, coefficients of z^-k normalised by den[0] (HWModel.pack) */",
-        _array("NUM", num),
-        _array("DEN", den),
-    ]
-    if model.input_nl in ("saturation", "pwl", "poly"):
-        parts.append("/* input nonlinearity parameters (HWModel.input_params) */")
-        parts.append(_array("IN_PAR", in_par))
-    if model.output_nl in ("poly", "pwl"):
-        parts.append("/* output nonlinearity parameters (HWModel.output_params) */")
-        parts.append(_array("OUT_PAR", out_par))
-    parts.append("")
-    if "horner" in need:
-        parts.append(_HORNER)
-    if "pwl" in need:
-        parts.append(_PWL)
-    if nz > 0:
-        lin_x = "    return NUM[0] * w + p->z[0];"
-        upd = (
-            "    double x = NUM[0] * w + p->z[0];\n"
-            "    int i;\n"
-            f"    for (i = 0; i < {nz - 1}; i++)\n"
-            "        p->z[i] = NUM[i + 1] * w + p->z[i + 1] - DEN[i + 1] * x;\n"
-            f"    p->z[{nz - 1}] = NUM[{nz}] * w - DEN[{nz}] * x;"
-        )
-        y_loop = "    return nnbc_plant_f_out(p->z[0]);"
-    else:  # static gain: lin_step's x = num[0] * w + 0.0, no state
-        lin_x = "    (void)p;\n    return NUM[0] * w + 0.0;"
-        upd = "    (void)p;\n    (void)w;"
-        y_loop = "    (void)p;\n    return nnbc_plant_f_out(0.0);"
-    parts += [
-        "void nnbc_plant_init(nnbc_plant_t *p)",
-        "{",
-        "    int i;",
-        f"    for (i = 0; i < {max(nz, 1)}; i++) p->z[i] = 0.0;",
-        "}",
-        "",
-        "/* input_nl: eq. (1) */",
-        "double nnbc_plant_w(double u, double a, double b)",
-        "{",
-        in_body,
-        "}",
-        "",
-        "/* lin_step's return value x[k] for the input w[k] */",
-        "double nnbc_plant_x(const nnbc_plant_t *p, double w)",
-        "{",
-        lin_x,
-        "}",
-        "",
-        "/* lin_step: one sample of G(z), eq. (2), state updated in place */",
-        "void nnbc_plant_update(nnbc_plant_t *p, double w)",
-        "{",
-        upd,
-        "}",
-        "",
-        "/* output_nl: eq. (3) */",
-        "double nnbc_plant_f_out(double x)",
-        "{",
-        out_body,
-        "}",
-        "",
-        "/* the loop's y[k] = f_out(z[0]): computed before u[k] is applied */",
-        "double nnbc_plant_y(const nnbc_plant_t *p)",
-        "{",
-        y_loop,
-        "}",
-        "",
-    ]
-    return {"nnbc_plant.h": header, "nnbc_plant.c": "\n".join(parts)}
+    tr, w_fn, lin_fn, x0_fn, out_fn = _translate(model, pk)
+    tables = [_table("NUM", num), _table("DEN", den)]
+    if "IN_PAR[" in tr.source():
+        tables.append("/* input nonlinearity parameters (HWModel.input_params) */\n"
+                      + _table("IN_PAR", in_par))
+    if "OUT_PAR[" in tr.source():
+        tables.append("/* output nonlinearity parameters (HWModel.output_params) */\n"
+                      + _table("OUT_PAR", out_par))
+    x_body = (f"    return {x0_fn.name}(NUM[0], w, p->z[0]);" if nz > 0 else
+              f"    (void)p;\n    return {x0_fn.name}(NUM[0], w, 0.0);")
+    y_body = ("    return nnbc_plant_f_out(p->z[0]);" if nz > 0 else
+              "    (void)p;\n    return nnbc_plant_f_out(0.0);")
+    upd = (f"    (void){lin_fn.name}(p, w);" if lin_fn.arrays else
+           f"    (void)p;\n    (void){lin_fn.name}(w);")
+    from nnbc.export.c import fill, template
+
+    src = fill(template("nnbc_plant.c.in"), {
+        "TITLE": title, "VERSION": __version__,
+        "TABLES": "\n".join(tables), "STAGES": "\x00STAGES\x00",
+        "W_BODY": f"    return {w_fn.name}(u, a, b);",
+        "X_BODY": x_body, "UPDATE_BODY": upd,
+        "F_OUT_BODY": f"    return {out_fn.name}(x);", "Y_BODY": y_body})
+    src = src.replace("\x00STAGES\x00", tr.source())
+    return {"nnbc_plant.h": header, "nnbc_plant.c": src}
