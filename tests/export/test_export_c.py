@@ -853,7 +853,8 @@ def test_contraction_off_by_the_file_itself(scn, tmp_path, name):
         pytest.skip("the host CPU has no FMA: contraction cannot change bits here")
     d = _export(scn, tmp_path, name)
     src = (d / "nnbc_ctrl.c").read_text()
-    assert "#pragma STDC FP_CONTRACT OFF" in src and '#pragma GCC optimize ("fp-contract=off")' in src
+    assert "#pragma STDC FP_CONTRACT OFF" in src
+    assert '#pragma GCC optimize ("fp-contract=off")' in src
     flags = [*sil.WARN_FLAGS, "-O2", "-ffp-contract=fast", "-march=native"]
     t, ref = scn.experiments["pulse"].reference(scn.plant.ts)
     t, ref = t[:30000], ref[:30000]

@@ -10,10 +10,10 @@ its stage and the first paragraph of its docstring.  What a kind needs besides i
 stages is one declarative entry in :mod:`nnbc.export.kinds` (the names of its parameter
 and state regions, its estimates).  The frame that no stage holds (state struct, init,
 input checks, fault latch, degraded mode) is in the C templates of
-``nnbc/export/templates``.  The constants and the seeded initial weights are *not* derived here: they
-are the compensator's :meth:`~nnbc.compensators.base.Compensator.pack` output for the
-scenario's identified plant, lead and sample time, with the weights drawn from the first
-generator of :func:`nnbc.sim.simulate.rngs` (the same draw as ``nnbc run`` with that
+``nnbc/export/templates``.  The constants and the seeded initial weights are *not*
+derived here: they are the compensator's
+:meth:`~nnbc.compensators.base.Compensator.pack` output for the scenario's identified
+plant, lead and sample time, with the weights drawn from the first generator of :func:`nnbc.sim.simulate.rngs` (the same draw as ``nnbc run`` with that
 seed), written as exact hexadecimal floating-point literals.
 
 With ``real="double"`` the generated step performs the IEEE-754 operations of the Python
@@ -229,8 +229,14 @@ class _Translated:
 
 def _translate(pk: Packed, real: str) -> _Translated:
     from nnbc.export.kinds import KINDS, NN_FIELD_DOCS
-    from nnbc.export.translate import (ArrayMap, RecordMap, Region, TranslateError,
-                                       Translator, Unavailable)
+    from nnbc.export.translate import (
+        ArrayMap,
+        RecordMap,
+        Region,
+        TranslateError,
+        Translator,
+        Unavailable,
+    )
     from nnbc.kernels import lead as klead
     from nnbc.kernels import sensor as ksensor
 

@@ -562,7 +562,6 @@ class Translator:
             self._err(ctx, st, f"statement {type(st).__name__}")
 
     def _assign(self, target, value, ctx, out, ind, st):
-        pad = "    " * ind
         if isinstance(target, ast.Tuple):
             names = target.elts
             if isinstance(value, ast.Tuple):

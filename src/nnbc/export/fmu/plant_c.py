@@ -6,8 +6,9 @@ other input nonlinearities), ``lin_step`` (eq. 2, scipy.signal.lfilter's DF-II
 transposed form, with the numerator and denominator normalised and padded by
 :meth:`HWModel.pack`) and ``output_nl`` (eq. 3 by Horner's rule, ``_horner``, or the
 piecewise-linear ``_pwl``), each specialised for the model's kinds and sizes; the
-interface around them is the template ``nnbc/export/templates/nnbc_plant.c.in``.  Compiled without contraction of multiply-adds
-(``-ffp-contract=off``) and without fast-math, the results are those of nnbc in double
+interface around them is the template ``nnbc/export/templates/nnbc_plant.c.in``.
+The file switches contraction off itself (pragmas) and must be built without
+fast-math; the results are those of nnbc in double
 precision bit for bit.  The coefficients are written with ``repr`` (shortest round-trip
 decimal), so the C compiler reads back the very same doubles.
 """
