@@ -10,11 +10,12 @@ its stage and the first paragraph of its docstring.  What a kind needs besides i
 stages is one declarative entry in :mod:`nnbc.export.kinds` (the names of its parameter
 and state regions, its estimates).  The frame that no stage holds (state struct, init,
 input checks, fault latch, degraded mode) is in the C templates of
-``nnbc/export/templates``.  The constants and the seeded initial weights are *not*
+``nnbc/export/templates``. The constants and the seeded initial weights are *not*
 derived here: they are the compensator's
 :meth:`~nnbc.compensators.base.Compensator.pack` output for the scenario's identified
 plant, lead and sample time, with the weights drawn from the first generator of
-:func:`nnbc.sim.simulate.rngs` (the same draw as ``nnbc run`` with that seed), written as exact hexadecimal floating-point literals.
+:func:`nnbc.sim.simulate.rngs` (the same draw as ``nnbc run`` with that seed), written
+as exact hexadecimal floating-point literals.
 
 With ``real="double"`` the generated step performs the IEEE-754 operations of the Python
 kernel one for one, so a build without contraction (``-ffp-contract=off``, no fast-math)
