@@ -34,19 +34,14 @@ import numpy as np
 from nnbc.compensators.base import Context
 from nnbc.errors import InputError
 from nnbc.fileio import to_json
-from nnbc.kernels.baselines import KIND_ORACLE
+from nnbc.kernels.codes import Fault
 from nnbc.sim.simulate import rngs
 
 REALS = ("double", "float")
 
-#: Fault codes of the generated library (the kernels' codes, nnbc.kernels.classical).
-FAULTS = {"NONE": 0, "COMMAND": 1, "POSITION": 2, "WEIGHTS": 3, "STATE": 4}
-
-#: Compensators that cannot be exported, and why.
-NOT_EXPORTABLE = {
-    KIND_ORACLE: "it reads the true dead-zone edges of every sample (an upper bound in "
-                 "simulation, not realisable on an actuator)",
-}
+#: Fault codes of the generated library: the kernels' :class:`~nnbc.kernels.codes.Fault`
+#: (the one place the export reads them; ``NNBC_FAULT_<NAME>`` in C).
+FAULTS = {f.name: int(f) for f in Fault}
 
 #: Default physical range of the inputs: this multiple of the largest |ref| of the
 #: scenario's experiments (``--input-range-factor``).
@@ -106,9 +101,9 @@ def pack_controller(scenario, compensator_name: str, seed: int = 0,
                           f"scenario {scenario.name!r} (there: "
                           f"{', '.join(scenario.compensators)})", source="--compensator")
     comp = scenario.compensators[compensator_name]
-    if comp.kind in NOT_EXPORTABLE:
+    if comp.not_exportable:
         raise ExportError(f"{compensator_name} cannot be exported: "
-                          f"{NOT_EXPORTABLE[comp.kind]}", source="--compensator")
+                          f"{comp.not_exportable}", source="--compensator")
     from nnbc.export.kinds import KINDS
 
     if comp.kind not in KINDS:
@@ -206,9 +201,8 @@ def fill(text: str, values: dict) -> str:
 
 # ---------------------------------------------------------------- translation
 def _fault_names() -> dict:
-    """The kernels' fault-code names and their C spelling (the one place the export
-    reads the codes: :data:`FAULTS`)."""
-    return {f"FAULT_{k}": f"NNBC_FAULT_{k}" for k in FAULTS}
+    """The kernels' fault codes and their C spelling (from :data:`FAULTS`)."""
+    return {f"Fault.{k}": f"NNBC_FAULT_{k}" for k in FAULTS}
 
 
 @dataclass

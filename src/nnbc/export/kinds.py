@@ -3,11 +3,12 @@ translated), the names of the regions of its flat parameter and state arrays, it
 estimate accessors and its diagnostics.  A small declarative entry per kind; the C
 itself is translated from the stages (:mod:`nnbc.export.translate`).
 
-To export a new kind: write its kernel stages (named offsets into ``p`` and ``s`` as
-module constants, e.g. ``ZP_*`` / ``ZS_*``), then add one :class:`KindExport` here:
-``params`` and ``state`` give the regions (:func:`prefixed` reads them from the
-module's constants), ``estimates`` are Python expressions over ``p``, ``s``, ``diag``
-(and ``nn``) translated like the stages.
+To export a new kind: write its kernel stages (reading ``p`` and ``s`` through the slots
+of its layout records, ``p[ZP.h]``, :mod:`nnbc.kernels.records`), then add one
+:class:`KindExport` here: ``params`` and ``state`` give the regions (:func:`fields`
+reads them from the records: names, slots and the fields' ``#:`` comments),
+``estimates`` are Python expressions over ``p``, ``s``, ``diag`` (and ``nn``) in the
+kernel module's names, translated like the stages.
 """
 
 from __future__ import annotations
@@ -20,7 +21,9 @@ from nnbc.export.translate import Region
 from nnbc.kernels import baselines as kb
 from nnbc.kernels import classical as kc
 from nnbc.kernels import nn as knn
+from nnbc.kernels import records as kr
 from nnbc.kernels import zone as kz
+from nnbc.kernels.codes import Kind, Law
 from nnbc.kernels.records import NNSettings, nn_settings
 
 
@@ -41,22 +44,13 @@ class KindExport:
     fault_text: dict = field(default_factory=dict)
 
 
-def prefixed(module, prefix: str, names=None, what: str = "") -> list[Region]:
-    """One scalar region per module constant ``PREFIX_NAME`` (an offset), named
-    ``names.get(NAME, NAME)`` (the ``_SIZE`` constant excluded)."""
-    names = names or {}
-    out = []
-    for k, v in vars(module).items():
-        if k.startswith(prefix) and k != prefix + "SIZE" and isinstance(v, int):
-            short = k[len(prefix):]
-            out.append(Region(names.get(short, short), v,
-                              what=f"{what}[{k}] of {module.__name__}"))
-    return out
-
-
-def _indexed(names_what, what="p") -> list[Region]:
-    return [Region(n, i, what=f"{w}, pack() {what}[{i}]")
-            for i, (n, w) in enumerate(names_what)]
+def fields(record, what: str = "p") -> list[Region]:
+    """One scalar region per field of the layout record (a ``NamedTuple`` of
+    :mod:`nnbc.kernels.records`: ``ZoneParams``, ...), at its slot, described by the
+    field's ``#:`` comment."""
+    docs = record_docs(record)
+    return [Region(f, i, what=f"{docs.get(f, f)}; {what}[{record.__name__}.{f}]")
+            for i, f in enumerate(record._fields)]
 
 
 # ------------------------------------------------------------------ NN
@@ -92,7 +86,7 @@ def _nn_state(p, s):
             Region("sig_i", lay["sig_i"], n2, "NN2 hidden outputs sigma_i (work)", False)]
 
 
-_LAW_NAMES = {int(v): f"LAW_{v.name}" for v in knn.Law}
+_LAW_NAMES = {int(v): f"LAW_{v.name}" for v in Law}
 
 
 def _nn_describe(p):
@@ -118,53 +112,41 @@ NN_FIELD_DOCS = record_docs(NNSettings)
 
 #: The export entry of each exportable kernel kind.
 KINDS = {
-    kc.KIND_CONSTANT_BIAS: KindExport(
+    Kind.CONSTANT_BIAS: KindExport(
         step=kc.constant_bias_step, module=kc,
-        params=lambda p: _indexed([("BIAS", "constant null-bias command (Fig. 3)")]),
-        state=lambda p, s: [],
-        estimates=(("null_bias", "the null-bias command (constant)", "p[0]"),),
+        params=lambda p: fields(kr.ConstantBiasParams), state=lambda p, s: [],
+        estimates=(("null_bias", "the null-bias command (constant)", "p[CB.bias]"),),
         diag=("compensation", "zero")),
-    kc.KIND_LEAD_INTEGRAL: KindExport(
+    Kind.LEAD_INTEGRAL: KindExport(
         step=kc.lead_integral_step, module=kc,
-        params=lambda p: _indexed([("BIAS", "constant part of the command"),
-                                   ("WI_TS_2", "wi Ts / 2 (Tustin integral gain)"),
-                                   ("I_LIMIT", "anti-windup clamp of |I|"),
-                                   ("E0", "error gate scale e0 (0: no gate)")]),
-        state=lambda p, s: _indexed([("integ", "the integral I"),
-                                     ("r_prev", "previous lead output")], "s"),
-        estimates=(("null_bias", "the learned null-bias command bias + I", "p[0] + s[0]"),
-                   ("integral", "the integral I", "s[0]")),
+        params=lambda p: fields(kr.LeadIntegralParams),
+        state=lambda p, s: fields(kr.LeadIntegralState, "s"),
+        estimates=(("null_bias", "the learned null-bias command bias + I",
+                    "p[LI.bias] + s[LIS.integ]"),
+                   ("integral", "the integral I", "s[LIS.integ]")),
         diag=("compensation", "integral")),
-    kb.KIND_ADAPTIVE: KindExport(
+    Kind.ADAPTIVE: KindExport(
         step=kb.adaptive_step, module=kb,
-        params=lambda p: _indexed([("GAMMA_TS", "adaptation gain gamma Ts"),
-                                   ("DELTA", "smooth-switch width delta"),
-                                   ("EDGE_MIN", "projection lower bound a0 - span"),
-                                   ("EDGE_MAX", "projection upper bound b0 + span"),
-                                   ("E0", "error normalisation e0"),
-                                   ("H", "identified half width (gate)")]),
-        state=lambda p, s: _indexed([("a_hat", "left edge estimate"),
-                                     ("b_hat", "right edge estimate")], "s"),
-        estimates=(("edge_lo", "the left dead-zone edge estimate a_hat", "s[0]"),
-                   ("edge_hi", "the right dead-zone edge estimate b_hat", "s[1]"),
+        params=lambda p: fields(kr.AdaptiveParams),
+        state=lambda p, s: fields(kr.AdaptiveState, "s"),
+        estimates=(("edge_lo", "the left dead-zone edge estimate a_hat", "s[AS.a_hat]"),
+                   ("edge_hi", "the right dead-zone edge estimate b_hat", "s[AS.b_hat]"),
                    ("null_bias", "the null-bias estimate (a_hat + b_hat)/2",
-                    "0.5 * (s[0] + s[1])")),
+                    "0.5 * (s[AS.a_hat] + s[AS.b_hat])")),
         diag=("compensation", "b_hat")),
-    kz.KIND_ZONE: KindExport(
+    Kind.ZONE: KindExport(
         step=kz.zone_step, module=kz,
-        params=lambda p: prefixed(kz, "ZP_", what="p"),
-        state=lambda p, s: prefixed(kz, "ZS_", {"A": "a_hat", "B": "b_hat", "RHO": "rho",
-                                               "RF": "r_f", "RL": "r_l",
-                                               "KFLIP": "k_flip"}, what="s"),
+        params=lambda p: fields(kr.ZoneParams),
+        state=lambda p, s: fields(kr.ZoneState, "s"),
         estimates=(("edge_lo", "the lower dead-zone edge estimate a_hat (output weight of "
-                    "sigma_L)", "s[ZS_A]"),
+                    "sigma_L)", "s[ZS.a_hat]"),
                    ("edge_hi", "the upper dead-zone edge estimate b_hat (output weight of "
-                    "sigma_R)", "s[ZS_B]"),
+                    "sigma_R)", "s[ZS.b_hat]"),
                    ("null_bias", "the null-bias estimate (a_hat + b_hat)/2",
-                    "0.5 * (s[ZS_A] + s[ZS_B])")),
+                    "0.5 * (s[ZS.a_hat] + s[ZS.b_hat])")),
         diag=("compensation", "direction"),
         api=("zone_warm.h.in", "zone_warm.c.in")),
-    knn.KIND_NN: KindExport(
+    Kind.NN: KindExport(
         step=knn.nn_step, module=knn,
         params=_nn_params, state=_nn_state,
         estimates=(("null_bias", "the learned null-bias command c + w_NN of the last sample",

@@ -29,6 +29,7 @@ raises :class:`TranslateError` naming the stage, the file and the line.
 from __future__ import annotations
 
 import ast
+import enum
 import functools
 import inspect
 import io
@@ -174,6 +175,23 @@ class _Builtin:
     name: str
 
 
+@dataclass(frozen=True)
+class _Enum:
+    """An ``IntEnum`` of :mod:`nnbc.kernels.codes` (``Fault``, ``Kind``, ``Law``, ...): its
+    members are integer constants, spelled ``NNBC_<ENUM>_<MEMBER>`` in C."""
+
+    cls: type
+
+
+@dataclass(frozen=True)
+class _Slots:
+    """A layout record's slots (``ZP = slots(ZoneParams)``): each field is the constant
+    index of that field in its flat array (``p[ZP.h]``)."""
+
+    value: tuple
+    name: str
+
+
 @dataclass
 class CFunction:
     """One generated C function."""
@@ -271,6 +289,10 @@ class Translator:
         self.tables: dict = {}                   # name -> (values, what)
         self.libm: set = set()
         self.helpers: set = set()
+        #: enum members met (C name -> (value, what)); :attr:`enum_defines` the ones the C
+        #: reads at run time
+        self.enum_names: dict = {}
+        self.enum_defines: dict = {}
 
     # ---------------------------------------------------------------- public
     def translate(self, fn, bindings: dict, types=None) -> CFunction:
@@ -301,7 +323,10 @@ class Translator:
                     f"static inline {self.real_name} {self.prefix}_{name}("
                     f"{self.real_name} a, {self.real_name} b)\n"
                     f"{{\n    return (b {op} a) ? b : a;\n}}\n")
-        return "\n".join(helpers + [f.text for f in self.functions])
+        body = [f.text for f in self.functions]
+        defines = [f"#define {name} {v} /* {what} */"
+                   for name, (v, what) in sorted(self.enum_defines.items())]
+        return "\n".join((["\n".join(defines) + "\n"] if defines else []) + helpers + body)
 
     def ctype(self, typ: str) -> str:
         if typ == "ptr":
@@ -770,6 +795,8 @@ class Translator:
             return v.name
         if isinstance(v, Known):
             if v.cname:
+                if v.cname in self.enum_names:
+                    self.enum_defines[v.cname] = self.enum_names[v.cname]
                 return v.cname
             if isinstance(v.value, bool):
                 return "1" if v.value else "0"
@@ -817,6 +844,15 @@ class Translator:
                     self._err(ctx, node, f"{base.label} has no field {node.attr!r}")
             if isinstance(base, _Mod):
                 return _Builtin(f"{base.name}.{node.attr}")
+            if isinstance(base, _Enum):
+                member = getattr(base.cls, node.attr, None)
+                if not isinstance(member, base.cls):
+                    self._err(ctx, node, f"{base.cls.__name__} has no member {node.attr!r}")
+                return self._enum_member(member)
+            if isinstance(base, _Slots):
+                if node.attr not in base.value._fields:
+                    self._err(ctx, node, f"{base.name} has no field {node.attr!r}")
+                return Known(int(getattr(base.value, node.attr)))
             if isinstance(base, ArrayMap) and node.attr == "shape":
                 return Known((base.length,))
             self._err(ctx, node, f"attribute {node.attr!r}")
@@ -874,6 +910,18 @@ class Translator:
             return self._call(node, ctx, stmt=stmt)
         self._err(ctx, node, f"expression {type(node).__name__}")
 
+    def _enum_member(self, m) -> Known:
+        """An enum member: its value, spelled by the caller's ``known_ints``
+        (``"Fault.STATE"``) or ``NNBC_<ENUM>_<MEMBER>`` (a ``#define`` of the output when
+        the C reads it at run time; a comparison with it is folded when both sides are
+        known)."""
+        key = f"{type(m).__name__}.{m.name}"
+        cname = self.known_ints.get(key)
+        if cname is None:
+            cname = f"{self.prefix.upper()}_{type(m).__name__.upper()}_{m.name}"
+            self.enum_names[cname] = (int(m), f"{type(m).__module__}.{key}")
+        return Known(int(m), cname)
+
     def _konst(self, v, ctx, node, base_name=None, index=None, what=""):
         if isinstance(v, (bool, np.bool_)):
             return Known(bool(v))
@@ -912,6 +960,13 @@ class Translator:
                 if s.name not in self.constants:
                     self.constants[s.name] = (v, f"{mod}.{name}")
                 return s
+            if isinstance(v, type) and issubclass(v, enum.IntEnum):
+                return _Enum(v)
+            if isinstance(v, enum.IntEnum):
+                return self._enum_member(v)
+            if isinstance(v, tuple) and hasattr(v, "_fields") \
+                    and all(isinstance(x, int) for x in v):
+                return _Slots(v, name)
             if isinstance(v, tuple):
                 short = mod.rsplit(".", 1)[-1].upper()
                 k = _KnownTuple(v, f"NNBC_{short}_{name.lstrip('_').upper()}_", f"{mod}.{name}")

@@ -48,10 +48,27 @@ def draw_noise(rng: np.random.Generator, m: int, noise_std: float, extra=None) -
     return noise
 
 
+def as_compensator(compensator):
+    """``compensator`` as a :class:`~nnbc.compensators.base.Compensator`: a configuration
+    as it is, ``None`` as it is (the loop's default, constant bias at the identified zone
+    centre), a registered name (``"nn-tracking-sigma"``) built with its default options by
+    :func:`~nnbc.compensators.base.make_compensator`; anything else is an
+    :class:`~nnbc.errors.InputError` naming the argument."""
+    from nnbc.compensators.base import Compensator, make_compensator
+    from nnbc.errors import InputError
+
+    if compensator is None or isinstance(compensator, Compensator):
+        return compensator
+    if isinstance(compensator, str):
+        return make_compensator(compensator)
+    raise InputError(f"expected a Compensator (nnbc.make_compensator) or a registered name, "
+                     f"got {type(compensator).__name__} {compensator!r:.60}", key="compensator")
+
+
 def run_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0.0,
              u_limits=None, decim: int = 1, chunk: int = 0, quant: float = 0.0,
              hysteresis: float = 0.0, lanes: int = 0, min_lanes: int = MIN_LANES,
-             use_lanes: bool = True, on_chunk=None) -> list:
+             use_lanes: bool = True, on_chunk=None, initial_state=None) -> list:
     """Run every seed of every :class:`RunSet` and return one list of
     :class:`~nnbc.sim.results.SimResult` per set, each equal bit for bit to the run of its
     seed alone.
@@ -61,10 +78,12 @@ def run_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0
     the sensor-hold pattern; the others (all, if ``use_lanes`` is false) run one by one.
     ``chunk``: samples per kernel call (0: the whole run; a multiple of ``decim``);
     ``on_chunk(k_end, state)``: called after every chunk of a run that runs alone (e.g.
-    to trace the NN weights).
+    to trace the NN weights).  ``initial_state``: a result's ``final_state`` that the
+    only run of the call continues (:meth:`~nnbc.sim.loop.Loop.restore`).
     """
     check_settings(decim=decim, chunk=chunk, noise_std=noise_std, quant=quant,
                    hysteresis=hysteresis)
+    compensator = as_compensator(compensator)
     if not sets:
         return []
     n = sets[0].inputs.n
@@ -81,6 +100,11 @@ def run_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0
         st.inputs.start(decim)
     loops = [Loop(plant, lead, compensator, n, model=model, seed=sd, decim=decim,
                   u_limits=u_limits) for _, sd, _ in runs]
+    if initial_state is not None:
+        if len(loops) != 1:
+            raise ValueError("run_sets: initial_state continues one run only")
+        loops[0].restore(initial_state)
+        use_lanes = False
     step = chunk if chunk else n
     bounds = [(k0, min(n, k0 + step)) for k0 in range(0, n, step)]
     # which runs share lanes: those the lanes kernel supports, whose sets share the
