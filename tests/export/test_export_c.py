@@ -179,6 +179,107 @@ def test_traceability_comments(scn, name):
         assert "nnbc.kernels.nn._dot" in stages and "nnbc.kernels.nn.euler_update" in stages
 
 
+_TRACE = r'''
+import json, sys
+from nnbc.scenario.spec import default
+from nnbc.sim.simulate import simulate
+from nnbc.kernels import dispatch, loop
+scn = default()
+t, ref = scn.experiments["pulse"].reference(scn.plant.ts)
+N = 1500
+steps = {"nn_step"} | {n for n in vars(dispatch) if n.endswith("_step")}
+out = {}
+for name in sys.argv[1:]:
+    seen, depth = set(), [0]
+    def prof(frame, event, arg):
+        co, mod = frame.f_code, frame.f_globals.get("__name__", "")
+        if not mod.startswith("nnbc.kernels") or event not in ("call", "return"):
+            return
+        stage = mod + "." + co.co_qualname
+        if co.co_name in steps and co.co_name != "comp_step":
+            depth[0] += 1 if event == "call" else -1
+            seen.add(stage)
+        elif event == "call" and (depth[0] > 0 or co.co_name in ("lead_tustin",
+                                                                 "clip_command")):
+            seen.add(stage)
+    sys.setprofile(prof)
+    simulate(scn.plant, scn.lead, scn.compensators[name], ref[:N], seed=0)
+    sys.setprofile(None)
+    out[name] = sorted(seen)
+print(json.dumps(out))
+'''
+
+
+def _c_functions(src: str) -> dict:
+    """Stage name -> the body lines of its generated C function."""
+    out = {}
+    for m in re.finditer(r"^/\* (nnbc\.kernels\.[\w.]+)[: ].*?\*/\n(static [^\n]*)\n\{\n(.*?)\n\}$",
+                         src, re.S | re.M):
+        out.setdefault(m.group(1), []).extend(m.group(3).splitlines())
+    return out
+
+
+def test_stage_list_matches_the_kernels(scn, tmp_path):
+    """The stages in the C are exactly the ones nnbc.kernels runs for each exportable
+    compensator: traced in the kernel itself (uncompiled, NUMBA_DISABLE_JIT=1, a profiler
+    on the first 0.15 s of the paper's pulse): the step the loop dispatches to, every
+    stage called below it and the loop's lead; no stage missing, none extra.  The loop's
+    clip_command with the paper's infinite limits is the identity (NaN included), which
+    the C leaves out (test_command_limits_bit_identical covers the clip)."""
+    (tmp_path / "trace.py").write_text(_TRACE)
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    r = subprocess.run([sys.executable, str(tmp_path / "trace.py"), *EXPORTABLE],
+                       capture_output=True, text=True, env=env, timeout=900)
+    assert r.returncode == 0, r.stderr[-2000:]
+    traced = json.loads(r.stdout.strip().splitlines()[-1])
+    assert scn.u_limits is None
+    for name in EXPORTABLE:
+        src = cexp.generate(scn, name, "double", 0)["nnbc_ctrl.c"]
+        got = set(_c_functions(src))
+        # stages of integer arguments only (offsets) leave their value and a trace comment
+        got |= set(re.findall(r"/\* (nnbc\.kernels\.[\w.]+)\([^)]*\) = .*?: evaluated at "
+                              r"generation \*/", src))
+        want = set(traced[name])
+        assert {"nnbc.kernels.lead.lead_tustin", "nnbc.kernels.sensor.clip_command"} < want
+        want.discard("nnbc.kernels.sensor.clip_command")
+        assert got == want, (name, sorted(got ^ want))
+
+
+@pytest.mark.parametrize("name", ["lead-integral-gated", "adaptive-inverse",
+                                  "nn-tracking-sigma", "nn-selmic-lewis", "nn-zone"])
+def test_every_stage_line_names_its_python_line(scn, name):
+    """Each statement of a translated stage ends with ``/* module.py:N */`` and line N of
+    that module lies inside the stage the function is headed by (so the trace of every C
+    line leads to its stage and line); the frame's lines name their loop step."""
+    import importlib
+    import inspect
+
+    src = cexp.generate(scn, name, "double", 0)["nnbc_ctrl.c"]
+    funcs = _c_functions(src)
+    assert funcs
+    for stage, body in funcs.items():
+        mod, fn = stage.rsplit(".", 1)
+        py = getattr(importlib.import_module(mod), fn)
+        py = getattr(py, "py_func", py)
+        lines, first = inspect.getsourcelines(py)
+        span = range(first, first + len(lines))
+        base = mod.rsplit(".", 1)[-1] + ".py"
+        for ln in body:
+            code = re.sub(r"/\*.*?\*/", "", ln).strip()
+            if (not code or code in ("}", "} else {", "{") or code.startswith("(void)")
+                    or re.fullmatch(r"(nnbc_real|int|double|float) [\w, ]+;", code)
+                    or code.startswith("return ") and "/*" not in ln):
+                continue  # braces, declarations, the return after its out-pointers
+            m = re.search(rf"/\* {re.escape(base)}:(\d+) \*/$", ln)
+            if m is None and code.startswith("*out"):
+                continue  # a tuple return's further values: tagged on its first line
+            assert m, (stage, ln)
+            assert int(m.group(1)) in span, (stage, ln)
+    step = src[src.index("nnbc_real nnbc_ctrl_step("):]
+    for k in (2, 3, 4):
+        assert f"loop step {k}" in step
+
+
 def test_errors(scn, tmp_path):
     with pytest.raises(cexp.ExportError, match="oracle-inverse cannot be exported"):
         cexp.generate(scn, "oracle-inverse")
@@ -787,7 +888,9 @@ def test_generated_c_follows_a_changed_stage(tmp_path):
     diff = [ln for ln in difflib.unified_diff(a["c"].splitlines(), b["c"].splitlines(),
                                               lineterm="", n=0)
             if ln[:1] in "+-" and not ln.startswith(("+++", "---"))]
-    assert diff == ["-    g = 1.0 / (1.0 + (q * q));", "+    g = 1.5 / (1.0 + (q * q));"]
+    line = 1 + next(i for i, ln in enumerate(text.splitlines()) if "g = 1.0 / (1.0 + q" in ln)
+    assert diff == [f"-    g = 1.0 / (1.0 + (q * q)); /* zone.py:{line} */",
+                    f"+    g = 1.5 / (1.0 + (q * q)); /* zone.py:{line} */"]
 
 
 def test_translator_names_stage_and_line_of_what_it_cannot_express():

@@ -522,12 +522,28 @@ class Translator:
         ends = False
         for st in stmts:
             self._comment_lines(ctx, st, out, ind)
-            if self._stmt(st, ctx, out, ind):
+            n0 = len(out)
+            stop = self._stmt(st, ctx, out, ind)
+            self._tag_line(ctx, st, out, n0)
+            if stop:
                 ends = True   # the rest is unreachable (a folded branch returned)
                 break
         if not root:
             ctx.stack.pop()
         return ends
+
+    def _tag_line(self, ctx, st, out, n0):
+        """The trace of one statement: its first C line ends with ``/* module.py:LINE */``,
+        the Python line it is translated from (a statement folded into its branch's
+        statements leaves the tags of those)."""
+        tag = f"{ctx.file.rsplit('/', 1)[-1]}:{ctx.line0 + st.lineno - 1}"
+        for i in range(n0, len(out)):
+            ln = out[i]
+            if ln.startswith("\x01") or ln.lstrip().startswith("/*"):
+                continue
+            if ".py:" not in ln:
+                out[i] = f"{ln} /* {tag} */"
+            return
 
     def _use(self, ctx, name):
         """Record a use of a local (its declaration goes to the innermost block that
@@ -1136,9 +1152,13 @@ class Translator:
                 res = py(*[a.value for a in args])
             except Exception as exc:  # noqa: BLE001
                 self._err(ctx, node, f"{py.__name__} at generation time: {exc}")
-            if isinstance(res, tuple) and all(isinstance(x, (int, bool)) for x in res):
-                return Known(res)
-            if isinstance(res, (int, bool)):
+            if (isinstance(res, tuple) and all(isinstance(x, (int, bool)) for x in res)) \
+                    or isinstance(res, (int, bool)):
+                if out is not None:
+                    # the trace of a stage that leaves no C: its value, known now
+                    vals = ", ".join(str(a.value) for a in args)
+                    out.append("    " * ind + f"/* {py.__module__}.{py.__qualname__}({vals}) = "
+                               f"{res}: evaluated at generation */")
                 return Known(res)
         sig = inspect.signature(py)
         pnames = list(sig.parameters)
