@@ -23,10 +23,11 @@ def lead_integral_step(p, s, r, e, a, b, diag):
     """Lead + integral: ``u = r + c + I``, ``I += wi Ts/2 g (r + r_prev)`` (trapezoidal
     integral of the lead output), clipped to ``|I| <= limit`` (anti-windup); the gate
     ``g = 1 / (1 + (e/e0)^2)`` integrates near rest only (``e0 = 0``: ``g = 1``)."""
-    g = 1.0
     if p[LI.e0] > 0.0:
         q = e / p[LI.e0]
         g = 1.0 / (1.0 + q * q)
+    else:
+        g = 1.0
     integ = s[LIS.integ] + p[LI.wi_ts2] * g * (r + s[LIS.r_prev])
     integ = min(max(integ, -p[LI.limit]), p[LI.limit])
     s[LIS.integ] = integ
