@@ -18,11 +18,12 @@ from nnbc.compensators.nn import (
     NNTracking,
     NNTrackingSigma,
 )
+from nnbc.compensators.null import NNNull
 from nnbc.compensators.zone import NNZone
 
 #: The built-in compensators, in the order of the reports.
 BUILT_IN = (ConstantBias, LeadIntegral, LeadIntegralGated, OracleInverse, AdaptiveInverse,
-            *NN_VARIANTS, NNZone)
+            *NN_VARIANTS, NNZone, NNNull)
 
 
 def _order_registry() -> None:
@@ -37,4 +38,4 @@ _order_registry()
 __all__ = ["BUILT_IN", "COMPENSATORS", "Compensator", "Context", "make_compensator", "ConstantBias",
            "LeadIntegral", "LeadIntegralGated", "AdaptiveInverse", "OracleInverse",
            "NN_VARIANTS", "NNPaper", "NNSat", "NNSelmicLewis", "NNTracking", "NNTrackingSigma",
-           "NNZone"]
+           "NNZone", "NNNull"]

@@ -13,6 +13,7 @@ from nnbc.kernels.classical import (
     constant_bias_step,
     lead_integral_step,
 )
+from nnbc.kernels.null import KIND_NULL, null_step
 from nnbc.kernels.zone import KIND_ZONE, zone_step
 
 
@@ -31,4 +32,6 @@ def comp_step(kind, p, s, r, e, a, b, diag):
         return adaptive_step(p, s, r, e, a, b, diag)
     if kind == KIND_ZONE:
         return zone_step(p, s, r, e, a, b, diag)
+    if kind == KIND_NULL:
+        return null_step(p, s, r, e, a, b, diag)
     return np.nan, FAULT_COMMAND

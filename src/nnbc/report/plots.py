@@ -20,9 +20,9 @@ from nnbc.fileio import atomic_path
 #: One colour per built-in compensator, in the registry's order (:func:`color_of`):
 #: constant-bias red, lead-integral blue, lead-integral-gated cyan, oracle-inverse grey,
 #: adaptive-inverse orange, nn-paper purple, nn-sat pink, nn-selmic-lewis olive,
-#: nn-tracking brown, nn-tracking-sigma green, nn-zone black.
+#: nn-tracking brown, nn-tracking-sigma green, nn-zone black, nn-null gold.
 COLORS = ["tab:red", "tab:blue", "tab:cyan", "tab:gray", "tab:orange", "tab:purple",
-          "tab:pink", "tab:olive", "tab:brown", "tab:green", "k"]
+          "tab:pink", "tab:olive", "tab:brown", "tab:green", "k", "gold"]
 
 POS = "position y [LVDT units]"
 ERR = "error e = ref - y [LVDT units]"
@@ -37,7 +37,7 @@ REF_STYLE = {"color": "0.45", "ls": "--"}
 def color_of(name: str, order: list[str] | None = None) -> str:
     """One colour per compensator, the same in every figure and report of nnbc: its place
     in the registry (:data:`nnbc.compensators.COMPENSATORS`, the order of
-    :data:`~nnbc.compensators.BUILT_IN`; 11 distinct colours for the 11 built-in ones).
+    :data:`~nnbc.compensators.BUILT_IN`; 12 distinct colours for the 12 built-in ones).
     A name outside the registry takes the colours after those, by its place in
     ``order``."""
     from nnbc.compensators import COMPENSATORS

@@ -13,11 +13,12 @@ import numpy as np
 
 from nnbc.fileio import atomic_write_text, to_json
 from nnbc.report.fmt import NOISE_FLOOR, pm
-from nnbc.sim.metrics import ESTIMATE_NAMES, METRIC_NAMES
+from nnbc.sim.metrics import ESTIMATE_NAMES, IDENTIFIED_NAMES, METRIC_NAMES
 from nnbc.sim.results import clean_value as _clean
 
-RECORD_KEYS = ("scenario", "condition", "reference", "compensator", "seed", "offset",
+RECORD_KEYS = (("scenario", "condition", "reference", "compensator", "seed", "offset",
                "diverged", "fault_time", "cause") + METRIC_NAMES + ESTIMATE_NAMES
+               + IDENTIFIED_NAMES)
 
 
 def records(results) -> list[dict]:

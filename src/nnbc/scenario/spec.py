@@ -67,7 +67,7 @@ DEFAULTS: dict = {
                      "oracle-inverse": {},
                      "adaptive-inverse": {}, "nn-paper": {}, "nn-sat": {},
                      "nn-selmic-lewis": {}, "nn-tracking": {}, "nn-tracking-sigma": {},
-                     "nn-zone": {}},
+                     "nn-zone": {}, "nn-null": {}},
 }
 
 _SECTIONS = {"name", "description", "simulation", "plant", "controller", "conditions",
