@@ -30,31 +30,30 @@ METRIC_NAMES = ("iae", "ise", "rms_error", "max_abs_error", "sse_mean", "sse_pos
 
 #: The compensator's final zone estimates, next to the metrics in every record
 #: (:meth:`nnbc.compensators.base.Compensator.estimates`; None where it estimates nothing
-#: or where the run did not identify the estimate).
+#: or, for ``nn-null``, where the run did not identify the estimate).
 ESTIMATE_NAMES = ("null_bias_estimate", "edge_lower_estimate", "edge_upper_estimate")
 
 #: Whether the run contained what identifies each edge (docs/null.md, "Honest
-#: estimates"): True only for a compensator that monitors it and saw it; an edge estimate
-#: is reported (not None) only where its flag is True, the null bias only where both are.
+#: estimates"): True only for a compensator that monitors it (``nn-null``) and saw it.
+#: A monitoring compensator reports an unidentified estimate as None; the others
+#: (``nn-zone``, ``adaptive-inverse``, the NN variants, ``lead-integral``) keep no record
+#: of what their run contained, so their flags are always False and their numbers are
+#: their internal parameters, not identified estimates.
 IDENTIFIED_NAMES = ("edge_lower_identified", "edge_upper_identified")
 
 
 def estimate_fields(comp, cp, cs) -> dict:
     """Every name of :data:`ESTIMATE_NAMES` and :data:`IDENTIFIED_NAMES` for ``comp``'s
-    final state: an estimate is a float only where the compensator flags it identified
-    (the null bias: both edges), else None; a compensator that reports no flags
-    identifies nothing (its flags are False)."""
+    final state (None where it has no number; NaN, an unidentified estimate of a
+    monitoring compensator, becomes None); the flags are False unless the compensator
+    reports them True."""
     est = comp.estimates(cp, cs) if hasattr(comp, "estimates") else {}
-    id_lo = bool(est.get("edge_lower_identified", False))
-    id_up = bool(est.get("edge_upper_identified", False))
-    ok = {"null_bias_estimate": id_lo and id_up, "edge_lower_estimate": id_lo,
-          "edge_upper_estimate": id_up}
     out = {}
     for k in ESTIMATE_NAMES:
         v = est.get(k)
-        out[k] = float(v) if (ok[k] and v is not None and np.isfinite(v)) else None
-    out["edge_lower_identified"] = out["edge_lower_estimate"] is not None
-    out["edge_upper_identified"] = out["edge_upper_estimate"] is not None
+        out[k] = float(v) if (v is not None and np.isfinite(v)) else None
+    out["edge_lower_identified"] = bool(est.get("edge_lower_identified", False))
+    out["edge_upper_identified"] = bool(est.get("edge_upper_identified", False))
     return out
 
 
