@@ -46,7 +46,15 @@ from nnbc.kernels.nn import (
     S_WNN,
     nn_step_lanes,
 )
-from nnbc.kernels.plant import eq1_dead_zone, eq2_last_row, eq2_output, eq2_row, eq3_quadratic
+from nnbc.kernels.plant import (
+    NULL_IDEAL,
+    eq1_dead_zone,
+    eq2_last_row,
+    eq2_output,
+    eq2_row,
+    eq3_quadratic,
+    valve_null_flow,
+)
 from nnbc.kernels.sensor import (
     accumulate_command,
     accumulate_error,
@@ -137,7 +145,7 @@ def _flush(blk, m, j, log_y, log_r, log_u, log_d):
 
 
 @njit(cache=True, error_model="numpy")
-def closed_loop_lanes(inp, col, plant, ls, cp, nn, st, started, j0, logs, fault, kstop):
+def closed_loop_lanes(inp, col, plant, ls, cp, nn, st, started, j0, logs, fault, kstop, vn):
     """:func:`nnbc.kernels.loop.closed_loop` (paper plant structure, NN compensator) for
     ``B`` lanes.
 
@@ -151,7 +159,8 @@ def closed_loop_lanes(inp, col, plant, ls, cp, nn, st, started, j0, logs, fault,
     ``j0`` on.  ``fault``, ``kstop`` (B,) int64 in/out: a lane with ``fault != 0`` on
     entry is skipped; one that faults here gets its code and the sample (within this
     call) at which it stopped, and its states are those at the fault, as the single
-    run's.  Lanes that run through keep ``fault = 0`` and get ``kstop = n``.  Returns
+    run's.  Lanes that run through keep ``fault = 0`` and get ``kstop = n``.  ``vn``: the
+    true valve's null region (:class:`~nnbc.kernels.plant.ValveNull`, shared).  Returns
     ``started``."""
     ref = inp.ref
     a = inp.a
@@ -166,6 +175,9 @@ def closed_loop_lanes(inp, col, plant, ls, cp, nn, st, started, j0, logs, fault,
     log_y, log_r, log_u, log_d = logs.y, logs.r, logs.u, logs.d
     quant = ls.quant
     hyst = ls.hyst
+    plain = vn.shape == NULL_IDEAL and vn.flow_gain == 1.0 and vn.side_ratio == 1.0
+    v_shape, v_s, v_p, v_g = vn.shape, vn.smoothing, vn.exponent, vn.gain
+    v_fg, v_sr = vn.flow_gain, vn.side_ratio
     u_lo = ls.u_lo
     u_hi = ls.u_hi
     decim = ls.decim
@@ -313,7 +325,7 @@ def closed_loop_lanes(inp, col, plant, ls, cp, nn, st, started, j0, logs, fault,
                 break
         for i in range(nb):
             u[i] = clip_command(u[i], u_lo, u_hi)
-        # 5. valve hysteresis, dead zone (eq. 1), linear block (eq. 2)
+        # 5. valve hysteresis, dead zone (eq. 1, or the real null region), linear block
         if hyst > 0.0:
             for i in range(nb):
                 uh = hysteresis_play(u[i], hpw[i], hyst)
@@ -322,8 +334,13 @@ def closed_loop_lanes(inp, col, plant, ls, cp, nn, st, started, j0, logs, fault,
         else:
             for i in range(nb):
                 wv[i] = u[i]
-        for i in range(nb):
-            wv[i] = eq1_dead_zone(wv[i], al[i], bl[i])
+        if plain:
+            for i in range(nb):
+                wv[i] = eq1_dead_zone(wv[i], al[i], bl[i])
+        else:
+            for i in range(nb):
+                wv[i] = valve_null_flow(wv[i], al[i], bl[i], v_shape, v_s, v_p, v_g, v_fg,
+                                        v_sr)
         for i in range(nb):
             xl[i] = eq2_output(n0, wv[i], z0[i])
         for i in range(nb):

@@ -11,7 +11,9 @@ One sample ``k`` (Ts = 1e-4 s), in this order:
 4. the compensator step gives the command ``u[k]``, clipped to ``[u_lo, u_hi]``;
 5. valve hysteresis (if ``hyst > 0``): a play operator of width ``hyst`` on the command,
    ``u_h = clip(u_h_prev, u - hyst/2, u + hyst/2)``, state ``hs[0]``; then the dead zone
-   with this sample's true edges ``a[k], b[k]``, and the linear block advances with ``w[k]``.
+   with this sample's true edges ``a[k], b[k]`` (eq. 1, or the valve's real null region
+   ``plant.valve_null_flow`` when the run's :class:`~nnbc.kernels.plant.ValveNull` is not
+   the ideal one), and the linear block advances with ``w[k]``.
 
 Each step is a stage defined once (``kernels.plant``: eqs. 1-3; ``kernels.sensor``;
 ``kernels.lead``; the compensator steps), composed here and, for many runs at once, in
@@ -39,6 +41,7 @@ from nnbc.kernels.dispatch import comp_step
 from nnbc.kernels.lead import lead_tustin
 from nnbc.kernels.nn import KIND_NN, nn_step
 from nnbc.kernels.plant import (
+    NULL_IDEAL,
     eq1_dead_zone,
     eq2_last_row,
     eq2_output,
@@ -47,6 +50,7 @@ from nnbc.kernels.plant import (
     input_nl,
     lin_step,
     output_nl,
+    valve_null_flow,
 )
 from nnbc.kernels.sensor import (
     accumulate_command,
@@ -62,7 +66,7 @@ ACC_SIZE = 7
 
 
 @njit(cache=True)
-def closed_loop(inp, plant, ls, cp, nn, st, logs):
+def closed_loop(inp, plant, ls, cp, nn, st, logs, vn):
     """Run the loop over the chunk ``inp`` (:class:`~nnbc.kernels.records.Inputs`);
     returns ``(fault, k)``: ``fault`` 0 and ``k = n`` on success, otherwise the fault code
     and the sample at which the run stopped (the logs before it are valid).
@@ -71,7 +75,9 @@ def closed_loop(inp, plant, ls, cp, nn, st, logs):
     :class:`~nnbc.kernels.records.LoopSettings`; ``cp``: the compensator's flat
     parameters; ``nn``: :class:`~nnbc.kernels.records.NNSettings` (read by the NN step
     only); ``st``: :class:`~nnbc.kernels.records.LoopState`; ``logs``:
-    :class:`~nnbc.kernels.records.Logs` of this chunk.
+    :class:`~nnbc.kernels.records.Logs` of this chunk; ``vn``: the true valve's null
+    region, :class:`~nnbc.kernels.plant.ValveNull` (only with the continuous dead zone,
+    ``plant.in_kind == 1``; the ideal one runs eq. (1) itself, as before).
 
     Speed (docs/performance.md): the running sums, the sensor and lead states live in
     local scalars for the whole call and are written back once at the end (also on a
@@ -117,6 +123,10 @@ def closed_loop(inp, plant, ls, cp, nn, st, logs):
     cs = st.cs
     quant = ls.quant
     hyst = ls.hyst
+    # the valve's null region: eq. (1) itself (the fast path) unless a real shape is given
+    plain = vn.shape == NULL_IDEAL and vn.flow_gain == 1.0 and vn.side_ratio == 1.0
+    v_shape, v_s, v_p, v_g = vn.shape, vn.smoothing, vn.exponent, vn.gain
+    v_fg, v_sr = vn.flow_gain, vn.side_ratio
     fault = FAULT_NONE
     k_stop = n
     left = 0  # samples until the next logged one
@@ -163,14 +173,20 @@ def closed_loop(inp, plant, ls, cp, nn, st, logs):
             uh = hysteresis_play(u, h_play, hyst)
             h_play = uh
         if fast:
-            w = eq1_dead_zone(uh, ak, bk)
+            if plain:
+                w = eq1_dead_zone(uh, ak, bk)
+            else:
+                w = valve_null_flow(uh, ak, bk, v_shape, v_s, v_p, v_g, v_fg, v_sr)
             xl = eq2_output(n0, w, z0)
             z0 = eq2_row(n1, w, z1, d1, xl)
             z1 = eq2_row(n2, w, z2, d2, xl)
             z2 = eq2_row(n3, w, z3, d3, xl)
             z3 = eq2_last_row(n4, w, d4, xl)
         else:
-            w = input_nl(plant.in_kind, plant.in_par, uh, ak, bk)
+            if plain:
+                w = input_nl(plant.in_kind, plant.in_par, uh, ak, bk)
+            else:
+                w = valve_null_flow(uh, ak, bk, v_shape, v_s, v_p, v_g, v_fg, v_sr)
             lin_step(num, den, z, w)
         # running metric sums (true error), logs
         s_abs, s_sq, s_max = accumulate_error(ref[k] - y, s_abs, s_sq, s_max)

@@ -7,11 +7,40 @@ The stages named after the equations are the single definitions the loops compos
 (one step of the linear block in scipy.signal.lfilter's DF-II transposed form: the general
 :func:`lin_step`, the order-4 fast path of the single-run loop and the lanes loop all
 consist of these); :func:`eq3_quadratic` (eq. 3 by Horner's rule; :func:`_horner` is the
-general polynomial)."""
+general polynomial).
+
+The true valve's null region (docs/model.md, "Real valve null regions"): :func:`valve_null_flow`
+is eq. (1) generalised to the shapes of real spools (corners rounded, overlapped,
+underlapped, per-side and overall flow gains), with :func:`softplus` its smooth corner;
+its settings are a :class:`ValveNull` record, the ideal one (:data:`IDEAL_NULL`) being
+eq. (1) itself (the loops then call :func:`eq1_dead_zone`, the fast path)."""
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
+import numpy as np
 from numba import njit
+
+#: Null-region shapes of the true valve (:attr:`ValveNull.shape`; condition key
+#: ``null_shape``): eq. (1), rounded corners, overlapped spool, underlapped spool.
+NULL_IDEAL, NULL_SMOOTH, NULL_OVERLAP, NULL_UNDERLAP = 0, 1, 2, 3
+
+
+class ValveNull(NamedTuple):
+    """The true valve's null region (docs/model.md, "Real valve null regions"); the loops
+    take it as one record, constant over a run."""
+
+    shape: int          #: ``NULL_*``
+    smoothing: float    #: softplus width ``s`` of the rounded corners (smooth) [command]
+    exponent: float     #: flow exponent beyond the edges (overlap)
+    gain: float         #: slope inside the null band over the slope outside (underlap)
+    flow_gain: float    #: multiplies the valve flow (e.g. the orifice law's sqrt(p))
+    side_ratio: float   #: flow gain of the lower side over the upper side
+
+
+#: Eq. (1) exactly (the default of every condition).
+IDEAL_NULL = ValveNull(NULL_IDEAL, 0.0, 1.0, 1.0, 1.0, 1.0)
 
 
 @njit(cache=True, inline="always")
@@ -31,6 +60,53 @@ def eq1_dead_zone_printed(u, a, b):
     if a <= u <= b:
         return 0.0
     return u
+
+
+@njit(cache=True, inline="always")
+def softplus(x, s):
+    """``s ln(1 + exp(x / s))``, evaluated as ``max(x, 0) + s log1p(exp(-|x| / s))`` (no
+    overflow; tends to ``max(x, 0)`` as ``s -> 0``, the error at most ``s ln 2`` at
+    ``x = 0``)."""
+    return max(x, 0.0) + s * np.log1p(np.exp(-abs(x) / s))
+
+
+@njit(cache=True, inline="always")
+def valve_null_flow(u, a, b, shape, s, p, g, flow_gain, side_ratio):
+    """Valve flow ``w`` of a real null region on ``[a, b]`` (docs/model.md, "Real valve
+    null regions"): ``flow_gain (F_up(u) - side_ratio F_lo(u))``, the upper and lower
+    metering sides' flows ``F_up, F_lo >= 0``:
+
+    * ``NULL_IDEAL``: ``F_up = max(u - b, 0)``, ``F_lo = max(a - u, 0)`` (eq. 1);
+    * ``NULL_SMOOTH``: ``F_up = softplus(u - b; s)``, ``F_lo = softplus(a - u; s)``;
+    * ``NULL_OVERLAP``: ``F_up = max(u - b, 0) ** p``, ``F_lo = max(a - u, 0) ** p``;
+    * ``NULL_UNDERLAP``: with ``c = (a + b)/2``, ``F_up = g (min(u, b) - c) + (u - b)``
+      clipped below at the pieces' zero (``g (u - c)`` on ``[c, b]``, ``g (b - c) + u - b``
+      above ``b``, 0 below ``c``), ``F_lo`` its mirror image.
+
+    With the ideal shape and unit gains this equals :func:`eq1_dead_zone` in value (the
+    loops call that one then, bit for bit as before)."""
+    if shape == NULL_SMOOTH:
+        up = softplus(u - b, s)
+        lo = softplus(a - u, s)
+    elif shape == NULL_OVERLAP:
+        up = (u - b) ** p if u > b else 0.0
+        lo = (a - u) ** p if u < a else 0.0
+    elif shape == NULL_UNDERLAP:
+        c = 0.5 * (a + b)
+        up = 0.0
+        lo = 0.0
+        if u > b:
+            up = g * (b - c) + (u - b)
+        elif u > c:
+            up = g * (u - c)
+        elif u < a:
+            lo = g * (c - a) + (a - u)
+        elif u < c:
+            lo = g * (c - u)
+    else:
+        up = u - b if u > b else 0.0
+        lo = a - u if u < a else 0.0
+    return flow_gain * (up - side_ratio * lo)
 
 
 @njit(cache=True, inline="always")

@@ -35,6 +35,13 @@ Direction-dependent edges (hysteresis) are the kernel's play operator of width `
 the command: for a rising command the zone appears at ``[a + h/2, b + h/2]``, for a
 falling one at ``[a - h/2, b - h/2]``.
 
+The valve's null region (``null_shape``, ``null_smoothing``, ``null_exponent``,
+``null_gain``, ``side_gain_ratio``, ``flow_gain``; docs/model.md, "Real valve null
+regions") is the shape of the flow around the zone, constant over a run:
+:func:`valve_null` turns the keys into the kernels' record.  ``pressure`` keeps shifting
+only the null; the orifice law's flow change with supply pressure (flow ~ sqrt(p)) is
+given as ``flow_gain``.
+
 Profiles are plain functions of the time grid; :func:`condition_inputs` turns a scenario
 condition into the per-sample arrays and options of :func:`nnbc.simulate.simulate` and the
 list of the events it injects (recorded in each result's ``meta["events"]``).
@@ -47,6 +54,14 @@ import math
 import numpy as np
 
 from nnbc.errors import InputError
+from nnbc.kernels.plant import (
+    IDEAL_NULL,
+    NULL_IDEAL,
+    NULL_OVERLAP,
+    NULL_SMOOTH,
+    NULL_UNDERLAP,
+    ValveNull,
+)
 
 #: Rated current in model command units (assumption, see the module docstring).
 U_RATED = 1.0
@@ -202,7 +217,35 @@ KEYS = {
     "width_scale": (float, "true zone width over the identified one, scaled about the "
                            "shifted centre (1 = identified width); the identified model "
                            "the compensators are built from stays nominal"),
+    "null_shape": (str, "the valve's null region: 'ideal' (eq. 1), 'smooth' (rounded "
+                        "corners), 'overlap' (overlapped spool), 'underlap' (underlapped "
+                        "spool); docs/model.md"),
+    "null_smoothing": (float, "softplus width of the smooth shape's corners [command "
+                              "units]; default a quarter of the true half width"),
+    "null_exponent": (float, "overlap: the flow grows as |u - edge| ** null_exponent; "
+                             "default 1.5"),
+    "null_gain": (float, "underlap: flow gain inside the null band over the gain "
+                         "outside; default 3"),
+    "side_gain_ratio": (float, "flow gain of the lower side over the upper side; "
+                               "default 1"),
+    "flow_gain": (float, "multiplies the valve flow (e.g. sqrt(p) of the orifice law); "
+                         "default 1"),
 }
+
+#: ``null_shape`` values -> the kernels' codes (``nnbc.kernels.plant.NULL_*``).
+NULL_SHAPES = {"ideal": NULL_IDEAL, "smooth": NULL_SMOOTH, "overlap": NULL_OVERLAP,
+               "underlap": NULL_UNDERLAP}
+#: Defaults of the shapes' parameters (the smoothing's: a quarter of the half width).
+NULL_EXPONENT = 1.5
+NULL_GAIN = 3.0
+NULL_SMOOTHING_FRACTION = 0.25
+#: Accepted ranges of the null-region keys (closed intervals; the smoothing's lower end
+#: is open).
+NULL_RANGES = {"null_smoothing": (0.0, MAX_SHIFT), "null_exponent": (1.0, 4.0),
+               "null_gain": (1.0, 10.0), "side_gain_ratio": (0.1, 10.0),
+               "flow_gain": (0.01, 10.0)}
+#: The key only one shape takes.
+_SHAPE_OF = {"null_smoothing": "smooth", "null_exponent": "overlap", "null_gain": "underlap"}
 
 #: Accepted range of ``width_scale``.
 WIDTH_SCALE_RANGE = (0.05, 10.0)
@@ -266,6 +309,45 @@ def validate(vals: dict) -> None:
             WIDTH_SCALE_RANGE[0] <= vals["width_scale"] <= WIDTH_SCALE_RANGE[1]):
         raise InputError(f"must be in [{WIDTH_SCALE_RANGE[0]:g}, "
                          f"{WIDTH_SCALE_RANGE[1]:g}], got {vals['width_scale']}", key="width_scale")
+    _validate_null(vals)
+
+
+def _validate_null(vals: dict) -> None:
+    shape = vals.get("null_shape", "ideal")
+    if shape not in NULL_SHAPES:
+        raise InputError(f"unknown null shape {shape!r} (known: {', '.join(NULL_SHAPES)})",
+                         key="null_shape")
+    for k, (lo, hi) in NULL_RANGES.items():
+        if k not in vals:
+            continue
+        v = vals[k]
+        if k in _SHAPE_OF and shape != _SHAPE_OF[k]:
+            raise InputError(f"only with null_shape = '{_SHAPE_OF[k]}' (it is {shape!r})",
+                             key=k)
+        ok = (lo < v <= hi) if k == "null_smoothing" else (lo <= v <= hi)
+        if not ok:
+            left = "(" if k == "null_smoothing" else "["
+            raise InputError(f"must be in {left}{lo:g}, {hi:g}], got {v}", key=k)
+
+
+def valve_null(vals: dict, a0: float, b0: float) -> ValveNull:
+    """The kernels' record of a condition's valve null region (``null_*``,
+    ``side_gain_ratio``, ``flow_gain``; values already validated) for the identified
+    edges ``a0 < b0``: the smoothing's default is a quarter of the true zone's half width
+    (``width_scale`` included).  Eq. (1) itself (:data:`~nnbc.kernels.plant.IDEAL_NULL`)
+    when the shape is ideal and both gains are 1."""
+    shape = NULL_SHAPES[vals.get("null_shape", "ideal")]
+    fg = float(vals.get("flow_gain", 1.0))
+    sr = float(vals.get("side_gain_ratio", 1.0))
+    if shape == NULL_IDEAL and fg == 1.0 and sr == 1.0:
+        return IDEAL_NULL
+    half = 0.5 * vals.get("width_scale", 1.0) * (b0 - a0)
+    s = float(vals.get("null_smoothing", NULL_SMOOTHING_FRACTION * half))
+    return ValveNull(int(shape), s if shape == NULL_SMOOTH else 0.0,
+                     float(vals.get("null_exponent", NULL_EXPONENT)) if shape == NULL_OVERLAP
+                     else 1.0,
+                     float(vals.get("null_gain", NULL_GAIN)) if shape == NULL_UNDERLAP
+                     else 1.0, fg, sr)
 
 
 def true_edges(vals: dict, a0: float, b0: float, shift):
@@ -319,7 +401,7 @@ def condition_inputs(vals: dict, plant, t, noise_std: float = 0.0, u_limits=None
     ``vals`` on the time grid ``t``, and the list of events it injects.
 
     Returns ``(kwargs, events)``; ``kwargs`` has ``edges, noise_std, u_limits, hold,
-    extra_noise, quant, hysteresis``; each event is a dict with ``kind`` and times."""
+    extra_noise, quant, hysteresis, valve_null``; each event is a dict with ``kind`` and times."""
     t = np.asarray(t, dtype=float)
     n = len(t)
     ts = plant.ts
@@ -367,5 +449,10 @@ def condition_inputs(vals: dict, plant, t, noise_std: float = 0.0, u_limits=None
     kw = {"edges": true_edges(vals, a, b, shift),
           "noise_std": float(vals.get("noise_std", noise_std)),
           "u_limits": limits, "hold": hold, "extra_noise": extra,
-          "quant": float(vals.get("quantization", 0.0)), "hysteresis": hyst}
+          "quant": float(vals.get("quantization", 0.0)), "hysteresis": hyst,
+          "valve_null": valve_null(vals, a, b)}
+    if kw["valve_null"] != IDEAL_NULL:
+        events.append({"kind": "valve_null", "shape": vals.get("null_shape", "ideal"),
+                       **dict(zip(ValveNull._fields[1:], kw["valve_null"][1:],
+                                  strict=True))})
     return kw, events

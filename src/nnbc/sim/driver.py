@@ -51,7 +51,7 @@ def draw_noise(rng: np.random.Generator, m: int, noise_std: float, extra=None) -
 def run_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0.0,
              u_limits=None, decim: int = 1, chunk: int = 0, quant: float = 0.0,
              hysteresis: float = 0.0, lanes: int = 0, min_lanes: int = MIN_LANES,
-             use_lanes: bool = True, on_chunk=None) -> list:
+             use_lanes: bool = True, on_chunk=None, valve_null=None) -> list:
     """Run every seed of every :class:`RunSet` and return one list of
     :class:`~nnbc.sim.results.SimResult` per set, each equal bit for bit to the run of its
     seed alone.
@@ -61,7 +61,8 @@ def run_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0
     the sensor-hold pattern; the others (all, if ``use_lanes`` is false) run one by one.
     ``chunk``: samples per kernel call (0: the whole run; a multiple of ``decim``);
     ``on_chunk(k_end, state)``: called after every chunk of a run that runs alone (e.g.
-    to trace the NN weights).
+    to trace the NN weights); ``valve_null``: the true valve's null region of every run
+    (:class:`~nnbc.kernels.plant.ValveNull`; None: eq. 1).
     """
     check_settings(decim=decim, chunk=chunk, noise_std=noise_std, quant=quant,
                    hysteresis=hysteresis)
@@ -80,7 +81,7 @@ def run_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0
     for st in sets:
         st.inputs.start(decim)
     loops = [Loop(plant, lead, compensator, n, model=model, seed=sd, decim=decim,
-                  u_limits=u_limits) for _, sd, _ in runs]
+                  u_limits=u_limits, valve_null=valve_null) for _, sd, _ in runs]
     step = chunk if chunk else n
     bounds = [(k0, min(n, k0 + step)) for k0 in range(0, n, step)]
     # which runs share lanes: those the lanes kernel supports, whose sets share the

@@ -94,6 +94,8 @@ class Lanes:
             for name in ("num", "den", "out_par"):
                 if not np.array_equal(getattr(lp.pk, name), getattr(l0.pk, name)):
                     raise ValueError("lanes: the runs differ in the plant")
+            if lp.vn != l0.vn:
+                raise ValueError("lanes: the runs differ in the valve's null region")
             if lp.cs[t0 + S_STARTED] != l0.cs[t0 + S_STARTED] or lp.fault:
                 raise ValueError("lanes: the runs must start alike (fresh or equally advanced)")
         self.loops = list(loops)
@@ -136,7 +138,7 @@ class Lanes:
             l0.settings(quant, hysteresis), self.cp, l0.nn,
             LoopState(self.z, self.lz, self.hs, self.cs, self.acc), self.started,
             k0 // l0.decim, Logs(self.log_y, self.log_r, self.log_u, self.log_d),
-            self.fault, self.kstop)
+            self.fault, self.kstop, l0.vn)
         for i, lp in enumerate(self.loops):
             if before[i] == FAULT_NONE:
                 lp.k_done = k0 + int(self.kstop[i])

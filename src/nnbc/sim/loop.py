@@ -10,10 +10,47 @@ from nnbc.compensators.base import FAULT_NAMES, Compensator, Context
 from nnbc.compensators.classical import ConstantBias
 from nnbc.errors import InputError
 from nnbc.kernels.loop import ACC_SIZE, ACC_U_PREV, closed_loop
+from nnbc.kernels.plant import (
+    IDEAL_NULL,
+    NULL_IDEAL,
+    NULL_OVERLAP,
+    NULL_SMOOTH,
+    NULL_UNDERLAP,
+    ValveNull,
+)
 from nnbc.kernels.records import Inputs, Logs, LoopSettings, LoopState, PlantArrays
 from nnbc.model.plant import HWModel
 from nnbc.sim.metrics import compute_metrics, estimate_fields
 from nnbc.sim.results import SimResult
+
+
+def check_valve_null(vn, in_kind: int) -> ValveNull:
+    """``vn`` (None: :data:`~nnbc.kernels.plant.IDEAL_NULL`) as the kernels' record with
+    its field types fixed (one compiled specialisation); a real null shape needs the
+    continuous dead zone (``in_kind == 1``)."""
+    if vn is None:
+        return IDEAL_NULL
+    if not isinstance(vn, ValveNull):
+        raise InputError(f"expected a ValveNull record, got {type(vn).__name__}",
+                         key="valve_null")
+    vn = ValveNull(int(vn.shape), *(float(v) for v in vn[1:]))
+    shapes = (NULL_IDEAL, NULL_SMOOTH, NULL_OVERLAP, NULL_UNDERLAP)
+    if vn.shape not in shapes or not all(np.isfinite(vn[1:])):
+        raise InputError(f"not a valve null region: {vn}", key="valve_null")
+    positive = ["flow_gain", "side_ratio", "exponent", "gain"]
+    if vn.shape == NULL_SMOOTH:
+        positive.append("smoothing")
+    for name in positive:
+        if not getattr(vn, name) > 0.0:
+            raise InputError(f"must be positive, got {getattr(vn, name)}",
+                             key=f"valve_null.{name}")
+    if vn.shape == NULL_IDEAL and vn.flow_gain == 1.0 and vn.side_ratio == 1.0:
+        return IDEAL_NULL
+    if in_kind != 1:
+        raise InputError("a real valve null region (null_shape, flow_gain, side_gain_ratio) "
+                         "needs the plant's continuous dead zone (input_nl = 'deadzone')",
+                         key="null_shape")
+    return vn
 
 
 def new_accumulator() -> np.ndarray:
@@ -52,10 +89,13 @@ class Loop:
     :meth:`result`; the
     compensator's weights come from the seed's first generator, :attr:`rng_noise` is the
     second (for the sensor noise).  ``model`` is the identified plant the compensator is
-    built from (default: ``plant``)."""
+    built from (default: ``plant``); ``valve_null`` the true valve's null region
+    (:class:`~nnbc.kernels.plant.ValveNull`, default eq. 1 itself,
+    :func:`nnbc.model.environment.valve_null` builds one from condition keys)."""
 
     def __init__(self, plant: HWModel, lead, compensator: Compensator | None, n: int, *,
-                 model=None, seed: int = 0, decim: int = 1, u_limits=None):
+                 model=None, seed: int = 0, decim: int = 1, u_limits=None,
+                 valve_null: ValveNull | None = None):
         self.plant = plant
         self.comp = compensator if compensator is not None else ConstantBias()
         self.seed = int(seed)
@@ -70,6 +110,7 @@ class Loop:
         if not lo < hi:
             raise InputError(f"need lower < upper, got {u_limits}", key="u_limits")
         self.lo, self.hi = lo, hi
+        self.vn = check_valve_null(valve_null, self.pk.in_kind)
         rng_comp, self.rng_noise = rngs(seed)
         ctx = Context(plant=model if model is not None else plant, lead=lead, ts=plant.ts)
         cp, cs = self.comp.pack(ctx, rng_comp)
@@ -109,7 +150,7 @@ class Loop:
         logs = Logs(self.log_y[j0:j1], self.log_r[j0:j1], self.log_u[j0:j1],
                     self.log_d[j0:j1])
         fault, k = closed_loop(inp, self.plant_arrays, self.settings(quant, hysteresis),
-                               self.cp, self.nn, self.state(), logs)
+                               self.cp, self.nn, self.state(), logs, self.vn)
         self.k_done = k0 + k
         if fault:
             self.fault, self.k_stop = int(fault), k0 + k

@@ -30,7 +30,7 @@ def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, mode
              edges=None, noise_std: float = 0.0, u_limits=None, seed: int = 0,
              decim: int = 1, chunk: int = 0, meta: dict | None = None,
              extra_noise=None, hold=None, quant: float = 0.0,
-             hysteresis: float = 0.0, on_chunk=None) -> SimResult:
+             hysteresis: float = 0.0, on_chunk=None, valve_null=None) -> SimResult:
     """Simulate the loop lead + compensator + plant for the position reference ``ref``.
 
     Parameters
@@ -71,6 +71,10 @@ def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, mode
     on_chunk : callable, optional
         Called as ``on_chunk(k_end, compensator_state)`` after every chunk (e.g. to trace
         the NN weights).
+    valve_null : ValveNull, optional
+        The true valve's null region (``nnbc.kernels.plant.ValveNull``, built from
+        condition keys by :func:`nnbc.model.environment.valve_null`; docs/model.md);
+        default eq. (1) itself.
 
     Returns
     -------
@@ -81,13 +85,13 @@ def simulate(plant: HWModel, lead, compensator: Compensator | None, ref, *, mode
     return run_sets(plant, lead, compensator, [RunSet(inputs, [seed], [meta])], model=model,
                     noise_std=noise_std, u_limits=u_limits, decim=decim, chunk=chunk,
                     quant=quant, hysteresis=hysteresis, use_lanes=False,
-                    on_chunk=on_chunk)[0][0]
+                    on_chunk=on_chunk, valve_null=valve_null)[0][0]
 
 
 def simulate_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0.0,
                   u_limits=None, decim: int = 1, chunk: int = 0, extra_noise=None,
                   hold=None, quant: float = 0.0, hysteresis: float = 0.0,
-                  lanes: int = 0, min_lanes: int = MIN_LANES) -> list:
+                  lanes: int = 0, min_lanes: int = MIN_LANES, valve_null=None) -> list:
     """Many runs at once: ``sets`` is a list of ``{"ref": ..., "edges": ..., "seeds":
     [...], "metas": [...] or None}`` (references of one length; each set its own
     reference and true zone edges, e.g. the conditions of a scenario), everything else
@@ -95,20 +99,21 @@ def simulate_sets(plant, lead, compensator, sets, *, model=None, noise_std: floa
     seed=s)`` of its set bit for bit; runs the lanes kernel supports advance together
     (``lanes``: the most runs per group, 0 all; groups below ``min_lanes`` run one by
     one; more lanes per call amortise the lane loops' per-sample overhead,
-    docs/performance.md)."""
+    docs/performance.md); ``valve_null``: as for :func:`simulate`, shared."""
     run = [RunSet(ArrayInputs(plant, st["ref"], edges=st.get("edges"),
                               extra_noise=extra_noise, hold=hold),
                   st["seeds"], st.get("metas")) for st in sets]
     return run_sets(plant, lead, compensator, run, model=model, noise_std=noise_std,
                     u_limits=u_limits, decim=decim, chunk=chunk, quant=quant,
-                    hysteresis=hysteresis, lanes=lanes, min_lanes=min_lanes)
+                    hysteresis=hysteresis, lanes=lanes, min_lanes=min_lanes,
+                    valve_null=valve_null)
 
 
 def simulate_lanes(plant, lead, compensator, ref, seeds, *, model=None, edges=None,
                    noise_std: float = 0.0, u_limits=None, decim: int = 1, chunk: int = 0,
                    metas=None, extra_noise=None, hold=None, quant: float = 0.0,
                    hysteresis: float = 0.0, lanes: int = 0,
-                   min_lanes: int = MIN_LANES) -> list:
+                   min_lanes: int = MIN_LANES, valve_null=None) -> list:
     """``[simulate(..., seed=s) for s in seeds]``, the same results bit for bit, with the
     runs advanced together in lanes when the compensator allows it (:func:`simulate_sets`
     with one set)."""
@@ -116,7 +121,8 @@ def simulate_lanes(plant, lead, compensator, ref, seeds, *, model=None, edges=No
                          [{"ref": ref, "edges": edges, "seeds": seeds, "metas": metas}],
                          model=model, noise_std=noise_std, u_limits=u_limits, decim=decim,
                          chunk=chunk, extra_noise=extra_noise, hold=hold, quant=quant,
-                         hysteresis=hysteresis, lanes=lanes, min_lanes=min_lanes)[0]
+                         hysteresis=hysteresis, lanes=lanes, min_lanes=min_lanes,
+                         valve_null=valve_null)[0]
 
 
 def _condition_edges(plant, vals: dict, n: int):
@@ -155,6 +161,7 @@ def simulate_streamed_seeds(plant, lead, comp, ref, vals: dict, seeds, *, decim:
     return run_sets(plant, lead, comp, [RunSet(inputs, seeds, metas)], decim=decim,
                     chunk=chunk, noise_std=probe["noise_std"], quant=probe["quant"],
                     hysteresis=probe["hysteresis"], u_limits=probe["u_limits"],
+                    valve_null=probe["valve_null"],
                     min_lanes=MIN_LANES if min_lanes is None else min_lanes)[0]
 
 
