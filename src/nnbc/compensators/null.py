@@ -110,7 +110,7 @@ class NNNull(Compensator):
     learn_cutoff: float = 5.0
     h: float | None = None
     dwell: float | None = None
-    gamma: float = 2.0
+    gamma: float = 1.0
     couple: float = 0.5
     shrink: float | None = None
     r0: float | None = None

@@ -139,17 +139,18 @@ def transfer_n7(s, base, other, i_val, side, x, dx, nk, gamma_ts, couple):
 
 
 @njit(cache=True, inline="always")
-def shrink_n8(side_prev, side, q_f, r0, k_flip, n_dwell, th_r0, th_l0, shrink):
+def shrink_n8(s, base_r, base_l, nk, side_prev, side, q_f, r0, k_flip, n_dwell, shrink):
     """Eq. (N8): a flip of the side near rest (``|q_f| < r0``) within the dwell time of the
-    previous flip is relay chatter from a too-wide inverse: the side being left moves its
-    zero-flow offset inwards by ``shrink``.  Returns ``(th_r0, th_l0, flipped)``."""
+    previous flip is relay chatter from a too-wide inverse: the side being left moves
+    its curve inwards by ``shrink`` (every unit: its edge moves).  Returns ``flipped``."""
     flipped = side_prev != 0.0 and side_prev != side
     if flipped and abs(q_f) < r0 and k_flip < n_dwell:
-        if side_prev > 0.0:
-            th_r0 = th_r0 - shrink
-        else:
-            th_l0 = th_l0 - shrink
-    return th_r0, th_l0, flipped
+        base = base_r
+        if side_prev < 0.0:
+            base = base_l
+        for j in range(nk):
+            s[base + j] = s[base + j] - shrink
+    return flipped
 
 
 @njit(cache=True, inline="always")
@@ -168,6 +169,19 @@ def project_width_n9(th_r0, th_l0, wmin):
         th_r0 = th_r0 + d
         th_l0 = th_l0 + d
     return th_r0, th_l0
+
+
+@njit(cache=True, inline="always")
+def give_back_n9(i_val, side, phi_before, phi_after, i_max):
+    """Eq. (N9d): what the projections took from the active side's output at this
+    sample's demand returns to the integral, ``I += sigma (phi_before - phi_after)``
+    (clamped as in N1): the projections neither move the command nor leak the integral."""
+    i_new = i_val + side * (phi_before - phi_after)
+    if i_new > i_max:
+        i_new = i_max
+    if i_new < -i_max:
+        i_new = -i_max
+    return i_new
 
 
 @njit(cache=True, inline="always")
@@ -222,9 +236,10 @@ def null_step(p, s, r, e, a, b, diag):
     if k_flip >= n_dwell:
         i_val = transfer_n7(s, base, other, i_val, side, x, dx, nk, p[NP_GAMMA_TS],
                             p[NP_COUPLE])
-    th_r0, th_l0, flipped = shrink_n8(side_prev, side, q_f, p[NP_R0], k_flip, n_dwell,
-                                      s[base_r], s[base_l], p[NP_SHRINK])
-    th_r0, th_l0 = project_width_n9(th_r0, th_l0, p[NP_WMIN])
+    phi_before = inverse_n5(s, base, x, dx, nk)
+    flipped = shrink_n8(s, base_r, base_l, nk, side_prev, side, q_f, p[NP_R0], k_flip,
+                        n_dwell, p[NP_SHRINK])
+    th_r0, th_l0 = project_width_n9(s[base_r], s[base_l], p[NP_WMIN])
     s[base_r] = th_r0
     s[base_l] = th_l0
     lo = p[NP_TLO]
@@ -232,6 +247,8 @@ def null_step(p, s, r, e, a, b, diag):
     for j in range(nk):
         s[base_r + j] = project_n9(s[base_r + j], lo, hi)
         s[base_l + j] = project_n9(s[base_l + j], lo, hi)
+    i_val = give_back_n9(i_val, side, phi_before, inverse_n5(s, base, x, dx, nk),
+                         p[NP_IMAX])
     s[NS_KFLIP] = 0.0 if flipped else min(k_flip + 1.0, n_dwell)
     s[NS_I] = i_val
     s[NS_UPREV] = u
