@@ -27,7 +27,8 @@ def test_heldout_quick_writes_report(tmp_path):
     names = {f.name for f in out.iterdir()}
     for f in ("heldout.md", "heldout_runs.csv", "heldout_runs.json", "heldout_summary.csv",
               "flight.csv", "paper.csv", "targets.json", "errors.png", "estimates.png",
-              "traces.png"):
+              "traces.png", "cases_runs.csv", "cases_runs.json", "cases_summary.csv",
+              "case_checks.csv", "case_checks.json", "cases.png"):
         assert f in names
     runs = json.loads((out / "heldout_runs.json").read_text())
     # 3 families x 5 zones x 2 noises x 3 compensators x 2 seeds
@@ -39,6 +40,7 @@ def test_heldout_quick_writes_report(tmp_path):
         w = r["true_b"] - r["true_a"]
         scale = {"width0.6": 0.6, "width1.5": 1.5}.get(r["zone"], 1.0)
         assert w == pytest.approx(scale * 0.0998, rel=1e-9)
+    _check_cases(out)
     checks = json.loads((out / "targets.json").read_text())
     assert checks and all(set(c) == {"target", "where", "value", "bound", "ok"}
                           for c in checks)
@@ -50,7 +52,9 @@ def test_heldout_quick_writes_report(tmp_path):
     assert len(heads) >= 10
     for line in heads:
         cols = [c.strip() for c in line.strip("|").split("|")]
-        plain = {"compensator", "noise", "seeds", "diverged", "target", "where", "met"}
+        plain = {"compensator", "noise", "seeds", "diverged", "target", "where", "met",
+                 "cases", "error met", "IAE met", "TV met", "no fault", "all met",
+                 "family", "condition", "faults"}
         if "unit" in cols:  # the targets: one unit per row, in its own column
             plain |= {"unit", "measured", "bound"}
         assert all(c in plain or c.endswith(("units]", "units · s]", "true width]"))
@@ -61,6 +65,61 @@ def test_heldout_quick_writes_report(tmp_path):
     assert all(float(sd) > 1e-12 * abs(float(m)) for m, sd in pairs), pairs
     mode = (out / "heldout.md").stat().st_mode & 0o777
     assert mode == 0o666 & ~_umask()  # readable as the umask allows (not mkstemp's 0600)
+
+
+def _check_cases(out):
+    """Issue #22's cases: every family x condition x compensator x seed, own seeds, the
+    metrics recomputed here from the definitions, the checks against the better of
+    lead-integral and nn-zone."""
+    import csv
+
+    from nnbc.studies.heldout import CASE_CONDITIONS, CASE_FAMILIES, CASE_SEED0
+
+    cases = json.loads((out / "cases_runs.json").read_text())
+    assert len(cases) == len(CASE_FAMILIES) * len(CASE_CONDITIONS) * 3 * 2
+    assert {r["seed"] for r in cases} == {CASE_SEED0, CASE_SEED0 + 1}  # not the paper's
+    assert not any(r["fault"] for r in cases)
+    for r in cases:
+        if r["family"] in ("steps-small", "ramp-hold"):
+            assert r["hold_error"] is not None and r["hold_error"] >= 0
+        else:
+            assert r["hold_error"] is None  # a sine never holds
+    checks = list(csv.DictReader(open(out / "case_checks.csv")))
+    # only constant-bias is compared (the references are lead-integral and nn-zone)
+    assert {c["compensator"] for c in checks} == {"constant-bias"}
+    assert len(checks) == len(CASE_FAMILIES) * len(CASE_CONDITIONS)
+    summ = {(r["family"], r["condition"], r["compensator"]): r
+            for r in csv.DictReader(open(out / "cases_summary.csv"))}
+    for c in checks:
+        li = summ[(c["family"], c["condition"], "lead-integral")]
+        zn = summ[(c["family"], c["condition"], "nn-zone")]
+        m = c["metric"]
+        best = min(float(li[m]), float(zn[m]))
+        assert float(c["error_best"]) == best
+        ok = float(c["error"]) <= 1.2 * best + 2e-5
+        assert (c["error_ok"] == "True") == ok
+        tv = (1.2 if c["condition"] == "noise-quant" else 2.0) * float(li["tv_command"])
+        assert float(c["tv_bound"]) == pytest.approx(tv, rel=1e-12)
+    md = (out / "heldout.md").read_text()
+    assert "nn-null` is not registered" in md  # skipped gracefully
+
+
+def test_hold_error_definition():
+    """Mean over holds (>= 0.5 s) of the mean |e| over each hold's last 20 %."""
+    import numpy as np
+
+    from nnbc.studies.heldout import hold_error
+
+    t = np.arange(3000) * 1e-3
+    ref = np.where(t < 1.0, 0.0, np.where(t < 2.0, 0.5, 0.2))
+    ref[2500:] = np.linspace(0.2, 0.5, 500)  # a ramp: not a hold
+    y = ref.copy()
+    y[800:1000] += 0.01    # last 20 % of hold 1
+    y[1900:2000] -= 0.03   # last 10 % of hold 2 (half of its last 20 %)
+    y[2000:2100] += 1.0    # start of hold 3: not counted
+    want = np.mean([0.01, 0.015, 0.0])
+    assert hold_error(t, ref, y) == pytest.approx(want, rel=1e-12)
+    assert hold_error(t, np.linspace(0, 1, 3000), y) is None
 
 
 def _umask():

@@ -30,9 +30,13 @@ def cmd_heldout(args) -> int:
     with OutputTransaction(out, command_line()) as tx:
         res = write_report(tx.path, data, command=cmd)
     met = sum(bool(c["ok"]) for c in res["targets"])
-    n = len(data["records"]) + len(data["flights"]) + len(data["paper"])
+    n = (len(data["records"]) + len(data["flights"]) + len(data["paper"])
+         + len(data.get("cases", [])))
+    null = [c for c in res.get("case_checks", []) if c["compensator"] == "nn-null"]
+    cases = (f"; nn-null meets every target in {sum(bool(c['ok']) for c in null)} of "
+             f"{len(null)} cases" if null else "")
     print(f"{n} runs in {data['elapsed']:.1f} s; nn-zone meets {met} of "
-          f"{len(res['targets'])} target checks; results in {out}/ (heldout.md, "
+          f"{len(res['targets'])} target checks{cases}; results in {out}/ (heldout.md, "
           "figures, CSV/JSON tables, manifest.json)")
     return 0
 
@@ -42,9 +46,14 @@ def add_parser(sub) -> None:
                        description="Every compensator on random staircases, multisines and a "
                                    "small slow triangle, with the true zone shifted by "
                                    "+-0.08 or its width scaled by 0.6 / 1.5, without and "
-                                   "with 1e-3 LVDT noise, over several seeds; 10-minute "
-                                   "flights; the paper's experiments. Writes heldout.md, "
-                                   "figures and CSV/JSON tables.")
+                                   "with 1e-3 LVDT noise, over several seeds; issue #22's "
+                                   "cases (small steps, ramps with holds, slow small and "
+                                   "fast sines under narrow/wide zones, one edge moved, "
+                                   "creep, noise with quantisation, pressure with flow "
+                                   "gain and every valve null shape) against the better "
+                                   "of lead-integral and nn-zone; 10-minute flights; the "
+                                   "paper's experiments. Writes heldout.md, figures and "
+                                   "CSV/JSON tables.")
     r.add_argument("--out", default="nnbc-results/heldout",
                    help="output folder (default: %(default)s)")
     r.add_argument("--seeds", type=int, default=5,

@@ -5,8 +5,10 @@ folder of an :class:`nnbc.fileio.OutputTransaction`, which adds ``manifest.json`
 ``heldout_runs.csv/.json`` (one record per run), ``heldout_summary.csv`` (mean and std
 over seeds per family x zone x noise x compensator), ``flight.csv``, ``paper.csv``,
 ``targets.json``, ``errors.png``, ``estimates.png``, ``traces.png``,
-``identifiability.png`` and ``identifiability_triangle.png`` (not with ``--quick``),
-``heldout.md``."""
+``identifiability.png`` and ``identifiability_triangle.png`` (not with ``--quick``);
+issue #22's cases: ``cases_runs.csv/.json``, ``cases_summary.csv``, ``case_checks.csv/.json``
+(every compensator against the better of lead-integral and nn-zone per case),
+``cases.png``; ``heldout.md``."""
 
 from __future__ import annotations
 
@@ -17,7 +19,21 @@ import numpy as np
 from nnbc.fileio import atomic_write_text, to_json
 from nnbc.report.fmt import NOISE_FLOOR, pm
 from nnbc.sim.results import clean_value as _clean
-from nnbc.studies.heldout import CONSTANT, FAMILIES, LEAD_INTEGRAL, NEW, NOISES, ZONES, stats
+from nnbc.studies.heldout import (
+    CASE_CONDITIONS,
+    CASE_FAMILIES,
+    CASE_SEED0,
+    CONSTANT,
+    FAMILIES,
+    HOLD_FAMILIES,
+    LEAD_INTEGRAL,
+    NEW,
+    NOISES,
+    NOISY_CONDITIONS,
+    NULL_COMP,
+    ZONES,
+    stats,
+)
 
 #: The main metric of each family in the tables.
 MAIN = {"staircase": "sse_mean", "multisine": "iae", "triangle": "iae"}
@@ -33,7 +49,8 @@ def _f(v, std=None):
 #: Units of the tables' quantities (docs/model.md: positions and errors in LVDT units,
 #: the valve command in command units).
 UNITS = {"sse_mean": "LVDT units", "iae": "LVDT units · s", "rms_error": "LVDT units",
-         "max_abs_error": "LVDT units", "tv_command": "command units"}
+         "max_abs_error": "LVDT units", "tv_command": "command units",
+         "hold_error": "LVDT units"}
 
 
 def _target_unit(target: str) -> str:
@@ -146,6 +163,183 @@ def targets(rows, flights, paper, names) -> list[dict]:
             add(f"paper {fam[6:]} {m} (mean over conditions and seeds) <= best of today's NN "
                 f"variants ({bn})", fam, mine, bv, mine <= bv)
     return out
+
+
+# ------------------------------------------------------------ issue #22's cases
+#: Issue #22's targets against the better of lead-integral and nn-zone per case: the
+#: main error (hold error or RMS) <= ERR_RATIO x it + ERR_ABS, IAE <= IAE_RATIO x it,
+#: command TV <= TV_RATIO (TV_RATIO_NOISY with noise) x lead-integral's, no fault.
+ERR_RATIO, ERR_ABS, IAE_RATIO, TV_RATIO, TV_RATIO_NOISY = 1.2, 2e-5, 1.1, 2.0, 1.2
+#: The references of the targets.
+REFERENCE_COMPS = (LEAD_INTEGRAL, NEW)
+
+
+def case_main(family: str) -> str:
+    """The main error of a case family: the hold error for steps and ramps, the RMS
+    error for the sines."""
+    return "hold_error" if family in HOLD_FAMILIES else "rms_error"
+
+
+def case_summary(cases) -> list[dict]:
+    """Mean and std over seeds per family x condition x compensator (faulted runs out of
+    the means, counted in ``faults``)."""
+    groups: dict = {}
+    for r in cases:
+        groups.setdefault((r["family"], r["condition"], r["compensator"]), []).append(r)
+    rows = []
+    for (fam, cond, comp), rs in groups.items():
+        ok = [r for r in rs if not r["fault"]]
+        row = {"family": fam, "condition": cond, "compensator": comp, "runs": len(rs),
+               "faults": len(rs) - len(ok), "noisy": cond in NOISY_CONDITIONS}
+        for m in ("hold_error", "rms_error", "iae", "tv_command"):
+            row[m], row[m + "_std"] = stats([r[m] for r in ok])
+        rows.append(row)
+    return rows
+
+
+def _crow(rows, fam, cond, comp):
+    return next((r for r in rows if r["family"] == fam and r["condition"] == cond
+                 and r["compensator"] == comp), None)
+
+
+def case_checks(crows, names) -> list[dict]:
+    """Every compensator but the two references against the better of lead-integral and
+    nn-zone on each case (seed means): one record per compensator x case with the
+    measured values, the bounds and ``*_ok`` (None where a reference is missing)."""
+    out = []
+    if not all(c in names for c in REFERENCE_COMPS):
+        return out
+    for fam in CASE_FAMILIES:
+        main = case_main(fam)
+        for cond in CASE_CONDITIONS:
+            li = _crow(crows, fam, cond, LEAD_INTEGRAL)
+            zn = _crow(crows, fam, cond, NEW)
+            if li is None or zn is None:
+                continue
+            refs = [r for r in (li, zn) if r["faults"] == 0]
+
+            def best(m, refs=refs):
+                v = [r[m] for r in refs if r[m] is not None]
+                return min(v) if v else None
+
+            b_main, b_iae = best(main), best("iae")
+            tv_ratio = TV_RATIO_NOISY if cond in NOISY_CONDITIONS else TV_RATIO
+            tv_bound = None if li["tv_command"] is None or li["faults"] else \
+                tv_ratio * li["tv_command"]
+            for c in names:
+                if c in REFERENCE_COMPS:
+                    continue
+                r = _crow(crows, fam, cond, c)
+                if r is None:
+                    continue
+                rec = {"compensator": c, "family": fam, "condition": cond, "metric": main,
+                       "error": r[main], "error_best": b_main,
+                       "error_bound": None if b_main is None else ERR_RATIO * b_main + ERR_ABS,
+                       "iae": r["iae"], "iae_best": b_iae,
+                       "iae_bound": None if b_iae is None else IAE_RATIO * b_iae,
+                       "tv_command": r["tv_command"], "tv_lead_integral": li["tv_command"],
+                       "tv_bound": tv_bound, "faults": r["faults"]}
+                for k in ("error", "iae", "tv"):
+                    v = rec["tv_command" if k == "tv" else k]
+                    bound = rec[f"{k}_bound"]
+                    rec[f"{k}_ok"] = None if bound is None or v is None else v <= bound
+                rec["fault_ok"] = r["faults"] == 0
+                rec["ok"] = (None if None in (rec["error_ok"], rec["iae_ok"], rec["tv_ok"])
+                             else all((rec["error_ok"], rec["iae_ok"], rec["tv_ok"],
+                                       rec["fault_ok"])))
+                out.append(rec)
+    return out
+
+
+def _yes(ok) -> str:
+    return "-" if ok is None else ("yes" if ok else "NO")
+
+
+def _md_case_counts(checks, names):
+    out = ["| compensator | cases | error met | IAE met | TV met | no fault | all met |",
+           "|---|---|---|---|---|---|---|"]
+    for c in names:
+        cs = [k for k in checks if k["compensator"] == c]
+        if not cs:
+            continue
+        cells = [sum(bool(k[f]) for k in cs) for f in ("error_ok", "iae_ok", "tv_ok",
+                                                     "fault_ok", "ok")]
+        mark = f"**{c}**" if c == NULL_COMP else c
+        out.append(f"| {mark} | {len(cs)} | " + " | ".join(str(v) for v in cells) + " |")
+    return out + [""]
+
+
+def _md_case_detail(checks, comp):
+    out = ["| family | condition | error [LVDT units] | better of the two [LVDT units] | "
+           "error met | IAE [LVDT units · s] | better IAE [LVDT units · s] | IAE met | "
+           "TV [command units] | TV bound [command units] | TV met | faults |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for k in checks:
+        if k["compensator"] != comp:
+            continue
+        out.append(f"| {k['family']} | {k['condition']} | {_f(k['error'])} | "
+                   f"{_f(k['error_best'])} | {_yes(k['error_ok'])} | {_f(k['iae'])} | "
+                   f"{_f(k['iae_best'])} | {_yes(k['iae_ok'])} | {_f(k['tv_command'])} | "
+                   f"{_f(k['tv_bound'])} | {_yes(k['tv_ok'])} | {k['faults']} |")
+    return out + [""]
+
+
+def _md_case_family(crows, names, fam, metric):
+    conds = list(CASE_CONDITIONS)
+    unit = UNITS[metric]
+    out = [f"**{fam}: {metric} [{unit}]** (mean ± std over seeds; `(n fault)` faulted "
+           "runs, left out of the mean)", "",
+           "| compensator | " + " | ".join(f"{c} [{unit}]" for c in conds) + " |",
+           "|---|" + "---|" * len(conds)]
+    for c in names:
+        cells = []
+        for cond in conds:
+            r = _crow(crows, fam, cond, c)
+            cells.append("-" if r is None else _f(r[metric], r[metric + "_std"])
+                         + (f" ({r['faults']} fault)" if r["faults"] else ""))
+        mark = f"**{c}**" if c in (NULL_COMP, *REFERENCE_COMPS) else c
+        out.append(f"| {mark} | " + " | ".join(cells) + " |")
+    return out + [""]
+
+
+def _cases_figure(crows, names, path):
+    """Per case family: each compensator's main error (hold error or RMS) per condition,
+    mean over seeds with +-1 std, log axis; the references and nn-null drawn larger."""
+    import matplotlib.pyplot as plt
+
+    from nnbc.report.plots import color_of
+
+    fams = list(CASE_FAMILIES)
+    conds = list(CASE_CONDITIONS)
+    fig, ax = plt.subplots(len(fams), 1, figsize=(13, 3.4 * len(fams)), squeeze=False,
+                           layout="constrained")
+    x = np.arange(len(conds))
+    step = 0.8 / max(1, len(names))
+    big = (NULL_COMP, *REFERENCE_COMPS)
+    for a, fam in zip(ax[:, 0], fams, strict=True):
+        m = case_main(fam)
+        for k, comp in enumerate(names):
+            got = [_crow(crows, fam, c, comp) or {} for c in conds]
+            y = np.array([np.nan if g.get(m) is None else g[m] for g in got])
+            sd = np.array([np.nan if g.get(m + "_std") is None else g[m + "_std"]
+                           for g in got])
+            lo = np.where(np.isfinite(sd), np.minimum(sd, 0.9 * y), 0.0)
+            a.errorbar(x - 0.4 + (k + 0.5) * step, y, yerr=[lo, np.nan_to_num(sd)], fmt="o",
+                       ms=6 if comp in big else 3.5, color=color_of(comp, names),
+                       elinewidth=0.8, capsize=1.5, label=comp,
+                       mec="k" if comp in big else "none")
+        a.set_yscale("log")
+        a.set_xticks(x)
+        a.set_xticklabels(conds, fontsize=8)
+        a.set_title(fam, fontsize=9)
+        a.set_ylabel(("hold error" if m == "hold_error" else "RMS error")
+                     + " [LVDT units]", fontsize=8)
+        a.grid(True, axis="y", alpha=0.3)
+    h, lab = ax[0, 0].get_legend_handles_labels()
+    fig.legend(h, lab, loc="outside lower center", ncols=min(6, len(lab)), fontsize=8)
+    fig.suptitle("Issue #22 cases: main error per condition, mean over seeds, +-1 std; "
+                 "lower is better")
+    _save(fig, path)
 
 
 # ------------------------------------------------------------------------- figures
@@ -368,7 +562,8 @@ def _md_estimates(rows, names):
     return out + [""]
 
 
-def _md_flight(flights, names):
+def _md_flight(flights, names, family: str = "flight"):
+    flights = [f for f in flights if f.get("family", "flight") == family]
     out = ["| compensator | seeds | diverged | IAE [LVDT units · s] | RMS error [LVDT units] "
            "| max abs error [LVDT units] | TV command [command units] |",
            "|---|---|---|---|---|---|---|"]
@@ -412,6 +607,45 @@ def _md_paper(paper, names):
     return out + [""]
 
 
+def _md_cases(crows, cchecks, names, data) -> list[str]:
+    """The section of issue #22's cases."""
+    if not crows:
+        return []
+    def keys(vals):
+        return ", ".join(f"{k} = {v:.4g}" if isinstance(v, float) else f"{k} = {v}"
+                         for k, v in vals.items()) or "the identified zone"
+
+    conds = ", ".join(f"`{c}` ({keys(vals)})" for c, vals in CASE_CONDITIONS.items())
+    md = ["## Issue #22 cases: against the better of lead-integral and nn-zone", "",
+          "Held out: nothing was tuned on these families, conditions or seeds (case seed "
+          f"i = {CASE_SEED0} + i draws the NN weights, the noise and the reference's "
+          "levels or phase). Families: " + ", ".join(
+              f"`{f}` ({CASE_FAMILIES[f][0]}, {CASE_FAMILIES[f][1]:g} s)" for f in CASE_FAMILIES)
+          + (" (shortened with --quick)" if data.get("quick") else "") + ". Conditions: "
+          + conds + ".", "",
+          f"Targets (issue #22), on seed means: main error (hold error = mean |e| over the "
+          f"last 20 % of each hold, for steps and ramps; RMS error for the sines) <= "
+          f"{ERR_RATIO:g}x the better of lead-integral and nn-zone + {ERR_ABS:g}; IAE <= "
+          f"{IAE_RATIO:g}x the better; command TV <= {TV_RATIO:g}x lead-integral's "
+          f"({TV_RATIO_NOISY:g}x with noise); no fault.", "",
+          "![cases](cases.png)", ""]
+    if cchecks:
+        md += ["Checks met per compensator (of its cases):", ""]
+        md += _md_case_counts(cchecks, names)
+    if NULL_COMP in names:
+        md += [f"### {NULL_COMP} against the better of lead-integral and nn-zone", ""]
+        md += _md_case_detail(cchecks, NULL_COMP)
+    else:
+        md += [f"`{NULL_COMP}` is not registered in this build: its comparison is skipped "
+               "(the tables below show every registered compensator).", ""]
+    for fam in CASE_FAMILIES:
+        md += _md_case_family(crows, names, fam, case_main(fam))
+    md += ["**Command total variation**", ""]
+    for fam in CASE_FAMILIES:
+        md += _md_case_family(crows, names, fam, "tv_command")
+    return md
+
+
 def _csv(rows):
     from nnbc.report.tables import table_csv
 
@@ -420,7 +654,7 @@ def _csv(rows):
 
 def write_report(out, data: dict, command: str = "nnbc heldout") -> dict:
     """Write every output of the suite ``data`` (:func:`studies.heldout.run_suite`) into
-    ``out``; returns ``{"summary": rows, "targets": checks}``."""
+    ``out``; returns ``{"summary": rows, "targets": checks, "case_checks": ...}``."""
     from nnbc.parallel import run_jobs
 
     out = Path(out)
@@ -429,11 +663,16 @@ def write_report(out, data: dict, command: str = "nnbc heldout") -> dict:
     names = data["names"]
     rows = summarize(recs)
     checks = targets(rows, flights, paper, names)
+    cases = data.get("cases", [])
+    crows = case_summary(cases)
+    cchecks = case_checks(crows, names)
     run_jobs([("nnbc.report.heldout", "_errors_figure", (rows, names, out / "errors.png"), {}),
               ("nnbc.report.heldout", "_estimates_figure", (recs, names, out / "estimates.png"),
                {}),
               ("nnbc.report.heldout", "_traces_figure",
                (data["traces"], names, out / "traces.png"), {})]
+             + ([("nnbc.report.heldout", "_cases_figure", (crows, names, out / "cases.png"),
+                  {})] if crows else [])
              + ([("nnbc.report.heldout", "identifiability_figure",
                   (out / "identifiability.png",), {}),
                  ("nnbc.report.heldout", "identifiability_figure",
@@ -445,9 +684,16 @@ def write_report(out, data: dict, command: str = "nnbc heldout") -> dict:
     atomic_write_text(out / "heldout_summary.csv", _csv(rows))
     atomic_write_text(out / "flight.csv", _csv(flights))
     atomic_write_text(out / "paper.csv", _csv(paper))
+    atomic_write_text(out / "cases_runs.csv", _csv(cases))
+    atomic_write_text(out / "cases_runs.json", to_json(
+        [{k: _clean(v) for k, v in r.items()} for r in cases], indent=1) + "\n")
+    atomic_write_text(out / "cases_summary.csv", _csv(crows))
+    atomic_write_text(out / "case_checks.csv", _csv(cchecks))
+    atomic_write_text(out / "case_checks.json", to_json(
+        [{k: _clean(v) for k, v in c.items()} for c in cchecks], indent=1) + "\n")
     atomic_write_text(out / "targets.json", to_json(
         [{k: _clean(v) for k, v in c.items()} for c in checks], indent=1) + "\n")
-    n_runs = len(recs) + len(flights) + len(paper)
+    n_runs = len(recs) + len(flights) + len(paper) + len(cases)
     md = ["# nnbc held-out evaluation", "",
           f"Command: `{command}`; {n_runs} runs in {data['elapsed']:.1f} s"
           + (" (quick: shortened references, not the suite of docs/heldout.md)"
@@ -481,10 +727,16 @@ def write_report(out, data: dict, command: str = "nnbc heldout") -> dict:
         md += ["## nn-zone: which edge is learned when", "",
                "![identifiability](identifiability.png)", "",
                "![identifiability, triangle](identifiability_triangle.png)", ""]
+    md += _md_cases(crows, cchecks, names, data)
     md += [
            f"## Flights ({data.get('flight_duration', 600):g} s, fluid 20 -> 110 degC, "
            "noise 1e-3)", ""] + _md_flight(flights, names)
+    if any(f.get("family") == "flight-real" for f in flights):
+        md += [f"## Flights with a real valve ({data.get('flight_duration', 600):g} s, fluid "
+               "20 -> 110 degC, LVDT noise 3e-3 with 16-bit quantisation, smooth null "
+               f"region; profile seed {CASE_SEED0})", ""] + _md_flight(flights, names,
+                                                                     "flight-real")
     md += ["## The paper's experiments (pulse: the tuning set; sine)", ""] + _md_paper(
         paper, names)
     atomic_write_text(out / "heldout.md", "\n".join(md) + "\n")
-    return {"summary": rows, "targets": checks}
+    return {"summary": rows, "targets": checks, "case_checks": cchecks}

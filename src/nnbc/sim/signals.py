@@ -188,6 +188,41 @@ def triangle(t, amplitude=0.25, frequency=0.1, offset=0.0, phase_deg=0.0):
                                               + np.radians(phase_deg), width=0.5)
 
 
+def trapezoid(t, rate=0.4, hold=2.0, level_min=-0.4, level_max=0.4, min_jump=0.1,
+              start=0.5, seed=0.0):
+    """Ramps then holds (a held-out family): 0 until ``start``, then to each of a sequence
+    of levels drawn uniformly from ``[level_min, level_max]`` (each at least ``min_jump``
+    from the previous one; ``numpy.random.default_rng(seed)``) along a ramp of slope
+    ``rate`` per s, then held for ``hold`` s."""
+    if not rate > 0:
+        raise InputError("must be positive", key="rate")
+    if not hold > 0:
+        raise InputError("must be positive", key="hold")
+    if not level_min < level_max:
+        raise InputError(f"must be below level_max = {level_max:g}", key="level_min")
+    if not 0 <= min_jump < level_max - level_min:
+        raise InputError("must be in [0, level_max - level_min)", key="min_jump")
+    if not start >= 0:
+        raise InputError("must be >= 0", key="start")
+    t = np.asarray(t, dtype=float)
+    _dt(t)  # a time grid of at least two increasing samples
+    rng = np.random.default_rng(int(seed))
+    knots_t, knots_v = [0.0, start], [0.0, 0.0]
+    prev, tk = 0.0, start
+    while tk <= t[-1]:
+        level = float(rng.uniform(level_min, level_max))
+        while abs(level - prev) < min_jump:
+            level = float(rng.uniform(level_min, level_max))
+        tk += abs(level - prev) / rate
+        knots_t.append(tk)
+        knots_v.append(level)
+        tk += hold
+        knots_t.append(tk)
+        knots_v.append(level)
+        prev = level
+    return np.interp(t, knots_t, knots_v)
+
+
 def flight_profile(n: int, ts: float, seed: int = 0):
     """A flight-like position reference of ``n`` samples: blocks of holds, pulses and
     sines with amplitudes and timings from ``default_rng(seed)``.  Returns ``(ref, holds)``
@@ -229,7 +264,7 @@ def flight(t, seed=0.0):
 
 REFERENCES = {"pulse": pulse, "sine": sine, "step": step, "chirp": chirp, "csv": from_csv,
               "staircase": staircase, "multisine": multisine, "triangle": triangle,
-              "flight": flight}
+              "trapezoid": trapezoid, "flight": flight}
 
 
 def reference_options(kind: str) -> dict:

@@ -14,6 +14,16 @@ nnbc) and the reference realisation ``REF_SEED0 + i`` (staircase levels and hold
 multisine phases: seeds of their own, never used for tuning).  Then 10-minute flights
 (``robustness.FLIGHT_CONDITION``: fluid 20 -> 110 degC, noise 1e-3) for :data:`FLIGHT_COMPS`,
 and the paper's pulse and sine experiments for the comparison with today's variants.
+
+The cases of issue #22 (:func:`case_task`): every compensator x the families
+:data:`CASE_FAMILIES` (small random steps, ramps with holds, slow small sine, fast sine)
+x the conditions :data:`CASE_CONDITIONS` (narrow and wide zones, one edge moved, a
+creeping null, noise with quantisation, pressure with flow gain, every null shape of
+docs/model.md) x ``seeds`` seeds ``CASE_SEED0 + i`` (weights, noise and the reference
+realisation: seeds of their own, used nowhere else); metrics :func:`hold_error` (steps and
+ramps), RMS error (sines), IAE, command TV, faults; plus a 10-minute flight with a real
+valve (:data:`FLIGHT_REAL`) for :data:`CASE_FLIGHT_COMPS`.  The report compares each
+compensator with the better of lead-integral and nn-zone per case (issue #22's targets).
 """
 
 from __future__ import annotations
@@ -43,8 +53,58 @@ REF_SEED0 = 1000
 #: Logged every DECIM-th sample (integral metrics exact; plateau errors from the logs).
 DECIM = 10
 #: Compensators run on the 10-minute flight (the others: ``nnbc robustness``).
-FLIGHT_COMPS = ("nn-zone", "lead-integral", "constant-bias", "nn-tracking-sigma")
+FLIGHT_COMPS = ("nn-zone", "lead-integral", "constant-bias", "nn-tracking-sigma", "nn-null")
 NEW = "nn-zone"
+#: The compensator issue #22 asks for (compared when it is registered, else skipped).
+NULL_COMP = "nn-null"
+
+# ------------------------------------------------------------- issue #22's cases
+#: Reference families of the cases: kind, duration [s], options.  The staircase and the
+#: trapezoid draw their levels (and holds) from the case seed, the sines their phase.
+CASE_FAMILIES = {
+    "steps-small": ("staircase", 24.0, {"level_min": -0.12, "level_max": 0.12,
+                                        "min_jump": 0.02, "hold_min": 1.0, "hold_max": 3.0}),
+    "ramp-hold": ("trapezoid", 24.0, {"rate": 0.4, "hold": 2.0, "level_min": -0.4,
+                                      "level_max": 0.4, "min_jump": 0.1}),
+    "sine-slow-small": ("sine", 20.0, {"amplitude": 0.1, "frequency": 0.1}),
+    "sine-fast": ("sine", 6.0, {"amplitude": 0.2, "frequency": 2.0}),
+}
+#: Their durations with ``--quick``.
+CASE_QUICK = {"steps-small": 8.0, "ramp-hold": 8.0, "sine-slow-small": 5.0, "sine-fast": 2.0}
+#: Families whose main error is the hold error (the others: the RMS error).
+HOLD_FAMILIES = ("steps-small", "ramp-hold")
+#: The LVDT's quantisation: 16 bits over a stroke of 4 position units (the model's valid
+#: range reaches -1.9, docs/model.md).
+QUANT_16BIT = 4.0 / 2 ** 16
+_W = 0.0998  # the identified zone width (b - a, eq. 1)
+#: Conditions of the cases (``[conditions.NAME]`` keys; the identified model the
+#: compensators are built from stays nominal).
+CASE_CONDITIONS = {
+    "nominal": {},
+    "narrow0.4": {"width_scale": 0.4},
+    "wide2.0": {"width_scale": 2.0},
+    "upper-edge+0.05": {"offset": 0.025, "width_scale": (_W + 0.05) / _W},
+    "creep": {"creep_rate": 0.003},
+    "noise-quant": {"noise_std": 3e-3, "quantization": QUANT_16BIT},
+    "pressure0.8": {"pressure": 0.8, "flow_gain": math.sqrt(0.8)},
+    "smooth": {"null_shape": "smooth"},
+    "overlap": {"null_shape": "overlap"},
+    "underlap": {"null_shape": "underlap"},
+    "sides0.7": {"side_gain_ratio": 0.7},
+}
+#: Conditions with measurement noise (the TV target is 1.2x there, 2x elsewhere).
+NOISY_CONDITIONS = ("noise-quant",)
+#: Case seed i is CASE_SEED0 + i: the NN weights, the noise and the reference realisation.
+CASE_SEED0 = 22000
+#: The flight with a real valve: the thermal flight plus noise with quantisation and a
+#: smooth null region.
+FLIGHT_REAL = {"temperature": 20.0, "temperature_end": 110.0, "temperature_ramp_start": 0.0,
+               "noise_std": 3e-3, "quantization": QUANT_16BIT, "null_shape": "smooth"}
+CASE_FLIGHT_COMPS = ("lead-integral", "nn-zone", "nn-null")
+#: A hold of the reference counts from this length on [s].
+MIN_HOLD = 0.5
+#: The fraction at the end of each hold the hold error averages over.
+HOLD_FRACTION = 0.2
 LEAD_INTEGRAL = "lead-integral"
 CONSTANT = "constant-bias"
 
@@ -128,6 +188,85 @@ def run_task(task):
     return recs, traces
 
 
+def case_reference(family: str, ts: float, seed: int, duration: float | None = None):
+    """``(t, ref)`` of a case family for case seed ``seed`` (levels and holds from it for
+    the staircase and the trapezoid, the phase for the sines)."""
+    from nnbc.sim.signals import make_reference, time_grid
+
+    kind, dur, opts = CASE_FAMILIES[family]
+    opts = dict(opts)
+    if kind == "sine":
+        opts["phase_deg"] = float(np.random.default_rng(int(seed)).uniform(0.0, 360.0))
+    else:
+        opts["seed"] = int(seed)
+    t = time_grid(duration or dur, ts)
+    return t, make_reference(t, kind, opts, where=f"heldout.{family}")
+
+
+def hold_error(t, ref, y, fraction: float = HOLD_FRACTION, min_hold: float = MIN_HOLD):
+    """Mean over the reference's holds (constant for at least ``min_hold`` s) of the mean
+    ``|ref - y|`` over each hold's last ``fraction``; None without a hold."""
+    t, ref, y = (np.asarray(x, dtype=float) for x in (t, ref, y))
+    if len(t) < 2:
+        return None
+    dt = t[1] - t[0]
+    change = np.flatnonzero(np.diff(ref) != 0.0) + 1
+    starts = np.concatenate([[0], change])
+    ends = np.concatenate([change, [len(ref)]])
+    errs = []
+    for k0, k1 in zip(starts, ends, strict=True):
+        if (k1 - k0) * dt < min_hold - 0.5 * dt:
+            continue
+        j0 = k1 - max(1, int(round(fraction * (k1 - k0))))
+        errs.append(float(np.mean(np.abs(ref[j0:k1] - y[j0:k1]))))
+    return float(np.mean(errs)) if errs else None
+
+
+def case_task(task):
+    """One group of the cases: a family x compensator, every condition and seed
+    (conditions that differ only in the zone edges share one ``simulate_sets`` call, NN
+    variants in lanes).  Returns the records (one per run)."""
+    from nnbc.model import environment as env
+    from nnbc.parallel import get_state
+    from nnbc.sim.simulate import simulate_sets
+    from nnbc.studies.experiments import _same_inputs
+
+    family, cname, seeds, duration = task
+    scn = get_state("heldout_scn") or _base()
+    comp = _comp(cname)
+    ts = scn.plant.ts
+    refs = {s: case_reference(family, ts, s, duration) for s in seeds}
+    t = refs[seeds[0]][0]
+    entries = []
+    for cond, vals in CASE_CONDITIONS.items():
+        env.validate(vals)
+        kw, _ = env.condition_inputs(vals, scn.plant, t)
+        entries.append((cond, kw))
+    recs = []
+    todo = list(range(len(entries)))
+    while todo:
+        batch = [i for i in todo if _same_inputs(entries[todo[0]][1], entries[i][1])]
+        todo = [i for i in todo if i not in batch]
+        kw = dict(entries[batch[0]][1])
+        kw.pop("edges")
+        sets = [{"ref": refs[s][1], "edges": entries[i][1]["edges"], "seeds": [s]}
+                for i in batch for s in seeds]
+        res = simulate_sets(scn.plant, scn.lead, comp, sets, decim=DECIM, **kw)
+        for j, (r,) in enumerate(res):
+            cond = entries[batch[j // len(seeds)]][0]
+            s = seeds[j % len(seeds)]
+            m = r.metrics or {}
+            recs.append({"family": family, "condition": cond, "compensator": cname,
+                         "seed": s, "noisy": cond in NOISY_CONDITIONS,
+                         "diverged": r.diverged, "fault": int(r.fault),
+                         "fault_time": r.fault_time, "cause": r.cause,
+                         "hold_error": None if r.fault else hold_error(r.t, r.ref, r.y),
+                         "rms_error": m.get("rms_error"), "iae": m.get("iae"),
+                         "tv_command": m.get("tv_command"),
+                         "duration": round(len(t) * ts, 9)})
+    return recs
+
+
 def flight_task(task):
     """The 10-minute flight of one compensator, every seed (``robustness``'s profile and
     condition, streamed)."""
@@ -135,13 +274,19 @@ def flight_task(task):
     from nnbc.sim.signals import flight_profile
     from nnbc.studies.robustness import FLIGHT_CONDITION, FLIGHT_DECIM, simulate_streamed_seeds
 
-    cname, seeds, duration = task
+    cname, seeds, duration, *real = task
+    real = bool(real and real[0])
     scn = get_state("heldout_scn") or _base()
     n = int(round(duration / scn.plant.ts))
-    ref, _ = flight_profile(n, scn.plant.ts, 0)
-    vals = dict(FLIGHT_CONDITION, temperature_ramp_end=0.75 * duration)
+    ref, _ = flight_profile(n, scn.plant.ts, CASE_SEED0 if real else 0)
+    vals = dict(FLIGHT_REAL if real else FLIGHT_CONDITION,
+                temperature_ramp_end=0.75 * duration)
     res = simulate_streamed_seeds(scn.plant, scn.lead, _comp(cname), ref, vals, seeds,
                                   decim=FLIGHT_DECIM)
+    if real:
+        return [_record(r, family="flight-real", zone="thermal 20->110 degC, smooth null",
+                        noise="noise3e-3+16bit", compensator=cname, seed=s,
+                        duration=duration) for s, r in zip(seeds, res, strict=True)]
     return [_record(r, family="flight", zone="thermal 20->110 degC", noise="noise1e-3",
                     compensator=cname, seed=s, duration=duration)
             for s, r in zip(seeds, res, strict=True)]
@@ -169,7 +314,8 @@ def paper_task(task):
 
 def _call(item):
     kind, task = item
-    return {"suite": run_task, "flight": flight_task, "paper": paper_task}[kind](task)
+    return {"suite": run_task, "flight": flight_task, "paper": paper_task,
+            "cases": case_task}[kind](task)
 
 
 def run_suite(seeds: int = 5, workers: int = 1, quick: bool = False, quiet: bool = False,
@@ -193,7 +339,8 @@ def run_suite(seeds: int = 5, workers: int = 1, quick: bool = False, quiet: bool
     Returns
     -------
     dict
-        ``{"records", "flights", "paper", "traces", "names", "elapsed"}`` (the report is
+        ``{"records", "flights", "paper", "traces", "cases", "names", "elapsed"}`` (the
+        report is
         :func:`nnbc.report.heldout.write_report`).
     """
 
@@ -218,17 +365,27 @@ def run_suite(seeds: int = 5, workers: int = 1, quick: bool = False, quiet: bool
             for nz in NOISES:
                 tasks.append(("suite", (fam, cname, nz, sd, dur)))
                 work.append((dur or FAMILIES[fam][1]) * len(ZONES) * seeds)
+    csd = [CASE_SEED0 + i for i in range(seeds)]
+    for fam in CASE_FAMILIES:
+        dur = CASE_QUICK[fam] if quick else None
+        for cname in names:
+            tasks.append(("cases", (fam, cname, csd, dur)))
+            work.append((dur or CASE_FAMILIES[fam][1]) * len(CASE_CONDITIONS) * seeds)
     fdur = 60.0 if quick else 600.0
     for cname in FLIGHT_COMPS:
         if cname in names:  # every seed: the noise differs per seed
             tasks.append(("flight", (cname, sd, fdur)))
+            work.append(fdur * seeds)
+    for cname in CASE_FLIGHT_COMPS:
+        if cname in names:
+            tasks.append(("flight", (cname, csd, fdur, True)))
             work.append(fdur * seeds)
     for cname in names:
         tasks.append(("paper", (cname, seeds)))
         work.append(8.0 * 6 * seeds)  # two 8 s experiments x three conditions
     t0 = time.perf_counter()
     prog = Progress(sum(work), "heldout", enabled=not quiet, runs=len(tasks))
-    recs, flights, paper, traces = [], [], [], {}
+    recs, flights, paper, traces, cases = [], [], [], {}, []
     with Pool(workers, _init_worker) as pool:
         for i, ((kind, _), res) in enumerate(pool.imap(_call, tasks), 1):
             if kind == "suite":
@@ -236,6 +393,8 @@ def run_suite(seeds: int = 5, workers: int = 1, quick: bool = False, quiet: bool
                 traces.update(res[1])
             elif kind == "flight":
                 flights += res
+            elif kind == "cases":
+                cases += res
             else:
                 paper += res
             prog.advance(work[i - 1], what=f"{kind} group")
@@ -245,10 +404,13 @@ def run_suite(seeds: int = 5, workers: int = 1, quick: bool = False, quiet: bool
     zones = list(ZONES)
     recs.sort(key=lambda r: (fams.index(r["family"]), zones.index(r["zone"]), r["noise"],
                              order[r["compensator"]], r["seed"]))
-    flights.sort(key=lambda r: (order[r["compensator"]], r["seed"]))
+    flights.sort(key=lambda r: (r["family"], order[r["compensator"]], r["seed"]))
+    cfams, conds = list(CASE_FAMILIES), list(CASE_CONDITIONS)
+    cases.sort(key=lambda r: (cfams.index(r["family"]), conds.index(r["condition"]),
+                              order[r["compensator"]], r["seed"]))
     paper.sort(key=lambda r: (r["family"], r["zone"], order[r["compensator"]], r["seed"]))
     return {"records": recs, "flights": flights, "paper": paper, "traces": traces,
-            "names": names, "seeds": seeds, "quick": quick,
+            "cases": cases, "names": names, "seeds": seeds, "quick": quick,
             "elapsed": time.perf_counter() - t0, "flight_duration": fdur}
 
 
