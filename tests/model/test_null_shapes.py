@@ -260,3 +260,31 @@ def test_lanes_apply_the_shape_and_equal_single_runs(monkeypatch):
             assert np.array_equal(getattr(one, k), getattr(lanes[s], k)), k
         y = _numpy_plant(scn, lanes[s].u, vals, A, B)
         np.testing.assert_allclose(lanes[s].y, y, rtol=0, atol=1e-9)
+
+
+@pytest.mark.skipif(__import__("shutil").which("gcc") is None,
+                    reason="needs gcc (apt-get install gcc; .ci/install-system)")
+@pytest.mark.parametrize("name", ["lead-integral", "nn-zone"])
+def test_sil_loop_has_the_real_null_region(tmp_path, name):
+    """The C controller closed with the plant stages (``nnbc verify-c``'s SIL loop) sees
+    the condition's null region: bit-identical to the kernel's run, and not the ideal
+    valve's run."""
+    from nnbc.export import c as cexp
+    from nnbc.export import sil
+    from nnbc.sim.simulate import simulate
+
+    scn = build({"name": "valve", "conditions": {"rig": {
+        "null_shape": "smooth", "side_gain_ratio": 0.8, "flow_gain": 0.9, "offset": 0.02}},
+        "experiments": {"pulse": {"kind": "pulse", "duration": 1.5, "pos_start": 0.2,
+                                  "pos_end": 0.8, "neg_start": 1.0, "neg_end": 1.4}}})
+    d = tmp_path / name
+    cexp.write_export(cexp.generate(scn, name, "double", 0), d)
+    ctrl = sil.CController(sil.build_shared(d, d / "b", "gcc"), "double")
+    (label, t, ref, edges, kw), = sil.cases(scn, long_seconds=0)[0]
+    assert kw["valve_null"].shape == NULL_SMOOTH
+    rec = sil.compare_case(ctrl, scn, name, 0, label, t, ref, edges, "double", inputs=kw)
+    assert rec["bit_identical_u"] and rec["bit_identical_y"] and rec["c_fault"] == 0, rec
+    a, b = (np.broadcast_to(np.asarray(e, dtype=float), ref.shape) for e in edges)
+    _, u_ideal, *_ = sil.run_loop(ctrl, scn.plant, ref, a, b)
+    py = simulate(scn.plant, scn.lead, scn.compensators[name], ref, **kw)
+    assert not np.array_equal(u_ideal, py.u)

@@ -140,3 +140,28 @@ def test_heldout_bad_input(args, needle, tmp_path, capsys):
     assert code == 2
     assert len(err) == 1 and needle in err[0] and "Traceback" not in err[0]
     assert not out.exists()
+
+
+def test_trapezoid_reference():
+    """Ramps at the given rate, holds of the given length, levels in range, seeded."""
+    import numpy as np
+
+    from nnbc.sim.signals import make_reference, time_grid
+
+    t = time_grid(30.0, 1e-3)
+    opts = {"rate": 0.4, "hold": 2.0, "level_min": -0.4, "level_max": 0.4, "seed": 7}
+    ref = make_reference(t, "trapezoid", opts)
+    assert np.array_equal(ref, make_reference(t, "trapezoid", opts))
+    assert not np.array_equal(ref, make_reference(t, "trapezoid", {**opts, "seed": 8}))
+    slope = np.diff(ref) / 1e-3
+    moving = np.abs(slope) > 1e-9
+    # every moving sample ramps at 0.4/s (the knots' samples interpolate between slopes)
+    assert np.mean(np.isclose(np.abs(slope[moving]), 0.4, rtol=1e-6)) > 0.98
+    assert np.all(np.abs(slope) <= 0.4 * (1 + 1e-9))
+    assert ref.min() >= -0.4 and ref.max() <= 0.4 and np.all(ref[t < 0.5] == 0.0)
+    # holds (after the start) last 2 s
+    still = np.concatenate([[False], ~moving, [False]])
+    edges = np.flatnonzero(np.diff(still.astype(int)))
+    runs = (edges[1::2] - edges[::2]) * 1e-3
+    inner = runs[1:-1]  # the first is the start at 0, the last is cut by the end
+    assert len(inner) >= 3 and np.allclose(inner, 2.0, atol=2.5e-3)

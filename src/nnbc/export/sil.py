@@ -26,10 +26,10 @@ import numpy as np
 from nnbc.errors import NnbcError
 from nnbc.export._cc import find_cc
 from nnbc.kernels.loop import ACC_SIZE
-from nnbc.kernels.plant import input_nl, lin_step, output_nl
+from nnbc.kernels.plant import IDEAL_NULL, input_nl, lin_step, output_nl, valve_null_flow
 from nnbc.kernels.sensor import hysteresis_play, measure
 from nnbc.sim.driver import draw_noise
-from nnbc.sim.loop import rngs
+from nnbc.sim.loop import check_valve_null, rngs
 from nnbc.sim.metrics import compute_metrics
 from nnbc.sim.signals import make_reference, time_grid
 from nnbc.sim.simulate import simulate
@@ -125,7 +125,7 @@ class CController:
 
 
 def run_loop(ctrl: CController, plant, ref, a, b, noise=None, hold=None,
-             quant: float = 0.0, hysteresis: float = 0.0):
+             quant: float = 0.0, hysteresis: float = 0.0, valve_null=None):
     """Close the loop of ``ctrl`` with ``plant`` (:mod:`nnbc.kernels.plant` and
     :mod:`nnbc.kernels.sensor` stages, sample by sample, in the order of
     :func:`nnbc.kernels.loop.closed_loop`): returns the logs ``y, u, d0, d1`` (float64)
@@ -135,8 +135,9 @@ def run_loop(ctrl: CController, plant, ref, a, b, noise=None, hold=None,
     The sensor and the valve are the kernel's: the measurement ``y + noise[k]``
     (quantised to ``quant``, held where ``hold`` is set: :func:`~nnbc.kernels.sensor.measure`)
     goes to the C step, and its command passes the valve hysteresis of width
-    ``hysteresis`` (:func:`~nnbc.kernels.sensor.hysteresis_play`) before the dead zone.
-    Defaults: an ideal sensor and no hysteresis."""
+    ``hysteresis`` (:func:`~nnbc.kernels.sensor.hysteresis_play`) before the dead zone
+    (eq. 1, or the real null region ``valve_null``, :func:`~nnbc.kernels.plant.
+    valve_null_flow`).  Defaults: an ideal sensor and valve, no hysteresis."""
     pk = plant.pack()
     z = plant.initial_state()
     n = len(ref)
@@ -147,6 +148,8 @@ def run_loop(ctrl: CController, plant, ref, a, b, noise=None, hold=None,
     noise = np.zeros(n) if noise is None else np.asarray(noise, dtype=float)
     hold = np.zeros(n, dtype=bool) if hold is None else np.asarray(hold, dtype=bool)
     quant, hysteresis = float(quant), float(hysteresis)
+    vn = check_valve_null(valve_null, ik)
+    plain = vn == IDEAL_NULL  # eq. (1) itself, as the kernels
     ctrl.init()
     step, diag, fault = ctrl.step, ctrl.diag, ctrl.fault
     refl = ref.tolist()
@@ -166,7 +169,10 @@ def run_loop(ctrl: CController, plant, ref, a, b, noise=None, hold=None,
         uh = u                                         # loop step 5
         if hysteresis > 0.0:
             uh = play = hysteresis_play(u, play, hysteresis)
-        w = input_nl(ik, ip, uh, al[k], bl[k])
+        if plain:
+            w = input_nl(ik, ip, uh, al[k], bl[k])
+        else:
+            w = valve_null_flow(uh, al[k], bl[k], *vn)
         lin_step(num, den, z, w)
         y_log[k] = y
         u_log[k] = u
@@ -197,7 +203,7 @@ def float_resolution(ref) -> float:
 def _run_inputs(inputs) -> dict:
     """A case's sensor and valve inputs (keys of :func:`nnbc.sim.simulate.simulate`)."""
     kw = {"noise_std": 0.0, "extra_noise": None, "hold": None, "quant": 0.0,
-          "hysteresis": 0.0}
+          "hysteresis": 0.0, "valve_null": None}
     kw.update({k: v for k, v in (inputs or {}).items() if k in kw})
     return kw
 
@@ -259,7 +265,7 @@ def compare_case(ctrl, scn, comp_name: str, seed: int, label: str, t, ref, edges
     noise = draw_noise(rngs(seed)[1], len(ref), kw["noise_std"], kw["extra_noise"])
     t0 = time.perf_counter()
     y, u, d0, d1, fault, k = run_loop(ctrl, plant, ref, a, b, noise, kw["hold"],
-                                      kw["quant"], kw["hysteresis"])
+                                      kw["quant"], kw["hysteresis"], kw["valve_null"])
     t_c = time.perf_counter() - t0
     m = min(k, len(py.u))
     du = np.abs(u[:m] - py.u[:m])
