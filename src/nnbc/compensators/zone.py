@@ -1,4 +1,7 @@
-"""``nn-zone``: a network that learns both edges of the dead zone online (docs/zone.md).
+"""``nn-zone``: a Tao-Kokotovic adaptive dead-zone inverse (IEEE TAC 39(1), 1994) that
+learns both edges of the dead zone online (docs/zone.md): two edge parameters, rest-gated
+integral updates, projection, and a saturated-tanh side detector with hysteresis; nothing
+in it approximates a function (the name is kept).
 
 Per sample (equations Z1-Z6 of :mod:`nnbc.kernels.zone`):
 
@@ -66,9 +69,11 @@ def init_admissible(a, b, lo, hi, wmin) -> bool:
 
 @dataclass(frozen=True)
 class NNZone(Compensator):
-    """Dead-zone-learning network: a bistable recurrent tanh unit selects the side, two
-    output units with disjoint support carry the edge estimates ``a_hat, b_hat``, learned
-    from the rest error after each motion (docs/zone.md).
+    """Adaptive dead-zone inverse (Tao & Kokotovic 1994): a bistable tanh with hysteresis
+    selects the side, two edge parameters ``a_hat, b_hat`` (the "output units"), learned
+    from the rest error after each motion, projected onto known bounds (docs/zone.md).
+    Its metrics' edge estimates are these parameters; it keeps no record of whether the
+    run identified them, so ``edge_*_identified`` is False (docs/null.md).
 
     Options (``None``: derived from the identified model and the lead, docs/zone.md):
     ``gamma`` [1/s] learning rate (default ``wi`` of ``lead-integral``, 45 deg PM);

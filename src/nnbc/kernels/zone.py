@@ -1,5 +1,6 @@
-"""Compiled step of ``nn-zone``: a network that learns both dead-zone edges online
-(docs/zone.md, equations Z1-Z6).
+"""Compiled step of ``nn-zone``: an adaptive dead-zone inverse (Tao & Kokotovic 1994)
+that learns both dead-zone edges online (docs/zone.md, equations Z1-Z6); "network",
+"neuron" and "units" below name its stages, nothing in it approximates a function.
 
 The network: one recurrent tanh unit (the *direction neuron*, eq. Z2) whose self-feedback
 makes it bistable, so that it holds the side (+1: the command must leave the zone through
