@@ -47,7 +47,6 @@ from nnbc.kernels.nn import (
     nn_step_lanes,
 )
 from nnbc.kernels.plant import (
-    NULL_IDEAL,
     eq1_dead_zone,
     eq2_last_row,
     eq2_output,
@@ -160,7 +159,8 @@ def closed_loop_lanes(inp, col, plant, ls, cp, nn, st, started, j0, logs, fault,
     entry is skipped; one that faults here gets its code and the sample (within this
     call) at which it stopped, and its states are those at the fault, as the single
     run's.  Lanes that run through keep ``fault = 0`` and get ``kstop = n``.  ``vn``: the
-    true valve's null region (:class:`~nnbc.kernels.plant.ValveNull`, shared).  Returns
+    true valve's null region (:class:`~nnbc.kernels.plant.ValveNull`, shared; None: eq. 1
+    itself, a specialisation without the branch).  Returns
     ``started``."""
     ref = inp.ref
     a = inp.a
@@ -175,9 +175,6 @@ def closed_loop_lanes(inp, col, plant, ls, cp, nn, st, started, j0, logs, fault,
     log_y, log_r, log_u, log_d = logs.y, logs.r, logs.u, logs.d
     quant = ls.quant
     hyst = ls.hyst
-    plain = vn.shape == NULL_IDEAL and vn.flow_gain == 1.0 and vn.side_ratio == 1.0
-    v_shape, v_s, v_p, v_g = vn.shape, vn.smoothing, vn.exponent, vn.gain
-    v_fg, v_sr = vn.flow_gain, vn.side_ratio
     u_lo = ls.u_lo
     u_hi = ls.u_hi
     decim = ls.decim
@@ -334,13 +331,13 @@ def closed_loop_lanes(inp, col, plant, ls, cp, nn, st, started, j0, logs, fault,
         else:
             for i in range(nb):
                 wv[i] = u[i]
-        if plain:
+        if vn is None:  # eq. (1) itself: pruned at compile time
             for i in range(nb):
                 wv[i] = eq1_dead_zone(wv[i], al[i], bl[i])
         else:
             for i in range(nb):
-                wv[i] = valve_null_flow(wv[i], al[i], bl[i], v_shape, v_s, v_p, v_g, v_fg,
-                                        v_sr)
+                wv[i] = valve_null_flow(wv[i], al[i], bl[i], vn.shape, vn.smoothing,
+                                        vn.exponent, vn.gain, vn.flow_gain, vn.side_ratio)
         for i in range(nb):
             xl[i] = eq2_output(n0, wv[i], z0[i])
         for i in range(nb):

@@ -41,7 +41,6 @@ from nnbc.kernels.dispatch import comp_step
 from nnbc.kernels.lead import lead_tustin
 from nnbc.kernels.nn import KIND_NN, nn_step
 from nnbc.kernels.plant import (
-    NULL_IDEAL,
     eq1_dead_zone,
     eq2_last_row,
     eq2_output,
@@ -76,8 +75,10 @@ def closed_loop(inp, plant, ls, cp, nn, st, logs, vn):
     parameters; ``nn``: :class:`~nnbc.kernels.records.NNSettings` (read by the NN step
     only); ``st``: :class:`~nnbc.kernels.records.LoopState`; ``logs``:
     :class:`~nnbc.kernels.records.Logs` of this chunk; ``vn``: the true valve's null
-    region, :class:`~nnbc.kernels.plant.ValveNull` (only with the continuous dead zone,
-    ``plant.in_kind == 1``; the ideal one runs eq. (1) itself, as before).
+    region, a :class:`~nnbc.kernels.plant.ValveNull` (only with the continuous dead zone,
+    ``plant.in_kind == 1``), or None for eq. (1) itself: numba compiles a separate
+    specialisation for None in which the branch is pruned, so the ideal valve's loop is
+    the one it was before the null regions existed.
 
     Speed (docs/performance.md): the running sums, the sensor and lead states live in
     local scalars for the whole call and are written back once at the end (also on a
@@ -123,10 +124,6 @@ def closed_loop(inp, plant, ls, cp, nn, st, logs, vn):
     cs = st.cs
     quant = ls.quant
     hyst = ls.hyst
-    # the valve's null region: eq. (1) itself (the fast path) unless a real shape is given
-    plain = vn.shape == NULL_IDEAL and vn.flow_gain == 1.0 and vn.side_ratio == 1.0
-    v_shape, v_s, v_p, v_g = vn.shape, vn.smoothing, vn.exponent, vn.gain
-    v_fg, v_sr = vn.flow_gain, vn.side_ratio
     fault = FAULT_NONE
     k_stop = n
     left = 0  # samples until the next logged one
@@ -173,20 +170,22 @@ def closed_loop(inp, plant, ls, cp, nn, st, logs, vn):
             uh = hysteresis_play(u, h_play, hyst)
             h_play = uh
         if fast:
-            if plain:
+            if vn is None:  # eq. (1) itself: pruned at compile time (no test per sample)
                 w = eq1_dead_zone(uh, ak, bk)
             else:
-                w = valve_null_flow(uh, ak, bk, v_shape, v_s, v_p, v_g, v_fg, v_sr)
+                w = valve_null_flow(uh, ak, bk, vn.shape, vn.smoothing, vn.exponent,
+                                    vn.gain, vn.flow_gain, vn.side_ratio)
             xl = eq2_output(n0, w, z0)
             z0 = eq2_row(n1, w, z1, d1, xl)
             z1 = eq2_row(n2, w, z2, d2, xl)
             z2 = eq2_row(n3, w, z3, d3, xl)
             z3 = eq2_last_row(n4, w, d4, xl)
         else:
-            if plain:
+            if vn is None:
                 w = input_nl(plant.in_kind, plant.in_par, uh, ak, bk)
             else:
-                w = valve_null_flow(uh, ak, bk, v_shape, v_s, v_p, v_g, v_fg, v_sr)
+                w = valve_null_flow(uh, ak, bk, vn.shape, vn.smoothing, vn.exponent,
+                                    vn.gain, vn.flow_gain, vn.side_ratio)
             lin_step(num, den, z, w)
         # running metric sums (true error), logs
         s_abs, s_sq, s_max = accumulate_error(ref[k] - y, s_abs, s_sq, s_max)

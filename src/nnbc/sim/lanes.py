@@ -138,7 +138,7 @@ class Lanes:
             l0.settings(quant, hysteresis), self.cp, l0.nn,
             LoopState(self.z, self.lz, self.hs, self.cs, self.acc), self.started,
             k0 // l0.decim, Logs(self.log_y, self.log_r, self.log_u, self.log_d),
-            self.fault, self.kstop, l0.vn)
+            self.fault, self.kstop, l0.kernel_null())
         for i, lp in enumerate(self.loops):
             if before[i] == FAULT_NONE:
                 lp.k_done = k0 + int(self.kstop[i])

@@ -130,6 +130,11 @@ class Loop:
         self.plant_arrays = PlantArrays(pk.in_kind, pk.in_par, pk.num, pk.den, pk.out_kind,
                                         pk.out_par)
 
+    def kernel_null(self):
+        """The kernels' ``vn`` argument: None for eq. (1) itself (the specialisation
+        without the null-region branch, the loop as it was), else the record."""
+        return None if self.vn == IDEAL_NULL else self.vn
+
     def settings(self, quant: float, hysteresis: float) -> LoopSettings:
         """The loop settings record of this run for a chunk with these disturbances."""
         return LoopSettings(float(quant), float(hysteresis), float(self.lb0),
@@ -150,7 +155,7 @@ class Loop:
         logs = Logs(self.log_y[j0:j1], self.log_r[j0:j1], self.log_u[j0:j1],
                     self.log_d[j0:j1])
         fault, k = closed_loop(inp, self.plant_arrays, self.settings(quant, hysteresis),
-                               self.cp, self.nn, self.state(), logs, self.vn)
+                               self.cp, self.nn, self.state(), logs, self.kernel_null())
         self.k_done = k0 + k
         if fault:
             self.fault, self.k_stop = int(fault), k0 + k
