@@ -10,7 +10,9 @@ import pytest
 from nnbc.compensators import Context, make_compensator
 from nnbc.compensators.null import NNNull
 from nnbc.errors import InputError
-from nnbc.kernels.null import NK_MAX, NS_I, NS_TH, null_step
+from nnbc.kernels.null import null_step
+from nnbc.kernels.records import NULL_UNITS_MAX as NK_MAX
+from nnbc.kernels.records import NUS, NUS_THETA_R
 from nnbc.scenario.spec import default
 from nnbc.studies.experiments import run_case
 
@@ -122,7 +124,7 @@ def test_law_matches_an_independent_numpy_implementation(scn, inverse):
         u, f = null_step(p, s, r[k], e[k], np.nan, np.nan, diag)
         assert f == 0
         assert u == pytest.approx(ref.step(r[k], e[k]), abs=1e-11), k
-        assert s[NS_I] == pytest.approx(ref.i, abs=1e-11)
+        assert s[NUS.integ] == pytest.approx(ref.i, abs=1e-11)
     th_r, th_l = comp.weights(p, s)
     np.testing.assert_allclose(th_r, ref.th[1], atol=1e-11)
     np.testing.assert_allclose(th_l, ref.th[-1], atol=1e-11)
@@ -157,8 +159,8 @@ def test_bounded_under_adversarial_inputs(scn):
         e = rng.normal(0, 1e-3) if k % 7 else rng.normal(0, 1e3)
         u, f = null_step(p, s, r, e, 0.0, 0.0, d)
         assert f == 0 and math.isfinite(u)
-        assert abs(s[NS_I]) <= comp.i_limit
-        th = s[NS_TH:NS_TH + 2 * NK_MAX]
+        assert abs(s[NUS.integ]) <= comp.i_limit
+        th = s[NUS_THETA_R:NUS_THETA_R + 2 * NK_MAX]
         nk = comp.nk
         assert np.all(th[:nk] >= lo - 1e-15) and np.all(th[:nk] <= hi + 1e-15)
         assert np.all(th[NK_MAX:NK_MAX + nk] >= lo - 1e-15)
@@ -166,7 +168,7 @@ def test_bounded_under_adversarial_inputs(scn):
         # the compensation beyond the demand is bounded by the weights' box (u uses the
         # integral before this sample's transfer, which moves at most gamma Ts i_limit)
         slack = comp.gamma * scn.plant.ts * comp.i_limit
-        assert abs(u - (rv["c"] + r + s[NS_I])) <= max(abs(lo), hi) + slack + 1e-9
+        assert abs(u - (rv["c"] + r + s[NUS.integ])) <= max(abs(lo), hi) + slack + 1e-9
 
 
 def test_chunked_run_is_bit_exact(scn):

@@ -10,16 +10,9 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from nnbc.kernels.plant import (
-    IDEAL_NULL,
-    NULL_IDEAL,
-    NULL_OVERLAP,
-    NULL_SMOOTH,
-    NULL_UNDERLAP,
-    ValveNull,
-    eq1_dead_zone,
-    valve_null_flow,
-)
+from nnbc.kernels.codes import NullShape
+from nnbc.kernels.plant import eq1_dead_zone, valve_null_flow
+from nnbc.kernels.records import IDEAL_NULL, ValveNull
 from nnbc.model import environment as env
 from nnbc.scenario.spec import ScenarioError, build
 
@@ -46,8 +39,12 @@ def _numpy_flow(u, shape, a=A, b=B, s=0.0, p=1.0, g=1.0, fg=1.0, sr=1.0):
     return fg * (up - sr * lo)
 
 
-_CODE = {"ideal": NULL_IDEAL, "smooth": NULL_SMOOTH, "overlap": NULL_OVERLAP,
-         "underlap": NULL_UNDERLAP}
+_CODE = {"ideal": 0, "smooth": 1, "overlap": 2, "underlap": 3}  # docs/model.md
+
+
+def test_shape_codes_spelled_as_the_condition_key():
+    assert {s.spelled: int(s) for s in NullShape} == _CODE
+    assert env.NULL_SHAPES == {s.spelled: s for s in NullShape}
 
 
 def _kernel_flow(u, shape, a=A, b=B, s=0.0, p=1.0, g=1.0, fg=1.0, sr=1.0):
@@ -102,7 +99,7 @@ def test_ideal_with_unit_gains_is_eq1_bit_for_bit():
     u = np.concatenate([np.linspace(-2, 3, 5001), [A, B, C, np.nextafter(A, 0),
                                                     np.nextafter(B, 9)]])
     for x in u:
-        assert valve_null_flow(x, A, B, NULL_IDEAL, 0.0, 1.0, 1.0, 1.0, 1.0) == \
+        assert valve_null_flow(x, A, B, NullShape.IDEAL, 0.0, 1.0, 1.0, 1.0, 1.0) == \
             eq1_dead_zone(x, A, B)
 
 
@@ -145,13 +142,13 @@ def test_condition_keys_build_the_record():
     assert env.valve_null({}, A, B) == IDEAL_NULL
     assert env.valve_null({"null_shape": "ideal", "flow_gain": 1.0}, A, B) == IDEAL_NULL
     vn = env.valve_null({"null_shape": "smooth"}, A, B)
-    assert vn.shape == NULL_SMOOTH and vn.smoothing == pytest.approx(H / 4, rel=1e-15)
+    assert vn.shape == NullShape.SMOOTH and vn.smoothing == pytest.approx(H / 4, rel=1e-15)
     vn = env.valve_null({"null_shape": "smooth", "width_scale": 0.4}, A, B)
     assert vn.smoothing == pytest.approx(0.4 * H / 4, rel=1e-15)
     assert env.valve_null({"null_shape": "overlap"}, A, B).exponent == 1.5
     assert env.valve_null({"null_shape": "underlap"}, A, B).gain == 3.0
     vn = env.valve_null({"flow_gain": math.sqrt(0.8), "side_gain_ratio": 0.7}, A, B)
-    assert (vn.shape, vn.flow_gain, vn.side_ratio) == (NULL_IDEAL, math.sqrt(0.8), 0.7)
+    assert (vn.shape, vn.flow_gain, vn.side_ratio) == (NullShape.IDEAL, math.sqrt(0.8), 0.7)
 
 
 @pytest.mark.parametrize("cond,key", [
@@ -186,7 +183,7 @@ def test_a_real_null_needs_the_continuous_dead_zone():
         simulate(paper_model("printed"), scn.lead, None, np.zeros(10), valve_null=vn)
     with pytest.raises(InputError):
         simulate(scn.plant, scn.lead, None, np.zeros(10),
-                 valve_null=ValveNull(NULL_SMOOTH, 0.0, 1.0, 1.0, 1.0, 1.0))
+                 valve_null=ValveNull(NullShape.SMOOTH, 0.0, 1.0, 1.0, 1.0, 1.0))
 
 
 # ------------------------------------------------------------------- loop wiring
@@ -218,7 +215,8 @@ def test_single_run_loop_applies_the_shape(vals):
 
     scn = build({"conditions": {"v": {**vals, "offset": 0.01}}})
     t, ref = scn.experiments["pulse"].reference(scn.plant.ts)
-    kw, events = scn.conditions["v"].inputs(scn.plant, t)
+    ci = scn.conditions["v"].inputs(scn.plant, t)
+    kw, events = ci.kwargs(), ci.events
     assert any(e["kind"] == "valve_null" for e in events)
     res = simulate(scn.plant, scn.lead, scn.compensators["lead-integral"], ref, **kw)
     assert res.fault == 0
@@ -249,7 +247,7 @@ def test_lanes_apply_the_shape_and_equal_single_runs(monkeypatch):
                                        "pos_end": 0.6, "neg_start": 0.7,
                                        "neg_end": 1.1}}})
     t, ref = scn.experiments["p"].reference(scn.plant.ts)
-    kw, _ = scn.conditions["v"].inputs(scn.plant, t)
+    kw = scn.conditions["v"].inputs(scn.plant, t).kwargs()
     comp = scn.compensators["nn-tracking"]
     seeds = list(range(MIN_LANES))
     lanes = simulate_lanes(scn.plant, scn.lead, comp, ref, seeds, **kw)
@@ -281,7 +279,7 @@ def test_sil_loop_has_the_real_null_region(tmp_path, name):
     cexp.write_export(cexp.generate(scn, name, "double", 0), d)
     ctrl = sil.CController(sil.build_shared(d, d / "b", "gcc"), "double")
     (label, t, ref, edges, kw), = sil.cases(scn, long_seconds=0)[0]
-    assert kw["valve_null"].shape == NULL_SMOOTH
+    assert kw["valve_null"].shape == NullShape.SMOOTH
     rec = sil.compare_case(ctrl, scn, name, 0, label, t, ref, edges, "double", inputs=kw)
     assert rec["bit_identical_u"] and rec["bit_identical_y"] and rec["c_fault"] == 0, rec
     a, b = (np.broadcast_to(np.asarray(e, dtype=float), ref.shape) for e in edges)

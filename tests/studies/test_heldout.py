@@ -146,7 +146,7 @@ def test_trapezoid_reference():
     """Ramps at the given rate, holds of the given length, levels in range, seeded."""
     import numpy as np
 
-    from nnbc.sim.signals import make_reference, time_grid
+    from nnbc.scenario.references import make_reference, time_grid
 
     t = time_grid(30.0, 1e-3)
     opts = {"rate": 0.4, "hold": 2.0, "level_min": -0.4, "level_max": 0.4, "seed": 7}

@@ -32,42 +32,16 @@ import numpy as np
 from nnbc.compensators.base import Compensator
 from nnbc.compensators.zone import _alpha
 from nnbc.errors import InputError
-from nnbc.kernels.null import (
-    KIND_NULL,
-    NK_MAX,
-    NP_ALPHA_D,
-    NP_ALPHA_F,
-    NP_ALPHA_L,
-    NP_C,
-    NP_COUPLE,
-    NP_DINT,
-    NP_DX,
-    NP_EINT,
-    NP_GAMMA_TS,
-    NP_H,
-    NP_IMAX,
-    NP_INV_TS,
-    NP_ITOL,
-    NP_KI,
-    NP_NDWELL,
-    NP_NID,
-    NP_NK,
-    NP_R0,
-    NP_RID,
-    NP_SHRINK,
-    NP_SIZE,
-    NP_THI,
-    NP_TLO,
-    NP_UHI,
-    NP_ULO,
-    NP_WMIN,
-    NS_EST_L,
-    NS_EST_R,
-    NS_I,
-    NS_ID_L,
-    NS_ID_R,
-    NS_SIZE,
-    NS_TH,
+from nnbc.kernels.codes import Kind
+from nnbc.kernels.records import (
+    NULL_UNITS_MAX,
+    NUP,
+    NUS,
+    NUS_SIZE,
+    NUS_THETA_L,
+    NUS_THETA_R,
+    NullParams,
+    NullState,
 )
 
 INVERSES = ("network", "two-edge")
@@ -93,7 +67,7 @@ class NNNull(Compensator):
     that rest (default ``h``), ``id_tol`` the integral left at most (default ``h / 5``)."""
 
     name: ClassVar[str] = "nn-null"
-    kind: ClassVar[int] = KIND_NULL
+    kind: ClassVar[int] = Kind.NULL
     diag_names: ClassVar[tuple] = ("integral",)
     inverse: str = "network"
     units: int = 6
@@ -124,8 +98,8 @@ class NNNull(Compensator):
         if self.inverse not in INVERSES:
             raise InputError(f"must be one of {', '.join(INVERSES)}, got {self.inverse!r}",
                              key="compensator.inverse")
-        if not (isinstance(self.units, int) and 1 <= self.units <= NK_MAX):
-            raise InputError(f"must be an integer in 1..{NK_MAX}, got {self.units!r}",
+        if not (isinstance(self.units, int) and 1 <= self.units <= NULL_UNITS_MAX):
+            raise InputError(f"must be an integer in 1..{NULL_UNITS_MAX}, got {self.units!r}",
                              key="compensator.units")
         for key in ("dx", "wi", "de_int", "h", "dwell", "shrink", "r0", "id_time", "id_band",
                     "id_tol"):
@@ -186,50 +160,40 @@ class NNNull(Compensator):
     def pack(self, ctx, rng):
         ts = ctx.ts
         rv = self.resolved(ctx)
-        p = np.zeros(NP_SIZE)
-        p[NP_C] = rv["c"]
-        p[NP_KI] = 0.5 * rv["wi"] * ts
-        p[NP_EINT] = self.e_int
-        p[NP_DINT] = math.inf if self.de_int is None else float(self.de_int)
-        p[NP_ALPHA_D] = _alpha(self.de_cutoff, ts)
-        p[NP_INV_TS] = 1.0 / ts
-        p[NP_IMAX] = self.i_limit
-        p[NP_ULO] = -math.inf if self.u_min is None else float(self.u_min)
-        p[NP_UHI] = math.inf if self.u_max is None else float(self.u_max)
-        p[NP_ALPHA_F] = _alpha(self.switch_cutoff, ts)
-        p[NP_ALPHA_L] = _alpha(self.learn_cutoff, ts)
-        p[NP_H] = rv["h"]
-        p[NP_NDWELL] = float(max(1, int(round(rv["dwell"] / ts))))
-        p[NP_GAMMA_TS] = self.gamma * ts
-        p[NP_COUPLE] = self.couple
-        p[NP_SHRINK] = rv["shrink"]
-        p[NP_R0] = rv["r0"]
-        p[NP_TLO] = -self.span
-        p[NP_THI] = rv["half"] + self.span
-        p[NP_WMIN] = self.wmin
-        p[NP_NK] = float(self.nk)
-        p[NP_DX] = rv["dx"]
-        p[NP_RID] = rv["id_band"]
-        p[NP_ITOL] = rv["id_tol"]
-        p[NP_NID] = float(max(1, int(round(rv["id_time"] / ts))))
-        s = np.zeros(NS_SIZE)
-        s[NS_TH:NS_TH + self.nk] = rv["half"]
-        s[NS_TH + NK_MAX:NS_TH + NK_MAX + self.nk] = rv["half"]
-        s[NS_EST_R] = s[NS_EST_L] = math.nan
+        p = np.array(NullParams(
+            c=rv["c"], ki=0.5 * rv["wi"] * ts, e_int=self.e_int, i_max=self.i_limit,
+            u_lo=-math.inf if self.u_min is None else float(self.u_min),
+            u_hi=math.inf if self.u_max is None else float(self.u_max),
+            alpha_f=_alpha(self.switch_cutoff, ts), alpha_l=_alpha(self.learn_cutoff, ts),
+            h=rv["h"], n_dwell=float(max(1, int(round(rv["dwell"] / ts)))),
+            gamma_ts=self.gamma * ts, shrink=rv["shrink"], r0=rv["r0"], th_lo=-self.span,
+            th_hi=rv["half"] + self.span, wmin=self.wmin, nk=float(self.nk), dx=rv["dx"],
+            r_id=rv["id_band"], i_tol=rv["id_tol"],
+            n_id=float(max(1, int(round(rv["id_time"] / ts)))),
+            de_int=math.inf if self.de_int is None else float(self.de_int),
+            alpha_d=_alpha(self.de_cutoff, ts), inv_ts=1.0 / ts, couple=self.couple),
+            dtype=np.float64)
+        s = np.zeros(NUS_SIZE)
+        s[:NUS_THETA_R] = NullState(
+            integ=0.0, r_prev=0.0, q_f=0.0, side=0.0, k_flip=0.0, r_l=0.0, u_prev=0.0,
+            cnt_r=0.0, cnt_l=0.0, est_r=math.nan, est_l=math.nan, id_r=0.0, id_l=0.0,
+            e_prev=0.0, de_f=0.0)
+        s[NUS_THETA_R:NUS_THETA_R + self.nk] = rv["half"]
+        s[NUS_THETA_L:NUS_THETA_L + self.nk] = rv["half"]
         return p, s
 
     def weights(self, cp, cs):
         """``(theta_R, theta_L)``: the units' output weights per side."""
-        nk = int(cp[NP_NK])
-        return (np.array(cs[NS_TH:NS_TH + nk]),
-                np.array(cs[NS_TH + NK_MAX:NS_TH + NK_MAX + nk]))
+        nk = int(cp[NUP.nk])
+        return (np.array(cs[NUS_THETA_R:NUS_THETA_R + nk]),
+                np.array(cs[NUS_THETA_L:NUS_THETA_L + nk]))
 
     def inverse_curve(self, cp, cs, x):
         """The learned command offset ``u - c - q`` over the flow demand ``x`` (negative:
         side L), with the integral at zero, for figures."""
         th_r, th_l = self.weights(cp, cs)
         x = np.asarray(x, dtype=float)
-        nk, dx = int(cp[NP_NK]), float(cp[NP_DX])
+        nk, dx = int(cp[NUP.nk]), float(cp[NUP.dx])
         centres = np.arange(nk) * dx
         right = np.interp(np.maximum(x, 0), centres, th_r) if nk > 1 else th_r[0] + 0 * x
         left = np.interp(np.maximum(-x, 0), centres, th_l) if nk > 1 else th_l[0] + 0 * x
@@ -239,10 +203,10 @@ class NNNull(Compensator):
         """The edges as the rest commands last seen on each side with the integral handed
         over (N10); NaN and ``identified = False`` for a side never identified.  The null
         bias is their midpoint when both are identified, else NaN."""
-        id_r, id_l = bool(cs[NS_ID_R] > 0), bool(cs[NS_ID_L] > 0)
-        b = float(cs[NS_EST_R]) if id_r else math.nan
-        a = float(cs[NS_EST_L]) if id_l else math.nan
+        id_r, id_l = bool(cs[NUS.id_r] > 0), bool(cs[NUS.id_l] > 0)
+        b = float(cs[NUS.est_r]) if id_r else math.nan
+        a = float(cs[NUS.est_l]) if id_l else math.nan
         return {"null_bias_estimate": 0.5 * (a + b) if (id_r and id_l) else math.nan,
                 "edge_lower_estimate": a, "edge_upper_estimate": b,
                 "edge_lower_identified": id_l, "edge_upper_identified": id_r,
-                "integral": float(cs[NS_I])}
+                "integral": float(cs[NUS.integ])}

@@ -21,24 +21,12 @@ import math
 
 from numba import njit
 
-from nnbc.kernels.classical import FAULT_NONE, FAULT_STATE
+from nnbc.kernels.codes import Fault
+from nnbc.kernels.records import NUP, NUS, NUS_THETA_L, NUS_THETA_R
 
-KIND_NULL = 6
-
-#: Most units per side.
-NK_MAX = 8
-
-# Parameters
-(NP_C, NP_KI, NP_EINT, NP_IMAX, NP_ULO, NP_UHI, NP_ALPHA_F, NP_ALPHA_L, NP_H, NP_NDWELL,
- NP_GAMMA_TS, NP_SHRINK, NP_R0, NP_TLO, NP_THI, NP_WMIN, NP_NK, NP_DX, NP_RID, NP_ITOL,
- NP_NID, NP_DINT, NP_ALPHA_D, NP_INV_TS, NP_COUPLE) = range(25)
-NP_SIZE = 25
-
-# State (the weights of side R at NS_TH .. NS_TH + NK_MAX - 1, side L after them)
-(NS_I, NS_RPREV, NS_QF, NS_SIDE, NS_KFLIP, NS_RL, NS_UPREV, NS_CNT_R, NS_CNT_L, NS_EST_R,
- NS_EST_L, NS_ID_R, NS_ID_L, NS_EPREV, NS_DEF) = range(15)
-NS_TH = 15
-NS_SIZE = NS_TH + 2 * NK_MAX
+# Layouts: :class:`~nnbc.kernels.records.NullParams` (``p[NUP.h]``) and
+# :class:`~nnbc.kernels.records.NullState` (``s[NUS.side]``), the side-R weights from
+# ``NUS_THETA_R``, the side-L weights from ``NUS_THETA_L`` (``NULL_UNITS_MAX`` each).
 
 
 @njit(cache=True, inline="always")
@@ -198,27 +186,27 @@ def identify_n10(cnt, settled, n_id):
 @njit(cache=True, error_model="numpy")
 def null_step(p, s, r, e, a, b, diag):
     """One sample of ``nn-null`` (eqs. N1-N10); does not read the true edges ``a, b``."""
-    nk = int(p[NP_NK])
-    dx = p[NP_DX]
-    base_r = NS_TH
-    base_l = NS_TH + NK_MAX
+    nk = int(p[NUP.nk])
+    dx = p[NUP.dx]
+    base_r = NUS_THETA_R
+    base_l = NUS_THETA_L
     # error rate (N2 on the backward difference), integral action (N1), the flow
     # demand q = r + I
-    de_f = lowpass_n2(s[NS_DEF], (e - s[NS_EPREV]) * p[NP_INV_TS], p[NP_ALPHA_D])
-    if s[NS_SIDE] == 0.0:
+    de_f = lowpass_n2(s[NUS.de_f], (e - s[NUS.e_prev]) * p[NUP.inv_ts], p[NUP.alpha_d])
+    if s[NUS.side] == 0.0:
         de_f = 0.0  # the first sample has no previous error
-    s[NS_DEF] = de_f
-    s[NS_EPREV] = e
-    i_val = integrator_n1(s[NS_I], r, s[NS_RPREV], e, de_f, s[NS_UPREV], p[NP_KI],
-                          p[NP_EINT], p[NP_DINT], p[NP_IMAX], p[NP_ULO], p[NP_UHI])
-    s[NS_RPREV] = r
+    s[NUS.de_f] = de_f
+    s[NUS.e_prev] = e
+    i_val = integrator_n1(s[NUS.integ], r, s[NUS.r_prev], e, de_f, s[NUS.u_prev], p[NUP.ki],
+                          p[NUP.e_int], p[NUP.de_int], p[NUP.i_max], p[NUP.u_lo], p[NUP.u_hi])
+    s[NUS.r_prev] = r
     q = r + i_val
     # side with hysteresis on the filtered demand (N2, N3)
-    q_f = lowpass_n2(s[NS_QF], q, p[NP_ALPHA_F])
-    s[NS_QF] = q_f
-    side_prev = s[NS_SIDE]
-    side = side_n3(q_f, side_prev, p[NP_H])
-    s[NS_SIDE] = side
+    q_f = lowpass_n2(s[NUS.q_f], q, p[NUP.alpha_f])
+    s[NUS.q_f] = q_f
+    side_prev = s[NUS.side]
+    side = side_n3(q_f, side_prev, p[NUP.h])
+    s[NUS.side] = side
     base = base_r
     other = base_l
     if side < 0.0:
@@ -229,49 +217,49 @@ def null_step(p, s, r, e, a, b, diag):
         x = 0.0
     # learned inverse and command (N4-N6)
     phi = inverse_n5(s, base, x, dx, nk)
-    u = command_n6(p[NP_C], q, side, phi)
+    u = command_n6(p[NUP.c], q, side, phi)
     # learning: transfer (N7) after the dwell, shrink on chatter (N8), projection (N9)
-    k_flip = s[NS_KFLIP]
-    n_dwell = p[NP_NDWELL]
+    k_flip = s[NUS.k_flip]
+    n_dwell = p[NUP.n_dwell]
     if k_flip >= n_dwell:
-        i_val = transfer_n7(s, base, other, i_val, side, x, dx, nk, p[NP_GAMMA_TS],
-                            p[NP_COUPLE])
+        i_val = transfer_n7(s, base, other, i_val, side, x, dx, nk, p[NUP.gamma_ts],
+                            p[NUP.couple])
     phi_before = inverse_n5(s, base, x, dx, nk)
-    flipped = shrink_n8(s, base_r, base_l, nk, side_prev, side, q_f, p[NP_R0], k_flip,
-                        n_dwell, p[NP_SHRINK])
-    th_r0, th_l0 = project_width_n9(s[base_r], s[base_l], p[NP_WMIN])
+    flipped = shrink_n8(s, base_r, base_l, nk, side_prev, side, q_f, p[NUP.r0], k_flip,
+                        n_dwell, p[NUP.shrink])
+    th_r0, th_l0 = project_width_n9(s[base_r], s[base_l], p[NUP.wmin])
     s[base_r] = th_r0
     s[base_l] = th_l0
-    lo = p[NP_TLO]
-    hi = p[NP_THI]
+    lo = p[NUP.th_lo]
+    hi = p[NUP.th_hi]
     for j in range(nk):
         s[base_r + j] = project_n9(s[base_r + j], lo, hi)
         s[base_l + j] = project_n9(s[base_l + j], lo, hi)
     i_val = give_back_n9(i_val, side, phi_before, inverse_n5(s, base, x, dx, nk),
-                         p[NP_IMAX])
-    s[NS_KFLIP] = 0.0 if flipped else min(k_flip + 1.0, n_dwell)
-    s[NS_I] = i_val
-    s[NS_UPREV] = u
+                         p[NUP.i_max])
+    s[NUS.k_flip] = 0.0 if flipped else min(k_flip + 1.0, n_dwell)
+    s[NUS.integ] = i_val
+    s[NUS.u_prev] = u
     # identification monitor (N10): a rest held on one side after the dwell, the
     # integral handed over, the lead output small and pushing towards that side's edge
-    r_l = lowpass_n2(s[NS_RL], r, p[NP_ALPHA_L])
-    s[NS_RL] = r_l
-    rid = p[NP_RID]
+    r_l = lowpass_n2(s[NUS.r_l], r, p[NUP.alpha_l])
+    s[NUS.r_l] = r_l
+    rid = p[NUP.r_id]
     settled = (k_flip >= n_dwell and abs(q_f) < rid and abs(r_l) < rid
-               and abs(i_val) < p[NP_ITOL] and side * r_l > -0.1 * rid)
-    cnt_r, id_r = identify_n10(s[NS_CNT_R], settled and side > 0.0, p[NP_NID])
-    cnt_l, id_l = identify_n10(s[NS_CNT_L], settled and side < 0.0, p[NP_NID])
-    s[NS_CNT_R] = cnt_r
-    s[NS_CNT_L] = cnt_l
+               and abs(i_val) < p[NUP.i_tol] and side * r_l > -0.1 * rid)
+    cnt_r, id_r = identify_n10(s[NUS.cnt_r], settled and side > 0.0, p[NUP.n_id])
+    cnt_l, id_l = identify_n10(s[NUS.cnt_l], settled and side < 0.0, p[NUP.n_id])
+    s[NUS.cnt_r] = cnt_r
+    s[NUS.cnt_l] = cnt_l
     if id_r:
-        s[NS_EST_R] = u - r
-        s[NS_ID_R] = 1.0
+        s[NUS.est_r] = u - r
+        s[NUS.id_r] = 1.0
     if id_l:
-        s[NS_EST_L] = u - r
-        s[NS_ID_L] = 1.0
+        s[NUS.est_l] = u - r
+        s[NUS.id_l] = 1.0
     diag[0] = u - r
     diag[1] = i_val
     if not (math.isfinite(u) and math.isfinite(i_val) and math.isfinite(q_f)
             and math.isfinite(r_l) and math.isfinite(de_f)):
-        return u, FAULT_STATE
-    return u, FAULT_NONE
+        return u, Fault.STATE
+    return u, Fault.NONE

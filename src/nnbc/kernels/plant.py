@@ -12,35 +12,16 @@ general polynomial).
 The true valve's null region (docs/model.md, "Real valve null regions"): :func:`valve_null_flow`
 is eq. (1) generalised to the shapes of real spools (corners rounded, overlapped,
 underlapped, per-side and overall flow gains), with :func:`softplus` its smooth corner;
-its settings are a :class:`ValveNull` record, the ideal one (:data:`IDEAL_NULL`) being
+its settings are a :class:`~nnbc.kernels.records.ValveNull` record, the ideal one
+(:data:`~nnbc.kernels.records.IDEAL_NULL`) being
 eq. (1) itself (the loops then call :func:`eq1_dead_zone`, the fast path)."""
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
 from numba import njit
 
-#: Null-region shapes of the true valve (:attr:`ValveNull.shape`; condition key
-#: ``null_shape``): eq. (1), rounded corners, overlapped spool, underlapped spool.
-NULL_IDEAL, NULL_SMOOTH, NULL_OVERLAP, NULL_UNDERLAP = 0, 1, 2, 3
-
-
-class ValveNull(NamedTuple):
-    """The true valve's null region (docs/model.md, "Real valve null regions"); the loops
-    take it as one record, constant over a run."""
-
-    shape: int          #: ``NULL_*``
-    smoothing: float    #: softplus width ``s`` of the rounded corners (smooth) [command]
-    exponent: float     #: flow exponent beyond the edges (overlap)
-    gain: float         #: slope inside the null band over the slope outside (underlap)
-    flow_gain: float    #: multiplies the valve flow (e.g. the orifice law's sqrt(p))
-    side_ratio: float   #: flow gain of the lower side over the upper side
-
-
-#: Eq. (1) exactly (the default of every condition).
-IDEAL_NULL = ValveNull(NULL_IDEAL, 0.0, 1.0, 1.0, 1.0, 1.0)
+from nnbc.kernels.codes import InputNL, NullShape, OutputNL
 
 
 @njit(cache=True, inline="always")
@@ -76,22 +57,22 @@ def valve_null_flow(u, a, b, shape, s, p, g, flow_gain, side_ratio):
     null regions"): ``flow_gain (F_up(u) - side_ratio F_lo(u))``, the upper and lower
     metering sides' flows ``F_up, F_lo >= 0``:
 
-    * ``NULL_IDEAL``: ``F_up = max(u - b, 0)``, ``F_lo = max(a - u, 0)`` (eq. 1);
-    * ``NULL_SMOOTH``: ``F_up = softplus(u - b; s)``, ``F_lo = softplus(a - u; s)``;
-    * ``NULL_OVERLAP``: ``F_up = max(u - b, 0) ** p``, ``F_lo = max(a - u, 0) ** p``;
-    * ``NULL_UNDERLAP``: with ``c = (a + b)/2``, ``F_up = g (min(u, b) - c) + (u - b)``
+    * ``NullShape.IDEAL``: ``F_up = max(u - b, 0)``, ``F_lo = max(a - u, 0)`` (eq. 1);
+    * ``NullShape.SMOOTH``: ``F_up = softplus(u - b; s)``, ``F_lo = softplus(a - u; s)``;
+    * ``NullShape.OVERLAP``: ``F_up = max(u - b, 0) ** p``, ``F_lo = max(a - u, 0) ** p``;
+    * ``NullShape.UNDERLAP``: with ``c = (a + b)/2``, ``F_up = g (min(u, b) - c) + (u - b)``
       clipped below at the pieces' zero (``g (u - c)`` on ``[c, b]``, ``g (b - c) + u - b``
       above ``b``, 0 below ``c``), ``F_lo`` its mirror image.
 
     With the ideal shape and unit gains this equals :func:`eq1_dead_zone` in value (the
     loops call that one then, bit for bit as before)."""
-    if shape == NULL_SMOOTH:
+    if shape == NullShape.SMOOTH:
         up = softplus(u - b, s)
         lo = softplus(a - u, s)
-    elif shape == NULL_OVERLAP:
+    elif shape == NullShape.OVERLAP:
         up = (u - b) ** p if u > b else 0.0
         lo = (a - u) ** p if u < a else 0.0
-    elif shape == NULL_UNDERLAP:
+    elif shape == NullShape.UNDERLAP:
         c = 0.5 * (a + b)
         up = 0.0
         lo = 0.0
@@ -165,37 +146,39 @@ def _horner(par, x):
 def input_nl(kind, par, u, a, b):
     """Input nonlinearity; for the dead zones the edges ``a, b`` are given per call
     (time-varying edges), ``par`` is used by the other kinds."""
-    if kind == 1:  # continuous dead zone
+    if kind == InputNL.DEADZONE:
         return eq1_dead_zone(u, a, b)
-    if kind == 2:  # eq. (1) as printed
+    if kind == InputNL.DEADZONE_PRINTED:
         return eq1_dead_zone_printed(u, a, b)
-    if kind == 3:
+    if kind == InputNL.SATURATION:
         return min(max(u, par[0]), par[1])
-    if kind == 4:
+    if kind == InputNL.PWL:
         return _pwl(par, u)
-    if kind == 5:
+    if kind == InputNL.POLY:
         return _horner(par, u)
     return u
 
 
 @njit(cache=True)
 def output_nl(kind, par, x):
-    if kind == 1:
+    """Output nonlinearity (:class:`~nnbc.kernels.codes.OutputNL`); eq. (3) is the
+    polynomial."""
+    if kind == OutputNL.POLY:
         return _horner(par, x)
-    if kind == 2:
+    if kind == OutputNL.PWL:
         return _pwl(par, x)
     return x
 
 
 @njit(cache=True)
 def _out_slope(kind, par, x):
-    if kind == 1:
+    if kind == OutputNL.POLY:
         acc = 0.0
         n = par.shape[0]
         for i in range(n - 1):
             acc = acc * x + par[i] * (n - 1 - i)
         return acc
-    if kind == 2:
+    if kind == OutputNL.PWL:
         h = 1e-6 * max(1.0, abs(x))
         return (_pwl(par, x + h) - _pwl(par, x - h)) / (2 * h)
     return 1.0

@@ -10,37 +10,23 @@ A loop call takes a handful of these instead of thirty positional arguments:
 * :class:`LoopState` -- every state the loop carries from one chunk to the next;
 * :class:`Logs` -- the logged samples;
 * :class:`NNSettings` -- the scalar settings of the NN compensators (their fixed first
-  layers and their weights stay in the flat parameter and state arrays).
+  layers and their weights stay in the flat parameter and state arrays);
+* :class:`ValveNull` -- the true valve's null region (:data:`IDEAL_NULL`: eq. 1 itself).
 """
 
 from __future__ import annotations
 
-import enum
 from typing import NamedTuple
 
 import numpy as np
 
-
-class Law(enum.IntEnum):
-    """Tuning laws of the NN compensators (:class:`NNSettings.law`)."""
-
-    PAPER = 0      #: (15), (16) as printed, tau_hat = W^T sigma
-    SAT = 1        #: (15), (16) as printed, tau_hat = x - W^T sigma (NN1: saturation part)
-    SELMIC = 2     #: Selmic & Lewis (2000) laws with the filtered tracking error
-    TRACKING = 3   #: NN2 driven by the filtered tracking error, NN1 as in SAT
-
-
-class Tanh(enum.IntEnum):
-    """The hidden layers' tanh (:class:`NNSettings.tanh`)."""
-
-    FAST = 0   #: ``fasttanh.tanh``, branch-free, vectorised (``tanh_small`` if ``small``)
-    LIBM = 1   #: the C library's tanh
+from nnbc.kernels.codes import NullShape
 
 
 class NNSettings(NamedTuple):
     """Scalar settings of an NN compensator step (``nnbc.kernels.nn``)."""
 
-    law: int              #: :class:`Law`
+    law: int              #: :class:`~nnbc.kernels.codes.Law`
     n1: int               #: hidden units of NN1
     n2: int               #: hidden units of NN2
     S: float              #: gain of law (15) (diagonal of S)
@@ -61,7 +47,7 @@ class NNSettings(NamedTuple):
     e0: float             #: error scale of the tracking law's gate
     de_weight: float      #: weight of de/dt in the tracking law's signal
     mu: float             #: normalisation floor of the tracking law
-    tanh: int             #: :class:`Tanh`
+    tanh: int             #: :class:`~nnbc.kernels.codes.Tanh`
     small: bool           #: every pre-activation is below ``fasttanh.SMALL`` (same bits)
     sigma: float          #: constant leakage of the tracking law
 
@@ -98,11 +84,11 @@ class Inputs(NamedTuple):
 class PlantArrays(NamedTuple):
     """A Hammerstein-Wiener model packed for the kernels."""
 
-    in_kind: int         #: input nonlinearity code (``nnbc.model.plant.INPUT_NL``)
+    in_kind: int         #: :class:`~nnbc.kernels.codes.InputNL`
     in_par: np.ndarray   #: its parameters
     num: np.ndarray      #: linear block numerator, coefficients of z^-k
     den: np.ndarray      #: linear block denominator (den[0] = 1)
-    out_kind: int        #: output nonlinearity code (``nnbc.model.plant.OUTPUT_NL``)
+    out_kind: int        #: :class:`~nnbc.kernels.codes.OutputNL`
     out_par: np.ndarray  #: its parameters
 
 
@@ -117,7 +103,24 @@ class LoopSettings(NamedTuple):
     u_lo: float    #: command limits
     u_hi: float
     decim: int     #: log every decim-th sample
-    kind: int      #: compensator kind (``nnbc.kernels.dispatch``)
+    kind: int      #: :class:`~nnbc.kernels.codes.Kind`
+
+
+class ValveNull(NamedTuple):
+    """The true valve's null region (docs/model.md, "Real valve null regions"); the loops
+    take it as one record, constant over a run (``plant.valve_null_flow``)."""
+
+    shape: int          #: :class:`~nnbc.kernels.codes.NullShape`
+    smoothing: float    #: softplus width ``s`` of the rounded corners (smooth) [command]
+    exponent: float     #: flow exponent beyond the edges (overlap)
+    gain: float         #: slope inside the null band over the slope outside (underlap)
+    flow_gain: float    #: multiplies the valve flow (e.g. the orifice law's sqrt(p))
+    side_ratio: float   #: flow gain of the lower side over the upper side
+
+
+#: Eq. (1) exactly (the default of every condition; the loops get None for it and run
+#: eq. (1) itself).
+IDEAL_NULL = ValveNull(int(NullShape.IDEAL), 0.0, 1.0, 1.0, 1.0, 1.0)
 
 
 class LoopState(NamedTuple):
@@ -137,3 +140,158 @@ class Logs(NamedTuple):
     r: np.ndarray
     u: np.ndarray
     d: np.ndarray   #: (m, 2)
+
+
+# ------------------------------------------------- compensator parameter and state layouts
+def slots(record):
+    """Where each field of the layout ``record`` sits in its flat array: an instance of
+    ``record`` whose values are the indices (``ZP = slots(ZoneParams)``; a kernel reads
+    ``p[ZP.h]``, a compile-time constant).  A compensator's ``pack`` builds the array from
+    the record itself (``np.array(ZoneParams(...))``), so the two cannot disagree."""
+    return record(*range(len(record._fields)))
+
+
+class ConstantBiasParams(NamedTuple):
+    """Parameters of ``classical.constant_bias_step``."""
+
+    bias: float   #: the constant null bias c [command units]
+
+
+class LeadIntegralParams(NamedTuple):
+    """Parameters of ``classical.lead_integral_step``."""
+
+    bias: float   #: the constant null bias kept in the command [command units]
+    wi_ts2: float  #: integral gain times Ts/2 (trapezoidal integration of r)
+    limit: float  #: anti-windup bound of the integral |I| <= limit [command units]
+    e0: float     #: error scale of the gate 1 / (1 + (e/e0)^2); 0: no gate
+
+
+class LeadIntegralState(NamedTuple):
+    """State of ``classical.lead_integral_step``."""
+
+    integ: float   #: the integral I [command units]
+    r_prev: float  #: the previous lead output
+
+
+class OracleParams(NamedTuple):
+    """Parameters of ``baselines.oracle_step``."""
+
+    delta: float  #: smoothing of the inverse's switch, tanh(r / delta)
+
+
+class AdaptiveParams(NamedTuple):
+    """Parameters of ``baselines.adaptive_step`` (Tao-Kokotovic smooth inverse)."""
+
+    gamma_ts: float  #: adaptation gain times Ts
+    delta: float     #: smoothing of the side switch, tanh(r / delta)
+    lo: float        #: projection: lower bound of both edges
+    hi: float        #: projection: upper bound of both edges
+    e0: float        #: error scale of the rest gate
+    r0: float        #: lead-output scale of the rest gate
+
+
+class AdaptiveState(NamedTuple):
+    """State of ``baselines.adaptive_step``."""
+
+    a_hat: float  #: lower edge estimate
+    b_hat: float  #: upper edge estimate
+
+
+class ZoneParams(NamedTuple):
+    """Parameters of ``zone.zone_step`` (nn-zone, equations Z1-Z6 of docs/zone.md)."""
+
+    gamma_ts: float  #: learning rate times Ts (Z5a)
+    h: float         #: self-feedback of the direction neuron (Z2)
+    delta: float     #: its input scale (Z2)
+    alpha_r: float   #: low-pass coefficient of the switching input r_f (Z1)
+    alpha_l: float   #: low-pass coefficient of the learning input r_l (Z1)
+    r0: float        #: rest scale of the lead output (Z5a, Z5b)
+    lo: float        #: projection: lower bound of a_hat (Z6)
+    hi: float        #: projection: upper bound of b_hat (Z6)
+    wmin: float      #: projection: smallest width b_hat - a_hat (Z6)
+    n_dwell: float   #: samples the direction neuron must hold its side before learning
+    shrink: float    #: edge decrement on a relay flip (Z5b)
+
+
+class ZoneState(NamedTuple):
+    """State of ``zone.zone_step``."""
+
+    a_hat: float   #: lower edge estimate
+    b_hat: float   #: upper edge estimate
+    rho: float     #: direction neuron output
+    r_f: float     #: low-passed lead output for switching (Z1)
+    r_l: float     #: low-passed lead output for learning (Z1)
+    k_flip: float  #: samples since the last flip of the direction neuron (capped)
+
+
+class NullParams(NamedTuple):
+    """Parameters of ``null.null_step`` (nn-null, equations N1-N10 of docs/null.md)."""
+
+    c: float         #: the identified null bias (N6)
+    ki: float        #: integral gain times Ts/2 (N1)
+    e_int: float     #: error beyond which the integrator holds (N1)
+    i_max: float     #: anti-windup clamp |I| <= i_max (N1, N9d)
+    u_lo: float      #: command limits of the anti-windup (N1)
+    u_hi: float
+    alpha_f: float   #: low-pass coefficient of the side input q_f (N2)
+    alpha_l: float   #: low-pass coefficient of the monitor's lead output r_l (N2, N10)
+    h: float         #: hysteresis of the side (N3)
+    n_dwell: float   #: samples on one side before the transfer learns (N7, N8)
+    gamma_ts: float  #: transfer rate times Ts (N7)
+    shrink: float    #: inward move of a chattering side (N8)
+    r0: float        #: near-rest scale of the chatter law (N8)
+    th_lo: float     #: projection: lower bound of every weight (N9a)
+    th_hi: float     #: projection: upper bound of every weight (N9a)
+    wmin: float      #: projection: least zero-flow width (N9b)
+    nk: float        #: units per side (1: the two-edge ablation)
+    dx: float        #: spacing of the hat functions (N4)
+    r_id: float      #: demand and lead-output band of an identifying rest (N10)
+    i_tol: float     #: integral left at most in an identifying rest (N10)
+    n_id: float      #: samples an identifying rest must hold (N10)
+    de_int: float    #: error rate beyond which the integrator holds (N1)
+    alpha_d: float   #: low-pass coefficient of the error rate (N2)
+    inv_ts: float    #: 1 / Ts (the error rate's backward difference)
+    couple: float    #: share of a transfer the other side's edge follows (N7)
+
+
+class NullState(NamedTuple):
+    """State of ``null.null_step``: these scalars, then the output weights of side R
+    (``NULL_UNITS_MAX`` slots from :data:`NUS_THETA_R`) and of side L (from
+    :data:`NUS_THETA_L`)."""
+
+    integ: float   #: the integral I (N1)
+    r_prev: float  #: the previous lead output (N1)
+    q_f: float     #: the low-passed flow demand (N2)
+    side: float    #: the side sigma, +1 / -1 (0: none yet) (N3)
+    k_flip: float  #: samples since the last flip of the side (capped at n_dwell)
+    r_l: float     #: the monitor's low-passed lead output (N10)
+    u_prev: float  #: the previous command (N1 anti-windup)
+    cnt_r: float   #: samples the identifying rest has held on side R (N10)
+    cnt_l: float   #: ... on side L
+    est_r: float   #: upper edge estimate (NaN: never identified)
+    est_l: float   #: lower edge estimate
+    id_r: float    #: 1: the upper edge identified
+    id_l: float    #: 1: the lower edge identified
+    e_prev: float  #: the previous error (the error rate)
+    de_f: float    #: the low-passed error rate (N1, N2)
+
+
+#: Most units per side of nn-null.
+NULL_UNITS_MAX = 8
+
+
+#: The slots of each layout (``p[LI.wi_ts2]``, ``s[ZS.rho]``).
+CB = slots(ConstantBiasParams)
+LI = slots(LeadIntegralParams)
+LIS = slots(LeadIntegralState)
+OP = slots(OracleParams)
+AP = slots(AdaptiveParams)
+AS = slots(AdaptiveState)
+ZP = slots(ZoneParams)
+ZS = slots(ZoneState)
+NUP = slots(NullParams)
+NUS = slots(NullState)
+#: First slot of nn-null's side-R weights, of its side-L weights, and the state's size.
+NUS_THETA_R = len(NUS)
+NUS_THETA_L = NUS_THETA_R + NULL_UNITS_MAX
+NUS_SIZE = NUS_THETA_L + NULL_UNITS_MAX

@@ -43,25 +43,21 @@ only the null; the orifice law's flow change with supply pressure (flow ~ sqrt(p
 given as ``flow_gain``.
 
 Profiles are plain functions of the time grid; :func:`condition_inputs` turns a scenario
-condition into the per-sample arrays and options of :func:`nnbc.simulate.simulate` and the
-list of the events it injects (recorded in each result's ``meta["events"]``).
+condition into a :class:`ConditionInputs` record: the per-sample arrays and options of
+:func:`nnbc.sim.simulate.simulate` and the list of the events it injects (recorded in each
+result's ``meta["events"]``).
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from nnbc.errors import InputError
-from nnbc.kernels.plant import (
-    IDEAL_NULL,
-    NULL_IDEAL,
-    NULL_OVERLAP,
-    NULL_SMOOTH,
-    NULL_UNDERLAP,
-    ValveNull,
-)
+from nnbc.kernels.codes import NullShape
+from nnbc.kernels.records import IDEAL_NULL, ValveNull
 
 #: Rated current in model command units (assumption, see the module docstring).
 U_RATED = 1.0
@@ -232,9 +228,8 @@ KEYS = {
                          "default 1"),
 }
 
-#: ``null_shape`` values -> the kernels' codes (``nnbc.kernels.plant.NULL_*``).
-NULL_SHAPES = {"ideal": NULL_IDEAL, "smooth": NULL_SMOOTH, "overlap": NULL_OVERLAP,
-               "underlap": NULL_UNDERLAP}
+#: ``null_shape`` values -> the kernels' codes (:class:`~nnbc.kernels.codes.NullShape`).
+NULL_SHAPES = {s.spelled: s for s in NullShape}
 #: Defaults of the shapes' parameters (the smoothing's: a quarter of the half width).
 NULL_EXPONENT = 1.5
 NULL_GAIN = 3.0
@@ -334,20 +329,20 @@ def valve_null(vals: dict, a0: float, b0: float) -> ValveNull:
     """The kernels' record of a condition's valve null region (``null_*``,
     ``side_gain_ratio``, ``flow_gain``; values already validated) for the identified
     edges ``a0 < b0``: the smoothing's default is a quarter of the true zone's half width
-    (``width_scale`` included).  Eq. (1) itself (:data:`~nnbc.kernels.plant.IDEAL_NULL`)
+    (``width_scale`` included).  Eq. (1) itself (:data:`~nnbc.kernels.records.IDEAL_NULL`)
     when the shape is ideal and both gains are 1."""
     shape = NULL_SHAPES[vals.get("null_shape", "ideal")]
     fg = float(vals.get("flow_gain", 1.0))
     sr = float(vals.get("side_gain_ratio", 1.0))
-    if shape == NULL_IDEAL and fg == 1.0 and sr == 1.0:
+    if shape == NullShape.IDEAL and fg == 1.0 and sr == 1.0:
         return IDEAL_NULL
     half = 0.5 * vals.get("width_scale", 1.0) * (b0 - a0)
     s = float(vals.get("null_smoothing", NULL_SMOOTHING_FRACTION * half))
-    return ValveNull(int(shape), s if shape == NULL_SMOOTH else 0.0,
-                     float(vals.get("null_exponent", NULL_EXPONENT)) if shape == NULL_OVERLAP
-                     else 1.0,
-                     float(vals.get("null_gain", NULL_GAIN)) if shape == NULL_UNDERLAP
-                     else 1.0, fg, sr)
+    exponent = (float(vals.get("null_exponent", NULL_EXPONENT))
+                if shape == NullShape.OVERLAP else 1.0)
+    gain = float(vals.get("null_gain", NULL_GAIN)) if shape == NullShape.UNDERLAP else 1.0
+    return ValveNull(int(shape), s if shape == NullShape.SMOOTH else 0.0, exponent, gain,
+                     fg, sr)
 
 
 def true_edges(vals: dict, a0: float, b0: float, shift):
@@ -396,12 +391,33 @@ def zone_shift(vals: dict, t) -> np.ndarray | float:
     return float(shift)
 
 
-def condition_inputs(vals: dict, plant, t, noise_std: float = 0.0, u_limits=None):
-    """Keyword arguments of :func:`nnbc.simulate.simulate` for a condition with values
-    ``vals`` on the time grid ``t``, and the list of events it injects.
+class ConditionInputs(NamedTuple):
+    """What a condition does to one run on a time grid: the per-sample inputs and options
+    of :func:`nnbc.sim.simulate.simulate` (:meth:`kwargs`) and the events it injects."""
 
-    Returns ``(kwargs, events)``; ``kwargs`` has ``edges, noise_std, u_limits, hold,
-    extra_noise, quant, hysteresis, valve_null``; each event is a dict with ``kind`` and times."""
+    edges: tuple          #: true zone edges ``(a, b)``: scalars or one value per sample
+    noise_std: float      #: LVDT white-noise standard deviation [position]
+    u_limits: tuple | None  #: command limits ``(lo, hi)``, None for none
+    hold: np.ndarray | None  #: bool per sample: sensor dropout (hold the measurement)
+    extra_noise: np.ndarray | None  #: further additive disturbance per sample (spikes)
+    quant: float          #: LVDT quantisation step (0: none)
+    hysteresis: float     #: valve play-operator width (0: none)
+    valve_null: ValveNull  #: the valve's null region (IDEAL_NULL: eq. 1 itself)
+    events: list          #: dicts with ``kind`` and times (``meta["events"]`` of a result)
+
+    def kwargs(self) -> dict:
+        """The keyword arguments of :func:`nnbc.sim.simulate.simulate`."""
+        d = self._asdict()
+        del d["events"]
+        return d
+
+
+def condition_inputs(vals: dict, plant, t, noise_std: float = 0.0,
+                     u_limits=None) -> ConditionInputs:
+    """The :class:`ConditionInputs` of a condition with values ``vals`` (checked by
+    :func:`validate`) on the time grid ``t``, for ``plant`` (its identified edges are
+    shifted), the scenario's ``noise_std`` and ``u_limits`` (a condition's own keys
+    replace them)."""
     t = np.asarray(t, dtype=float)
     n = len(t)
     ts = plant.ts
@@ -446,13 +462,12 @@ def condition_inputs(vals: dict, plant, t, noise_std: float = 0.0, u_limits=None
     hyst = float(vals.get("hysteresis", 0.0))
     if hyst > 0:
         events.append({"kind": "hysteresis", "width": hyst})
-    kw = {"edges": true_edges(vals, a, b, shift),
-          "noise_std": float(vals.get("noise_std", noise_std)),
-          "u_limits": limits, "hold": hold, "extra_noise": extra,
-          "quant": float(vals.get("quantization", 0.0)), "hysteresis": hyst,
-          "valve_null": valve_null(vals, a, b)}
-    if kw["valve_null"] != IDEAL_NULL:
+    vn = valve_null(vals, a, b)
+    if vn != IDEAL_NULL:
         events.append({"kind": "valve_null", "shape": vals.get("null_shape", "ideal"),
-                       **dict(zip(ValveNull._fields[1:], kw["valve_null"][1:],
-                                  strict=True))})
-    return kw, events
+                       **dict(zip(ValveNull._fields[1:], vn[1:], strict=True))})
+    return ConditionInputs(edges=true_edges(vals, a, b, shift),
+                           noise_std=float(vals.get("noise_std", noise_std)),
+                           u_limits=limits, hold=hold, extra_noise=extra,
+                           quant=float(vals.get("quantization", 0.0)), hysteresis=hyst,
+                           valve_null=vn, events=events)

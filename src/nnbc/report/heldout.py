@@ -486,15 +486,14 @@ def _traces_figure(traces, names, path):
     _save(fig, path)
 
 
-def identifiability_figure(path, family: str = "staircase", seed: int = 0):
-    """nn-zone's edge estimates over one staircase per zone condition (noise 0, seed 0)
-    against the true edges, with the reference and position: which edge is learned when."""
+def identifiability_figure(tr, path, family: str = "staircase", seed: int = 0):
+    """nn-zone's edge estimates ``tr`` (:func:`nnbc.studies.heldout.estimate_traces` of
+    ``family`` and ``seed``) over one run per zone condition against the true edges, with
+    the reference and position: which edge is learned when."""
     import matplotlib.pyplot as plt
 
     from nnbc.report.plots import REF_STYLE
-    from nnbc.studies.heldout import estimate_traces
 
-    tr = estimate_traces(family, seed)
     fig, ax = plt.subplots(len(tr), 2, figsize=(12, 2.4 * len(tr)), squeeze=False,
                            gridspec_kw={"width_ratios": [3, 2]})
     for i, (zone, (tk, ah, bh, ta, tb, tl, ref, y)) in enumerate(tr.items()):
@@ -666,18 +665,15 @@ def write_report(out, data: dict, command: str = "nnbc heldout") -> dict:
     cases = data.get("cases", [])
     crows = case_summary(cases)
     cchecks = case_checks(crows, names)
-    run_jobs([("nnbc.report.heldout", "_errors_figure", (rows, names, out / "errors.png"), {}),
-              ("nnbc.report.heldout", "_estimates_figure", (recs, names, out / "estimates.png"),
-               {}),
-              ("nnbc.report.heldout", "_traces_figure",
-               (data["traces"], names, out / "traces.png"), {})]
-             + ([("nnbc.report.heldout", "_cases_figure", (crows, names, out / "cases.png"),
-                  {})] if crows else [])
-             + ([("nnbc.report.heldout", "identifiability_figure",
-                  (out / "identifiability.png",), {}),
-                 ("nnbc.report.heldout", "identifiability_figure",
-                  (out / "identifiability_triangle.png", "triangle"), {})]
-                if NEW in names and not data.get("quick") else []))
+    est = data.get("estimate_traces") or {}
+    run_jobs([(_errors_figure, (rows, names, out / "errors.png"), {}),
+              (_estimates_figure, (recs, names, out / "estimates.png"), {}),
+              (_traces_figure, (data["traces"], names, out / "traces.png"), {})]
+             + ([(_cases_figure, (crows, names, out / "cases.png"), {})] if crows else [])
+             + [(identifiability_figure,
+                 (est[fam], out / ("identifiability.png" if fam == "staircase"
+                                   else f"identifiability_{fam}.png"), fam), {})
+                for fam in est])
     atomic_write_text(out / "heldout_runs.csv", _csv(recs))
     atomic_write_text(out / "heldout_runs.json", to_json(
         [{k: _clean(v) for k, v in r.items()} for r in recs], indent=1) + "\n")

@@ -19,14 +19,16 @@ from pathlib import Path
 
 import numpy as np
 
-from nnbc.compensators import make_compensator
+from nnbc.compensators import BUILT_IN, make_compensator
 from nnbc.compensators.base import Compensator
 from nnbc.errors import InputError
 from nnbc.model import environment as _env
 from nnbc.model import plant as _plant
 from nnbc.model.lead import Lead, design_lead, loop_check
 from nnbc.scenario import budget as _budget
-from nnbc.sim.signals import REFERENCES, make_reference, time_grid
+from nnbc.scenario import units as _units
+from nnbc.scenario.conditions import CONDITION_KEYS, Condition, check_value
+from nnbc.scenario.references import REFERENCES, make_reference, time_grid
 
 
 class ScenarioError(InputError):
@@ -63,21 +65,16 @@ DEFAULTS: dict = {
                   "pos_end": 3.0, "neg_start": 5.0, "neg_end": 7.0},
         "sine": {"kind": "sine", "duration": 8.0, "amplitude": 1.0, "frequency": 0.5},
     },
-    "compensators": {"constant-bias": {}, "lead-integral": {}, "lead-integral-gated": {},
-                     "oracle-inverse": {},
-                     "adaptive-inverse": {}, "nn-paper": {}, "nn-sat": {},
-                     "nn-selmic-lewis": {}, "nn-tracking": {}, "nn-tracking-sigma": {},
-                     "nn-zone": {}, "nn-null": {}},
+    # every built-in compensator with its defaults, in the registry's order
+    "compensators": {c.name: {} for c in BUILT_IN},
 }
 
 _SECTIONS = {"name", "description", "simulation", "plant", "controller", "conditions",
-             "experiments", "compensators"}
+             "experiments", "compensators", "units"}
 _SIM_KEYS = {"seeds": int, "decimate": int}
 _PLANT_KEYS = {"model": str, "deadzone_form": str, "ts": float, "a": float, "b": float,
                "noise_std": float, "u_min": float, "u_max": float}
 _CTRL_KEYS = {"fc": float, "pm": float, "K": float, "fz": float, "fp": float}
-#: Condition keys: the environment and fault models of :mod:`nnbc.environment`.
-CONDITION_KEYS = {k: typ for k, (typ, _) in _env.KEYS.items()}
 
 
 @dataclass(frozen=True)
@@ -91,29 +88,6 @@ class Experiment:
         t = time_grid(self.duration, ts)
         return t, make_reference(t, self.kind, self.options,
                                  where=where or f"experiments.{self.name}")
-
-
-@dataclass(frozen=True)
-class Condition:
-    name: str
-    offset: float = 0.0
-    extra: dict = field(default_factory=dict)
-
-    @property
-    def values(self) -> dict:
-        """Every key given in the scenario (offset included)."""
-        return {"offset": self.offset, **self.extra}
-
-    def edges(self, plant: _plant.HWModel, t: np.ndarray):
-        """True dead-zone edges per sample under this condition."""
-        a, b = plant.edges
-        shift = _env.zone_shift(self.values, t)
-        return _env.true_edges(self.values, a, b, shift)
-
-    def inputs(self, plant: _plant.HWModel, t: np.ndarray, noise_std: float = 0.0,
-               u_limits=None):
-        """``(simulate keyword arguments, injected events)`` on the time grid ``t``."""
-        return _env.condition_inputs(self.values, plant, t, noise_std, u_limits)
 
 
 @dataclass(frozen=True)
@@ -146,6 +120,9 @@ class Scenario:
     warnings : tuple of str
         ``"<source>: <key>: <text>"`` lines about entries that run but probably not as
         meant (a pulse beyond the end of its experiment); ``nnbc run`` prints them.
+    units : Units
+        Display labels and scales of figures and tables (``[units]``,
+        :mod:`nnbc.scenario.units`); the simulation stays in model units.
     """
     name: str
     source: str
@@ -160,6 +137,7 @@ class Scenario:
     compensators: dict
     doc: dict = field(repr=False, compare=False, default_factory=dict)
     warnings: tuple = field(repr=False, compare=False, default=())
+    units: _units.Units = field(repr=False, compare=False, default=_units.Units())
 
     def seeds_for(self, comp: Compensator) -> list[int]:
         return list(range(self.seeds)) if comp.stochastic else [0]
@@ -170,7 +148,7 @@ def pulse_warnings(where: str, duration: float, options: dict) -> list[tuple[str
     leaves out (it starts at or after the end: its plateau metrics are "-") or cuts
     short (it ends after the end).  The key is the pulse's start/end option if the
     scenario gives it, else the duration (the defaults are 1-3 s and 5-7 s)."""
-    from nnbc.sim.signals import reference_options
+    from nnbc.scenario.references import reference_options
 
     opts = {**reference_options("pulse"), **options}
     out = []
@@ -193,25 +171,7 @@ def pulse_warnings(where: str, duration: float, options: dict) -> list[tuple[str
 def _check(src: str, where: str | None, key: str, val, typ):
     """``val`` checked against ``typ``; errors name ``src`` and ``where.key``."""
     full = f"{where}.{key}" if where else key
-
-    def bad(reason):
-        return ScenarioError(reason, source=src, key=full)
-
-    if typ is float:
-        if isinstance(val, bool) or not isinstance(val, (int, float)):
-            raise bad(f"expected a number, got {val!r}")
-        if not math.isfinite(val):
-            raise bad(f"must be finite, got {val}")
-        return float(val)
-    if typ is int:
-        if isinstance(val, bool) or not isinstance(val, int):
-            raise bad(f"expected an integer, got {val!r}")
-        return val
-    if typ is str:
-        if not isinstance(val, str):
-            raise bad(f"expected a string, got {val!r}")
-        return val
-    raise AssertionError(typ)
+    return check_value(full, val, typ, ScenarioError, source=src)
 
 
 def _table(doc: dict, key: str, spec: dict, src: str) -> dict:
@@ -329,6 +289,11 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
             path = Path(pl["model"])
             if not path.is_absolute() and base_dir is not None:
                 path = base_dir / path
+            if not path.is_file():
+                where = "" if Path(pl["model"]).is_absolute() else " (beside the scenario)"
+                raise ScenarioError(f"no model file {path}{where}: give a model TOML file "
+                                    "(e.g. from nnbc identify) or 'paper'",
+                                    source=src, key="plant.model")
             model = _plant.load_model(path)
             for k in ("a", "b", "ts", "deadzone_form"):
                 if k in pl_user:
@@ -392,7 +357,7 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
                 key = "u_min" if "u_min" in vals else "u_max"
                 raise ScenarioError(f"the limits would be [{lo}, {hi}] with "
                                     "plant.u_min/u_max", source=src, key=f"{where}.{key}")
-        conditions[cname] = Condition(cname, offset=vals.pop("offset", 0.0), extra=vals)
+        conditions[cname] = Condition(cname, **vals)
 
     experiments = {}
     warnings = []
@@ -454,7 +419,18 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
     return Scenario(name=name, source=src, plant=model, lead=lead, noise_std=pl["noise_std"],
                     u_limits=u_limits, seeds=sim["seeds"], decimate=sim["decimate"],
                     conditions=conditions, experiments=experiments,
-                    compensators=compensators, doc=full, warnings=tuple(warnings))
+                    compensators=compensators, doc=full, warnings=tuple(warnings),
+                    units=_display_units(full, src))
+
+
+# ---- [units]: display labels and scales of figures and tables (nnbc.scenario.units)
+def _display_units(full: dict, src: str) -> _units.Units:
+    tab = _table(full, "units", _units.UNIT_KEYS, src)
+    try:
+        return _units.units_from(tab)
+    except ValueError as exc:
+        key, reason = exc.args
+        raise ScenarioError(reason, source=src, key=f"units.{key}") from None
 
 
 def load(path) -> Scenario:

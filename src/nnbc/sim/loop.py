@@ -6,47 +6,47 @@ from __future__ import annotations
 
 import numpy as np
 
-from nnbc.compensators.base import FAULT_NAMES, Compensator, Context
+from nnbc.compensators.base import Compensator, Context
 from nnbc.compensators.classical import ConstantBias
 from nnbc.errors import InputError
+from nnbc.kernels.codes import Fault, InputNL, NullShape
 from nnbc.kernels.loop import ACC_SIZE, ACC_U_PREV, closed_loop
-from nnbc.kernels.plant import (
+from nnbc.kernels.records import (
     IDEAL_NULL,
-    NULL_IDEAL,
-    NULL_OVERLAP,
-    NULL_SMOOTH,
-    NULL_UNDERLAP,
+    Inputs,
+    Logs,
+    LoopSettings,
+    LoopState,
+    PlantArrays,
     ValveNull,
 )
-from nnbc.kernels.records import Inputs, Logs, LoopSettings, LoopState, PlantArrays
 from nnbc.model.plant import HWModel
 from nnbc.sim.metrics import compute_metrics, estimate_fields
-from nnbc.sim.results import SimResult
+from nnbc.sim.results import RunState, SimResult
 
 
 def check_valve_null(vn, in_kind: int) -> ValveNull:
-    """``vn`` (None: :data:`~nnbc.kernels.plant.IDEAL_NULL`) as the kernels' record with
+    """``vn`` (None: :data:`~nnbc.kernels.records.IDEAL_NULL`) as the kernels' record with
     its field types fixed (one compiled specialisation); a real null shape needs the
-    continuous dead zone (``in_kind == 1``)."""
+    continuous dead zone (``InputNL.DEADZONE``)."""
     if vn is None:
         return IDEAL_NULL
     if not isinstance(vn, ValveNull):
         raise InputError(f"expected a ValveNull record, got {type(vn).__name__}",
                          key="valve_null")
     vn = ValveNull(int(vn.shape), *(float(v) for v in vn[1:]))
-    shapes = (NULL_IDEAL, NULL_SMOOTH, NULL_OVERLAP, NULL_UNDERLAP)
-    if vn.shape not in shapes or not all(np.isfinite(vn[1:])):
+    if vn.shape not in tuple(NullShape) or not all(np.isfinite(vn[1:])):
         raise InputError(f"not a valve null region: {vn}", key="valve_null")
     positive = ["flow_gain", "side_ratio", "exponent", "gain"]
-    if vn.shape == NULL_SMOOTH:
+    if vn.shape == NullShape.SMOOTH:
         positive.append("smoothing")
     for name in positive:
         if not getattr(vn, name) > 0.0:
             raise InputError(f"must be positive, got {getattr(vn, name)}",
                              key=f"valve_null.{name}")
-    if vn.shape == NULL_IDEAL and vn.flow_gain == 1.0 and vn.side_ratio == 1.0:
+    if vn.shape == NullShape.IDEAL and vn.flow_gain == 1.0 and vn.side_ratio == 1.0:
         return IDEAL_NULL
-    if in_kind != 1:
+    if in_kind != InputNL.DEADZONE:
         raise InputError("a real valve null region (null_shape, flow_gain, side_gain_ratio) "
                          "needs the plant's continuous dead zone (input_nl = 'deadzone')",
                          key="null_shape")
@@ -90,7 +90,7 @@ class Loop:
     compensator's weights come from the seed's first generator, :attr:`rng_noise` is the
     second (for the sensor noise).  ``model`` is the identified plant the compensator is
     built from (default: ``plant``); ``valve_null`` the true valve's null region
-    (:class:`~nnbc.kernels.plant.ValveNull`, default eq. 1 itself,
+    (:class:`~nnbc.kernels.records.ValveNull`, default eq. 1 itself,
     :func:`nnbc.model.environment.valve_null` builds one from condition keys)."""
 
     def __init__(self, plant: HWModel, lead, compensator: Compensator | None, n: int, *,
@@ -124,7 +124,8 @@ class Loop:
         m = (self.n + self.decim - 1) // self.decim
         self.log_y, self.log_r, self.log_u = np.empty(m), np.empty(m), np.empty(m)
         self.log_d = np.empty((m, 2))
-        self.fault, self.k_stop = 0, self.n
+        self.fault, self.k_stop = Fault.NONE, self.n
+        self.k_offset = 0  # samples run before this loop's first (a continuation)
         pk = self.pk
         self.nn = self.comp.kernel_settings(self.cp)
         self.plant_arrays = PlantArrays(pk.in_kind, pk.in_par, pk.num, pk.den, pk.out_kind,
@@ -134,6 +135,47 @@ class Loop:
         """The kernels' ``vn`` argument: None for eq. (1) itself (the specialisation
         without the null-region branch, the loop as it was), else the record."""
         return None if self.vn == IDEAL_NULL else self.vn
+
+    def restore(self, st: RunState) -> None:
+        """Continue the run whose last states are ``st`` (a result's ``final_state``):
+        the plant, lead, sensor and compensator states, the compensator's parameters, the
+        last command and the noise generator's position."""
+        if not isinstance(st, RunState):
+            raise InputError(f"expected a result's final_state, got {type(st).__name__}",
+                             key="initial_state")
+        if st.compensator != self.comp.name:
+            raise InputError(f"is a state of {st.compensator!r}, not of "
+                             f"{self.comp.name!r}", key="initial_state")
+        if st.seed != self.seed:
+            raise InputError(f"the state is of seed {st.seed}, the continuation's seed is "
+                             f"{self.seed}", key="seed")
+        if st.k % self.decim:
+            raise InputError(f"the first run has {st.k} samples, not a multiple of the "
+                             f"logging decimation {self.decim}", key="initial_state")
+        for name, mine in (("plant", self.z), ("comp_params", self.cp),
+                           ("comp_state", self.cs)):
+            if np.shape(getattr(st, name)) != mine.shape:
+                raise InputError(f"{name} has shape {np.shape(getattr(st, name))}, this "
+                                 f"loop's {mine.shape} (another plant or compensator "
+                                 "options)", key="initial_state")
+        self.z[:] = st.plant
+        self.lz[:] = st.lead
+        self.hs[:] = st.sensor
+        self.cp = np.array(st.comp_params, dtype=np.float64)
+        self.cs = np.array(st.comp_state, dtype=np.float64)
+        self.nn = self.comp.kernel_settings(self.cp)
+        self.acc[ACC_U_PREV] = st.u_prev
+        self.rng_noise.bit_generator.state = st.noise
+        self.k_offset = int(st.k)
+
+    def snapshot(self) -> RunState:
+        """The run's states after its last sample (copies)."""
+        return RunState(k=self.k_offset + int(self.k_stop),
+                        seed=self.seed, compensator=self.comp.name, plant=self.z.copy(),
+                        lead=self.lz.copy(), sensor=self.hs.copy(),
+                        comp_params=self.cp.copy(), comp_state=self.cs.copy(),
+                        u_prev=float(self.acc[ACC_U_PREV]),
+                        noise=self.rng_noise.bit_generator.state)
 
     def settings(self, quant: float, hysteresis: float) -> LoopSettings:
         """The loop settings record of this run for a chunk with these disturbances."""
@@ -167,7 +209,7 @@ class Loop:
         samples), cut at the fault if there was one."""
         d, ts = self.decim, self.plant.ts
         mlog = (self.k_stop + d - 1) // d
-        t = np.arange(mlog) * (ts * d)
+        t = (self.k_offset + np.arange(mlog) * d) * ts
         ref_log = np.asarray(ref_log)[:mlog]
         res = SimResult(t=t, ref=ref_log, y=self.log_y[:mlog], r=self.log_r[:mlog],
                         u=self.log_u[:mlog], diag=self.log_d[:mlog], meta=dict(meta or {}),
@@ -176,12 +218,11 @@ class Loop:
         res.meta.setdefault("seed", self.seed)
         res.fault = self.fault
         if self.fault:
-            res.fault_time = float(self.k_stop * ts)
-            res.cause = FAULT_NAMES.get(self.fault, f"fault {self.fault}")
+            res.fault_time = float((self.k_offset + self.k_stop) * ts)
+            res.cause = Fault(self.fault).description
         if self.acc[6] > 0:
             res.metrics, res.plateaus = compute_metrics(t, ref_log, res.y, self.acc, ts)
             # the compensator's final zone estimates, next to the metrics
             res.metrics.update(estimate_fields(self.comp, self.cp, self.cs))
-        res.final_state = {"plant": self.z, "lead": self.lz, "compensator": self.cs,
-                           "sensor": self.hs}
+        res.final_state = self.snapshot()
         return res

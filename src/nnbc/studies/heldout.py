@@ -111,7 +111,7 @@ CONSTANT = "constant-bias"
 
 def family_reference(family: str, ts: float, ref_seed: int, duration: float | None = None):
     """``(t, ref)`` of a held-out family for one reference seed."""
-    from nnbc.sim.signals import make_reference, time_grid
+    from nnbc.scenario.references import make_reference, time_grid
 
     kind, dur, opts = FAMILIES[family]
     opts = dict(opts)
@@ -191,7 +191,7 @@ def run_task(task):
 def case_reference(family: str, ts: float, seed: int, duration: float | None = None):
     """``(t, ref)`` of a case family for case seed ``seed`` (levels and holds from it for
     the staircase and the trapezoid, the phase for the sines)."""
-    from nnbc.sim.signals import make_reference, time_grid
+    from nnbc.scenario.references import make_reference, time_grid
 
     kind, dur, opts = CASE_FAMILIES[family]
     opts = dict(opts)
@@ -240,7 +240,7 @@ def case_task(task):
     entries = []
     for cond, vals in CASE_CONDITIONS.items():
         env.validate(vals)
-        kw, _ = env.condition_inputs(vals, scn.plant, t)
+        kw = env.condition_inputs(vals, scn.plant, t).kwargs()
         entries.append((cond, kw))
     recs = []
     todo = list(range(len(entries)))
@@ -271,7 +271,7 @@ def flight_task(task):
     """The 10-minute flight of one compensator, every seed (``robustness``'s profile and
     condition, streamed)."""
     from nnbc.parallel import get_state
-    from nnbc.sim.signals import flight_profile
+    from nnbc.scenario.references import flight_profile
     from nnbc.studies.robustness import FLIGHT_CONDITION, FLIGHT_DECIM, simulate_streamed_seeds
 
     cname, seeds, duration, *real = task
@@ -315,7 +315,12 @@ def paper_task(task):
 def _call(item):
     kind, task = item
     return {"suite": run_task, "flight": flight_task, "paper": paper_task,
-            "cases": case_task}[kind](task)
+            "cases": case_task, "estimates": _estimate_task}[kind](task)
+
+
+def _estimate_task(task):
+    family, seed = task
+    return family, estimate_traces(family, seed)
 
 
 def run_suite(seeds: int = 5, workers: int = 1, quick: bool = False, quiet: bool = False,
@@ -339,9 +344,10 @@ def run_suite(seeds: int = 5, workers: int = 1, quick: bool = False, quiet: bool
     Returns
     -------
     dict
-        ``{"records", "flights", "paper", "traces", "cases", "names", "elapsed"}`` (the
-        report is
-        :func:`nnbc.report.heldout.write_report`).
+        ``{"records", "flights", "paper", "traces", "cases", "estimate_traces", "names",
+        "elapsed", ...}`` (``estimate_traces``: :func:`estimate_traces` of the staircase
+        and the triangle, seed 0, unless quick; the report is
+        :func:`nnbc.report.heldout.write_report`, which renders only).
     """
 
     from nnbc.compensators import COMPENSATORS
@@ -383,9 +389,13 @@ def run_suite(seeds: int = 5, workers: int = 1, quick: bool = False, quiet: bool
     for cname in names:
         tasks.append(("paper", (cname, seeds)))
         work.append(8.0 * 6 * seeds)  # two 8 s experiments x three conditions
+    if NEW in names and not quick:  # the identifiability figures' edge estimates
+        for fam in ESTIMATE_FAMILIES:
+            tasks.append(("estimates", (fam, 0)))
+            work.append(FAMILIES[fam][1] * len(ZONES))
     t0 = time.perf_counter()
     prog = Progress(sum(work), "heldout", enabled=not quiet, runs=len(tasks))
-    recs, flights, paper, traces, cases = [], [], [], {}, []
+    recs, flights, paper, traces, cases, est = [], [], [], {}, [], {}
     with Pool(workers, _init_worker) as pool:
         for i, ((kind, _), res) in enumerate(pool.imap(_call, tasks), 1):
             if kind == "suite":
@@ -395,6 +405,8 @@ def run_suite(seeds: int = 5, workers: int = 1, quick: bool = False, quiet: bool
                 flights += res
             elif kind == "cases":
                 cases += res
+            elif kind == "estimates":
+                est[res[0]] = res[1]
             else:
                 paper += res
             prog.advance(work[i - 1], what=f"{kind} group")
@@ -410,7 +422,8 @@ def run_suite(seeds: int = 5, workers: int = 1, quick: bool = False, quiet: bool
                               order[r["compensator"]], r["seed"]))
     paper.sort(key=lambda r: (r["family"], r["zone"], order[r["compensator"]], r["seed"]))
     return {"records": recs, "flights": flights, "paper": paper, "traces": traces,
-            "cases": cases, "names": names, "seeds": seeds, "quick": quick,
+            "cases": cases, "estimate_traces": est, "names": names, "seeds": seeds,
+            "quick": quick,
             "elapsed": time.perf_counter() - t0, "flight_duration": fdur}
 
 
@@ -420,6 +433,10 @@ def stats(vals):
     if not vals:
         return None, None
     return float(np.mean(vals)), float(np.std(vals))
+
+
+#: The families whose edge-estimate traces the identifiability figures show.
+ESTIMATE_FAMILIES = ("staircase", "triangle")
 
 
 def estimate_traces(family: str = "staircase", seed: int = 0, comp_name: str = NEW,
