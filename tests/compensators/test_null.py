@@ -182,8 +182,47 @@ def test_chunked_run_is_bit_exact(scn):
                      chunk=777)
     for k in ("y", "u", "diag"):
         assert np.array_equal(getattr(one, k), getattr(parts, k))
-    assert np.array_equal(one.final_state["compensator"], parts.final_state["compensator"],
+    assert np.array_equal(one.final_state.comp_state, parts.final_state.comp_state,
                           equal_nan=True)
+
+
+def test_continued_run_is_bit_exact_under_a_null_shape(scn):
+    """simulate(..., initial_state=first.final_state) continues nn-null on a real valve
+    (condition keys) bit for bit: the weights, the integral and the monitor carry over."""
+    from nnbc.sim.simulate import simulate
+
+    t = np.arange(24000) * scn.plant.ts
+    ref = 0.1 * np.sin(2 * np.pi * 0.7 * t) + 0.05 * (t > 1.2)
+    cond = {"null_shape": "underlap", "side_gain_ratio": 0.7, "noise_std": 1e-3,
+            "offset": 0.02}
+    whole = simulate(scn.plant, scn.lead, "nn-null", ref, condition=cond, seed=4)
+    first = simulate(scn.plant, scn.lead, "nn-null", ref[:10000], condition=cond, seed=4)
+    rest = simulate(scn.plant, scn.lead, "nn-null", ref[10000:], condition=cond,
+                    initial_state=first.final_state)
+    for k in ("y", "u", "diag"):
+        assert np.array_equal(getattr(whole, k),
+                              np.concatenate([getattr(first, k), getattr(rest, k)])), k
+    assert np.array_equal(whole.final_state.comp_state, rest.final_state.comp_state,
+                          equal_nan=True)
+
+
+def test_lanes_entry_points_equal_single_runs(scn):
+    """The lanes front ends (simulate_lanes, simulate_sets) take nn-null: the lanes kernel
+    is the NN variants' (sim.lanes.lanes_supported), so the driver runs nn-null's seeds
+    one by one, each equal bit for bit to its run alone."""
+    from nnbc.sim.lanes import MIN_LANES
+    from nnbc.sim.simulate import simulate, simulate_lanes
+
+    t = np.arange(6000) * scn.plant.ts
+    ref = 0.2 * (t > 0.1) - 0.3 * (t > 0.4)
+    comp = make_compensator("nn-null")
+    seeds = list(range(MIN_LANES))
+    runs = simulate_lanes(scn.plant, scn.lead, comp, ref, seeds, noise_std=1e-3)
+    for s in (0, MIN_LANES - 1):
+        one = simulate(scn.plant, scn.lead, comp, ref, seed=s, noise_std=1e-3)
+        for k in ("y", "u", "diag"):
+            assert np.array_equal(getattr(one, k), getattr(runs[s], k)), k
+    assert not np.array_equal(runs[0].y, runs[1].y)  # the seeds' noise differs
 
 
 @pytest.mark.parametrize("key,val", [("inverse", "mlp"), ("units", 0), ("units", 99),

@@ -286,3 +286,32 @@ def test_sil_loop_has_the_real_null_region(tmp_path, name):
     _, u_ideal, *_ = sil.run_loop(ctrl, scn.plant, ref, a, b)
     py = simulate(scn.plant, scn.lead, scn.compensators[name], ref, **kw)
     assert not np.array_equal(u_ideal, py.u)
+
+
+def test_simulate_condition_sets_the_null_region():
+    """simulate(..., condition={...}) takes the null-region keys as the scenario does:
+    the same run as the record given directly, an unknown shape or a key of another
+    shape one error naming it, and the record beside a condition refused."""
+    from nnbc.errors import InputError
+    from nnbc.scenario.spec import default
+    from nnbc.sim.simulate import simulate
+
+    scn = default()
+    t, ref = scn.experiments["pulse"].reference(scn.plant.ts)
+    ref = ref[:8000]
+    cond = {"null_shape": "overlap", "null_exponent": 2.0, "flow_gain": 0.8}
+    by_cond = simulate(scn.plant, scn.lead, "lead-integral", ref, condition=cond)
+    vn = env.valve_null(cond, *scn.plant.edges)
+    assert vn == ValveNull(int(NullShape.OVERLAP), 0.0, 2.0, 1.0, 0.8, 1.0)
+    direct = simulate(scn.plant, scn.lead, "lead-integral", ref, valve_null=vn)
+    assert np.array_equal(by_cond.y, direct.y) and np.array_equal(by_cond.u, direct.u)
+    assert any(e["kind"] == "valve_null" for e in by_cond.meta["events"])
+    for bad, key in (({"null_shape": "round"}, "condition.null_shape"),
+                     ({"null_shape": "smooth", "null_gain": 2.0}, "condition.null_gain"),
+                     ({"flow_gain": 0.0}, "condition.flow_gain")):
+        with pytest.raises(InputError) as ei:
+            simulate(scn.plant, scn.lead, "lead-integral", ref, condition=bad)
+        assert ei.value.key == key, (bad, ei.value.key)
+    with pytest.raises(InputError) as ei:
+        simulate(scn.plant, scn.lead, "lead-integral", ref, condition=cond, valve_null=vn)
+    assert ei.value.key == "valve_null"

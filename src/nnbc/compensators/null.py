@@ -46,6 +46,10 @@ from nnbc.kernels.records import (
 
 INVERSES = ("network", "two-edge")
 
+#: "No limit" in the parameter array: the largest finite double, not inf (every finite
+#: value compares with it as with inf, and an exported constant must be finite).
+NO_LIMIT = float(np.finfo(np.float64).max)
+
 
 @dataclass(frozen=True)
 class NNNull(Compensator):
@@ -162,15 +166,15 @@ class NNNull(Compensator):
         rv = self.resolved(ctx)
         p = np.array(NullParams(
             c=rv["c"], ki=0.5 * rv["wi"] * ts, e_int=self.e_int, i_max=self.i_limit,
-            u_lo=-math.inf if self.u_min is None else float(self.u_min),
-            u_hi=math.inf if self.u_max is None else float(self.u_max),
+            u_lo=-NO_LIMIT if self.u_min is None else float(self.u_min),
+            u_hi=NO_LIMIT if self.u_max is None else float(self.u_max),
             alpha_f=_alpha(self.switch_cutoff, ts), alpha_l=_alpha(self.learn_cutoff, ts),
             h=rv["h"], n_dwell=float(max(1, int(round(rv["dwell"] / ts)))),
             gamma_ts=self.gamma * ts, shrink=rv["shrink"], r0=rv["r0"], th_lo=-self.span,
             th_hi=rv["half"] + self.span, wmin=self.wmin, nk=float(self.nk), dx=rv["dx"],
             r_id=rv["id_band"], i_tol=rv["id_tol"],
             n_id=float(max(1, int(round(rv["id_time"] / ts)))),
-            de_int=math.inf if self.de_int is None else float(self.de_int),
+            de_int=NO_LIMIT if self.de_int is None else float(self.de_int),
             alpha_d=_alpha(self.de_cutoff, ts), inv_ts=1.0 / ts, couple=self.couple),
             dtype=np.float64)
         s = np.zeros(NUS_SIZE)

@@ -22,7 +22,7 @@ import math
 from numba import njit
 
 from nnbc.kernels.codes import Fault
-from nnbc.kernels.records import NUP, NUS, NUS_THETA_L, NUS_THETA_R
+from nnbc.kernels.records import NULL_UNITS_MAX, NUP, NUS, NUS_THETA_L, NUS_THETA_R
 
 # Layouts: :class:`~nnbc.kernels.records.NullParams` (``p[NUP.h]``) and
 # :class:`~nnbc.kernels.records.NullState` (``s[NUS.side]``), the side-R weights from
@@ -91,12 +91,13 @@ def unit_n4(x, j, dx, nk):
 
 
 @njit(cache=True, inline="always")
-def inverse_n5(s, base, x, dx, nk):
+def inverse_n5(s, off, x, dx, nk):
     """Eq. (N5): the network's output on one side, ``sum_j theta_j Lambda_j(x)`` (the
-    weights of that side start at ``s[base]``)."""
+    weights of that side start at ``s[NUS_THETA_R + off]``, ``off`` 0 for side R and
+    ``NULL_UNITS_MAX`` for side L: one array region of the state, indexed at run time)."""
     acc = 0.0
     for j in range(nk):
-        acc = acc + s[base + j] * unit_n4(x, j, dx, nk)
+        acc = acc + s[NUS_THETA_R + off + j] * unit_n4(x, j, dx, nk)
     return acc
 
 
@@ -107,7 +108,7 @@ def command_n6(c, q, side, phi):
 
 
 @njit(cache=True, inline="always")
-def transfer_n7(s, base, other, i_val, side, x, dx, nk, gamma_ts, couple):
+def transfer_n7(s, off, other, i_val, side, x, dx, nk, gamma_ts, couple):
     """Eq. (N7): the integral-to-inverse transfer.  ``d = gamma Ts I`` leaves the
     integrator and enters the active side's units in proportion to their activation,
     ``theta_sigma,j += sigma d Lambda_j(x)``: the command does not move
@@ -121,23 +122,24 @@ def transfer_n7(s, base, other, i_val, side, x, dx, nk, gamma_ts, couple):
     if g0 < 0.0:
         g0 = 0.0
     for j in range(nk):
-        s[base + j] = s[base + j] + side * d * unit_n4(x, j, dx, nk)
-        s[other + j] = s[other + j] - side * couple * d * g0
+        s[NUS_THETA_R + off + j] = (s[NUS_THETA_R + off + j]
+                                    + side * d * unit_n4(x, j, dx, nk))
+        s[NUS_THETA_R + other + j] = s[NUS_THETA_R + other + j] - side * couple * d * g0
     return i_val - d
 
 
 @njit(cache=True, inline="always")
-def shrink_n8(s, base_r, base_l, nk, side_prev, side, q_f, r0, k_flip, n_dwell, shrink):
+def shrink_n8(s, nk, side_prev, side, q_f, r0, k_flip, n_dwell, shrink):
     """Eq. (N8): a flip of the side near rest (``|q_f| < r0``) within the dwell time of the
     previous flip is relay chatter from a too-wide inverse: the side being left moves
     its curve inwards by ``shrink`` (every unit: its edge moves).  Returns ``flipped``."""
     flipped = side_prev != 0.0 and side_prev != side
     if flipped and abs(q_f) < r0 and k_flip < n_dwell:
-        base = base_r
+        off = 0
         if side_prev < 0.0:
-            base = base_l
+            off = NULL_UNITS_MAX
         for j in range(nk):
-            s[base + j] = s[base + j] - shrink
+            s[NUS_THETA_R + off + j] = s[NUS_THETA_R + off + j] - shrink
     return flipped
 
 
@@ -188,8 +190,6 @@ def null_step(p, s, r, e, a, b, diag):
     """One sample of ``nn-null`` (eqs. N1-N10); does not read the true edges ``a, b``."""
     nk = int(p[NUP.nk])
     dx = p[NUP.dx]
-    base_r = NUS_THETA_R
-    base_l = NUS_THETA_L
     # error rate (N2 on the backward difference), integral action (N1), the flow
     # demand q = r + I
     de_f = lowpass_n2(s[NUS.de_f], (e - s[NUS.e_prev]) * p[NUP.inv_ts], p[NUP.alpha_d])
@@ -207,35 +207,35 @@ def null_step(p, s, r, e, a, b, diag):
     side_prev = s[NUS.side]
     side = side_n3(q_f, side_prev, p[NUP.h])
     s[NUS.side] = side
-    base = base_r
-    other = base_l
+    off = 0  # the active side's weights (N5), and the other side's
+    other = NULL_UNITS_MAX
     if side < 0.0:
-        base = base_l
-        other = base_r
+        off = NULL_UNITS_MAX
+        other = 0
     x = side * q
     if x < 0.0:
         x = 0.0
     # learned inverse and command (N4-N6)
-    phi = inverse_n5(s, base, x, dx, nk)
+    phi = inverse_n5(s, off, x, dx, nk)
     u = command_n6(p[NUP.c], q, side, phi)
     # learning: transfer (N7) after the dwell, shrink on chatter (N8), projection (N9)
     k_flip = s[NUS.k_flip]
     n_dwell = p[NUP.n_dwell]
     if k_flip >= n_dwell:
-        i_val = transfer_n7(s, base, other, i_val, side, x, dx, nk, p[NUP.gamma_ts],
+        i_val = transfer_n7(s, off, other, i_val, side, x, dx, nk, p[NUP.gamma_ts],
                             p[NUP.couple])
-    phi_before = inverse_n5(s, base, x, dx, nk)
-    flipped = shrink_n8(s, base_r, base_l, nk, side_prev, side, q_f, p[NUP.r0], k_flip,
+    phi_before = inverse_n5(s, off, x, dx, nk)
+    flipped = shrink_n8(s, nk, side_prev, side, q_f, p[NUP.r0], k_flip,
                         n_dwell, p[NUP.shrink])
-    th_r0, th_l0 = project_width_n9(s[base_r], s[base_l], p[NUP.wmin])
-    s[base_r] = th_r0
-    s[base_l] = th_l0
+    th_r0, th_l0 = project_width_n9(s[NUS_THETA_R], s[NUS_THETA_L], p[NUP.wmin])
+    s[NUS_THETA_R] = th_r0
+    s[NUS_THETA_L] = th_l0
     lo = p[NUP.th_lo]
     hi = p[NUP.th_hi]
     for j in range(nk):
-        s[base_r + j] = project_n9(s[base_r + j], lo, hi)
-        s[base_l + j] = project_n9(s[base_l + j], lo, hi)
-    i_val = give_back_n9(i_val, side, phi_before, inverse_n5(s, base, x, dx, nk),
+        s[NUS_THETA_R + j] = project_n9(s[NUS_THETA_R + j], lo, hi)
+        s[NUS_THETA_L + j] = project_n9(s[NUS_THETA_L + j], lo, hi)
+    i_val = give_back_n9(i_val, side, phi_before, inverse_n5(s, off, x, dx, nk),
                          p[NUP.i_max])
     s[NUS.k_flip] = 0.0 if flipped else min(k_flip + 1.0, n_dwell)
     s[NUS.integ] = i_val
