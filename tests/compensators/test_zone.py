@@ -256,8 +256,8 @@ def test_divergence_check_applies_the_whole_condition(scn):
                       plan=[("nn-tracking", "noisy"), ("nn-tracking", "quiet")])
     _, recs = long_summary(done[0], done[1], 2.0, done[2], done[3])
     t, ref = pulse_train(2.0, scn.plant.ts)
-    for rec, cname in zip(recs, ("noisy", "quiet"), strict=True):
-        kw = conds[cname].inputs(scn.plant, t).kwargs()
+    for rec, cond_name in zip(recs, ("noisy", "quiet"), strict=True):
+        kw = conds[cond_name].inputs(scn.plant, t).kwargs()
         direct = simulate(scn.plant, scn.lead, make_compensator("nn-tracking"), ref, seed=0,
                           decim=50, **kw)
         assert rec["iae"] == direct.metrics["iae"]

@@ -29,10 +29,10 @@ from nnbc.sim.simulate import rngs, simulate
 ROOT = Path(__file__).resolve().parents[2]
 EXPORTABLE = ("constant-bias", "lead-integral", "lead-integral-gated", "adaptive-inverse",
               "nn-paper", "nn-sat", "nn-selmic-lewis", "nn-tracking", "nn-tracking-sigma",
-              "nn-zone")
+              "nn-zone", "nn-null")
 #: the compensators the issue requires bit-identical in double
 REQUIRED = ("constant-bias", "lead-integral", "lead-integral-gated", "adaptive-inverse",
-            "nn-tracking-sigma", "nn-zone")
+            "nn-tracking-sigma", "nn-zone", "nn-null")
 
 needs_cc = pytest.mark.skipif(shutil.which("gcc") is None,
                               reason="needs gcc: apt-get install gcc")
@@ -361,10 +361,10 @@ def built(scn, tmp_path_factory):
 def test_sil_double_bit_identical_pulse_and_shifted_zone(scn, built, name):
     """Double: every logged u, y and diagnostic of the C loop equals the compiled Python
     kernel's bits, on the paper's pulse (nominal) and the sine with the zone shifted."""
-    for cname, ename in (("nominal", "pulse"), ("bias-offset-plus", "sine")):
+    for cond_name, ename in (("nominal", "pulse"), ("bias-offset-plus", "sine")):
         t, ref = scn.experiments[ename].reference(scn.plant.ts)
-        edges = scn.conditions[cname].edges(scn.plant, t)
-        rec = sil.compare_case(built[name, "double"], scn, name, 0, f"{cname}/{ename}", t,
+        edges = scn.conditions[cond_name].edges(scn.plant, t)
+        rec = sil.compare_case(built[name, "double"], scn, name, 0, f"{cond_name}/{ename}", t,
                                ref, edges, "double")
         assert rec["bit_identical_u"] and rec["bit_identical_y"] \
             and rec["bit_identical_diag"], rec

@@ -59,7 +59,12 @@ def _cli(argv):
     sub = parser.add_subparsers(dest="cmd")
     add_parser(sub)
     args = parser.parse_args(["identify", *argv])
-    return args.func(args)
+    try:
+        return args.func(args)
+    finally:
+        from nnbc import fileio
+
+        fileio.release_locks()  # what nnbc.cli.main does at a command's end
 
 
 def _write_csv(path, cols: dict):

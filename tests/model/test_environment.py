@@ -156,5 +156,5 @@ def test_condition_limits_combine_with_plant_limits():
     with pytest.raises(ScenarioError, match="conditions.c.u_max"):
         build({"plant": {"u_min": 0.5}, "conditions": {"c": {"u_max": 0.4}}})
     scn = build({"plant": {"u_min": 0.2, "u_max": 1.2}, "conditions": {"c": {"u_max": 1.0}}})
-    kw, _ = scn.conditions["c"].inputs(scn.plant, np.arange(10) * 1e-4, 0.0, scn.u_limits)
+    kw = scn.conditions["c"].inputs(scn.plant, np.arange(10) * 1e-4, 0.0, scn.u_limits).kwargs()
     assert kw["u_limits"] == (0.2, 1.0)

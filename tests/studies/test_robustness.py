@@ -51,9 +51,12 @@ def test_study_uses_every_registered_compensator(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(robustness, "PRESSURE_STEPS", {"drop-50": 0.5})
     monkeypatch.setattr(robustness, "RECOVERY_DURATION", 4.0)
     out = tmp_path / "rob"
-    from nnbc.report import robustness as report
+    from nnbc.fileio import OutputTransaction
+    from nnbc.report.robustness import write_outputs
 
-    res = report.run(out, seeds=2, quick=True, quiet=True)
+    res = robustness.compute(2, True)
+    with OutputTransaction(out, "test") as tx:
+        write_outputs(res, tx.path)
     names = {p.name for p in out.iterdir()}
     assert names == {"manifest.json", "robustness.md", "offset_sweep.png", "offset_sweep.csv",
                      "offset_sweep.json", "recovery.png", "recovery.csv", "recovery.json",

@@ -33,7 +33,7 @@ CASES = [
     ("[plant]\nts = 2e-4\n", "plant.ts"),
     ("[plant]\nnoise_std = -0.1\n", "plant.noise_std"),
     ("[plant]\na = 0.2\nb = 0.1\n", "plant.a"),
-    ("[plant]\nmodel = 'missing-model.toml'\n", None),  # the model file is the source
+    ("[plant]\nmodel = 'missing-model.toml'\n", "plant.model"),  # the scenario names it
     ("[controller]\nfc = -5.0\n", "controller.fc"),
     ("[controller]\nK = 1.0\n", "controller.fp"),  # the first missing, sorted
     ("[conditions.hot]\ntemperature = 900.0\n", "conditions.hot.temperature"),
@@ -53,7 +53,7 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("extra, key", CASES, ids=[c[1] or "model-file" for c in CASES])
+@pytest.mark.parametrize("extra, key", CASES, ids=[c[1] for c in CASES])
 def test_bad_scenario_names_file_and_key(tmp_path, extra, key):
     path = tmp_path / "bad.toml"
     # a top-level key must come before the tables
@@ -65,13 +65,9 @@ def test_bad_scenario_names_file_and_key(tmp_path, extra, key):
         nnbc.load_scenario(path)
     err = info.value
     assert isinstance(err, ScenarioError) and isinstance(err, ValueError)
-    if key is None:
-        assert err.source == str(tmp_path / "missing-model.toml")
-        assert err.key is None
-    else:
-        assert err.source == str(path)
-        assert err.key == key
-        assert str(err).startswith(f"{path}: {key}: ")
+    assert err.source == str(path)
+    assert err.key == key
+    assert str(err).startswith(f"{path}: {key}: ")
     assert "\n" not in str(err)
 
 

@@ -221,7 +221,7 @@ def settings_from_scenario(path) -> Settings:
         if k in ctrl:
             raise ScenarioError("the page designs the lead from fc "
                                 "and pm", source=src, key=f"controller.{k}")
-    cname, cond = next(iter(doc["conditions"].items()))
+    cond_name, cond = next(iter(doc["conditions"].items()))
     # conditions written by the page's own export: the compared shifts
     shifts = tuple(c["offset"] for n, c in doc["conditions"].items()
                    if n.startswith(f"{CONDITION}-shift") and "offset" in c)
@@ -237,7 +237,7 @@ def settings_from_scenario(path) -> Settings:
             key = bad[0] if bad else sorted(cond)[0]
             raise ScenarioError(f"not adjustable in the "
                                 f"page (drift profiles: {', '.join(DRIFTS)})",
-                                source=src, key=f"conditions.{cname}.{key}")
+                                source=src, key=f"conditions.{cond_name}.{key}")
         drift = fits[0]
     exp = next(iter(scn.experiments.values()))  # options checked, csv paths resolved
     kind, duration = exp.kind, exp.duration

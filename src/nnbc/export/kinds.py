@@ -21,6 +21,7 @@ from nnbc.export.translate import Region
 from nnbc.kernels import baselines as kb
 from nnbc.kernels import classical as kc
 from nnbc.kernels import nn as knn
+from nnbc.kernels import null as knull
 from nnbc.kernels import records as kr
 from nnbc.kernels import zone as kz
 from nnbc.kernels.codes import Kind, Law
@@ -146,6 +147,23 @@ KINDS = {
                     "0.5 * (s[ZS.a_hat] + s[ZS.b_hat])")),
         diag=("compensation", "direction"),
         api=("zone_warm.h.in", "zone_warm.c.in")),
+    Kind.NULL: KindExport(
+        step=knull.null_step, module=knull,
+        params=lambda p: fields(kr.NullParams),
+        state=lambda p, s: fields(kr.NullState, "s") + [
+            Region("theta", kr.NUS_THETA_R, 2 * kr.NULL_UNITS_MAX,
+                   "output weights of the hat units, side R then side L (N4-N9), "
+                   "s[NUS_THETA_R:]", False)],
+        estimates=(("edge_hi", "the upper edge estimate (valid when edge_hi_identified)",
+                    "s[NUS.est_r]"),
+                   ("edge_lo", "the lower edge estimate (valid when edge_lo_identified)",
+                    "s[NUS.est_l]"),
+                   ("edge_hi_identified", "1 once an identifying rest held on side R (N10)",
+                    "s[NUS.id_r]"),
+                   ("edge_lo_identified", "1 once an identifying rest held on side L (N10)",
+                    "s[NUS.id_l]"),
+                   ("integral", "the integral I (N1)", "s[NUS.integ]")),
+        diag=("compensation", "integral")),
     Kind.NN: KindExport(
         step=knn.nn_step, module=knn,
         params=_nn_params, state=_nn_state,

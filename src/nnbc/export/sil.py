@@ -26,11 +26,12 @@ import numpy as np
 from nnbc.errors import NnbcError
 from nnbc.export._cc import find_cc
 from nnbc.kernels.loop import ACC_SIZE
-from nnbc.kernels.plant import input_nl, lin_step, output_nl
+from nnbc.kernels.plant import input_nl, lin_step, output_nl, valve_null_flow
+from nnbc.kernels.records import IDEAL_NULL
 from nnbc.kernels.sensor import hysteresis_play, measure
 from nnbc.scenario.references import make_reference, time_grid
 from nnbc.sim.driver import draw_noise
-from nnbc.sim.loop import rngs
+from nnbc.sim.loop import check_valve_null, rngs
 from nnbc.sim.metrics import compute_metrics
 from nnbc.sim.simulate import simulate
 
@@ -125,7 +126,7 @@ class CController:
 
 
 def run_loop(ctrl: CController, plant, ref, a, b, noise=None, hold=None,
-             quant: float = 0.0, hysteresis: float = 0.0):
+             quant: float = 0.0, hysteresis: float = 0.0, valve_null=None):
     """Close the loop of ``ctrl`` with ``plant`` (:mod:`nnbc.kernels.plant` and
     :mod:`nnbc.kernels.sensor` stages, sample by sample, in the order of
     :func:`nnbc.kernels.loop.closed_loop`): returns the logs ``y, u, d0, d1`` (float64)
@@ -135,8 +136,9 @@ def run_loop(ctrl: CController, plant, ref, a, b, noise=None, hold=None,
     The sensor and the valve are the kernel's: the measurement ``y + noise[k]``
     (quantised to ``quant``, held where ``hold`` is set: :func:`~nnbc.kernels.sensor.measure`)
     goes to the C step, and its command passes the valve hysteresis of width
-    ``hysteresis`` (:func:`~nnbc.kernels.sensor.hysteresis_play`) before the dead zone.
-    Defaults: an ideal sensor and no hysteresis."""
+    ``hysteresis`` (:func:`~nnbc.kernels.sensor.hysteresis_play`) before the dead zone
+    (eq. 1, or the real null region ``valve_null``, :func:`~nnbc.kernels.plant.
+    valve_null_flow`).  Defaults: an ideal sensor and valve, no hysteresis."""
     pk = plant.pack()
     z = plant.initial_state()
     n = len(ref)
@@ -147,6 +149,8 @@ def run_loop(ctrl: CController, plant, ref, a, b, noise=None, hold=None,
     noise = np.zeros(n) if noise is None else np.asarray(noise, dtype=float)
     hold = np.zeros(n, dtype=bool) if hold is None else np.asarray(hold, dtype=bool)
     quant, hysteresis = float(quant), float(hysteresis)
+    vn = check_valve_null(valve_null, ik)
+    plain = vn == IDEAL_NULL  # eq. (1) itself, as the kernels
     ctrl.init()
     step, diag, fault = ctrl.step, ctrl.diag, ctrl.fault
     refl = ref.tolist()
@@ -166,7 +170,10 @@ def run_loop(ctrl: CController, plant, ref, a, b, noise=None, hold=None,
         uh = u                                         # loop step 5
         if hysteresis > 0.0:
             uh = play = hysteresis_play(u, play, hysteresis)
-        w = input_nl(ik, ip, uh, al[k], bl[k])
+        if plain:
+            w = input_nl(ik, ip, uh, al[k], bl[k])
+        else:
+            w = valve_null_flow(uh, al[k], bl[k], *vn)
         lin_step(num, den, z, w)
         y_log[k] = y
         u_log[k] = u
@@ -197,7 +204,7 @@ def float_resolution(ref) -> float:
 def _run_inputs(inputs) -> dict:
     """A case's sensor and valve inputs (keys of :func:`nnbc.sim.simulate.simulate`)."""
     kw = {"noise_std": 0.0, "extra_noise": None, "hold": None, "quant": 0.0,
-          "hysteresis": 0.0}
+          "hysteresis": 0.0, "valve_null": None}
     kw.update({k: v for k, v in (inputs or {}).items() if k in kw})
     return kw
 
@@ -259,7 +266,7 @@ def compare_case(ctrl, scn, comp_name: str, seed: int, label: str, t, ref, edges
     noise = draw_noise(rngs(seed)[1], len(ref), kw["noise_std"], kw["extra_noise"])
     t0 = time.perf_counter()
     y, u, d0, d1, fault, k = run_loop(ctrl, plant, ref, a, b, noise, kw["hold"],
-                                      kw["quant"], kw["hysteresis"])
+                                      kw["quant"], kw["hysteresis"], kw["valve_null"])
     t_c = time.perf_counter() - t0
     m = min(k, len(py.u))
     du = np.abs(u[:m] - py.u[:m])
@@ -361,31 +368,28 @@ def cases(scn, long_seconds: float = 60.0, conditions=None):
     scenario's."""
     out, skipped = [], []
     names = list(scn.conditions) if conditions is None else list(conditions)
-    for cname in names:
-        cond = scn.conditions[cname]
+    for cond_name in names:
+        cond = scn.conditions[cond_name]
         for ename, exp in scn.experiments.items():
             t, ref = exp.reference(scn.plant.ts)
             kw = cond.inputs(scn.plant, t, scn.noise_std, scn.u_limits).kwargs()
             if kw.get("u_limits") != scn.u_limits:
-                skipped.append(f"{cname}/{ename}: command limits {kw.get('u_limits')} "
+                skipped.append(f"{cond_name}/{ename}: command limits {kw.get('u_limits')} "
                                f"differ from the export's {scn.u_limits}")
                 continue
-            out.append((f"{cname}/{ename}", t, ref,
-                        kw.get("edges") or cond.edges(scn.plant, t), _run_inputs(kw)))
+            out.append((f"{cond_name}/{ename}", t, ref, kw["edges"], _run_inputs(kw)))
     if long_seconds > 0:
         from nnbc.scenario.budget import check_samples
 
         # the long run's logs, C and Python side, before any of them exists
         check_samples(long_seconds, scn.plant.ts, source="--long", key=None)
-        cname = names[0]
+        cond_name = names[0]
         t = time_grid(long_seconds, scn.plant.ts)
         ref = make_reference(t, "pulse", {"amplitude": 1.0, "period": 8.0})
-        kw = scn.conditions[cname].inputs(scn.plant, t, scn.noise_std, scn.u_limits).kwargs()
-        label = f"{cname}/pulse-train-{long_seconds:g}s"
+        kw = scn.conditions[cond_name].inputs(scn.plant, t, scn.noise_std, scn.u_limits).kwargs()
+        label = f"{cond_name}/pulse-train-{long_seconds:g}s"
         if kw.get("u_limits") == scn.u_limits:
-            out.append((label, t, ref,
-                        kw.get("edges") or scn.conditions[cname].edges(scn.plant, t),
-                        _run_inputs(kw)))
+            out.append((label, t, ref, kw["edges"], _run_inputs(kw)))
         else:  # listed like the experiments it shares the condition with
             skipped.append(f"{label}: command limits {kw.get('u_limits')} differ from the "
                            f"export's {scn.u_limits}")

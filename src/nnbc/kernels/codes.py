@@ -8,6 +8,7 @@ cost, and a code returned by a kernel compares equal to its member in Python.
 * :class:`Fault` -- why a run (or an exported controller) stopped or degraded;
 * :class:`Kind` -- which compensator step a loop runs;
 * :class:`InputNL`, :class:`OutputNL` -- the Hammerstein-Wiener blocks' nonlinearities;
+* :class:`NullShape` -- the true valve's null-region shape (condition key ``null_shape``);
 * :class:`Law` -- the tuning laws of the NN compensators;
 * :class:`Tanh` -- the tanh of the NN compensators' hidden layers.
 """
@@ -53,6 +54,7 @@ class Kind(enum.IntEnum):
     ORACLE = 3          #: ``baselines.oracle_step`` (reads the true edges)
     ADAPTIVE = 4        #: ``baselines.adaptive_step``
     ZONE = 5            #: ``zone.zone_step`` (nn-zone)
+    NULL = 6            #: ``null.null_step`` (nn-null)
 
 
 class _Spelled:
@@ -83,6 +85,16 @@ class OutputNL(_Spelled, enum.IntEnum):
     NONE = 0   #: ``y = x``
     POLY = 1   #: eq. (3), a polynomial, highest power first
     PWL = 2    #: piecewise linear
+
+
+class NullShape(_Spelled, enum.IntEnum):
+    """Null-region shape of the true valve (``ValveNull.shape``, docs/model.md "Real valve
+    null regions"; the condition key ``null_shape`` spells a member in lower case)."""
+
+    IDEAL = 0      #: eq. (1): a sharp dead zone
+    SMOOTH = 1     #: the zone's corners rounded by a softplus (``plant.softplus``)
+    OVERLAP = 2    #: an overlapped spool: flow ``|u - edge| ** exponent`` beyond the edges
+    UNDERLAP = 3   #: an underlapped spool: no zone, ``gain`` times the slope near null
 
 
 class Law(enum.IntEnum):

@@ -11,6 +11,7 @@ from nnbc.kernels.classical import (
     lead_integral_step,
 )
 from nnbc.kernels.codes import Fault, Kind
+from nnbc.kernels.null import null_step
 from nnbc.kernels.zone import zone_step
 
 
@@ -29,4 +30,6 @@ def comp_step(kind, p, s, r, e, a, b, diag):
         return adaptive_step(p, s, r, e, a, b, diag)
     if kind == Kind.ZONE:
         return zone_step(p, s, r, e, a, b, diag)
+    if kind == Kind.NULL:
+        return null_step(p, s, r, e, a, b, diag)
     return np.nan, Fault.COMMAND

@@ -11,7 +11,9 @@ One sample ``k`` (Ts = 1e-4 s), in this order:
 4. the compensator step gives the command ``u[k]``, clipped to ``[u_lo, u_hi]``;
 5. valve hysteresis (if ``hyst > 0``): a play operator of width ``hyst`` on the command,
    ``u_h = clip(u_h_prev, u - hyst/2, u + hyst/2)``, state ``hs[0]``; then the dead zone
-   with this sample's true edges ``a[k], b[k]``, and the linear block advances with ``w[k]``.
+   with this sample's true edges ``a[k], b[k]`` (eq. 1, or the valve's real null region
+   ``plant.valve_null_flow`` when the run's :class:`~nnbc.kernels.records.ValveNull` is not
+   the ideal one), and the linear block advances with ``w[k]``.
 
 Each step is a stage defined once (``kernels.plant``: eqs. 1-3; ``kernels.sensor``;
 ``kernels.lead``; the compensator steps), composed here and, for many runs at once, in
@@ -43,6 +45,7 @@ from nnbc.kernels.plant import (
     input_nl,
     lin_step,
     output_nl,
+    valve_null_flow,
 )
 from nnbc.kernels.sensor import (
     accumulate_command,
@@ -58,7 +61,7 @@ ACC_SIZE = 7
 
 
 @njit(cache=True)
-def closed_loop(inp, plant, ls, cp, nn, st, logs):
+def closed_loop(inp, plant, ls, cp, nn, st, logs, vn):
     """Run the loop over the chunk ``inp`` (:class:`~nnbc.kernels.records.Inputs`);
     returns ``(fault, k)``: ``fault`` 0 and ``k = n`` on success, otherwise the fault code
     and the sample at which the run stopped (the logs before it are valid).
@@ -67,7 +70,11 @@ def closed_loop(inp, plant, ls, cp, nn, st, logs):
     :class:`~nnbc.kernels.records.LoopSettings`; ``cp``: the compensator's flat
     parameters; ``nn``: :class:`~nnbc.kernels.records.NNSettings` (read by the NN step
     only); ``st``: :class:`~nnbc.kernels.records.LoopState`; ``logs``:
-    :class:`~nnbc.kernels.records.Logs` of this chunk.
+    :class:`~nnbc.kernels.records.Logs` of this chunk; ``vn``: the true valve's null
+    region, a :class:`~nnbc.kernels.records.ValveNull` (only with the continuous dead zone,
+    ``plant.in_kind == 1``), or None for eq. (1) itself: numba compiles a separate
+    specialisation for None in which the branch is pruned, so the ideal valve's loop is
+    the one it was before the null regions existed.
 
     Speed (docs/performance.md): the running sums, the sensor and lead states live in
     local scalars for the whole call and are written back once at the end (also on a
@@ -160,14 +167,22 @@ def closed_loop(inp, plant, ls, cp, nn, st, logs):
             uh = hysteresis_play(u, h_play, hyst)
             h_play = uh
         if fast:
-            w = eq1_dead_zone(uh, ak, bk)
+            if vn is None:  # eq. (1) itself: pruned at compile time (no test per sample)
+                w = eq1_dead_zone(uh, ak, bk)
+            else:
+                w = valve_null_flow(uh, ak, bk, vn.shape, vn.smoothing, vn.exponent,
+                                    vn.gain, vn.flow_gain, vn.side_ratio)
             xl = eq2_output(n0, w, z0)
             z0 = eq2_row(n1, w, z1, d1, xl)
             z1 = eq2_row(n2, w, z2, d2, xl)
             z2 = eq2_row(n3, w, z3, d3, xl)
             z3 = eq2_last_row(n4, w, d4, xl)
         else:
-            w = input_nl(plant.in_kind, plant.in_par, uh, ak, bk)
+            if vn is None:
+                w = input_nl(plant.in_kind, plant.in_par, uh, ak, bk)
+            else:
+                w = valve_null_flow(uh, ak, bk, vn.shape, vn.smoothing, vn.exponent,
+                                    vn.gain, vn.flow_gain, vn.side_ratio)
             lin_step(num, den, z, w)
         # running metric sums (true error), logs
         s_abs, s_sq, s_max = accumulate_error(ref[k] - y, s_abs, s_sq, s_max)

@@ -22,8 +22,8 @@ Per sample, in this order (``c`` is the constant bias kept in the command, 0 if
    ``tau_hat = W^T sigma`` (printed law) or ``x - W^T sigma`` (NN1 models the
    saturation part);
 6. :func:`learning_signal` and the gains of the tuning laws, eqs. (15) and (16)
-   (:func:`eq15_gains`, :func:`eq15_gains_selmic`, :func:`eq16_gains`,
-   :func:`eq16_gains_tracking`, :func:`eq16_gains_selmic`), then the forward-Euler update
+   (:func:`eq15_gains`, :func:`selmic_nn1_gains`, :func:`eq16_gains`,
+   :func:`tracking_nn2_gains`, :func:`selmic_nn2_gains`), then the forward-Euler update
    of every weight, :func:`euler_update` (the weights used at sample k are those of
    sample k);
 7. :func:`nn_fault`: non-finite state, or a weight norm beyond ``w_bound``.
@@ -150,7 +150,7 @@ def eq15_gains(S, k1, E):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def eq15_gains_selmic(S, k1, wnn, rf, scale):
+def selmic_nn1_gains(S, k1, wnn, rf, scale):
     """Selmic & Lewis' NN1 law, ``dW = -S sigma' V w_NN r - k1 S |r| W``: the factor and
     the leakage (per unit, the basis is :func:`selmic_basis`)."""
     return -S * wnn * rf / scale, k1 * S * abs(rf)
@@ -175,14 +175,14 @@ def eq16_gains(T, k2, E):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def eq16_gains_tracking(gamma, sq, mu, rf, k2, T, sigma):
+def tracking_nn2_gains(gamma, sq, mu, rf, k2, T, sigma):
     """The tracking law for NN2 (docs/compensator.md): ``dWi = gamma sigma_i rf /
     (|sigma_i|^2 + mu) - (k2 T |rf| + sigma) Wi``; ``sq = |sigma_i|^2``."""
     return gamma / (sq + mu) * rf, k2 * T * abs(rf) + sigma
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def eq16_gains_selmic(T, k1, k2, rf, slope, wi_norm):
+def selmic_nn2_gains(T, k1, k2, rf, slope, wi_norm):
     """Selmic & Lewis' NN2 law, ``dWi = T sigma_i r slope - k1 T |r| Wi - k2 T |r| |Wi| Wi``."""
     arf = abs(rf)
     return T * rf * slope, k1 * T * arf + k2 * T * arf * wi_norm
@@ -319,16 +319,16 @@ def nn_step(nn, p, s, r, e, diag):
             slope += selmic_slope_term(s[j], s[osg + j], p[oV + j])
         slope /= scale
         wi_norm = math.sqrt(_dot(s, n1, s, n1, n2))
-        cw, lw = eq15_gains_selmic(nn.S, nn.k1, wnn, rf, scale)
+        cw, lw = selmic_nn1_gains(nn.S, nn.k1, wnn, rf, scale)
         for j in range(n1):
             s[j] = euler_update(s[j], cw, selmic_basis(s[osg + j], p[oV + j]), lw, ts)
-        ci, li = eq16_gains_selmic(nn.T, nn.k1, nn.k2, rf, slope, wi_norm)
+        ci, li = selmic_nn2_gains(nn.T, nn.k1, nn.k2, rf, slope, wi_norm)
     else:
         cw, lw = eq15_gains(nn.S, nn.k1, E)
         for j in range(n1):
             s[j] = euler_update(s[j], cw, s[osg + j], lw, ts)
         if law == Law.TRACKING:
-            ci, li = eq16_gains_tracking(nn.gamma, _dot(s, osi, s, osi, n2), nn.mu, rf,
+            ci, li = tracking_nn2_gains(nn.gamma, _dot(s, osi, s, osi, n2), nn.mu, rf,
                                          nn.k2, nn.T, nn.sigma)
         else:
             ci, li = eq16_gains(nn.T, nn.k2, E)
@@ -496,7 +496,7 @@ def nn_step_lanes(nn, p, started, W, Wi, sg, sgi, eprev, dedt, wnn, rmax,
             q[i] /= scale[i]          # slope
         _sq_dot_lanes(Wi, n2, ac, nwi)      # |Wi|^2 before the update
         for i in range(nb):
-            c, lk = eq15_gains_selmic(nn.S, nn.k1, wnn[i], rf[i], scale[i])
+            c, lk = selmic_nn1_gains(nn.S, nn.k1, wnn[i], rf[i], scale[i])
             cw[i] = c
             li[i] = lk
         _zero4(ac)
@@ -510,7 +510,7 @@ def nn_step_lanes(nn, p, started, W, Wi, sg, sgi, eprev, dedt, wnn, rmax,
                 ac[qj, i] += v * v
         _combine4(ac, nw)
         for i in range(nb):
-            c, lk = eq16_gains_selmic(nn.T, nn.k1, nn.k2, rf[i], q[i], math.sqrt(nwi[i]))
+            c, lk = selmic_nn2_gains(nn.T, nn.k1, nn.k2, rf[i], q[i], math.sqrt(nwi[i]))
             ci[i] = c
             li[i] = lk
         _update_lanes(Wi, sgi, ci, li, 0.0, ts, n2, ac, nwi)
@@ -522,7 +522,7 @@ def nn_step_lanes(nn, p, started, W, Wi, sg, sgi, eprev, dedt, wnn, rmax,
         if law == Law.TRACKING:
             _sq_dot_lanes(sgi, n2, ac, q)
             for i in range(nb):
-                c, lk = eq16_gains_tracking(nn.gamma, q[i], nn.mu, rf[i], nn.k2, nn.T,
+                c, lk = tracking_nn2_gains(nn.gamma, q[i], nn.mu, rf[i], nn.k2, nn.T,
                                             nn.sigma)
                 ci[i] = c
                 li[i] = lk

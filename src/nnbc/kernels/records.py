@@ -10,7 +10,8 @@ A loop call takes a handful of these instead of thirty positional arguments:
 * :class:`LoopState` -- every state the loop carries from one chunk to the next;
 * :class:`Logs` -- the logged samples;
 * :class:`NNSettings` -- the scalar settings of the NN compensators (their fixed first
-  layers and their weights stay in the flat parameter and state arrays).
+  layers and their weights stay in the flat parameter and state arrays);
+* :class:`ValveNull` -- the true valve's null region (:data:`IDEAL_NULL`: eq. 1 itself).
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+
+from nnbc.kernels.codes import NullShape
 
 
 class NNSettings(NamedTuple):
@@ -101,6 +104,23 @@ class LoopSettings(NamedTuple):
     u_hi: float
     decim: int     #: log every decim-th sample
     kind: int      #: :class:`~nnbc.kernels.codes.Kind`
+
+
+class ValveNull(NamedTuple):
+    """The true valve's null region (docs/model.md, "Real valve null regions"); the loops
+    take it as one record, constant over a run (``plant.valve_null_flow``)."""
+
+    shape: int          #: :class:`~nnbc.kernels.codes.NullShape`
+    smoothing: float    #: softplus width ``s`` of the rounded corners (smooth) [command]
+    exponent: float     #: flow exponent beyond the edges (overlap)
+    gain: float         #: slope inside the null band over the slope outside (underlap)
+    flow_gain: float    #: multiplies the valve flow (e.g. the orifice law's sqrt(p))
+    side_ratio: float   #: flow gain of the lower side over the upper side
+
+
+#: Eq. (1) exactly (the default of every condition; the loops get None for it and run
+#: eq. (1) itself).
+IDEAL_NULL = ValveNull(int(NullShape.IDEAL), 0.0, 1.0, 1.0, 1.0, 1.0)
 
 
 class LoopState(NamedTuple):
@@ -204,6 +224,62 @@ class ZoneState(NamedTuple):
     k_flip: float  #: samples since the last flip of the direction neuron (capped)
 
 
+class NullParams(NamedTuple):
+    """Parameters of ``null.null_step`` (nn-null, equations N1-N10 of docs/null.md)."""
+
+    c: float         #: the identified null bias (N6)
+    ki: float        #: integral gain times Ts/2 (N1)
+    e_int: float     #: error beyond which the integrator holds (N1)
+    i_max: float     #: anti-windup clamp |I| <= i_max (N1, N9d)
+    u_lo: float      #: command limits of the anti-windup (N1)
+    u_hi: float
+    alpha_f: float   #: low-pass coefficient of the side input q_f (N2)
+    alpha_l: float   #: low-pass coefficient of the monitor's lead output r_l (N2, N10)
+    h: float         #: hysteresis of the side (N3)
+    n_dwell: float   #: samples on one side before the transfer learns (N7, N8)
+    gamma_ts: float  #: transfer rate times Ts (N7)
+    shrink: float    #: inward move of a chattering side (N8)
+    r0: float        #: near-rest scale of the chatter law (N8)
+    th_lo: float     #: projection: lower bound of every weight (N9a)
+    th_hi: float     #: projection: upper bound of every weight (N9a)
+    wmin: float      #: projection: least zero-flow width (N9b)
+    nk: float        #: units per side (1: the two-edge ablation)
+    dx: float        #: spacing of the hat functions (N4)
+    r_id: float      #: demand and lead-output band of an identifying rest (N10)
+    i_tol: float     #: integral left at most in an identifying rest (N10)
+    n_id: float      #: samples an identifying rest must hold (N10)
+    de_int: float    #: error rate beyond which the integrator holds (N1)
+    alpha_d: float   #: low-pass coefficient of the error rate (N2)
+    inv_ts: float    #: 1 / Ts (the error rate's backward difference)
+    couple: float    #: share of a transfer the other side's edge follows (N7)
+
+
+class NullState(NamedTuple):
+    """State of ``null.null_step``: these scalars, then the output weights of side R
+    (``NULL_UNITS_MAX`` slots from :data:`NUS_THETA_R`) and of side L (from
+    :data:`NUS_THETA_L`)."""
+
+    integ: float   #: the integral I (N1)
+    r_prev: float  #: the previous lead output (N1)
+    q_f: float     #: the low-passed flow demand (N2)
+    side: float    #: the side sigma, +1 / -1 (0: none yet) (N3)
+    k_flip: float  #: samples since the last flip of the side (capped at n_dwell)
+    r_l: float     #: the monitor's low-passed lead output (N10)
+    u_prev: float  #: the previous command (N1 anti-windup)
+    cnt_r: float   #: samples the identifying rest has held on side R (N10)
+    cnt_l: float   #: ... on side L
+    est_r: float   #: upper edge estimate (0 until identified: id_r tells; the state stays finite)
+    est_l: float   #: lower edge estimate
+    id_r: float    #: 1: the upper edge identified
+    id_l: float    #: 1: the lower edge identified
+    e_prev: float  #: the previous error (the error rate)
+    de_f: float    #: the low-passed error rate (N1, N2)
+
+
+#: Most units per side of nn-null.
+NULL_UNITS_MAX = 8
+
+
 #: The slots of each layout (``p[LI.wi_ts2]``, ``s[ZS.rho]``).
 CB = slots(ConstantBiasParams)
 LI = slots(LeadIntegralParams)
@@ -213,3 +289,9 @@ AP = slots(AdaptiveParams)
 AS = slots(AdaptiveState)
 ZP = slots(ZoneParams)
 ZS = slots(ZoneState)
+NUP = slots(NullParams)
+NUS = slots(NullState)
+#: First slot of nn-null's side-R weights, of its side-L weights, and the state's size.
+NUS_THETA_R = len(NUS)
+NUS_THETA_L = NUS_THETA_R + NULL_UNITS_MAX
+NUS_SIZE = NUS_THETA_L + NULL_UNITS_MAX

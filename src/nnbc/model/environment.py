@@ -35,6 +35,13 @@ Direction-dependent edges (hysteresis) are the kernel's play operator of width `
 the command: for a rising command the zone appears at ``[a + h/2, b + h/2]``, for a
 falling one at ``[a - h/2, b - h/2]``.
 
+The valve's null region (``null_shape``, ``null_smoothing``, ``null_exponent``,
+``null_gain``, ``side_gain_ratio``, ``flow_gain``; docs/model.md, "Real valve null
+regions") is the shape of the flow around the zone, constant over a run:
+:func:`valve_null` turns the keys into the kernels' record.  ``pressure`` keeps shifting
+only the null; the orifice law's flow change with supply pressure (flow ~ sqrt(p)) is
+given as ``flow_gain``.
+
 Profiles are plain functions of the time grid; :func:`condition_inputs` turns a scenario
 condition into a :class:`ConditionInputs` record: the per-sample arrays and options of
 :func:`nnbc.sim.simulate.simulate` and the list of the events it injects (recorded in each
@@ -49,6 +56,8 @@ from typing import NamedTuple
 import numpy as np
 
 from nnbc.errors import InputError
+from nnbc.kernels.codes import NullShape
+from nnbc.kernels.records import IDEAL_NULL, ValveNull
 
 #: Rated current in model command units (assumption, see the module docstring).
 U_RATED = 1.0
@@ -136,46 +145,6 @@ def spikes(n: int, ts: float, time: float, amplitude: float, samples: int = 1,
     return sig, wins
 
 
-# ------------------------------------------------------------------ dead zone pair
-def deadzone(u, a: float, b: float, form: str = "continuous"):
-    """The dead zone of eq. (1): ``continuous`` (``u - a`` below ``a``, 0 inside, ``u - b``
-    above ``b``) or ``printed`` (``u`` outside the zone)."""
-    u = np.asarray(u, dtype=float)
-    if form == "continuous":
-        return np.where(u < a, u - a, np.where(u > b, u - b, 0.0))
-    if form == "printed":
-        return np.where((u >= a) & (u <= b), 0.0, u)
-    raise ValueError(f"deadzone form: expected 'continuous' or 'printed', got {form!r}")
-
-
-def deadzone_inverse(w, a: float, b: float, form: str = "continuous"):
-    """A right inverse of :func:`deadzone`: a command ``u`` with ``D(u) = w``.
-
-    ``continuous``: ``b + w`` for ``w > 0``, ``a + w`` for ``w < 0``, the zone centre for
-    ``w = 0``.  ``printed``: ``u = w`` where ``w`` is in the range of ``D`` (``w < a``,
-    ``w > b`` or ``w = 0``, then the centre); ``ValueError`` for values ``D`` never takes.
-
-    In floating point ``D(D^-1(w)) = fl(fl(b + w) - b)`` equals ``w`` up to two roundings
-    (at most half an ulp of the command plus half an ulp of ``w``); it is exact when
-    ``b + w`` is representable, e.g. for dyadic ``w, a, b`` of moderate size.  Exact
-    equality for every float cannot hold: ``w`` below half an ulp of ``b`` is lost in
-    ``b + w``."""
-    if not a < b:
-        raise ValueError(f"deadzone_inverse: need a < b, got a = {a}, b = {b}")
-    w = np.asarray(w, dtype=float)
-    c = 0.5 * (a + b)
-    if form == "continuous":
-        return np.where(w > 0, b + w, np.where(w < 0, a + w, c))
-    if form == "printed":
-        bad = (w != 0) & (w >= a) & (w <= b)
-        if np.any(bad):
-            v = float(np.asarray(w)[bad].flat[0]) if w.ndim else float(w)
-            raise ValueError(f"deadzone_inverse: {v} is not in the range of the printed "
-                             f"dead zone [{a}, {b}]")
-        return np.where(w == 0, c, w)
-    raise ValueError(f"deadzone form: expected 'continuous' or 'printed', got {form!r}")
-
-
 # ------------------------------------------------------------------- conditions
 #: Scenario keys of ``[conditions.NAME]`` tables: key -> (type, unit/help).
 KEYS = {
@@ -204,7 +173,34 @@ KEYS = {
     "width_scale": (float, "true zone width over the identified one, scaled about the "
                            "shifted centre (1 = identified width); the identified model "
                            "the compensators are built from stays nominal"),
+    "null_shape": (str, "the valve's null region: 'ideal' (eq. 1), 'smooth' (rounded "
+                        "corners), 'overlap' (overlapped spool), 'underlap' (underlapped "
+                        "spool); docs/model.md"),
+    "null_smoothing": (float, "softplus width of the smooth shape's corners [command "
+                              "units]; default a quarter of the true half width"),
+    "null_exponent": (float, "overlap: the flow grows as |u - edge| ** null_exponent; "
+                             "default 1.5"),
+    "null_gain": (float, "underlap: flow gain inside the null band over the gain "
+                         "outside; default 3"),
+    "side_gain_ratio": (float, "flow gain of the lower side over the upper side; "
+                               "default 1"),
+    "flow_gain": (float, "multiplies the valve flow (e.g. sqrt(p) of the orifice law); "
+                         "default 1"),
 }
+
+#: ``null_shape`` values -> the kernels' codes (:class:`~nnbc.kernels.codes.NullShape`).
+NULL_SHAPES = {s.spelled: s for s in NullShape}
+#: Defaults of the shapes' parameters (the smoothing's: a quarter of the half width).
+NULL_EXPONENT = 1.5
+NULL_GAIN = 3.0
+NULL_SMOOTHING_FRACTION = 0.25
+#: Accepted ranges of the null-region keys (closed intervals; the smoothing's lower end
+#: is open).
+NULL_RANGES = {"null_smoothing": (0.0, MAX_SHIFT), "null_exponent": (1.0, 4.0),
+               "null_gain": (1.0, 10.0), "side_gain_ratio": (0.1, 10.0),
+               "flow_gain": (0.01, 10.0)}
+#: The key only one shape takes.
+_SHAPE_OF = {"null_smoothing": "smooth", "null_exponent": "overlap", "null_gain": "underlap"}
 
 #: Accepted range of ``width_scale``.
 WIDTH_SCALE_RANGE = (0.05, 10.0)
@@ -268,6 +264,45 @@ def validate(vals: dict) -> None:
             WIDTH_SCALE_RANGE[0] <= vals["width_scale"] <= WIDTH_SCALE_RANGE[1]):
         raise InputError(f"must be in [{WIDTH_SCALE_RANGE[0]:g}, "
                          f"{WIDTH_SCALE_RANGE[1]:g}], got {vals['width_scale']}", key="width_scale")
+    _validate_null(vals)
+
+
+def _validate_null(vals: dict) -> None:
+    shape = vals.get("null_shape", "ideal")
+    if shape not in NULL_SHAPES:
+        raise InputError(f"unknown null shape {shape!r} (known: {', '.join(NULL_SHAPES)})",
+                         key="null_shape")
+    for k, (lo, hi) in NULL_RANGES.items():
+        if k not in vals:
+            continue
+        v = vals[k]
+        if k in _SHAPE_OF and shape != _SHAPE_OF[k]:
+            raise InputError(f"only with null_shape = '{_SHAPE_OF[k]}' (it is {shape!r})",
+                             key=k)
+        ok = (lo < v <= hi) if k == "null_smoothing" else (lo <= v <= hi)
+        if not ok:
+            left = "(" if k == "null_smoothing" else "["
+            raise InputError(f"must be in {left}{lo:g}, {hi:g}], got {v}", key=k)
+
+
+def valve_null(vals: dict, a0: float, b0: float) -> ValveNull:
+    """The kernels' record of a condition's valve null region (``null_*``,
+    ``side_gain_ratio``, ``flow_gain``; values already validated) for the identified
+    edges ``a0 < b0``: the smoothing's default is a quarter of the true zone's half width
+    (``width_scale`` included).  Eq. (1) itself (:data:`~nnbc.kernels.records.IDEAL_NULL`)
+    when the shape is ideal and both gains are 1."""
+    shape = NULL_SHAPES[vals.get("null_shape", "ideal")]
+    fg = float(vals.get("flow_gain", 1.0))
+    sr = float(vals.get("side_gain_ratio", 1.0))
+    if shape == NullShape.IDEAL and fg == 1.0 and sr == 1.0:
+        return IDEAL_NULL
+    half = 0.5 * vals.get("width_scale", 1.0) * (b0 - a0)
+    s = float(vals.get("null_smoothing", NULL_SMOOTHING_FRACTION * half))
+    exponent = (float(vals.get("null_exponent", NULL_EXPONENT))
+                if shape == NullShape.OVERLAP else 1.0)
+    gain = float(vals.get("null_gain", NULL_GAIN)) if shape == NullShape.UNDERLAP else 1.0
+    return ValveNull(int(shape), s if shape == NullShape.SMOOTH else 0.0, exponent, gain,
+                     fg, sr)
 
 
 def true_edges(vals: dict, a0: float, b0: float, shift):
@@ -327,6 +362,7 @@ class ConditionInputs(NamedTuple):
     extra_noise: np.ndarray | None  #: further additive disturbance per sample (spikes)
     quant: float          #: LVDT quantisation step (0: none)
     hysteresis: float     #: valve play-operator width (0: none)
+    valve_null: ValveNull  #: the valve's null region (IDEAL_NULL: eq. 1 itself)
     events: list          #: dicts with ``kind`` and times (``meta["events"]`` of a result)
 
     def kwargs(self) -> dict:
@@ -386,8 +422,12 @@ def condition_inputs(vals: dict, plant, t, noise_std: float = 0.0,
     hyst = float(vals.get("hysteresis", 0.0))
     if hyst > 0:
         events.append({"kind": "hysteresis", "width": hyst})
+    vn = valve_null(vals, a, b)
+    if vn != IDEAL_NULL:
+        events.append({"kind": "valve_null", "shape": vals.get("null_shape", "ideal"),
+                       **dict(zip(ValveNull._fields[1:], vn[1:], strict=True))})
     return ConditionInputs(edges=true_edges(vals, a, b, shift),
                            noise_std=float(vals.get("noise_std", noise_std)),
                            u_limits=limits, hold=hold, extra_noise=extra,
                            quant=float(vals.get("quantization", 0.0)), hysteresis=hyst,
-                           events=events)
+                           valve_null=vn, events=events)

@@ -8,7 +8,7 @@ so a loop can run in chunks and resume exactly.
 
 scipy and python-control are imported only where they are used: the design, the
 stability check of a scenario and :func:`design_integral` go through the numpy replicas
-of :mod:`nnbc._lti` (the same numbers, bit for bit), so that building a scenario and
+of :mod:`nnbc.model._lti` (the same numbers, bit for bit), so that building a scenario and
 running it loads neither scipy.signal nor python-control (with matplotlib, about 140 MB
 of modules); only scipy.optimize (brentq) and scipy.interpolate (python-control's spline
 fallback, replicated with scipy's own splines).
@@ -218,7 +218,7 @@ def loop_check(plant, lead: Lead, x0: float = 0.0, wi: float | None = None) -> d
     """The part of :func:`margins` (with ``extra = integral_tf(wi, ts)`` if ``wi`` is
     given) that the scenario check and :func:`design_integral` use: phase margin,
     crossover, closed-loop stability and largest pole radius, the same numbers bit for
-    bit; computed with numpy (:func:`nnbc._lti.loop_margins`) unless python-control
+    bit; computed with numpy (:func:`nnbc.model._lti.loop_margins`) unless python-control
     would take another path, then with :func:`margins`."""
     ts = plant.ts
     num, den = plant.tf_z()

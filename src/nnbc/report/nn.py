@@ -71,15 +71,15 @@ def paper_figures(results, scn, out: Path, jobs: list) -> list[str]:
     for ename, fig in (("pulse", "fig5"), ("sine", "fig6")):
         if ename not in scn.experiments:
             continue
-        for cname in scn.conditions:
-            reps = [r for r in (_pick(results, cname, ename, c) for c in order) if r]
+        for cond_name in scn.conditions:
+            reps = [r for r in (_pick(results, cond_name, ename, c) for c in order) if r]
             if len(reps) < 2:
                 continue
-            fname = f"{fig}_{ename}_{cname}.png"
+            fname = f"{fig}_{ename}_{cond_name}.png"
             jobs.append((plots.experiment_png, (reps, out / fname),
                          {"order": order, "units": scn.units,
-                          "title": f"{fig.upper()}-style: {ename}, condition {cname}"}))
-            md += [f"![{fig} {cname}]({fname})", ""]
+                          "title": f"{fig.upper()}-style: {ename}, condition {cond_name}"}))
+            md += [f"![{fig} {cond_name}]({fname})", ""]
     return md
 
 
@@ -90,16 +90,16 @@ def learned_figure(results, scn, out: Path, jobs: list) -> list[str]:
     entries = []
     a0, b0 = scn.plant.edges
     best = best_nn(results, scn)
-    for comp, cname in [(best, c) for c in scn.conditions] + [(PAPER, "nominal")]:
-        res = _pick(results, cname, "pulse", comp)
-        if res is None or cname not in scn.conditions:
+    for comp, cond_name in [(best, c) for c in scn.conditions] + [(PAPER, "nominal")]:
+        res = _pick(results, cond_name, "pulse", comp)
+        if res is None or cond_name not in scn.conditions:
             continue
         c = scn.compensators[comp].bias_value(Context(scn.plant, scn.lead, scn.plant.ts))
         keep = res.t >= res.t[-1] - 4.0
         wnn = res.diag[keep, 0] - c
         w = res.r[keep] + wnn
-        off = scn.conditions[cname].offset
-        entries.append({"label": f"{comp}, {cname}", "w": w, "wnn": wnn, "a": a0 + off,
+        off = scn.conditions[cond_name].offset
+        entries.append({"label": f"{comp}, {cond_name}", "w": w, "wnn": wnn, "a": a0 + off,
                         "b": b0 + off, "c": c, "compensator": comp})
     if not entries:
         return []
@@ -154,20 +154,20 @@ def targets_table(results, scn) -> list[str]:
              "sse at most 1/5 of constant-bias, IAE within 1.5x of oracle-inverse.", "",
              "| condition | compensator | seeds | sse_mean | sse / constant-bias | IAE | "
              "IAE / oracle |", "|---|---|---|---|---|---|---|"]
-    for cname in scn.conditions:
-        base, _ = _mean(results, cname, "pulse", BASE, "sse_mean")
-        orc, _ = _mean(results, cname, "pulse", ORACLE, "iae")
+    for cond_name in scn.conditions:
+        base, _ = _mean(results, cond_name, "pulse", BASE, "sse_mean")
+        orc, _ = _mean(results, cond_name, "pulse", ORACLE, "iae")
         for comp in scn.compensators:
-            sse, n = _mean(results, cname, "pulse", comp, "sse_mean")
-            iae, _ = _mean(results, cname, "pulse", comp, "iae")
+            sse, n = _mean(results, cond_name, "pulse", comp, "sse_mean")
+            iae, _ = _mean(results, cond_name, "pulse", comp, "iae")
             if sse is None:
-                lines.append(f"| {cname} | {comp} | 0 | - | - | - | - |")
+                lines.append(f"| {cond_name} | {comp} | 0 | - | - | - | - |")
                 continue
             rs = num(sse / base) if base else "-"
             ri = num(iae / orc) if orc else "-"
             mark = " **(best paper-NN variant)**" if comp == best else ""
-            lines.append(f"| {cname} | {comp}{mark} | {n} | {err(sse)} | {rs} | {err(iae, 4)} | "
-                         f"{ri} |")
+            lines.append(f"| {cond_name} | {comp}{mark} | {n} | {err(sse)} | {rs} | "
+                         f"{err(iae, 4)} | {ri} |")
     return lines + [""]
 
 
@@ -185,7 +185,7 @@ def long_summary(plan, seeds, duration, results, elapsed) -> tuple[list[str], li
              "| compensator | condition | runs | diverged | cause: divergence times [s] | "
              "mean sse_mean | max sse_mean | mean IAE |", "|---|---|---|---|---|---|---|---|"]
 
-    for comp_name, cname in plan:
+    for comp_name, cond_name in plan:
         res_list = [next(done) for _ in range(seeds)]
         div = [r for r in res_list if r.diverged]
         ok = [r for r in res_list if not r.diverged]
@@ -196,12 +196,12 @@ def long_summary(plan, seeds, duration, results, elapsed) -> tuple[list[str], li
             by_cause.setdefault(r.cause, []).append(r.fault_time)
         causes = "; ".join(f"{c}: " + ", ".join(num(x) for x in sorted(ts))
                            for c, ts in sorted(by_cause.items()))
-        lines.append(f"| {comp_name} | {cname} | {len(res_list)} | {len(div)} | "
+        lines.append(f"| {comp_name} | {cond_name} | {len(res_list)} | {len(div)} | "
                      f"{causes or '-'} | {err(float(np.mean(sse)) if sse else None)} | "
                      f"{err(float(np.max(sse)) if sse else None)} | "
                      f"{err(float(np.mean(iae)) if iae else None, 4)} |")
         for r in res_list:
-            recs.append({"compensator": comp_name, "condition": cname, "seed": r.meta["seed"],
+            recs.append({"compensator": comp_name, "condition": cond_name, "seed": r.meta["seed"],
                          "diverged": r.diverged, "fault_time": r.fault_time,
                          "cause": r.cause, **r.metrics})
     lines += ["", f"({len(recs)} runs of {duration:g} s, {elapsed:.1f} s wall time with the "

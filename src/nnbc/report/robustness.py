@@ -107,21 +107,21 @@ def recovery_figure(traces, order, path=None):
     keys = [(c, e) for c in PRESSURE_STEPS for e in ("step+", "step-")]
     fig = new_figure(figsize=(12, 2.8 * len(PRESSURE_STEPS) + 1.0))
     ax = fig.subplots(len(PRESSURE_STEPS), 2, sharex=True, squeeze=False)
-    for i, (cname, ename) in enumerate(keys):
+    for i, (cond_name, ename) in enumerate(keys):
         a = ax[i // 2, i % 2]
         for pname in order:
-            if (pname, cname, ename) in traces:
-                t, e = traces[(pname, cname, ename)]
+            if (pname, cond_name, ename) in traces:
+                t, e = traces[(pname, cond_name, ename)]
                 a.plot(*envelope(t, e), color=color_of(pname, order), lw=0.9, label=pname)
         a.axvline(PRESSURE_STEP_TIME, color="k", ls=":", lw=0.8)
         a.set_xlim(PRESSURE_STEP_TIME - 1.0, RECOVERY_DURATION)
-        a.set_title(f"supply pressure {PRESSURE_STEPS[cname]:.0%} of nominal at "
+        a.set_title(f"supply pressure {PRESSURE_STEPS[cond_name]:.0%} of nominal at "
                     f"{PRESSURE_STEP_TIME:g} s, step to {ename[-1]}{STEP_LEVEL}\n(zone shift "
-                    f"{env.K_P * (PRESSURE_STEPS[cname] - 1):+.3f} {CMD_UNITS})", fontsize=9)
+                    f"{env.K_P * (PRESSURE_STEPS[cond_name] - 1):+.3f} {CMD_UNITS})", fontsize=9)
         a.set_ylabel("error e [LVDT units]")
         a.grid(True, alpha=0.3)
         lim = max(0.01, max((np.max(np.abs(traces[k][1][traces[k][0] > 2.0]))
-                             for k in traces if k[1:] == (cname, ename)), default=0.01))
+                             for k in traces if k[1:] == (cond_name, ename)), default=0.01))
         a.set_ylim(-1.1 * lim, 1.1 * lim)
     for a in ax[-1]:
         a.set_xlabel(TIME)

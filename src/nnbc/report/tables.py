@@ -15,11 +15,12 @@ from nnbc.fileio import atomic_write_text, to_json
 from nnbc.report import plots
 from nnbc.report.fmt import NOISE_FLOOR, pm
 from nnbc.scenario.units import Units
-from nnbc.sim.metrics import ESTIMATE_NAMES, METRIC_NAMES
+from nnbc.sim.metrics import ESTIMATE_NAMES, IDENTIFIED_NAMES, METRIC_NAMES
 from nnbc.sim.results import clean_value as _clean
 
-RECORD_KEYS = ("scenario", "condition", "reference", "compensator", "seed", "offset",
+RECORD_KEYS = (("scenario", "condition", "reference", "compensator", "seed", "offset",
                "diverged", "fault_time", "cause") + METRIC_NAMES + ESTIMATE_NAMES
+               + IDENTIFIED_NAMES)
 
 
 def records(results) -> list[dict]:
@@ -145,21 +146,21 @@ def write_outputs(results, out_dir, scn, extra_sections=None, pool=None) -> dict
     rows = summarize(recs)
     order = list(scn.compensators)
     figs, jobs = [], []
-    for cname in scn.conditions:
+    for cond_name in scn.conditions:
         for ename in scn.experiments:
-            reps = [r for r in results if r.meta["condition"] == cname
+            reps = [r for r in results if r.meta["condition"] == cond_name
                     and r.meta["reference"] == ename and r.meta["seed"] == 0]
             if not reps:
                 continue
-            fname = f"{cname}_{ename}.png"
-            cond = scn.conditions[cname]
+            fname = f"{cond_name}_{ename}.png"
+            cond = scn.conditions[cond_name]
             extra = "".join(f", {k} = {v:g}" for k, v in cond.values.items() if k != "offset")
             jobs.append((plots.experiment_png, (reps, out / fname),
                          {"order": order, "units": scn.units,
-                          "title": f"{ename} reference, condition {cname} (true zone "
+                          "title": f"{ename} reference, condition {cond_name} (true zone "
                                    f"shifted by {cond.offset * scn.units.command_scale:+g} "
                                    f"{scn.units.command}{extra})"}))
-            figs.append((cname, ename, fname))
+            figs.append((cond_name, ename, fname))
     run_jobs(jobs, pool)
     atomic_write_text(out / "metrics.csv", metrics_csv(recs))
     atomic_write_text(out / "metrics.json", to_json(recs, indent=1) + "\n")
@@ -179,7 +180,7 @@ def write_outputs(results, out_dir, scn, extra_sections=None, pool=None) -> dict
           summary_table(rows, units=scn.units), ""]
     for section in extra_sections or []:
         md += [section, ""]
-    for cname, ename, fname in figs:
-        md += [f"## {ename}, condition {cname}", "", f"![{cname} {ename}]({fname})", ""]
+    for cond_name, ename, fname in figs:
+        md += [f"## {ename}, condition {cond_name}", "", f"![{cond_name} {ename}]({fname})", ""]
     atomic_write_text(out / "report.md", "\n".join(md))
     return rows

@@ -350,8 +350,8 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
     if not isinstance(conds, dict) or not conds:
         raise ScenarioError("expected at least one [conditions.NAME] table", source=src,
                             key="conditions")
-    for cname, ctab in conds.items():
-        where = f"conditions.{cname}"
+    for cond_name, ctab in conds.items():
+        where = f"conditions.{cond_name}"
         if not isinstance(ctab, dict):
             raise ScenarioError("expected a table", source=src, key=where)
         vals = {}
@@ -371,7 +371,7 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
                 key = "u_min" if "u_min" in vals else "u_max"
                 raise ScenarioError(f"the limits would be [{lo}, {hi}] with "
                                     "plant.u_min/u_max", source=src, key=f"{where}.{key}")
-        conditions[cname] = Condition(cname, **vals)
+        conditions[cond_name] = Condition(cond_name, **vals)
 
     experiments = {}
     warnings = []
@@ -422,11 +422,11 @@ def build(doc: dict, source: str = "<defaults>", base_dir: Path | None = None) -
     if not isinstance(comps, dict) or not comps:
         raise ScenarioError("expected at least one [compensators.NAME]", source=src,
                             key="compensators")
-    for cname, opts in comps.items():
+    for comp_name, opts in comps.items():
         if not isinstance(opts, dict):
-            raise ScenarioError("expected a table", source=src, key=f"compensators.{cname}")
+            raise ScenarioError("expected a table", source=src, key=f"compensators.{comp_name}")
         try:
-            compensators[cname] = make_compensator(cname, opts)
+            compensators[comp_name] = make_compensator(comp_name, opts)
         except ValueError as exc:
             raise _located(exc, src) from None
 

@@ -70,7 +70,8 @@ def as_compensator(compensator):
 def run_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0.0,
              u_limits=None, decim: int = 1, chunk: int = 0, quant: float = 0.0,
              hysteresis: float = 0.0, lanes: int = 0, min_lanes: int = MIN_LANES,
-             use_lanes: bool = True, on_chunk=None, initial_state=None) -> list:
+             use_lanes: bool = True, on_chunk=None, initial_state=None,
+             valve_null=None) -> list:
     """Run every seed of every :class:`RunSet` and return one list of
     :class:`~nnbc.sim.results.SimResult` per set, each equal bit for bit to the run of its
     seed alone.
@@ -82,6 +83,8 @@ def run_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0
     ``on_chunk(k_end, state)``: called after every chunk of a run that runs alone (e.g.
     to trace the NN weights).  ``initial_state``: a result's ``final_state`` that the
     only run of the call continues (:meth:`~nnbc.sim.loop.Loop.restore`).
+    ``valve_null``: the true valve's null region of every run
+    (:class:`~nnbc.kernels.records.ValveNull`; None: eq. 1).
     """
     check_settings(decim=decim, chunk=chunk, noise_std=noise_std, quant=quant,
                    hysteresis=hysteresis)
@@ -101,7 +104,7 @@ def run_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0
     for st in sets:
         st.inputs.start(decim)
     loops = [Loop(plant, lead, compensator, n, model=model, seed=sd, decim=decim,
-                  u_limits=u_limits) for _, sd, _ in runs]
+                  u_limits=u_limits, valve_null=valve_null) for _, sd, _ in runs]
     if initial_state is not None:
         if len(loops) != 1:
             raise InputError("continues one run only", key="initial_state")

@@ -29,15 +29,32 @@ METRIC_NAMES = ("iae", "ise", "rms_error", "max_abs_error", "sse_mean", "sse_pos
                 "tv_command")
 
 #: The compensator's final zone estimates, next to the metrics in every record
-#: (:meth:`nnbc.compensators.base.Compensator.estimates`; None where it estimates nothing).
+#: (:meth:`nnbc.compensators.base.Compensator.estimates`; None where it estimates nothing
+#: or, for ``nn-null``, where the run did not identify the estimate).
 ESTIMATE_NAMES = ("null_bias_estimate", "edge_lower_estimate", "edge_upper_estimate")
+
+#: Whether the run contained what identifies each edge (docs/null.md, "Honest
+#: estimates"): True only for a compensator that monitors it (``nn-null``) and saw it.
+#: A monitoring compensator reports an unidentified estimate as None; the others
+#: (``nn-zone``, ``adaptive-inverse``, the NN variants, ``lead-integral``) keep no record
+#: of what their run contained, so their flags are always False and their numbers are
+#: their internal parameters, not identified estimates.
+IDENTIFIED_NAMES = ("edge_lower_identified", "edge_upper_identified")
 
 
 def estimate_fields(comp, cp, cs) -> dict:
-    """Every name of :data:`ESTIMATE_NAMES` with ``comp``'s final estimate from its
-    parameters ``cp`` and state ``cs`` (None where it has none)."""
+    """Every name of :data:`ESTIMATE_NAMES` and :data:`IDENTIFIED_NAMES` for ``comp``'s
+    final state (None where it has no number; NaN, an unidentified estimate of a
+    monitoring compensator, becomes None); the flags are False unless the compensator
+    reports them True."""
     est = comp.estimates(cp, cs) if hasattr(comp, "estimates") else {}
-    return {k: (None if est.get(k) is None else float(est[k])) for k in ESTIMATE_NAMES}
+    out = {}
+    for k in ESTIMATE_NAMES:
+        v = est.get(k)
+        out[k] = float(v) if (v is not None and np.isfinite(v)) else None
+    out["edge_lower_identified"] = bool(est.get("edge_lower_identified", False))
+    out["edge_upper_identified"] = bool(est.get("edge_upper_identified", False))
+    return out
 
 
 def plateaus(ref: np.ndarray, rel_tol: float = 1e-12):

@@ -35,7 +35,7 @@ def simulate(plant: HWModel, lead, compensator: Compensator | str | None, ref, *
              seed: int | None = None, decim: int = 1, chunk: int = 0,
              meta: dict | None = None, extra_noise=None, hold=None, quant: float = 0.0,
              hysteresis: float = 0.0, on_chunk=None, condition=None,
-             initial_state: RunState | None = None) -> SimResult:
+             initial_state: RunState | None = None, valve_null=None) -> SimResult:
     """Simulate the loop lead + compensator + plant for the position reference ``ref``.
 
     Parameters
@@ -87,12 +87,18 @@ def simulate(plant: HWModel, lead, compensator: Compensator | str | None, ref, *
         edges, the sensor and valve disturbances and the command limits of the run, as
         ``nnbc run`` does; ``noise_std`` and ``u_limits`` are then the defaults its own
         keys replace, and ``edges``, ``hold``, ``extra_noise``, ``quant``,
-        ``hysteresis`` must not be given too.
+        ``hysteresis``, ``valve_null`` must not be given too.  The null-region keys
+        (``null_shape``, ``flow_gain``, ``side_gain_ratio``, ...) set the valve's null
+        region (docs/model.md).
     initial_state : RunState, optional
         ``first.final_state`` of an earlier run: this run continues it bit for bit (the
         same seed, compensator and options; ``ref`` is the rest of the reference; the
         noise stream, the compensator's learning and time-varying conditions continue;
         the metrics are of this part).
+    valve_null : ValveNull, optional
+        The true valve's null region (:class:`~nnbc.kernels.records.ValveNull`, built
+        from condition keys by :func:`nnbc.model.environment.valve_null`; docs/model.md);
+        default eq. (1) itself.  Usually given through ``condition``.
 
     Returns
     -------
@@ -117,7 +123,8 @@ def simulate(plant: HWModel, lead, compensator: Compensator | str | None, ref, *
     meta = dict(meta or {})
     if condition is not None:
         explicit = {"edges": edges, "hold": hold, "extra_noise": extra_noise,
-                    "quant": quant or None, "hysteresis": hysteresis or None}
+                    "quant": quant or None, "hysteresis": hysteresis or None,
+                    "valve_null": valve_null}
         for key, val in explicit.items():
             if val is not None:
                 raise InputError("give it in the condition, not beside it (the condition "
@@ -131,13 +138,15 @@ def simulate(plant: HWModel, lead, compensator: Compensator | str | None, ref, *
         edges, noise_std, u_limits = ci.edges, ci.noise_std, ci.u_limits
         hold, extra_noise, quant, hysteresis = (ci.hold, ci.extra_noise, ci.quant,
                                                 ci.hysteresis)
+        valve_null = ci.valve_null
         meta.setdefault("condition", condition.name)
         meta.setdefault("events", ci.events)
     inputs = ArrayInputs(plant, ref, edges=edges, extra_noise=extra_noise, hold=hold)
     return run_sets(plant, lead, compensator, [RunSet(inputs, [seed], [meta])], model=model,
                     noise_std=noise_std, u_limits=u_limits, decim=decim, chunk=chunk,
                     quant=quant, hysteresis=hysteresis, use_lanes=False,
-                    on_chunk=on_chunk, initial_state=initial_state)[0][0]
+                    on_chunk=on_chunk, initial_state=initial_state,
+                    valve_null=valve_null)[0][0]
 
 
 class ReferenceSet(NamedTuple):
@@ -165,7 +174,8 @@ class ReferenceSet(NamedTuple):
 def simulate_sets(plant, lead, compensator, sets, *, model=None, noise_std: float = 0.0,
                   u_limits=None, decim: int = 1, chunk: int = 0, extra_noise=None,
                   hold=None, quant: float = 0.0, hysteresis: float = 0.0,
-                  lanes: int = 0, min_lanes: int = MIN_LANES) -> list[SimResults]:
+                  lanes: int = 0, min_lanes: int = MIN_LANES,
+                  valve_null=None) -> list[SimResults]:
     """Many runs at once, each equal to its :func:`simulate` bit for bit.
 
     Runs the lanes kernel supports advance together (more lanes per call amortise the
@@ -184,8 +194,8 @@ def simulate_sets(plant, lead, compensator, sets, *, model=None, noise_std: floa
     Other Parameters
     ----------------
     plant, lead, compensator, model, noise_std, u_limits, decim, chunk, extra_noise, \
-hold, quant, hysteresis
-        As in :func:`simulate`.
+hold, quant, hysteresis, valve_null
+        As in :func:`simulate` (shared by every set).
 
     Returns
     -------
@@ -205,7 +215,8 @@ hold, quant, hysteresis
                               hold=hold), st.seeds, st.metas) for st in sets]
     out = run_sets(plant, lead, compensator, run, model=model, noise_std=noise_std,
                    u_limits=u_limits, decim=decim, chunk=chunk, quant=quant,
-                   hysteresis=hysteresis, lanes=lanes, min_lanes=min_lanes)
+                   hysteresis=hysteresis, lanes=lanes, min_lanes=min_lanes,
+                   valve_null=valve_null)
     return [SimResults(res) for res in out]
 
 
@@ -213,7 +224,7 @@ def simulate_lanes(plant, lead, compensator, ref, seeds, *, model=None, edges=No
                    noise_std: float = 0.0, u_limits=None, decim: int = 1, chunk: int = 0,
                    metas=None, extra_noise=None, hold=None, quant: float = 0.0,
                    hysteresis: float = 0.0, lanes: int = 0,
-                   min_lanes: int = MIN_LANES) -> SimResults:
+                   min_lanes: int = MIN_LANES, valve_null=None) -> SimResults:
     """``[simulate(..., seed=s) for s in seeds]``, the same results bit for bit, with the
     runs advanced together in lanes when the compensator allows it (:func:`simulate_sets`
     with one set).
@@ -230,7 +241,7 @@ def simulate_lanes(plant, lead, compensator, ref, seeds, *, model=None, edges=No
     Other Parameters
     ----------------
     plant, lead, compensator, ref, model, edges, noise_std, u_limits, decim, chunk, \
-extra_noise, hold, quant, hysteresis
+extra_noise, hold, quant, hysteresis, valve_null
         As in :func:`simulate`.
 
     Returns
@@ -241,7 +252,8 @@ extra_noise, hold, quant, hysteresis
     return simulate_sets(plant, lead, compensator, [ReferenceSet(ref, seeds, edges, metas)],
                          model=model, noise_std=noise_std, u_limits=u_limits, decim=decim,
                          chunk=chunk, extra_noise=extra_noise, hold=hold, quant=quant,
-                         hysteresis=hysteresis, lanes=lanes, min_lanes=min_lanes)[0]
+                         hysteresis=hysteresis, lanes=lanes, min_lanes=min_lanes,
+                         valve_null=valve_null)[0]
 
 
 def _condition_edges(plant, vals: dict, n: int):
@@ -280,6 +292,7 @@ def simulate_streamed_seeds(plant, lead, comp, ref, vals: dict, seeds, *, decim:
     return run_sets(plant, lead, comp, [RunSet(inputs, seeds, metas)], decim=decim,
                     chunk=chunk, noise_std=probe["noise_std"], quant=probe["quant"],
                     hysteresis=probe["hysteresis"], u_limits=probe["u_limits"],
+                    valve_null=probe["valve_null"],
                     min_lanes=MIN_LANES if min_lanes is None else min_lanes)[0]
 
 

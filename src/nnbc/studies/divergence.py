@@ -79,7 +79,7 @@ def sign_diagnosis(scn, duration: float = 60.0) -> list[dict]:
     return out
 
 
-def long_task(comp_name, cnames, seeds, duration):
+def long_task(comp_name, cond_names, seeds, duration):
     """The runs of one compensator of the divergence check, for its conditions and every
     seed, in lanes (the conditions differ only in the zone edges), in a worker initialised
     by :func:`nnbc.studies.experiments.init_worker` (the pulse train is built once per
@@ -96,9 +96,9 @@ def long_task(comp_name, cnames, seeds, duration):
     # spikes), not only its zone edges; conditions that differ only in the edges share
     # one call
     kws = [scn.conditions[c].inputs(scn.plant, t, scn.noise_std, scn.u_limits).kwargs()
-           for c in cnames]
-    out = [None] * len(cnames)
-    todo = list(range(len(cnames)))
+           for c in cond_names]
+    out = [None] * len(cond_names)
+    todo = list(range(len(cond_names)))
     while todo:
         batch = [i for i in todo if _same_inputs(kws[todo[0]], kws[i])]
         todo = [i for i in todo if i not in batch]
@@ -123,11 +123,11 @@ def long_plan(scn, seeds: int | None = None, duration: float = 60.0, plan=None):
                     + [(PAPER, "nominal")])
     plan = [(c, n) for c, n in plan if c in scn.compensators and n in scn.conditions]
     jobs = []
-    for comp, cname in plan:
+    for comp, cond_name in plan:
         if jobs and jobs[-1][1][0] == comp:
-            jobs[-1][1][1].append(cname)
+            jobs[-1][1][1].append(cond_name)
         else:
-            jobs.append((long_task, (comp, [cname], list(range(seeds)), duration), {}))
+            jobs.append((long_task, (comp, [cond_name], list(range(seeds)), duration), {}))
     return plan, seeds, jobs
 
 

@@ -11,23 +11,23 @@ from nnbc.sim.simulate import ReferenceSet, simulate, simulate_sets
 
 def run_cases(scn: Scenario):
     """The cases of a scenario, in a fixed order: (condition, experiment, compensator, seed)."""
-    for cname in scn.conditions:
+    for cond_name in scn.conditions:
         for ename in scn.experiments:
             for pname, comp in scn.compensators.items():
                 for seed in scn.seeds_for(comp):
-                    yield cname, ename, pname, seed
+                    yield cond_name, ename, pname, seed
 
 
-def run_case(scn: Scenario, cname: str, ename: str, pname: str, seed: int, decim=None):
+def run_case(scn: Scenario, cond_name: str, ename: str, pname: str, seed: int, decim=None):
     """One run of the scenario."""
-    return run_seeds(scn, cname, ename, pname, [seed], decim)[0]
+    return run_seeds(scn, cond_name, ename, pname, [seed], decim)[0]
 
 
-def run_seeds(scn: Scenario, cname: str, ename: str, pname: str, seeds, decim=None):
+def run_seeds(scn: Scenario, cond_name: str, ename: str, pname: str, seeds, decim=None):
     """The runs of one condition x experiment x compensator for every seed in ``seeds``
-    (NN compensators advance in lanes, :mod:`nnbc.lanes`: the same results as one run
+    (NN compensators advance in lanes, :mod:`nnbc.sim.lanes`: the same results as one run
     per seed)."""
-    return run_conditions(scn, ename, pname, [(cname, seeds)], decim)[0]
+    return run_conditions(scn, ename, pname, [(cond_name, seeds)], decim)[0]
 
 
 def _same_inputs(kw1: dict, kw2: dict) -> bool:
@@ -57,11 +57,11 @@ def run_conditions(scn: Scenario, ename: str, pname: str, cond_seeds, decim=None
     t, ref = exp.reference(scn.plant.ts)
     decim = decim or scn.decimate
     entries = []
-    for cname, seeds in cond_seeds:
-        cond = scn.conditions[cname]
+    for cond_name, seeds in cond_seeds:
+        cond = scn.conditions[cond_name]
         ci = cond.inputs(scn.plant, t, scn.noise_std, scn.u_limits)
         kw, events = ci.kwargs(), ci.events
-        metas = [{"scenario": scn.name, "condition": cname, "reference": ename,
+        metas = [{"scenario": scn.name, "condition": cond_name, "reference": ename,
                   "reference_kind": exp.kind, "compensator": pname, "seed": int(seed),
                   "offset": cond.offset, "events": events} for seed in seeds]
         entries.append((list(seeds), metas, kw))
@@ -93,8 +93,8 @@ def _run_task(task):
     ``[(case, result)]``, the time series kept where ``keep`` says so."""
     ename, pname, cond_seeds, keep = task
     res = run_conditions(get_state("scenario"), ename, pname, cond_seeds)
-    return [((cname, ename, pname, s), r if k else r.summary())
-            for (cname, seeds), rs, ks in zip(cond_seeds, res, keep, strict=True)
+    return [((cond_name, ename, pname, s), r if k else r.summary())
+            for (cond_name, seeds), rs, ks in zip(cond_seeds, res, keep, strict=True)
             for s, r, k in zip(seeds, rs, ks, strict=True)]
 
 

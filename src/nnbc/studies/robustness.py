@@ -164,10 +164,10 @@ def pressure_recovery(comps, seeds: int, prog):
         grouped = {ename: dict(zip(PRESSURE_STEPS, _run_conditions(
             scn, comps, ename, pname, [(c, seeds) for c in PRESSURE_STEPS]), strict=True))
             for ename in exps}
-        for cname, p in PRESSURE_STEPS.items():
+        for cond_name, p in PRESSURE_STEPS.items():
             for ename in exps:
                 recs = []
-                for seed, res in zip(seeds, grouped[ename][cname], strict=True):
+                for seed, res in zip(seeds, grouped[ename][cond_name], strict=True):
                     prog.advance(RECOVERY_DURATION / 1e-4, what=f"pressure {p:.0%}, {pname}")
                     if res.diverged:
                         recs.append({"diverged": True})
@@ -177,9 +177,9 @@ def pressure_recovery(comps, seeds: int, prog):
                     m["shift"] = ev[0]["shift"] if ev else None
                     recs.append(m)
                     if seed == TRACE_SEED:
-                        traces[(pname, cname, ename)] = (res.t, res.error)
+                        traces[(pname, cond_name, ename)] = (res.t, res.error)
                 ok = [r for r in recs if not r.get("diverged")]
-                row = {"compensator": pname, "condition": cname, "pressure_after": p,
+                row = {"compensator": pname, "condition": cond_name, "pressure_after": p,
                        "zone_shift": env.K_P * (p - 1.0), "reference": ename,
                        "level": exps[ename]["amplitude"], "runs": len(recs),
                        "diverged": len(recs) - len(ok)}
