@@ -171,6 +171,14 @@ def test_traceability_comments(scn, name):
                           ("Z6", "projection_z6")):
             assert f"nnbc.kernels.zone.{stage}" in stages
             assert f"Eq. ({eq})" in src, eq
+    elif name == "nn-null":  # docs/null.md: one function per equation, named with it
+        for stage in ("integrator_n1", "lowpass_n2", "side_n3", "unit_n4", "inverse_n5",
+                      "command_n6", "transfer_n7", "shrink_n8", "project_n9",
+                      "project_width_n9", "give_back_n9", "identify_n10"):
+            assert f"nnbc.kernels.null.{stage}" in stages, stage
+        for eq in ("N1", "N2", "N3", "N4", "N5", "N6", "N7", "N8", "N9a", "N9b", "N9d",
+                   "N10"):
+            assert f"Eq. ({eq})" in src, eq
     elif name.startswith("nn-"):  # the kernel's own step comments are carried over
         body = src[src.index("/* nnbc.kernels.nn.nn_step:"):]
         for k in range(1, 7):
@@ -186,7 +194,9 @@ from nnbc.sim.simulate import simulate
 from nnbc.kernels import dispatch, loop
 scn = default()
 t, ref = scn.experiments["pulse"].reference(scn.plant.ts)
-N = 1500
+# nn-null's transfer (N7) and shrink (N8) stages run only once a side has held for its
+# dwell time after the pulse has started: its trace covers the first 3 s
+N_OF = {"nn-null": 30000}
 steps = {"nn_step"} | {n for n in vars(dispatch) if n.endswith("_step")}
 out = {}
 for name in sys.argv[1:]:
@@ -203,7 +213,8 @@ for name in sys.argv[1:]:
                                                                  "clip_command")):
             seen.add(stage)
     sys.setprofile(prof)
-    simulate(scn.plant, scn.lead, scn.compensators[name], ref[:N], seed=0)
+    simulate(scn.plant, scn.lead, scn.compensators[name], ref[:N_OF.get(name, 1500)],
+             seed=0)
     sys.setprofile(None)
     out[name] = sorted(seen)
 print(json.dumps(out))

@@ -445,7 +445,8 @@ def test_loop_fmu_reproduces_nnbc_run_pulse(tmp_path, scn, comp, cond):
     assert np.array_equal(out["compensation"][1:], res.diag[:, 0])
     assert not out["fault"].any() and not res.fault
     m = _sequential_metrics(res.t, res.ref, y, u, ts)
-    est = {"null_bias_estimate", "edge_lower_estimate", "edge_upper_estimate"}
+    est = {"null_bias_estimate", "edge_lower_estimate", "edge_upper_estimate",
+           "edge_lower_identified", "edge_upper_identified"}
     assert set(res.metrics) - set(m) == est  # the zone estimates are no loop output
     assert m == {k: v for k, v in res.metrics.items() if k not in est}
     assert 0 < m["sse_mean"] < 0.1  # a loop that tracks, not a trivial comparison

@@ -116,3 +116,25 @@ def test_flight_figure_error_range_clips_no_band():
     for a in err_axes:
         lo, hi = a.get_ylim()
         assert hi >= peak and lo <= 1e-3   # the transients and the hold error both show
+
+
+def test_heldout_estimates_figure_leaves_out_unidentified_edges(tmp_path):
+    """An edge that was not identified has no estimate (None in the records): the figure
+    draws the identified ones and leaves those out (it used to stop the whole report)."""
+    from matplotlib.image import imread
+
+    from nnbc.report.heldout import _estimates_figure
+    from nnbc.studies.heldout import NOISES, ZONES
+
+    recs = []
+    for zone in ZONES:
+        for noise in NOISES:
+            for seed, (lo, up) in enumerate([(-0.21, 0.19), (None, 0.2), (None, None)]):
+                recs.append({"family": "staircase", "zone": zone, "noise": noise,
+                             "compensator": "nn-null", "seed": seed, "diverged": False,
+                             "true_a": -0.2, "true_b": 0.2, "duration": 40.0,
+                             "edge_lower_estimate": lo, "edge_upper_estimate": up})
+    path = tmp_path / "estimates.png"
+    _estimates_figure(recs, ["nn-null"], path)
+    img = imread(path)
+    assert img.ndim == 3 and img.shape[0] > 100 and img.std() > 0

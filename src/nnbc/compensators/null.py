@@ -46,9 +46,11 @@ from nnbc.kernels.records import (
 
 INVERSES = ("network", "two-edge")
 
-#: "No limit" in the parameter array: the largest finite double, not inf (every finite
-#: value compares with it as with inf, and an exported constant must be finite).
-NO_LIMIT = float(np.finfo(np.float64).max)
+#: "No limit" in the parameter array: the largest finite float (FLT_MAX, exact in
+#: double), not inf: an exported constant must be finite in the C's ``float`` as well as
+#: in ``double``, and every value of a loop that has not faulted (the C export's input
+#: range check stops far below) compares with it as with inf.
+NO_LIMIT = float(np.finfo(np.float32).max)
 
 
 @dataclass(frozen=True)

@@ -428,8 +428,11 @@ def _estimates_figure(recs, names, path):
             for k, c in enumerate(comps):
                 cr = [r for r in rs if r["compensator"] == c and not r["diverged"]]
                 off = zi - 0.35 + 0.7 * (k + 0.5) / max(1, len(comps))
-                lo = [r["edge_lower_estimate"] for r in cr]
-                up = [r["edge_upper_estimate"] for r in cr]
+                # an edge not identified has no estimate to draw (None)
+                lo = [r["edge_lower_estimate"] for r in cr
+                      if r["edge_lower_estimate"] is not None]
+                up = [r["edge_upper_estimate"] for r in cr
+                      if r["edge_upper_estimate"] is not None]
                 col = color_of(c, names)
                 a.plot([off] * len(lo), lo, "v", color=col, ms=4,
                        label=c if zi == 0 else None)
@@ -447,7 +450,8 @@ def _estimates_figure(recs, names, path):
         dur = max((r.get("duration") or 0.0 for r in recs if r["family"] == "staircase"),
                   default=0.0)
         a.set_title(f"edge estimates after a {dur:g} s staircase, {noise}\n(black: true "
-                    "edges; axis clipped at +-0.25 around the centre)", fontsize=9)
+                    "edges; edges not identified not drawn; axis clipped at +-0.25 around "
+                    "the centre)", fontsize=9)
         a.set_ylim(0.5 * (a0 + b0) - 0.25, 0.5 * (a0 + b0) + 0.25)
         ae.set_title("estimate error [% of the true width] (grey: +-15 %; clipped at "
                      "+-120 %)", fontsize=9)
