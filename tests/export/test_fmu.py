@@ -516,10 +516,148 @@ def test_loop_fmu_reports_a_controller_fault(tmp_path, scn, capfd):
     f.setReal([vr["ref"]], [1e308])
     status = f.fmi2DoStep(f.component, 0.0, 10 * TS, 1)
     assert status == 1  # fmi2Warning
-    fault, u = f.getReal([vr["fault"], vr["u"]])
-    assert fault == 1.0 and np.isfinite(u)
+    (fault,) = f.getInteger([vr["fault"]])
+    u, comp = f.getReal([vr["u"], vr["compensation"]])
+    assert fault == 1 and np.isfinite(u) and np.isfinite(comp)
     assert "non-finite command" in capfd.readouterr().out
     f.freeInstance()
+
+
+# ------------------------------------------------------ FMU edge cases (issue #23)
+def _instance(path, version, stop_time=None):
+    """An initialised co-simulation instance of ``path`` (fmpy's FMU2Slave or
+    FMU3Slave) and the value references by name."""
+    md = fmpy.read_model_description(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    unzipped = fmpy.extract(path)
+    if version == "2.0":
+        f = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="e")
+        f.instantiate()
+        f.setupExperiment(startTime=0.0, stopTime=stop_time)
+        f.enterInitializationMode()
+    else:
+        from fmpy.fmi3 import FMU3Slave
+
+        f = FMU3Slave(guid=md.guid, unzipDirectory=unzipped,
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="e")
+        f.instantiate()
+        f.enterInitializationMode(startTime=0.0, stopTime=stop_time)
+    return f, vr
+
+
+def _step_status(f, version, t, h):
+    """The status code of one doStep (0 OK, 1 warning, 3 error)."""
+    from fmpy.fmi1 import FMICallException
+
+    try:
+        if version == "2.0":
+            return f.fmi2DoStep(f.component, t, h, 1)
+        from ctypes import byref
+
+        from fmpy.fmi3 import fmi3Boolean, fmi3Float64
+
+        a, b, c, last = fmi3Boolean(), fmi3Boolean(), fmi3Boolean(), fmi3Float64()
+        return f.fmi3DoStep(f.component, t, h, True, byref(a), byref(b), byref(c),
+                            byref(last))
+    except FMICallException as exc:
+        return exc.status
+
+
+def _get(f, version, vrs):
+    return f.getReal(vrs) if version == "2.0" else f.getFloat64(vrs)
+
+
+def _set(f, version, vrs, values):
+    return f.setReal(vrs, values) if version == "2.0" else f.setFloat64(vrs, values)
+
+
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_loop_fmu_errors_at_the_step_that_makes_a_nonfinite_output(tmp_path, scn, version,
+                                                                   capfd):
+    """A reference that drives the position to overflow: every step that returns OK (or
+    a warning) has finite outputs, and the first step whose outputs are not finite is the
+    one that returns the error (before, it returned OK and the next step failed)."""
+    from nnbc.export.fmu import export_fmu
+
+    path = str(tmp_path / "loop.fmu")
+    export_fmu("loop", scn.plant, path, scenario=scn, compensator="constant-bias",
+               fmi_version=version)
+    f, vr = _instance(path, version)
+    f.exitInitializationMode()
+    if version == "3.0":
+        f.enterStepMode()
+    _set(f, version, [vr["ref"]], [1e300])
+    status, k, y = 0, 0, 0.0
+    while k < 10000:
+        status = _step_status(f, version, k * TS, TS)
+        k += 1
+        if status == 3:
+            break
+        y, u, comp = _get(f, version, [vr["y"], vr["u"], vr["compensation"]])
+        assert np.isfinite([y, u, comp]).all(), k
+    assert status == 3 and k > 1
+    out = capfd.readouterr().out
+    assert "non-finite" in out and "at t = " in out
+    f.freeInstance()
+
+
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+@pytest.mark.parametrize("kind", ["plant", "loop"])
+def test_step_past_the_stop_time_is_an_error(tmp_path, scn, version, kind, capfd):
+    """FMI 2.0 (fmi2SetupExperiment) and FMI 3.0 (fmi3EnterInitializationMode): with a
+    stop time defined, a step that would end past it returns an error; up to it, OK;
+    without one, the same steps are OK."""
+    from nnbc.export.fmu import export_fmu
+
+    path = str(tmp_path / f"{kind}.fmu")
+    export_fmu(kind, scn.plant, path, scenario=scn, fmi_version=version)
+    for stop in (10 * TS, None):
+        f, vr = _instance(path, version, stop_time=stop)
+        f.exitInitializationMode()
+        if version == "3.0":
+            f.enterStepMode()
+        got = [_step_status(f, version, 0.0, 5 * TS), _step_status(f, version, 5 * TS, 5 * TS),
+               _step_status(f, version, 10 * TS, TS)]
+        f.freeInstance()
+        assert got == ([0, 0, 3] if stop is not None else [0, 0, 0]), (stop, got)
+    assert "past the stop time" in capfd.readouterr().out
+    # a stop time before the start time is refused
+    md = fmpy.read_model_description(path)
+    if version == "2.0":
+        f = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(path),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="e")
+        f.instantiate()
+        with pytest.raises(Exception, match=r"status 3"):
+            f.fmi2SetupExperiment(f.component, 0, 0.0, 1.0, 1, 0.5)
+        f.freeInstance()
+
+
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+@pytest.mark.parametrize("kind", ["controller", "loop"])
+def test_fault_is_a_discrete_integer(tmp_path, scn, version, kind):
+    """``fault`` is a code: FMI 2.0 ``Integer`` and FMI 3.0 ``Int32``, both with
+    variability discrete, read from the XML itself; the archive passes fmpy's validation
+    (the standards' XML schemas and its rules)."""
+    from nnbc.export.fmu import export_fmu
+
+    path = str(tmp_path / f"{kind}.fmu")
+    export_fmu(kind, scn.plant, path, scenario=scn, fmi_version=version, binary=False)
+    assert validate_fmu(path) == []
+    root = _md(path)
+    if version == "2.0":
+        (sv,) = [v for v in root.iter("ScalarVariable") if v.get("name") == "fault"]
+        assert sv.get("variability") == "discrete" and sv.get("causality") == "output"
+        assert [c.tag for c in sv] == ["Integer"]
+        reals = [v for v in root.iter("ScalarVariable") if v.find("Real") is not None]
+        assert all(v.get("variability") != "discrete" for v in reals)
+    else:
+        (el,) = [v for v in root.find("ModelVariables") if v.get("name") == "fault"]
+        assert el.tag == "Int32" and el.get("variability") == "discrete"
+        assert el.get("causality") == "output"
+    md = fmpy.read_model_description(path, validate=True)
+    (fault,) = [v for v in md.modelVariables if v.name == "fault"]
+    assert fault.type in ("Integer", "Int32") and fault.variability == "discrete"
 
 
 def test_cli_controller_and_loop_from_scenario_and_model_file(tmp_path, capsys):

@@ -17,8 +17,10 @@ the current sample: it depends on past commands only), ``u``, ``compensation`` a
 
 A compensator fault (non-finite command, weight bound, ...) stops an nnbc run; the C
 controller then latches the fault and continues with the constant null bias (its
-degraded mode, see docs/embedded.md).  The FMU reports the fault in ``fault``, logs a
-warning and returns ``fmi2Warning`` from that step; a non-finite position is an error.
+degraded mode, see docs/embedded.md).  The FMU reports the fault in ``fault`` (an
+integer code: FMI 2.0 ``Integer``, FMI 3.0 ``Int32``, discrete), logs a warning and
+returns ``fmi2Warning`` from that step; a non-finite position is an error from the step
+that produces it.
 """
 
 from __future__ import annotations
@@ -35,6 +37,13 @@ _FAULT = ("controller fault code: 0 none, 1 non-finite command, 2 non-finite pos
           "null bias)")
 
 _STEP_FAULT = """\
+/* the compensation output: the kernel's u - r, or after a fault the degraded mode's
+   (the failed sample's diagnostic may be inf; the command applied is finite) */
+static double compensation(const nnbc_ctrl_state *s)
+{
+    return nnbc_ctrl_fault(s) == NNBC_FAULT_NONE ? nnbc_ctrl_compensation(s) : s->u - s->r;
+}
+
 static int fault_status(nnbc_fmu_model_t *m, const char **msg)
 {
     static const char *const why[] = {"none", "non-finite command", "non-finite position",
@@ -87,7 +96,7 @@ void nnbc_fmu_model_outputs(const nnbc_fmu_model_t *m, double *r)
 {
     nnbc_ctrl_state s = m->ctrl;
     r[VR_U] = nnbc_ctrl_step(&s, r[VR_REF], r[VR_Y]);
-    r[VR_COMPENSATION] = nnbc_ctrl_compensation(&s);
+    r[VR_COMPENSATION] = compensation(&s);
     r[VR_FAULT] = (double)nnbc_ctrl_fault(&s);
 }
 """
@@ -133,6 +142,12 @@ int nnbc_fmu_model_step(nnbc_fmu_model_t *m, double *r, const char **msg)
     u = nnbc_ctrl_step(&m->ctrl, r[VR_REF], y);  /* 2-4: error, lead, compensator, clip */
     /* 5: dead zone with the true edges, the linear block advances */
     nnbc_plant_update(&m->plant, nnbc_plant_w(u, r[VR_A], r[VR_B]));
+    /* the position this step produces (the next sample's y, the output at the end of
+       the step): a non-finite one fails this step, not the next */
+    if (!isfinite(nnbc_plant_y(&m->plant))) {
+        *msg = "non-finite position y";
+        return NNBC_STEP_ERROR;
+    }
     return fault_status(m, msg);
 }
 
@@ -140,7 +155,7 @@ void nnbc_fmu_model_outputs(const nnbc_fmu_model_t *m, double *r)
 {
     r[VR_Y] = nnbc_plant_y(&m->plant);
     r[VR_U] = m->ctrl.u;
-    r[VR_COMPENSATION] = nnbc_ctrl_compensation(&m->ctrl);
+    r[VR_COMPENSATION] = compensation(&m->ctrl);
     r[VR_FAULT] = (double)nnbc_ctrl_fault(&m->ctrl);
 }
 """
@@ -198,8 +213,9 @@ def control_spec(kind: str, model, scenario=None, compensator: str | None = None
             Variable("y", "input", y0, "measured actuator (LVDT) position", y_unit),
             Variable("u", "output", 0.0, "valve command for the current sample", u_unit),
             Variable("compensation", "output", 0.0,
-                     "bias compensation u - r (r: lead output) of the current sample", u_unit),
-            Variable("fault", "output", 0.0, _FAULT),
+                     "bias compensation u - r (r: lead output) of the current sample "
+                     "(after a fault: of the degraded mode)", u_unit),
+            Variable("fault", "output", 0.0, _FAULT, integer=True),
             Variable("Ts", "constant", float(scn.plant.ts), "sample time", "s"),
         )
         h, c = _controller_c()
@@ -217,8 +233,9 @@ def control_spec(kind: str, model, scenario=None, compensator: str | None = None
                      y_unit),
             Variable("u", "output", 0.0, "valve command applied over the last step", u_unit),
             Variable("compensation", "output", 0.0,
-                     "bias compensation u - r of the last step", u_unit),
-            Variable("fault", "output", 0.0, _FAULT),
+                     "bias compensation u - r of the last step (after a fault: of the "
+                     "degraded mode)", u_unit),
+            Variable("fault", "output", 0.0, _FAULT, integer=True),
             Variable("a", "tunable", a, "true lower dead-zone edge of the valve (eq. 1)",
                      u_unit),
             Variable("b", "tunable", b, "true upper dead-zone edge of the valve (eq. 1)",

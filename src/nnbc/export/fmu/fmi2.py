@@ -74,12 +74,15 @@ def model_description(spec: FmuSpec, guid: str, source_files) -> str:
     units_and_experiment(root, spec, {v.unit for v in spec.variables if v.unit})
     mv = ET.SubElement(root, "ModelVariables")
     for i, v in enumerate(spec.variables):
-        causality, variability, initial, _ = KINDS[v.kind]
+        causality, _, initial, _ = KINDS[v.kind]
         attrs = {"name": v.name, "valueReference": str(i), "description": v.description,
-                 "causality": causality, "variability": variability}
+                 "causality": causality, "variability": v.variability}
         if initial:
             attrs["initial"] = initial
         sv = ET.SubElement(mv, "ScalarVariable", attrs)
+        if v.integer:  # an output code: no start (initial="calculated"), no unit
+            ET.SubElement(sv, "Integer")
+            continue
         real = {}
         if v.unit:
             real["unit"] = v.unit

@@ -99,16 +99,16 @@ def model_description3(spec, token: str) -> str:
                                   "causality": "independent", "variability": "continuous",
                                   "description": "simulation time", "unit": "s"})
     for i, v in enumerate(spec.variables):
-        causality, variability, initial, _ = KINDS[v.kind]
+        causality, _, initial, _ = KINDS[v.kind]
         attrs = {"name": v.name, "valueReference": str(i), "description": v.description,
-                 "causality": causality, "variability": variability}
+                 "causality": causality, "variability": v.variability}
         if initial:
             attrs["initial"] = initial
         if v.unit:
             attrs["unit"] = v.unit
         if v.kind != "output":
             attrs["start"] = repr(float(v.start))
-        ET.SubElement(mv, "Float64", attrs)
+        ET.SubElement(mv, "Int32" if v.integer else "Float64", attrs)
     ms = ET.SubElement(root, "ModelStructure")
     vr = {v.name: i for i, v in enumerate(spec.variables)}
     outs = [v for v in spec.variables if v.kind == "output"]

@@ -4,13 +4,15 @@
  * variables by value reference, one-sample step and output functions).  This file keeps
  * the FMI state machine, the variable access rules and the fixed sample time:
  *
- *   - every variable is a Real, value reference = index into r[];
+ *   - every variable is a Real (an integer code such as "fault" an Integer, held in r[]
+ *     as a double), value reference = index into r[];
  *   - a communication step must be a whole number n >= 1 of samples Ts; the inputs are
  *     held over the step (zero-order hold) and the model advances n samples;
  *   - at a communication point the outputs are those of the current sample, computed
  *     from the state (and, for a model with direct feedthrough, the current inputs);
  *   - a non-finite input, parameter or result is an error (fmi2Error with a log
- *     message), never a silent NaN.
+ *     message) from the very step that produces it, never a silent NaN;
+ *   - a stop time set by fmi2SetupExperiment is honoured: a step past it is an error.
  */
 #include <math.h>
 #include <stdarg.h>
@@ -105,12 +107,14 @@ fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
     nnbc_inst_t *c = (nnbc_inst_t *)comp;
     (void)toleranceDefined;
     (void)tolerance;
-    (void)stopTimeDefined;
-    (void)stopTime;
     if (!c) return fmi2Error;
     if (c->d.phase != PH_INSTANTIATED) return fail(c, "fmi2SetupExperiment", "wrong state");
     if (!isfinite(startTime)) return fail(c, "fmi2SetupExperiment", "non-finite start time");
+    if (stopTimeDefined && !(stopTime >= startTime))
+        return fail(c, "fmi2SetupExperiment", "stopTime before startTime (or not a number)");
     c->d.t0 = startTime;
+    c->d.stop_defined = stopTimeDefined ? 1 : 0;
+    c->d.stop = stopTimeDefined ? stopTime : 0.0;
     return fmi2OK;
 }
 
@@ -167,7 +171,8 @@ fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
     /* direct feedthrough: the outputs follow the inputs set since the last step */
     if (c->d.phase != PH_ERROR) nnbc_fmu_model_outputs(&c->d.m, c->d.r);
     for (i = 0; i < nvr; i++) {
-        if (vr[i] >= NNBC_FMU_NR) return fail(c, "fmi2GetReal", "unknown value reference");
+        if (vr[i] >= NNBC_FMU_NR || nnbc_fmu_var_int[vr[i]])
+            return fail(c, "fmi2GetReal", "unknown value reference (or an Integer)");
         value[i] = c->d.r[vr[i]];
     }
     return fmi2OK;
@@ -184,7 +189,8 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
         return fail(c, "fmi2SetReal", "wrong state");
     for (i = 0; i < nvr; i++) {
         int kind;
-        if (vr[i] >= NNBC_FMU_NR) return fail(c, "fmi2SetReal", "unknown value reference");
+        if (vr[i] >= NNBC_FMU_NR || nnbc_fmu_var_int[vr[i]])
+            return fail(c, "fmi2SetReal", "unknown value reference (or an Integer)");
         kind = nnbc_fmu_var_kind[vr[i]];
         if (kind == NNBC_VAR_OUTPUT || kind == NNBC_VAR_CONSTANT) {
             logmsg(c, fmi2Error, "logStatusError", "fmi2SetReal: %s cannot be set",
@@ -209,9 +215,17 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Integer value[])
 {
-    (void)vr;
-    (void)value;
-    return nvr == 0 ? fmi2OK : fail((nnbc_inst_t *)comp, "fmi2GetInteger", "no Integer variables");
+    nnbc_inst_t *c = (nnbc_inst_t *)comp;
+    size_t i;
+    if (!c) return fmi2Error;
+    if (nvr > 0 && (!vr || !value)) return fail(c, "fmi2GetInteger", "null array");
+    if (c->d.phase != PH_ERROR) nnbc_fmu_model_outputs(&c->d.m, c->d.r);
+    for (i = 0; i < nvr; i++) {
+        if (vr[i] >= NNBC_FMU_NR || !nnbc_fmu_var_int[vr[i]])
+            return fail(c, "fmi2GetInteger", "not an Integer variable");
+        value[i] = (fmi2Integer)c->d.r[vr[i]];
+    }
+    return fmi2OK;
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
@@ -391,6 +405,13 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
                communicationStepSize, (double)NNBC_FMU_TS);
         return fmi2Error;
     }
+    msg = past_stop(&c->d, n);
+    if (msg) {
+        logmsg(c, fmi2Error, "logStatusError",
+               "fmi2DoStep: the step to %.17g s ends past the stop time %.17g s",
+               t + (double)n * NNBC_FMU_TS, c->d.stop);
+        return fmi2Error;
+    }
     msg = nnbc_fmu_model_check(c->d.r);
     if (msg) return fail(c, "fmi2DoStep", msg);
     for (j = 0; j < n; j++) {
@@ -410,6 +431,13 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
         c->d.k += 1;
     }
     nnbc_fmu_model_outputs(&c->d.m, c->d.r);
+    msg = nonfinite_output(c->d.r);
+    if (msg) { /* the step that produced it fails, not the next one */
+        c->d.phase = PH_ERROR;
+        logmsg(c, fmi2Error, "logStatusError", "fmi2DoStep: non-finite output %s at t = %.17g s",
+               msg, now(&c->d));
+        return fmi2Error;
+    }
     return status;
 }
 

@@ -1,11 +1,13 @@
 /* nnbc_fmi3.c: FMI 3.0 co-simulation interface of an nnbc FMU (part of nnbc, BSD-3-Clause).
  *
  * The FMI 3.0 counterpart of nnbc_fmi2.c, on the same generated model
- * ("nnbc_fmu_model.h/.c"): every variable is a Float64, value reference = index into
- * r[], plus the independent variable "time" (value reference NNBC_FMU_NR); a
+ * ("nnbc_fmu_model.h/.c"): every variable is a Float64 (an integer code such as
+ * "fault" an Int32, held in r[] as a double), value reference = index into r[], plus the independent variable "time" (value reference NNBC_FMU_NR); a
  * communication step is a whole number n >= 1 of samples Ts with the inputs held; the
  * outputs at a communication point are those of the current sample; a non-finite input,
- * parameter or result is an error with a log message.  No event mode, no intermediate
+ * parameter or result is an error with a log message from the very step that produces
+ * it; a stop time set by fmi3EnterInitializationMode is honoured (a step past it is an
+ * error).  No event mode, no intermediate
  * update, no early return.  The functions of other interface types and data types are
  * at the end (generated): they return fmi3Error.
  */
@@ -143,12 +145,14 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
     nnbc_inst_t *c = (nnbc_inst_t *)instance;
     (void)toleranceDefined;
     (void)tolerance;
-    (void)stopTimeDefined;
-    (void)stopTime;
     if (!c) return fmi3Error;
     if (c->d.phase != PH_INSTANTIATED) return fail(c, "fmi3EnterInitializationMode", "wrong state");
     if (!isfinite(startTime)) return fail(c, "fmi3EnterInitializationMode", "non-finite start time");
+    if (stopTimeDefined && !(stopTime >= startTime))
+        return fail(c, "fmi3EnterInitializationMode", "stopTime before startTime (or not a number)");
     c->d.t0 = startTime;
+    c->d.stop_defined = stopTimeDefined ? 1 : 0;
+    c->d.stop = stopTimeDefined ? stopTime : 0.0;
     c->d.phase = PH_INIT;
     return fmi3OK;
 }
@@ -208,7 +212,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
         fmi3ValueReference vr = valueReferences[i];
         if (vr == NNBC_FMU_NR) {
             values[i] = now(&c->d);
-        } else if (vr < NNBC_FMU_NR) {
+        } else if (vr < NNBC_FMU_NR && !nnbc_fmu_var_int[vr]) {
             values[i] = c->d.r[vr];
         } else {
             return fail(c, "fmi3GetFloat64", "unknown value reference");
@@ -231,7 +235,8 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
     for (i = 0; i < nValueReferences; i++) {
         fmi3ValueReference vr = valueReferences[i];
         int kind;
-        if (vr >= NNBC_FMU_NR) return fail(c, "fmi3SetFloat64", "unknown or read-only value reference");
+        if (vr >= NNBC_FMU_NR || nnbc_fmu_var_int[vr])
+            return fail(c, "fmi3SetFloat64", "unknown or read-only value reference");
         kind = nnbc_fmu_var_kind[vr];
         if (kind == NNBC_VAR_OUTPUT || kind == NNBC_VAR_CONSTANT) {
             logmsg(c, fmi3Error, "logStatusError", "fmi3SetFloat64: %s cannot be set",
@@ -250,6 +255,25 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
         }
     }
     for (i = 0; i < nValueReferences; i++) c->d.r[valueReferences[i]] = values[i];
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                        size_t nValueReferences, fmi3Int32 values[], size_t nValues)
+{
+    nnbc_inst_t *c = (nnbc_inst_t *)instance;
+    size_t i;
+    if (!c) return fmi3Error;
+    if (nValues != nValueReferences) return fail(c, "fmi3GetInt32", "nValues != nValueReferences");
+    if (nValueReferences > 0 && (!valueReferences || !values))
+        return fail(c, "fmi3GetInt32", "null array");
+    if (c->d.phase != PH_ERROR) nnbc_fmu_model_outputs(&c->d.m, c->d.r);
+    for (i = 0; i < nValueReferences; i++) {
+        fmi3ValueReference vr = valueReferences[i];
+        if (vr >= NNBC_FMU_NR || !nnbc_fmu_var_int[vr])
+            return fail(c, "fmi3GetInt32", "not an Int32 variable");
+        values[i] = (fmi3Int32)c->d.r[vr];
+    }
     return fmi3OK;
 }
 
@@ -360,6 +384,13 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
                communicationStepSize, (double)NNBC_FMU_TS);
         return fmi3Error;
     }
+    msg = past_stop(&c->d, n);
+    if (msg) {
+        logmsg(c, fmi3Error, "logStatusError",
+               "fmi3DoStep: the step to %.17g s ends past the stop time %.17g s",
+               t + (double)n * NNBC_FMU_TS, c->d.stop);
+        return fmi3Error;
+    }
     msg = nnbc_fmu_model_check(c->d.r);
     if (msg) return fail(c, "fmi3DoStep", msg);
     for (j = 0; j < n; j++) {
@@ -380,6 +411,13 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
         c->d.k += 1;
     }
     nnbc_fmu_model_outputs(&c->d.m, c->d.r);
+    msg = nonfinite_output(c->d.r);
+    if (msg) { /* the step that produced it fails, not the next one */
+        c->d.phase = PH_ERROR;
+        logmsg(c, fmi3Error, "logStatusError", "fmi3DoStep: non-finite output %s at t = %.17g s",
+               msg, now(&c->d));
+        return fmi3Error;
+    }
     if (lastSuccessfulTime) *lastSuccessfulTime = now(&c->d);
     return status;
 }

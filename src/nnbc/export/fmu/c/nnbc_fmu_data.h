@@ -6,6 +6,7 @@
 #ifndef NNBC_FMU_DATA_H
 #define NNBC_FMU_DATA_H
 
+#include <math.h>
 #include <string.h>
 
 #include "nnbc_fmu_model.h"
@@ -16,7 +17,9 @@ typedef struct {
     nnbc_fmu_model_t m;       /* model state */
     double r[NNBC_FMU_NR];    /* the variables (Real / Float64) by value reference */
     double t0;                /* start time */
+    double stop;              /* stop time, if stop_defined */
     long long k;              /* samples since the start */
+    int stop_defined;         /* the master set a stop time (setupExperiment/enterInit.) */
     int phase;
 } nnbc_data_t;
 
@@ -24,6 +27,28 @@ typedef struct {
 static double now(const nnbc_data_t *d)
 {
     return d->t0 + (double)d->k * NNBC_FMU_TS;
+}
+
+/* the tolerance of a time comparison: a millionth of a sample */
+#define NNBC_TIME_TOL (1e-6 * NNBC_FMU_TS)
+
+/* NULL if n more samples stay within the stop time, else why not (FMI 2.0 4.2.4 and
+   FMI 3.0 fmi3EnterInitializationMode: computing past a defined stopTime is an error) */
+static const char *past_stop(const nnbc_data_t *d, long long n)
+{
+    if (d->stop_defined && d->t0 + (double)(d->k + n) * NNBC_FMU_TS > d->stop + NNBC_TIME_TOL)
+        return "the step ends past the stop time set by the master";
+    return NULL;
+}
+
+/* the name of the first output of r that is not finite, NULL if all are */
+static const char *nonfinite_output(const double *r)
+{
+    int i;
+    for (i = 0; i < NNBC_FMU_NR; i++)
+        if (nnbc_fmu_var_kind[i] == NNBC_VAR_OUTPUT && !isfinite(r[i]))
+            return nnbc_fmu_var_name[i];
+    return NULL;
 }
 
 /* start values, zero history, the outputs of that state: at instantiation and reset */
