@@ -9,8 +9,10 @@
    the Bokeh document (``Page`` with the computation in the callback).  Reported: the
    computation (``compute``) and the whole callback, medians and maxima over the repeats.
 2. End to end, in headless Chromium (if ``chromium``, ``chromedriver`` and selenium are
-   installed): the server started as ``nnbc explore --no-browser`` on 127.0.0.1 with the
-   NN compensator alone; the true-zone shift slider's handle gets an arrow key (one step)
+   installed): the server started as ``nnbc explore --no-browser`` on 127.0.0.1 (the
+   default page: constant-bias and nn-tracking-sigma).  First view: the page opened in a
+   new tab (browser cache off) on the warm server, to the frame after the first run's
+   status shows (the plots drawn).  Redraw: the true-zone shift slider's handle gets an arrow key (one step)
    and the clock runs until the page's status line shows the new run (the status arrives
    in the same document patch as the plot data).  Two clocks: Selenium's (key sent ->
    status seen, polling every 10 ms, includes WebDriver's own latency) and the page's
@@ -81,6 +83,41 @@ handle.addEventListener('keydown', () => { window.__t_key = performance.now(); }
 """
 
 
+#: JS (async): resolves after two animation frames (the frame after the one that drew).
+FRAMES = "const done = arguments[arguments.length - 1]; " \
+         "requestAnimationFrame(() => requestAnimationFrame(() => done(performance.now())));"
+
+
+def first_view(drv, url, run_no, repeats: int) -> dict:
+    """Open the page ``repeats`` times on the (warm) server, each a new Bokeh session in
+    a fresh tab with the browser cache disabled: the clock runs from the navigation start
+    to the second animation frame after the status line shows run 1 (the plots of the
+    first run drawn)."""
+    drv.execute_cdp_cmd("Network.enable", {})
+    drv.execute_cdp_cmd("Network.setCacheDisabled", {"cacheDisabled": True})
+    times, in_page = [], []
+    for _ in range(repeats):
+        drv.switch_to.new_window("tab")
+        drv.execute_cdp_cmd("Network.enable", {})
+        drv.execute_cdp_cmd("Network.setCacheDisabled", {"cacheDisabled": True})
+        t0 = time.perf_counter()
+        drv.get(url)
+        while run_no() < 1:
+            if time.perf_counter() - t0 > 60:
+                raise RuntimeError("no first view within 60 s")
+            time.sleep(0.01)
+        t_frame = drv.execute_async_script(FRAMES)
+        times.append(time.perf_counter() - t0)
+        in_page.append(t_frame / 1e3)  # performance.now() counts from navigation start
+        old = drv.current_window_handle
+        drv.close()
+        drv.switch_to.window([h for h in drv.window_handles if h != old][0])
+    return {"open_to_drawn_s": {"median": statistics.median(times), "max": max(times),
+                                "all": times},
+            "navigation_to_drawn_frame_s": {"median": statistics.median(in_page),
+                                            "max": max(in_page), "all": in_page}}
+
+
 def browser_side(repeats: int) -> dict | None:
     chromium, driver = shutil.which("chromium"), shutil.which("chromedriver")
     try:
@@ -92,17 +129,14 @@ def browser_side(repeats: int) -> dict | None:
         return None
     if not (chromium and driver):
         return None
-    sys.path.insert(0, str(SRC.parent / "tests"))
+    sys.path.insert(0, str(SRC.parent / "tests" / "explore"))
     from test_explore_browser import FIND, MODEL
 
     tmp = Path(tempfile.mkdtemp())
-    scn = tmp / "nn.toml"
-    scn.write_text('[experiments.pulse]\nkind = "pulse"\nduration = 8.0\n'
-                   '[conditions.nominal]\noffset = 0.0\n[compensators.nn-tracking-sigma]\n')
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    proc = subprocess.Popen([sys.executable, "-m", "nnbc", "explore", str(scn), "--port",
+    proc = subprocess.Popen([sys.executable, "-m", "nnbc", "explore", "--port",
                              str(port), "--no-browser", "--out", str(tmp / "out")],
                             env={**os.environ, "PYTHONPATH": str(SRC)},
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -122,12 +156,19 @@ def browser_side(repeats: int) -> dict | None:
             except OSError:
                 time.sleep(0.3)
         drv = webdriver.Chrome(service=Service(driver), options=opts)
-        drv.get(url)
+        drv.set_script_timeout(30)
 
         def run_no():
             txt = drv.execute_script(MODEL, "status", "text") or ""
             return int(txt.split(":")[0].split()[1]) if txt.startswith("run ") else 0
 
+        # warm the server (its first session), then time the first views
+        drv.get(url)
+        t0 = time.monotonic()
+        while run_no() < 1 and time.monotonic() - t0 < 60:
+            time.sleep(0.05)
+        first = first_view(drv, url, run_no, max(3, repeats // 3))
+        drv.get(url)
         t0 = time.monotonic()
         while run_no() < 1 and time.monotonic() - t0 < 60:
             time.sleep(0.05)
@@ -161,7 +202,8 @@ def browser_side(repeats: int) -> dict | None:
                 time.sleep(0.01)
             time.sleep(0.3)
         status = drv.execute_script(MODEL, "status", "text")
-        return {"compensators": ["nn-tracking-sigma"], "key_to_status_s":
+        return {"compensators": ["constant-bias", "nn-tracking-sigma"], "first_view": first,
+                "key_to_status_s":
                 {"median": statistics.median(times), "max": max(times), "all": times},
                 "keydown_to_next_frame_s": {"median": statistics.median(js_times),
                                             "max": max(js_times), "all": js_times},
@@ -181,6 +223,7 @@ def main(argv=None) -> int:
     ap.add_argument("--no-browser", action="store_true")
     ap.add_argument("--out", default=str(Path(__file__).parent / "explore.json"))
     args = ap.parse_args(argv)
+    load0 = list(os.getloadavg())
     res = {"server": [server_side(c, args.repeats) for c in
                       (("nn-tracking-sigma",), ("constant-bias", "nn-tracking-sigma"))]}
     res["browser"] = None if args.no_browser else browser_side(args.repeats)
@@ -189,6 +232,7 @@ def main(argv=None) -> int:
 
     res["machine"] = {"python": platform.python_version(), "numpy": numpy.__version__,
                       "numba": numba.__version__, "cpus": os.cpu_count(),
+                      "load_average_start": load0,
                       "load_average": list(os.getloadavg())}
     print(f"{'8 s run, slider change':44s} {'median':>9s} {'max':>9s}")
     for r in res["server"]:
@@ -198,6 +242,9 @@ def main(argv=None) -> int:
         print(f"{'callback (compute + plot data): ' + lab:44s} "
               f"{r['callback_s']['median'] * 1e3:7.1f}ms {r['callback_s']['max'] * 1e3:7.1f}ms")
     if res["browser"]:
+        b = res["browser"]["first_view"]["open_to_drawn_s"]
+        print(f"{'browser: first view, open -> plots drawn':44s} {b['median'] * 1e3:7.1f}ms "
+              f"{b['max'] * 1e3:7.1f}ms")
         b = res["browser"]["key_to_status_s"]
         print(f"{'browser: key -> status seen (selenium poll)':44s} {b['median'] * 1e3:7.1f}ms "
               f"{b['max'] * 1e3:7.1f}ms")

@@ -121,10 +121,18 @@ def test_metrics_and_plots_against_the_traces(page):
             assert run.estimates["b_hat"] == pytest.approx(np.median(d[sel]))
     cb = out.runs["constant-bias"].estimates
     assert cb["a_hat"] == pytest.approx(out.bias0) and cb["b_hat"] == pytest.approx(out.bias0)
-    # the plotted data went to the page's sources
-    assert np.array_equal(page.src["constant-bias"]["y"].data["y"],
-                          out.runs["constant-bias"].traces["y"][1])
-    assert not page.rend["nn-paper"][0].visible
+    # the plotted data went to the page's sources: one line per compensator shown
+    for key in ("y", "e", "u"):
+        drawn = page.lines(key)
+        assert list(drawn) == list(out.runs)
+        for name, run in out.runs.items():
+            assert np.array_equal(drawn[name][1], run.traces[key][1])
+            assert np.array_equal(drawn[name][0], run.traces[key][0])
+    inv = page.lines("inv")
+    assert np.array_equal(inv["constant-bias"][0], out.runs["constant-bias"].traces["inverse"][0])
+    assert "nn-paper" not in page.lines("y") and page.lines("shift") == {}
+    assert [i.label.value for i in page.legend.items] == ["reference", *out.runs]
+    assert len(set(page.ml["y"].data["color"])) == len(out.runs)  # distinct colours
 
 
 def test_bode_and_margins_against_scipy(page):
@@ -178,13 +186,13 @@ def test_bad_values_show_a_message_and_keep_the_page(page):
 
     for key, value, words in BAD:
         n = page.runs_done
-        shown = page.src["constant-bias"]["y"].data["y"]
+        shown = page.ml["y"].data["ys"]
         widget = control(key)
         good = widget.value
         widget.value = value
         assert words in html.unescape(page.message.text), key
         assert page.runs_done == n  # no new run drawn: the last good one stays
-        assert page.src["constant-bias"]["y"].data["y"] is shown
+        assert page.ml["y"].data["ys"] is shown
         if key == "duration":
             page._export()  # export still writes the last good run
             assert "wrote" in page.export_div.text
@@ -262,10 +270,10 @@ def test_compared_shifts_are_the_conditions_nnbc_run_runs(page, tmp_path):
         worst = max([run.result.metrics["iae"]] + [r.metrics["iae"] for r, _ in
                                                   run.shifted.values()])
         assert rows[name][i] == f"{worst:.4g}"
-        srcs, rs = page.src[name], page.rend[name]
-        assert rs[4].visible and rs[5].visible and not rs[6].visible
         x, y = run.shifted[0.05][1]
-        assert np.array_equal(srcs["e1"].data["y"], np.asarray(y))
+        assert np.array_equal(page.lines("shift")[f"{name} +0.05"][1], np.asarray(y))
+    assert sorted(page.lines("shift")) == sorted(f"{n} {v:+g}" for n in out.runs
+                                                 for v in (-0.05, 0.05))
     page._export()
     folder = tmp_path / "export"
     doc = tomllib.loads((folder / "scenario.toml").read_text())

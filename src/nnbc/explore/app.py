@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import dataclasses
 import html
+import json
 import os
 import sys
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from functools import partial
@@ -45,6 +47,8 @@ from nnbc.explore import session as _s
 #: Line colours, in the order the compensators are chosen (Category10, red second).
 PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2",
            "#7f7f7f", "#bcbd22", "#17becf")
+#: Dash patterns of the compared shifts' error lines, in order.
+DASHES = ("dashed", "dotted", "dashdot", "dotdash")
 #: Width of the control column and of each plot [px].
 CONTROL_WIDTH = 330
 PLOT_W, PLOT_H = 560, 250
@@ -190,31 +194,27 @@ class Page:
         self.src_ref = ColumnDataSource({"x": [], "y": []})
         r_ref = f_y.line("x", "y", source=self.src_ref, color="black", line_dash="dashed",
                          line_width=1.2)
-        self.src = {}
-        self.rend = {}
-        items = [LegendItem(label="reference", renderers=[r_ref])]
-        self.legend_items = {}
-        for i, name in enumerate(COMPENSATORS):
-            c = PALETTE[i % len(PALETTE)]
-            srcs = {k: ColumnDataSource({"x": [], "y": []}) for k in ("y", "e", "u", "inv")}
-            for j in range(_s.MAX_SHIFTS):
-                srcs[f"e{j}"] = ColumnDataSource({"x": [], "y": []})
-            rs = [f_y.line("x", "y", source=srcs["y"], color=c, line_width=1.3),
-                  f_e.line("x", "y", source=srcs["e"], color=c, line_width=1.0),
-                  f_u.line("x", "y", source=srcs["u"], color=c, line_width=0.8),
-                  f_i.scatter("x", "y", source=srcs["inv"], color=c, size=2, alpha=0.4)]
-            # the compared shifts: the same colour, dashed, in the error plot
-            rs += [f_e.line("x", "y", source=srcs[f"e{j}"], color=c, line_width=0.9,
-                            line_dash=("dashed", "dotted", "dashdot", "dotdash")[j],
-                            alpha=0.8) for j in range(_s.MAX_SHIFTS)]
-            for r in rs:
-                r.visible = False
-            self.src[name], self.rend[name] = srcs, rs
-            item = LegendItem(label=name, renderers=[rs[0]], visible=False)
-            self.legend_items[name] = item
-            items.append(item)
-        f_y.add_layout(Legend(items=items, location="top_right", label_text_font_size="8pt",
-                              background_fill_alpha=0.6))
+        # one multi-line renderer per plot for all the compensators shown (a line per
+        # compensator, its colour a column): a few models for BokehJS to build and draw,
+        # not eight per known compensator (the first view took 8-12 s with those)
+        self.ml = {k: ColumnDataSource({"xs": [], "ys": [], "color": [], "name": []})
+                   for k in ("y", "e", "u")}
+        self.ml["shift"] = ColumnDataSource({"xs": [], "ys": [], "color": [], "name": [],
+                                             "dash": []})
+        self.src_inv = ColumnDataSource({"x": [], "y": [], "color": [], "name": []})
+        self.r_y = f_y.multi_line("xs", "ys", source=self.ml["y"], line_color="color",
+                                  line_width=1.3)
+        f_e.multi_line("xs", "ys", source=self.ml["e"], line_color="color", line_width=1.0)
+        # the compared shifts: the same colour, dashed, in the error plot
+        f_e.multi_line("xs", "ys", source=self.ml["shift"], line_color="color",
+                       line_dash="dash", line_width=0.9, line_alpha=0.8)
+        f_u.multi_line("xs", "ys", source=self.ml["u"], line_color="color", line_width=0.8)
+        f_i.scatter("x", "y", source=self.src_inv, color="color", size=2, alpha=0.4)
+        self.ref_item = LegendItem(label="reference", renderers=[r_ref])
+        self.legend = Legend(items=[self.ref_item], location="top_right",
+                             label_text_font_size="8pt", background_fill_alpha=0.6)
+        self.legend_order: list = []
+        f_y.add_layout(self.legend)
         self.src_true = ColumnDataSource({"x": [], "y": []})
         f_i.line("x", "y", source=self.src_true, color="black", line_width=1.6,
                  legend_label="exact inverse of the true zone")
@@ -366,10 +366,15 @@ class Page:
         if self.busy:
             self.dirty = True
             return
+        settings = self.read_settings()
+        known = memo_lookup(settings)
+        if known is not None:  # computed before (by this or another session): draw now
+            self.dirty = False
+            self._finish(known, None)
+            return
         self.busy = True
         self.dirty = False
         self.busy_div.text = "computing..."
-        settings = self.read_settings()
         if self.executor is None:
             self._finish(*self._compute(settings))
         else:
@@ -385,7 +390,7 @@ class Page:
 
     def _compute(self, settings):
         try:
-            return _s.compute(settings, self.cache), None
+            return memo_compute(settings, self.cache), None
         except ValueError as exc:  # ScenarioError and every input check
             return None, " ".join(str(exc).split())
         except Exception as exc:  # noqa: BLE001 - shown in the page, never a dead page
@@ -408,36 +413,49 @@ class Page:
         if self.dirty:
             self.request()
 
+    def lines(self, key: str) -> dict:
+        """What the page draws now: ``{label: (x, y)}`` of the plot ``key`` (``"y"``,
+        ``"e"``, ``"u"``; ``"shift"``: the compared shifts' errors, labelled ``"name
+        +0.05"``; ``"inv"``: the compensation scatter)."""
+        if key == "inv":
+            d = self.src_inv.data
+            names = np.asarray(d["name"])
+            return {n: (np.asarray(d["x"])[names == n], np.asarray(d["y"])[names == n])
+                    for n in dict.fromkeys(d["name"])}
+        d = self.ml[key].data
+        return {n: (np.asarray(x), np.asarray(y)) for n, x, y in
+                zip(d["name"], d["xs"], d["ys"], strict=True)}
+
     def _draw(self, out):
         self.outcome = out
         order = list(out.runs)
-        for name, rs in self.rend.items():
-            on = name in out.runs
-            for r in rs:
-                r.visible = on
-                if on:  # colours by the order of choice: distinct for what is shown
-                    c = PALETTE[order.index(name) % len(PALETTE)]
-                    if r.glyph.line_color != c:
-                        r.glyph.line_color = c
-                        if hasattr(r.glyph, "fill_color"):
-                            r.glyph.fill_color = c
-            self.legend_items[name].visible = on
-            if on:
-                tr = out.runs[name].traces
-                for key, src_key in (("y", "y"), ("e", "e"), ("u", "u"), ("inverse", "inv")):
-                    x, y = tr[key]
-                    self.src[name][src_key].data = {"x": np.asarray(x), "y": np.asarray(y)}
-                shifted = list(out.runs[name].shifted.values())
-                for j in range(_s.MAX_SHIFTS):
-                    on_j = j < len(shifted)
-                    rs[4 + j].visible = on_j
-                    x, y = shifted[j][1] if on_j else ([], [])
-                    if on_j or len(self.src[name][f"e{j}"].data["x"]):
-                        self.src[name][f"e{j}"].data = {"x": np.asarray(x),
-                                                        "y": np.asarray(y)}
-            elif len(self.src[name]["y"].data["x"]):
-                for src in self.src[name].values():
-                    src.data = {"x": [], "y": []}
+        colours = _colours(len(order))  # by the order of choice: distinct for what is shown
+        for key in ("y", "e", "u"):
+            tr = [out.runs[n].traces[key] for n in order]
+            self.ml[key].data = {"xs": [np.asarray(x) for x, _ in tr],
+                                 "ys": [np.asarray(y) for _, y in tr],
+                                 "color": colours, "name": order}
+        sh = {"xs": [], "ys": [], "color": [], "name": [], "dash": []}
+        for name, c in zip(order, colours, strict=True):
+            for j, (v, (_, (x, y))) in enumerate(out.runs[name].shifted.items()):
+                sh["xs"].append(np.asarray(x))
+                sh["ys"].append(np.asarray(y))
+                sh["color"].append(c)
+                sh["name"].append(f"{name} {v:+g}")
+                sh["dash"].append(DASHES[j % len(DASHES)])
+        if sh["xs"] or len(self.ml["shift"].data["xs"]):  # send only what changed
+            self.ml["shift"].data = sh
+        inv = [out.runs[n].traces["inverse"] for n in order]
+        self.src_inv.data = {
+            "x": np.concatenate([np.asarray(x) for x, _ in inv]),
+            "y": np.concatenate([np.asarray(y) for _, y in inv]),
+            "color": [c for (x, _), c in zip(inv, colours, strict=True) for _ in range(len(x))],
+            "name": [n for (x, _), n in zip(inv, order, strict=True) for _ in range(len(x))]}
+        if order != self.legend_order:
+            self.legend_order = order
+            self.legend.items = [self.ref_item] + [
+                LegendItem(label=n, renderers=[self.r_y], index=i) for i, n in
+                enumerate(order)]
         first = next(iter(out.runs.values()))
         x, y = first.traces["ref"]
         self.src_ref.data = {"x": np.asarray(x), "y": np.asarray(y)}
@@ -529,6 +547,10 @@ class Page:
         return "wrote " + ", ".join(html.escape(str(f)) for f in files)
 
 
+def _colours(n: int) -> list:
+    return [PALETTE[i % len(PALETTE)] for i in range(n)]
+
+
 def _html_table(cols: dict) -> str:
     """``{column: [cells]}`` as an HTML table (cells escaped)."""
     keys = list(cols)
@@ -542,6 +564,43 @@ def _html_table(cols: dict) -> str:
         body.append(f'<tr style="background:{bg}">{tds}</tr>')
     return (f'<table style="border-collapse:collapse;font-size:13px"><tr '
             f'style="border-bottom:1px solid #999">{th}</tr>{"".join(body)}</table>')
+
+
+#: Outcomes computed in this process, by their scenario document: a new session (or a
+#: control moved back) with the same settings draws at once.  The outcomes are only read
+#: by the pages; a few kept (they hold the full traces of each run).
+_MEMO: dict = {}
+_MEMO_SIZE = 4
+_MEMO_LOCK = threading.Lock()
+
+
+def _memo_key(settings):
+    try:
+        return json.dumps(_s.scenario_doc(settings), sort_keys=True, default=repr)
+    except ValueError:  # bad settings: computed (and refused) each time
+        return None
+
+
+def memo_lookup(settings):
+    """The outcome computed before for ``settings``, or ``None``."""
+    key = _memo_key(settings)
+    with _MEMO_LOCK:
+        return _MEMO.get(key) if key is not None else None
+
+
+def memo_compute(settings, cache=None):
+    """:func:`nnbc.explore.session.compute`, remembered (see :data:`_MEMO`)."""
+    key = _memo_key(settings)
+    with _MEMO_LOCK:
+        if key is not None and key in _MEMO:
+            return _MEMO[key]
+    out = _s.compute(settings, cache)
+    if key is not None:
+        with _MEMO_LOCK:
+            _MEMO[key] = out
+            while len(_MEMO) > _MEMO_SIZE:
+                _MEMO.pop(next(iter(_MEMO)))
+    return out
 
 
 def make_app(settings=None, out_dir="nnbc-explore"):
@@ -564,7 +623,12 @@ def serve(settings=None, port: int = 5006, open_browser: bool = True,
     os.environ["BOKEH_RESOURCES"] = "server"  # BokehJS from the package, never a CDN
     from bokeh.server.server import Server
 
-    _s.compute(settings or _s.Settings())
+    # the compiled kernels loaded, the first page's runs computed (remembered for every
+    # session) and the document's Python side built once: the first view shows at once
+    from bokeh.document import Document
+
+    memo_compute(settings or _s.Settings())
+    Page(Document(), settings, out_dir, threaded=False)
     server = Server({"/": make_app(settings, out_dir)}, address="127.0.0.1", port=port,
                     allow_websocket_origin=[f"127.0.0.1:{port}", f"localhost:{port}"],
                     num_procs=1)
