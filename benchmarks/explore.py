@@ -12,9 +12,10 @@
    installed): the server started as ``nnbc explore --no-browser`` on 127.0.0.1 (the
    default page: constant-bias and nn-tracking-sigma).  First view: the page opened in a
    new tab (browser cache off) on the warm server, to the frame after the first run's
-   status shows (the plots drawn).  Redraw: the true-zone shift slider's handle gets an arrow key (one step)
-   and the clock runs until the page's status line shows the new run (the status arrives
-   in the same document patch as the plot data).  Two clocks: Selenium's (key sent ->
+   status shows (the plots drawn).  Redraw: the true-zone shift slider's handle gets an
+   arrow key (one step) and the clock runs until the page's status line shows the new run
+   (the status arrives in the same document patch as the plot data).  Two clocks:
+   Selenium's (key sent ->
    status seen, polling every 10 ms, includes WebDriver's own latency) and the page's
    (``performance.now()`` at the keydown -> the first animation frame after the status
    changed, i.e. the frame showing the new plots; and -> the frame after the metrics
@@ -109,6 +110,7 @@ def first_view(drv, url, run_no, repeats: int) -> dict:
         t_frame = drv.execute_async_script(FRAMES)
         times.append(time.perf_counter() - t0)
         in_page.append(t_frame / 1e3)  # performance.now() counts from navigation start
+        print(f"first view {len(times)}: {times[-1]:.2f} s", file=sys.stderr, flush=True)
         old = drv.current_window_handle
         drv.close()
         drv.switch_to.window([h for h in drv.window_handles if h != old][0])

@@ -621,12 +621,11 @@ def serve(settings=None, port: int = 5006, open_browser: bool = True,
     The compiled loop is loaded (and the settings checked) before the server starts, so the
     first page shows at once; a bad initial setting raises ``ValueError``."""
     os.environ["BOKEH_RESOURCES"] = "server"  # BokehJS from the package, never a CDN
+    from bokeh.document import Document
     from bokeh.server.server import Server
 
     # the compiled kernels loaded, the first page's runs computed (remembered for every
     # session) and the document's Python side built once: the first view shows at once
-    from bokeh.document import Document
-
     memo_compute(settings or _s.Settings())
     Page(Document(), settings, out_dir, threaded=False)
     server = Server({"/": make_app(settings, out_dir)}, address="127.0.0.1", port=port,
