@@ -575,19 +575,24 @@ def _set(f, version, vrs, values):
 @pytest.mark.parametrize("version", ["2.0", "3.0"])
 def test_loop_fmu_errors_at_the_step_that_makes_a_nonfinite_output(tmp_path, scn, version,
                                                                    capfd):
-    """A reference that drives the position to overflow: every step that returns OK (or
-    a warning) has finite outputs, and the first step whose outputs are not finite is the
-    one that returns the error (before, it returned OK and the next step failed)."""
+    """A plant whose position overflows (an output polynomial of gain 1e306: finite
+    commands, y = inf within a few samples, whatever the controller does): every step
+    that returns OK (or a warning) has finite outputs, and the step that produces the
+    non-finite position is the one that returns the error (before, it returned OK and the
+    next step failed)."""
+    import dataclasses
+
     from nnbc.export.fmu import export_fmu
 
+    hot = dataclasses.replace(scn.plant, output_params=(1e306, 0.0, 0.0))
     path = str(tmp_path / "loop.fmu")
-    export_fmu("loop", scn.plant, path, scenario=scn, compensator="constant-bias",
+    export_fmu("loop", hot, path, scenario=scn, compensator="constant-bias",
                fmi_version=version)
     f, vr = _instance(path, version)
     f.exitInitializationMode()
     if version == "3.0":
         f.enterStepMode()
-    _set(f, version, [vr["ref"]], [1e300])
+    _set(f, version, [vr["ref"]], [0.1])
     status, k, y = 0, 0, 0.0
     while k < 10000:
         status = _step_status(f, version, k * TS, TS)
@@ -806,3 +811,55 @@ def test_model_name_cannot_break_the_generated_c(tmp_path):
     assert validate_fmu(path) == []
     u = _command(2000, seed=7)
     assert np.array_equal(_run_fmpy(path, u), simulate_open_loop(m, u)[0])
+
+
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_controller_fmu_latches_an_input_beyond_its_range_and_keeps_the_loop(tmp_path, scn,
+                                                                             version):
+    """One absurd but finite measurement (1e300, then 1e30: issue #23) in a master loop
+    of the controller FMU and the plant FMU: the controller latches fault 2 at that
+    sample, its command stays bounded, and the loop stays closed (the position settles
+    on the reference again).  The range is the C export's, stated in the FMU as the
+    constants ref_limit and y_limit: 10 x the largest |ref| of the scenario's
+    experiments (computed here from the references)."""
+    from nnbc.export.fmu import export_fmu
+
+    ctrl, plant = str(tmp_path / "c.fmu"), str(tmp_path / "p.fmu")
+    export_fmu("controller", scn.plant, ctrl, scenario=scn, fmi_version=version)
+    export_fmu("plant", scn.plant, plant, fmi_version=version)
+    md = fmpy.read_model_description(ctrl)
+    starts = {v.name: v.start for v in md.modelVariables}
+    if "y_limit" not in starts:
+        pytest.skip("this C export states no input range (the range check comes with the "
+                    "translated C of nnbc.export.c, issue #23)")
+    top = max(float(np.max(np.abs(e.reference(scn.plant.ts)[1])))
+              for e in scn.experiments.values())
+    assert float(starts["y_limit"]) == float(starts["ref_limit"]) == 10.0 * top
+    for bad in (1e300, 1e30):
+        c, cv = _instance(ctrl, version)
+        p, pv = _instance(plant, version)
+        for f in (c, p):
+            f.exitInitializationMode()
+            if version == "3.0":
+                f.enterStepMode()
+        ref, n, k_bad = 0.5, 20000, 5000
+        ys, us, faults, statuses = [], [], [], []
+        for k in range(n):
+            (y,) = _get(p, version, [pv["y"]])
+            y_meas = bad if k == k_bad else y
+            _set(c, version, [cv["ref"], cv["y"]], [ref, y_meas])
+            (u,) = _get(c, version, [cv["u"]])
+            (fault,) = (c.getInteger if version == "2.0" else c.getInt32)([cv["fault"]])
+            _set(p, version, [pv["u"]], [u])
+            statuses.append(_step_status(c, version, k * TS, TS))
+            assert _step_status(p, version, k * TS, TS) == 0
+            ys.append(y)
+            us.append(u)
+            faults.append(fault)
+        c.freeInstance()
+        p.freeInstance()
+        ys, us, faults = map(np.asarray, (ys, us, faults))
+        assert not faults[:k_bad].any() and (faults[k_bad:] == 2).all(), bad
+        assert statuses[k_bad] == 1 and set(statuses[:k_bad]) == {0}  # warning, logged
+        assert np.isfinite(us).all() and np.max(np.abs(us)) < 10.0, bad
+        assert abs(ys[-1] - ref) < 0.05 and abs(ys[k_bad - 1] - ref) < 0.05, bad

@@ -43,7 +43,7 @@ def export_plant_fmu(model, path, binary: bool = True, cc: str | None = None,
 def export_fmu(kind: str, model, path, scenario=None, compensator: str | None = None,
                identifier: str | None = None, binary: bool = True, cc: str | None = None,
                stop_time: float = 8.0, units=(None, None), seed: int = 0,
-               fmi_version: str = "2.0") -> dict:
+               fmi_version: str = "2.0", input_range_factor: float | None = None) -> dict:
     """Write the FMU of ``kind`` (``"plant"``, ``"controller"`` or ``"loop"``).
 
     Parameters
@@ -66,6 +66,10 @@ def export_fmu(kind: str, model, path, scenario=None, compensator: str | None = 
         Seed of a stochastic compensator's initial weights (as ``nnbc run``'s seed).
     fmi_version : {"2.0", "3.0"}
         FMI version (default 2.0).
+    input_range_factor : float, optional
+        Controller and loop: the physical range of the inputs as a multiple of the
+        largest ``|ref|`` of the scenario (see
+        :func:`nnbc.export.fmu.control.control_spec`).
 
     Returns
     -------
@@ -84,7 +88,8 @@ def export_fmu(kind: str, model, path, scenario=None, compensator: str | None = 
         from nnbc.export.fmu.control import control_spec
 
         spec = control_spec(kind, model, scenario, compensator, identifier=identifier,
-                            stop_time=stop_time, units=units, seed=seed)
+                            stop_time=stop_time, units=units, seed=seed,
+                            input_range_factor=input_range_factor)
     else:
         from nnbc.errors import InputError
 

@@ -25,6 +25,9 @@ that produces it.
 
 from __future__ import annotations
 
+import json
+import math
+
 from nnbc.export.fmu.plant_c import plant_sources
 from nnbc.export.fmu.spec import FmuSpec, Variable
 
@@ -32,7 +35,8 @@ __all__ = ["control_spec", "DEFAULT_COMPENSATOR"]
 
 DEFAULT_COMPENSATOR = "constant-bias"
 
-_FAULT = ("controller fault code: 0 none, 1 non-finite command, 2 non-finite position, "
+_FAULT = ("controller fault code: 0 none, 1 non-finite command, 2 non-finite or "
+          "out-of-range input (ref, y; see ref_limit, y_limit), "
           "3 weight bound, 4 non-finite state (latched; the controller then holds the "
           "null bias)")
 
@@ -46,7 +50,8 @@ static double compensation(const nnbc_ctrl_state *s)
 
 static int fault_status(nnbc_fmu_model_t *m, const char **msg)
 {
-    static const char *const why[] = {"none", "non-finite command", "non-finite position",
+    static const char *const why[] = {"none", "non-finite command",
+                                      "non-finite or out-of-range input (ref, y)",
                                       "weight norm beyond its bound",
                                       "non-finite compensator state"};
     int f = nnbc_ctrl_fault(&m->ctrl);
@@ -164,7 +169,8 @@ void nnbc_fmu_model_outputs(const nnbc_fmu_model_t *m, double *r)
 
 def control_spec(kind: str, model, scenario=None, compensator: str | None = None,
                  identifier: str | None = None, stop_time: float = 8.0,
-                 units=(None, None), seed: int = 0) -> FmuSpec:
+                 units=(None, None), seed: int = 0,
+                 input_range_factor: float | None = None) -> FmuSpec:
     """The :class:`~nnbc.export.fmu.spec.FmuSpec` of the controller or the loop FMU.
 
     Parameters
@@ -187,6 +193,12 @@ def control_spec(kind: str, model, scenario=None, compensator: str | None = None
     seed : int
         Seed of the initial weights of a stochastic compensator (the draw of ``nnbc
         run`` with this seed).
+    input_range_factor : float, optional
+        The physical range of the controller's inputs, as a multiple of the largest
+        ``|ref|`` of the scenario's experiments (default: the C export's default): an
+        input beyond it latches fault 2 and the loop stays closed in the degraded mode
+        (the check is the C export's own, ``nnbc_ctrl.c``); the FMU states the range as
+        the constants ``ref_limit`` and ``y_limit``.
     """
     from nnbc.errors import InputError
     from nnbc.export.c import generate
@@ -201,7 +213,16 @@ def control_spec(kind: str, model, scenario=None, compensator: str | None = None
     if name not in scn.compensators:
         raise InputError(f"not a compensator of the scenario (it has: "
                          f"{', '.join(sorted(scn.compensators))})", source="--compensator")
-    ctrl = generate(scn, name, real="double", seed=seed)
+    extra = {} if input_range_factor is None else {"input_range_factor": input_range_factor}
+    ctrl = generate(scn, name, real="double", seed=seed, **extra)
+    limit = json.loads(ctrl["nnbc_export.json"]).get("input_limit")
+    limits = () if limit is None or not math.isfinite(limit) else (
+        Variable("ref_limit", "constant", float(limit),
+                 "physical range of |ref| (the C export's NNBC_REF_LIMIT): beyond it the "
+                 "controller latches fault 2 and holds the loop closed", units[1]),
+        Variable("y_limit", "constant", float(limit),
+                 "physical range of |y| (the C export's NNBC_Y_LIMIT): beyond it the "
+                 "controller latches fault 2 and holds the loop closed", units[1]))
     if abs(model.ts - scn.plant.ts) > 0:
         raise InputError(f"the plant's Ts {model.ts} differs from the "
                          f"controller's {scn.plant.ts}", key="model.ts")
@@ -217,6 +238,7 @@ def control_spec(kind: str, model, scenario=None, compensator: str | None = None
                      "(after a fault: of the degraded mode)", u_unit),
             Variable("fault", "output", 0.0, _FAULT, integer=True),
             Variable("Ts", "constant", float(scn.plant.ts), "sample time", "s"),
+            *limits,
         )
         h, c = _controller_c()
         feed = {v: ("ref", "y") for v in ("u", "compensation", "fault")}
@@ -241,6 +263,7 @@ def control_spec(kind: str, model, scenario=None, compensator: str | None = None
             Variable("b", "tunable", b, "true upper dead-zone edge of the valve (eq. 1)",
                      u_unit),
             Variable("Ts", "constant", float(model.ts), "sample time", "s"),
+            *limits,
         )
         h, c = _loop_c()
         feed = {}
