@@ -512,14 +512,16 @@ def test_loop_fmu_reports_a_controller_fault(tmp_path, scn, capfd):
     f.setupExperiment(startTime=0.0)
     f.enterInitializationMode()
     f.exitInitializationMode()
-    # a reference so large that the lead's command overflows to inf: a command fault
+    # a reference so large that the lead's command overflows to inf: a command fault;
+    # with an input range stated in the export (ref_limit) it is beyond it: fault 2
     f.setReal([vr["ref"]], [1e308])
     status = f.fmi2DoStep(f.component, 0.0, 10 * TS, 1)
     assert status == 1  # fmi2Warning
     (fault,) = f.getInteger([vr["fault"]])
     u, comp = f.getReal([vr["u"], vr["compensation"]])
-    assert fault == 1 and np.isfinite(u) and np.isfinite(comp)
-    assert "non-finite command" in capfd.readouterr().out
+    ranged = "ref_limit" in vr
+    assert fault == (2 if ranged else 1) and np.isfinite(u) and np.isfinite(comp)
+    assert ("out-of-range input" if ranged else "non-finite command") in capfd.readouterr().out
     f.freeInstance()
 
 
