@@ -33,31 +33,37 @@ def cmd_sweep(args) -> int:
     check_extras(args)
     sw = load_spec(args.spec)
     out = Path(args.out) if args.out else Path("nnbc-results") / f"sweep-{Path(args.spec).stem}"
-    check_out_dir(out, keep=("parts",))
+    check_out_dir(out, keep=("parts",), need=2e6 + 2e3 * sw.estimate.get("runs", 0),
+                  command=command_line())
     if not args.quiet:
         from nnbc.report.sweep import have_parquet
 
         est = dict(sw.estimate, seconds=sw.estimate["seconds"] / max(1, args.workers or 1))
-        if args.verbose:
-            budget.ANNOUNCE_SECONDS, keep = 0.0, budget.ANNOUNCE_SECONDS
-            budget.announce(est, f"sweep ({est['points']:,} points)")
-            budget.ANNOUNCE_SECONDS = keep
-        else:
-            budget.announce(est, f"sweep ({est['points']:,} points)")
+        budget.announce(est, f"sweep ({est['points']:,} points)",
+                        threshold=0.0 if args.verbose else budget.ANNOUNCE_SECONDS)
         if not have_parquet():
             print(f"  note: pyarrow is not installed: no runs.parquet ({EXTRA})",
                   file=sys.stderr)
-    from nnbc.report.sweep import run_sweep
-
     workers = args.workers if args.workers is not None else 1
     try:
-        s = run_sweep(sw, out, workers=workers, scheduler=args.scheduler,
+        s = sweep_and_write(sw, out, workers=workers, scheduler=args.scheduler,
                       progress=not args.quiet, command=command_line())
-    except KeyboardInterrupt:
+    except (OSError, TimeoutError) as exc:
+        if args.scheduler is not None and "connect" in str(exc).lower():
+            raise InputError(f"cannot reach the Dask scheduler {args.scheduler} "
+                             f"({' '.join(str(exc).split())}); is it running? (nothing was "
+                             "run)", source="--scheduler") from None
+        raise
+    except KeyboardInterrupt as exc:
+        from nnbc.cli import interrupt
+
+        code = interrupt.status(exc)
+        interrupt.calm()
         n = len(PartStore(out).load())
-        print(f"nnbc sweep: interrupted; {n} finished rows kept in {out}/parts "
+        how = "" if code == 130 else f" by {interrupt.name(code - 128)}"
+        print(f"nnbc sweep: interrupted{how}; {n} finished rows kept in {out}/parts "
               "(rerun the same command to resume)", file=sys.stderr)
-        return 130
+        return code
     rate = f", {s['runs_per_second']:.1f} runs/s" if s["runs_per_second"] else ""
     files = ", ".join(s.get("written", [])) or "nothing new"
     print(f"{s['new_runs']} runs in {s['seconds']:.1f} s{rate} "
@@ -80,3 +86,22 @@ def add_parser(subparsers) -> None:
                         "(e.g. tcp://127.0.0.1:8786; needs the sweep extra)")
     add_run_options(r, workers_help="local worker processes (default 1: in this process)")
     r.set_defaults(func=cmd_sweep)
+
+
+def sweep_and_write(sw, out, workers: int = 1, scheduler: str | None = None,
+                    progress: bool = True, max_tasks: int | None = None,
+                    command: str = "nnbc sweep") -> dict:
+    """:func:`nnbc.studies.sweep.run_sweep`, then (when complete) the tables and plots,
+    swapped into ``out`` as a whole with the resume state ``parts/``."""
+    from nnbc.fileio import OutputTransaction, check_out_dir
+    from nnbc.report.sweep import write_outputs
+    from nnbc.studies import sweep as study
+
+    out = check_out_dir(Path(out), keep=("parts",))
+    summary = study.run_sweep(sw, out, workers=workers, scheduler=scheduler,
+                              progress=progress, max_tasks=max_tasks)
+    rows = summary.pop("rows")
+    if rows is not None:
+        with OutputTransaction(out, command, keep=("parts",)) as tx:
+            summary["written"] = write_outputs(sw, rows, tx.path, summary)
+    return summary

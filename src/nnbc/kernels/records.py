@@ -15,32 +15,15 @@ A loop call takes a handful of these instead of thirty positional arguments:
 
 from __future__ import annotations
 
-import enum
 from typing import NamedTuple
 
 import numpy as np
 
 
-class Law(enum.IntEnum):
-    """Tuning laws of the NN compensators (:class:`NNSettings.law`)."""
-
-    PAPER = 0      #: (15), (16) as printed, tau_hat = W^T sigma
-    SAT = 1        #: (15), (16) as printed, tau_hat = x - W^T sigma (NN1: saturation part)
-    SELMIC = 2     #: Selmic & Lewis (2000) laws with the filtered tracking error
-    TRACKING = 3   #: NN2 driven by the filtered tracking error, NN1 as in SAT
-
-
-class Tanh(enum.IntEnum):
-    """The hidden layers' tanh (:class:`NNSettings.tanh`)."""
-
-    FAST = 0   #: ``fasttanh.tanh``, branch-free, vectorised (``tanh_small`` if ``small``)
-    LIBM = 1   #: the C library's tanh
-
-
 class NNSettings(NamedTuple):
     """Scalar settings of an NN compensator step (``nnbc.kernels.nn``)."""
 
-    law: int              #: :class:`Law`
+    law: int              #: :class:`~nnbc.kernels.codes.Law`
     n1: int               #: hidden units of NN1
     n2: int               #: hidden units of NN2
     S: float              #: gain of law (15) (diagonal of S)
@@ -61,7 +44,7 @@ class NNSettings(NamedTuple):
     e0: float             #: error scale of the tracking law's gate
     de_weight: float      #: weight of de/dt in the tracking law's signal
     mu: float             #: normalisation floor of the tracking law
-    tanh: int             #: :class:`Tanh`
+    tanh: int             #: :class:`~nnbc.kernels.codes.Tanh`
     small: bool           #: every pre-activation is below ``fasttanh.SMALL`` (same bits)
     sigma: float          #: constant leakage of the tracking law
 
@@ -98,11 +81,11 @@ class Inputs(NamedTuple):
 class PlantArrays(NamedTuple):
     """A Hammerstein-Wiener model packed for the kernels."""
 
-    in_kind: int         #: input nonlinearity code (``nnbc.model.plant.INPUT_NL``)
+    in_kind: int         #: :class:`~nnbc.kernels.codes.InputNL`
     in_par: np.ndarray   #: its parameters
     num: np.ndarray      #: linear block numerator, coefficients of z^-k
     den: np.ndarray      #: linear block denominator (den[0] = 1)
-    out_kind: int        #: output nonlinearity code (``nnbc.model.plant.OUTPUT_NL``)
+    out_kind: int        #: :class:`~nnbc.kernels.codes.OutputNL`
     out_par: np.ndarray  #: its parameters
 
 
@@ -117,7 +100,7 @@ class LoopSettings(NamedTuple):
     u_lo: float    #: command limits
     u_hi: float
     decim: int     #: log every decim-th sample
-    kind: int      #: compensator kind (``nnbc.kernels.dispatch``)
+    kind: int      #: :class:`~nnbc.kernels.codes.Kind`
 
 
 class LoopState(NamedTuple):
@@ -137,3 +120,96 @@ class Logs(NamedTuple):
     r: np.ndarray
     u: np.ndarray
     d: np.ndarray   #: (m, 2)
+
+
+# ------------------------------------------------- compensator parameter and state layouts
+def slots(record):
+    """Where each field of the layout ``record`` sits in its flat array: an instance of
+    ``record`` whose values are the indices (``ZP = slots(ZoneParams)``; a kernel reads
+    ``p[ZP.h]``, a compile-time constant).  A compensator's ``pack`` builds the array from
+    the record itself (``np.array(ZoneParams(...))``), so the two cannot disagree."""
+    return record(*range(len(record._fields)))
+
+
+class ConstantBiasParams(NamedTuple):
+    """Parameters of ``classical.constant_bias_step``."""
+
+    bias: float   #: the constant null bias c [command units]
+
+
+class LeadIntegralParams(NamedTuple):
+    """Parameters of ``classical.lead_integral_step``."""
+
+    bias: float   #: the constant null bias kept in the command [command units]
+    wi_ts2: float  #: integral gain times Ts/2 (trapezoidal integration of r)
+    limit: float  #: anti-windup bound of the integral |I| <= limit [command units]
+    e0: float     #: error scale of the gate 1 / (1 + (e/e0)^2); 0: no gate
+
+
+class LeadIntegralState(NamedTuple):
+    """State of ``classical.lead_integral_step``."""
+
+    integ: float   #: the integral I [command units]
+    r_prev: float  #: the previous lead output
+
+
+class OracleParams(NamedTuple):
+    """Parameters of ``baselines.oracle_step``."""
+
+    delta: float  #: smoothing of the inverse's switch, tanh(r / delta)
+
+
+class AdaptiveParams(NamedTuple):
+    """Parameters of ``baselines.adaptive_step`` (Tao-Kokotovic smooth inverse)."""
+
+    gamma_ts: float  #: adaptation gain times Ts
+    delta: float     #: smoothing of the side switch, tanh(r / delta)
+    lo: float        #: projection: lower bound of both edges
+    hi: float        #: projection: upper bound of both edges
+    e0: float        #: error scale of the rest gate
+    r0: float        #: lead-output scale of the rest gate
+
+
+class AdaptiveState(NamedTuple):
+    """State of ``baselines.adaptive_step``."""
+
+    a_hat: float  #: lower edge estimate
+    b_hat: float  #: upper edge estimate
+
+
+class ZoneParams(NamedTuple):
+    """Parameters of ``zone.zone_step`` (nn-zone, equations Z1-Z6 of docs/zone.md)."""
+
+    gamma_ts: float  #: learning rate times Ts (Z5a)
+    h: float         #: self-feedback of the direction neuron (Z2)
+    delta: float     #: its input scale (Z2)
+    alpha_r: float   #: low-pass coefficient of the switching input r_f (Z1)
+    alpha_l: float   #: low-pass coefficient of the learning input r_l (Z1)
+    r0: float        #: rest scale of the lead output (Z5a, Z5b)
+    lo: float        #: projection: lower bound of a_hat (Z6)
+    hi: float        #: projection: upper bound of b_hat (Z6)
+    wmin: float      #: projection: smallest width b_hat - a_hat (Z6)
+    n_dwell: float   #: samples the direction neuron must hold its side before learning
+    shrink: float    #: edge decrement on a relay flip (Z5b)
+
+
+class ZoneState(NamedTuple):
+    """State of ``zone.zone_step``."""
+
+    a_hat: float   #: lower edge estimate
+    b_hat: float   #: upper edge estimate
+    rho: float     #: direction neuron output
+    r_f: float     #: low-passed lead output for switching (Z1)
+    r_l: float     #: low-passed lead output for learning (Z1)
+    k_flip: float  #: samples since the last flip of the direction neuron (capped)
+
+
+#: The slots of each layout (``p[LI.wi_ts2]``, ``s[ZS.rho]``).
+CB = slots(ConstantBiasParams)
+LI = slots(LeadIntegralParams)
+LIS = slots(LeadIntegralState)
+OP = slots(OracleParams)
+AP = slots(AdaptiveParams)
+AS = slots(AdaptiveState)
+ZP = slots(ZoneParams)
+ZS = slots(ZoneState)
