@@ -135,13 +135,14 @@ def browser_side(repeats: int) -> dict | None:
     from test_explore_browser import FIND, MODEL
 
     tmp = Path(tempfile.mkdtemp())
+    log = open(tmp / "server.log", "wb")  # a file: an unread pipe could stall the server
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     proc = subprocess.Popen([sys.executable, "-m", "nnbc", "explore", "--port",
                              str(port), "--no-browser", "--out", str(tmp / "out")],
                             env={**os.environ, "PYTHONPATH": str(SRC)},
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                            stdout=subprocess.DEVNULL, stderr=log)
     opts = Options()
     opts.binary_location = chromium
     for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
@@ -151,12 +152,19 @@ def browser_side(repeats: int) -> dict | None:
     drv = None
     try:
         url = f"http://127.0.0.1:{port}/"
-        for _ in range(300):
+        t_start = time.monotonic()  # a cold start compiles the kernels: minutes at load
+        while True:
             try:
                 urllib.request.urlopen(url, timeout=2).close()
                 break
             except OSError:
+                if proc.poll() is not None:
+                    raise RuntimeError("nnbc explore exited: " + (tmp / "server.log")
+                                       .read_text(errors="replace")) from None
+                if time.monotonic() - t_start > 600:
+                    raise RuntimeError("nnbc explore did not answer within 600 s") from None
                 time.sleep(0.3)
+        server_start = time.monotonic() - t_start
         drv = webdriver.Chrome(service=Service(driver), options=opts)
         drv.set_script_timeout(30)
 
@@ -205,6 +213,7 @@ def browser_side(repeats: int) -> dict | None:
             time.sleep(0.3)
         status = drv.execute_script(MODEL, "status", "text")
         return {"compensators": ["constant-bias", "nn-tracking-sigma"], "first_view": first,
+                "server_start_s": server_start,
                 "key_to_status_s":
                 {"median": statistics.median(times), "max": max(times), "all": times},
                 "keydown_to_next_frame_s": {"median": statistics.median(js_times),
@@ -217,6 +226,10 @@ def browser_side(repeats: int) -> dict | None:
             drv.quit()
         proc.terminate()
         proc.wait(timeout=10)
+        log.close()
+        text = (tmp / "server.log").read_text(errors="replace")
+        if "Traceback" in text:
+            print("server log has a traceback:\n" + text, file=sys.stderr)
 
 
 def main(argv=None) -> int:
