@@ -513,14 +513,159 @@ def test_loop_fmu_reports_a_controller_fault(tmp_path, scn, capfd):
     f.setupExperiment(startTime=0.0)
     f.enterInitializationMode()
     f.exitInitializationMode()
-    # a reference so large that the lead's command overflows to inf: a command fault
+    # a reference so large that the lead's command overflows to inf: a command fault;
+    # with an input range stated in the export (ref_limit) it is beyond it: fault 2
     f.setReal([vr["ref"]], [1e308])
     status = f.fmi2DoStep(f.component, 0.0, 10 * TS, 1)
     assert status == 1  # fmi2Warning
-    fault, u = f.getReal([vr["fault"], vr["u"]])
-    assert fault == 1.0 and np.isfinite(u)
-    assert "non-finite command" in capfd.readouterr().out
+    (fault,) = f.getInteger([vr["fault"]])
+    u, comp = f.getReal([vr["u"], vr["compensation"]])
+    ranged = "ref_limit" in vr
+    assert fault == (2 if ranged else 1) and np.isfinite(u) and np.isfinite(comp)
+    assert ("out-of-range input" if ranged else "non-finite command") in capfd.readouterr().out
     f.freeInstance()
+
+
+# ------------------------------------------------------ FMU edge cases (issue #23)
+def _instance(path, version, stop_time=None):
+    """An initialised co-simulation instance of ``path`` (fmpy's FMU2Slave or
+    FMU3Slave) and the value references by name."""
+    md = fmpy.read_model_description(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    unzipped = fmpy.extract(path)
+    if version == "2.0":
+        f = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="e")
+        f.instantiate()
+        f.setupExperiment(startTime=0.0, stopTime=stop_time)
+        f.enterInitializationMode()
+    else:
+        from fmpy.fmi3 import FMU3Slave
+
+        f = FMU3Slave(guid=md.guid, unzipDirectory=unzipped,
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="e")
+        f.instantiate()
+        f.enterInitializationMode(startTime=0.0, stopTime=stop_time)
+    return f, vr
+
+
+def _step_status(f, version, t, h):
+    """The status code of one doStep (0 OK, 1 warning, 3 error)."""
+    from fmpy.fmi1 import FMICallException
+
+    try:
+        if version == "2.0":
+            return f.fmi2DoStep(f.component, t, h, 1)
+        from ctypes import byref
+
+        from fmpy.fmi3 import fmi3Boolean, fmi3Float64
+
+        a, b, c, last = fmi3Boolean(), fmi3Boolean(), fmi3Boolean(), fmi3Float64()
+        return f.fmi3DoStep(f.component, t, h, True, byref(a), byref(b), byref(c),
+                            byref(last))
+    except FMICallException as exc:
+        return exc.status
+
+
+def _get(f, version, vrs):
+    return f.getReal(vrs) if version == "2.0" else f.getFloat64(vrs)
+
+
+def _set(f, version, vrs, values):
+    return f.setReal(vrs, values) if version == "2.0" else f.setFloat64(vrs, values)
+
+
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_loop_fmu_errors_at_the_step_that_makes_a_nonfinite_output(tmp_path, scn, version,
+                                                                   capfd):
+    """A plant whose position overflows (an output polynomial of gain 1e306: finite
+    commands, y = inf within a few samples, whatever the controller does): every step
+    that returns OK (or a warning) has finite outputs, and the step that produces the
+    non-finite position is the one that returns the error (before, it returned OK and the
+    next step failed)."""
+    import dataclasses
+
+    from nnbc.export.fmu import export_fmu
+
+    hot = dataclasses.replace(scn.plant, output_params=(1e306, 0.0, 0.0))
+    path = str(tmp_path / "loop.fmu")
+    export_fmu("loop", hot, path, scenario=scn, compensator="constant-bias",
+               fmi_version=version)
+    f, vr = _instance(path, version)
+    f.exitInitializationMode()
+    if version == "3.0":
+        f.enterStepMode()
+    _set(f, version, [vr["ref"]], [0.1])
+    status, k, y = 0, 0, 0.0
+    while k < 10000:
+        status = _step_status(f, version, k * TS, TS)
+        k += 1
+        if status == 3:
+            break
+        y, u, comp = _get(f, version, [vr["y"], vr["u"], vr["compensation"]])
+        assert np.isfinite([y, u, comp]).all(), k
+    assert status == 3 and k > 1
+    out = capfd.readouterr().out
+    assert "non-finite" in out and "at t = " in out
+    f.freeInstance()
+
+
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+@pytest.mark.parametrize("kind", ["plant", "loop"])
+def test_step_past_the_stop_time_is_an_error(tmp_path, scn, version, kind, capfd):
+    """FMI 2.0 (fmi2SetupExperiment) and FMI 3.0 (fmi3EnterInitializationMode): with a
+    stop time defined, a step that would end past it returns an error; up to it, OK;
+    without one, the same steps are OK."""
+    from nnbc.export.fmu import export_fmu
+
+    path = str(tmp_path / f"{kind}.fmu")
+    export_fmu(kind, scn.plant, path, scenario=scn, fmi_version=version)
+    for stop in (10 * TS, None):
+        f, vr = _instance(path, version, stop_time=stop)
+        f.exitInitializationMode()
+        if version == "3.0":
+            f.enterStepMode()
+        got = [_step_status(f, version, 0.0, 5 * TS), _step_status(f, version, 5 * TS, 5 * TS),
+               _step_status(f, version, 10 * TS, TS)]
+        f.freeInstance()
+        assert got == ([0, 0, 3] if stop is not None else [0, 0, 0]), (stop, got)
+    assert "past the stop time" in capfd.readouterr().out
+    # a stop time before the start time is refused
+    md = fmpy.read_model_description(path)
+    if version == "2.0":
+        f = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(path),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="e")
+        f.instantiate()
+        with pytest.raises(Exception, match=r"status 3"):
+            f.fmi2SetupExperiment(f.component, 0, 0.0, 1.0, 1, 0.5)
+        f.freeInstance()
+
+
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+@pytest.mark.parametrize("kind", ["controller", "loop"])
+def test_fault_is_a_discrete_integer(tmp_path, scn, version, kind):
+    """``fault`` is a code: FMI 2.0 ``Integer`` and FMI 3.0 ``Int32``, both with
+    variability discrete, read from the XML itself; the archive passes fmpy's validation
+    (the standards' XML schemas and its rules)."""
+    from nnbc.export.fmu import export_fmu
+
+    path = str(tmp_path / f"{kind}.fmu")
+    export_fmu(kind, scn.plant, path, scenario=scn, fmi_version=version, binary=False)
+    assert validate_fmu(path) == []
+    root = _md(path)
+    if version == "2.0":
+        (sv,) = [v for v in root.iter("ScalarVariable") if v.get("name") == "fault"]
+        assert sv.get("variability") == "discrete" and sv.get("causality") == "output"
+        assert [c.tag for c in sv] == ["Integer"]
+        reals = [v for v in root.iter("ScalarVariable") if v.find("Real") is not None]
+        assert all(v.get("variability") != "discrete" for v in reals)
+    else:
+        (el,) = [v for v in root.find("ModelVariables") if v.get("name") == "fault"]
+        assert el.tag == "Int32" and el.get("variability") == "discrete"
+        assert el.get("causality") == "output"
+    md = fmpy.read_model_description(path, validate=True)
+    (fault,) = [v for v in md.modelVariables if v.name == "fault"]
+    assert fault.type in ("Integer", "Int32") and fault.variability == "discrete"
 
 
 def test_cli_controller_and_loop_from_scenario_and_model_file(tmp_path, capsys):
@@ -669,3 +814,55 @@ def test_model_name_cannot_break_the_generated_c(tmp_path):
     assert validate_fmu(path) == []
     u = _command(2000, seed=7)
     assert np.array_equal(_run_fmpy(path, u), simulate_open_loop(m, u)[0])
+
+
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_controller_fmu_latches_an_input_beyond_its_range_and_keeps_the_loop(tmp_path, scn,
+                                                                             version):
+    """One absurd but finite measurement (1e300, then 1e30: issue #23) in a master loop
+    of the controller FMU and the plant FMU: the controller latches fault 2 at that
+    sample, its command stays bounded, and the loop stays closed (the position settles
+    on the reference again).  The range is the C export's, stated in the FMU as the
+    constants ref_limit and y_limit: 10 x the largest |ref| of the scenario's
+    experiments (computed here from the references)."""
+    from nnbc.export.fmu import export_fmu
+
+    ctrl, plant = str(tmp_path / "c.fmu"), str(tmp_path / "p.fmu")
+    export_fmu("controller", scn.plant, ctrl, scenario=scn, fmi_version=version)
+    export_fmu("plant", scn.plant, plant, fmi_version=version)
+    md = fmpy.read_model_description(ctrl)
+    starts = {v.name: v.start for v in md.modelVariables}
+    if "y_limit" not in starts:
+        pytest.skip("this C export states no input range (the range check comes with the "
+                    "translated C of nnbc.export.c, issue #23)")
+    top = max(float(np.max(np.abs(e.reference(scn.plant.ts)[1])))
+              for e in scn.experiments.values())
+    assert float(starts["y_limit"]) == float(starts["ref_limit"]) == 10.0 * top
+    for bad in (1e300, 1e30):
+        c, cv = _instance(ctrl, version)
+        p, pv = _instance(plant, version)
+        for f in (c, p):
+            f.exitInitializationMode()
+            if version == "3.0":
+                f.enterStepMode()
+        ref, n, k_bad = 0.5, 20000, 5000
+        ys, us, faults, statuses = [], [], [], []
+        for k in range(n):
+            (y,) = _get(p, version, [pv["y"]])
+            y_meas = bad if k == k_bad else y
+            _set(c, version, [cv["ref"], cv["y"]], [ref, y_meas])
+            (u,) = _get(c, version, [cv["u"]])
+            (fault,) = (c.getInteger if version == "2.0" else c.getInt32)([cv["fault"]])
+            _set(p, version, [pv["u"]], [u])
+            statuses.append(_step_status(c, version, k * TS, TS))
+            assert _step_status(p, version, k * TS, TS) == 0
+            ys.append(y)
+            us.append(u)
+            faults.append(fault)
+        c.freeInstance()
+        p.freeInstance()
+        ys, us, faults = map(np.asarray, (ys, us, faults))
+        assert not faults[:k_bad].any() and (faults[k_bad:] == 2).all(), bad
+        assert statuses[k_bad] == 1 and set(statuses[:k_bad]) == {0}  # warning, logged
+        assert np.isfinite(us).all() and np.max(np.abs(us)) < 10.0, bad
+        assert abs(ys[-1] - ref) < 0.05 and abs(ys[k_bad - 1] - ref) < 0.05, bad

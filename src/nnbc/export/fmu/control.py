@@ -17,11 +17,16 @@ the current sample: it depends on past commands only), ``u``, ``compensation`` a
 
 A compensator fault (non-finite command, weight bound, ...) stops an nnbc run; the C
 controller then latches the fault and continues with the constant null bias (its
-degraded mode, see docs/embedded.md).  The FMU reports the fault in ``fault``, logs a
-warning and returns ``fmi2Warning`` from that step; a non-finite position is an error.
+degraded mode, see docs/embedded.md).  The FMU reports the fault in ``fault`` (an
+integer code: FMI 2.0 ``Integer``, FMI 3.0 ``Int32``, discrete), logs a warning and
+returns ``fmi2Warning`` from that step; a non-finite position is an error from the step
+that produces it.
 """
 
 from __future__ import annotations
+
+import json
+import math
 
 from nnbc.export.fmu.plant_c import plant_sources
 from nnbc.export.fmu.spec import FmuSpec, Variable
@@ -30,14 +35,23 @@ __all__ = ["control_spec", "DEFAULT_COMPENSATOR"]
 
 DEFAULT_COMPENSATOR = "constant-bias"
 
-_FAULT = ("controller fault code: 0 none, 1 non-finite command, 2 non-finite position, "
+_FAULT = ("controller fault code: 0 none, 1 non-finite command, 2 non-finite or "
+          "out-of-range input (ref, y; see ref_limit, y_limit), "
           "3 weight bound, 4 non-finite state (latched; the controller then holds the "
           "null bias)")
 
 _STEP_FAULT = """\
+/* the compensation output: the kernel's u - r, or after a fault the degraded mode's
+   (the failed sample's diagnostic may be inf; the command applied is finite) */
+static double compensation(const nnbc_ctrl_state *s)
+{
+    return nnbc_ctrl_fault(s) == NNBC_FAULT_NONE ? nnbc_ctrl_compensation(s) : s->u - s->r;
+}
+
 static int fault_status(nnbc_fmu_model_t *m, const char **msg)
 {
-    static const char *const why[] = {"none", "non-finite command", "non-finite position",
+    static const char *const why[] = {"none", "non-finite command",
+                                      "non-finite or out-of-range input (ref, y)",
                                       "weight norm beyond its bound",
                                       "non-finite compensator state"};
     int f = nnbc_ctrl_fault(&m->ctrl);
@@ -87,7 +101,7 @@ void nnbc_fmu_model_outputs(const nnbc_fmu_model_t *m, double *r)
 {
     nnbc_ctrl_state s = m->ctrl;
     r[VR_U] = nnbc_ctrl_step(&s, r[VR_REF], r[VR_Y]);
-    r[VR_COMPENSATION] = nnbc_ctrl_compensation(&s);
+    r[VR_COMPENSATION] = compensation(&s);
     r[VR_FAULT] = (double)nnbc_ctrl_fault(&s);
 }
 """
@@ -133,6 +147,12 @@ int nnbc_fmu_model_step(nnbc_fmu_model_t *m, double *r, const char **msg)
     u = nnbc_ctrl_step(&m->ctrl, r[VR_REF], y);  /* 2-4: error, lead, compensator, clip */
     /* 5: dead zone with the true edges, the linear block advances */
     nnbc_plant_update(&m->plant, nnbc_plant_w(u, r[VR_A], r[VR_B]));
+    /* the position this step produces (the next sample's y, the output at the end of
+       the step): a non-finite one fails this step, not the next */
+    if (!isfinite(nnbc_plant_y(&m->plant))) {
+        *msg = "non-finite position y";
+        return NNBC_STEP_ERROR;
+    }
     return fault_status(m, msg);
 }
 
@@ -140,7 +160,7 @@ void nnbc_fmu_model_outputs(const nnbc_fmu_model_t *m, double *r)
 {
     r[VR_Y] = nnbc_plant_y(&m->plant);
     r[VR_U] = m->ctrl.u;
-    r[VR_COMPENSATION] = nnbc_ctrl_compensation(&m->ctrl);
+    r[VR_COMPENSATION] = compensation(&m->ctrl);
     r[VR_FAULT] = (double)nnbc_ctrl_fault(&m->ctrl);
 }
 """
@@ -149,7 +169,8 @@ void nnbc_fmu_model_outputs(const nnbc_fmu_model_t *m, double *r)
 
 def control_spec(kind: str, model, scenario=None, compensator: str | None = None,
                  identifier: str | None = None, stop_time: float = 8.0,
-                 units=(None, None), seed: int = 0) -> FmuSpec:
+                 units=(None, None), seed: int = 0,
+                 input_range_factor: float | None = None) -> FmuSpec:
     """The :class:`~nnbc.export.fmu.spec.FmuSpec` of the controller or the loop FMU.
 
     Parameters
@@ -172,6 +193,12 @@ def control_spec(kind: str, model, scenario=None, compensator: str | None = None
     seed : int
         Seed of the initial weights of a stochastic compensator (the draw of ``nnbc
         run`` with this seed).
+    input_range_factor : float, optional
+        The physical range of the controller's inputs, as a multiple of the largest
+        ``|ref|`` of the scenario's experiments (default: the C export's default): an
+        input beyond it latches fault 2 and the loop stays closed in the degraded mode
+        (the check is the C export's own, ``nnbc_ctrl.c``); the FMU states the range as
+        the constants ``ref_limit`` and ``y_limit``.
     """
     from nnbc.errors import InputError
     from nnbc.export.c import generate
@@ -186,7 +213,16 @@ def control_spec(kind: str, model, scenario=None, compensator: str | None = None
     if name not in scn.compensators:
         raise InputError(f"not a compensator of the scenario (it has: "
                          f"{', '.join(sorted(scn.compensators))})", source="--compensator")
-    ctrl = generate(scn, name, real="double", seed=seed)
+    extra = {} if input_range_factor is None else {"input_range_factor": input_range_factor}
+    ctrl = generate(scn, name, real="double", seed=seed, **extra)
+    limit = json.loads(ctrl["nnbc_export.json"]).get("input_limit")
+    limits = () if limit is None or not math.isfinite(limit) else (
+        Variable("ref_limit", "constant", float(limit),
+                 "physical range of |ref| (the C export's NNBC_REF_LIMIT): beyond it the "
+                 "controller latches fault 2 and holds the loop closed", units[1]),
+        Variable("y_limit", "constant", float(limit),
+                 "physical range of |y| (the C export's NNBC_Y_LIMIT): beyond it the "
+                 "controller latches fault 2 and holds the loop closed", units[1]))
     if abs(model.ts - scn.plant.ts) > 0:
         raise InputError(f"the plant's Ts {model.ts} differs from the "
                          f"controller's {scn.plant.ts}", key="model.ts")
@@ -198,9 +234,11 @@ def control_spec(kind: str, model, scenario=None, compensator: str | None = None
             Variable("y", "input", y0, "measured actuator (LVDT) position", y_unit),
             Variable("u", "output", 0.0, "valve command for the current sample", u_unit),
             Variable("compensation", "output", 0.0,
-                     "bias compensation u - r (r: lead output) of the current sample", u_unit),
-            Variable("fault", "output", 0.0, _FAULT),
+                     "bias compensation u - r (r: lead output) of the current sample "
+                     "(after a fault: of the degraded mode)", u_unit),
+            Variable("fault", "output", 0.0, _FAULT, integer=True),
             Variable("Ts", "constant", float(scn.plant.ts), "sample time", "s"),
+            *limits,
         )
         h, c = _controller_c()
         feed = {v: ("ref", "y") for v in ("u", "compensation", "fault")}
@@ -217,13 +255,15 @@ def control_spec(kind: str, model, scenario=None, compensator: str | None = None
                      y_unit),
             Variable("u", "output", 0.0, "valve command applied over the last step", u_unit),
             Variable("compensation", "output", 0.0,
-                     "bias compensation u - r of the last step", u_unit),
-            Variable("fault", "output", 0.0, _FAULT),
+                     "bias compensation u - r of the last step (after a fault: of the "
+                     "degraded mode)", u_unit),
+            Variable("fault", "output", 0.0, _FAULT, integer=True),
             Variable("a", "tunable", a, "true lower dead-zone edge of the valve (eq. 1)",
                      u_unit),
             Variable("b", "tunable", b, "true upper dead-zone edge of the valve (eq. 1)",
                      u_unit),
             Variable("Ts", "constant", float(model.ts), "sample time", "s"),
+            *limits,
         )
         h, c = _loop_c()
         feed = {}
