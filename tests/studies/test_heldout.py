@@ -165,3 +165,27 @@ def test_trapezoid_reference():
     runs = (edges[1::2] - edges[::2]) * 1e-3
     inner = runs[1:-1]  # the first is the start at 0, the last is cut by the end
     assert len(inner) >= 3 and np.allclose(inner, 2.0, atol=2.5e-3)
+
+
+def test_case_estimate_check_judges_flagged_edges_only():
+    """Issue #22's honest estimates: a flagged edge must be within 15 % of the true width,
+    the null bias within 10 %; an unflagged estimate is not judged.  Values by hand:
+    true edges -0.1, 0.1 (width 0.2)."""
+    from nnbc.report.heldout import _estimate_errors
+
+    run = {"true_a_end": -0.1, "true_b_end": 0.1, "null_bias_estimate": 0.004,
+           "edge_lower_estimate": -0.092, "edge_upper_estimate": 0.5,
+           "edge_lower_identified": True, "edge_upper_identified": False}
+    got = _estimate_errors([run])
+    # the lower edge is 0.008 off: 4 % of 0.2; the wild upper one is not flagged; no null
+    # bias is judged without both flags
+    assert got["edges_identified"] == 1
+    assert got["edge_err_max_pct"] == pytest.approx(4.0)
+    assert got["null_bias_err_max_pct"] is None
+    both = dict(run, edge_upper_estimate=0.13, edge_upper_identified=True)
+    got = _estimate_errors([run, both])
+    assert got["edges_identified"] == 3
+    assert got["edge_err_max_pct"] == pytest.approx(15.0)   # 0.03 / 0.2
+    assert got["null_bias_err_max_pct"] == pytest.approx(2.0)  # 0.004 / 0.2
+    assert _estimate_errors([{"true_a_end": -0.1, "true_b_end": 0.1}]) == {
+        "edges_identified": 0, "edge_err_max_pct": None, "null_bias_err_max_pct": None}

@@ -71,6 +71,7 @@ PULSE_COLUMNS = (
     ("adaptive inverse", "adaptive-inverse"),
     ("lead + integral", "lead-integral"),
     ("`nn-zone`", "nn-zone"),
+    ("`nn-null`", "nn-null"),
     ("oracle inverse (reads the true zone)", "oracle-inverse"),
 )
 #: Condition -> its row label.

@@ -170,6 +170,9 @@ def targets(rows, flights, paper, names) -> list[dict]:
 #: main error (hold error or RMS) <= ERR_RATIO x it + ERR_ABS, IAE <= IAE_RATIO x it,
 #: command TV <= TV_RATIO (TV_RATIO_NOISY with noise) x lead-integral's, no fault.
 ERR_RATIO, ERR_ABS, IAE_RATIO, TV_RATIO, TV_RATIO_NOISY = 1.2, 2e-5, 1.1, 2.0, 1.2
+#: Issue #22's honest estimates: every edge flagged identified within EDGE_TOL_PCT % of the
+#: true width (at the run's end), the null bias (both flagged) within NULL_BIAS_TOL_PCT %.
+EDGE_TOL_PCT, NULL_BIAS_TOL_PCT = 15.0, 10.0
 #: The references of the targets.
 REFERENCE_COMPS = (LEAD_INTEGRAL, NEW)
 
@@ -193,8 +196,34 @@ def case_summary(cases) -> list[dict]:
                "faults": len(rs) - len(ok), "noisy": cond in NOISY_CONDITIONS}
         for m in ("hold_error", "rms_error", "iae", "tv_command"):
             row[m], row[m + "_std"] = stats([r[m] for r in ok])
+        row.update(_estimate_errors(ok))
         rows.append(row)
     return rows
+
+
+def _estimate_errors(runs) -> dict:
+    """Issue #22's honest estimates over ``runs``: how many edges were flagged identified
+    (of ``2 len(runs)``), the largest error of a flagged edge in % of the true width at
+    the run's end, and of the null bias (both edges flagged) against the true centre;
+    None where nothing was flagged or the compensator has no flags."""
+    n_id, e_edge, e_nb = 0, [], []
+    for r in runs:
+        ta, tb = r.get("true_a_end"), r.get("true_b_end")
+        if ta is None or tb is None:
+            continue
+        w = tb - ta
+        flags = (r.get("edge_lower_identified"), r.get("edge_upper_identified"))
+        for flag, est, true in zip(flags, (r.get("edge_lower_estimate"),
+                                           r.get("edge_upper_estimate")), (ta, tb),
+                                   strict=True):
+            if flag and est is not None:
+                n_id += 1
+                e_edge.append(100.0 * abs(est - true) / w)
+        nb = r.get("null_bias_estimate")
+        if all(flags) and nb is not None:
+            e_nb.append(100.0 * abs(nb - 0.5 * (ta + tb)) / w)
+    return {"edges_identified": n_id, "edge_err_max_pct": max(e_edge) if e_edge else None,
+            "null_bias_err_max_pct": max(e_nb) if e_nb else None}
 
 
 def _crow(rows, fam, cond, comp):
@@ -244,9 +273,18 @@ def case_checks(crows, names) -> list[dict]:
                     bound = rec[f"{k}_bound"]
                     rec[f"{k}_ok"] = None if bound is None or v is None else v <= bound
                 rec["fault_ok"] = r["faults"] == 0
+                # an estimate flagged identified must be right (none flagged: nothing
+                # claimed, nothing wrong)
+                rec["edges_identified"] = r.get("edges_identified", 0)
+                rec["edge_err_max_pct"] = r.get("edge_err_max_pct")
+                rec["null_bias_err_max_pct"] = r.get("null_bias_err_max_pct")
+                rec["estimates_ok"] = (
+                    (rec["edge_err_max_pct"] is None or rec["edge_err_max_pct"] <= EDGE_TOL_PCT)
+                    and (rec["null_bias_err_max_pct"] is None
+                         or rec["null_bias_err_max_pct"] <= NULL_BIAS_TOL_PCT))
                 rec["ok"] = (None if None in (rec["error_ok"], rec["iae_ok"], rec["tv_ok"])
                              else all((rec["error_ok"], rec["iae_ok"], rec["tv_ok"],
-                                       rec["fault_ok"])))
+                                       rec["fault_ok"], rec["estimates_ok"])))
                 out.append(rec)
     return out
 
@@ -256,14 +294,15 @@ def _yes(ok) -> str:
 
 
 def _md_case_counts(checks, names):
-    out = ["| compensator | cases | error met | IAE met | TV met | no fault | all met |",
-           "|---|---|---|---|---|---|---|"]
+    out = ["| compensator | cases | error met | IAE met | TV met | no fault | estimates right "
+           "| all met |",
+           "|---|---|---|---|---|---|---|---|"]
     for c in names:
         cs = [k for k in checks if k["compensator"] == c]
         if not cs:
             continue
         cells = [sum(bool(k[f]) for k in cs) for f in ("error_ok", "iae_ok", "tv_ok",
-                                                     "fault_ok", "ok")]
+                                                     "fault_ok", "estimates_ok", "ok")]
         mark = f"**{c}**" if c == NULL_COMP else c
         out.append(f"| {mark} | {len(cs)} | " + " | ".join(str(v) for v in cells) + " |")
     return out + [""]
@@ -272,15 +311,19 @@ def _md_case_counts(checks, names):
 def _md_case_detail(checks, comp):
     out = ["| family | condition | error [LVDT units] | better of the two [LVDT units] | "
            "error met | IAE [LVDT units · s] | better IAE [LVDT units · s] | IAE met | "
-           "TV [command units] | TV bound [command units] | TV met | faults |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+           "TV [command units] | TV bound [command units] | TV met | faults | "
+           "edges flagged identified | worst flagged edge [% of width] | "
+           "worst null bias [% of width] |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for k in checks:
         if k["compensator"] != comp:
             continue
         out.append(f"| {k['family']} | {k['condition']} | {_f(k['error'])} | "
                    f"{_f(k['error_best'])} | {_yes(k['error_ok'])} | {_f(k['iae'])} | "
                    f"{_f(k['iae_best'])} | {_yes(k['iae_ok'])} | {_f(k['tv_command'])} | "
-                   f"{_f(k['tv_bound'])} | {_yes(k['tv_ok'])} | {k['faults']} |")
+                   f"{_f(k['tv_bound'])} | {_yes(k['tv_ok'])} | {k['faults']} | "
+                   f"{k['edges_identified']} | {_f(k['edge_err_max_pct'])} | "
+                   f"{_f(k['null_bias_err_max_pct'])} |")
     return out + [""]
 
 
@@ -630,7 +673,9 @@ def _md_cases(crows, cchecks, names, data) -> list[str]:
           f"last 20 % of each hold, for steps and ramps; RMS error for the sines) <= "
           f"{ERR_RATIO:g}x the better of lead-integral and nn-zone + {ERR_ABS:g}; IAE <= "
           f"{IAE_RATIO:g}x the better; command TV <= {TV_RATIO:g}x lead-integral's "
-          f"({TV_RATIO_NOISY:g}x with noise); no fault.", "",
+          f"({TV_RATIO_NOISY:g}x with noise); no fault; every edge flagged identified "
+          f"within {EDGE_TOL_PCT:g} % of the true width at the run's end, the null bias "
+          f"(both flagged) within {NULL_BIAS_TOL_PCT:g} %.", "",
           "![cases](cases.png)", ""]
     if cchecks:
         md += ["Checks met per compensator (of its cases):", ""]

@@ -255,6 +255,10 @@ def case_task(task):
             cond = entries[batch[j // len(seeds)]][0]
             s = seeds[j % len(seeds)]
             m = r.metrics or {}
+            # the true edges at the end of the run (a creeping null moves them), against
+            # which the final estimates are judged
+            ta, tb = (float(np.ravel(x)[-1]) for x in entries[batch[j // len(seeds)]][1]
+                      ["edges"])
             recs.append({"family": family, "condition": cond, "compensator": comp_name,
                          "seed": s, "noisy": cond in NOISY_CONDITIONS,
                          "diverged": r.diverged, "fault": int(r.fault),
@@ -262,6 +266,12 @@ def case_task(task):
                          "hold_error": None if r.fault else hold_error(r.t, r.ref, r.y),
                          "rms_error": m.get("rms_error"), "iae": m.get("iae"),
                          "tv_command": m.get("tv_command"),
+                         "null_bias_estimate": m.get("null_bias_estimate"),
+                         "edge_lower_estimate": m.get("edge_lower_estimate"),
+                         "edge_upper_estimate": m.get("edge_upper_estimate"),
+                         "edge_lower_identified": m.get("edge_lower_identified"),
+                         "edge_upper_identified": m.get("edge_upper_identified"),
+                         "true_a_end": ta, "true_b_end": tb,
                          "duration": round(len(t) * ts, 9)})
     return recs
 
