@@ -254,7 +254,7 @@ def test_single_run_and_lanes_loops_call_the_same_stages_in_order():
 
 #: Packages whose tests mirror their modules: tests/<pkg>/test_<module>.py per module
 #: (a private module ``_x`` is tested through its users).
-MIRRORED = ("sim",)
+MIRRORED = ("sim", "export")
 
 
 @pytest.mark.parametrize("pkg", MIRRORED)

@@ -5,10 +5,11 @@
     python tools/docnumbers.py --time           # also re-measure the timings (idle machine!)
     python tools/docnumbers.py --time --tests   # ... and the test suite's time
     python tools/docnumbers.py --check          # exit 1 if a committed block differs
-    python tools/docnumbers.py --only reproduce # one source: reproduce, robustness, times
+    python tools/docnumbers.py --only reproduce # one source: reproduce, robustness, heldout, times
 
 Sources: ``nnbc reproduce`` (the README's pulse table and error ratios), ``nnbc
-robustness`` (docs/robustness.md's tables and counts), and ``benchmarks/commands.json``
+robustness`` (docs/robustness.md's tables and counts), ``nnbc heldout`` (docs/null.md's
+held-out tables of nn-null; about 9 minutes on 2 cores), and ``benchmarks/commands.json``
 (every timing: wall time of each command with the 1-minute load average before and after
 it and the machine; written by ``--time``, read by every run).  Each block sits between
 ``<!-- nnbc:begin NAME -->`` and ``<!-- nnbc:end NAME -->`` in the markdown; the
@@ -38,15 +39,18 @@ sys.path.insert(0, str(ROOT / "src"))
 from nnbc.report import docnumbers as dn  # noqa: E402
 
 TIMES = ROOT / "benchmarks" / "commands.json"
-SOURCES = ("reproduce", "robustness", "times")
+SOURCES = ("reproduce", "robustness", "heldout", "times")
 #: file -> blocks of each source it holds
 FILES = {
     "README.md": {"reproduce": ("pulse-table", "ratio-nn-tracking", "ratio-nn-tracking-sigma"),
+                  "heldout": ("null-heldout-summary",),
                   "times": ("reproduce-time", "test-time")},
     "docs/robustness.md": {"robustness": ("robustness-sweep", "robustness-flight",
                                           "robustness-count"),
                            "times": ("robustness-time", "scenario-times")},
     "docs/heldout.md": {"times": ("heldout-time",)},
+    "docs/null.md": {"heldout": ("null-heldout-counts", "null-heldout-cases",
+                                 "null-heldout-flights")},
 }
 
 
@@ -121,6 +125,11 @@ def render(sources, tmp: Path, times: dict, rep: Path | None) -> dict[str, str]:
         if not (out / "robustness.md").exists():
             run(["nnbc", "robustness", "--quiet", "--out", str(out)])
         new.update(dn.robustness_blocks((out / "robustness.md").read_text()))
+    if "heldout" in sources:
+        out = tmp / "heldout"
+        if not (out / "heldout.md").exists():
+            run(["nnbc", "heldout", "--quiet", "--workers", "2", "--out", str(out)])
+        new.update(dn.heldout_blocks((out / "heldout.md").read_text()))
     if "times" in sources:
         new["reproduce-time"] = dn.reproduce_time(times)
         new["test-time"] = dn.test_time(times)
@@ -137,7 +146,7 @@ def main(argv=None) -> int:
     ap.add_argument("--check", action="store_true",
                     help="rewrite nothing; exit 1 if a block differs from a fresh run")
     ap.add_argument("--use", action="append", default=[], metavar="SOURCE=DIR",
-                    help="render SOURCE (reproduce, robustness) from an existing output "
+                    help="render SOURCE (reproduce, robustness, heldout) from an existing output "
                          "folder of that command instead of re-running it")
     ap.add_argument("--only", default=",".join(SOURCES),
                     help=f"comma-separated sources ({', '.join(SOURCES)})")
@@ -151,8 +160,9 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="nnbc-docnumbers-") as d:
         tmp = Path(d)
         rep = Path(use["reproduce"]) if "reproduce" in use else None
-        if "robustness" in use:
-            (tmp / "robustness").symlink_to(Path(use["robustness"]).resolve())
+        for src in ("robustness", "heldout"):
+            if src in use:
+                (tmp / src).symlink_to(Path(use[src]).resolve())
         if a.time:
             rep = measure(tmp, times, a.tests)
             TIMES.write_text(json.dumps(times, indent=1, sort_keys=True) + "\n")

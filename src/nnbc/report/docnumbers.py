@@ -177,6 +177,39 @@ def robustness_blocks(md: str) -> dict[str, str]:
     }
 
 
+# -------------------------------------------------------------- nnbc heldout numbers
+def heldout_blocks(md: str, comp: str = "nn-null") -> dict[str, str]:
+    """docs/null.md's blocks from ``heldout.md`` of ``nnbc heldout``: ``null-heldout-
+    counts`` (checks met per compensator on issue #22's cases), ``null-heldout-cases``
+    (``comp``'s table against the better of lead-integral and nn-zone) and ``null-
+    heldout-flights`` (the two flight tables, the rows of lead-integral, nn-zone and
+    ``comp``)."""
+    sec = md_sections(md)
+    cases = next(v for k, v in sec.items() if k.startswith("Issue #22 cases"))
+    counts = [ln for ln in cases.splitlines() if ln.startswith("|")]
+    detail = [ln for ln in sec[f"{comp} against the better of lead-integral and nn-zone"]
+              .splitlines() if ln.startswith("|")]
+    keep = ("lead-integral", "nn-zone", comp)
+    flights = []
+    for k, v in sec.items():
+        if k.startswith("Flights"):
+            rows = [ln for ln in v.splitlines() if ln.startswith("|")]
+            rows = rows[:2] + [r for r in rows[2:] if r.split("|")[1].strip() in keep]
+            flights += [f"**{k}**", ""] + rows + [""]
+    row = next((ln for ln in counts if ln.split("|")[1].strip().strip("*") == comp), None)
+    if row is None:
+        summary = f"{comp}: not in this heldout run"
+    else:
+        n, err, iae, tv, nf, est, every = (c.strip() for c in row.split("|")[2:9])
+        summary = (f"meets every target in {every} of {n} held-out cases (the error target "
+                   f"in {err}, IAE in {iae}, command activity in {tv}, no fault in {nf}, "
+                   f"estimates right in {est})")
+    return {"null-heldout-summary": summary,
+            "null-heldout-counts": "\n".join(counts),
+            "null-heldout-cases": "\n".join(detail),
+            "null-heldout-flights": "\n".join(flights).strip("\n")}
+
+
 # ---------------------------------------------------------------------------- times
 def load_text(rec: dict) -> str:
     """``load average 0.9-1.1`` of a timing record (1-minute load, before and after)."""

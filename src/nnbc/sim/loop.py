@@ -209,7 +209,13 @@ class Loop:
         samples), cut at the fault if there was one."""
         d, ts = self.decim, self.plant.ts
         mlog = (self.k_stop + d - 1) // d
-        t = (self.k_offset + np.arange(mlog) * d) * ts
+        if self.k_offset % d == 0:
+            # the logged sample j of the whole run is at j (d ts): the time column of a
+            # run from its start, continued bit for bit by a run that resumes at a
+            # logged sample (and the one of every result before continuation existed)
+            t = (self.k_offset // d + np.arange(mlog)) * (ts * d)
+        else:
+            t = (self.k_offset + np.arange(mlog) * d) * ts
         ref_log = np.asarray(ref_log)[:mlog]
         res = SimResult(t=t, ref=ref_log, y=self.log_y[:mlog], r=self.log_r[:mlog],
                         u=self.log_u[:mlog], diag=self.log_d[:mlog], meta=dict(meta or {}),
