@@ -30,6 +30,16 @@ from nnbc.kernels.records import NULL_UNITS_MAX, NUP, NUS, NUS_THETA_L, NUS_THET
 
 
 @njit(cache=True, inline="always")
+def clamp_n1(i_new, i_max):
+    """Eq. (N1)'s clamp ``|I| <= i_max`` (also after the give-back of N9d)."""
+    if i_new > i_max:
+        i_new = i_max
+    if i_new < -i_max:
+        i_new = -i_max
+    return i_new
+
+
+@njit(cache=True, inline="always")
 def integrator_n1(i_prev, r, r_prev, e, de_f, u_prev, ki, e_int, de_int, i_max, u_lo,
                   u_hi):
     """Eq. (N1): integral action with conditional anti-windup, Tustin:
@@ -47,12 +57,7 @@ def integrator_n1(i_prev, r, r_prev, e, de_f, u_prev, ki, e_int, de_int, i_max, 
         d = 0.0
     if u_prev <= u_lo and d < 0.0:
         d = 0.0
-    i_new = i_prev + d
-    if i_new > i_max:
-        i_new = i_max
-    if i_new < -i_max:
-        i_new = -i_max
-    return i_new
+    return clamp_n1(i_prev + d, i_max)
 
 
 @njit(cache=True, inline="always")
@@ -166,12 +171,7 @@ def give_back_n9(i_val, side, phi_before, phi_after, i_max):
     """Eq. (N9d): what the projections took from the active side's output at this
     sample's demand returns to the integral, ``I += sigma (phi_before - phi_after)``
     (clamped as in N1): the projections neither move the command nor leak the integral."""
-    i_new = i_val + side * (phi_before - phi_after)
-    if i_new > i_max:
-        i_new = i_max
-    if i_new < -i_max:
-        i_new = -i_max
-    return i_new
+    return clamp_n1(i_val + side * (phi_before - phi_after), i_max)
 
 
 @njit(cache=True, inline="always")
