@@ -117,6 +117,9 @@ def bench_loops(scn, quick):
 
 
 def bench_sweep(quick):
+    # the command's path: the study runs the points (its summary times the runs alone),
+    # report.sweep writes runs.csv and the rest (the study itself writes no table)
+    from nnbc.report.sweep import run_sweep
     from nnbc.studies import sweep
 
     out = {}
@@ -132,8 +135,7 @@ def bench_sweep(quick):
 
             sweep._build_cached.cache_clear()
             design_integral.cache_clear()
-            s = sweep.run_sweep(sw, Path(tmp) / f"w{workers}", workers=workers,
-                                progress=False)
+            s = run_sweep(sw, Path(tmp) / f"w{workers}", workers=workers, progress=False)
             out[f"workers_{workers}"] = {
                 "runs": s["new_runs"], "seconds": s["seconds"],
                 "runs_per_second": s["runs_per_second"],

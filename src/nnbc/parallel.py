@@ -6,6 +6,16 @@ the kernels from numba's on-disk cache once); ``NNBC_START_METHOD`` overrides.  
 back in completion order with their task, so callers can keep a fixed order themselves.
 ``workers <= 1`` runs in this process (no pickling, no start-up cost).  A :class:`Pool`
 can serve several batches, so a command pays the workers' start-up once.
+
+Work that does not have to wait for other work can be handed over early, so that both
+cores stay busy across a command's phases: :meth:`Pool.submit` queues a task now and
+returns a :class:`Pending` (its result when asked for); :meth:`Pool.defer` (and
+``run_jobs(..., wait=False)``) queues a task whose result nobody reads (a figure written
+to a file), awaited by :meth:`Pool.wait` or when the pool closes, which raises the first
+error of such a task.  Tasks start in the order they were queued (the longest first is
+the caller's choice); in this process (``workers <= 1``) a pending task runs when its
+result is asked for, deferred ones at :meth:`Pool.wait`, so the order of the work is the
+order of the calls.
 """
 
 from __future__ import annotations
@@ -93,12 +103,35 @@ def get_state(key, default=None):
     return _STATE.get(key, default)
 
 
+class Pending:
+    """A task queued by :meth:`Pool.submit`: :meth:`result` waits for it (and raises its
+    error).  In this process (a one-worker pool) the task runs at the first
+    :meth:`result`."""
+
+    def __init__(self, future=None, func=None, task=None):
+        self._future = future
+        self._call = (func, task)
+        self._done = False
+        self._value = None
+
+    def result(self):
+        if self._future is not None:
+            return self._future.result()
+        if not self._done:
+            func, task = self._call
+            self._value = func(task)
+            self._done = True
+            self._call = None
+        return self._value
+
+
 class Pool:
     """``workers`` processes, each initialised once with ``initializer(*initargs)``."""
 
     def __init__(self, workers: int = 1, initializer=None, initargs=()):
         self.workers = max(1, int(workers))
         self._ex = None
+        self._deferred: list[Pending] = []
         if self.workers == 1:
             if initializer is not None:
                 initializer(*initargs)
@@ -152,8 +185,27 @@ class Pool:
             if not ok:
                 self.terminate()
 
+    def submit(self, func, task) -> Pending:
+        """Queue ``func(task)`` now (behind the tasks queued before it) and return its
+        :class:`Pending`."""
+        if self._ex is None:
+            return Pending(func=func, task=task)
+        return Pending(future=self._ex.submit(func, task))
+
+    def defer(self, func, task) -> None:
+        """Queue ``func(task)``, a task whose result is not needed (it writes a file):
+        :meth:`wait` (or :meth:`close`) waits for it and raises its error."""
+        self._deferred.append(self.submit(func, task))
+
+    def wait(self) -> None:
+        """Wait for every deferred task (in this process: run them now); raises the
+        first error among them."""
+        while self._deferred:
+            self._deferred.pop(0).result()
+
     def terminate(self):
         """Drop the queue and stop the workers now (interrupt, failure)."""
+        self._deferred = []
         if self._ex is None:
             return
         procs = list((getattr(self._ex, "_processes", None) or {}).values())
@@ -169,6 +221,13 @@ class Pool:
                 proc.join(timeout=1.0)
 
     def close(self):
+        """Wait for the deferred tasks (raising the first error among them), then stop the
+        workers."""
+        try:
+            self.wait()
+        except BaseException:
+            self.terminate()
+            raise
         if self._ex is not None:
             self._ex.shutdown(wait=True)
             self._ex = None
@@ -193,9 +252,14 @@ def call(job):
     return func(*args, **kwargs)
 
 
-def run_jobs(jobs, pool: Pool | None = None) -> list:
+def run_jobs(jobs, pool: Pool | None = None, wait: bool = True) -> list | None:
     """Results of the deferred calls ``jobs``, in their order, on ``pool`` (default:
-    this process)."""
+    this process).  ``wait=False`` (with a pool): queue them with :meth:`Pool.defer`
+    and return None at once (calls whose results are not needed: figures)."""
+    if not wait and pool is not None:
+        for job in jobs:
+            pool.defer(call, job)
+        return None
     indexed = list(enumerate(jobs))
     pairs = (pool or Pool(1)).imap(_indexed_call, indexed)
     out = dict((i, r) for (i, _), r in pairs)

@@ -80,11 +80,23 @@ def _diagnosis_job(scn, out: Path) -> list[str]:
     return diagnosis_section(sign_diagnosis(scn), out)
 
 
-def nn_report(results, scn, out: Path, long: bool, pool) -> list[str]:
+def start_long_check(scn, pool):
+    """Queue the divergence check's runs on ``pool`` now: they need no other result and
+    are the longest tasks of ``nnbc reproduce``, so started first they leave the short
+    ones to fill both cores at the end.  Pass the returned value to :func:`nn_report`."""
+    from nnbc.parallel import call
+    from nnbc.studies import divergence
+
+    plan, seeds, jobs = divergence.long_plan(scn, duration=LONG_DURATION)
+    return plan, seeds, [pool.submit(call, j) for j in jobs], time.perf_counter()
+
+
+def nn_report(results, scn, out: Path, long_started, pool) -> list[str]:
     """The NN sections of report.md: the comparison's figures, the sign diagnosis and
-    (``long``) the divergence check, all on ``pool`` at once (the workers draw figures
-    while they run the long check)."""
-    from nnbc.parallel import run_jobs
+    the divergence check (``long_started``: queued by :func:`start_long_check`, or None
+    without it).  The diagnosis (two 60 s runs and a figure) is queued before the
+    figures, which are left to finish on ``pool`` (:meth:`~nnbc.parallel.Pool.wait`)."""
+    from nnbc.parallel import call, run_jobs
     from nnbc.report import nn
     from nnbc.studies import divergence
 
@@ -92,15 +104,13 @@ def nn_report(results, scn, out: Path, long: bool, pool) -> list[str]:
         return []
     jobs: list = []
     md = nn.nn_sections(results, scn, out, jobs)
-    i_diag = len(jobs)
-    jobs.append((_diagnosis_job, (scn, out), {}))
-    plan, seeds, long_jobs = (divergence.long_plan(scn, duration=LONG_DURATION) if long
-                              else ([], 0, []))
-    t0 = time.perf_counter()
-    done = run_jobs(long_jobs + jobs, pool)
-    md += done[len(long_jobs) + i_diag]
-    if long:
-        lines, recs = nn.long_summary(plan, seeds, LONG_DURATION, done[:len(long_jobs)],
+    diag = pool.submit(call, (_diagnosis_job, (scn, out), {}))
+    run_jobs(jobs, pool, wait=False)
+    md += diag.result()
+    if long_started is not None:
+        plan, seeds, pending, t0 = long_started
+        done = [p.result() for p in pending]
+        lines, recs = nn.long_summary(plan, seeds, LONG_DURATION, done,
                                       time.perf_counter() - t0)
         md += lines
         nn.write_long_check(recs, out)
@@ -123,7 +133,7 @@ def output_bytes(scn, est: dict) -> float:
 
 def run_and_report(scn, out: Path, args, long: bool = True) -> int:
     from nnbc.fileio import OutputTransaction, check_out_dir
-    from nnbc.parallel import Pool
+    from nnbc.parallel import Pool, start_method
     from nnbc.progress import Progress
 
     n_workers = workers(args)
@@ -136,10 +146,24 @@ def run_and_report(scn, out: Path, args, long: bool = True) -> int:
         # after every check that can refuse the run: a refused run prints its one error
         warn(args, scn)
         from nnbc.report.tables import text_table, write_outputs
-        from nnbc.studies.experiments import init_worker, run_scenario
+        from nnbc.studies.experiments import init_worker, prepare, run_scenario
 
+        if n_workers > 1 and start_method() == "fork":
+            # loaded kernels, design caches and matplotlib are inherited by forked
+            # workers: once here instead of once per worker
+            prepare(scn)
+            import matplotlib.figure  # noqa: F401
+            from matplotlib.backends import backend_agg  # noqa: F401
         with Pool(n_workers, init_worker, (scn,)) as pool:
             n_runs = est["runs"] - est["long_runs"]
+            n_long = est["long_runs"] if long else 0
+            # one pool for every phase, the longest tasks first: the divergence check
+            # (needs no other result) is queued before the runs, the figures as soon as
+            # their runs are in; the pool is waited for (every figure drawn) when it closes
+            long_started = start_long_check(scn, pool) if n_long else None
+            if n_long and not quiet:
+                print(f"  divergence check ({n_long} runs of {LONG_DURATION:g} s) alongside "
+                      "the runs", file=sys.stderr, flush=True)
             prog = Progress(1.0, "run", enabled=not quiet, runs=n_runs)
             prog.total = sum(round(e.duration / scn.plant.ts) * len(scn.conditions)
                              * len(scn.seeds_for(c)) for e in scn.experiments.values()
@@ -148,13 +172,13 @@ def run_and_report(scn, out: Path, args, long: bool = True) -> int:
             prog.done()
             t1 = time.perf_counter()
             say(args, f"{len(results)} runs in {t1 - t0:.1f} s")
-            n_long = est["long_runs"] if long else 0
             if not quiet:
-                what = (f"divergence check ({n_long} runs of {LONG_DURATION:g} s) and "
-                        if n_long else "")
+                what = "divergence check and " if n_long else ""
                 print(f"  {what}figures ...", file=sys.stderr, flush=True)
-            extra = nn_report(results, scn, tx.path, long, pool)
-            rows = write_outputs(results, tx.path, scn, extra_sections=extra, pool=pool)
+            extra = nn_report(results, scn, tx.path, long_started, pool)
+            rows = write_outputs(results, tx.path, scn, extra_sections=extra, pool=pool,
+                                 wait=False)
+            pool.wait()
             say(args, f"figures and tables in {time.perf_counter() - t1:.1f} s")
     print(text_table(rows, units=scn.units))
     n_div = sum(r.diverged for r in results)

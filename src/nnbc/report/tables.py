@@ -131,10 +131,12 @@ def text_table(rows, metrics=SUMMARY_METRICS, units=None) -> str:
     return "\n".join([fmt.format(*head)] + [fmt.format(*b) for b in body])
 
 
-def write_outputs(results, out_dir, scn, extra_sections=None, pool=None) -> dict:
+def write_outputs(results, out_dir, scn, extra_sections=None, pool=None,
+                  wait: bool = True) -> dict:
     """Write figures, metrics.csv, metrics.json and report.md into ``out_dir``; returns
     the summary rows.  Every file is written atomically; figures first (drawn on ``pool``
-    if given), the report last."""
+    if given; ``wait=False``: left to finish on it, see
+    :meth:`~nnbc.parallel.Pool.wait`), the report last."""
     from nnbc.parallel import run_jobs
 
     out = Path(out_dir)
@@ -158,7 +160,7 @@ def write_outputs(results, out_dir, scn, extra_sections=None, pool=None) -> dict
                                    f"shifted by {cond.offset * scn.units.command_scale:+g} "
                                    f"{scn.units.command}{extra})"}))
             figs.append((cname, ename, fname))
-    run_jobs(jobs, pool)
+    run_jobs(jobs, pool, wait=wait)
     atomic_write_text(out / "metrics.csv", metrics_csv(recs))
     atomic_write_text(out / "metrics.json", to_json(recs, indent=1) + "\n")
     md = [f"# nnbc report: scenario `{scn.name}`", "",

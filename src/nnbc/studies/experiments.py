@@ -81,11 +81,34 @@ def run_conditions(scn: Scenario, ename: str, pname: str, cond_seeds, decim=None
     return out
 
 
+def prepare(scn) -> None:
+    """Load the compiled loops this scenario uses (the single-run loop; the lanes loop
+    if an NN compensator runs in lanes) and fill the compensators' design caches (the
+    integral gains of :func:`~nnbc.model.lead.design_integral`) in this process: workers
+    forked after it inherit them instead of each loading and computing them again."""
+    from nnbc.compensators.base import Context
+    from nnbc.sim.lanes import MIN_LANES, lanes_supported
+    from nnbc.sim.loop import Loop, rngs
+
+    ref = scn.experiments[next(iter(scn.experiments))].reference(scn.plant.ts)[1][:16]
+    simulate(scn.plant, scn.lead, None, ref)  # the single-run loop
+    ctx = Context(scn.plant, scn.lead, scn.plant.ts)
+    laned = None
+    for comp in scn.compensators.values():
+        comp.pack(ctx, rngs(0)[0])  # its design (cached per plant and lead)
+        if laned is None and lanes_supported(Loop(scn.plant, scn.lead, comp, 16)):
+            laned = comp
+    if laned is not None:
+        simulate_sets(scn.plant, scn.lead, laned,
+                      [{"ref": ref, "seeds": list(range(MIN_LANES))}],
+                      noise_std=scn.noise_std, u_limits=scn.u_limits)
+
+
 def init_worker(scn):
-    """Pool initializer: the scenario in the worker, the compiled loop loaded once."""
+    """Pool initializer: the scenario in the worker, the compiled loops loaded once
+    (:func:`prepare`; already done if the worker was forked from a prepared process)."""
     set_state(scenario=scn)
-    simulate(scn.plant, scn.lead, None, scn.experiments[next(iter(scn.experiments))]
-             .reference(scn.plant.ts)[1][:16])  # load the compiled loop once
+    prepare(scn)
 
 
 def _run_task(task):
