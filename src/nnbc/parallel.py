@@ -33,6 +33,8 @@ def default_workers() -> int:
 
 
 def start_method() -> str:
+    """The multiprocessing start method: ``NNBC_START_METHOD``, else fork on Linux and spawn
+    elsewhere."""
     import sys
 
     default = "fork" if sys.platform.startswith("linux") else "spawn"
@@ -100,6 +102,7 @@ def set_state(**kw) -> None:
 
 
 def get_state(key, default=None):
+    """A value a worker's initialiser stored under ``key`` (``default`` when absent)."""
     return _STATE.get(key, default)
 
 
@@ -115,6 +118,7 @@ class Pending:
         self._value = None
 
     def result(self):
+        """The task's value (waits for it); raises the task's error."""
         if self._future is not None:
             return self._future.result()
         if not self._done:

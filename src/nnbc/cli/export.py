@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from nnbc.errors import InputError
+
 #: the scalar types of the export (``nnbc.export.c.REALS``)
 REALS = ("double", "float")
 
@@ -16,7 +18,7 @@ def _scenario(arg: str):
         return default()
     path = Path(arg)
     if not path.is_file():
-        raise ValueError(f"{arg}: neither a scenario file nor the built-in name 'paper'")
+        raise InputError("neither a scenario file nor the built-in name 'paper'", source=arg)
     return load(path)
 
 
@@ -27,6 +29,8 @@ EXPORT_BYTES = 20e6
 
 
 def cmd_export_c(args) -> int:
+    """``nnbc export-c``: write the C controller, its header, test vectors and info into
+    ``--out``."""
     from nnbc.cli.common import apply_run_options, command_line
     from nnbc.export.c import generate, write_export
     from nnbc.fileio import check_out_dir
@@ -87,6 +91,8 @@ def verify_estimate(scn, long_seconds: float) -> tuple[dict, str, str | None]:
 
 
 def cmd_verify_c(args) -> int:
+    """``nnbc verify-c``: compile an export and run it in the loop against the kernel (SIL);
+    exit 1 on a mismatch."""
     from nnbc.cli.common import apply_run_options, command_line, warn
     from nnbc.export.sil import read_info, verify
     from nnbc.fileio import check_out_file, real_target
@@ -94,7 +100,7 @@ def cmd_verify_c(args) -> int:
 
     apply_run_options(args)
     if not (args.long >= 0):
-        raise ValueError(f"--long: must be >= 0 seconds, got {args.long}")
+        raise InputError(f"must be >= 0 seconds, got {args.long}", source="--long")
     scn = export_scenario(read_info(args.dir))
     est, source, key = verify_estimate(scn, args.long)
     budget.check(est, source=source, key=key,

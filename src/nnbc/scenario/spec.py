@@ -79,15 +79,28 @@ _CTRL_KEYS = {"fc": float, "pm": float, "K": float, "fz": float, "fp": float}
 
 @dataclass(frozen=True)
 class Experiment:
+    """One reference of a scenario: its name, kind, duration [s] and options."""
     name: str
     kind: str
     duration: float
     options: dict
 
     def reference(self, ts: float, where: str = "") -> tuple[np.ndarray, np.ndarray]:
+        """``(t, ref)`` on the grid of step ``ts``; a bad option names ``where``."""
         t = time_grid(self.duration, ts)
         return t, make_reference(t, self.kind, self.options,
                                  where=where or f"experiments.{self.name}")
+
+    def reference_fn(self, ts: float, n: int | None = None):
+        """``(ref_fn, n)``: ``ref_fn(t)`` evaluates the reference chunk by chunk (a chirp
+        without ``t1`` ends at the end of the run, as on the whole grid) for long runs
+        (:func:`nnbc.sim.simulate.run_long`); ``n`` samples (default: the duration's)."""
+        n = int(round(self.duration / ts)) if n is None else int(n)
+        opts = dict(self.options)
+        if self.kind == "chirp" and opts.get("t1", 0.0) <= 0:
+            opts["t1"] = (n - 1) * ts
+        where = f"experiments.{self.name}"
+        return (lambda t: make_reference(t, self.kind, opts, where=where)), n
 
 
 @dataclass(frozen=True)
@@ -140,6 +153,7 @@ class Scenario:
     units: _units.Units = field(repr=False, compare=False, default=_units.Units())
 
     def seeds_for(self, comp: Compensator) -> list[int]:
+        """The seeds run for ``comp``: all for a stochastic compensator, else ``[0]``."""
         return list(range(self.seeds)) if comp.stochastic else [0]
 
 
