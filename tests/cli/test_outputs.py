@@ -111,6 +111,35 @@ def test_manifest_lists_every_file_with_its_hash(tmp_path):
     assert man["command"].startswith("nnbc ")
 
 
+def _broken_png(results, path, **kw):
+    """A figure that cannot be written (what a full or failing disk does to savefig)."""
+    raise OSError(5, "Input/output error", str(path))
+
+
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_a_deferred_figure_error_fails_the_command_and_keeps_the_folder(tmp_path,
+                                                                        monkeypatch, capsys,
+                                                                        workers):
+    """The figures are drawn while the tables are written (left to finish on the pool):
+    one that fails still ends the command (exit 2, one line naming the file) and nothing
+    of the run is committed (the previous result byte for byte, no temporary)."""
+    out = tmp_path / "res"
+    assert main(["run", str(_scenario(tmp_path)), "--out", str(out), "--quiet",
+                 "--workers", "1"]) == 0
+    before = _snapshot(out)
+    capsys.readouterr()
+    from nnbc.report import plots
+
+    monkeypatch.setattr(plots, "experiment_png", _broken_png)  # forked workers inherit it
+    code = main(["run", str(_scenario(tmp_path, "second", 0.02)), "--out", str(out),
+                 "--quiet", "--workers", workers])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2, err
+    assert len(err) == 1 and "nominal_s.png" in err[0] and "Input/output error" in err[0], err
+    assert _snapshot(out) == before
+    assert _siblings(out) == []
+
+
 def test_command_output_follows_the_umask(tmp_path):
     out = tmp_path / "res"
     old = os.umask(0o022)
