@@ -1,5 +1,3 @@
-import sys
+from nnbc.cli import entry
 
-from nnbc.cli import main
-
-sys.exit(main())
+entry()

@@ -160,6 +160,48 @@ def test_signal_to_the_main_process_only(tmp_path, sig):
     assert _no_orphans(str(out)) == []
 
 
+#: ``python -m nnbc`` (nnbc.cli.entry) announcing the moment its command has returned.
+RETURNED = r"""
+import importlib, sys
+m = importlib.import_module("nnbc.cli.main")  # the module (nnbc.cli.main is the function)
+inner = m.main
+def main(*a, **kw):
+    code = inner(*a, **kw)
+    sys.stderr.write("RETURNED\n")
+    sys.stderr.flush()
+    return code
+m.main = main
+m.entry()
+"""
+
+
+@pytest.mark.parametrize("sig, delay", [(signal.SIGINT, 0.05), (signal.SIGTERM, 0.3)])
+def test_a_signal_after_the_command_finished_keeps_its_status(tmp_path, sig, delay):
+    """A finished command (its folder swapped in) that gets a Ctrl-C to the process group
+    or a SIGTERM while the interpreter shuts down (half a second and more) still exits
+    with its own status: 0, not the signal's default action (-2, -15)."""
+    out = tmp_path / "res"
+    proc = subprocess.Popen([sys.executable, "-c", RETURNED, "run",
+                             str(_scenario(tmp_path, "done")), "--out", str(out), "--quiet",
+                             "--workers", "2"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, env=_env(),
+                            start_new_session=True)
+    lines = []
+    for line in proc.stderr:
+        lines.append(line)
+        if line.startswith("RETURNED"):
+            time.sleep(delay)
+            if proc.poll() is None:
+                (os.killpg if sig == signal.SIGINT else os.kill)(proc.pid, sig)
+            break
+    err = "".join(lines) + proc.stderr.read()
+    code = proc.wait(timeout=60)
+    assert code == 0, (code, err)
+    assert err.strip().splitlines() == ["RETURNED"], err
+    assert _manifest_ok(out)
+    assert _no_orphans(str(out)) == []
+
+
 def test_workers_die_with_a_killed_parent(tmp_path):
     """SIGKILL cannot be handled: the workers notice (the parent-death signal, the
     watchdog) and end; the next command into the folder removes the dead run's

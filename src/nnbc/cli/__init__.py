@@ -1,5 +1,5 @@
 """Command line: one parser, one error boundary."""
 
-from nnbc.cli.main import main
+from nnbc.cli.main import entry, main
 
-__all__ = ["main"]
+__all__ = ["entry", "main"]

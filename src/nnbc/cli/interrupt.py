@@ -69,6 +69,15 @@ def restore(old: dict | None) -> None:
         signal.signal(s, h if h is not None else signal.SIG_DFL)
 
 
+def ignore() -> None:
+    """Ignore :data:`SIGNALS` from here on (the process is ending; nothing to stop);
+    nothing outside the main thread."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for s in SIGNALS:
+        signal.signal(s, signal.SIG_IGN)
+
+
 def status(exc: BaseException) -> int:
     """The exit status of an interrupt: 128 + the signal number (130 for Ctrl-C)."""
     return 128 + getattr(exc, "signum", _received or signal.SIGINT)

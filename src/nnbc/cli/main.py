@@ -43,9 +43,10 @@ def _one_line(exc: BaseException) -> str:
     return msg or type(exc).__name__
 
 
-def main(argv=None) -> int:
+def main(argv=None, *, _final: bool = False) -> int:
     """Run the command line ``argv``; returns the exit status (2 for bad input, 128+n on a
-    signal)."""
+    signal).  ``_final`` (:func:`entry`): the process ends after it, so the handled
+    signals are left ignored instead of restored (see :func:`entry`)."""
     from nnbc.cli import interrupt
 
     old_handlers = interrupt.install()  # SIGTERM and SIGHUP as SIGINT, from here on
@@ -73,7 +74,20 @@ def main(argv=None) -> int:
         _interrupted(command, code)
         return code
     finally:
-        interrupt.restore(old_handlers)
+        if _final:
+            interrupt.ignore()
+        else:
+            interrupt.restore(old_handlers)
+
+
+def entry() -> None:
+    """The ``nnbc`` program (console script, ``python -m nnbc``): :func:`main`, then exit
+    with its status.  A finished command's result is final (its folder swapped in, its
+    status chosen): a signal that arrives while the interpreter shuts down (half a second
+    and more, most of it in compiled code's teardown) is ignored, where the default
+    action of a restored handler would end the finished command with -SIGINT or
+    -SIGTERM."""
+    sys.exit(main(_final=True))
 
 
 def _interrupted(command: str, code: int) -> None:
@@ -153,4 +167,4 @@ def _run(args) -> int:
         return 2
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    entry()
