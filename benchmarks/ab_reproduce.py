@@ -2,6 +2,7 @@
 
     git worktree add /tmp/nnbc-before REV      # e.g. the commit before a change
     python benchmarks/ab_reproduce.py /tmp/nnbc-before/src src [--rounds 3] [--out FILE]
+        [--label-a REV] [--label-b REV] [--workers N]
 
 One warm-up run per tree (numba's on-disk cache filled, files in the page cache), then
 ``--rounds`` rounds of one run per tree, alternately (A B A B ...), so both see the same
@@ -14,6 +15,11 @@ written to ``--out`` (default benchmarks/ab_reproduce.json): per tree the minimu
 median and maximum of each figure, and the median, minimum and maximum of the per-round
 ratios A/B of the wall time (above 1: B is faster).  The machine is shared: quote the
 medians and the ratio, not one run.
+
+Recorded here (each file holds its command line and the trees' labels):
+``ab_reproduce_base.json`` (A: 4e70450, B: the perf branch with main merged) and
+``ab_reproduce_main.json`` (A: main 91eaabd, B: the same perf tree), both
+``--rounds 3`` on the shared 2-core machine.
 """
 
 from __future__ import annotations
@@ -60,6 +66,8 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--out", default=str(HERE / "ab_reproduce.json"))
+    ap.add_argument("--label-a", default="", help="what tree A is (a revision)")
+    ap.add_argument("--label-b", default="", help="what tree B is (a revision)")
     args = ap.parse_args(argv)
     runs: dict = {"a": [], "b": []}
     with tempfile.TemporaryDirectory(prefix="ab_reproduce_") as tmp:
@@ -80,7 +88,8 @@ def main(argv=None) -> int:
             argv if argv is not None else sys.argv[1:]),
         "measured": "python -m nnbc reproduce --out DIR --quiet"
                     + (f" --workers {args.workers}" if args.workers else ""),
-        "a": args.a, "b": args.b, "rounds": args.rounds,
+        "a": args.a, "b": args.b, "label_a": args.label_a, "label_b": args.label_b,
+        "rounds": args.rounds,
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                     "system": platform.platform()},
         "runs": runs,
