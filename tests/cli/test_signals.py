@@ -178,8 +178,9 @@ m.entry()
 @pytest.mark.parametrize("sig, delay", [(signal.SIGINT, 0.05), (signal.SIGTERM, 0.3)])
 def test_a_signal_after_the_command_finished_keeps_its_status(tmp_path, sig, delay):
     """A finished command (its folder swapped in) that gets a Ctrl-C to the process group
-    or a SIGTERM while the interpreter shuts down (half a second and more) still exits
-    with its own status: 0, not the signal's default action (-2, -15)."""
+    or a SIGTERM while the interpreter shuts down (0.05 s and 0.3 s after its main
+    returned: still shutting down, measured on main) still exits with its own status: 0,
+    not the signal's default action (-2, -15)."""
     out = tmp_path / "res"
     proc = subprocess.Popen([sys.executable, "-c", RETURNED, "run",
                              str(_scenario(tmp_path, "done")), "--out", str(out), "--quiet",

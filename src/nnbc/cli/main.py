@@ -83,9 +83,9 @@ def main(argv=None, *, _final: bool = False) -> int:
 def entry() -> None:
     """The ``nnbc`` program (console script, ``python -m nnbc``): :func:`main`, then exit
     with its status.  A finished command's result is final (its folder swapped in, its
-    status chosen): a signal that arrives while the interpreter shuts down (half a second
-    and more, most of it in compiled code's teardown) is ignored, where the default
-    action of a restored handler would end the finished command with -SIGINT or
+    status chosen): a signal that arrives while the interpreter shuts down (not short:
+    most of it the teardown of compiled code, no Python frame) is ignored, where the
+    default action of a restored handler would end the finished command with -SIGINT or
     -SIGTERM."""
     sys.exit(main(_final=True))
 
