@@ -37,7 +37,10 @@ def truth():
 
 @pytest.fixture(scope="module")
 def loop_data(truth):
-    ref = ident.random_pulse_train(N, truth.ts, seed=1)
+    # levels up to +-1.5: the estimation data (y in -1.09..1.16) cover the pulse
+    # experiment (y in -1.01..1.12; outside
+    # the range it was estimated on a polynomial block continues linearly)
+    ref = ident.random_pulse_train(N, truth.ts, levels=1.5, seed=1)
     u, y, _ = ident.closed_loop_data(truth, ref)
     return ref, u, y
 
@@ -141,7 +144,13 @@ def test_exported_model_and_state_reproduce_the_fit_simulation(st):
     model = par.model(th, 1.0)
     y_kernel = np.concatenate([simulate_open_loop(model, u[:200], zi=par.zi(th, 0))[0],
                                simulate_open_loop(model, u[200:], zi=par.zi(th, 1))[0]])
-    np.testing.assert_allclose(y_kernel, y_fit, rtol=1e-9, atol=1e-9)
+    if model.input_nl == "pwl" and par.in_kind == "poly" or (
+            model.output_nl == "pwl" and par.out_kind == "poly"):
+        # a polynomial block exported as a dense pwl (201 breakpoints over its range):
+        # the interpolation error of a cubic is h^2/8 max|P''|, h = range/200
+        np.testing.assert_allclose(y_kernel, y_fit, rtol=0, atol=2e-3 * np.ptp(y_fit))
+    else:
+        np.testing.assert_allclose(y_kernel, y_fit, rtol=1e-9, atol=1e-9)
     jn = approx_derivative(sim.run, th, method="3-point")
     assert np.max(np.abs(sim.jac(th) - jn)) < 1e-6 * np.max(np.abs(jn))
 
@@ -466,18 +475,21 @@ def test_cli_end_to_end_outputs(tmp_path, truth, capsys):
                         encoding="utf-8")
     assert list(sim.dtype.names)[-3:] == ["cmd", "pos_measured", "pos_simulated"]
     y_ind = simulate_open_loop(m, u, zi=s["initial_states"][0]["state"])[0]
-    np.testing.assert_allclose(sim["pos_simulated"], y_ind, rtol=1e-7, atol=1e-9)
+    # the poly2 output is exported as a dense pwl (linear outside its range): its
+    # interpolation error is h^2/8 |P''|, h = range/200
+    assert m.output_nl == "pwl" and s["output_nl"] == "poly2"
+    np.testing.assert_allclose(sim["pos_simulated"], y_ind, rtol=0, atol=1e-4 * np.ptp(y))
     np.testing.assert_array_equal(sim["pos_measured"], y)
     fv = ident.fit_percent(y[15000:], y_ind[15000:])
-    assert s["validation_fit_percent"] == pytest.approx(fv, abs=1e-6)
+    assert s["validation_fit_percent"] == pytest.approx(fv, abs=0.05)
     # summary.md shows the figure and gives the RMS error in the output's unit (--units)
     md = (out / "summary.md").read_text()
     assert "](fit.png)" in md
     row = next(ln for ln in md.splitlines() if ln.startswith("| RMS error"))
     assert row.startswith("| RMS error [mm] |")
     rms_val = float(row.split("|")[3])
-    assert rms_val == pytest.approx(np.sqrt(np.mean((y[15000:] - y_ind[15000:]) ** 2)),
-                                    rel=1e-5)
+    assert rms_val == pytest.approx(np.sqrt(np.mean((y[15000:] - sim["pos_simulated"][15000:])
+                                                    ** 2)), rel=1e-5)
 
 
 def test_figure_has_names_units_and_zoom(fit_clean):

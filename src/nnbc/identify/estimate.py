@@ -35,11 +35,24 @@ class Options:
     max_nfev: int = 400
     probe_nfev: int = 30
     n_refine: int = 2
-    pole_tol: float = 1e-3
+    #: a free pole (not the declared integrator) of modulus above ``1 - pole_tol`` is
+    #: unstable: strictly inside the unit circle
+    pole_tol: float = 1e-4
     strict: bool = True
     offsets: bool = True
-    init_state: bool = True
+    #: estimate the estimation experiments' initial states; ``None``: yes, except for a
+    #: structure with an integrator (see :func:`identify`)
+    init_state: bool | None = True
     val_state: str = "steady"
+    #: estimate a separate validation record's initial state from its first
+    #: ``init_window`` samples only, and leave them out of its metrics (0: off)
+    init_window: int = 0
+    #: score every ``stride``-th sample in the least squares (1: every sample)
+    stride: int = 1
+
+    def init_for(self, st: Structure) -> bool:
+        """Whether the initial states of structure ``st`` are estimated."""
+        return (not st.integrator) if self.init_state is None else bool(self.init_state)
 
     def __post_init__(self):
         if self.n_starts < 1:
@@ -48,6 +61,9 @@ class Options:
             raise InputError(f"must be at least 1, got {self.max_nfev}", source="--max-nfev")
         if self.probe_nfev < 1 or self.n_refine < 0:
             raise InputError("probe_nfev >= 1 and n_refine >= 0 needed", source="options")
+        if self.init_window < 0:
+            raise InputError(f"must be at least 0, got {self.init_window}",
+                             source="--init-window")
         if self.val_state not in ("steady", "zero", "estimate"):
             raise InputError(f"expected steady, zero or estimate, got {self.val_state!r}",
                              source="--validation-state")
@@ -67,6 +83,8 @@ class Fit:
     stable: bool
     max_pole: float
     starts: list = field(default_factory=list)
+    #: largest modulus of the free poles (all but a declared integrator)
+    free_pole: float = math.nan
     warnings: list = field(default_factory=list)
     fit_est: float = math.nan
     elapsed: float = 0.0
@@ -128,7 +146,15 @@ def max_pole(den) -> float:
     den = np.trim_zeros(np.asarray(den, dtype=float), "b")
     if den.size <= 1:
         return 0.0
+    if not np.all(np.isfinite(den)):
+        return math.inf
     return float(np.max(np.abs(np.roots(den))))
+
+
+def free_pole(par: Param, th) -> float:
+    """Largest modulus of the poles other than a declared integrator (``F'``)."""
+    q = par.p_lin(th)
+    return max_pole(np.concatenate([[1.0], q[par.st.nb:]]))
 
 
 def _initial_edges(u: np.ndarray, y: np.ndarray, n_starts: int, rng) -> list:
@@ -159,7 +185,7 @@ def check_size(st: Structure, est: list, opts: Options) -> None:
     """Refuse a structure with too few estimation samples for its parameters."""
     n_est = sum(r.n for r in est)
     par = Param(st, np.concatenate([r.u for r in est]), n_exp=len(est),
-                offsets=opts.offsets, init_state=opts.init_state)
+                offsets=opts.offsets, init_state=opts.init_for(st))
     need = 10 * par.n + st.nk + st.nb + st.nf
     if n_est < need:
         raise InputError(f"too few samples for the orders: {n_est} estimation samples, "
@@ -195,11 +221,15 @@ def _fit_structure(est: list, st: Structure, opts: Options | None = None) -> Fit
     in_kind, _ = parse_nl(st.input_nl, "input")
     out_kind, out_n = parse_nl(st.output_nl, "output")
     has_edges = in_kind in ("deadzone", "saturation")
+    init_state = opts.init_for(st)
     lst = Structure(nb, nf, nk, "none", "poly1", st.integrator)
-    lpar_args = dict(n_exp=n_exp, offsets=False, init_state=opts.init_state)
-    nz = st.n_state if opts.init_state else 0
+    # with an integrator the linear start estimates an input offset too (a constant
+    # input is a ramp at the output: no output offset can stand in for it)
+    ramp = bool(st.integrator and opts.offsets)
+    lpar_args = dict(n_exp=n_exp, offsets=ramp, init_state=init_state)
+    nz = st.n_state if init_state else 0
     n_starts, probe_nfev = opts.n_starts, min(opts.probe_nfev, opts.max_nfev)
-    stride = 1
+    stride = max(1, int(opts.stride))
 
     def w_of(e):
         if e is None:
@@ -207,16 +237,19 @@ def _fit_structure(est: list, st: Structure, opts: Options | None = None) -> Fit
         return [f_in(in_kind, np.asarray(e, dtype=float), u) for u in ues]
 
     def lin_oe(ws, fr, nfev):
-        """Linear OE (offset, initial states, no output curvature) from ``fr``."""
+        """Linear OE (offset, initial states, no output curvature) from ``fr``;
+        returns (cost, [u0 | b, f' | c0 | z])."""
         F = np.convolve([1.0, -1.0], fr) if st.integrator else fr
-        sb = separable(ws, yes, F, nb, nk, nz)
+        sb = separable(ws, yes, F, nb, nk, nz, ramp)
         if sb is not None:
-            b, c0, zis = sb[0], sb[1], sb[2]
+            b, c0, zis, d = sb[0], sb[1], sb[2], sb[4]
         else:
-            b, c0, zis = np.zeros(nb), float(y_all.mean()), [np.zeros(nz)] * n_exp
+            b, c0, zis, d = np.zeros(nb), float(y_all.mean()), [np.zeros(nz)] * n_exp, 0.0
+        sumb = float(np.sum(b))
+        u0 = [(-d / sumb) if abs(sumb) > 1e-12 else 0.0] if ramp else []
         lpar = Param(lst, np.concatenate(ws), y_all, **lpar_args)
         lsim = Simulator(lpar, ws)
-        th0 = np.concatenate([b, fr[1:], [c0], *zis])
+        th0 = np.concatenate([u0, b, fr[1:], [c0], *zis])
         try:
             r = _least_squares(lsim, y_all, th0, lpar.bounds, nfev, scale, stride)
             return float(r.cost), r.x
@@ -233,7 +266,8 @@ def _fit_structure(est: list, st: Structure, opts: Options | None = None) -> Fit
     else:
         edge_starts, e_ref = [], None
     w_ref = w_of(e_ref)
-    dens = denominator_candidates(w_ref, yes, nb, nf, nk, nz, st.integrator, seed=opts.seed)
+    dens = denominator_candidates(w_ref, yes, nb, nf, nk, nz, st.integrator, seed=opts.seed,
+                                  ramp=ramp)
     lin_cands = [lin_oe(w_ref, fr, 2 * probe_nfev) for _, fr in dens[: max(3, n_starts)]]
     # the raw equation-error (ARX) start is always kept: it is exact for noise-free data
     try:
@@ -243,7 +277,8 @@ def _fit_structure(est: list, st: Structure, opts: Options | None = None) -> Fit
     lin_cands.sort(key=lambda t: t[0])
     arx_c = lin_oe(w_ref, f_arx, 2 * probe_nfev)
     refs = [lin_cands[0], arx_c] if lin_cands else [arx_c]
-    f_refs = [np.concatenate([[1.0], c[1][nb: st.n_lin]]) for c in refs]
+    nr = int(ramp)
+    f_refs = [np.concatenate([[1.0], c[1][nr + nb: nr + st.n_lin]]) for c in refs]
 
     # --- starts: (edges, linear parameters), for each reference denominator
     inits = []
@@ -256,7 +291,7 @@ def _fit_structure(est: list, st: Structure, opts: Options | None = None) -> Fit
                      for j in range(i + 1, qs.size)] + [tuple(e) for e in edge_starts]
             scored = []
             for e in pairs:
-                r = separable(w_of(e), yes, F_ref, nb, nk, nz)
+                r = separable(w_of(e), yes, F_ref, nb, nk, nz, ramp)
                 if r is not None:
                     scored.append((r[3], e))
             scored.sort(key=lambda t: t[0])
@@ -275,13 +310,14 @@ def _fit_structure(est: list, st: Structure, opts: Options | None = None) -> Fit
     probes = []
     for i, (e0, th_l) in enumerate(inits):
         n_lin = st.n_lin
+        u0_l, th_l = th_l[:nr], th_l[nr:]
         lin_fit, c0, zis = th_l[:n_lin], float(th_l[n_lin]), th_l[n_lin + 1:]
         ws = w_of(e0)
         lpar = Param(lst, np.concatenate(ws), y_all, **lpar_args)
-        x_lin = Simulator(lpar, ws).run(np.concatenate([lin_fit, [0.0], zis])).copy()
+        x_lin = Simulator(lpar, ws).run(np.concatenate([u0_l, lin_fit, [0.0], zis])).copy()
         par = Param(st, u_all, y_all, n_exp=n_exp,
                     x_ref=x_lin if np.all(np.isfinite(x_lin)) else None,
-                    offsets=opts.offsets, init_state=opts.init_state)
+                    offsets=opts.offsets, init_state=init_state)
         p_in = []
         if has_edges:
             p_in = [e0[0], e0[1] - e0[0]]
@@ -298,7 +334,8 @@ def _fit_structure(est: list, st: Structure, opts: Options | None = None) -> Fit
             p_out = [float(lo), float(max(hi - lo, 1e-6 * scale))]
         else:
             p_out = []
-        th0 = np.concatenate([p_in, [0.0] * int(par.has_u0), lin_fit, p_out,
+        u0_start = float(u0_l[0]) if nr else 0.0
+        th0 = np.concatenate([p_in, [u0_start] * int(par.has_u0), lin_fit, p_out,
                               [c0] * int(par.has_y0), zis[: n_exp * par.nz]]).astype(float)
         sim = Simulator(par, ues)
         try:
@@ -317,11 +354,12 @@ def _fit_structure(est: list, st: Structure, opts: Options | None = None) -> Fit
     for rank, (_, i, e0, par, sim, res) in enumerate(probes):
         nfev0 = int(res.nfev)
         if rank < opts.n_refine and res.status == 0:
-            res = _least_squares(sim, y_all, res.x, par.bounds, opts.max_nfev, scale)
+            res = _least_squares(sim, y_all, res.x, par.bounds, opts.max_nfev, scale, stride)
             res.nfev += nfev0
         yh = sim.run(res.x)
         mp = max_pole(par.lin(res.x)[1])
-        stable = bool(np.all(np.isfinite(yh))) and mp <= 1 + opts.pole_tol
+        fp = free_pole(par, res.x)
+        stable = bool(np.all(np.isfinite(yh))) and fp <= 1 - opts.pole_tol
         info = StartInfo(start=i, init_edges=tuple(e0) if e0 else (),
                          status=int(res.status), message=str(res.message), nfev=int(res.nfev),
                          cost=float(res.cost),
@@ -331,13 +369,18 @@ def _fit_structure(est: list, st: Structure, opts: Options | None = None) -> Fit
         # a stable start stopped on its budget beats an unstable one, a converged one both
         key = (stable, res.status > 0, -info.cost)
         if best is None or key > best[0]:
-            best = (key, par, res, info)
+            best = (key, par, res, info, fp)
     starts.sort(key=lambda s: s.start)
-    (_, par, res, info) = best
+    (_, par, res, info, fp) = best
+    # the output map's range: x over the data fitted (a polynomial output continues
+    # linearly beyond it)
+    sim_x = Simulator(par, ues)
+    sim_x.run(res.x)
+    par.freeze(sim_x.x)
     fit = Fit(structure=st, par=par, theta=np.asarray(res.x, dtype=float),
               status=int(res.status), message=str(res.message), nfev=int(res.nfev),
               cost=float(res.cost), stable=info.stable, max_pole=info.max_pole,
-              starts=starts, fit_est=info.fit_est)
+              starts=starts, fit_est=info.fit_est, free_pole=fp)
     _block_warnings(fit, u_all)
     fit.elapsed = time.perf_counter() - t0
     return fit
@@ -366,12 +409,54 @@ def _block_warnings(fit: Fit, u_all: np.ndarray) -> None:
 
 def _unusable(fit: Fit, opts: Options) -> str | None:
     if not fit.stable:
-        return (f"unstable fit: pole modulus {fit.max_pole:.6g} > 1 + {opts.pole_tol:g}"
-                if math.isfinite(fit.max_pole) else "unstable fit: non-finite simulation")
+        return (f"unstable fit: pole modulus {fit.free_pole:.6g} > 1 - {opts.pole_tol:g}"
+                + (" (besides the declared integrator)" if fit.structure.integrator else "")
+                if math.isfinite(fit.free_pole) else "unstable fit: non-finite simulation")
     if fit.budget_hit:
         return (f"no start converged within the budget ({fit.message}, {fit.nfev} "
                 f"evaluations); raise --max-nfev or pass --no-strict to keep the best start")
     return None
+
+
+def _state_at(par: Param, th, u, zi, k: int) -> np.ndarray:
+    """The linear block's state after ``k`` samples of ``u`` from ``zi``."""
+    from scipy.signal import lfilter
+
+    num, den = par.lin(th)
+    n = max(num.size, den.size) - 1
+    if n == 0 or k == 0:
+        return np.asarray(zi, dtype=float)[:n]
+    with np.errstate(all="ignore"):
+        _, zf = lfilter(num, den, par.w(th, u[:k]), zi=np.asarray(zi, dtype=float)[:n])
+    return zf if np.all(np.isfinite(zf)) else np.zeros(n)
+
+
+def range_warnings(par: Param, th, segments: list) -> list:
+    """Warnings naming by how much the simulated input (and the linear block's output,
+    for a polynomial output map) leaves the range the blocks were estimated on."""
+    out = []
+    span = (par.umax - par.umin) or 1.0
+    for sg in segments:
+        if sg.u.size == 0 or par.in_kind == "none":  # a linear input: nothing to bound
+            continue
+        lo, hi = float(np.min(sg.u)), float(np.max(sg.u))
+        below, above = par.umin - lo, hi - par.umax
+        if below > 1e-12 * span or above > 1e-12 * span:
+            parts = []
+            if below > 1e-12 * span:
+                parts.append(f"{below:.4g} below (min {lo:.6g})")
+            if above > 1e-12 * span:
+                parts.append(f"{above:.4g} above (max {hi:.6g})")
+            worst = max(below, above)
+            out.append(f"{sg.role} input of {sg.source} leaves the estimation range "
+                       f"[{par.umin:.6g}, {par.umax:.6g}] by " + " and ".join(parts)
+                       + f" ({100 * worst / span:.3g} % of the range); "
+                       + {"poly": "the polynomial input block continues there with its "
+                                  "edge slope",
+                          "pwl": "the pwl input block continues there with its end pieces"
+                          }.get(par.in_kind, f"the {par.in_kind} input block is "
+                                             "piecewise linear there"))
+    return out
 
 
 def _estimate_state(par: Param, th, u, y, z0, scale) -> np.ndarray:
@@ -408,9 +493,28 @@ def evaluate(fit: Fit, est: list, full: list, val: list, ts: float, opts: Option
         segs.append(SegmentResult("estimation", r.source, 0, r.u, r.y, yh[: r.n],
                                   "estimated" if par.nz else "zero"))
     val_results = []
+    nw = int(opts.init_window)
     for sgm in val:
         rec = sgm.record
-        if sgm.est_index is not None:
+        first = sgm.start
+        if nw:
+            # the benchmarks' convention: the state from the first nw samples of the
+            # segment (model fixed), those samples left out of the metrics
+            if rec.n - sgm.start <= nw:
+                raise InputError(f"{rec.source}: {rec.n - sgm.start} validation samples, "
+                                 f"not more than the init window", source="--init-window")
+            z0 = np.zeros(par.st.n_state)
+            if sgm.est_index is not None:
+                # the state the estimation samples reach, as a start for the estimate
+                z0 = _state_at(par, th, full[sgm.est_index].u, par.zi(th, sgm.est_index),
+                               sgm.start)
+            uu, yy = rec.u[sgm.start:], rec.y[sgm.start:]
+            z = _estimate_state(par, th, uu[:nw], yy[:nw], z0, scale)
+            yh = Simulator(par, [uu]).run(th, zis=[z])[nw:]
+            first = sgm.start + nw
+            how = (f"estimated from its first {nw} samples (--init-window {nw}; those "
+                   f"samples are not scored)")
+        elif sgm.est_index is not None:
             yh = full_sim[sgm.est_index][sgm.start:]
             how = "continued from the estimation samples"
         else:
@@ -420,19 +524,22 @@ def evaluate(fit: Fit, est: list, full: list, val: list, ts: float, opts: Option
             else:
                 w0 = float(par.w(th, rec.u[:1])[0])
                 z = steady_state(num, den, w0)
-                how = "steady state for the first input sample"
+                if par.st.integrator:
+                    how = "zero (the model integrates: no steady state)"
+                else:
+                    how = "steady state for the first input sample"
                 if opts.val_state == "estimate":
                     z = _estimate_state(par, th, rec.u, rec.y, z, scale)
                     how = "estimated from the validation output (--validation-state estimate)"
             yh = Simulator(par, [rec.u]).run(th, zis=[z])
-        val_results.append(SegmentResult("validation", rec.source, sgm.start,
-                                         rec.u[sgm.start:], rec.y[sgm.start:], yh, how))
+        val_results.append(SegmentResult("validation", rec.source, first,
+                                         rec.u[first:], rec.y[first:], yh, how))
     for s in segs + val_results:
         ref = np.max(np.abs(s.y - s.y.mean())) if s.y.size else 0.0
         if (not np.all(np.isfinite(s.yhat))) or (
                 np.max(np.abs(s.yhat - s.y.mean())) > 100 * max(ref, 1e-300)):
             diverged = True
-    warnings = list(fit.warnings)
+    warnings = list(fit.warnings) + range_warnings(par, th, val_results)
     if par.out_kind == "saturation":
         lo, hi = par.rails(th)
         yh_est = np.concatenate([s.yhat for s in segs])
@@ -515,9 +622,10 @@ def identify_records(records: list, ts: float, structure: Structure, split=None,
 def identify(u, y, ts: float, orders=(2, 3, 3), input_nl: str = "deadzone",
              output_nl: str = "poly2", split=0.5, n_starts: int = 4, seed: int = 0,
              integrator: bool = False, max_nfev: int = 400, probe_nfev: int = 30,
-             n_refine: int = 2, pole_tol: float = 1e-3, strict: bool = True,
+             n_refine: int = 2, pole_tol: float = 1e-4, strict: bool = True,
              offsets: bool = True, init_state: bool | None = None, validate=None,
-             val_state: str = "steady", name: str = "identified") -> IdentResult:
+             val_state: str = "steady", init_window: int = 0,
+             name: str = "identified") -> IdentResult:
     """Fit a Hammerstein-Wiener model by minimising the simulation error.
 
     Parameters
@@ -545,13 +653,15 @@ def identify(u, y, ts: float, orders=(2, 3, 3), input_nl: str = "deadzone",
     integrator : bool
         Constrain ``F(q) = (1 - q^-1) F'(q)`` (an exact pole at z = 1).
     pole_tol : float
-        A fit with a pole of modulus above ``1 + pole_tol`` is unstable.
+        A fit with a pole (other than the declared integrator) of modulus above
+        ``1 - pole_tol`` is unstable: the poles must lie strictly inside the unit circle.
     strict : bool
         Raise :class:`IdentificationError` when the best start is unstable, diverges
         or stopped on its evaluation budget; otherwise return it with ``converged =
         False`` and a warning.
     offsets : bool
-        Estimate input/output offsets (where not redundant).
+        Estimate input/output offsets (where not redundant; an input offset always
+        with an integrator).
     init_state : bool, optional
         Estimate the initial state (default: yes, except with ``integrator``: the
         integrator's constant free response and the output map's offset/curvature are
@@ -561,6 +671,10 @@ def identify(u, y, ts: float, orders=(2, 3, 3), input_nl: str = "deadzone",
         A separate validation experiment (then ``split`` defaults to all samples).
     val_state : {"steady", "zero", "estimate"}
         Initial state of a separate validation experiment.
+    init_window : int
+        Estimate each validation segment's initial state from its first
+        ``init_window`` samples only (the model fixed) and leave them out of the
+        validation metrics (0: off).
     name : str
         The identified model's name.
 
@@ -581,11 +695,10 @@ def identify(u, y, ts: float, orders=(2, 3, 3), input_nl: str = "deadzone",
         _check_arrays(vu, vy, "validation")
         vals = [Record(vu, vy, "validation")]
         split = 1.0 if split == 0.5 else split
-    if init_state is None:
-        init_state = not integrator
     opts = Options(n_starts=n_starts, seed=seed, max_nfev=max_nfev, probe_nfev=probe_nfev,
                    n_refine=n_refine, pole_tol=pole_tol, strict=strict, offsets=offsets,
-                   init_state=bool(init_state), val_state=val_state)
+                   init_state=None if init_state is None else bool(init_state),
+                   val_state=val_state, init_window=int(init_window))
     t0 = time.perf_counter()
     res = identify_records(recs, ts, st, split, vals, opts, name=name)
     res.elapsed = time.perf_counter() - t0

@@ -10,7 +10,7 @@ import numpy as np
 from scipy.signal import butter, lfilter, sosfiltfilt
 
 #: Real pole values tried for the denominator search.
-POLE_GRID = (-0.99, -0.9, -0.5, 0.0, 0.5, 0.9, 0.99, 0.999, 0.9999, 1.0)
+POLE_GRID = (-0.99, -0.9, -0.5, 0.0, 0.5, 0.9, 0.99, 0.999, 0.9995)
 
 
 def stabilise(f: np.ndarray, rmax: float = 1.0) -> np.ndarray:
@@ -82,13 +82,18 @@ def _basis(F, nz, n):
     return b
 
 
-def separable(ws, ys, F, nb, nk, nz):
+def separable(ws, ys, F, nb, nk, nz, ramp: bool = False):
     """Output-error optimal numerator, offset and initial states for denominator ``F``
-    (normal equations of the column-scaled regressors).
+    (normal equations of the column-scaled regressors).  ``ramp``: one more regressor,
+    the response of ``q^-nk / F`` to a constant input (an input offset ``u0`` gives
+    ``-B(1) u0`` times it after the first ``nb`` samples; with an integrator in ``F`` it
+    is the ramp a constant input offset makes).
 
-    Returns ``(b, c, zis, cost)`` or ``None`` when ``1/F`` blows up on the data."""
+    Returns ``(b, c, zis, cost, d)`` (``d`` the ramp coefficient, 0 without ``ramp``) or
+    ``None`` when ``1/F`` blows up on the data."""
     n_exp = len(ws)
-    p = nb + 1 + n_exp * nz
+    nr = int(bool(ramp))
+    p = nb + 1 + nr + n_exp * nz
     G = np.zeros((p, p))
     h = np.zeros(p)
     yy = 0.0
@@ -98,17 +103,24 @@ def separable(ws, ys, F, nb, nk, nz):
         if not np.all(np.isfinite(wf)) or np.max(np.abs(wf)) > 1e150:
             return None
         n = w.size
-        cols = np.zeros((n, nb + 1 + nz), order="F")  # column writes are contiguous
+        cols = np.zeros((n, nb + 1 + nr + nz), order="F")  # column writes are contiguous
         for j in range(nb):
             d = nk + j
             cols[d:, j] = wf[: n - d]
         cols[:, nb] = 1.0
+        if nr:
+            with np.errstate(all="ignore"):
+                rf = lfilter([1.0], F, np.ones(n))
+            if not np.all(np.isfinite(rf)) or np.max(np.abs(rf)) > 1e150:
+                return None
+            cols[nk:, nb + 1] = rf[: n - nk]
         if nz:
             fb = _basis(F, nz, n)
             if fb is None:
                 return None
-            cols[:, nb + 1:] = fb
-        idx = list(range(nb + 1)) + list(range(nb + 1 + e * nz, nb + 1 + (e + 1) * nz))
+            cols[:, nb + 1 + nr:] = fb
+        k0 = nb + 1 + nr
+        idx = list(range(k0)) + list(range(k0 + e * nz, k0 + (e + 1) * nz))
         G[np.ix_(idx, idx)] += cols.T @ cols
         h[idx] += cols.T @ y
         yy += float(y @ y)
@@ -120,8 +132,9 @@ def separable(ws, ys, F, nb, nk, nz):
     except np.linalg.LinAlgError:
         return None
     cost = max(yy - 2 * float(th @ h) + float(th @ G @ th), 0.0)
-    zis = [th[nb + 1 + e * nz: nb + 1 + (e + 1) * nz] for e in range(n_exp)]
-    return th[:nb], float(th[nb]), zis, cost
+    k0 = nb + 1 + nr
+    zis = [th[k0 + e * nz: k0 + (e + 1) * nz] for e in range(n_exp)]
+    return th[:nb], float(th[nb]), zis, cost, float(th[nb + 1]) if nr else 0.0
 
 
 def prefiltered_arx(ws, ys, nb, nf, nk, integrator):
@@ -157,7 +170,8 @@ def prefiltered_arx(ws, ys, nb, nf, nk, integrator):
     return best[1], best[2]
 
 
-def denominator_candidates(ws, ys, nb, nf, nk, nz, integrator, max_combos=250, seed=0):
+def denominator_candidates(ws, ys, nb, nf, nk, nz, integrator, max_combos=250, seed=0,
+                           ramp: bool = False):
     """Denominators to start the output-error fit from: combinations of real poles from
     a grid spanning fast to integrating dynamics, plus the (prefiltered) ARX estimate,
     each scored with its optimal numerator, offset and initial states (:func:`separable`).
@@ -175,7 +189,7 @@ def denominator_candidates(ws, ys, nb, nf, nk, nz, integrator, max_combos=250, s
     out = []
     for fr in cands:
         F = np.convolve([1.0, -1.0], fr) if integrator else fr
-        r = separable(ws, ys, F, nb, nk, nz)
+        r = separable(ws, ys, F, nb, nk, nz, ramp)
         if r is not None and np.isfinite(r[3]):
             out.append((r[3], fr))
     out.sort(key=lambda t: t[0])

@@ -189,8 +189,18 @@ class Param:
         yspan = (self.ymax - self.ymin) or 1.0
         self.n_in = {"none": 0, "deadzone": 2, "saturation": 2,
                      "pwl": max(self.in_n - 2, 0), "poly": max(self.in_n - 1, 0)}[self.in_kind]
-        self.has_u0 = bool(offsets and self.in_kind in ("none", "poly")
-                           and nonlinear_output(self.out_kind, self.out_n))
+        # an input offset matters before a nonlinear output map, and always before an
+        # integrator (a constant input becomes a ramp); with an integrator the
+        # saturation and pwl inputs get it after their block (w = f_in(u) - u0), the
+        # none and poly inputs before (w = f_in(u - u0)); a dead zone's edges hold it
+        # (its zero band is where the integrator stands still)
+        self.has_u0 = bool(offsets and (
+            (self.in_kind in ("none", "poly") and nonlinear_output(self.out_kind, self.out_n))
+            or (st.integrator and self.in_kind != "deadzone")))
+        self.u0_after = self.has_u0 and self.in_kind in ("saturation", "pwl")
+        #: the output map's estimation range of x (:meth:`freeze`): a polynomial output
+        #: is continued linearly (its edge slope) outside it; ``None`` while fitting
+        self.x_range: tuple | None = None
         self.n_out = {"none": 0, "saturation": 2, "poly": self.out_n,
                       "pwl": self.out_n}[self.out_kind]
         self.has_y0 = bool(offsets and self.out_kind in ("none", "saturation"))
@@ -207,7 +217,7 @@ class Param:
         if self.in_kind in ("deadzone", "saturation"):
             lo[0], hi[0] = self.umin, self.umax
             lo[1], hi[1] = 1e-9 * span, span
-        if self.has_u0:
+        if self.has_u0 and not self.u0_after:
             lo[self.i_u0], hi[self.i_u0] = self.umin - span, self.umax + span
         if self.out_kind == "saturation":
             j = self.i_out
@@ -291,11 +301,26 @@ class Param:
 
     # --- simulation pieces
     def w(self, th, u: np.ndarray) -> np.ndarray:
+        if self.in_kind == "poly":
+            # continued linearly outside the estimation range of u (the edge slope)
+            u0 = self.u0(th)
+            return poly_ext(self.input_params(th), u - u0, self.umin - u0, self.umax - u0)
+        if self.u0_after:
+            return f_in(self.in_kind, self.input_params(th), u) - self.u0(th)
         return f_in(self.in_kind, self.input_params(th), u - self.u0(th) if self.has_u0 else u)
 
+    def freeze(self, x: np.ndarray) -> None:
+        """Fix the output map's range to that of the linear-block output ``x`` on the
+        data the model was fitted on (a polynomial output continues linearly outside)."""
+        if x.size and np.all(np.isfinite(x)):
+            self.x_range = (float(np.min(x)), float(np.max(x)))
+
     def y(self, th, x: np.ndarray) -> np.ndarray:
-        out = f_out(self.out_kind, self.output_params(th), x + self.y0(th)
-                    if self.out_kind == "saturation" else x)
+        if self.out_kind == "poly" and self.x_range is not None:
+            out = poly_ext(self.output_params(th), x, *self.x_range)
+        else:
+            out = f_out(self.out_kind, self.output_params(th), x + self.y0(th)
+                        if self.out_kind == "saturation" else x)
         if self.out_kind == "none" and self.has_y0:
             out = out + self.y0(th)
         return out
@@ -306,7 +331,23 @@ class Param:
         into the output map; the output saturation as a 4-point pwl with flat ends)."""
         num, den = self.lin(th)
         ikind, ipar = self.in_kind, self.input_params(th)
-        if self.has_u0:
+        span = (self.umax - self.umin) or 1.0
+        if ikind == "poly" and self.n_in > 0:
+            # the polynomial continued linearly outside [umin, umax]: a dense pwl (exact
+            # at its breakpoints, exactly linear outside the range)
+            bp = dense_breakpoints(self.umin, self.umax)
+            ikind, ipar = "pwl", np.concatenate([bp, self.w(th, bp)])
+        elif self.u0_after:
+            a, b = (ipar[0], ipar[1]) if ikind != "pwl" else (None, None)
+            u0 = self.u0(th)
+            if ikind == "saturation":
+                bp = np.array([a - span, a, b, b + span])
+                vals = np.array([a, a, b, b]) - u0
+            else:
+                n = ipar.size // 2
+                bp, vals = ipar[:n], ipar[n:] - u0
+            ikind, ipar = "pwl", np.concatenate([bp, vals])
+        elif self.has_u0:
             u0 = self.u0(th)
             base = ipar if ikind == "poly" else np.array([1.0, 0.0])
             # P(u - u0) as a polynomial in u (highest power first)
@@ -321,6 +362,9 @@ class Param:
             sp = hi - lo
             opar = np.array([lo - y0 - sp, lo - y0, hi - y0, hi - y0 + sp, lo, lo, hi, hi])
             okind = "pwl"
+        elif okind == "poly" and self.out_n >= 2 and self.x_range is not None:
+            bp = dense_breakpoints(*self.x_range)
+            okind, opar = "pwl", np.concatenate([bp, self.y(th, bp)])
         elif okind == "none" and self.has_y0:
             okind, opar = "poly", np.array([1.0, self.y0(th)])
         return HWModel(ts=float(ts), num=tuple(float(v) for v in num),
@@ -331,6 +375,31 @@ class Param:
 
 
 # ============================================================================ blocks
+#: Breakpoints inside the range of a polynomial block exported as a pwl.
+EXPORT_BREAKPOINTS = 201
+
+
+def dense_breakpoints(lo: float, hi: float, n: int = EXPORT_BREAKPOINTS) -> np.ndarray:
+    """``n`` breakpoints over ``[lo, hi]`` plus one a span beyond each end: a pwl through
+    them is exact outside the range for a block that is linear there."""
+    span = (hi - lo) or 1.0
+    return _strictly_increasing(np.concatenate([[lo - span], np.linspace(lo, hi, n),
+                                                [hi + span]]), span)
+
+
+def poly_ext(par: np.ndarray, x: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """Polynomial ``par`` (highest power first) inside ``[lo, hi]``, continued linearly
+    with its edge slope outside: no blow-up beyond the range it was estimated on."""
+    x = np.asarray(x, dtype=float)
+    xc = np.clip(x, lo, hi)
+    out = np.polyval(par, xc)
+    if par.size > 2:
+        out = out + np.polyval(np.polyder(par), xc) * (x - xc)
+    elif par.size == 2:
+        out = out + par[0] * (x - xc)
+    return out
+
+
 def pwl_vec(par: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Vectorised twin of the kernels' pwl map (linear extrapolation beyond the end
     pieces)."""
