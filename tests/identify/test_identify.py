@@ -538,9 +538,11 @@ def test_unstable_model_never_returned_as_converged():
 
 # ------------------------------------------------------------------ search
 def test_search_finds_structure_and_never_sees_validation():
-    """A Hammerstein system with an input saturation: the search (estimation half only)
-    ranks a saturation-input structure first; changing the validation half changes
-    nothing in the ranking."""
+    """A Hammerstein system with an input saturation: the search (estimation half only,
+    ranked by the simulation error on its held-back last quarter) ranks a
+    saturation-input structure first; changing the validation half changes nothing in
+    the ranking; linear blocks with and without an integrator are in the pool and the
+    winner's held-back error is not above the best linear one's."""
     from nnbc.identify.search import search
 
     rng = np.random.default_rng(7)
@@ -552,13 +554,23 @@ def test_search_finds_structure_and_never_sees_validation():
     kw = dict(inputs=("none", "saturation", "poly3"), outputs=("poly1", "poly3"),
               nb=(1, 2), nf=(1,), nk=(1,), keep=1, workers=1, progress=False)
     s1 = search(est, ident.Options(n_starts=2), **kw)
-    assert s1.best.structure.input_nl == "saturation"
+    assert s1.criterion == "holdout" and not s1.interrupted
+    assert s1.ranking[0].structure.input_nl == "saturation"
+    lin = [c for c in s1.ranking if c.stage == 1]
+    assert {c.structure.integrator for c in lin} == {False, True}
+    best_lin = min(c.heldback_rms for c in lin if math.isfinite(c.heldback_rms))
+    assert s1.ranking[0].heldback_rms <= best_lin
+    # the held-back error is the RMS of the tail simulated by the head's fit: recompute
+    # it independently for the winner from its criterion (the mean squared error)
+    assert s1.ranking[0].heldback_rms == pytest.approx(math.sqrt(s1.ranking[0].criterion))
     y2 = y.copy()
     y2[u.size // 2:] = rng.standard_normal(u.size - u.size // 2)
     est2, _, _ = ident.plan([Record(u, y2, "syn")], 0.5)
     s2 = search(est2, ident.Options(n_starts=2), **kw)
     assert [c.as_dict()["criterion"] for c in s1.ranking] == \
         [c.as_dict()["criterion"] for c in s2.ranking]
+    s3 = search(est, ident.Options(n_starts=2), **kw, criterion="aic")
+    assert s3.criterion == "aic" and s3.ranking[0].structure.input_nl == "saturation"
 
 
 def test_identify_layer_imports():
@@ -669,7 +681,7 @@ def _ident_cli(path, ts, extra=(), out=None):
              r"a dropped sample; 1 of 298 steps"),
     ("wrong-ts", r"d\.csv: t: time step 0\.01 at line 3, sample 1 is not --ts 0\.5 "
                  r"\(a wrong --ts; 299 of 299"),
-    ("drift", r"d\.csv: t: time column spans .* a mean step of 0\.500005, "
+    ("drift", r"d\.csv: t: time (column spans .* a mean step of 0\.501|step 0\.501 at line 3), "
               r"not --ts 0\.5"),
     ("duplicate", r"d\.csv: y: the header names 2 columns so \(fields 3, 4\)"),
     ("extra-field", r"d\.csv: line 8 has 4 fields, the header \(line 1\) has 3"),
@@ -692,9 +704,9 @@ def test_time_column_and_csv_rows_errors(tmp_path, capsys, case, pattern):
         del rows[60]
     elif case == "wrong-ts":
         rows = [[k * 0.01, a, b] for k, (_, a, b) in enumerate(rows)]
-    elif case == "drift":  # 0.500005 per step, written as str(round(t, 9)): half the
-        # times have 5 decimals, so no single step is outside its rounding; the span is
-        rows = [[round(k * 0.500005, 9), a, b] for k, (_, a, b) in enumerate(rows)]
+    elif case == "drift":  # 0.501 per step: 2e-3 of --ts, beyond the accepted jitter
+        # (1e-3; a drift of 1e-5 is accepted with a warning: test_time_jitter_accepted)
+        rows = [[round(k * 0.501, 9), a, b] for k, (_, a, b) in enumerate(rows)]
     elif case == "duplicate":
         header = ["t", "u", "y", "y"]
         rows = [r + [0.0] for r in rows]
@@ -758,6 +770,26 @@ def test_time_column_ok_cases(tmp_path, capsys):
     assert rc == 0, capsys.readouterr().err
     s = json.loads((tmp_path / "o2" / "identify.json").read_text())
     assert s["time_columns"] == ["Time_s"] and s["warnings"] == []
+
+
+def test_time_jitter_accepted_with_a_warning(tmp_path, capsys):
+    """Steps within 1e-3 of --ts (random jitter up to 8e-4, and a steady drift of 1e-5)
+    are accepted with a warning naming the worst jitter and its sample; 2e-3 is not."""
+    t, u, y = _timed_rows()
+    rng = np.random.default_rng(0)
+    jit = np.array(t) + 0.5 * rng.uniform(-4e-4, 4e-4, len(t))
+    worst = np.abs(np.diff(jit) - 0.5) / 0.5
+    _write_rows(tmp_path / "d.csv", ["t", "u", "y"],
+                [[f"{a:.9f}", b, c] for a, b, c in zip(jit, u, y, strict=True)])
+    rc = _ident_cli(tmp_path / "d.csv", 0.5, out=tmp_path / "o")
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    assert f"jitter by up to {worst.max():.3g}" in err
+    assert f"sample {int(np.argmax(worst)) + 1})" in err
+    _write_rows(tmp_path / "e.csv", ["t", "u", "y"],
+                [[round(k * 0.500005, 9), b, c] for k, (b, c) in enumerate(zip(u, y))])
+    assert _ident_cli(tmp_path / "e.csv", 0.5, out=tmp_path / "o2") == 0
+    assert "jitter by up to 1e-05" in capsys.readouterr().err
 
 
 def test_time_gap_is_a_warning_with_no_strict(tmp_path, capsys):

@@ -65,8 +65,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--search", action="store_true",
                    help="search the structure on the estimation data (ignores --input-nl, "
                         "--orders, --output-nl)")
-    p.add_argument("--criterion", default="aic", choices=("aic", "bic"),
-                   help="search criterion on the estimation data (default aic)")
+    p.add_argument("--criterion", default="holdout", choices=("holdout", "aic", "bic"),
+                   help="search criterion: holdout = simulation error on estimation data "
+                        "the fit did not use (default: the last --holdout of one record, "
+                        "or leave one record out with several); aic/bic of the fit")
+    p.add_argument("--holdout", type=float, default=0.25, metavar="FRACTION",
+                   help="held-back tail of a single estimation record (default 0.25)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted --search from the search.json in --out")
     p.add_argument("--search-inputs", type=_str_list,
                    default=["none", "deadzone", "saturation", "poly3", "poly5", "pwl5"],
                    metavar="LIST", help="input nonlinearities searched (comma separated)")
@@ -97,6 +103,19 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    default="steady",
                    help="initial state of a separate validation file: steady state for its "
                         "first input (default), zero, or estimated from its output")
+    p.add_argument("--init-window", type=int, default=0, metavar="N",
+                   help="estimate each validation segment's initial state from its first N "
+                        "samples only (model fixed) and leave them out of the metrics")
+    p.add_argument("--decimate", type=int, default=1, metavar="K",
+                   help="keep every K-th sample after an anti-alias filter "
+                        "(scipy.signal.decimate: order-8 Chebyshev I, zero phase); the "
+                        "sample time becomes K --ts")
+    p.add_argument("--detrend", action="store_true",
+                   help="subtract the estimation data's mean input and output from every "
+                        "record (the model is then in deviations from them)")
+    p.add_argument("--max-memory", default=None, metavar="SIZE",
+                   help="refuse a job estimated to need more memory (default: half the "
+                        "available memory), e.g. 2G")
     p.add_argument("--units", nargs=2, default=(None, None), metavar=("IN", "OUT"),
                    help="units of input and output for the figure, e.g. --units V bar")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -141,8 +160,19 @@ def _summary_md(s: dict, cmd: str, ranking_md: str | None, out_unit: str | None 
                  f"{s['converged']} ({s['message']}, {s['nfev']} evaluations)")
     if s["warnings"]:
         lines += ["", "## Warnings", ""] + [f"- {w}" for w in s["warnings"]]
+    if s.get("preprocessing"):
+        lines += ["", "Preprocessing: " + "; ".join(s["preprocessing"]) + "."]
+    sr = s.get("search")
+    if sr:
+        how = ("simulation error on held-back estimation data (" + sr["holdout"] + ")"
+               if sr["criterion"] == "holdout" else sr["criterion"].upper()
+               + " of the estimation fit")
+        lines += ["", f"Selection: ranked by {how}; {sr['refit']}; the validation data "
+                  "were used only to score the result (and to refuse a candidate whose "
+                  "simulation diverges on them, listed in the warnings)."]
     if ranking_md:
-        lines += ["", "## Structure search (estimation data only)", "", ranking_md]
+        lines += ["", "## Structure search (estimation data only)", "", ranking_md,
+                  "", "Every candidate: search.csv."]
     return "\n".join(lines) + "\n"
 
 
@@ -155,96 +185,240 @@ def _command_line(args) -> str:
             + f" --ts {args.ts:g}")
 
 
+#: Memory model of a fit (the size guard): bytes per sample read (the CSV text and its
+#: parsed columns), and per sample and parameter of a fit (the Jacobian and the copies
+#: least_squares makes of it), per worker.
+READ_BYTES = 400
+FIT_BYTES = 8 * 6
+BASE_BYTES = 300e6
+
+
+def _check_memory(args) -> None:
+    """Refuse, before any file is read, a job whose estimated memory passes the limit."""
+    from nnbc.identify.data import count_samples
+    from nnbc.scenario import budget
+
+    if args.max_memory is not None:
+        budget.set_limit(budget.parse_size(args.max_memory))
+    files = list(args.data) + list(args.validate)
+    counts = [(f, count_samples(f)) for f in files]
+    n = sum(c for _, c in counts)
+    if n == 0:
+        return
+    workers = (args.workers or 1) if args.search else 1
+    p = 40 if args.search else 30
+    need = BASE_BYTES + n * READ_BYTES + n * p * FIT_BYTES * workers
+    if need > budget.limit():
+        big = max(counts, key=lambda t: t[1])[0]
+        raise InputError(f"{n:,} samples in {len(files)} file(s) need about "
+                         f"{budget.human(need)} for identify ({workers} worker(s), up to "
+                         f"{p} parameters; limit --max-memory {budget.human(budget.limit())}"
+                         f"); use --decimate K, shorter records or fewer --workers",
+                         source=str(big))
+
+
+def _prepare(records, vals, est_n, args):
+    """--decimate and --detrend (the estimation data's means), applied to every record."""
+    import numpy as np
+
+    from nnbc.identify.data import Record
+
+    notes = []
+    out = [records, vals]
+    if args.decimate > 1:
+        from scipy.signal import decimate
+
+        k = int(args.decimate)
+        for lst in out:
+            for i, r in enumerate(lst):
+                if r.n < 30 * k:
+                    raise InputError(f"{r.n} samples are too few to decimate by {k}",
+                                     source=r.source, key="--decimate")
+                lst[i] = Record(decimate(r.u, k, ftype="iir", zero_phase=True),
+                                decimate(r.y, k, ftype="iir", zero_phase=True), r.source,
+                                r.time_column, list(r.warnings))
+        notes.append(f"decimated by {k} (scipy.signal.decimate: order-8 Chebyshev I "
+                     f"anti-alias filter, zero phase): sample time {k * args.ts:g}")
+    if args.detrend:
+        u_m = float(np.mean(np.concatenate([r.u[:n] for r, n in zip(records, est_n)])))
+        y_m = float(np.mean(np.concatenate([r.y[:n] for r, n in zip(records, est_n)])))
+        for lst in out:
+            for i, r in enumerate(lst):
+                lst[i] = Record(r.u - u_m, r.y - y_m, r.source, r.time_column,
+                                list(r.warnings))
+        notes.append(f"detrended: the estimation means (input {u_m:.6g}, output "
+                     f"{y_m:.6g}) subtracted from every record; the model is in deviations")
+    return out[0], out[1], notes
+
+
+def _write(out, cmd, files: dict):
+    from nnbc.fileio import OutputTransaction, atomic_write_bytes, atomic_write_text
+
+    with OutputTransaction(out, cmd) as tx:
+        for fname, content in files.items():
+            if isinstance(content, bytes):
+                atomic_write_bytes(tx.path / fname, content)
+            else:
+                atomic_write_text(tx.path / fname, content)
+
+
+def _load_resume(out: Path, fp: str) -> dict:
+    import json
+
+    from nnbc.identify.search import Candidate
+
+    f = out / "search.json"
+    if not f.is_file():
+        raise InputError(f"no search.json in {out} to resume from", source="--resume")
+    try:
+        d = json.loads(f.read_text())
+        if d.get("fingerprint") != fp:
+            raise InputError(f"the search in {out} was run on other data or with other "
+                             f"settings; drop --resume or use another --out",
+                             source="--resume")
+        cands = [Candidate.from_dict(c) for c in d["candidates"]]
+    except (KeyError, TypeError, json.JSONDecodeError) as exc:
+        raise InputError(f"{f}: unreadable search state ({exc})", source="--resume") from None
+    return {c.structure.label(): c for c in cands}
+
+
+def _search_files(search_res, fp: str, header: str) -> dict:
+    from nnbc.fileio import to_json
+    from nnbc.identify.search import ranking_table, search_csv
+
+    state = {"fingerprint": fp, "criterion": search_res.criterion,
+             "holdout": search_res.holdout, "interrupted": search_res.interrupted,
+             "rejected": [list(r) for r in search_res.rejected],
+             "candidates": [c.as_dict() for c in search_res.ranking]}
+    md = header + "\n\n## Structure search (estimation data only)\n\n" + \
+        ranking_table(search_res, top=len(search_res.ranking))
+    return {"search.csv": search_csv(search_res), "search.json": to_json(state, indent=1)
+            + "\n", "summary.md": md}
+
+
 def run_cli(args) -> int:
     """Run ``nnbc identify``; returns the exit status (2 on any error, nothing written)."""
-    from nnbc.fileio import (
-        OutputTransaction,
-        atomic_write_bytes,
-        atomic_write_text,
-        check_out_dir,
-        to_json,
-    )
-    from nnbc.identify.data import load_record, plan
+    from nnbc.fileio import check_out_dir, to_json
+    from nnbc.identify.data import estimation_length, load_record, plan
     from nnbc.identify.estimate import IdentificationError, Options, evaluate, fit_structure
     from nnbc.identify.results import simulated_csv
-    from nnbc.identify.search import ranking_table, search
+    from nnbc.identify.search import fingerprint, ranking_table, refit_and_check, search
     from nnbc.identify.structures import Structure, parse_nl
     from nnbc.model.plant import model_to_toml
     from nnbc.parallel import default_workers
     from nnbc.report.identify import figure_png, fit_figure
 
     out = Path(args.out)
+    search_res = None
+    cmd = _command_line(args)
     try:
         check_out_dir(out)
         if not (math.isfinite(args.ts) and args.ts > 0):
             raise InputError(f"sample time must be positive, got {args.ts}", source="--ts")
         if args.workers is not None and args.workers < 1:
             raise InputError(f"must be at least 1, got {args.workers}", source="--workers")
+        if args.decimate < 1:
+            raise InputError(f"must be at least 1, got {args.decimate}", source="--decimate")
+        if args.resume and not args.search:
+            raise InputError("needs --search", source="--resume")
         opts = Options(n_starts=args.starts, seed=args.seed, max_nfev=args.max_nfev,
                        strict=not args.no_strict, offsets=not args.no_offsets,
-                       init_state=(args.initial_state == "estimate"
-                                   or (args.initial_state == "auto" and not args.integrator)),
-                       val_state=args.validation_state)
+                       init_state={"estimate": True, "zero": False}.get(args.initial_state),
+                       val_state=args.validation_state, init_window=args.init_window)
         if not args.search:
             parse_nl(args.input_nl, "input")
             parse_nl(args.output_nl, "output")
             st = Structure(*args.orders, args.input_nl, args.output_nl, args.integrator)
+        if args.search:
+            args.workers = args.workers or default_workers()
+        _check_memory(args)
         records, vals = ([load_record(p, args.input, args.output, ts=args.ts, time=args.time,
                                       strict=opts.strict) for p in files]
                          for files in (args.data, args.validate))
         data_warnings = [w for r in records + vals for w in r.warnings]
+        ts = args.ts * max(1, args.decimate)
+        prep_notes = []
+        if args.decimate > 1 or args.detrend:
+            est0, _, _ = plan(records, args.split, vals)
+            records, vals, prep_notes = _prepare(records, vals, [r.n for r in est0], args)
+            if args.decimate > 1 and args.split is not None and float(args.split) > 1:
+                args.split = str(estimation_length(records[-1].n * args.decimate,
+                                                   args.split) // args.decimate)
         est, full, val = plan(records, args.split, vals)
-        ranking_md, search_res = None, None
+        ranking_md = None
         name = f"identified-{Path(args.data[0]).stem}"
         if args.search:
-            search_res = search(est, opts, inputs=args.search_inputs,
-                                outputs=args.search_outputs, nb=args.search_nb,
-                                nf=args.search_nf, nk=args.search_nk,
-                                integrator=args.integrator, criterion=args.criterion,
-                                keep=args.search_keep,
-                                workers=args.workers or default_workers(),
-                                progress=not args.quiet)
-            fit = search_res.best
+            kw = dict(inputs=args.search_inputs, outputs=args.search_outputs,
+                      nb=args.search_nb, nf=args.search_nf, nk=args.search_nk)
+            integ = True if args.integrator else None
+            fp = fingerprint(est, opts, args.criterion, args.holdout, (kw, integ,
+                                                                       args.search_keep))
+            done = _load_resume(out, fp) if args.resume else None
+            search_res = search(est, opts, **kw, integrator=integ, criterion=args.criterion,
+                                keep=args.search_keep, workers=args.workers,
+                                progress=not args.quiet, holdout=args.holdout, done=done)
+            if search_res.interrupted:
+                n_ok = len(search_res.ranking)
+                _write(out, cmd, _search_files(
+                    search_res, fp, f"# Identification: search interrupted\n\nCommand: "
+                    f"`{cmd}`\n\n{n_ok} candidates finished; rerun with --resume to "
+                    f"continue."))
+                print(f"nnbc identify: interrupted; {n_ok} finished candidates written to "
+                      f"{out}/search.csv (rerun with --resume to continue)", file=sys.stderr)
+                return 130
+            try:
+                fit, res = refit_and_check(search_res, est, full, val, ts, opts, name=name)
+            except IdentificationError as exc:
+                _write(out, cmd, _search_files(
+                    search_res, fp, f"# Identification: no candidate passed\n\nCommand: "
+                    f"`{cmd}`\n\n{exc}"))
+                raise
             st = fit.structure
             ranking_md = ranking_table(search_res)
         else:
             fit = fit_structure(est, st, opts)
-        if not fit.stable:
-            raise IdentificationError(f"{st.label()}: unstable fit (pole modulus "
-                                      f"{fit.max_pole:.6g}); try other --orders or another "
-                                      f"structure")
-        if fit.budget_hit and opts.strict:
-            raise IdentificationError(
-                f"{st.label()}: the optimiser stopped on its budget ({fit.nfev} evaluations) "
-                f"before converging; raise --max-nfev or pass --no-strict to keep the fit")
-        res = evaluate(fit, est, full, val, args.ts, opts, name=name)
+            if not fit.stable:
+                raise IdentificationError(f"{st.label()}: unstable fit (pole modulus "
+                                          f"{fit.free_pole:.6g} > 1 - {opts.pole_tol:g}); "
+                                          f"try other --orders or another structure")
+            if fit.budget_hit and opts.strict:
+                raise IdentificationError(
+                    f"{st.label()}: the optimiser stopped on its budget ({fit.nfev} "
+                    f"evaluations) before converging; raise --max-nfev or pass --no-strict "
+                    f"to keep the fit")
+            res = evaluate(fit, est, full, val, ts, opts, name=name)
+        search_notes = []
+        if search_res is not None:
+            search_notes = [f"{lab} refused after its refit on all estimation data: {m}"
+                            for lab, m in search_res.rejected]
         res.warnings = data_warnings + (search_res.warnings if search_res else []) + \
-            res.warnings
+            search_notes + res.warnings
         s = res.summary()
-        cmd = _command_line(args)
         s.update({"data": [str(p) for p in args.data], "validation_data":
                   [str(p) for p in args.validate], "input": args.input,
-                  "output": args.output, "units": list(args.units), "ts": args.ts,
+                  "output": args.output, "units": list(args.units), "ts": ts,
                   "time_columns": [r.time_column for r in records + vals],
+                  "preprocessing": prep_notes, "init_window": args.init_window,
                   "command": cmd})
         if search_res is not None:
-            s["search"] = {"criterion": search_res.criterion,
+            s["search"] = {"criterion": search_res.criterion, "holdout": search_res.holdout,
                            "elapsed_s": search_res.elapsed,
+                           "refit": "the chosen structure refitted on all estimation data",
+                           "rejected": [list(r) for r in search_res.rejected],
                            "ranking": [c.as_dict() for c in search_res.ranking]}
         fit_table = {k: v for k, v in s.items() if isinstance(v, (int, float, str, bool))
                      and v is not None}
         toml = model_to_toml(res.model, extra={"fit": fit_table})
-        png = figure_png(fit_figure(res, args.input, args.output, tuple(args.units)))
+        png = figure_png(fit_figure(res, args.input, args.output, tuple(args.units),
+                                    heldback=_heldback_mark(search_res, est)))
         files = {"model.toml": toml, "identify.json": to_json(s, indent=2) + "\n",
                  "summary.md": _summary_md(s, cmd, ranking_md, args.units[1], args.output),
                  "simulated.csv": simulated_csv(res, args.input, args.output),
                  "fit.png": png}
-        with OutputTransaction(out, cmd) as tx:
-            for fname, content in files.items():
-                if isinstance(content, bytes):
-                    atomic_write_bytes(tx.path / fname, content)
-                else:
-                    atomic_write_text(tx.path / fname, content)
+        if search_res is not None:
+            sf = _search_files(search_res, fp, "")
+            files["search.csv"], files["search.json"] = sf["search.csv"], sf["search.json"]
+        _write(out, cmd, files)
     except (ValueError, OSError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"nnbc identify: error: {msg}", file=sys.stderr)
@@ -255,6 +429,16 @@ def run_cli(args) -> int:
     print(f"nnbc identify: {s['structure']}: fit {s['estimation_fit_percent']:.2f} % "
           f"(estimation)" + (f", {fv:.2f} % (validation), RMS {s['validation_rms']:.4g}"
                              if fv is not None else "")
-          + f"; wrote {out}/ (model.toml, identify.json, summary.md, simulated.csv, fit.png, "
-          "manifest.json)")
+          + f"; wrote {out}/ (" + ", ".join(sorted(files)) + ", manifest.json)")
     return 0
+
+
+def _heldback_mark(search_res, est):
+    """(source, first held-back sample) of a search's held-back tail, for the figure."""
+    if search_res is None or search_res.criterion != "holdout" or len(est) != 1:
+        return None
+    from nnbc.identify.search import folds
+
+    fl = folds(est, search_res.holdout_fraction)
+    rec, start, _ = fl[0][1][0]
+    return rec.source, start

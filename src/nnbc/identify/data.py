@@ -234,10 +234,73 @@ def _read(path: Path, input_col: str, output_col: str, ts, time):
             raise InputError(f"time has {t.size} samples but input {input_col!r} has "
                              f"{u.size}", source=src, key=tname)
         problem = check_time(t, src, tname, ts=ts, lines=lines, rounding=rounding)
+        if problem and ts:
+            jit = jitter(t, ts)
+            if jit is not None:
+                k, rel = jit
+                problem = ("JITTER:" + f"time steps jitter by up to {rel:.3g} of --ts {ts:g} "
+                           f"(worst: the step to sample {k}); accepted, within "
+                           f"{JITTER_TOL:g} of --ts, the samples taken as spaced by --ts")
     for col, v in ((input_col, u), (output_col, y)):
         if np.ptp(v) == 0.0:
             raise InputError(f"constant signal ({v[0]:g})", source=src, key=col)
     return u, y, tname, problem
+
+
+#: Relative time-step jitter accepted (with a warning) by :func:`load_record`.
+JITTER_TOL = 1e-3
+
+
+def jitter(t, ts: float):
+    """``(sample, relative deviation)`` of the worst step of ``t`` from ``ts`` when every
+    step and the whole span stay within :data:`JITTER_TOL` of it, else ``None``."""
+    t = np.asarray(t, dtype=float)
+    if t.size < 2:
+        return None
+    d = np.diff(t)
+    rel = np.abs(d - ts) / ts
+    span = abs((t[-1] - t[0]) - (t.size - 1) * ts) / ((t.size - 1) * ts)
+    if not (np.all(d > 0) and float(np.max(rel)) <= JITTER_TOL and span <= JITTER_TOL):
+        return None
+    k = int(np.argmax(rel))
+    return k + 1, float(rel[k])
+
+
+def count_samples(path) -> int:
+    """Samples in a data file, without reading its values (the size guard): CSV lines
+    less the header, the longest vector of a ``.mat`` (``scipy.io.whosmat``) or
+    ``.npz`` (array headers); 0 when the file cannot be inspected (reading it then
+    reports why)."""
+    path = Path(path)
+    ext = path.suffix.lower()
+    try:
+        if ext == ".csv":
+            n = 0
+            with open(path, "rb") as fh:
+                for chunk in iter(lambda: fh.read(1 << 20), b""):
+                    n += chunk.count(b"\n")
+            return max(n - 1, 0)
+        if ext == ".mat":
+            import scipy.io
+
+            return max((int(np.prod(shape)) for _, shape, _ in scipy.io.whosmat(path)),
+                       default=0)
+        if ext == ".npz":
+            import zipfile
+
+            best = 0
+            with zipfile.ZipFile(path) as z:
+                for info in z.infolist():
+                    if not info.filename.endswith(".npy"):
+                        continue
+                    with z.open(info) as fh:
+                        version = np.lib.format.read_magic(fh)
+                        shape = np.lib.format._read_array_header(fh, version)[0]
+                    best = max(best, int(np.prod(shape)))
+            return best
+    except Exception:  # noqa: BLE001 - the reader gives the one-line error
+        return 0
+    return 0
 
 
 def load_data(path, input_col: str, output_col: str, *, ts: float | None = None,
@@ -282,6 +345,9 @@ def load_record(path, input_col: str, output_col: str, *, ts: float | None = Non
     path = Path(path)
     u, y, tname, problem = _read(path, input_col, output_col, ts, time)
     rec = Record(u, y, str(path), time_column=tname)
+    if problem and problem.startswith("JITTER:"):
+        rec.warnings.append(f"{path}: {tname}: {problem[7:]}")
+        problem = None
     if problem:
         if strict:
             raise InputError(problem + "; --no-strict keeps the data with a warning",

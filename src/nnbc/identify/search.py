@@ -3,35 +3,53 @@
 Two stages, every fit in parallel on local cores (:mod:`nnbc.parallel`):
 
 1. linear output-error models (``none / OE(nb, nf, nk) / poly1``, i.e. with an output
-   offset) over the grid of orders and delays; the ``keep`` best by the criterion
-   give the candidate linear blocks;
+   offset) over the grid of orders and delays, each with and without an integrator; the
+   ``keep`` best by the criterion give the candidate linear blocks;
 2. every input nonlinearity x output nonlinearity with each kept linear block.
 
-The criterion is Akaike's information criterion of the simulation error on the
-estimation data, ``AIC = N ln(V) + 2 p`` (``V`` the mean squared simulation error, ``p``
-every estimated parameter, initial states included), or the Bayesian one
-``BIC = N ln(V) + p ln(N)``.  The validation data are not seen here: the caller scores
-the chosen model on them once, at the end.  See ``docs/identification.md``.
+The default criterion (``"holdout"``) is the simulation error on estimation data the
+fit did not use: with one estimation record every candidate is fitted on its head and
+simulated on, continuing, over its held-back tail (``holdout``, default the last
+quarter); with several records, leave one record out (each record in turn is simulated
+by the model fitted on the others, from a state estimated on its first samples, which
+are not scored).  The linear candidates are in the same pool, so the chosen structure
+is never worse on the held-back data than the best linear one.  Akaike's
+(``AIC = N ln(V) + 2 p``) and the Bayesian (``BIC = N ln(V) + p ln(N)``) criteria of the
+estimation fit remain as options.  The validation data are not seen here: the caller
+refits the chosen structure on all estimation data (:func:`refit_and_check`) and
+scores it on them once.  See ``docs/identification.md``.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
-import sys
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from nnbc.errors import InputError
-from nnbc.identify.estimate import Fit, Options, fit_structure
-from nnbc.identify.structures import Structure, parse_nl
+from nnbc.identify.data import Record
+from nnbc.identify.estimate import (
+    Fit,
+    IdentificationError,
+    Options,
+    _estimate_state,
+    fit_structure,
+)
+from nnbc.identify.results import fit_percent
+from nnbc.identify.structures import Simulator, Structure, parse_nl, steady_state
 
 DEFAULT_INPUTS = ("none", "deadzone", "saturation", "poly3", "poly5", "pwl5")
 DEFAULT_OUTPUTS = ("poly1", "poly3", "pwl5", "saturation")
 DEFAULT_NB = (1, 2, 3)
 DEFAULT_NF = (1, 2, 3)
 DEFAULT_NK = (0, 1, 2)
+CRITERIA = ("holdout", "aic", "bic")
+#: Default held-back fraction of a single estimation record.
+HOLDOUT = 0.25
 
 
 @dataclass
@@ -47,26 +65,67 @@ class Candidate:
     status: int = -99
     error: str = ""
     elapsed: float = 0.0
+    #: RMS and fit % of the simulation on the held-back data (``"holdout"``)
+    heldback_rms: float = math.nan
+    heldback_fit: float = math.nan
 
     def as_dict(self) -> dict:
         def num(v):
             return float(v) if math.isfinite(v) else None
 
         return {"structure": self.structure.label(), "stage": self.stage,
+                "integrator": self.structure.integrator,
                 "criterion": num(self.criterion), "estimation_fit_percent": num(self.fit_est),
-                "n_parameters": self.n_params, "status": self.status, "error": self.error,
+                "heldback_rms": num(self.heldback_rms),
+                "heldback_fit_percent": num(self.heldback_fit),
+                "n_parameters": self.n_params, "cost": num(self.cost),
+                "status": self.status, "error": self.error,
                 "elapsed_s": round(self.elapsed, 3)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Candidate":
+        """A candidate written by :meth:`as_dict` (``--resume``)."""
+        st = structure_from_label(d["structure"])
+
+        def num(v):
+            return math.inf if v is None else float(v)
+
+        return cls(st, int(d["stage"]), criterion=num(d["criterion"]),
+                   fit_est=math.nan if d["estimation_fit_percent"] is None
+                   else float(d["estimation_fit_percent"]),
+                   n_params=int(d["n_parameters"]), cost=num(d.get("cost")),
+                   status=int(d["status"]), error=str(d["error"]),
+                   elapsed=float(d["elapsed_s"]),
+                   heldback_rms=math.nan if d["heldback_rms"] is None
+                   else float(d["heldback_rms"]),
+                   heldback_fit=math.nan if d["heldback_fit_percent"] is None
+                   else float(d["heldback_fit_percent"]))
+
+
+def structure_from_label(label: str) -> Structure:
+    """Inverse of :meth:`Structure.label` (``"poly3/oe(2,3,1)/pwl5+int"``)."""
+    integ = label.endswith("+int")
+    core = label[:-4] if integ else label
+    i_nl, lin, o_nl = core.split("/")
+    nb, nf, nk = (int(v) for v in lin[3:-1].split(","))
+    return Structure(nb, nf, nk, i_nl, o_nl, integ)
 
 
 @dataclass
 class SearchResult:
-    """Ranking (best first) and the chosen structure's fit on all estimation data."""
+    """Ranking (best first).  ``interrupted``: the search stopped early (Ctrl-C); the
+    ranking holds the candidates finished by then."""
 
     criterion: str
     ranking: list
-    best: Fit
+    best: Fit | None = None
     warnings: list = field(default_factory=list)
     elapsed: float = 0.0
+    interrupted: bool = False
+    holdout: str = ""
+    holdout_fraction: float = HOLDOUT
+    #: candidates refused after the refit, with the reason (:func:`refit_and_check`)
+    rejected: list = field(default_factory=list)
 
 
 def criterion_value(kind: str, n: int, sse: float, p: int) -> float:
@@ -77,73 +136,147 @@ def criterion_value(kind: str, n: int, sse: float, p: int) -> float:
     return base + (2.0 * p if kind == "aic" else p * math.log(n))
 
 
+def folds(est: list, holdout: float, init_window: int = 0) -> list:
+    """The (fit records, held-back records) pairs of the held-back criterion: one record:
+    its head and tail (``holdout`` of it); several: leave one out."""
+    if len(est) == 1:
+        r = est[0]
+        m = int(round((1.0 - holdout) * r.n))
+        if m < 2 or r.n - m < 2:
+            raise InputError(f"{r.source}: {r.n} estimation samples leave no held-back "
+                             f"tail of {holdout:g}", source="--holdout")
+        return [([Record(r.u[:m], r.y[:m], r.source)], [(r, m, 0)])]
+    out = []
+    for i, r in enumerate(est):
+        others = [q for j, q in enumerate(est) if j != i]
+        out.append((others, [(r, 0, None)]))
+    return out
+
+
+def _score_fold(fit: Fit, held: list, opts: Options) -> tuple[float, int, list, list]:
+    """(sum of squared errors, samples, measured, simulated) of ``fit`` on the held-back
+    parts: a tail continues the fitted record's state; a left-out record starts from a
+    state estimated on its first samples (``init_window``, else ``2 n_state + 10``)
+    which are not scored."""
+    par, th = fit.par, fit.theta
+    sse, n, ys, yhs = 0.0, 0, [], []
+    scale = float(np.std(np.concatenate([r.y for r, _, _ in held]))) or 1.0
+    for rec, start, e in held:
+        if e is not None:
+            yh = Simulator(par, [rec.u]).run(th, zis=[par.zi(th, e)])[start:]
+            y = rec.y[start:]
+        else:
+            nw = int(opts.init_window) or (2 * par.st.n_state + 10)
+            nw = min(nw, rec.n // 2)
+            num, den = par.lin(th)
+            z0 = steady_state(num, den, float(par.w(th, rec.u[:1])[0]))
+            z = _estimate_state(par, th, rec.u[:nw], rec.y[:nw], z0, scale)
+            yh = Simulator(par, [rec.u]).run(th, zis=[z])[nw:]
+            y = rec.y[nw:]
+        with np.errstate(all="ignore"):
+            e2 = float(np.sum((y - yh) ** 2))
+        if not math.isfinite(e2):
+            e2 = math.inf
+        sse += e2
+        n += y.size
+        ys.append(y)
+        yhs.append(yh)
+    return sse, n, ys, yhs
+
+
 def _task(item):
-    """Worker: fit one structure (estimation records from the pool state)."""
+    """Worker: fit and score one structure (estimation records from the pool state).
+    Returns a :class:`Candidate`."""
     from nnbc.parallel import get_state
 
     st, stage = item
     est, opts = get_state("ident_est"), get_state("ident_opts")
+    crit, holdout = get_state("ident_criterion"), get_state("ident_holdout")
     t0 = time.perf_counter()
+    c = Candidate(st, stage)
     try:
-        fit = fit_structure(est, st, opts)
+        if crit == "holdout":
+            sse, n, ys, yhs, fits = 0.0, 0, [], [], []
+            for fit_recs, held in folds(est, holdout, opts.init_window):
+                fit = fit_structure(fit_recs, st, opts)
+                fits.append(fit)
+                if not fit.stable:
+                    raise IdentificationError(f"unstable (pole modulus {fit.free_pole:.6g})")
+                s, k, y, yh = _score_fold(fit, held, opts)
+                sse, n = sse + s, n + k
+                ys += y
+                yhs += yh
+            c.cost = float(np.mean([f.cost for f in fits]))
+            c.status = min(f.status for f in fits)
+            c.fit_est = float(np.mean([f.fit_est for f in fits]))
+            c.n_params = fits[0].par.n
+            y_all, yh_all = np.concatenate(ys), np.concatenate(yhs)
+            if math.isfinite(sse) and np.all(np.isfinite(yh_all)):
+                c.heldback_rms = math.sqrt(sse / n)
+                c.heldback_fit = fit_percent(y_all, yh_all)
+                c.criterion = sse / n
+            else:
+                c.error = "diverges on the held-back data"
+        else:
+            fit = fit_structure(est, st, opts)
+            n = int(sum(r.n for r in est))
+            sse = 2.0 * fit.cost * (float(np.std(np.concatenate([r.y for r in est]))) ** 2
+                                    or 1.0)
+            c.cost, c.status, c.fit_est, c.n_params = fit.cost, fit.status, fit.fit_est, \
+                fit.par.n
+            if fit.stable:
+                c.criterion = criterion_value(crit, n, sse, fit.par.n)
+            else:
+                c.error = f"unstable (pole modulus {fit.free_pole:.6g})"
     except ValueError as exc:
-        return None, str(exc).splitlines()[0] if str(exc) else type(exc).__name__, \
-            time.perf_counter() - t0
-    return fit, "", time.perf_counter() - t0
+        c.error = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        c.criterion = math.inf
+    c.elapsed = time.perf_counter() - t0
+    return c
 
 
-def _init(est, opts):
+def _init(est, opts, criterion, holdout):
     from nnbc.parallel import set_state
 
-    set_state(ident_est=est, ident_opts=opts)
-
-
-class _Progress:
-    """tqdm when installed and stderr is a terminal, otherwise one line per tenth."""
-
-    def __init__(self, total: int, desc: str, enabled: bool):
-        self.total, self.n, self.enabled, self.desc = total, 0, enabled, desc
-        self.bar = None
-        if enabled and sys.stderr.isatty():  # no carriage returns into a file
-            try:
-                from tqdm import tqdm
-
-                self.bar = tqdm(total=total, desc=desc, unit="fit", file=sys.stderr,
-                                leave=True, dynamic_ncols=True)
-            except ImportError:
-                pass
-
-    def update(self, label: str):
-        self.n += 1
-        if self.bar is not None:
-            self.bar.set_postfix_str(label, refresh=False)
-            self.bar.update(1)
-        elif self.enabled and (self.n == self.total or self.n % max(1, self.total // 10) == 0):
-            print(f"{self.desc}: {self.n}/{self.total} fits", file=sys.stderr, flush=True)
-
-    def close(self):
-        if self.bar is not None:
-            self.bar.close()
+    set_state(ident_est=est, ident_opts=opts, ident_criterion=criterion,
+              ident_holdout=holdout)
 
 
 def grid(inputs=DEFAULT_INPUTS, outputs=DEFAULT_OUTPUTS, nb=DEFAULT_NB, nf=DEFAULT_NF,
-         nk=DEFAULT_NK, integrator: bool = False) -> tuple[list, list, list]:
-    """Validated search grid: (linear structures of stage 1, inputs, outputs)."""
+         nk=DEFAULT_NK, integrator: bool | None = None) -> tuple[list, list, list]:
+    """Validated search grid: (linear structures of stage 1, inputs, outputs).  The
+    linear structures come with and without an integrator (``integrator=None``), or
+    only one kind."""
     for s in inputs:
         parse_nl(s, "input")
     for s in outputs:
         parse_nl(s, "output")
     if not (inputs and outputs and nb and nf and nk):
         raise InputError("empty search grid", source="--search")
-    lin = [Structure(b, f, k, "none", "poly1", integrator)
-           for b in sorted(set(nb)) for f in sorted(set(nf)) for k in sorted(set(nk))]
+    kinds = (False, True) if integrator is None else (bool(integrator),)
+    lin = [Structure(b, f, k, "none", "poly1", i)
+           for i in kinds for b in sorted(set(nb)) for f in sorted(set(nf))
+           for k in sorted(set(nk)) if f >= 1 or not i]
     return lin, list(inputs), list(outputs)
+
+
+def fingerprint(est: list, opts: Options, criterion: str, holdout: float, grid_args) -> str:
+    """A digest of everything a search's ranking depends on (``--resume`` refuses a
+    folder searched with other data or settings)."""
+    h = hashlib.sha256()
+    for r in est:
+        h.update(np.ascontiguousarray(r.u).tobytes())
+        h.update(np.ascontiguousarray(r.y).tobytes())
+    h.update(json.dumps([repr(sorted(opts.__dict__.items())), criterion, holdout,
+                         repr(grid_args)]).encode())
+    return h.hexdigest()[:16]
 
 
 def search(est: list, opts: Options | None = None, inputs=DEFAULT_INPUTS,
            outputs=DEFAULT_OUTPUTS, nb=DEFAULT_NB, nf=DEFAULT_NF, nk=DEFAULT_NK,
-           integrator: bool = False, criterion: str = "aic", keep: int = 3,
-           workers: int = 1, progress: bool = True) -> SearchResult:
+           integrator: bool | None = None, criterion: str = "holdout", keep: int = 3,
+           workers: int = 1, progress: bool = True, holdout: float = HOLDOUT,
+           done: dict | None = None, on_candidate=None) -> SearchResult:
     """Search input nonlinearity x orders x delay x output nonlinearity on the
     estimation records ``est`` only.
 
@@ -158,81 +291,172 @@ def search(est: list, opts: Options | None = None, inputs=DEFAULT_INPUTS,
         Input and output nonlinearities tried in stage 2.
     nb, nf, nk : sequence of int
         Orders and delays tried in stage 1.
-    criterion : {"aic", "bic"}
+    integrator : bool, optional
+        ``None`` (default): the linear stage tries every block with and without an
+        integrator; ``True``/``False``: only with / only without.
+    criterion : {"holdout", "aic", "bic"}
+        Held-back simulation error (default) or an information criterion of the
+        estimation fit.
     keep : int
         Linear blocks of stage 1 carried to stage 2.
     workers : int
         Processes (``nnbc.parallel``).
     progress : bool
-        Progress bar on stderr.
+        Progress lines on stderr (:mod:`nnbc.progress`).
+    holdout : float
+        Held-back fraction of a single estimation record (several records: leave one
+        out).
+    done : dict, optional
+        ``label -> Candidate`` already finished (``--resume``): not fitted again.
+    on_candidate : callable, optional
+        Called with each finished :class:`Candidate`.
 
     Returns
     -------
     SearchResult
+        On Ctrl-C (SIGINT, or SIGTERM while the search runs) the candidates finished so
+        far, with ``interrupted=True``.
     """
+    import signal
+
     from nnbc.parallel import Pool
+    from nnbc.progress import Progress
 
     opts = opts or Options()
-    if criterion not in ("aic", "bic"):
-        raise InputError(f"expected aic or bic, got {criterion!r}", source="--criterion")
+    if criterion not in CRITERIA:
+        raise InputError(f"expected one of {', '.join(CRITERIA)}, got {criterion!r}",
+                         source="--criterion")
     if keep < 1:
         raise InputError(f"must be at least 1, got {keep}", source="--search-keep")
+    if not 0.0 < holdout < 1.0:
+        raise InputError(f"must be a fraction in (0, 1), got {holdout}", source="--holdout")
     t0 = time.perf_counter()
     lin, ins, outs = grid(inputs, outputs, nb, nf, nk, integrator)
-    n = int(sum(r.n for r in est))
-    sse_scale = 1.0
+    if criterion == "holdout":
+        folds(est, holdout, opts.init_window)  # refuse a too short record now
     fopts = Options(**{**opts.__dict__, "strict": False})
     cands: dict[Structure, Candidate] = {}
-    fits: dict[Structure, Fit] = {}
+    done = dict(done or {})
+    interrupted = False
 
     def run(items, desc, pool):
-        bar = _Progress(len(items), desc, progress)
+        todo = []
+        for st, stage in items:
+            if st.label() in done:
+                cands[st] = done[st.label()]
+            else:
+                todo.append((st, stage))
+        bar = Progress(len(todo), desc, enabled=progress and bool(todo), runs=len(todo))
         try:
-            for (st, stage), (fit, err, dt) in pool.imap(_task, items):
-                c = Candidate(st, stage, error=err, elapsed=dt)
-                if fit is not None:
-                    sse = 2.0 * fit.cost * sse_scale
-                    c.cost, c.status, c.fit_est = fit.cost, fit.status, fit.fit_est
-                    c.n_params = fit.par.n
-                    c.criterion = (criterion_value(criterion, n, sse, fit.par.n)
-                                   if fit.stable else math.inf)
-                    if not fit.stable:
-                        c.error = f"unstable (pole modulus {fit.max_pole:.4g})"
-                    fits[st] = fit
-                cands[st] = c
-                bar.update(st.label())
+            for _, c in pool.imap(_task, todo):
+                cands[c.structure] = c
+                if on_candidate is not None:
+                    on_candidate(c)
+                bar.advance(1, what=c.structure.label())
         finally:
-            bar.close()
+            bar.done()
 
-    # the fit's cost is 0.5 sum((e / std(y))^2): SSE = 2 cost std(y)^2
-    y_all = np.concatenate([r.y for r in est])
-    sse_scale = float(np.std(y_all)) ** 2 or 1.0
-    with Pool(workers, _init, (est, fopts)) as pool:
-        run([(s, 1) for s in lin], "search: linear blocks", pool)
-        ok = sorted((c for c in cands.values() if math.isfinite(c.criterion)),
-                    key=lambda c: c.criterion)
-        if not ok:
-            raise InputError("no linear structure of the search grid could be fitted "
-                             "(all unstable or too few samples)", source="--search")
-        kept = [c.structure for c in ok[:keep]]
-        stage2 = []
-        for ls in kept:
-            for i in ins:
-                for o in outs:
-                    st = Structure(ls.nb, ls.nf, ls.nk, i, o, integrator)
-                    if st not in cands:
-                        stage2.append((st, 2))
-        run(stage2, "search: nonlinear structures", pool)
+    def on_term(signum, frame):
+        raise KeyboardInterrupt
+
+    try:
+        old_term = signal.signal(signal.SIGTERM, on_term)
+    except ValueError:  # not the main thread
+        old_term = None
+    try:
+        with Pool(workers, _init, (est, fopts, criterion, holdout)) as pool:
+            run([(s, 1) for s in lin], "search: linear blocks", pool)
+            ok = sorted((c for c in cands.values() if math.isfinite(c.criterion)),
+                        key=lambda c: c.criterion)
+            if not ok:
+                raise InputError("no linear structure of the search grid could be fitted "
+                                 "(all unstable or too few samples)", source="--search")
+            blocks = [c.structure for c in ok[:keep]]
+            stage2 = []
+            for ls in blocks:
+                for i in ins:
+                    for o in outs:
+                        st = Structure(ls.nb, ls.nf, ls.nk, i, o, ls.integrator)
+                        if st not in cands and (st, 2) not in stage2:
+                            stage2.append((st, 2))
+            run(stage2, "search: nonlinear structures", pool)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
     ranking = sorted(cands.values(), key=lambda c: (c.criterion, c.structure.label()))
-    best = next((c for c in ranking if math.isfinite(c.criterion)), None)
     warnings = _nested_warnings(cands)
-    if best is None:
-        raise InputError("no structure of the search grid could be fitted", source="--search")
-    if fits[best.structure].budget_hit:
-        warnings.append(f"the chosen structure {best.structure.label()} stopped on its "
-                        f"evaluation budget (--max-nfev {opts.max_nfev})")
-    return SearchResult(criterion=criterion, ranking=ranking, best=fits[best.structure],
-                        warnings=warnings, elapsed=time.perf_counter() - t0)
+    ho = ""
+    if criterion == "holdout":
+        ho = (f"the last {holdout:g} of {est[0].source} held back (the fit on the first "
+              f"{1 - holdout:g})" if len(est) == 1 else
+              f"leave one of the {len(est)} estimation records out")
+    return SearchResult(criterion=criterion, ranking=ranking, warnings=warnings,
+                        elapsed=time.perf_counter() - t0, interrupted=interrupted,
+                        holdout=ho, holdout_fraction=holdout)
+
+
+def refit_and_check(result: SearchResult, est: list, full: list, val: list, ts: float,
+                    opts: Options, name: str = "identified", tries: int = 10):
+    """Refit the best-ranked structures on all estimation data, in ranking order, and
+    keep the first whose fit is stable, converged (or ``opts.strict`` off) and whose
+    simulation stays finite and bounded on every segment; the refused ones are listed
+    in ``result.rejected``.  Returns ``(fit, IdentResult)``.
+
+    Raises
+    ------
+    IdentificationError
+        None of the first ``tries`` finite candidates passes.
+    """
+    from nnbc.identify.estimate import _unusable, evaluate
+
+    strict_opts = Options(**{**opts.__dict__, "strict": True})
+    tried = 0
+    for c in result.ranking:
+        if not math.isfinite(c.criterion):
+            break
+        if tried >= tries:
+            break
+        tried += 1
+        try:
+            fit = fit_structure(est, c.structure, opts)
+            why = _unusable(fit, opts)
+            if why and (opts.strict or not fit.stable):
+                raise IdentificationError(why)
+            res = evaluate(fit, est, full, val, ts, strict_opts, name=name)
+        except ValueError as exc:
+            msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            result.rejected.append((c.structure.label(), msg))
+            continue
+        result.best = fit
+        return fit, res
+    raise IdentificationError(
+        f"none of the {tried} best-ranked structures passes after its refit on all "
+        f"estimation data (" + "; ".join(f"{s}: {m}" for s, m in result.rejected[:3])
+        + "); the ranking is in search.csv")
+
+
+def search_csv(result: SearchResult) -> str:
+    """``search.csv``: every candidate, best first."""
+    import csv
+    import io
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["rank", "structure", "stage", "integrator", "n_parameters",
+                "estimation_fit_percent", "heldback_rms", "heldback_fit_percent",
+                "criterion_" + result.criterion, "status", "error", "elapsed_s"])
+
+    def f(v):
+        return "" if v is None or not math.isfinite(v) else repr(float(v))
+
+    for i, c in enumerate(result.ranking, 1):
+        status = "failed" if c.error else ("budget" if c.status == 0 else "converged")
+        w.writerow([i, c.structure.label(), c.stage, int(c.structure.integrator), c.n_params,
+                    f(c.fit_est), f(c.heldback_rms), f(c.heldback_fit), f(c.criterion),
+                    status, c.error, f"{c.elapsed:.3f}"])
+    return buf.getvalue()
 
 
 def _nested_warnings(cands: dict, rel: float = 1e-3, limit: int = 5) -> list:
@@ -258,12 +482,14 @@ def _nested_warnings(cands: dict, rel: float = 1e-3, limit: int = 5) -> list:
 
 def ranking_table(result: SearchResult, top: int = 20) -> str:
     """Markdown table of the ``top`` candidates."""
-    lines = [f"| rank | structure | {result.criterion.upper()} | est. fit % | parameters |"
-             " status |", "|---|---|---|---|---|---|"]
+    crit = {"holdout": "held-back MSE"}.get(result.criterion, result.criterion.upper())
+    lines = [f"| rank | structure | {crit} | held-back fit % | est. fit % | parameters |"
+             " status |", "|---|---|---|---|---|---|---|"]
     for i, c in enumerate(result.ranking[:top], 1):
-        crit = f"{c.criterion:.2f}" if math.isfinite(c.criterion) else "-"
+        cr = f"{c.criterion:.6g}" if math.isfinite(c.criterion) else "-"
+        hb = f"{c.heldback_fit:.2f}" if math.isfinite(c.heldback_fit) else "-"
         fe = f"{c.fit_est:.2f}" if math.isfinite(c.fit_est) else "-"
         status = c.error or ("budget" if c.status == 0 else "converged")
-        lines.append(f"| {i} | {c.structure.label()} | {crit} | {fe} | {c.n_params} | "
+        lines.append(f"| {i} | {c.structure.label()} | {cr} | {hb} | {fe} | {c.n_params} | "
                      f"{status.replace('|', '/')} |")
     return "\n".join(lines) + "\n"

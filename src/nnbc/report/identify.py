@@ -27,8 +27,12 @@ def zoom_window(n: int, start: int) -> tuple[int, int]:
     return lo, lo + w
 
 
+#: Colours of the data roles in the overview's background bands.
+ROLE_COLOURS = {"estimation": "#e8f0fa", "held back": "#fdf1dc", "validation": "#e9f6e9"}
+
+
 def fit_figure(result, input_name: str = "input", output_name: str = "output",
-               units=(None, None), title: str | None = None, path=None):
+               units=(None, None), title: str | None = None, path=None, heldback=None):
     """Measured and simulated output of every scored segment (estimation, then
     validation), the residual below, and a zoom (output and input) at the start of the
     validation data (or of the estimation data without validation).
@@ -43,6 +47,9 @@ def fit_figure(result, input_name: str = "input", output_name: str = "output",
     title : str, optional
     path : path-like, optional
         Also write the figure as PNG (atomically) there.
+    heldback : (str, int), optional
+        ``(source, first sample)`` of the estimation record's tail a search held back
+        (marked as its own band: estimation / held back / validation).
 
     Returns
     -------
@@ -80,11 +87,22 @@ def fit_figure(result, input_name: str = "input", output_name: str = "output",
     ax1.plot(t, y, color="0.3", lw=lw, label="measured")
     ax1.plot(t, yh, color="C3", lw=lw, ls="--", label="simulated model")
     ax2.plot(t, y - yh, color="C0", lw=lw * 0.8)
+    # the split: a background band per role (estimation, held back, validation)
     for k0, s in bounds:
-        for ax in (ax1, ax2):
-            ax.axvline(k0 * ts, color="k", lw=0.6, ls=":")
-        ax1.text(k0 * ts, 1.0, f" {s.role[:3]}.: fit {s.fit:.1f} %",
-                 transform=ax1.get_xaxis_transform(), va="bottom", ha="left", fontsize=7)
+        n = s.y.size
+        pieces = [(k0, k0 + n, s.role)]
+        if heldback is not None and s.role == "estimation" and s.source == heldback[0] \
+                and 0 < heldback[1] - s.start < n:
+            cut = k0 + heldback[1] - s.start
+            pieces = [(k0, cut, "estimation"), (cut, k0 + n, "held back")]
+        for a, b, role in pieces:
+            for ax in (ax1, ax2):
+                ax.axvspan(a * ts, b * ts, color=ROLE_COLOURS[role], lw=0, zorder=0)
+                ax.axvline(a * ts, color="k", lw=0.6, ls=":")
+            lab = {"estimation": "est.", "held back": "held back", "validation": "val."}[role]
+            fit_txt = f": fit {s.fit:.1f} %" if role != "held back" else " (search)"
+            ax1.text(a * ts, 1.0, f" {lab}{fit_txt}", transform=ax1.get_xaxis_transform(),
+                     va="bottom", ha="left", fontsize=7)
     ax1.set_ylabel(ylab)
     ax2.set_ylabel(_label(f"{output_name} residual", units[1]))
     ax2.set_xlabel(f"time [{tunit}] (segments one after another)")
@@ -96,8 +114,18 @@ def fit_figure(result, input_name: str = "input", output_name: str = "output",
     ax3.plot(t[lo:hi], yh[lo:hi], color="C3", lw=1.0, ls="--", label="simulated model")
     ax3.set_ylabel(ylab)
     first = lo - k0 + s.start
-    ax3.set_title(f"zoom: samples {first}-{first + hi - lo - 1} of {s.source} ({s.role} data)",
-                  fontsize=9)
+    # name what the zoom shows: the role(s) of the samples in the window
+    roles = []
+    for kb, sb in bounds:
+        if kb < hi and kb + sb.y.size > lo and sb.role not in roles:
+            roles.append(sb.role)
+    import os
+
+    src = os.path.basename(s.source)
+    what = " and ".join(f"{r} data" for r in roles)
+    init = f"; initial state: {s.init}" if s.role == "validation" and s.init else ""
+    ax3.set_title(f"zoom on the {what}: samples {first}-{first + hi - lo - 1} of {src}"
+                  f"{init}", fontsize=8)
     # one legend for both output panels, outside the axes: inside, it covered the
     # largest peaks of the record
     fig.legend(*ax1.get_legend_handles_labels(), loc="outside lower center", ncols=2,
