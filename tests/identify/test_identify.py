@@ -153,6 +153,9 @@ def test_exported_model_and_state_reproduce_the_fit_simulation(st):
         np.testing.assert_allclose(y_kernel, y_fit, rtol=1e-9, atol=1e-9)
     jn = approx_derivative(sim.run, th, method="3-point")
     assert np.max(np.abs(sim.jac(th) - jn)) < 1e-6 * np.max(np.abs(jn))
+    # scoring every 3rd sample of the concatenation (the search's long-record screening):
+    # the rows of the full Jacobian at those samples, across the experiment boundary
+    assert np.max(np.abs(sim.jac(th, 3) - jn[::3])) < 1e-6 * np.max(np.abs(jn))
 
 
 # -------------------------------------------------------------------- recovery
@@ -855,3 +858,320 @@ def test_affine_output_nested_in_pwl_and_poly_outputs():
     w = _nested_warnings(cands)
     assert len(w) == 1 and "deadzone/oe(3,3,1)/pwl5 fits worse than the nested " \
         "deadzone/oe(3,3,1)/poly1" in w[0]
+
+
+# ------------------------------------------------ issue #21: extrapolation, integrators
+def test_polynomial_blocks_continue_linearly_outside_their_range(tmp_path, capsys):
+    """poly_ext equals an independent edge-slope continuation; a poly3 input fitted on
+    u in [-1, 1] and validated on inputs up to 2.5 stays bounded (linear growth, as
+    the true system) and the warning names by how much the input leaves the range."""
+    from numpy.polynomial import Polynomial
+
+    from nnbc.identify.structures import poly_ext
+
+    par = np.array([-0.25, 0.3, 1.0, 0.0])  # -0.25 u^3 + 0.3 u^2 + u
+    x = np.linspace(-4, 4, 81)
+    P = Polynomial(par[::-1])
+    dP = P.deriv()
+    want = np.where(x > 1, P(1.0) + dP(1.0) * (x - 1),
+                    np.where(x < -1, P(-1.0) + dP(-1.0) * (x + 1), P(x)))
+    np.testing.assert_allclose(poly_ext(par, x, -1.0, 1.0), want, rtol=1e-12, atol=1e-12)
+
+    rng = np.random.default_rng(11)
+    u = np.repeat(rng.uniform(-1, 1, 150), 15)
+    w = u + 0.3 * u ** 2 - 0.25 * u ** 3
+    y = lfilter([0.0, 0.3], [1.0, -0.7], w)
+    uv = np.repeat(np.concatenate([[0.0], rng.uniform(-2.5, 2.5, 60)]), 15)  # from rest
+    yv = lfilter([0.0, 0.3], [1.0, -0.7], poly_ext(par, uv, u.min(), u.max()))
+    np.savez(tmp_path / "e.npz", u=u, y=y)
+    np.savez(tmp_path / "v.npz", u=uv, y=yv)
+    rc = _cli([str(tmp_path / "e.npz"), "--validate", str(tmp_path / "v.npz"), "--input", "u",
+               "--output", "y", "--ts", "1", "--input-nl", "poly3", "--orders", "1", "1", "1",
+               "--output-nl", "poly1", "--starts", "2", "--quiet", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    s = json.loads((tmp_path / "o" / "identify.json").read_text())
+    lo, hi = float(u.min()), float(u.max())
+    above = float(uv.max()) - hi
+    assert f"validation input of {tmp_path / 'v.npz'} leaves the estimation range " \
+        f"[{lo:.6g}, {hi:.6g}] by" in err
+    assert f"{above:.4g} above (max {float(uv.max()):.6g})" in err
+    assert "edge slope" in err
+    # the true system continues the same way outside the range: the fit holds there
+    assert s["validation_fit_percent"] > 99.0
+    # the exported model (a dense pwl) is the same continuation, checked with scipy's
+    # state-space simulation of the identified linear block
+    from scipy.signal import dlsim
+
+    m = load_model(tmp_path / "o" / "model.toml")
+    assert m.input_nl == "pwl"
+    wv = ident.f_in("pwl", np.asarray(m.input_params), uv)
+    yk = ident.f_out(m.output_nl, np.asarray(m.output_params),
+                     dlsim((np.asarray(m.num), np.asarray(m.den), 1.0), wv)[1][:, 0])
+    assert ident.fit_percent(yv, yk) > 99.0
+
+
+def test_integrator_keeps_and_estimates_the_input_offset():
+    """An integrating system driven by u - 0.089 (the issue's drive): the input offset
+    is estimated with the integrator and the fit is exact; without it (--no-offsets)
+    the ramp the offset makes cannot be fitted.  The identified model, simulated by
+    python-control from its transfer function, reproduces the data."""
+    import control
+
+    rng = np.random.default_rng(12)
+    n = 3000
+    u = np.repeat(rng.uniform(-1, 1, n // 30 + 1), 30)[:n]
+    b, a = [0.0, 0.02], np.convolve([1.0, -1.0], [1.0, -0.6])
+    y = lfilter(b, a, u - 0.089)
+    r = ident.identify(u, y, 1.0, orders=(1, 2, 1), input_nl="none", output_nl="poly1",
+                       integrator=True, split=0.5, n_starts=2)
+    assert r.offsets["input_offset_estimated"]
+    assert r.offsets["input_offset"] == pytest.approx(0.089, abs=1e-6)
+    assert r.fit_val > 99.99
+    assert r.max_pole == pytest.approx(1.0, abs=1e-12)
+    # python-control's coefficients are powers of z: the z^-k numerator padded to the
+    # denominator's length
+    num = np.concatenate([r.model.num, np.zeros(len(r.model.den) - len(r.model.num))])
+    sys = control.tf(list(num), list(r.model.den), 1.0)
+    yc = control.forced_response(sys, T=np.arange(n), U=u - r.offsets["input_offset"]).outputs
+    np.testing.assert_allclose(yc + r.offsets["output_offset"], y, atol=1e-5 * np.ptp(y))
+    bare = ident.identify(u, y, 1.0, orders=(1, 2, 1), input_nl="none", output_nl="poly1",
+                          integrator=True, split=0.5, n_starts=2, offsets=False,
+                          strict=False)
+    assert bare.fit_val < r.fit_val - 5
+
+
+def test_pole_just_outside_the_unit_circle_is_refused():
+    """The issue's 1.00013 (25-fold growth over one record) is unstable: free poles must
+    lie inside |p| <= 1 - 1e-4; a declared integrator sits exactly at 1."""
+    rng = np.random.default_rng(13)
+    u = rng.standard_normal(3000)
+    y = lfilter([0.0, 0.01], [1.0, -1.00013], u)
+    with pytest.raises(ident.IdentificationError, match=r"unstable fit: pole modulus 1\.000"):
+        ident.identify(u, y, 1.0, orders=(1, 1, 1), input_nl="none", output_nl="none",
+                       split=1.0, n_starts=1, init_state=False, offsets=False)
+    r = ident.identify(u, y, 1.0, orders=(1, 1, 1), input_nl="none", output_nl="none",
+                       split=1.0, n_starts=1, init_state=False, offsets=False, strict=False)
+    assert not r.converged and r.max_pole > 1 - 1e-4
+
+
+# ---------------------------------------------- issue #21: never lose work, --resume
+def _small_search_data():
+    rng = np.random.default_rng(7)
+    u = np.repeat(rng.uniform(-1, 1, 120), 12)
+    y = lfilter([0.0, 0.4], [1.0, -0.6], np.clip(u, -0.5, 0.3)) + 0.001 * rng.standard_normal(
+        u.size)
+    return u, y
+
+
+SMALL_GRID = dict(inputs=("none", "saturation"), outputs=("poly1", "poly3"), nb=(1, 2),
+                  nf=(1,), nk=(1,), keep=1, workers=1, progress=False)
+
+
+def test_interrupted_search_resumes_to_the_same_ranking():
+    """A search stopped after 3 candidates keeps them (interrupted); resumed with them
+    it fits only the others and ends with the ranking of an uninterrupted search, bit
+    for bit; the resumed candidates are not fitted again."""
+    from nnbc.identify.search import search
+
+    u, y = _small_search_data()
+    est, _, _ = ident.plan([Record(u, y, "syn")], 0.5)
+    opts = ident.Options(n_starts=2)
+    full = search(est, opts, **SMALL_GRID)
+    seen = []
+
+    def stop_after_three(c):
+        seen.append(c)
+        if len(seen) == 3:
+            raise KeyboardInterrupt
+
+    part = search(est, opts, **SMALL_GRID, on_candidate=stop_after_three)
+    assert part.interrupted and len(part.ranking) == 3
+    done = {c.structure.label(): c for c in part.ranking}
+    refitted = []
+    resumed = search(est, opts, **SMALL_GRID, done=done, on_candidate=refitted.append)
+    assert not resumed.interrupted
+    assert {c.structure.label() for c in refitted}.isdisjoint(done)
+    assert len(refitted) == len(full.ranking) - 3
+    assert [c.as_dict() | {"elapsed_s": 0} for c in resumed.ranking] == \
+        [c.as_dict() | {"elapsed_s": 0} for c in full.ranking]
+
+
+def test_cli_search_writes_ranking_and_resume_checks_its_folder(tmp_path, capsys):
+    """search.csv/search.json hold every candidate (fit, held-back error, parameters);
+    --resume takes the finished candidates from search.json (a changed value there is
+    kept, not refitted) and refuses a folder searched on other data."""
+    import csv
+
+    u, y = _small_search_data()
+    np.savez(tmp_path / "d.npz", u=u, y=y)
+    grid = ["--search-inputs", "none,saturation", "--search-outputs", "poly1,poly3",
+            "--search-nb", "1,2", "--search-nf", "1", "--search-nk", "1", "--search-keep",
+            "1", "--workers", "1", "--starts", "2", "--quiet"]
+    base = [str(tmp_path / "d.npz"), "--input", "u", "--output", "y", "--ts", "1",
+            "--search", *grid]
+    out = tmp_path / "o"
+    assert _cli([*base, "--out", str(out)]) == 0, capsys.readouterr().err
+    rows = list(csv.DictReader((out / "search.csv").open()))
+    state = json.loads((out / "search.json").read_text())
+    assert len(rows) == len(state["candidates"]) == 7  # 4 linear (with/without integrator) + 3
+    for r in rows:
+        assert {"estimation_fit_percent", "heldback_rms", "n_parameters"} <= set(r)
+    ok = [r for r in rows if r["heldback_rms"]]
+    assert [float(r["heldback_rms"]) for r in ok] == sorted(float(r["heldback_rms"])
+                                                            for r in ok)
+    s = json.loads((out / "identify.json").read_text())
+    assert s["structure"] == rows[0]["structure"]
+    # a finished candidate is taken from search.json, not fitted again
+    last = state["candidates"][-1]
+    last["heldback_fit_percent"] = -123.0
+    (out / "search.json").write_text(json.dumps(state))
+    assert _cli([*base, "--out", str(out), "--resume"]) == 0, capsys.readouterr().err
+    again = json.loads((out / "search.json").read_text())
+    assert any(c["heldback_fit_percent"] == -123.0 for c in again["candidates"])
+    # other data: refused, one line, the folder unchanged
+    np.savez(tmp_path / "d.npz", u=u, y=y * 1.01)
+    before = (out / "search.json").read_bytes()
+    assert _cli([*base, "--out", str(out), "--resume"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--resume: the search in" in err[0] and "other data" in err[0]
+    assert (out / "search.json").read_bytes() == before
+    assert _cli([*base, "--out", str(tmp_path / "empty"), "--resume"]) == 2
+    assert "no search.json" in capsys.readouterr().err
+
+
+def test_refit_failure_takes_the_next_candidate():
+    """The best-ranked structure fails its refit on all estimation data (here: too few
+    samples for its parameters): it is listed as rejected and the next one is taken."""
+    from nnbc.identify.search import Candidate, SearchResult, refit_and_check
+
+    u, y = _oe_data(200, 4)
+    est, full, val = ident.plan([Record(u, y, "syn")], 0.75)
+    big = Structure(3, 3, 0, "poly5", "pwl5")
+    ok = Structure(1, 2, 1, "none", "none")
+    res = SearchResult("holdout", [Candidate(big, 2, criterion=1e-6),
+                                   Candidate(ok, 1, criterion=1e-5)])
+    fit, r = refit_and_check(res, est, full, val, 1.0, ident.Options(n_starts=2))
+    assert fit.structure == ok and res.best is fit
+    assert res.rejected and res.rejected[0][0] == big.label()
+    assert "too few samples" in res.rejected[0][1]
+    assert r.fit_val > 99.9
+    res2 = SearchResult("holdout", [Candidate(big, 2, criterion=1e-6)])
+    with pytest.raises(ident.IdentificationError, match="none of the 1 best-ranked"):
+        refit_and_check(res2, est, full, val, 1.0, ident.Options(n_starts=2))
+
+
+def test_leave_one_record_out_folds():
+    """Several estimation records: each is held back in turn, the others fitted; the
+    held-back record starts from a state estimated on its first samples, not scored."""
+    from nnbc.identify.search import _task, folds
+    from nnbc.parallel import set_state
+
+    recs = [Record(*_oe_data(600, 20 + i, y_start=ys), f"r{i}")
+            for i, ys in enumerate((5.2, 1.0, 4.0))]
+    fl = folds(recs, 0.25)
+    assert [[r.source for r in fit] for fit, _ in fl] == [["r1", "r2"], ["r0", "r2"],
+                                                          ["r0", "r1"]]
+    assert [held[0][0].source for _, held in fl] == ["r0", "r1", "r2"]
+    set_state(ident_est=recs, ident_opts=ident.Options(n_starts=2, init_window=20),
+              ident_criterion="holdout", ident_holdout=0.25)
+    c = _task((Structure(1, 2, 1, "none", "none"), 1))
+    assert c.error == "" and c.heldback_fit > 99.9 and c.heldback_rms < 1e-4
+
+
+# ---------------------------------------------- issue #21: the benchmarks' conventions
+def test_init_window_estimates_the_start_and_leaves_it_unscored(tmp_path, capsys):
+    """A validation record that starts away from rest: --init-window 20 estimates its
+    state from the first 20 samples (the true state, checked with an independent
+    filter), scores the other samples only and says so; the steady-state start is
+    worse."""
+    u, y = _oe_data(1500, 30)
+    uv, yv = _oe_data(800, 31, y_start=7.5)
+    np.savez(tmp_path / "e.npz", u=u, y=y)
+    np.savez(tmp_path / "v.npz", u=uv, y=yv)
+    base = [str(tmp_path / "e.npz"), "--validate", str(tmp_path / "v.npz"), "--input", "u",
+            "--output", "y", "--ts", "1", "--input-nl", "none", "--orders", "1", "2", "1",
+            "--output-nl", "none", "--starts", "2", "--quiet"]
+    assert _cli([*base, "--out", str(tmp_path / "a"), "--init-window", "20"]) == 0, \
+        capsys.readouterr().err
+    s = json.loads((tmp_path / "a" / "identify.json").read_text())
+    v = s["segments"][-1]
+    assert v["role"] == "validation" and v["first_sample"] == 20 and v["n"] == 780
+    assert "first 20 samples" in v["initial_state"] and "not scored" in v["initial_state"]
+    assert s["validation_fit_percent"] > 99.9
+    # the scored samples: recomputed from simulated.csv against the measured column
+    import csv
+
+    rows = [r for r in csv.DictReader((tmp_path / "a" / "simulated.csv").open())
+            if r["role"] == "validation"]
+    assert len(rows) == 780 and int(rows[0]["sample"]) == 20
+    ym = np.array([float(r["y_measured"]) for r in rows])
+    yh = np.array([float(r["y_simulated"]) for r in rows])
+    assert s["validation_fit_percent"] == pytest.approx(ident.fit_percent(ym, yh), abs=1e-9)
+    assert _cli([*base, "--out", str(tmp_path / "b")]) == 0
+    s2 = json.loads((tmp_path / "b" / "identify.json").read_text())
+    assert s2["segments"][-1]["initial_state"].startswith("steady state")
+    assert s2["validation_fit_percent"] < s["validation_fit_percent"] - 5
+    assert _cli([*base, "--out", str(tmp_path / "c"), "--init-window", "900"]) == 2
+    assert "--init-window" in capsys.readouterr().err
+
+
+def test_decimate_and_detrend_match_scipy(tmp_path, capsys):
+    """--decimate 4 feeds the fit scipy.signal.decimate's samples (order-8 Chebyshev,
+    zero phase) at 4 ts; --detrend subtracts the estimation means from every record."""
+    from scipy.signal import decimate
+
+    u, y = _oe_data(4000, 40)
+    np.savez(tmp_path / "d.npz", u=u, y=y)
+    base = [str(tmp_path / "d.npz"), "--input", "u", "--output", "y", "--ts", "0.01",
+            "--input-nl", "none", "--orders", "1", "2", "1", "--output-nl", "none",
+            "--starts", "2", "--quiet"]
+    assert _cli([*base, "--out", str(tmp_path / "a"), "--decimate", "4"]) == 0, \
+        capsys.readouterr().err
+    s = json.loads((tmp_path / "a" / "identify.json").read_text())
+    assert s["ts"] == pytest.approx(0.04)
+    assert s["n_estimation"] + s["n_validation"] == 1000
+    assert "decimated by 4" in s["preprocessing"][0]
+    import csv
+
+    rows = list(csv.DictReader((tmp_path / "a" / "simulated.csv").open()))
+    np.testing.assert_allclose([float(r["u"]) for r in rows],
+                               decimate(u, 4, ftype="iir", zero_phase=True), rtol=1e-12,
+                               atol=1e-12)
+    assert _cli([*base, "--out", str(tmp_path / "b"), "--detrend"]) == 0
+    rows = list(csv.DictReader((tmp_path / "b" / "simulated.csv").open()))
+    np.testing.assert_allclose([float(r["u"]) for r in rows], u - u[:2000].mean(),
+                               atol=1e-12)
+    np.testing.assert_allclose([float(r["y_measured"]) for r in rows], y - y[:2000].mean(),
+                               atol=1e-12)
+    s = json.loads((tmp_path / "b" / "identify.json").read_text())
+    assert "detrended" in s["preprocessing"][0]
+    assert _cli([*base, "--out", str(tmp_path / "c"), "--decimate", "0"]) == 2
+    assert "--decimate: must be at least 1" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------- issue #23: size guard
+def test_max_memory_refuses_before_reading(tmp_path, capsys):
+    """identify's size guard: refused before any file is read, one line naming the
+    biggest file and --max-memory, exit 2, nothing written; the limit is this
+    command's only."""
+    from nnbc.scenario import budget
+
+    u, y = _oe_data(3000, 50)
+    _write_csv(tmp_path / "big.csv", {"u": u, "y": y})
+    _write_csv(tmp_path / "small.csv", {"u": u[:300], "y": y[:300]})
+    base = [str(tmp_path / "small.csv"), str(tmp_path / "big.csv"), "--input", "u",
+            "--output", "y", "--ts", "1", "--input-nl", "none", "--orders", "1", "2", "1",
+            "--output-nl", "none", "--quiet"]
+    # the estimate: 300 MB + per sample 400 B (reading) + 30 parameters x 48 B (the fit)
+    assert _cli([*base, "--out", str(tmp_path / "o"), "--max-memory", "303M"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"nnbc identify: error: {tmp_path / 'big.csv'}")
+    assert "3,300 samples" in err[0] and "limit --max-memory 303 MB" in err[0]
+    assert not (tmp_path / "o").exists()
+    assert budget._LIMIT is None  # back to the default (half of MemAvailable)
+    assert _cli([*base, "--out", str(tmp_path / "o"), "--max-memory", "lots"]) == 2
+    assert "--max-memory: expected a size" in capsys.readouterr().err
+    assert _cli([base[0], *base[2:], "--out", str(tmp_path / "o"), "--max-memory",
+                 "303M"]) == 0, capsys.readouterr().err
+    assert budget._LIMIT is None  # back to the default (half of MemAvailable)

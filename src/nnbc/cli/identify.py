@@ -297,7 +297,18 @@ def _search_files(search_res, fp: str, header: str) -> dict:
 
 
 def run_cli(args) -> int:
-    """Run ``nnbc identify``; returns the exit status (2 on any error, nothing written)."""
+    """Run ``nnbc identify``; returns the exit status (2 on any error, nothing written).
+    ``--max-memory`` holds for this command only (the limit is reset afterwards)."""
+    try:
+        return _run(args)
+    finally:
+        if args.max_memory is not None:
+            from nnbc.scenario import budget
+
+            budget.set_limit(None)
+
+
+def _run(args) -> int:
     from nnbc.fileio import check_out_dir, to_json
     from nnbc.identify.data import estimation_length, load_record, plan
     from nnbc.identify.estimate import IdentificationError, Options, evaluate, fit_structure

@@ -116,7 +116,7 @@ def _least_squares(sim: Simulator, y, th0, bounds, max_nfev, scale, stride: int 
         return np.clip(r, -_BIG, _BIG)
 
     def jac(th):
-        return sim.jac(th)[sl] / scale
+        return sim.jac(th, stride) / scale
 
     lo, hi = bounds
     width = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
@@ -431,31 +431,43 @@ def _state_at(par: Param, th, u, zi, k: int) -> np.ndarray:
     return zf if np.all(np.isfinite(zf)) else np.zeros(n)
 
 
-def range_warnings(par: Param, th, segments: list) -> list:
-    """Warnings naming by how much the simulated input (and the linear block's output,
-    for a polynomial output map) leaves the range the blocks were estimated on."""
+def range_warnings(par: Param, th, segments: list, xs: list | None = None) -> list:
+    """Warnings naming by how much the simulated input, and for a polynomial or pwl
+    output map the linear block's output ``x`` (``xs``, one array per segment), leave
+    the range the blocks were estimated on (a polynomial block continues linearly with
+    its edge slope there, a pwl block with its end pieces)."""
     out = []
-    span = (par.umax - par.umin) or 1.0
-    for sg in segments:
-        if sg.u.size == 0 or par.in_kind == "none":  # a linear input: nothing to bound
-            continue
-        lo, hi = float(np.min(sg.u)), float(np.max(sg.u))
-        below, above = par.umin - lo, hi - par.umax
-        if below > 1e-12 * span or above > 1e-12 * span:
-            parts = []
-            if below > 1e-12 * span:
-                parts.append(f"{below:.4g} below (min {lo:.6g})")
-            if above > 1e-12 * span:
-                parts.append(f"{above:.4g} above (max {hi:.6g})")
-            worst = max(below, above)
-            out.append(f"{sg.role} input of {sg.source} leaves the estimation range "
-                       f"[{par.umin:.6g}, {par.umax:.6g}] by " + " and ".join(parts)
-                       + f" ({100 * worst / span:.3g} % of the range); "
-                       + {"poly": "the polynomial input block continues there with its "
-                                  "edge slope",
-                          "pwl": "the pwl input block continues there with its end pieces"
-                          }.get(par.in_kind, f"the {par.in_kind} input block is "
-                                             "piecewise linear there"))
+
+    def check(what, lo, hi, rng, how, source, role):
+        span = (rng[1] - rng[0]) or 1.0
+        below, above = rng[0] - lo, hi - rng[1]
+        if below <= 1e-12 * span and above <= 1e-12 * span:
+            return
+        parts = []
+        if below > 1e-12 * span:
+            parts.append(f"{below:.4g} below (min {lo:.6g})")
+        if above > 1e-12 * span:
+            parts.append(f"{above:.4g} above (max {hi:.6g})")
+        worst = max(below, above)
+        out.append(f"{role} {what} of {source} leaves the estimation range "
+                   f"[{rng[0]:.6g}, {rng[1]:.6g}] by " + " and ".join(parts)
+                   + f" ({100 * worst / span:.3g} % of the range); {how}")
+
+    in_how = {"poly": "the polynomial input block continues there with its edge slope",
+              "pwl": "the pwl input block continues there with its end pieces"}
+    out_how = {"poly": "the polynomial output block continues there with its edge slope",
+               "pwl": "the pwl output block continues there with its end pieces"}
+    for i, sg in enumerate(segments):
+        if sg.u.size and par.in_kind != "none":  # a linear input: nothing to bound
+            check("input", float(np.min(sg.u)), float(np.max(sg.u)), (par.umin, par.umax),
+                  in_how.get(par.in_kind, f"the {par.in_kind} input block is piecewise "
+                                          "linear there"), sg.source, sg.role)
+        x = None if xs is None else xs[i]
+        nonlin_out = par.out_kind == "pwl" or (par.out_kind == "poly" and par.out_n >= 2)
+        rng = par.x_range if nonlin_out else None
+        if x is not None and x.size and rng is not None and np.all(np.isfinite(x)):
+            check("linear-block output x", float(np.min(x)), float(np.max(x)), rng,
+                  out_how[par.out_kind], sg.source, sg.role)
     return out
 
 
@@ -484,12 +496,14 @@ def evaluate(fit: Fit, est: list, full: list, val: list, ts: float, opts: Option
     model = par.model(th, ts, name=name)
     segs, y_all, yh_all = [], [], []
     scale = float(np.std(np.concatenate([r.y for r in est]))) or 1.0
-    full_sim = {}
+    full_sim, full_x, val_x = {}, {}, []
     diverged = False
     for e, (r, rf) in enumerate(zip(est, full, strict=True)):
         zi = par.zi(th, e)
-        yh = Simulator(par, [rf.u]).run(th, zis=[zi])
+        sim = Simulator(par, [rf.u])
+        yh = sim.run(th, zis=[zi])
         full_sim[e] = yh
+        full_x[e] = sim.x
         segs.append(SegmentResult("estimation", r.source, 0, r.u, r.y, yh[: r.n],
                                   "estimated" if par.nz else "zero"))
     val_results = []
@@ -510,12 +524,15 @@ def evaluate(fit: Fit, est: list, full: list, val: list, ts: float, opts: Option
                                sgm.start)
             uu, yy = rec.u[sgm.start:], rec.y[sgm.start:]
             z = _estimate_state(par, th, uu[:nw], yy[:nw], z0, scale)
-            yh = Simulator(par, [uu]).run(th, zis=[z])[nw:]
+            sim = Simulator(par, [uu])
+            yh = sim.run(th, zis=[z])[nw:]
+            val_x.append(sim.x[nw:])
             first = sgm.start + nw
             how = (f"estimated from its first {nw} samples (--init-window {nw}; those "
                    f"samples are not scored)")
         elif sgm.est_index is not None:
             yh = full_sim[sgm.est_index][sgm.start:]
+            val_x.append(full_x[sgm.est_index][sgm.start:])
             how = "continued from the estimation samples"
         else:
             if opts.val_state == "zero":
@@ -531,7 +548,9 @@ def evaluate(fit: Fit, est: list, full: list, val: list, ts: float, opts: Option
                 if opts.val_state == "estimate":
                     z = _estimate_state(par, th, rec.u, rec.y, z, scale)
                     how = "estimated from the validation output (--validation-state estimate)"
-            yh = Simulator(par, [rec.u]).run(th, zis=[z])
+            sim = Simulator(par, [rec.u])
+            yh = sim.run(th, zis=[z])
+            val_x.append(sim.x)
         val_results.append(SegmentResult("validation", rec.source, first,
                                          rec.u[first:], rec.y[first:], yh, how))
     for s in segs + val_results:
@@ -539,7 +558,7 @@ def evaluate(fit: Fit, est: list, full: list, val: list, ts: float, opts: Option
         if (not np.all(np.isfinite(s.yhat))) or (
                 np.max(np.abs(s.yhat - s.y.mean())) > 100 * max(ref, 1e-300)):
             diverged = True
-    warnings = list(fit.warnings) + range_warnings(par, th, val_results)
+    warnings = list(fit.warnings) + range_warnings(par, th, val_results, val_x)
     if par.out_kind == "saturation":
         lo, hi = par.rails(th)
         yh_est = np.concatenate([s.yhat for s in segs])

@@ -50,6 +50,12 @@ DEFAULT_NK = (0, 1, 2)
 CRITERIA = ("holdout", "aic", "bic")
 #: Default held-back fraction of a single estimation record.
 HOLDOUT = 0.25
+#: Candidate fits score about this many samples (every ``stride``-th of a longer record;
+#: the simulation runs at the full rate) and stop after :data:`SEARCH_NFEV` evaluations:
+#: a ranking, not the final model, which is refitted with every sample and the full
+#: ``--max-nfev`` (:func:`refit_and_check`).
+SEARCH_ROWS = 5000
+SEARCH_NFEV = 150
 
 
 @dataclass
@@ -334,7 +340,11 @@ def search(est: list, opts: Options | None = None, inputs=DEFAULT_INPUTS,
     lin, ins, outs = grid(inputs, outputs, nb, nf, nk, integrator)
     if criterion == "holdout":
         folds(est, holdout, opts.init_window)  # refuse a too short record now
-    fopts = Options(**{**opts.__dict__, "strict": False})
+    n_fit = max(sum(len(r.u) for r in recs) for recs, _ in folds(est, holdout)) \
+        if criterion == "holdout" else sum(r.n for r in est)
+    stride = opts.stride if opts.stride > 1 else max(1, n_fit // SEARCH_ROWS)
+    fopts = Options(**{**opts.__dict__, "strict": False, "stride": stride,
+                       "max_nfev": min(opts.max_nfev, SEARCH_NFEV)})
     cands: dict[Structure, Candidate] = {}
     done = dict(done or {})
     interrupted = False

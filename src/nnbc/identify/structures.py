@@ -484,65 +484,79 @@ class Simulator:
         self.x = np.concatenate(xs) if xs else np.zeros(0)
         return np.concatenate(outs) if outs else np.zeros(0)
 
-    def jac(self, th) -> np.ndarray:
-        """Jacobian ``d yhat / d theta`` (rows: concatenated samples).
+    def jac(self, th, stride: int = 1) -> np.ndarray:
+        """Jacobian ``d yhat / d theta`` (rows: concatenated samples; with ``stride > 1``
+        only every ``stride``-th row of the concatenation, as ``run(th)[::stride]``).
 
         Linear-block and initial-state columns are sensitivity filters (one ``lfilter``
-        each, numerator columns are shifts of one filtered signal); input-block columns
-        filter a finite difference of ``w`` through ``B/F``; output-block columns are
-        finite differences of the output map at fixed ``x``.  About ten times cheaper
-        than a finite-difference Jacobian of the whole simulation."""
+        each at the full rate, numerator columns are shifts of one filtered signal);
+        input-block columns filter a finite difference of ``w`` through ``B/F``;
+        output-block columns are finite differences of the output map at fixed ``x``
+        (on the scored rows only).  About ten times cheaper than a finite-difference
+        Jacobian of the whole simulation."""
         p = self.par
         st = p.st
         th = np.asarray(th, dtype=float)
+        stride = max(1, int(stride))
         num, den = p.lin(th)
         n_state = max(num.size, den.size) - 1
         blocks = []
         in_idx = list(range(p.n_in)) + ([p.i_u0] if p.has_u0 else [])
         out_idx = list(range(p.i_out, p.i_y0)) + ([p.i_y0] if p.has_y0 else [])
+        off = 0
         with np.errstate(all="ignore"):
             for e, u in enumerate(self.us):
                 n = u.size
-                J = np.zeros((n, p.n))
+                first = (-off) % stride
+                rows = np.arange(first, n, stride)
+                off += n
+                m = rows.size
+                J = np.zeros((m, p.n))
+                if m == 0:
+                    blocks.append(J)
+                    continue
                 w = p.w(th, u)
                 zi = np.asarray(p.zi(th, e), dtype=float)[:n_state]
                 x = lfilter(num, den, w, zi=zi)[0] if n_state else lfilter(num, den, w)
-                y = p.y(th, x)
+                xr = x[rows]
+                y = p.y(th, xr)
                 hx = 1e-6 * (float(np.std(x)) or 1.0)
-                g = (p.y(th, x + hx) - p.y(th, x - hx)) / (2 * hx)
+                g = (p.y(th, xr + hx) - p.y(th, xr - hx)) / (2 * hx)
+
+                def shifted(sig, d):
+                    col = np.zeros(m)
+                    ok = rows >= d
+                    col[ok] = sig[rows[ok] - d]
+                    return col
+
                 # input block (and input offset): d w, filtered by B/F
                 for j in in_idx:
                     h = 1e-7 * max(1.0, abs(th[j]))
                     t2 = th.copy()
                     t2[j] += h
                     dw = (p.w(t2, u) - w) / h
-                    J[:, j] = g * lfilter(num, den, dw)
+                    J[:, j] = g * lfilter(num, den, dw)[rows]
                 # numerator: shifts of w / F
                 wf = lfilter([1.0], den, w)
                 for j in range(st.nb):
-                    d = st.nk + j
-                    col = np.zeros(n)
-                    col[d:] = wf[: n - d]
-                    J[:, p.i_lin + j] = g * col
+                    J[:, p.i_lin + j] = g * shifted(wf, st.nk + j)
                 # denominator (F' with an integrator): -q^-i v / F, v = x or (1 - q^-1) x
                 v = x if not st.integrator else np.concatenate([[x[0]], np.diff(x)])
                 vf = lfilter([1.0], den, v)
                 for i in range(1, st.n_lin - st.nb + 1):
-                    col = np.zeros(n)
-                    col[i:] = -vf[: n - i]
-                    J[:, p.i_lin + st.nb + i - 1] = g * col
+                    J[:, p.i_lin + st.nb + i - 1] = -g * shifted(vf, i)
                 # output block (and output offset): differences at fixed x
                 for j in out_idx:
                     h = 1e-7 * max(1.0, abs(th[j]))
                     t2 = th.copy()
                     t2[j] += h
-                    J[:, j] = (p.y(t2, x) - y) / h
+                    J[:, j] = (p.y(t2, xr) - y) / h
                 # initial state of this experiment
                 if p.nz:
                     from nnbc.identify.linear import free_basis
 
                     fb = free_basis(den, p.nz, n)
-                    J[:, p.i_z + e * p.nz: p.i_z + (e + 1) * p.nz] = g[:, None] * fb
+                    J[:, p.i_z + e * p.nz: p.i_z + (e + 1) * p.nz] = g[:, None] * fb[rows]
                 blocks.append(J)
         J = np.vstack(blocks) if blocks else np.zeros((0, p.n))
         return np.where(np.isfinite(J), J, 0.0)

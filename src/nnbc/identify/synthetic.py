@@ -53,3 +53,29 @@ def pulse_reference(ts: float, t_end: float = 8.0) -> np.ndarray:
     """+1 from 1 s to 3 s, -1 from 5 s to 7 s, 0 otherwise."""
     t = np.arange(int(round(t_end / ts))) * ts
     return np.where((t >= 1) & (t < 3), 1.0, 0.0) + np.where((t >= 5) & (t < 7), -1.0, 0.0)
+
+
+def hw_record(n: int = 50_000, seed: int = 0, noise: float = 0.01):
+    """A synthetic Hammerstein-Wiener record for benchmarks and tests: input random levels
+    in [-1, 1] held 5-60 samples plus 5 % white noise; ``w = u + 0.3 u^2 - 0.25 u^3``;
+    ``x = (0.08 q^-1 + 0.05 q^-2) / (1 - 1.5 q^-1 + 0.63 q^-2) w``; ``y = tanh(x) + 0.2``
+    plus white noise of ``noise`` times std(y).
+
+    Returns
+    -------
+    u, y : ndarray
+    """
+    from scipy.signal import lfilter
+
+    rng = np.random.default_rng(seed)
+    u = np.empty(n)
+    k = 0
+    while k < n:
+        d = int(rng.integers(5, 61))
+        u[k: k + d] = rng.uniform(-1, 1)
+        k += d
+    u += 0.05 * rng.standard_normal(n)
+    w = u + 0.3 * u ** 2 - 0.25 * u ** 3
+    x = lfilter([0.0, 0.08, 0.05], [1.0, -1.5, 0.63], w)
+    y = np.tanh(x) + 0.2
+    return u, y + noise * np.std(y) * rng.standard_normal(n)
