@@ -790,7 +790,7 @@ def test_time_jitter_accepted_with_a_warning(tmp_path, capsys):
     assert f"jitter by up to {worst.max():.3g}" in err
     assert f"sample {int(np.argmax(worst)) + 1})" in err
     _write_rows(tmp_path / "e.csv", ["t", "u", "y"],
-                [[round(k * 0.500005, 9), b, c] for k, (b, c) in enumerate(zip(u, y))])
+                [[round(k * 0.500005, 9), b, c] for k, (b, c) in enumerate(zip(u, y, strict=True))])
     assert _ident_cli(tmp_path / "e.csv", 0.5, out=tmp_path / "o2") == 0
     assert "jitter by up to 1e-05" in capsys.readouterr().err
 

@@ -240,8 +240,8 @@ def _prepare(records, vals, est_n, args):
         notes.append(f"decimated by {k} (scipy.signal.decimate: order-8 Chebyshev I "
                      f"anti-alias filter, zero phase): sample time {k * args.ts:g}")
     if args.detrend:
-        u_m = float(np.mean(np.concatenate([r.u[:n] for r, n in zip(records, est_n)])))
-        y_m = float(np.mean(np.concatenate([r.y[:n] for r, n in zip(records, est_n)])))
+        u_m = float(np.mean(np.concatenate([r.u[:n] for r, n in zip(records, est_n, strict=True)])))
+        y_m = float(np.mean(np.concatenate([r.y[:n] for r, n in zip(records, est_n, strict=True)])))
         for lst in out:
             for i, r in enumerate(lst):
                 lst[i] = Record(r.u - u_m, r.y - y_m, r.source, r.time_column,

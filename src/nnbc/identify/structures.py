@@ -523,8 +523,8 @@ class Simulator:
                 hx = 1e-6 * (float(np.std(x)) or 1.0)
                 g = (p.y(th, xr + hx) - p.y(th, xr - hx)) / (2 * hx)
 
-                def shifted(sig, d):
-                    col = np.zeros(m)
+                def shifted(sig, d, rows=rows):
+                    col = np.zeros(rows.size)
                     ok = rows >= d
                     col[ok] = sig[rows[ok] - d]
                     return col
