@@ -939,6 +939,12 @@ def test_integrator_keeps_and_estimates_the_input_offset():
                           integrator=True, split=0.5, n_starts=2, offsets=False,
                           strict=False)
     assert bare.fit_val < r.fit_val - 5
+    # a separate validation record of an integrating model starts from zero, and the
+    # summary says so (not "steady state": an integrator has none)
+    sep = ident.identify(u[:1500], y[:1500], 1.0, orders=(1, 2, 1), input_nl="none",
+                         output_nl="poly1", integrator=True, n_starts=2,
+                         validate=(u[1500:], y[1500:] - y[1500]))
+    assert sep.segments[-1].init == "zero (the model integrates: no steady state)"
 
 
 def test_pole_just_outside_the_unit_circle_is_refused():

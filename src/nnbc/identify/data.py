@@ -235,9 +235,9 @@ def _read(path: Path, input_col: str, output_col: str, ts, time):
                              f"{u.size}", source=src, key=tname)
         problem = check_time(t, src, tname, ts=ts, lines=lines, rounding=rounding)
         if problem and ts:
-            jit = jitter(t, ts)
-            if jit is not None:
-                k, rel = jit
+            worst = jitter(t, ts)
+            if worst is not None:
+                k, rel = worst
                 problem = ("JITTER:" + f"time steps jitter by up to {rel:.3g} of --ts {ts:g} "
                            f"(worst: the step to sample {k}); accepted, within "
                            f"{JITTER_TOL:g} of --ts, the samples taken as spaced by --ts")

@@ -101,8 +101,12 @@ def fit_figure(result, input_name: str = "input", output_name: str = "output",
                 ax.axvline(a * ts, color="k", lw=0.6, ls=":")
             lab = {"estimation": "est.", "held back": "held back", "validation": "val."}[role]
             fit_txt = f": fit {s.fit:.1f} %" if role != "held back" else " (search)"
-            ax1.text(a * ts, 1.0, f" {lab}{fit_txt}", transform=ax1.get_xaxis_transform(),
-                     va="bottom", ha="left", fontsize=7)
+            # the held-back band's label inside the panel, below the top edge: a short
+            # tail would otherwise put it over the validation label
+            inside = role == "held back"
+            ax1.text(a * ts, 0.985 if inside else 1.0, f" {lab}{fit_txt}",
+                     transform=ax1.get_xaxis_transform(), va="top" if inside else "bottom",
+                     ha="left", fontsize=7)
     ax1.set_ylabel(ylab)
     ax2.set_ylabel(_label(f"{output_name} residual", units[1]))
     ax2.set_xlabel(f"time [{tunit}] (segments one after another)")
