@@ -644,19 +644,23 @@ def test_sjoberg_halves_as_two_files(tmp_path, capsys):
 @pytest.mark.slow
 @SKIP_SJOBERG
 def test_sjoberg_search_target(tmp_path, capsys):
-    """``--search`` on the Sjöberg record, validation half used only at the end.  The
-    issue's target is >= 70 %; the measured value is 69.2 % (docs/identification.md),
-    so the bound asserted is what the search gives, not the target."""
+    """The default ``--search`` on the Sjöberg record (ranked by the held-back tail of the
+    estimation half; the validation half used only at the end).  The issue's target is
+    >= 70 %; the measured value is 55.82 % (docs/identification.md), so the bound
+    asserted is what the search gives, not the target."""
     rc = _cli([str(SJOBERG), "--input", "u", "--output", "p", "--ts", "1", "--split", "512",
                "--search", "--quiet", "--out", str(tmp_path / "o")])
     assert rc == 0, capsys.readouterr().err
     s = json.loads((tmp_path / "o" / "identify.json").read_text())
-    assert s["search"]["ranking"][0]["structure"] == s["structure"]
-    assert s["validation_fit_percent"] >= 68.0
+    assert s["search"]["criterion"] == "holdout" and s["search"]["rejected"] == []
+    assert s["search"]["ranking"][0]["structure"] == s["structure"] == "pwl5/oe(3,3,0)/poly1"
+    assert 55.0 <= s["validation_fit_percent"] <= 57.0
     assert math.isfinite(s["validation_rms"])
-    # docs/identification.md: the one nested pair where the bigger fit is worse
-    assert any("deadzone/oe(3,3,1)/pwl5 fits worse than the nested deadzone/oe(3,3,1)/poly1"
-               in w for w in s["warnings"]), s["warnings"]
+    # docs/identification.md: the validation input leaves the estimation range
+    assert any("leaves the estimation range [-1.23973, 1.24318] by 0.2148 below" in w
+               for w in s["warnings"]), s["warnings"]
+    rows = (tmp_path / "o" / "search.csv").read_text().splitlines()
+    assert len(rows) == 1 + len(s["search"]["ranking"])
 
 
 # ------------------------------------------------------------------ time column, CSV rows
@@ -851,7 +855,7 @@ def test_affine_output_nested_in_pwl_and_poly_outputs():
     assert not Structure(3, 3, 1, "deadzone", "pwl5").nested_in(small)
     assert not Structure(3, 3, 1, "deadzone", "poly3").nested_in(
         Structure(3, 3, 1, "deadzone", "pwl5"))
-    # the Sjöberg search's pair (docs/identification.md): 60.73 % vs 74.78 %
+    # a pair of an earlier (AIC-ranked) Sjöberg search: 60.73 % vs 74.78 %
     big = Structure(3, 3, 1, "deadzone", "pwl5")
     cands = {small: Candidate(small, 2, cost=0.0636, fit_est=74.78),
              big: Candidate(big, 2, cost=0.1542, fit_est=60.73)}
