@@ -12,7 +12,8 @@ The public API, for scripts and notebooks::
     res.metrics["sse_mean"]
 
 Layers (docs/architecture.md): ``kernels`` (compiled) <- ``model``, ``compensators`` <-
-``sim`` <- ``studies``, ``identify`` <- ``report`` <- ``cli``.  The names below are loaded
+``scenario`` <- ``sim`` <- ``studies``, ``identify``, ``export`` <- ``report`` <-
+``explore``, ``cli``.  The names below are loaded
 on first use, so ``import nnbc`` stays cheap (the command line's start-up imports
 neither numba's kernels nor scipy nor matplotlib).
 """
@@ -44,8 +45,14 @@ _API = {
     # simulation
     "simulate": ("nnbc.sim.simulate", "simulate"),
     "SimResult": ("nnbc.sim.results", "SimResult"),
-    "time_grid": ("nnbc.sim.signals", "time_grid"),
-    "make_reference": ("nnbc.sim.signals", "make_reference"),
+    "SimResults": ("nnbc.sim.results", "SimResults"),
+    "RunState": ("nnbc.sim.results", "RunState"),
+    "simulate_lanes": ("nnbc.sim.simulate", "simulate_lanes"),
+    "simulate_sets": ("nnbc.sim.simulate", "simulate_sets"),
+    "ReferenceSet": ("nnbc.sim.simulate", "ReferenceSet"),
+    "Condition": ("nnbc.scenario.conditions", "Condition"),
+    "time_grid": ("nnbc.scenario.references", "time_grid"),
+    "make_reference": ("nnbc.scenario.references", "make_reference"),
     # studies
     "Scenario": ("nnbc.scenario.spec", "Scenario"),
     "load_scenario": ("nnbc.scenario.spec", "load"),
@@ -61,7 +68,7 @@ _API = {
     # errors
     "NnbcError": ("nnbc.errors", "NnbcError"),
     "InputError": ("nnbc.errors", "InputError"),
-    "FaultCause": ("nnbc.errors", "FaultCause"),
+    "FaultCause": ("nnbc.kernels.codes", "Fault"),
     "ScenarioError": ("nnbc.scenario.spec", "ScenarioError"),
 }
 

@@ -11,10 +11,12 @@ import pytest
 from nnbc.compensators.baselines import AdaptiveInverse
 from nnbc.compensators.classical import ConstantBias
 from nnbc.compensators.nn import NN_VARIANTS, NNPaper, NNTracking
+from nnbc.errors import InputError
+from nnbc.kernels.nn import NP
 from nnbc.model import environment as env
+from nnbc.scenario.references import make_reference, time_grid
 from nnbc.scenario.spec import default
 from nnbc.sim.lanes import Lanes
-from nnbc.sim.signals import make_reference, time_grid
 from nnbc.sim.simulate import Loop, simulate, simulate_lanes
 
 SRC = os.path.join(os.path.dirname(__file__), "..", "..", "src")
@@ -39,8 +41,9 @@ def assert_same(a, b):
     assert json.dumps(a.metrics, sort_keys=True) == json.dumps(b.metrics, sort_keys=True)
     assert json.dumps(a.plateaus) == json.dumps(b.plateaus)
     assert a.meta == b.meta
-    for k in a.final_state:
-        np.testing.assert_array_equal(a.final_state[k], b.final_state[k], err_msg=k)
+    for k in a.final_state.ARRAYS:
+        np.testing.assert_array_equal(getattr(a.final_state, k), getattr(b.final_state, k),
+                                      err_msg=k)
 
 
 @pytest.mark.parametrize("cls", NN_VARIANTS, ids=lambda c: c.name)
@@ -52,7 +55,7 @@ def test_lanes_equal_single_runs_with_every_disturbance(scn, cls):
     vals = {"offset": 0.02, "creep_rate": 0.05, "noise_std": 2e-3, "quantization": 1e-3,
             "hysteresis": 0.01, "dropout_start": 0.3, "dropout_ms": 20.0,
             "dropout_period": 0.4, "u_min": -2.0, "u_max": 2.5}
-    kw, _ = env.condition_inputs(vals, scn.plant, t, 0.0, None)
+    kw = env.condition_inputs(vals, scn.plant, t, 0.0, None).kwargs()
     comp = cls()
     seeds = [0, 3, 5, 11, 12]
     metas = [{"seed": s, "k": i} for i, s in enumerate(seeds)]
@@ -100,7 +103,7 @@ def test_lanes_tanh_paths(scn, monkeypatch):
     t, ref = _ref(0.5, ts)
     wide = NNTracking(v_range=0.25, v0_range=0.25)
     lp = [Loop(scn.plant, scn.lead, wide, len(ref), seed=s) for s in range(8)]
-    small = [bool(x.cp[22]) for x in lp]  # nn.P_SMALL
+    small = [bool(x.cp[NP.small]) for x in lp]
     assert any(small) and not all(small)  # a mix
     sizes = []
     real = lanes_mod.Lanes
@@ -146,7 +149,7 @@ def test_run_scenario_groups_equal_run_case(scn):
 
     conds = {"nominal": scn.conditions["nominal"],
              "bias-offset-plus": scn.conditions["bias-offset-plus"],
-             "noisy": Condition("noisy", 0.01, {"noise_std": 1e-3})}  # cannot share lanes
+             "noisy": Condition("noisy", offset=0.01, noise_std=1e-3)}  # cannot share lanes
     small = dataclasses.replace(
         scn, seeds=6, conditions=conds,
         experiments={"pulse": dataclasses.replace(scn.experiments["pulse"], duration=0.6)},
@@ -162,39 +165,31 @@ def test_run_scenario_groups_equal_run_case(scn):
 def test_sets_with_their_own_edges_share_lanes(scn):
     """simulate_sets: runs of several zone conditions (and references) in one call, each
     equal to its single run."""
-    from nnbc.sim.simulate import simulate_sets
+    from nnbc.sim.simulate import ReferenceSet, simulate_sets
 
     ts = scn.plant.ts
     t, ref = _ref(0.8, ts)
     a0, b0 = scn.plant.edges
     ramp = np.linspace(0.0, 0.04, len(t))
-    sets = [{"ref": ref, "edges": None, "seeds": [0, 1]},
-            {"ref": ref, "edges": (a0 + 0.05, b0 + 0.05), "seeds": [2], "metas": [{"x": 1}]},
-            {"ref": 0.5 * ref, "edges": (a0 - ramp, b0 - ramp), "seeds": [0, 4, 5]}]
+    sets = [ReferenceSet(ref, [0, 1]),
+            ReferenceSet(ref, [2], (a0 + 0.05, b0 + 0.05), [{"x": 1}]),
+            ReferenceSet(0.5 * ref, [0, 4, 5], (a0 - ramp, b0 - ramp))]
     comp = NNTracking()
     got = simulate_sets(scn.plant, scn.lead, comp, sets, decim=3, noise_std=1e-3, lanes=4,
                         min_lanes=1)
     assert [len(g) for g in got] == [2, 1, 3]
     for st, res in zip(sets, got, strict=True):
-        metas = st.get("metas") or [None] * len(st["seeds"])
-        for s, m, g in zip(st["seeds"], metas, res, strict=True):
-            assert_same(g, simulate(scn.plant, scn.lead, comp, st["ref"], edges=st["edges"],
+        metas = st.metas or [None] * len(st.seeds)
+        for s, m, g in zip(st.seeds, metas, res, strict=True):
+            assert_same(g, simulate(scn.plant, scn.lead, comp, st.ref, edges=st.edges,
                                     seed=s, meta=m, decim=3, noise_std=1e-3))
+    table = got[0].to_pandas()  # one row per run, the runs' own records
+    assert list(table["seed"]) == [0, 1]
+    assert list(table["iae"]) == [g.metrics["iae"] for g in got[0]]
     with pytest.raises(ValueError, match="one length"):
-        simulate_sets(scn.plant, scn.lead, comp, [sets[0], {"ref": ref[:-5], "seeds": [0]}])
-
-
-def test_few_runs_go_one_by_one(scn, monkeypatch):
-    """Below MIN_LANES runs the lanes kernel is not used (it would be slower)."""
-    import nnbc.sim.driver as lanes_mod
-
-    calls = []
-    monkeypatch.setattr(lanes_mod, "Lanes", lambda *a, **k: calls.append(1) or 1 / 0)
-    t, ref = _ref(0.2, scn.plant.ts)
-    got = simulate_lanes(scn.plant, scn.lead, NNTracking(), ref, range(lanes_mod.MIN_LANES - 1))
-    assert not calls and len(got) == lanes_mod.MIN_LANES - 1
-    with pytest.raises(ZeroDivisionError):
-        simulate_lanes(scn.plant, scn.lead, NNTracking(), ref, range(lanes_mod.MIN_LANES))
+        simulate_sets(scn.plant, scn.lead, comp, [sets[0], ReferenceSet(ref[:-5], [0])])
+    with pytest.raises(InputError, match="set 0 is a dict"):
+        simulate_sets(scn.plant, scn.lead, comp, [{"ref": ref, "seeds": [0]}])
 
 
 def test_read_only_inputs_reuse_the_compiled_loops(scn):

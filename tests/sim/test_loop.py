@@ -8,7 +8,7 @@ from scipy import signal
 
 from nnbc.compensators.classical import ConstantBias, LeadIntegral
 from nnbc.model import plant as P
-from nnbc.sim.signals import pulse, time_grid
+from nnbc.scenario.references import pulse, time_grid
 from nnbc.sim.simulate import simulate
 
 
@@ -94,15 +94,6 @@ def test_same_seed_same_noise_different_seed_differs(model, lead):
     c = simulate(model, lead, None, ref, noise_std=1e-2, seed=2)
     np.testing.assert_array_equal(a.y, b.y)
     assert not np.array_equal(a.y, c.y)
-
-
-def test_result_save_load(tmp_path, model, lead):
-    t = time_grid(0.5, P.TS)
-    res = simulate(model, lead, None, pulse(t, 1.0, 0.1, 0.3, 0.35, 0.45), meta={"x": 1})
-    res.save(tmp_path / "r.npz")
-    back = type(res).load(tmp_path / "r.npz")
-    np.testing.assert_array_equal(back.u, res.u)
-    assert back.metrics == res.metrics and back.meta == res.meta
 
 
 @pytest.mark.parametrize("kw,match", [

@@ -4,8 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from nnbc.errors import InputError, NnbcError
+
 
 def add_parser(sub) -> None:
+    """Register ``nnbc explore`` and its options."""
     r = sub.add_parser(
         "explore", help="interactive tuning page in the browser (Bokeh server, 127.0.0.1)",
         description="Serve a local page (http://127.0.0.1:PORT/) with the reference, the "
@@ -24,17 +27,50 @@ def add_parser(sub) -> None:
 
 
 def cmd_explore(args) -> int:
+    """``nnbc explore``: serve the tuning page on 127.0.0.1 until interrupted."""
     from nnbc.explore.session import settings_from_scenario
 
     if not 0 < args.port < 65536:
-        raise ValueError(f"--port: must be in 1..65535, got {args.port}")
+        raise InputError(f"must be in 1..65535, got {args.port}", source="--port")
     settings = settings_from_scenario(args.scenario) if args.scenario else None
     try:
         from nnbc.explore.app import serve
     except ModuleNotFoundError as exc:
         if exc.name and exc.name.split(".")[0] in ("bokeh", "tomli_w"):
-            raise ValueError(f"explore: needs the package {exc.name.split('.')[0]!r}: "
-                             "pip install 'nnbc[explore]' (bokeh, tomli-w)") from None
+            raise NnbcError(f"explore: needs the package {exc.name.split('.')[0]!r}: "
+                            "pip install 'nnbc[explore]' (bokeh, tomli-w)") from None
         raise
-    serve(settings, port=args.port, open_browser=not args.no_browser, out_dir=Path(args.out))
+    _check_port(args.port)
+    try:
+        serve(settings, port=args.port, open_browser=not args.no_browser,
+              out_dir=Path(args.out))
+    except OSError as exc:
+        if exc.errno in _IN_USE:
+            raise _port_in_use(args.port) from None
+        raise
     return 0
+
+
+def _port_in_use(port: int):
+    from nnbc.errors import InputError
+
+    return InputError(f"port {port} on 127.0.0.1 is in use (another nnbc explore, or another "
+                      "server); choose another --port", source="--port")
+
+
+def _check_port(port: int) -> None:
+    """Refuse a port another server listens on, before the page is built (one line
+    naming ``--port``, not the server's ``[Errno 98] Address already in use``)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as the Bokeh server does
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError as exc:
+            if exc.errno in _IN_USE:
+                raise _port_in_use(port) from None
+            raise
+
+
+_IN_USE = {98, 48, 10048}  # EADDRINUSE on Linux, macOS, Windows

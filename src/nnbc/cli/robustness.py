@@ -9,6 +9,8 @@ from nnbc.cli.common import add_run_options, apply_run_options, command_line
 
 
 def cmd_robustness(args) -> int:
+    """``nnbc robustness``: run the drift, recovery and flight studies and write their
+    report."""
     from nnbc.errors import InputError
     from nnbc.fileio import OutputTransaction, check_out_dir
     from nnbc.scenario import budget
@@ -16,7 +18,7 @@ def cmd_robustness(args) -> int:
     apply_run_options(args)
     if args.seeds < 1:
         raise InputError(f"must be at least 1, got {args.seeds}", source="--seeds")
-    out = check_out_dir(Path(args.out))
+    out = check_out_dir(Path(args.out), need=10e6, command=command_line())
     from nnbc.progress import Progress
     from nnbc.report.robustness import write_outputs
     from nnbc.studies import robustness as study
@@ -26,10 +28,8 @@ def cmd_robustness(args) -> int:
     budget.check(est, source="--seeds", key=None,
                  hint="use fewer --seeds or --quick (a 60 s flight instead of 600 s)")
     if not args.quiet:
-        budget.ANNOUNCE_SECONDS, keep = (0.0 if args.verbose else budget.ANNOUNCE_SECONDS,
-                                         budget.ANNOUNCE_SECONDS)
-        budget.announce(est, "robustness")
-        budget.ANNOUNCE_SECONDS = keep
+        budget.announce(est, "robustness",
+                        threshold=0.0 if args.verbose else budget.ANNOUNCE_SECONDS)
     cmd = "nnbc robustness" + (" --quick" if args.quick else "") + f" --seeds {args.seeds}"
     prog = Progress(est["samples"], "robustness", enabled=not args.quiet, runs=est["runs"])
     res = study.compute(args.seeds, args.quick, progress=prog)
@@ -43,6 +43,7 @@ def cmd_robustness(args) -> int:
 
 
 def add_parser(sub) -> None:
+    """Register ``nnbc robustness`` and its options."""
     r = sub.add_parser("robustness", help="drift, recovery and flight-profile studies",
                        description="Steady-state error and IAE against the null-bias offset, "
                                    "recovery after a supply-pressure step and a 10-minute "

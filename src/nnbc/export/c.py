@@ -33,8 +33,7 @@ from nnbc.fileio import to_json
 from nnbc.kernels import fasttanh as ft
 from nnbc.kernels import nn as knn
 from nnbc.kernels import zone as kz
-from nnbc.kernels.baselines import KIND_ADAPTIVE, KIND_ORACLE
-from nnbc.kernels.classical import KIND_CONSTANT_BIAS, KIND_LEAD_INTEGRAL
+from nnbc.kernels.codes import Kind, Law
 from nnbc.sim.simulate import rngs
 
 REALS = ("double", "float")
@@ -42,14 +41,9 @@ REALS = ("double", "float")
 #: Fault codes of the generated library (the kernels' codes, nnbc.kernels.classical).
 FAULTS = {"NONE": 0, "COMMAND": 1, "POSITION": 2, "WEIGHTS": 3, "STATE": 4}
 
-#: Compensators that cannot be exported, and why.
-NOT_EXPORTABLE = {
-    KIND_ORACLE: "it reads the true dead-zone edges of every sample (an upper bound in "
-                 "simulation, not realisable on an actuator)",
-}
 
-_LAW_NAMES = {knn.LAW_PAPER: "LAW_PAPER", knn.LAW_SAT: "LAW_SAT",
-              knn.LAW_SELMIC: "LAW_SELMIC", knn.LAW_TRACKING: "LAW_TRACKING"}
+_LAW_NAMES = {Law.PAPER: "LAW_PAPER", Law.SAT: "LAW_SAT",
+              Law.SELMIC: "LAW_SELMIC", Law.TRACKING: "LAW_TRACKING"}
 
 
 class ExportError(InputError):
@@ -89,11 +83,11 @@ def pack_controller(scenario, compensator_name: str, seed: int = 0) -> Packed:
                           f"scenario {scenario.name!r} (there: "
                           f"{', '.join(scenario.compensators)})", source="--compensator")
     comp = scenario.compensators[compensator_name]
-    if comp.kind in NOT_EXPORTABLE:
+    if comp.not_exportable:
         raise ExportError(f"{compensator_name} cannot be exported: "
-                          f"{NOT_EXPORTABLE[comp.kind]}", source="--compensator")
-    if comp.kind not in (KIND_CONSTANT_BIAS, KIND_LEAD_INTEGRAL, KIND_ADAPTIVE, knn.KIND_NN,
-                         kz.KIND_ZONE):
+                          f"{comp.not_exportable}", source="--compensator")
+    if comp.kind not in (Kind.CONSTANT_BIAS, Kind.LEAD_INTEGRAL, Kind.ADAPTIVE, Kind.NN,
+                         Kind.ZONE):
         raise ExportError(f"{compensator_name}: no C generator for kind {comp.kind}",
                           source="--compensator")
     if not (isinstance(seed, (int, np.integer)) and seed >= 0):
@@ -181,17 +175,17 @@ def flops_per_step(pk: Packed) -> dict:
     calls of the libm (adaptive-inverse, ``tanh = "libm"``) count as one."""
     # e = ref - y (1); r = b0 e + z (2); z = b1 e - a1 r (3)
     stages = {"error + lead": 6}
-    if pk.kind == KIND_CONSTANT_BIAS:
+    if pk.kind == Kind.CONSTANT_BIAS:
         stages["compensator"] = 1 + 1  # u = r + bias; diag u - r
-    elif pk.kind == KIND_LEAD_INTEGRAL:
+    elif pk.kind == Kind.LEAD_INTEGRAL:
         gate = 4 if pk.p[3] > 0.0 else 0  # q = e/e0; g = 1/(1 + q q)
         # I = s + wi g (r + r_prev) (4); u = r + bias + I (2); diag u - r (1)
         stages["compensator"] = gate + 4 + 2 + 1
-    elif pk.kind == KIND_ADAPTIVE:
+    elif pk.kind == Kind.ADAPTIVE:
         # rho = tanh(r/delta) (2); phi_r (2); phi_l (1); u (4); ee, rr (2);
         # en (6); a_hat, b_hat updates (3 + 3); diag u - r (1)
         stages["compensator"] = 2 + 2 + 1 + 4 + 2 + 6 + 3 + 3 + 1
-    elif pk.kind == kz.KIND_ZONE:
+    elif pk.kind == Kind.ZONE:
         # Z1 r_f (3); Z2 tanh((r_f + h rho)/delta) (3 + libm tanh 1); Z3 sr, sl (4),
         # w (3); Z4 u (1); Z1 r_l (3); Z5a q, g (4), g rp, r_l - rp, g (..) (3);
         # b_hat, a_hat updates (2 x 3); Z5b shrink (1, taken on a flip only: counted);
@@ -203,19 +197,19 @@ def flops_per_step(pk: Packed) -> dict:
         stages["projection (Z6) + diag"] = 2 + 1 + 1
     else:
         p = pk.p
-        n1, n2 = int(p[knn.P_N1]), int(p[knn.P_N2])
-        law = int(p[knn.P_LAW])
-        fast = p[knn.P_TANH] == 0.0
-        small = p[knn.P_SMALL] != 0.0
+        n1, n2 = int(p[knn.NP.n1]), int(p[knn.NP.n2])
+        law = int(p[knn.NP.law])
+        fast = p[knn.NP.tanh] == 0.0
+        small = p[knn.NP.small] != 0.0
         th = _tanh_flops(small) if fast else 1
         stages["de/dt"] = 2 + 3
-        stages["NN2 input (12)"] = (1 if p[knn.P_SELF] != 0.0 else 0) + 2 + 2
+        stages["NN2 input (12)"] = (1 if p[knn.NP.self_ref] != 0.0 else 0) + 2 + 2
         stages["NN2 forward (11)"] = n2 * (4 + th) + _dot_flops(n2)
         stages["command (14)"] = 2
         # x (1 if deviation); scale, x_n (2); layer; dot; tau_hat (1 unless paper)
-        stages["NN1 forward (9)"] = ((1 if p[knn.P_IN1] == 0.0 else 0) + 2 + n1 * (2 + th)
-                                     + _dot_flops(n1) + (0 if law == knn.LAW_PAPER else 1))
-        if law == knn.LAW_SELMIC:
+        stages["NN1 forward (9)"] = ((1 if p[knn.NP.nn1_command] == 0.0 else 0) + 2 + n1 * (2 + th)
+                                     + _dot_flops(n1) + (0 if law == Law.PAPER else 1))
+        if law == Law.SELMIC:
             stages["learning signal"] = 2  # rf = de/dt + Lambda e
             # slope (5 n1 + 1); |Wi| (dot + sqrt); cw (3); lw (2); W (8 n1); ci (2);
             # li (6); Wi (5 n2)
@@ -223,9 +217,9 @@ def flops_per_step(pk: Packed) -> dict:
                 + 2 + 6 + n2 * 5
         else:
             # E = r - tau_hat (1); LAW_TRACKING: ee (1), rf (5)
-            stages["learning signal"] = 1 + (6 if law == knn.LAW_TRACKING else 0)
+            stages["learning signal"] = 1 + (6 if law == Law.TRACKING else 0)
             upd = 2 + n1 * 5  # cw, lw; W
-            upd += (_dot_flops(n2) + 3 + 3) if law == knn.LAW_TRACKING else 2  # ci, li
+            upd += (_dot_flops(n2) + 3 + 3) if law == Law.TRACKING else 2  # ci, li
             stages["tuning laws (15)-(16)"] = upd + n2 * 5  # Wi
         stages["norms + diag"] = _dot_flops(n1) + _dot_flops(n2) + 1
     stages["total"] = sum(stages.values())
@@ -470,20 +464,20 @@ int nnbc_ctrl_init_estimates(nnbc_ctrl_state *s, nnbc_real edge_lo, nnbc_real ed
 def _gen_zone(pk: Packed, c: _Consts):
     p, s0 = pk.p, pk.s
     R = c.real
-    c.add("NNBC_GAMMA_TS", p[kz.ZP_GAMMA_TS], "learning rate gamma Ts (Z5a), p[ZP_GAMMA_TS]")
-    c.add("NNBC_H", p[kz.ZP_H], "hysteresis h of the direction neuron (Z2), p[ZP_H]")
-    c.add("NNBC_DELTA", p[kz.ZP_DELTA], "tanh scale delta of the direction neuron (Z2), "
+    c.add("NNBC_GAMMA_TS", p[kz.ZP.gamma_ts], "learning rate gamma Ts (Z5a), p[ZP_GAMMA_TS]")
+    c.add("NNBC_H", p[kz.ZP.h], "hysteresis h of the direction neuron (Z2), p[ZP_H]")
+    c.add("NNBC_DELTA", p[kz.ZP.delta], "tanh scale delta of the direction neuron (Z2), "
           "p[ZP_DELTA]")
-    c.add("NNBC_ALPHA_R", p[kz.ZP_ALPHA_R], "switch-input low-pass coefficient (Z1), "
+    c.add("NNBC_ALPHA_R", p[kz.ZP.alpha_r], "switch-input low-pass coefficient (Z1), "
           "p[ZP_ALPHA_R]")
-    c.add("NNBC_ALPHA_L", p[kz.ZP_ALPHA_L], "learning-signal low-pass coefficient (Z1), "
+    c.add("NNBC_ALPHA_L", p[kz.ZP.alpha_l], "learning-signal low-pass coefficient (Z1), "
           "p[ZP_ALPHA_L]")
-    c.add("NNBC_R0", p[kz.ZP_R0], "near-rest gate scale r0 (Z5a, Z5b), p[ZP_R0]")
-    c.add("NNBC_LO", p[kz.ZP_LO], "projection lower bound a0 - span (Z6), p[ZP_LO]")
-    c.add("NNBC_HI", p[kz.ZP_HI], "projection upper bound b0 + span (Z6), p[ZP_HI]")
-    c.add("NNBC_WMIN", p[kz.ZP_WMIN], "smallest zone width wmin (Z6), p[ZP_WMIN]")
-    c.add("NNBC_NDWELL", p[kz.ZP_NDWELL], "dwell time in samples (Z5a, Z5b), p[ZP_NDWELL]")
-    c.add("NNBC_SHRINK", p[kz.ZP_SHRINK], "chatter shrink step (Z5b), p[ZP_SHRINK]")
+    c.add("NNBC_R0", p[kz.ZP.r0], "near-rest gate scale r0 (Z5a, Z5b), p[ZP_R0]")
+    c.add("NNBC_LO", p[kz.ZP.lo], "projection lower bound a0 - span (Z6), p[ZP_LO]")
+    c.add("NNBC_HI", p[kz.ZP.hi], "projection upper bound b0 + span (Z6), p[ZP_HI]")
+    c.add("NNBC_WMIN", p[kz.ZP.wmin], "smallest zone width wmin (Z6), p[ZP_WMIN]")
+    c.add("NNBC_NDWELL", p[kz.ZP.n_dwell], "dwell time in samples (Z5a, Z5b), p[ZP_NDWELL]")
+    c.add("NNBC_SHRINK", p[kz.ZP.shrink], "chatter shrink step (Z5b), p[ZP_SHRINK]")
     fields = ["    nnbc_real a_hat;  /* lower edge estimate (weight of sigma_L), s[ZS_A] */",
               "    nnbc_real b_hat;  /* upper edge estimate (weight of sigma_R), s[ZS_B] */",
               "    nnbc_real rho;    /* direction neuron, s[ZS_RHO] */",
@@ -491,12 +485,12 @@ def _gen_zone(pk: Packed, c: _Consts):
               "    nnbc_real r_l;    /* low-passed lead output, learning signal, s[ZS_RL] */",
               "    nnbc_real k_flip; /* samples since the last flip (<= NNBC_NDWELL), "
               "s[ZS_KFLIP] */"]
-    init = [f"    s->a_hat = {lit(s0[kz.ZS_A], R)};",
-            f"    s->b_hat = {lit(s0[kz.ZS_B], R)};",
-            f"    s->rho = {lit(s0[kz.ZS_RHO], R)};",
-            f"    s->r_f = {lit(s0[kz.ZS_RF], R)};",
-            f"    s->r_l = {lit(s0[kz.ZS_RL], R)};",
-            f"    s->k_flip = {lit(s0[kz.ZS_KFLIP], R)};"]
+    init = [f"    s->a_hat = {lit(s0[kz.ZS.a_hat], R)};",
+            f"    s->b_hat = {lit(s0[kz.ZS.b_hat], R)};",
+            f"    s->rho = {lit(s0[kz.ZS.rho], R)};",
+            f"    s->r_f = {lit(s0[kz.ZS.r_f], R)};",
+            f"    s->r_l = {lit(s0[kz.ZS.r_l], R)};",
+            f"    s->k_flip = {lit(s0[kz.ZS.k_flip], R)};"]
     # min(x, y) / max(x, y) of the kernels (numba, Python's algorithm): min = y if y < x
     # else x, max = y if y > x else x
     body = """    /* nnbc.kernels.zone.zone_step (docs/zone.md); the true edges are not read */
@@ -598,30 +592,31 @@ def _gen_zone(pk: Packed, c: _Consts):
 
 def _gen_nn(pk: Packed, c: _Consts):
     p, s0 = pk.p, pk.s
-    law = int(p[knn.P_LAW])
-    n1, n2 = int(p[knn.P_N1]), int(p[knn.P_N2])
+    law = int(p[knn.NP.law])
+    n1, n2 = int(p[knn.NP.n1]), int(p[knn.NP.n2])
     lay = knn.layout(n1, n2)
-    fast = p[knn.P_TANH] == 0.0
-    small = p[knn.P_SMALL] != 0.0
-    c.add("NNBC_TS", p[knn.P_TS], "sample time Ts [s], p[P_TS]")
-    c.add("NNBC_DALPHA", p[knn.P_DALPHA], "de/dt low-pass coefficient, p[P_DALPHA]")
-    c.add("NNBC_EPS_W", p[knn.P_EPSW], "NN2 input normalisation eps_w, p[P_EPSW]")
-    c.add("NNBC_EPS_DE", p[knn.P_EPSDE], "NN2 input normalisation eps_de, p[P_EPSDE]")
-    c.add("NNBC_BIAS", p[knn.P_BIAS], "constant bias kept in the command, p[P_BIAS]")
-    c.add("NNBC_EPS1", p[knn.P_EPS1], "NN1 input normalisation eps1, p[P_EPS1]")
-    c.add("NNBC_S", p[knn.P_S], "NN1 learning gain S, p[P_S]")
-    c.add("NNBC_T", p[knn.P_T], "NN2 learning gain T, p[P_T]")
-    c.add("NNBC_K1", p[knn.P_K1], "leakage k1, p[P_K1]")
-    c.add("NNBC_K2", p[knn.P_K2], "leakage k2, p[P_K2]")
-    c.add("NNBC_WMAX", p[knn.P_WMAX], "weight-norm bound, p[P_WMAX]")
-    if law == knn.LAW_TRACKING:
-        c.add("NNBC_GAMMA", p[knn.P_GAMMA], "NN2 learning rate gamma, p[P_GAMMA]")
-        c.add("NNBC_E0", p[knn.P_E0], "error normalisation e0, p[P_E0]")
-        c.add("NNBC_DEW", p[knn.P_DEW], "de/dt weight of the learning signal, p[P_DEW]")
-        c.add("NNBC_MU", p[knn.P_MU], "normalisation mu, p[P_MU]")
-        c.add("NNBC_SIGMA", p[knn.P_SIGMA], "constant leakage sigma [1/s], p[P_SIGMA]")
-    elif law == knn.LAW_SELMIC:
-        c.add("NNBC_LAM", p[knn.P_LAM], "Lambda of the filtered tracking error, p[P_LAM]")
+    fast = p[knn.NP.tanh] == 0.0
+    small = p[knn.NP.small] != 0.0
+    c.add("NNBC_TS", p[knn.NP.ts], "sample time Ts [s], p[NP.ts]")
+    c.add("NNBC_DALPHA", p[knn.NP.de_alpha], "de/dt low-pass coefficient, p[NP.de_alpha]")
+    c.add("NNBC_EPS_W", p[knn.NP.eps_w], "NN2 input normalisation eps_w, p[NP.eps_w]")
+    c.add("NNBC_EPS_DE", p[knn.NP.eps_de], "NN2 input normalisation eps_de, p[NP.eps_de]")
+    c.add("NNBC_BIAS", p[knn.NP.bias], "constant bias kept in the command, p[NP.bias]")
+    c.add("NNBC_EPS1", p[knn.NP.eps1], "NN1 input normalisation eps1, p[NP.eps1]")
+    c.add("NNBC_S", p[knn.NP.S], "NN1 learning gain S, p[NP.S]")
+    c.add("NNBC_T", p[knn.NP.T], "NN2 learning gain T, p[NP.T]")
+    c.add("NNBC_K1", p[knn.NP.k1], "leakage k1, p[NP.k1]")
+    c.add("NNBC_K2", p[knn.NP.k2], "leakage k2, p[NP.k2]")
+    c.add("NNBC_WMAX", p[knn.NP.w_bound], "weight-norm bound, p[NP.w_bound]")
+    if law == Law.TRACKING:
+        c.add("NNBC_GAMMA", p[knn.NP.gamma], "NN2 learning rate gamma, p[NP.gamma]")
+        c.add("NNBC_E0", p[knn.NP.e0], "error normalisation e0, p[NP.e0]")
+        c.add("NNBC_DEW", p[knn.NP.de_weight],
+              "de/dt weight of the learning signal, p[NP.de_weight]")
+        c.add("NNBC_MU", p[knn.NP.mu], "normalisation mu, p[NP.mu]")
+        c.add("NNBC_SIGMA", p[knn.NP.sigma], "constant leakage sigma [1/s], p[NP.sigma]")
+    elif law == Law.SELMIC:
+        c.add("NNBC_LAM", p[knn.NP.lam], "Lambda of the filtered tracking error, p[NP.lam]")
     c.array("NNBC_V", p[lay["V"]:lay["v0"]], "NN1 input weights V (seeded draw), p[V]")
     c.array("NNBC_V0", p[lay["v0"]:lay["Vi0"]], "NN1 biases v0 (seeded draw), p[v0]")
     c.array("NNBC_VI0", p[lay["Vi0"]:lay["Vi1"]],
@@ -657,28 +652,28 @@ def _gen_nn(pk: Packed, c: _Consts):
             f"    s->started = {int(s0[t0 + knn.S_STARTED] != 0.0)};"]
     if fast and small:
         th, thwhat = "nnbc_tanh_small", ("nnbc.kernels.fasttanh.layer{n}_small (every "
-                                         "pre-activation below fasttanh.SMALL: p[P_SMALL])")
+                                         "pre-activation below fasttanh.SMALL: p[NP.small])")
     elif fast:
         th, thwhat = "nnbc_tanh", "nnbc.kernels.fasttanh.layer{n}"
     else:
-        th, thwhat = "NNBC_TANH_LIBM", "the C library's tanh (p[P_TANH] = libm)"
+        th, thwhat = "NNBC_TANH_LIBM", "the C library's tanh (p[NP.tanh] = libm)"
     x1 = ("r + s->wnn_prev; /* self_ref: r + w_NN of the previous sample */"
-          if p[knn.P_SELF] != 0.0 else "r; /* self_ref = false */")
-    xin = ("r + wnn; /* nn1_input = deviation */" if p[knn.P_IN1] == 0.0
+          if p[knn.NP.self_ref] != 0.0 else "r; /* self_ref = false */")
+    xin = ("r + wnn; /* nn1_input = deviation */" if p[knn.NP.nn1_command] == 0.0
            else "u; /* nn1_input = command */")
-    tau = ("nn1; /* LAW_PAPER: tau_hat = W^T sigma */" if law == knn.LAW_PAPER
+    tau = ("nn1; /* LAW_PAPER: tau_hat = W^T sigma */" if law == Law.PAPER
            else "x - nn1; /* NN1 models the saturation part: tau_hat = x - W^T sigma */")
-    if law == knn.LAW_TRACKING:
+    if law == Law.TRACKING:
         rf = """    /* learning signal eps = (de_weight de/dt + e)/(1 + (e/e0)^2), LAW_TRACKING */
     ee = e / NNBC_E0;
     rf = (NNBC_DEW * dedt + e) / (1.0 + ee * ee);"""
-    elif law == knn.LAW_SELMIC:
+    elif law == Law.SELMIC:
         rf = """    /* filtered tracking error rf = de/dt + Lambda e */
     rf = dedt + NNBC_LAM * e;"""
     else:
         rf = ("    /* the kernel's filtered tracking error rf is unused by the laws "
               "(15)-(16) as printed */\n    (void)e;")
-    if law == knn.LAW_SELMIC:
+    if law == Law.SELMIC:
         laws = """    /* 6. tuning laws of Selmic & Lewis (2000), forward Euler (LAW_SELMIC):
        nnbc.kernels.nn.nn_step step 6 */
     slope = 0.0; /* NN1's slope d tau_hat/dx, weights before the update */
@@ -706,7 +701,7 @@ def _gen_nn(pk: Packed, c: _Consts):
         s->W[j] = s->W[j] + NNBC_TS * (cw * s->sig[j] - lw * s->W[j]);
     }
 """
-        if law == knn.LAW_TRACKING:
+        if law == Law.TRACKING:
             laws += """    /* tuning law of Wi: normalised gradient on the tracking error, leakage
        k2 T |eps| + sigma (LAW_TRACKING), forward Euler */
     ci = NNBC_GAMMA / (nnbc_dot(s->sig_i, s->sig_i, NNBC_N2) + NNBC_MU) * rf;
@@ -720,9 +715,9 @@ def _gen_nn(pk: Packed, c: _Consts):
     # |rf| the leakage of the Selmic-type and tracking laws (the kernel computes both
     # always; unused ones are not emitted: they change no result)
     e_line = ("    E = r - tau_hat; /* E of Section III.B (unnumbered), the learning "
-              "signal of (15)-(16) */\n" if law != knn.LAW_SELMIC else "")
+              "signal of (15)-(16) */\n" if law != Law.SELMIC else "")
     arf_line = ("    arf = NNBC_FABS(rf);\n"
-                if law in (knn.LAW_SELMIC, knn.LAW_TRACKING) else "")
+                if law in (Law.SELMIC, Law.TRACKING) else "")
     body = f"""    /* 1. de/dt: backward difference, low-passed (backward Euler):
        nnbc.kernels.nn.nn_step step 1 */
     if (s->started == 0) {{
@@ -787,7 +782,7 @@ def _gen_nn(pk: Packed, c: _Consts):
             + ("    nnbc_real rf;\n" if arf_line else "")
             + ("    nnbc_real E;\n" if e_line else "")
             + ("    nnbc_real arf;\n" if arf_line else "")
-            + ("    nnbc_real ee;\n" if law == knn.LAW_TRACKING else "")
+            + ("    nnbc_real ee;\n" if law == Law.TRACKING else "")
             + "    int j;\n")
     est = [("null_bias", "the learned null-bias command c + w_NN of the last sample",
             "NNBC_BIAS + s->wnn_prev"),
@@ -842,13 +837,13 @@ def generate_packed(pk: Packed, real: str, scenario_info: dict | None = None) ->
     if math.isfinite(hi):
         c.add("NNBC_U_MAX", hi, "command upper limit (plant.u_max)")
     extra = {}
-    if pk.kind == KIND_CONSTANT_BIAS:
+    if pk.kind == Kind.CONSTANT_BIAS:
         parts = _gen_constant_bias(pk, c)
-    elif pk.kind == KIND_LEAD_INTEGRAL:
+    elif pk.kind == Kind.LEAD_INTEGRAL:
         parts = _gen_lead_integral(pk, c)
-    elif pk.kind == KIND_ADAPTIVE:
+    elif pk.kind == Kind.ADAPTIVE:
         parts = _gen_adaptive(pk, c)
-    elif pk.kind == kz.KIND_ZONE:
+    elif pk.kind == Kind.ZONE:
         parts = _gen_zone(pk, c)
     else:
         parts = _gen_nn(pk, c)
@@ -856,7 +851,7 @@ def generate_packed(pk: Packed, real: str, scenario_info: dict | None = None) ->
     fields, init, decl, body, est, diag_names = parts[:6]
     needs_tanh_small = extra.get("tanh") == "small"
     needs_tanh_full = extra.get("tanh") == "full"
-    needs_dot = pk.kind == knn.KIND_NN
+    needs_dot = pk.kind == Kind.NN
     helpers = ""
     if needs_tanh_small or needs_tanh_full:
         _tanh_consts(c)
@@ -868,7 +863,7 @@ def generate_packed(pk: Packed, real: str, scenario_info: dict | None = None) ->
     if needs_dot:
         helpers += _DOT_C
     libm = []
-    if pk.kind in (KIND_ADAPTIVE, kz.KIND_ZONE) or extra.get("tanh") == "libm":
+    if pk.kind in (Kind.ADAPTIVE, Kind.ZONE) or extra.get("tanh") == "libm":
         libm.append("tanh" if real == "double" else "tanhf")
     if extra.get("law") == "LAW_SELMIC":
         libm.append("sqrt" if real == "double" else "sqrtf")
@@ -885,7 +880,7 @@ def generate_packed(pk: Packed, real: str, scenario_info: dict | None = None) ->
     clip_c = ("\n".join(clip) if clip else
               "    /* no command limits in the scenario (plant.u_min/u_max): no clip */")
     state_bytes_note = state_bytes(fields, real, extra)
-    api_h, api_c = (_WARM_H, _WARM_C) if pk.kind == kz.KIND_ZONE else ("", "")
+    api_h, api_c = (_WARM_H, _WARM_C) if pk.kind == Kind.ZONE else ("", "")
     header = _header(pk, real, fields, est, diag_names, scenario_info or {}, extra, api_h)
     src = _source(pk, real, c, helpers, decl, body, init, est, clip_c, fabs_name,
                   libm) + api_c
@@ -922,8 +917,8 @@ def _header(pk, real, fields, est, diag_names, scn, extra, api: str = "") -> str
     acc = "\n".join(f"/* {what} */\nnnbc_real nnbc_ctrl_{name}(const nnbc_ctrl_state *s);"
                     for name, what, _ in est)
     fl = "\n".join(fields)
-    dims = (f"#define NNBC_N1 {extra['n1']} /* NN1 hidden units, p[P_N1] */\n"
-            f"#define NNBC_N2 {extra['n2']} /* NN2 hidden units, p[P_N2] */\n"
+    dims = (f"#define NNBC_N1 {extra['n1']} /* NN1 hidden units, p[NP.n1] */\n"
+            f"#define NNBC_N2 {extra['n2']} /* NN2 hidden units, p[NP.n2] */\n"
             if extra else "")
     return f"""/* nnbc_ctrl.h: the controller of one loop ({title}), generated by
    nnbc export-c from scenario {scn.get('name', '?')!s} ({scn.get('source', '?')!s}).
@@ -1160,7 +1155,7 @@ def _readme(pk, real, est, diag_names, scn, extra, libm, flops, state_note,
             "\n  plain init) if the values are not finite, not ordered or outside the "
             "projection\n  set (the identified edges -+ span, width >= wmin): a corrupted "
             "store cannot start it\n  outside what it could learn."
-            if pk.kind == kz.KIND_ZONE else "")
+            if pk.kind == Kind.ZONE else "")
     fault_list = ", ".join(f"{FAULTS[f]} ({FAULT_TEXT[f]})" for f in faults)
     libm_note = ("" if not libm else
                  " (newlib's `tanh` also links `expm1` and may set `errno`, the C "

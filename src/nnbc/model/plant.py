@@ -4,9 +4,10 @@ Structure: EHSV command ``u`` -> input nonlinearity (dead zone, eq. 1) -> ``w``
 -> discrete linear block ``G(z)`` (eq. 2) -> ``x`` -> output polynomial (eq. 3)
 -> LVDT position ``y``. Sample time 1e-4 s.
 
-The numeric kernels at the bottom of this module are plain functions over floats and
-arrays, compiled with ``numba.njit(cache=True)``; :class:`HWModel` packs a model into the
-arrays they take.  See ``docs/model.md`` for the equations and the reading of eq. (1).
+The compiled stages of eqs. (1)-(3) live in :mod:`nnbc.kernels.plant` (with the open-loop
+kernel); :class:`HWModel` packs a model into the arrays they take
+(:class:`PackedPlant`).  See ``docs/model.md`` for the equations and the reading of
+eq. (1).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nnbc.errors import InputError
+from nnbc.kernels.codes import InputNL, OutputNL
 from nnbc.kernels.plant import _out_slope, open_loop_kernel
 
 #: Sample time of the identified model [s] (paper: "0.0001 sec").
@@ -31,10 +33,10 @@ LIN_DEN = (1.0, -1.0104, -0.9678, 0.9782)
 #: Output polynomial of eq. (3), highest power first (numpy.polyval order).
 OUT_POLY = (6.4162e-8, 7.0066e-4, 0.0115)
 
-# Integer codes used inside the compiled kernels.
-
-INPUT_NL = {"none": 0, "deadzone": 1, "deadzone-printed": 2, "saturation": 3, "pwl": 4, "poly": 5}
-OUTPUT_NL = {"none": 0, "poly": 1, "pwl": 2}
+#: model-file spelling -> the kernels' codes (:class:`~nnbc.kernels.codes.InputNL`,
+#: :class:`~nnbc.kernels.codes.OutputNL`)
+INPUT_NL = {k.spelled: k for k in InputNL}
+OUTPUT_NL = {k.spelled: k for k in OutputNL}
 
 
 @dataclass(frozen=True)
@@ -114,6 +116,7 @@ class HWModel:
     # ------------------------------------------------------------------ packing
     @property
     def has_deadzone(self) -> bool:
+        """Whether the input nonlinearity is a dead zone (eq. 1 or its printed form)."""
         return self.input_nl in ("deadzone", "deadzone-printed")
 
     @property
@@ -171,9 +174,11 @@ class HWModel:
         return pk.num.copy(), pk.den.copy()
 
     def poles(self) -> np.ndarray:
+        """Poles of the linear block in z."""
         return np.roots(self.tf_z()[1])
 
     def zeros(self) -> np.ndarray:
+        """Zeros of the linear block in z."""
         return np.roots(np.trim_zeros(self.tf_z()[0], "f"))
 
     def output_turning_point(self) -> float:
@@ -186,6 +191,7 @@ class HWModel:
         return float("nan")
 
     def with_edges(self, a: float, b: float) -> "HWModel":
+        """The same model with dead-zone edges ``a``, ``b``."""
         from dataclasses import replace
 
         return replace(self, input_params=(float(a), float(b)))
@@ -193,6 +199,8 @@ class HWModel:
 
 @dataclass(frozen=True)
 class PackedPlant:
+    """The model as the compiled kernels read it: nonlinearity codes and parameters, the
+    linear block's coefficients."""
     in_kind: int
     in_par: np.ndarray
     num: np.ndarray
@@ -220,20 +228,6 @@ def paper_model(form: str = "continuous") -> HWModel:
                          key="plant.deadzone_form")
     kind = "deadzone" if form == "continuous" else "deadzone-printed"
     return HWModel(input_nl=kind, name=f"paper-{form}")
-
-
-
-
-
-
-
-
-
-
-
-
-
-
 
 
 def simulate_open_loop(model: HWModel, u, a=None, b=None, zi=None):
@@ -326,9 +320,11 @@ def load_model(path) -> HWModel:
 
     try:
         with open(path, "rb") as fh:
-            doc = tomllib.load(fh)
+            doc = tomllib.loads(fh.read().decode("utf-8-sig"))  # a byte-order mark is fine
     except OSError as exc:
         raise InputError(f"cannot read model file ({exc.strerror})", source=path) from None
+    except UnicodeDecodeError:
+        raise InputError("not UTF-8 text", source=path) from None
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"malformed TOML ({exc})", source=path) from None
     if "model" not in doc:

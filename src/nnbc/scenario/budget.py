@@ -63,6 +63,8 @@ def limit() -> float:
 
 
 def set_limit(nbytes: float | None) -> None:
+    """Set the memory limit [bytes] the checks refuse above (None: the default share of
+    RAM)."""
     global _LIMIT
     _LIMIT = None if nbytes is None else float(nbytes)
 
@@ -85,6 +87,7 @@ def parse_size(text: str, flag: str = "--max-memory") -> float:
 
 
 def human(nbytes: float) -> str:
+    """A byte count as kB, MB, GB or TB with three digits."""
     for unit, f in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6)):
         if nbytes >= f:
             return f"{nbytes / f:.3g} {unit}"
@@ -92,6 +95,7 @@ def human(nbytes: float) -> str:
 
 
 def human_time(seconds: float) -> str:
+    """A duration as s, min, h or days."""
     if seconds < 120:
         return f"{seconds:.0f} s"
     if seconds < 7200:
@@ -132,7 +136,7 @@ def scenario_estimate(scn, seeds: int | None = None, workers: int = 1,
     decim = max(1, scn.decimate)
     n_cond = len(scn.conditions)
     task_max, kept, seconds, runs = 0.0, 0.0, 0.0, 0
-    noisy = scn.noise_std > 0 or any("noise_std" in c.extra for c in scn.conditions.values())
+    noisy = scn.noise_std > 0 or any(c.noise_std is not None for c in scn.conditions.values())
     for exp in scn.experiments.values():
         n = exp.duration / ts
         n_log = math.ceil(n / decim)
@@ -164,10 +168,12 @@ def check(est: dict, *, source: str, key: str, hint: str) -> dict:
     return est
 
 
-def announce(est: dict, what: str, stream=None) -> None:
-    """Print the estimate of a long job (one line on stderr)."""
+def announce(est: dict, what: str, stream=None,
+             threshold: float = ANNOUNCE_SECONDS) -> None:
+    """Print the estimate of a job estimated to take at least ``threshold`` seconds (one
+    line on stderr; ``threshold=0``: always, as ``--verbose`` does)."""
     import sys
 
-    if est["seconds"] >= ANNOUNCE_SECONDS:
+    if est["seconds"] >= threshold:
         print(f"  {what}: {est['runs']:,} runs, estimated {human_time(est['seconds'])} and "
               f"{human(est['bytes'])} peak memory", file=stream or sys.stderr, flush=True)

@@ -102,6 +102,8 @@ class ArrayInputs:
         return self.ref[::decim]
 
     def same_hold(self, other) -> bool:
+        """Whether ``other`` holds the sensor on the same samples (runs that can share
+        lanes)."""
         return isinstance(other, ArrayInputs) and np.array_equal(self.hold, other.hold)
 
 
@@ -128,7 +130,7 @@ class StreamedInputs:
         if n < 2:
             raise InputError("need at least two samples", key="reference")
         if (ref is None) == (ref_fn is None):
-            raise ValueError("StreamedInputs: give either ref or ref_fn")
+            raise InputError("give either ref or ref_fn, not both or neither", key="reference")
         if ref is not None:
             ref = np.ascontiguousarray(ref, dtype=np.float64)
             if ref.shape != (n,):
@@ -174,4 +176,5 @@ class StreamedInputs:
         return self.ref[::decim] if self.ref is not None else self._log[1]
 
     def same_hold(self, other) -> bool:  # streamed inputs never hold the sensor
+        """Whether ``other`` is streamed too (streamed inputs never hold the sensor)."""
         return isinstance(other, StreamedInputs)

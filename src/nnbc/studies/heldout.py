@@ -51,7 +51,7 @@ CONSTANT = "constant-bias"
 
 def family_reference(family: str, ts: float, ref_seed: int, duration: float | None = None):
     """``(t, ref)`` of a held-out family for one reference seed."""
-    from nnbc.sim.signals import make_reference, time_grid
+    from nnbc.scenario.references import make_reference, time_grid
 
     kind, dur, opts = FAMILIES[family]
     opts = dict(opts)
@@ -97,7 +97,7 @@ def run_task(task):
     (decimated t, ref, y, u) for seed 0 only."""
     from nnbc.model import environment as env
     from nnbc.parallel import get_state
-    from nnbc.sim.simulate import simulate_sets
+    from nnbc.sim.simulate import ReferenceSet, simulate_sets
 
     family, cname, noise_name, seeds, duration = task
     scn = get_state("heldout_scn") or _base()
@@ -112,8 +112,7 @@ def run_task(task):
         shift = env.zone_shift(vals, t)
         edges = env.true_edges(vals, a0, b0, shift)
         for s in seeds:
-            sets.append({"ref": refs[s][1], "edges": edges, "seeds": [s],
-                         "metas": [{"condition": zname}]})
+            sets.append(ReferenceSet(refs[s][1], [s], edges, [{"condition": zname}]))
             keys.append((zname, s, edges))
     res = simulate_sets(scn.plant, scn.lead, comp, sets, noise_std=NOISES[noise_name],
                         decim=DECIM)
@@ -132,7 +131,7 @@ def flight_task(task):
     """The 10-minute flight of one compensator, every seed (``robustness``'s profile and
     condition, streamed)."""
     from nnbc.parallel import get_state
-    from nnbc.sim.signals import flight_profile
+    from nnbc.scenario.references import flight_profile
     from nnbc.studies.robustness import FLIGHT_CONDITION, FLIGHT_DECIM, simulate_streamed_seeds
 
     cname, seeds, duration = task

@@ -182,7 +182,7 @@ class Sweep:
             if not path.is_absolute() and base_dir is not None:
                 path = base_dir / path
             try:
-                raw = tomllib.loads(path.read_text(encoding="utf-8"))
+                raw = tomllib.loads(path.read_text(encoding="utf-8-sig"))
             except OSError as exc:
                 raise SweepError(f"cannot read {path} ({exc.strerror})",
                                  source=src, key="base") from None
@@ -284,6 +284,8 @@ class Sweep:
 
     # ----------------------------------------------------------------- points
     def n_points(self) -> int:
+        """The number of sweep points (grid: the product of the choices; random: samples
+        times seeds)."""
         if self.sampling == "grid":
             return math.prod(len(p["choice"]) for p in self.params.values())
         return self.samples * (len(self.params["seed"]["choice"]) if "seed" in self.params
@@ -382,6 +384,8 @@ class Sweep:
                                      source=self.source) from None
 
     def run_id(self, point: dict, case: tuple) -> str:
+        """A stable id of one run (point and case under this sweep's fingerprint): resumed
+        sweeps skip ids already stored."""
         key = json.dumps({"f": self.fingerprint, "p": point, "c": list(case)}, sort_keys=True)
         return hashlib.sha256(key.encode()).hexdigest()[:20]
 
@@ -397,6 +401,7 @@ class Sweep:
 
 
 def load_spec(path) -> Sweep:
+    """Read and check the sweep file ``path``."""
     from nnbc.fileio import read_toml
 
     path = Path(path)
@@ -496,7 +501,7 @@ def run_sweep(sw: Sweep, out, workers: int = 1, scheduler: str | None = None,
     """Run the sweep, resuming from and saving finished rows to ``out/parts``
     (:class:`PartStore`).  Returns a summary dict; ``summary["rows"]`` holds every row
     in plan order when the sweep is complete (else None).  The tables and plots are
-    written by :func:`nnbc.report.sweep.run_sweep` / :func:`~nnbc.report.sweep.write_outputs`.
+    written by :func:`nnbc.cli.sweep.sweep_and_write` / :func:`~nnbc.report.sweep.write_outputs`.
 
     ``max_tasks`` stops after that many new points (used to simulate an interruption)."""
     out = Path(out)

@@ -15,7 +15,7 @@ import inspect
 import numpy as np
 
 from nnbc.errors import InputError
-from nnbc.timegrid import check_time
+from nnbc.timecolumn import check_time
 
 
 def time_grid(duration: float, ts: float) -> np.ndarray:
@@ -62,11 +62,13 @@ def pulse(t, amplitude=1.0, pos_start=1.0, pos_end=3.0, neg_start=5.0, neg_end=7
 
 
 def sine(t, amplitude=1.0, frequency=0.5, phase_deg=0.0, offset=0.0):
+    """``offset + amplitude sin(2 pi frequency t + phase)``."""
     return offset + amplitude * np.sin(2 * np.pi * frequency * np.asarray(t)
                                        + np.radians(phase_deg))
 
 
 def step(t, amplitude=1.0, start=1.0, offset=0.0):
+    """``offset``, then ``offset + amplitude`` from ``start`` [s]."""
     t = np.asarray(t)
     return np.where(t >= start - 1e-12, offset + amplitude, offset).astype(float)
 
@@ -258,7 +260,8 @@ def _check_nyquist(t, kind: str, opts: dict, where: str) -> None:
                              "plant.ts", key=f"{where}.{key}")
 
 
-def make_reference(t, kind: str, options: dict | None = None, where: str = "reference"):
+def make_reference(t, kind: str, options: dict | None = None, where: str = "reference",
+                   **kw):
     """Evaluate a position reference on a time grid.
 
     Parameters
@@ -268,9 +271,12 @@ def make_reference(t, kind: str, options: dict | None = None, where: str = "refe
     kind : str
         A key of :data:`REFERENCES` (``"pulse"``, ``"sine"``, ...).
     options : dict, optional
-        The reference's keyword options (see its function in this module).
+        The reference's options (see its function in this module), as a scenario table.
     where : str
         The key path named in error messages.
+    **kw
+        Further options, as keywords (``make_reference(t, "sine", amplitude=0.5)``, as
+        :func:`nnbc.make_compensator`); a keyword wins over the same key in ``options``.
 
     Returns
     -------
@@ -281,8 +287,9 @@ def make_reference(t, kind: str, options: dict | None = None, where: str = "refe
         raise InputError(f"unknown reference {kind!r} "
                          f"(known: {', '.join(REFERENCES)})", key=f"{where}.kind")
     allowed = reference_options(kind)
+    options = {**(options or {}), **kw}
     kw = {}
-    for key, val in (options or {}).items():
+    for key, val in options.items():
         if key not in allowed:
             raise InputError(f"unknown option for {kind} "
                              f"(allowed: {', '.join(allowed)})", key=f"{where}.{key}")
