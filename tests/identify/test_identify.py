@@ -62,7 +62,12 @@ def _cli(argv):
     sub = parser.add_subparsers(dest="cmd")
     add_parser(sub)
     args = parser.parse_args(["identify", *argv])
-    return args.func(args)
+    try:
+        return args.func(args)
+    finally:  # as nnbc.cli.main does at the end of a command: the --out lock goes
+        from nnbc import fileio
+
+        fileio.release_locks()
 
 
 def _write_csv(path, cols: dict):
