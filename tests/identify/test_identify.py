@@ -1094,6 +1094,69 @@ def test_leave_one_record_out_folds():
     assert c.error == "" and c.heldback_fit > 99.9 and c.heldback_rms < 1e-4
 
 
+def test_contiguous_block_folds_and_their_scores():
+    """``--criterion blocks`` on one record: K contiguous blocks covering it once, each
+    held back while the pieces before and after it are fitted as separate records; an
+    exact model's fold errors are ~0 on every block (each block simulated from a state
+    estimated on its first samples), one per block."""
+    from nnbc.identify.search import _task, folds
+    from nnbc.parallel import set_state
+
+    u, y = _oe_data(1000, 40, y_start=3.0)
+    rec = Record(u, y, "r")
+    fl = folds([rec], 0.25, blocks=4)
+    assert len(fl) == 4
+    held = [h[0][0] for _, h in fl]
+    assert np.array_equal(np.concatenate([h.u for h in held]), u)
+    for (fit, _), h, a in zip(fl, held, (0, 250, 500, 750), strict=True):
+        assert h.n == 250 and all(r.n > 0 for r in fit)
+        # the fitted pieces are the record without the held-back block, in order
+        assert np.array_equal(np.concatenate([r.y for r in fit]),
+                              np.concatenate([y[:a], y[a + 250:]]))
+    assert [len(f) for f, _ in fl] == [1, 2, 2, 1]
+    with pytest.raises(ValueError, match="too few .* 4 held-back blocks"):
+        folds([Record(u[:60], y[:60], "r")], 0.25, blocks=4)
+    set_state(ident_est=[rec], ident_opts=ident.Options(n_starts=2), ident_criterion="blocks",
+              ident_holdout=0.25, ident_blocks=4)
+    c = _task((Structure(1, 2, 1, "none", "none"), 1))
+    assert c.error == "" and len(c.fold_mse) == 4 and max(c.fold_mse) < 1e-8
+    assert c.criterion == pytest.approx(sum(c.fold_mse) / 4)
+
+
+def test_one_standard_error_rule_on_paired_fold_errors():
+    """The band of the one-standard-error rule uses the standard error of the fold-wise
+    differences to the best candidate (computed here by hand); the fewest parameters
+    inside it come first; outside it, the mean error orders."""
+    import statistics
+
+    from nnbc.identify.search import Candidate, one_se_order
+
+    def cand(nb, p, folds):
+        return Candidate(Structure(nb, 1, 1, "none", "poly1"), 1, criterion=sum(folds) / 4,
+                         n_params=p, fold_mse=list(folds))
+
+    best = cand(3, 9, [1.0, 2.0, 3.0, 4.0])
+    # differences 0.1, 0.1, 0.1, 0.3: mean 0.15 > their standard error 0.1 / 2
+    shifted = cand(2, 5, [1.1, 2.1, 3.1, 4.3])
+    # differences 0, 0.2, -0.1, 0.1: mean 0.05 <= 0.129 / 2
+    close = cand(1, 7, [1.0, 2.2, 2.9, 4.1])
+    failed = Candidate(Structure(4, 1, 1, "none", "poly1"), 1, n_params=1)
+    d_shift = [a - b for a, b in zip(shifted.fold_mse, best.fold_mse, strict=True)]
+    d_close = [a - b for a, b in zip(close.fold_mse, best.fold_mse, strict=True)]
+    assert statistics.mean(d_shift) > statistics.stdev(d_shift) / 2
+    assert statistics.mean(d_close) <= statistics.stdev(d_close) / 2
+    # the unpaired standard error of the best's folds (0.65) would take both
+    assert shifted.criterion - best.criterion < statistics.stdev(best.fold_mse) / 2
+    order = one_se_order([shifted, failed, best, close])
+    assert order == [close, best, shifted, failed]
+    assert [c.within_1se for c in order] == [True, True, False, False]
+    # fewer than two fold errors: the plain order by the criterion
+    a, b = cand(1, 9, [1.0]), cand(2, 1, [2.0])
+    a.fold_mse, b.fold_mse = [1.0], [2.0]
+    a.criterion, b.criterion = 1.0, 2.0
+    assert one_se_order([b, a]) == [a, b]
+
+
 # ---------------------------------------------- issue #21: the benchmarks' conventions
 def test_init_window_estimates_the_start_and_leaves_it_unscored(tmp_path, capsys):
     """A validation record that starts away from rest: --init-window 20 estimates its

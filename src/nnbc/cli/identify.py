@@ -65,12 +65,19 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--search", action="store_true",
                    help="search the structure on the estimation data (ignores --input-nl, "
                         "--orders, --output-nl)")
-    p.add_argument("--criterion", default="holdout", choices=("holdout", "aic", "bic"),
+    p.add_argument("--criterion", default="holdout",
+                   choices=("blocks", "holdout", "aic", "bic"),
                    help="search criterion: holdout = simulation error on estimation data "
                         "the fit did not use (default: the last --holdout of one record, "
-                        "or leave one record out with several); aic/bic of the fit")
+                        "or leave one record out with several); blocks = mean simulation "
+                        "error over --blocks contiguous held-back blocks (several records: "
+                        "leave one out), the simplest structure within one standard "
+                        "error of the best; aic/bic of the fit")
     p.add_argument("--holdout", type=float, default=0.25, metavar="FRACTION",
                    help="held-back tail of a single estimation record (default 0.25)")
+    p.add_argument("--blocks", type=int, default=4, metavar="K",
+                   help="held-back blocks of a single estimation record for --criterion "
+                        "blocks (default 4)")
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted --search from the search.json in --out")
     p.add_argument("--search-inputs", type=_str_list,
@@ -165,7 +172,7 @@ def _summary_md(s: dict, cmd: str, ranking_md: str | None, out_unit: str | None 
     sr = s.get("search")
     if sr:
         how = ("simulation error on held-back estimation data (" + sr["holdout"] + ")"
-               if sr["criterion"] == "holdout" else sr["criterion"].upper()
+               if sr["criterion"] in ("holdout", "blocks") else sr["criterion"].upper()
                + " of the estimation fit")
         lines += ["", f"Selection: ranked by {how}; {sr['refit']}; the validation data "
                   "were used only to score the result (and to refuse a candidate whose "
@@ -362,12 +369,15 @@ def _run(args) -> int:
             kw = dict(inputs=args.search_inputs, outputs=args.search_outputs,
                       nb=args.search_nb, nf=args.search_nf, nk=args.search_nk)
             integ = True if args.integrator else None
-            fp = fingerprint(est, opts, args.criterion, args.holdout, (kw, integ,
-                                                                       args.search_keep))
+            grid_args = (kw, integ, args.search_keep)
+            if args.criterion == "blocks":
+                grid_args += (args.blocks,)
+            fp = fingerprint(est, opts, args.criterion, args.holdout, grid_args)
             done = _load_resume(out, fp) if args.resume else None
             search_res = search(est, opts, **kw, integrator=integ, criterion=args.criterion,
                                 keep=args.search_keep, workers=args.workers,
-                                progress=not args.quiet, holdout=args.holdout, done=done)
+                                progress=not args.quiet, holdout=args.holdout, done=done,
+                                blocks=args.blocks)
             if search_res.interrupted:
                 n_ok = len(search_res.ranking)
                 _write(out, cmd, _search_files(

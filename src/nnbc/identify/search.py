@@ -47,9 +47,11 @@ DEFAULT_OUTPUTS = ("poly1", "poly3", "pwl5", "saturation")
 DEFAULT_NB = (1, 2, 3)
 DEFAULT_NF = (1, 2, 3)
 DEFAULT_NK = (0, 1, 2)
-CRITERIA = ("holdout", "aic", "bic")
+CRITERIA = ("blocks", "holdout", "aic", "bic")
 #: Default held-back fraction of a single estimation record.
 HOLDOUT = 0.25
+#: Contiguous blocks of a single estimation record (``"blocks"``): each held back in turn.
+BLOCKS = 4
 #: Candidate fits score about this many samples (every ``stride``-th of a longer record;
 #: the simulation runs at the full rate) and stop after :data:`SEARCH_NFEV` evaluations:
 #: a ranking, not the final model, which is refitted with every sample and the full
@@ -74,6 +76,11 @@ class Candidate:
     #: RMS and fit % of the simulation on the held-back data (``"holdout"``)
     heldback_rms: float = math.nan
     heldback_fit: float = math.nan
+    #: mean squared simulation error of every fold (``"blocks"``: one per held-back
+    #: block, or per left-out record)
+    fold_mse: list = field(default_factory=list)
+    #: inside the one-standard-error band of the best (``"blocks"``)
+    within_1se: bool = False
 
     def as_dict(self) -> dict:
         def num(v):
@@ -86,7 +93,9 @@ class Candidate:
                 "heldback_fit_percent": num(self.heldback_fit),
                 "n_parameters": self.n_params, "cost": num(self.cost),
                 "status": self.status, "error": self.error,
-                "elapsed_s": round(self.elapsed, 3)}
+                "elapsed_s": round(self.elapsed, 3),
+                "fold_mse": [num(v) for v in self.fold_mse],
+                "within_1se": self.within_1se}
 
     @classmethod
     def from_dict(cls, d: dict) -> "Candidate":
@@ -105,7 +114,9 @@ class Candidate:
                    heldback_rms=math.nan if d["heldback_rms"] is None
                    else float(d["heldback_rms"]),
                    heldback_fit=math.nan if d["heldback_fit_percent"] is None
-                   else float(d["heldback_fit_percent"]))
+                   else float(d["heldback_fit_percent"]),
+                   fold_mse=[math.inf if v is None else float(v)
+                             for v in d.get("fold_mse", [])])
 
 
 def structure_from_label(label: str) -> Structure:
@@ -130,6 +141,7 @@ class SearchResult:
     interrupted: bool = False
     holdout: str = ""
     holdout_fraction: float = HOLDOUT
+    blocks: int = BLOCKS
     #: candidates refused after the refit, with the reason (:func:`refit_and_check`)
     rejected: list = field(default_factory=list)
 
@@ -142,9 +154,24 @@ def criterion_value(kind: str, n: int, sse: float, p: int) -> float:
     return base + (2.0 * p if kind == "aic" else p * math.log(n))
 
 
-def folds(est: list, holdout: float, init_window: int = 0) -> list:
-    """The (fit records, held-back records) pairs of the held-back criterion: one record:
-    its head and tail (``holdout`` of it); several: leave one out."""
+def folds(est: list, holdout: float, init_window: int = 0, blocks: int = 0) -> list:
+    """The (fit records, held-back records) pairs of the held-back criteria.  Several
+    records: leave one out.  One record: with ``blocks`` (``"blocks"``), ``blocks``
+    contiguous blocks of equal length, each held back in turn (the fit on the pieces
+    before and after it, as separate records; the block simulated from a state estimated
+    on its first samples); else its head and tail (``holdout`` of it)."""
+    if len(est) == 1 and blocks:
+        r = est[0]
+        edges = [int(round(i * r.n / blocks)) for i in range(blocks + 1)]
+        if r.n // blocks < 20:
+            raise InputError(f"{r.source}: {r.n} estimation samples are too few for "
+                             f"{blocks} held-back blocks", source="--blocks")
+        out = []
+        for a, b in zip(edges[:-1], edges[1:], strict=True):
+            fit_recs = [Record(r.u[i:j], r.y[i:j], r.source)
+                        for i, j in ((0, a), (b, r.n)) if j - i > 0]
+            out.append((fit_recs, [(Record(r.u[a:b], r.y[a:b], r.source), 0, None)]))
+        return out
     if len(est) == 1:
         r = est[0]
         m = int(round((1.0 - holdout) * r.n))
@@ -198,18 +225,21 @@ def _task(item):
     st, stage = item
     est, opts = get_state("ident_est"), get_state("ident_opts")
     crit, holdout = get_state("ident_criterion"), get_state("ident_holdout")
+    blocks = get_state("ident_blocks", BLOCKS)
     t0 = time.perf_counter()
     c = Candidate(st, stage)
     try:
-        if crit == "holdout":
+        if crit in ("holdout", "blocks"):
             sse, n, ys, yhs, fits = 0.0, 0, [], [], []
-            for fit_recs, held in folds(est, holdout, opts.init_window):
+            for fit_recs, held in folds(est, holdout, opts.init_window,
+                                        blocks if crit == "blocks" else 0):
                 fit = fit_structure(fit_recs, st, opts)
                 fits.append(fit)
                 if not fit.stable:
                     raise IdentificationError(f"unstable (pole modulus {fit.free_pole:.6g})")
                 s, k, y, yh = _score_fold(fit, held, opts)
                 sse, n = sse + s, n + k
+                c.fold_mse.append(s / k if math.isfinite(s) else math.inf)
                 ys += y
                 yhs += yh
             c.cost = float(np.mean([f.cost for f in fits]))
@@ -220,7 +250,7 @@ def _task(item):
             if math.isfinite(sse) and np.all(np.isfinite(yh_all)):
                 c.heldback_rms = math.sqrt(sse / n)
                 c.heldback_fit = fit_percent(y_all, yh_all)
-                c.criterion = sse / n
+                c.criterion = float(np.mean(c.fold_mse)) if crit == "blocks" else sse / n
             else:
                 c.error = "diverges on the held-back data"
         else:
@@ -241,11 +271,45 @@ def _task(item):
     return c
 
 
-def _init(est, opts, criterion, holdout):
+def _init(est, opts, criterion, holdout, blocks=BLOCKS):
     from nnbc.parallel import set_state
 
     set_state(ident_est=est, ident_opts=opts, ident_criterion=criterion,
-              ident_holdout=holdout)
+              ident_holdout=holdout, ident_blocks=blocks)
+
+
+def one_se_order(cands: list) -> list:
+    """The one-standard-error rule (Hastie, Tibshirani and Friedman, *The Elements of
+    Statistical Learning*, 2nd ed., sec. 7.10), on paired fold errors: a candidate is
+    within one standard error of the best (lowest mean fold error) when its mean exceeds
+    the best one's by at most the standard error of their fold-wise differences
+    (``std(e_c - e_best, ddof=1) / sqrt(K)``: every candidate is scored on the same
+    folds, so what all candidates share, a block that is hard for every model, cancels).
+    The band is ordered by the number of parameters (ties: the lower mean error), then
+    come the other candidates by their mean error.  Marks ``within_1se``.  Without at
+    least two finite fold errors of the best, the plain order."""
+    ok = sorted((c for c in cands if math.isfinite(c.criterion)),
+                key=lambda c: (c.criterion, c.structure.label()))
+    rest = sorted((c for c in cands if not math.isfinite(c.criterion)),
+                  key=lambda c: c.structure.label())
+    for c in cands:
+        c.within_1se = False
+    if not ok:
+        return rest
+    best = ok[0]
+    f = np.asarray(best.fold_mse, dtype=float)
+    if f.size < 2 or not np.all(np.isfinite(f)):
+        return ok + rest
+    band = []
+    for c in ok:
+        g = np.asarray(c.fold_mse, dtype=float)
+        if c is best or (g.shape == f.shape and c.criterion - best.criterion
+                         <= float(np.std(g - f, ddof=1)) / math.sqrt(f.size)):
+            band.append(c)
+    for c in band:
+        c.within_1se = True
+    band.sort(key=lambda c: (c.n_params, c.criterion, c.structure.label()))
+    return band + [c for c in ok if not c.within_1se] + rest
 
 
 def grid(inputs=DEFAULT_INPUTS, outputs=DEFAULT_OUTPUTS, nb=DEFAULT_NB, nf=DEFAULT_NF,
@@ -282,7 +346,7 @@ def search(est: list, opts: Options | None = None, inputs=DEFAULT_INPUTS,
            outputs=DEFAULT_OUTPUTS, nb=DEFAULT_NB, nf=DEFAULT_NF, nk=DEFAULT_NK,
            integrator: bool | None = None, criterion: str = "holdout", keep: int = 3,
            workers: int = 1, progress: bool = True, holdout: float = HOLDOUT,
-           done: dict | None = None, on_candidate=None) -> SearchResult:
+           done: dict | None = None, on_candidate=None, blocks: int = BLOCKS) -> SearchResult:
     """Search input nonlinearity x orders x delay x output nonlinearity on the
     estimation records ``est`` only.
 
@@ -300,9 +364,12 @@ def search(est: list, opts: Options | None = None, inputs=DEFAULT_INPUTS,
     integrator : bool, optional
         ``None`` (default): the linear stage tries every block with and without an
         integrator; ``True``/``False``: only with / only without.
-    criterion : {"holdout", "aic", "bic"}
-        Held-back simulation error (default) or an information criterion of the
-        estimation fit.
+    criterion : {"blocks", "holdout", "aic", "bic"}
+        ``"blocks"``: the mean simulation error over held-back contiguous blocks (one
+        record: ``blocks`` of them; several: each record), the simplest structure
+        within one standard error of the best first (:func:`one_se_order`);
+        ``"holdout"``: the simulation error on the held-back tail (several records:
+        leave one out); or an information criterion of the estimation fit.
     keep : int
         Linear blocks of stage 1 carried to stage 2.
     workers : int
@@ -310,12 +377,13 @@ def search(est: list, opts: Options | None = None, inputs=DEFAULT_INPUTS,
     progress : bool
         Progress lines on stderr (:mod:`nnbc.progress`).
     holdout : float
-        Held-back fraction of a single estimation record (several records: leave one
-        out).
+        Held-back fraction of a single estimation record (``"holdout"``).
     done : dict, optional
         ``label -> Candidate`` already finished (``--resume``): not fitted again.
     on_candidate : callable, optional
         Called with each finished :class:`Candidate`.
+    blocks : int
+        Held-back blocks of a single estimation record (``"blocks"``).
 
     Returns
     -------
@@ -336,12 +404,16 @@ def search(est: list, opts: Options | None = None, inputs=DEFAULT_INPUTS,
         raise InputError(f"must be at least 1, got {keep}", source="--search-keep")
     if not 0.0 < holdout < 1.0:
         raise InputError(f"must be a fraction in (0, 1), got {holdout}", source="--holdout")
+    if blocks < 2:
+        raise InputError(f"must be at least 2, got {blocks}", source="--blocks")
     t0 = time.perf_counter()
     lin, ins, outs = grid(inputs, outputs, nb, nf, nk, integrator)
-    if criterion == "holdout":
-        folds(est, holdout, opts.init_window)  # refuse a too short record now
-    n_fit = max(sum(len(r.u) for r in recs) for recs, _ in folds(est, holdout)) \
-        if criterion == "holdout" else sum(r.n for r in est)
+    nblk = blocks if criterion == "blocks" else 0
+    if criterion in ("holdout", "blocks"):
+        n_fit = max(sum(len(r.u) for r in recs)  # also refuses a too short record now
+                    for recs, _ in folds(est, holdout, opts.init_window, nblk))
+    else:
+        n_fit = sum(r.n for r in est)
     stride = opts.stride if opts.stride > 1 else max(1, n_fit // SEARCH_ROWS)
     fopts = Options(**{**opts.__dict__, "strict": False, "stride": stride,
                        "max_nfev": min(opts.max_nfev, SEARCH_NFEV)})
@@ -374,7 +446,7 @@ def search(est: list, opts: Options | None = None, inputs=DEFAULT_INPUTS,
     except ValueError:  # not the main thread
         old_term = None
     try:
-        with Pool(workers, _init, (est, fopts, criterion, holdout)) as pool:
+        with Pool(workers, _init, (est, fopts, criterion, holdout, blocks)) as pool:
             run([(s, 1) for s in lin], "search: linear blocks", pool)
             ok = sorted((c for c in cands.values() if math.isfinite(c.criterion)),
                         key=lambda c: c.criterion)
@@ -395,16 +467,25 @@ def search(est: list, opts: Options | None = None, inputs=DEFAULT_INPUTS,
     finally:
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
-    ranking = sorted(cands.values(), key=lambda c: (c.criterion, c.structure.label()))
+    if criterion == "blocks":
+        ranking = one_se_order(list(cands.values()))
+    else:
+        ranking = sorted(cands.values(), key=lambda c: (c.criterion, c.structure.label()))
     warnings = _nested_warnings(cands)
     ho = ""
-    if criterion == "holdout":
+    if len(est) > 1 and criterion in ("holdout", "blocks"):
+        ho = f"leave one of the {len(est)} estimation records out"
+    elif criterion == "holdout":
         ho = (f"the last {holdout:g} of {est[0].source} held back (the fit on the first "
-              f"{1 - holdout:g})" if len(est) == 1 else
-              f"leave one of the {len(est)} estimation records out")
+              f"{1 - holdout:g})")
+    elif criterion == "blocks":
+        ho = (f"{blocks} contiguous blocks of {est[0].source}, each held back in turn (the "
+              f"fit on the others)")
+    if criterion == "blocks" and ho:
+        ho += "; the simplest structure within one standard error of the best"
     return SearchResult(criterion=criterion, ranking=ranking, warnings=warnings,
                         elapsed=time.perf_counter() - t0, interrupted=interrupted,
-                        holdout=ho, holdout_fraction=holdout)
+                        holdout=ho, holdout_fraction=holdout, blocks=blocks)
 
 
 def refit_and_check(result: SearchResult, est: list, full: list, val: list, ts: float,
@@ -456,7 +537,8 @@ def search_csv(result: SearchResult) -> str:
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["rank", "structure", "stage", "integrator", "n_parameters",
                 "estimation_fit_percent", "heldback_rms", "heldback_fit_percent",
-                "criterion_" + result.criterion, "status", "error", "elapsed_s"])
+                "criterion_" + result.criterion, "fold_mse", "within_1se", "status", "error",
+                "elapsed_s"])
 
     def f(v):
         return "" if v is None or not math.isfinite(v) else repr(float(v))
@@ -465,6 +547,7 @@ def search_csv(result: SearchResult) -> str:
         status = "failed" if c.error else ("budget" if c.status == 0 else "converged")
         w.writerow([i, c.structure.label(), c.stage, int(c.structure.integrator), c.n_params,
                     f(c.fit_est), f(c.heldback_rms), f(c.heldback_fit), f(c.criterion),
+                    ";".join(f"{v:.6g}" for v in c.fold_mse), int(c.within_1se),
                     status, c.error, f"{c.elapsed:.3f}"])
     return buf.getvalue()
 
@@ -492,7 +575,8 @@ def _nested_warnings(cands: dict, rel: float = 1e-3, limit: int = 5) -> list:
 
 def ranking_table(result: SearchResult, top: int = 20) -> str:
     """Markdown table of the ``top`` candidates."""
-    crit = {"holdout": "held-back MSE"}.get(result.criterion, result.criterion.upper())
+    crit = {"holdout": "held-back MSE", "blocks": "mean held-back MSE"}.get(
+        result.criterion, result.criterion.upper())
     lines = [f"| rank | structure | {crit} | held-back fit % | est. fit % | parameters |"
              " status |", "|---|---|---|---|---|---|---|"]
     for i, c in enumerate(result.ranking[:top], 1):
