@@ -1055,6 +1055,44 @@ def test_cli_search_writes_ranking_and_resume_checks_its_folder(tmp_path, capsys
     assert "no search.json" in capsys.readouterr().err
 
 
+def test_cli_blocks_criterion_writes_fold_errors_and_follows_the_rule(tmp_path, capsys):
+    """``--criterion blocks``: every fitted candidate has --blocks fold MSEs in
+    search.csv, its criterion is their mean, the chosen structure is the first of the
+    ranking, and the ranking follows the one-SE rule recomputed here from the CSV."""
+    import csv
+    import statistics
+
+    u, y = _small_search_data()
+    np.savez(tmp_path / "d.npz", u=u, y=y)
+    out = tmp_path / "o"
+    argv = [str(tmp_path / "d.npz"), "--input", "u", "--output", "y", "--ts", "1",
+            "--search", "--criterion", "blocks", "--blocks", "3", "--search-inputs",
+            "none,saturation", "--search-outputs", "poly1", "--search-nb", "1,2",
+            "--search-nf", "1", "--search-nk", "1", "--search-keep", "1", "--workers", "1",
+            "--starts", "2", "--quiet", "--out", str(out)]
+    assert _cli(argv) == 0, capsys.readouterr().err
+    rows = [r for r in csv.DictReader((out / "search.csv").open()) if r["criterion_blocks"]]
+    assert rows
+    folds_of = {r["structure"]: [float(v) for v in r["fold_mse"].split(";")] for r in rows}
+    for r in rows:
+        assert len(folds_of[r["structure"]]) == 3
+        assert float(r["criterion_blocks"]) == pytest.approx(
+            statistics.mean(folds_of[r["structure"]]), rel=1e-5)
+    best = min(rows, key=lambda r: float(r["criterion_blocks"]))
+    fb = folds_of[best["structure"]]
+    band = [r for r in rows if r is best or float(r["criterion_blocks"])
+            - float(best["criterion_blocks"]) <= statistics.stdev(
+                [a - b for a, b in zip(folds_of[r["structure"]], fb, strict=True)]) / 3 ** 0.5
+            + 1e-12]
+    assert {r["structure"] for r in band} == {r["structure"] for r in rows
+                                              if r["within_1se"] == "1"}
+    chosen = min(band, key=lambda r: (int(r["n_parameters"]), float(r["criterion_blocks"])))
+    s = json.loads((out / "identify.json").read_text())
+    assert rows[0]["structure"] == chosen["structure"] == s["structure"]
+    assert s["search"]["criterion"] == "blocks" and "3 contiguous blocks" in \
+        s["search"]["holdout"]
+
+
 def test_refit_failure_takes_the_next_candidate():
     """The best-ranked structure fails its refit on all estimation data (here: too few
     samples for its parameters): it is listed as rejected and the next one is taken."""

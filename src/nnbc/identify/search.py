@@ -453,9 +453,9 @@ def search(est: list, opts: Options | None = None, inputs=DEFAULT_INPUTS,
             if not ok:
                 raise InputError("no linear structure of the search grid could be fitted "
                                  "(all unstable or too few samples)", source="--search")
-            blocks = [c.structure for c in ok[:keep]]
+            kept = [c.structure for c in ok[:keep]]
             stage2 = []
-            for ls in blocks:
+            for ls in kept:
                 for i in ins:
                     for o in outs:
                         st = Structure(ls.nb, ls.nf, ls.nk, i, o, ls.integrator)
