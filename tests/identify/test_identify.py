@@ -664,6 +664,9 @@ def test_sjoberg_search_target(tmp_path, capsys):
     # docs/identification.md: the validation input leaves the estimation range
     assert any("leaves the estimation range [-1.23973, 1.24318] by 0.2148 below" in w
                for w in s["warnings"]), s["warnings"]
+    # docs/identification.md: the held-back tail's input goes below the fitted head's
+    assert any("held-back tail leaves the range of the data fitted for it [-0.81248, "
+               "1.24318] by 0.4273 below" in w for w in s["warnings"]), s["warnings"]
     rows = (tmp_path / "o" / "search.csv").read_text().splitlines()
     assert len(rows) == 1 + len(s["search"]["ranking"])
 
@@ -1159,6 +1162,23 @@ def test_contiguous_block_folds_and_their_scores():
     c = _task((Structure(1, 2, 1, "none", "none"), 1))
     assert c.error == "" and len(c.fold_mse) == 4 and max(c.fold_mse) < 1e-8
     assert c.criterion == pytest.approx(sum(c.fold_mse) / 4)
+
+
+def test_heldback_input_outside_the_fitted_range_is_named():
+    """A held-back tail whose input goes beyond the fitted head's range is named with
+    the amount (computed here by hand); a tail inside the range is not."""
+    from nnbc.identify.search import folds, heldback_range_warnings
+
+    u = np.concatenate([np.linspace(-1.0, 1.0, 300), np.linspace(0.5, -1.5, 100)])
+    rec = Record(u, np.sin(u), "r")
+    w = heldback_range_warnings(folds([rec], 0.25))
+    assert len(w) == 1 and "held-back tail" in w[0] and "[-1, 1]" in w[0]
+    assert "by 0.5 below and 0 above (25.0 % of the range)" in w[0]
+    inside = Record(np.concatenate([np.linspace(-1, 1, 300), np.zeros(100)]),
+                    np.zeros(400), "r")
+    assert heldback_range_warnings(folds([inside], 0.25)) == []
+    wb = heldback_range_warnings(folds([rec], 0.25, blocks=4))
+    assert any("held-back fold 4" in x for x in wb)
 
 
 def test_one_standard_error_rule_on_paired_fold_errors():

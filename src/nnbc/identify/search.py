@@ -278,6 +278,27 @@ def _init(est, opts, criterion, holdout, blocks=BLOCKS):
               ident_holdout=holdout, ident_blocks=blocks)
 
 
+def heldback_range_warnings(fold_list: list, rel: float = 0.05) -> list:
+    """A warning for every fold whose held-back input leaves the input range of its fitted
+    records by more than ``rel`` of that range: such a fold scores how a candidate
+    extrapolates, which the final model, fitted on all estimation data, may not need."""
+    out = []
+    for i, (fit_recs, held) in enumerate(fold_list):
+        u_fit = np.concatenate([r.u for r in fit_recs])
+        lo, hi = float(np.min(u_fit)), float(np.max(u_fit))
+        width = hi - lo
+        u_held = np.concatenate([r.u[start:] for r, start, _ in held])
+        below, above = lo - float(np.min(u_held)), float(np.max(u_held)) - hi
+        worst = max(below, above)
+        if width > 0 and worst > rel * width:
+            what = "the held-back tail" if len(fold_list) == 1 else f"held-back fold {i + 1}"
+            out.append(f"the input of {what} leaves the range of the data fitted for it "
+                       f"[{lo:.6g}, {hi:.6g}] by {max(below, 0):.4g} below and "
+                       f"{max(above, 0):.4g} above ({100 * worst / width:.1f} % of the "
+                       f"range): its score rewards extrapolation")
+    return out
+
+
 def one_se_order(cands: list) -> list:
     """The one-standard-error rule (Hastie, Tibshirani and Friedman, *The Elements of
     Statistical Learning*, 2nd ed., sec. 7.10), on paired fold errors: a candidate is
@@ -472,6 +493,8 @@ def search(est: list, opts: Options | None = None, inputs=DEFAULT_INPUTS,
     else:
         ranking = sorted(cands.values(), key=lambda c: (c.criterion, c.structure.label()))
     warnings = _nested_warnings(cands)
+    if criterion in ("holdout", "blocks"):
+        warnings += heldback_range_warnings(folds(est, holdout, opts.init_window, nblk))
     ho = ""
     if len(est) > 1 and criterion in ("holdout", "blocks"):
         ho = f"leave one of the {len(est)} estimation records out"
