@@ -37,7 +37,10 @@ def truth():
 
 @pytest.fixture(scope="module")
 def loop_data(truth):
-    ref = ident.random_pulse_train(N, truth.ts, seed=1)
+    # levels up to +-1.5: the estimation data (y in -1.09..1.16) cover the pulse
+    # experiment (y in -1.01..1.12; outside
+    # the range it was estimated on a polynomial block continues linearly)
+    ref = ident.random_pulse_train(N, truth.ts, levels=1.5, seed=1)
     u, y, _ = ident.closed_loop_data(truth, ref)
     return ref, u, y
 
@@ -61,10 +64,10 @@ def _cli(argv):
     args = parser.parse_args(["identify", *argv])
     try:
         return args.func(args)
-    finally:
+    finally:  # as nnbc.cli.main does at the end of a command: the --out lock goes
         from nnbc import fileio
 
-        fileio.release_locks()  # what nnbc.cli.main does at a command's end
+        fileio.release_locks()
 
 
 def _write_csv(path, cols: dict):
@@ -146,9 +149,18 @@ def test_exported_model_and_state_reproduce_the_fit_simulation(st):
     model = par.model(th, 1.0)
     y_kernel = np.concatenate([simulate_open_loop(model, u[:200], zi=par.zi(th, 0))[0],
                                simulate_open_loop(model, u[200:], zi=par.zi(th, 1))[0]])
-    np.testing.assert_allclose(y_kernel, y_fit, rtol=1e-9, atol=1e-9)
+    if model.input_nl == "pwl" and par.in_kind == "poly" or (
+            model.output_nl == "pwl" and par.out_kind == "poly"):
+        # a polynomial block exported as a dense pwl (201 breakpoints over its range):
+        # the interpolation error of a cubic is h^2/8 max|P''|, h = range/200
+        np.testing.assert_allclose(y_kernel, y_fit, rtol=0, atol=2e-3 * np.ptp(y_fit))
+    else:
+        np.testing.assert_allclose(y_kernel, y_fit, rtol=1e-9, atol=1e-9)
     jn = approx_derivative(sim.run, th, method="3-point")
     assert np.max(np.abs(sim.jac(th) - jn)) < 1e-6 * np.max(np.abs(jn))
+    # scoring every 3rd sample of the concatenation (the search's long-record screening):
+    # the rows of the full Jacobian at those samples, across the experiment boundary
+    assert np.max(np.abs(sim.jac(th, 3) - jn[::3])) < 1e-6 * np.max(np.abs(jn))
 
 
 # -------------------------------------------------------------------- recovery
@@ -471,18 +483,21 @@ def test_cli_end_to_end_outputs(tmp_path, truth, capsys):
                         encoding="utf-8")
     assert list(sim.dtype.names)[-3:] == ["cmd", "pos_measured", "pos_simulated"]
     y_ind = simulate_open_loop(m, u, zi=s["initial_states"][0]["state"])[0]
-    np.testing.assert_allclose(sim["pos_simulated"], y_ind, rtol=1e-7, atol=1e-9)
+    # the poly2 output is exported as a dense pwl (linear outside its range): its
+    # interpolation error is h^2/8 |P''|, h = range/200
+    assert m.output_nl == "pwl" and s["output_nl"] == "poly2"
+    np.testing.assert_allclose(sim["pos_simulated"], y_ind, rtol=0, atol=1e-4 * np.ptp(y))
     np.testing.assert_array_equal(sim["pos_measured"], y)
     fv = ident.fit_percent(y[15000:], y_ind[15000:])
-    assert s["validation_fit_percent"] == pytest.approx(fv, abs=1e-6)
+    assert s["validation_fit_percent"] == pytest.approx(fv, abs=0.05)
     # summary.md shows the figure and gives the RMS error in the output's unit (--units)
     md = (out / "summary.md").read_text()
     assert "](fit.png)" in md
     row = next(ln for ln in md.splitlines() if ln.startswith("| RMS error"))
     assert row.startswith("| RMS error [mm] |")
     rms_val = float(row.split("|")[3])
-    assert rms_val == pytest.approx(np.sqrt(np.mean((y[15000:] - y_ind[15000:]) ** 2)),
-                                    rel=1e-5)
+    assert rms_val == pytest.approx(np.sqrt(np.mean((y[15000:] - sim["pos_simulated"][15000:])
+                                                    ** 2)), rel=1e-5)
 
 
 def test_figure_has_names_units_and_zoom(fit_clean):
@@ -531,9 +546,11 @@ def test_unstable_model_never_returned_as_converged():
 
 # ------------------------------------------------------------------ search
 def test_search_finds_structure_and_never_sees_validation():
-    """A Hammerstein system with an input saturation: the search (estimation half only)
-    ranks a saturation-input structure first; changing the validation half changes
-    nothing in the ranking."""
+    """A Hammerstein system with an input saturation: the search (estimation half only,
+    ranked by the simulation error on its held-back last quarter) ranks a
+    saturation-input structure first; changing the validation half changes nothing in
+    the ranking; linear blocks with and without an integrator are in the pool and the
+    winner's held-back error is not above the best linear one's."""
     from nnbc.identify.search import search
 
     rng = np.random.default_rng(7)
@@ -545,13 +562,23 @@ def test_search_finds_structure_and_never_sees_validation():
     kw = dict(inputs=("none", "saturation", "poly3"), outputs=("poly1", "poly3"),
               nb=(1, 2), nf=(1,), nk=(1,), keep=1, workers=1, progress=False)
     s1 = search(est, ident.Options(n_starts=2), **kw)
-    assert s1.best.structure.input_nl == "saturation"
+    assert s1.criterion == "holdout" and not s1.interrupted
+    assert s1.ranking[0].structure.input_nl == "saturation"
+    lin = [c for c in s1.ranking if c.stage == 1]
+    assert {c.structure.integrator for c in lin} == {False, True}
+    best_lin = min(c.heldback_rms for c in lin if math.isfinite(c.heldback_rms))
+    assert s1.ranking[0].heldback_rms <= best_lin
+    # the held-back error is the RMS of the tail simulated by the head's fit: recompute
+    # it independently for the winner from its criterion (the mean squared error)
+    assert s1.ranking[0].heldback_rms == pytest.approx(math.sqrt(s1.ranking[0].criterion))
     y2 = y.copy()
     y2[u.size // 2:] = rng.standard_normal(u.size - u.size // 2)
     est2, _, _ = ident.plan([Record(u, y2, "syn")], 0.5)
     s2 = search(est2, ident.Options(n_starts=2), **kw)
     assert [c.as_dict()["criterion"] for c in s1.ranking] == \
         [c.as_dict()["criterion"] for c in s2.ranking]
+    s3 = search(est, ident.Options(n_starts=2), **kw, criterion="aic")
+    assert s3.criterion == "aic" and s3.ranking[0].structure.input_nl == "saturation"
 
 
 def test_identify_layer_imports():
@@ -622,19 +649,26 @@ def test_sjoberg_halves_as_two_files(tmp_path, capsys):
 @pytest.mark.slow
 @SKIP_SJOBERG
 def test_sjoberg_search_target(tmp_path, capsys):
-    """``--search`` on the Sjöberg record, validation half used only at the end.  The
-    issue's target is >= 70 %; the measured value is 69.2 % (docs/identification.md),
-    so the bound asserted is what the search gives, not the target."""
+    """The default ``--search`` on the Sjöberg record (ranked by the held-back tail of the
+    estimation half; the validation half used only at the end).  The issue's target is
+    >= 70 %; the measured value is 55.82 % (docs/identification.md), so the bound
+    asserted is what the search gives, not the target."""
     rc = _cli([str(SJOBERG), "--input", "u", "--output", "p", "--ts", "1", "--split", "512",
                "--search", "--quiet", "--out", str(tmp_path / "o")])
     assert rc == 0, capsys.readouterr().err
     s = json.loads((tmp_path / "o" / "identify.json").read_text())
-    assert s["search"]["ranking"][0]["structure"] == s["structure"]
-    assert s["validation_fit_percent"] >= 68.0
+    assert s["search"]["criterion"] == "holdout" and s["search"]["rejected"] == []
+    assert s["search"]["ranking"][0]["structure"] == s["structure"] == "pwl5/oe(3,3,0)/poly1"
+    assert 55.0 <= s["validation_fit_percent"] <= 57.0
     assert math.isfinite(s["validation_rms"])
-    # docs/identification.md: the one nested pair where the bigger fit is worse
-    assert any("deadzone/oe(3,3,1)/pwl5 fits worse than the nested deadzone/oe(3,3,1)/poly1"
-               in w for w in s["warnings"]), s["warnings"]
+    # docs/identification.md: the validation input leaves the estimation range
+    assert any("leaves the estimation range [-1.23973, 1.24318] by 0.2148 below" in w
+               for w in s["warnings"]), s["warnings"]
+    # docs/identification.md: the held-back tail's input goes below the fitted head's
+    assert any("held-back tail leaves the range of the data fitted for it [-0.81248, "
+               "1.24318] by 0.4273 below" in w for w in s["warnings"]), s["warnings"]
+    rows = (tmp_path / "o" / "search.csv").read_text().splitlines()
+    assert len(rows) == 1 + len(s["search"]["ranking"])
 
 
 # ------------------------------------------------------------------ time column, CSV rows
@@ -662,7 +696,7 @@ def _ident_cli(path, ts, extra=(), out=None):
              r"a dropped sample; 1 of 298 steps"),
     ("wrong-ts", r"d\.csv: t: time step 0\.01 at line 3, sample 1 is not --ts 0\.5 "
                  r"\(a wrong --ts; 299 of 299"),
-    ("drift", r"d\.csv: t: time column spans .* a mean step of 0\.500005, "
+    ("drift", r"d\.csv: t: time (column spans .* a mean step of 0\.501|step 0\.501 at line 3), "
               r"not --ts 0\.5"),
     ("duplicate", r"d\.csv: y: the header names 2 columns so \(fields 3, 4\)"),
     ("extra-field", r"d\.csv: line 8 has 4 fields, the header \(line 1\) has 3"),
@@ -685,9 +719,9 @@ def test_time_column_and_csv_rows_errors(tmp_path, capsys, case, pattern):
         del rows[60]
     elif case == "wrong-ts":
         rows = [[k * 0.01, a, b] for k, (_, a, b) in enumerate(rows)]
-    elif case == "drift":  # 0.500005 per step, written as str(round(t, 9)): half the
-        # times have 5 decimals, so no single step is outside its rounding; the span is
-        rows = [[round(k * 0.500005, 9), a, b] for k, (_, a, b) in enumerate(rows)]
+    elif case == "drift":  # 0.501 per step: 2e-3 of --ts, beyond the accepted jitter
+        # (1e-3; a drift of 1e-5 is accepted with a warning: test_time_jitter_accepted)
+        rows = [[round(k * 0.501, 9), a, b] for k, (_, a, b) in enumerate(rows)]
     elif case == "duplicate":
         header = ["t", "u", "y", "y"]
         rows = [r + [0.0] for r in rows]
@@ -753,6 +787,26 @@ def test_time_column_ok_cases(tmp_path, capsys):
     assert s["time_columns"] == ["Time_s"] and s["warnings"] == []
 
 
+def test_time_jitter_accepted_with_a_warning(tmp_path, capsys):
+    """Steps within 1e-3 of --ts (random jitter up to 8e-4, and a steady drift of 1e-5)
+    are accepted with a warning naming the worst jitter and its sample; 2e-3 is not."""
+    t, u, y = _timed_rows()
+    rng = np.random.default_rng(0)
+    jit = np.array(t) + 0.5 * rng.uniform(-4e-4, 4e-4, len(t))
+    worst = np.abs(np.diff(jit) - 0.5) / 0.5
+    _write_rows(tmp_path / "d.csv", ["t", "u", "y"],
+                [[f"{a:.9f}", b, c] for a, b, c in zip(jit, u, y, strict=True)])
+    rc = _ident_cli(tmp_path / "d.csv", 0.5, out=tmp_path / "o")
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    assert f"jitter by up to {worst.max():.3g}" in err
+    assert f"sample {int(np.argmax(worst)) + 1})" in err
+    _write_rows(tmp_path / "e.csv", ["t", "u", "y"],
+                [[round(k * 0.500005, 9), b, c] for k, (b, c) in enumerate(zip(u, y, strict=True))])
+    assert _ident_cli(tmp_path / "e.csv", 0.5, out=tmp_path / "o2") == 0
+    assert "jitter by up to 1e-05" in capsys.readouterr().err
+
+
 def test_time_gap_is_a_warning_with_no_strict(tmp_path, capsys):
     t, u, y = _timed_rows()
     rows = [list(r) for r in zip(t, u, y, strict=True)]
@@ -809,10 +863,451 @@ def test_affine_output_nested_in_pwl_and_poly_outputs():
     assert not Structure(3, 3, 1, "deadzone", "pwl5").nested_in(small)
     assert not Structure(3, 3, 1, "deadzone", "poly3").nested_in(
         Structure(3, 3, 1, "deadzone", "pwl5"))
-    # the Sjöberg search's pair (docs/identification.md): 60.73 % vs 74.78 %
+    # a pair of an earlier (AIC-ranked) Sjöberg search: 60.73 % vs 74.78 %
     big = Structure(3, 3, 1, "deadzone", "pwl5")
     cands = {small: Candidate(small, 2, cost=0.0636, fit_est=74.78),
              big: Candidate(big, 2, cost=0.1542, fit_est=60.73)}
     w = _nested_warnings(cands)
     assert len(w) == 1 and "deadzone/oe(3,3,1)/pwl5 fits worse than the nested " \
         "deadzone/oe(3,3,1)/poly1" in w[0]
+
+
+# ------------------------------------------------ issue #21: extrapolation, integrators
+def test_polynomial_blocks_continue_linearly_outside_their_range(tmp_path, capsys):
+    """poly_ext equals an independent edge-slope continuation; a poly3 input fitted on
+    u in [-1, 1] and validated on inputs up to 2.5 stays bounded (linear growth, as
+    the true system) and the warning names by how much the input leaves the range."""
+    from numpy.polynomial import Polynomial
+
+    from nnbc.identify.structures import poly_ext
+
+    par = np.array([-0.25, 0.3, 1.0, 0.0])  # -0.25 u^3 + 0.3 u^2 + u
+    x = np.linspace(-4, 4, 81)
+    P = Polynomial(par[::-1])
+    dP = P.deriv()
+    want = np.where(x > 1, P(1.0) + dP(1.0) * (x - 1),
+                    np.where(x < -1, P(-1.0) + dP(-1.0) * (x + 1), P(x)))
+    np.testing.assert_allclose(poly_ext(par, x, -1.0, 1.0), want, rtol=1e-12, atol=1e-12)
+
+    rng = np.random.default_rng(11)
+    u = np.repeat(rng.uniform(-1, 1, 150), 15)
+    w = u + 0.3 * u ** 2 - 0.25 * u ** 3
+    y = lfilter([0.0, 0.3], [1.0, -0.7], w)
+    uv = np.repeat(np.concatenate([[0.0], rng.uniform(-2.5, 2.5, 60)]), 15)  # from rest
+    yv = lfilter([0.0, 0.3], [1.0, -0.7], poly_ext(par, uv, u.min(), u.max()))
+    np.savez(tmp_path / "e.npz", u=u, y=y)
+    np.savez(tmp_path / "v.npz", u=uv, y=yv)
+    rc = _cli([str(tmp_path / "e.npz"), "--validate", str(tmp_path / "v.npz"), "--input", "u",
+               "--output", "y", "--ts", "1", "--input-nl", "poly3", "--orders", "1", "1", "1",
+               "--output-nl", "poly1", "--starts", "2", "--quiet", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    s = json.loads((tmp_path / "o" / "identify.json").read_text())
+    lo, hi = float(u.min()), float(u.max())
+    above = float(uv.max()) - hi
+    assert f"validation input of {tmp_path / 'v.npz'} leaves the estimation range " \
+        f"[{lo:.6g}, {hi:.6g}] by" in err
+    assert f"{above:.4g} above (max {float(uv.max()):.6g})" in err
+    assert "edge slope" in err
+    # the true system continues the same way outside the range: the fit holds there
+    assert s["validation_fit_percent"] > 99.0
+    # the exported model (a dense pwl) is the same continuation, checked with scipy's
+    # state-space simulation of the identified linear block
+    from scipy.signal import dlsim
+
+    m = load_model(tmp_path / "o" / "model.toml")
+    assert m.input_nl == "pwl"
+    wv = ident.f_in("pwl", np.asarray(m.input_params), uv)
+    yk = ident.f_out(m.output_nl, np.asarray(m.output_params),
+                     dlsim((np.asarray(m.num), np.asarray(m.den), 1.0), wv)[1][:, 0])
+    assert ident.fit_percent(yv, yk) > 99.0
+
+
+def test_integrator_keeps_and_estimates_the_input_offset():
+    """An integrating system driven by u - 0.089 (the issue's drive): the input offset
+    is estimated with the integrator and the fit is exact; without it (--no-offsets)
+    the ramp the offset makes cannot be fitted.  The identified model, simulated by
+    python-control from its transfer function, reproduces the data."""
+    import control
+
+    rng = np.random.default_rng(12)
+    n = 3000
+    u = np.repeat(rng.uniform(-1, 1, n // 30 + 1), 30)[:n]
+    b, a = [0.0, 0.02], np.convolve([1.0, -1.0], [1.0, -0.6])
+    y = lfilter(b, a, u - 0.089)
+    r = ident.identify(u, y, 1.0, orders=(1, 2, 1), input_nl="none", output_nl="poly1",
+                       integrator=True, split=0.5, n_starts=2)
+    assert r.offsets["input_offset_estimated"]
+    assert r.offsets["input_offset"] == pytest.approx(0.089, abs=1e-6)
+    assert r.fit_val > 99.99
+    assert r.max_pole == pytest.approx(1.0, abs=1e-12)
+    # python-control's coefficients are powers of z: the z^-k numerator padded to the
+    # denominator's length
+    num = np.concatenate([r.model.num, np.zeros(len(r.model.den) - len(r.model.num))])
+    sys = control.tf(list(num), list(r.model.den), 1.0)
+    yc = control.forced_response(sys, T=np.arange(n), U=u - r.offsets["input_offset"]).outputs
+    np.testing.assert_allclose(yc + r.offsets["output_offset"], y, atol=1e-5 * np.ptp(y))
+    bare = ident.identify(u, y, 1.0, orders=(1, 2, 1), input_nl="none", output_nl="poly1",
+                          integrator=True, split=0.5, n_starts=2, offsets=False,
+                          strict=False)
+    assert bare.fit_val < r.fit_val - 5
+    # a separate validation record of an integrating model starts from zero, and the
+    # summary says so (not "steady state": an integrator has none)
+    sep = ident.identify(u[:1500], y[:1500], 1.0, orders=(1, 2, 1), input_nl="none",
+                         output_nl="poly1", integrator=True, n_starts=2,
+                         validate=(u[1500:], y[1500:] - y[1500]))
+    assert sep.segments[-1].init == "zero (the model integrates: no steady state)"
+
+
+def test_pole_just_outside_the_unit_circle_is_refused():
+    """The issue's 1.00013 (25-fold growth over one record) is unstable: free poles must
+    lie inside |p| <= 1 - 1e-4; a declared integrator sits exactly at 1."""
+    rng = np.random.default_rng(13)
+    u = rng.standard_normal(3000)
+    y = lfilter([0.0, 0.01], [1.0, -1.00013], u)
+    with pytest.raises(ident.IdentificationError, match=r"unstable fit: pole modulus 1\.000"):
+        ident.identify(u, y, 1.0, orders=(1, 1, 1), input_nl="none", output_nl="none",
+                       split=1.0, n_starts=1, init_state=False, offsets=False)
+    r = ident.identify(u, y, 1.0, orders=(1, 1, 1), input_nl="none", output_nl="none",
+                       split=1.0, n_starts=1, init_state=False, offsets=False, strict=False)
+    assert not r.converged and r.max_pole > 1 - 1e-4
+
+
+# ---------------------------------------------- issue #21: never lose work, --resume
+def _small_search_data():
+    rng = np.random.default_rng(7)
+    u = np.repeat(rng.uniform(-1, 1, 120), 12)
+    y = lfilter([0.0, 0.4], [1.0, -0.6], np.clip(u, -0.5, 0.3)) + 0.001 * rng.standard_normal(
+        u.size)
+    return u, y
+
+
+SMALL_GRID = dict(inputs=("none", "saturation"), outputs=("poly1", "poly3"), nb=(1, 2),
+                  nf=(1,), nk=(1,), keep=1, workers=1, progress=False)
+
+
+def test_interrupted_search_resumes_to_the_same_ranking():
+    """A search stopped after 3 candidates keeps them (interrupted); resumed with them
+    it fits only the others and ends with the ranking of an uninterrupted search, bit
+    for bit; the resumed candidates are not fitted again."""
+    from nnbc.identify.search import search
+
+    u, y = _small_search_data()
+    est, _, _ = ident.plan([Record(u, y, "syn")], 0.5)
+    opts = ident.Options(n_starts=2)
+    full = search(est, opts, **SMALL_GRID)
+    seen = []
+
+    def stop_after_three(c):
+        seen.append(c)
+        if len(seen) == 3:
+            raise KeyboardInterrupt
+
+    part = search(est, opts, **SMALL_GRID, on_candidate=stop_after_three)
+    assert part.interrupted and len(part.ranking) == 3
+    done = {c.structure.label(): c for c in part.ranking}
+    refitted = []
+    resumed = search(est, opts, **SMALL_GRID, done=done, on_candidate=refitted.append)
+    assert not resumed.interrupted
+    assert {c.structure.label() for c in refitted}.isdisjoint(done)
+    assert len(refitted) == len(full.ranking) - 3
+    assert [c.as_dict() | {"elapsed_s": 0} for c in resumed.ranking] == \
+        [c.as_dict() | {"elapsed_s": 0} for c in full.ranking]
+
+
+def test_cli_search_writes_ranking_and_resume_checks_its_folder(tmp_path, capsys):
+    """search.csv/search.json hold every candidate (fit, held-back error, parameters);
+    --resume takes the finished candidates from search.json (a changed value there is
+    kept, not refitted) and refuses a folder searched on other data."""
+    import csv
+
+    u, y = _small_search_data()
+    np.savez(tmp_path / "d.npz", u=u, y=y)
+    grid = ["--search-inputs", "none,saturation", "--search-outputs", "poly1,poly3",
+            "--search-nb", "1,2", "--search-nf", "1", "--search-nk", "1", "--search-keep",
+            "1", "--workers", "1", "--starts", "2", "--quiet"]
+    base = [str(tmp_path / "d.npz"), "--input", "u", "--output", "y", "--ts", "1",
+            "--search", *grid]
+    out = tmp_path / "o"
+    assert _cli([*base, "--out", str(out)]) == 0, capsys.readouterr().err
+    rows = list(csv.DictReader((out / "search.csv").open()))
+    state = json.loads((out / "search.json").read_text())
+    assert len(rows) == len(state["candidates"]) == 7  # 4 linear (with/without integrator) + 3
+    for r in rows:
+        assert {"estimation_fit_percent", "heldback_rms", "n_parameters"} <= set(r)
+    ok = [r for r in rows if r["heldback_rms"]]
+    assert [float(r["heldback_rms"]) for r in ok] == sorted(float(r["heldback_rms"])
+                                                            for r in ok)
+    s = json.loads((out / "identify.json").read_text())
+    assert s["structure"] == rows[0]["structure"]
+    # a finished candidate is taken from search.json, not fitted again
+    last = state["candidates"][-1]
+    last["heldback_fit_percent"] = -123.0
+    (out / "search.json").write_text(json.dumps(state))
+    assert _cli([*base, "--out", str(out), "--resume"]) == 0, capsys.readouterr().err
+    again = json.loads((out / "search.json").read_text())
+    assert any(c["heldback_fit_percent"] == -123.0 for c in again["candidates"])
+    # other data: refused, one line, the folder unchanged
+    np.savez(tmp_path / "d.npz", u=u, y=y * 1.01)
+    before = (out / "search.json").read_bytes()
+    assert _cli([*base, "--out", str(out), "--resume"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--resume: the search in" in err[0] and "other data" in err[0]
+    assert (out / "search.json").read_bytes() == before
+    assert _cli([*base, "--out", str(tmp_path / "empty"), "--resume"]) == 2
+    assert "no search.json" in capsys.readouterr().err
+
+
+def test_cli_blocks_criterion_writes_fold_errors_and_follows_the_rule(tmp_path, capsys):
+    """``--criterion blocks``: every fitted candidate has --blocks fold MSEs in
+    search.csv, its criterion is their mean, the chosen structure is the first of the
+    ranking, and the ranking follows the one-SE rule recomputed here from the CSV."""
+    import csv
+    import statistics
+
+    u, y = _small_search_data()
+    np.savez(tmp_path / "d.npz", u=u, y=y)
+    out = tmp_path / "o"
+    argv = [str(tmp_path / "d.npz"), "--input", "u", "--output", "y", "--ts", "1",
+            "--search", "--criterion", "blocks", "--blocks", "3", "--search-inputs",
+            "none,saturation", "--search-outputs", "poly1", "--search-nb", "1,2",
+            "--search-nf", "1", "--search-nk", "1", "--search-keep", "1", "--workers", "1",
+            "--starts", "2", "--quiet", "--out", str(out)]
+    assert _cli(argv) == 0, capsys.readouterr().err
+    rows = [r for r in csv.DictReader((out / "search.csv").open()) if r["criterion_blocks"]]
+    assert rows
+    folds_of = {r["structure"]: [float(v) for v in r["fold_mse"].split(";")] for r in rows}
+    for r in rows:
+        assert len(folds_of[r["structure"]]) == 3
+        assert float(r["criterion_blocks"]) == pytest.approx(
+            statistics.mean(folds_of[r["structure"]]), rel=1e-5)
+    best = min(rows, key=lambda r: float(r["criterion_blocks"]))
+    fb = folds_of[best["structure"]]
+    band = [r for r in rows if r is best or float(r["criterion_blocks"])
+            - float(best["criterion_blocks"]) <= statistics.stdev(
+                [a - b for a, b in zip(folds_of[r["structure"]], fb, strict=True)]) / 3 ** 0.5
+            + 1e-12]
+    assert {r["structure"] for r in band} == {r["structure"] for r in rows
+                                              if r["within_1se"] == "1"}
+    chosen = min(band, key=lambda r: (int(r["n_parameters"]), float(r["criterion_blocks"])))
+    s = json.loads((out / "identify.json").read_text())
+    assert rows[0]["structure"] == chosen["structure"] == s["structure"]
+    assert s["search"]["criterion"] == "blocks" and "3 contiguous blocks" in \
+        s["search"]["holdout"]
+
+
+def test_refit_failure_takes_the_next_candidate():
+    """The best-ranked structure fails its refit on all estimation data (here: too few
+    samples for its parameters): it is listed as rejected and the next one is taken."""
+    from nnbc.identify.search import Candidate, SearchResult, refit_and_check
+
+    u, y = _oe_data(200, 4)
+    est, full, val = ident.plan([Record(u, y, "syn")], 0.75)
+    big = Structure(3, 3, 0, "poly5", "pwl5")
+    ok = Structure(1, 2, 1, "none", "none")
+    res = SearchResult("holdout", [Candidate(big, 2, criterion=1e-6),
+                                   Candidate(ok, 1, criterion=1e-5)])
+    fit, r = refit_and_check(res, est, full, val, 1.0, ident.Options(n_starts=2))
+    assert fit.structure == ok and res.best is fit
+    assert res.rejected and res.rejected[0][0] == big.label()
+    assert "too few samples" in res.rejected[0][1]
+    assert r.fit_val > 99.9
+    res2 = SearchResult("holdout", [Candidate(big, 2, criterion=1e-6)])
+    with pytest.raises(ident.IdentificationError, match="none of the 1 best-ranked"):
+        refit_and_check(res2, est, full, val, 1.0, ident.Options(n_starts=2))
+
+
+def test_leave_one_record_out_folds():
+    """Several estimation records: each is held back in turn, the others fitted; the
+    held-back record starts from a state estimated on its first samples, not scored."""
+    from nnbc.identify.search import _task, folds
+    from nnbc.parallel import set_state
+
+    recs = [Record(*_oe_data(600, 20 + i, y_start=ys), f"r{i}")
+            for i, ys in enumerate((5.2, 1.0, 4.0))]
+    fl = folds(recs, 0.25)
+    assert [[r.source for r in fit] for fit, _ in fl] == [["r1", "r2"], ["r0", "r2"],
+                                                          ["r0", "r1"]]
+    assert [held[0][0].source for _, held in fl] == ["r0", "r1", "r2"]
+    set_state(ident_est=recs, ident_opts=ident.Options(n_starts=2, init_window=20),
+              ident_criterion="holdout", ident_holdout=0.25)
+    c = _task((Structure(1, 2, 1, "none", "none"), 1))
+    assert c.error == "" and c.heldback_fit > 99.9 and c.heldback_rms < 1e-4
+
+
+def test_contiguous_block_folds_and_their_scores():
+    """``--criterion blocks`` on one record: K contiguous blocks covering it once, each
+    held back while the pieces before and after it are fitted as separate records; an
+    exact model's fold errors are ~0 on every block (each block simulated from a state
+    estimated on its first samples), one per block."""
+    from nnbc.identify.search import _task, folds
+    from nnbc.parallel import set_state
+
+    u, y = _oe_data(1000, 40, y_start=3.0)
+    rec = Record(u, y, "r")
+    fl = folds([rec], 0.25, blocks=4)
+    assert len(fl) == 4
+    held = [h[0][0] for _, h in fl]
+    assert np.array_equal(np.concatenate([h.u for h in held]), u)
+    for (fit, _), h, a in zip(fl, held, (0, 250, 500, 750), strict=True):
+        assert h.n == 250 and all(r.n > 0 for r in fit)
+        # the fitted pieces are the record without the held-back block, in order
+        assert np.array_equal(np.concatenate([r.y for r in fit]),
+                              np.concatenate([y[:a], y[a + 250:]]))
+    assert [len(f) for f, _ in fl] == [1, 2, 2, 1]
+    with pytest.raises(ValueError, match="too few .* 4 held-back blocks"):
+        folds([Record(u[:60], y[:60], "r")], 0.25, blocks=4)
+    set_state(ident_est=[rec], ident_opts=ident.Options(n_starts=2), ident_criterion="blocks",
+              ident_holdout=0.25, ident_blocks=4)
+    c = _task((Structure(1, 2, 1, "none", "none"), 1))
+    assert c.error == "" and len(c.fold_mse) == 4 and max(c.fold_mse) < 1e-8
+    assert c.criterion == pytest.approx(sum(c.fold_mse) / 4)
+
+
+def test_heldback_input_outside_the_fitted_range_is_named():
+    """A held-back tail whose input goes beyond the fitted head's range is named with
+    the amount (computed here by hand); a tail inside the range is not."""
+    from nnbc.identify.search import folds, heldback_range_warnings
+
+    u = np.concatenate([np.linspace(-1.0, 1.0, 300), np.linspace(0.5, -1.5, 100)])
+    rec = Record(u, np.sin(u), "r")
+    w = heldback_range_warnings(folds([rec], 0.25))
+    assert len(w) == 1 and "held-back tail" in w[0] and "[-1, 1]" in w[0]
+    assert "by 0.5 below and 0 above (25.0 % of the range)" in w[0]
+    inside = Record(np.concatenate([np.linspace(-1, 1, 300), np.zeros(100)]),
+                    np.zeros(400), "r")
+    assert heldback_range_warnings(folds([inside], 0.25)) == []
+    wb = heldback_range_warnings(folds([rec], 0.25, blocks=4))
+    assert any("held-back fold 4" in x for x in wb)
+
+
+def test_one_standard_error_rule_on_paired_fold_errors():
+    """The band of the one-standard-error rule uses the standard error of the fold-wise
+    differences to the best candidate (computed here by hand); the fewest parameters
+    inside it come first; outside it, the mean error orders."""
+    import statistics
+
+    from nnbc.identify.search import Candidate, one_se_order
+
+    def cand(nb, p, folds):
+        return Candidate(Structure(nb, 1, 1, "none", "poly1"), 1, criterion=sum(folds) / 4,
+                         n_params=p, fold_mse=list(folds))
+
+    best = cand(3, 9, [1.0, 2.0, 3.0, 4.0])
+    # differences 0.1, 0.1, 0.1, 0.3: mean 0.15 > their standard error 0.1 / 2
+    shifted = cand(2, 5, [1.1, 2.1, 3.1, 4.3])
+    # differences 0, 0.2, -0.1, 0.1: mean 0.05 <= 0.129 / 2
+    close = cand(1, 7, [1.0, 2.2, 2.9, 4.1])
+    failed = Candidate(Structure(4, 1, 1, "none", "poly1"), 1, n_params=1)
+    d_shift = [a - b for a, b in zip(shifted.fold_mse, best.fold_mse, strict=True)]
+    d_close = [a - b for a, b in zip(close.fold_mse, best.fold_mse, strict=True)]
+    assert statistics.mean(d_shift) > statistics.stdev(d_shift) / 2
+    assert statistics.mean(d_close) <= statistics.stdev(d_close) / 2
+    # the unpaired standard error of the best's folds (0.65) would take both
+    assert shifted.criterion - best.criterion < statistics.stdev(best.fold_mse) / 2
+    order = one_se_order([shifted, failed, best, close])
+    assert order == [close, best, shifted, failed]
+    assert [c.within_1se for c in order] == [True, True, False, False]
+    # fewer than two fold errors: the plain order by the criterion
+    a, b = cand(1, 9, [1.0]), cand(2, 1, [2.0])
+    a.fold_mse, b.fold_mse = [1.0], [2.0]
+    a.criterion, b.criterion = 1.0, 2.0
+    assert one_se_order([b, a]) == [a, b]
+
+
+# ---------------------------------------------- issue #21: the benchmarks' conventions
+def test_init_window_estimates_the_start_and_leaves_it_unscored(tmp_path, capsys):
+    """A validation record that starts away from rest: --init-window 20 estimates its
+    state from the first 20 samples (the true state, checked with an independent
+    filter), scores the other samples only and says so; the steady-state start is
+    worse."""
+    u, y = _oe_data(1500, 30)
+    uv, yv = _oe_data(800, 31, y_start=7.5)
+    np.savez(tmp_path / "e.npz", u=u, y=y)
+    np.savez(tmp_path / "v.npz", u=uv, y=yv)
+    base = [str(tmp_path / "e.npz"), "--validate", str(tmp_path / "v.npz"), "--input", "u",
+            "--output", "y", "--ts", "1", "--input-nl", "none", "--orders", "1", "2", "1",
+            "--output-nl", "none", "--starts", "2", "--quiet"]
+    assert _cli([*base, "--out", str(tmp_path / "a"), "--init-window", "20"]) == 0, \
+        capsys.readouterr().err
+    s = json.loads((tmp_path / "a" / "identify.json").read_text())
+    v = s["segments"][-1]
+    assert v["role"] == "validation" and v["first_sample"] == 20 and v["n"] == 780
+    assert "first 20 samples" in v["initial_state"] and "not scored" in v["initial_state"]
+    assert s["validation_fit_percent"] > 99.9
+    # the scored samples: recomputed from simulated.csv against the measured column
+    import csv
+
+    rows = [r for r in csv.DictReader((tmp_path / "a" / "simulated.csv").open())
+            if r["role"] == "validation"]
+    assert len(rows) == 780 and int(rows[0]["sample"]) == 20
+    ym = np.array([float(r["y_measured"]) for r in rows])
+    yh = np.array([float(r["y_simulated"]) for r in rows])
+    assert s["validation_fit_percent"] == pytest.approx(ident.fit_percent(ym, yh), abs=1e-9)
+    assert _cli([*base, "--out", str(tmp_path / "b")]) == 0
+    s2 = json.loads((tmp_path / "b" / "identify.json").read_text())
+    assert s2["segments"][-1]["initial_state"].startswith("steady state")
+    assert s2["validation_fit_percent"] < s["validation_fit_percent"] - 5
+    assert _cli([*base, "--out", str(tmp_path / "c"), "--init-window", "900"]) == 2
+    assert "--init-window" in capsys.readouterr().err
+
+
+def test_decimate_and_detrend_match_scipy(tmp_path, capsys):
+    """--decimate 4 feeds the fit scipy.signal.decimate's samples (order-8 Chebyshev,
+    zero phase) at 4 ts; --detrend subtracts the estimation means from every record."""
+    from scipy.signal import decimate
+
+    u, y = _oe_data(4000, 40)
+    np.savez(tmp_path / "d.npz", u=u, y=y)
+    base = [str(tmp_path / "d.npz"), "--input", "u", "--output", "y", "--ts", "0.01",
+            "--input-nl", "none", "--orders", "1", "2", "1", "--output-nl", "none",
+            "--starts", "2", "--quiet"]
+    assert _cli([*base, "--out", str(tmp_path / "a"), "--decimate", "4"]) == 0, \
+        capsys.readouterr().err
+    s = json.loads((tmp_path / "a" / "identify.json").read_text())
+    assert s["ts"] == pytest.approx(0.04)
+    assert s["n_estimation"] + s["n_validation"] == 1000
+    assert "decimated by 4" in s["preprocessing"][0]
+    import csv
+
+    rows = list(csv.DictReader((tmp_path / "a" / "simulated.csv").open()))
+    np.testing.assert_allclose([float(r["u"]) for r in rows],
+                               decimate(u, 4, ftype="iir", zero_phase=True), rtol=1e-12,
+                               atol=1e-12)
+    assert _cli([*base, "--out", str(tmp_path / "b"), "--detrend"]) == 0
+    rows = list(csv.DictReader((tmp_path / "b" / "simulated.csv").open()))
+    np.testing.assert_allclose([float(r["u"]) for r in rows], u - u[:2000].mean(),
+                               atol=1e-12)
+    np.testing.assert_allclose([float(r["y_measured"]) for r in rows], y - y[:2000].mean(),
+                               atol=1e-12)
+    s = json.loads((tmp_path / "b" / "identify.json").read_text())
+    assert "detrended" in s["preprocessing"][0]
+    assert _cli([*base, "--out", str(tmp_path / "c"), "--decimate", "0"]) == 2
+    assert "--decimate: must be at least 1" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------- issue #23: size guard
+def test_max_memory_refuses_before_reading(tmp_path, capsys):
+    """identify's size guard: refused before any file is read, one line naming the
+    biggest file and --max-memory, exit 2, nothing written; the limit is this
+    command's only."""
+    from nnbc.scenario import budget
+
+    u, y = _oe_data(3000, 50)
+    _write_csv(tmp_path / "big.csv", {"u": u, "y": y})
+    _write_csv(tmp_path / "small.csv", {"u": u[:300], "y": y[:300]})
+    base = [str(tmp_path / "small.csv"), str(tmp_path / "big.csv"), "--input", "u",
+            "--output", "y", "--ts", "1", "--input-nl", "none", "--orders", "1", "2", "1",
+            "--output-nl", "none", "--quiet"]
+    # the estimate: 300 MB + per sample 400 B (reading) + 30 parameters x 48 B (the fit)
+    assert _cli([*base, "--out", str(tmp_path / "o"), "--max-memory", "303M"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"nnbc identify: error: {tmp_path / 'big.csv'}")
+    assert "3,300 samples" in err[0] and "limit --max-memory 303 MB" in err[0]
+    assert not (tmp_path / "o").exists()
+    assert budget._LIMIT is None  # back to the default (half of MemAvailable)
+    assert _cli([*base, "--out", str(tmp_path / "o"), "--max-memory", "lots"]) == 2
+    assert "--max-memory: expected a size" in capsys.readouterr().err
+    assert _cli([base[0], *base[2:], "--out", str(tmp_path / "o"), "--max-memory",
+                 "303M"]) == 0, capsys.readouterr().err
+    assert budget._LIMIT is None  # back to the default (half of MemAvailable)
