@@ -25,7 +25,7 @@ import tempfile
 from pathlib import Path
 
 LOOPS = ("constant-bias", "lead-integral", "oracle-inverse", "adaptive-inverse", "nn-paper",
-         "nn-sat", "nn-selmic-lewis", "nn-tracking", "nn-tracking-sigma")
+         "nn-sat", "nn-selmic-lewis", "nn-tracking", "nn-tracking-sigma", "nn-zone")
 
 _SCRIPT = r"""
 import json, sys, time
@@ -33,7 +33,10 @@ import numpy as np
 try:
     from nnbc.sim.loop import Loop
     from nnbc.sim.lanes import Lanes
-    from nnbc.scenario import spec as scenario
+    try:
+        from nnbc.scenario import spec as scenario
+    except ImportError:  # the layers before the scenario layer
+        from nnbc.studies import scenario
 except ImportError:  # the flat layout before the layers
     from nnbc.simulate import Loop
     from nnbc.lanes import Lanes

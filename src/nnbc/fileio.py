@@ -415,13 +415,22 @@ def _lock_key(out) -> str:
 
 
 def _holder(path: Path) -> str:
+    """Who holds the lock file ``path``: its PID and command.  The holder writes them
+    just after it takes the lock, so an empty file is read again for up to a second."""
     import json
+    import time
 
-    try:
-        info = json.loads(path.read_text(encoding="utf-8") or "{}")
-        return f"PID {int(info['pid'])}: {info.get('command') or 'nnbc'}"
-    except (OSError, ValueError, KeyError, TypeError):
-        return "another nnbc process"
+    for _ in range(20):
+        try:
+            text = path.read_text(encoding="utf-8")
+            if not text.strip():
+                time.sleep(0.05)
+                continue
+            info = json.loads(text)
+            return f"PID {int(info['pid'])}: {info.get('command') or 'nnbc'}"
+        except (OSError, ValueError, KeyError, TypeError):
+            time.sleep(0.05)
+    return "another nnbc process"
 
 
 def claim(out, flag: str | None = "--out", command: str | None = None) -> None:

@@ -51,13 +51,21 @@ def test_second_writer_is_refused_naming_the_holder(tmp_path):
     the first (its PID and command); the first finishes and its result stands."""
     out = tmp_path / "res"
     env = dict(os.environ, PYTHONPATH=SRC)
-    long = _scenario(tmp_path, "long", duration=30.0)
+    # long enough to be running still when the second one has started
+    long = _scenario(tmp_path, "long", duration=300.0)
     first = subprocess.Popen([sys.executable, "-m", "nnbc", "run", str(long), "--out", str(out),
                               "--quiet", "--workers", "1"], env=env, stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True)
     lock = io.lock_path(out)
     t_end = time.monotonic() + 120
-    while not lock.exists() and time.monotonic() < t_end:
+
+    def held():  # the file exists before its flock is taken; the holder's PID after
+        try:
+            return bool(lock.read_text().strip())
+        except OSError:
+            return False
+
+    while not held() and time.monotonic() < t_end:
         assert first.poll() is None, first.stderr.read()
         time.sleep(0.05)
     second = subprocess.run([sys.executable, "-m", "nnbc", "run", str(_scenario(tmp_path)),

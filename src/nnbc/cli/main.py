@@ -14,6 +14,7 @@ library (``nnbc --help`` loads neither numba's kernels, scipy nor matplotlib).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from nnbc import __version__
@@ -86,8 +87,22 @@ def entry() -> None:
     status chosen): a signal that arrives while the interpreter shuts down (not short:
     most of it the teardown of compiled code, no Python frame) is ignored, where the
     default action of a restored handler would end the finished command with -SIGINT or
-    -SIGTERM."""
-    sys.exit(main(_final=True))
+    -SIGTERM.
+
+    A command that failed or was interrupted ends with ``os._exit`` once its output is
+    settled (folder restored, locks released, message written): the interpreter's own
+    shutdown would join the process pool's manager thread, which can wait forever for
+    workers that were just terminated (seen in ``test_signal_to_the_main_process_only``
+    with two workers)."""
+    code = main(_final=True)
+    if code:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):  # the terminal is gone (SIGHUP)
+                pass
+        os._exit(code)
+    sys.exit(code)
 
 
 def _interrupted(command: str, code: int) -> None:
