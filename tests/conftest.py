@@ -15,6 +15,14 @@ def lead(model):
     return design_lead(model, 5.0, 60.0)
 
 
+@pytest.fixture(scope="module")
+def scn():
+    """The paper scenario (a test module may define its own)."""
+    from nnbc.scenario.spec import default
+
+    return default()
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)

@@ -54,3 +54,4 @@ def _define(src: str, name: str) -> float:
 def _compile(cc, d, extra=()):
     return subprocess.run([cc, *sil.HOST_FLAGS, *extra, "-c", str(d / "nnbc_ctrl.c"), "-o",
                            str(d / f"x-{Path(cc).name}.o")], capture_output=True, text=True)
+
