@@ -54,10 +54,11 @@ def test_heldout_quick_writes_report(tmp_path):
         cols = [c.strip() for c in line.strip("|").split("|")]
         plain = {"compensator", "noise", "seeds", "diverged", "target", "where", "met",
                  "cases", "error met", "IAE met", "TV met", "no fault", "all met",
-                 "family", "condition", "faults"}
+                 "family", "condition", "faults", "estimates right",
+                 "edges flagged identified"}
         if "unit" in cols:  # the targets: one unit per row, in its own column
             plain |= {"unit", "measured", "bound"}
-        assert all(c in plain or c.endswith(("units]", "units · s]", "true width]"))
+        assert all(c in plain or c.endswith(("units]", "units · s]", "true width]", "% of width]"))
                    for c in cols), line
     # a std printed is a real spread, never rounding noise of identical runs
     pairs = re.findall(r"(-?[0-9.]+(?:e[-+][0-9]+)?) ± ([0-9.]+(?:e[-+][0-9]+)?)", md)
