@@ -138,3 +138,20 @@ def test_heldout_estimates_figure_leaves_out_unidentified_edges(tmp_path):
     _estimates_figure(recs, ["nn-null"], path)
     img = imread(path)
     assert img.ndim == 3 and img.shape[0] > 100 and img.std() > 0
+
+
+def test_condition_with_a_text_value_in_the_figure_title(tmp_path):
+    """A condition whose value is a word (``null_shape = "smooth"``) is named in its
+    experiment figure's title like the numbers are (``nnbc run`` of
+    scenarios/valve-null.toml stopped on it)."""
+    from conftest import TINY_SCENARIO
+
+    from nnbc.cli.main import main
+
+    p = tmp_path / "valve.toml"
+    p.write_text(TINY_SCENARIO.replace("[conditions.nominal]\noffset = 0.0\n",
+                                       "[conditions.nominal]\noffset = 0.0\n"
+                                       "[conditions.smooth]\nnull_shape = \"smooth\"\n"))
+    out = tmp_path / "out"
+    assert main(["run", str(p), "--out", str(out), "--quiet", "--workers", "1"]) == 0
+    assert (out / "smooth_s.png").is_file()

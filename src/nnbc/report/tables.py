@@ -156,7 +156,8 @@ def write_outputs(results, out_dir, scn, extra_sections=None, pool=None,
                 continue
             fname = f"{cond_name}_{ename}.png"
             cond = scn.conditions[cond_name]
-            extra = "".join(f", {k} = {v:g}" for k, v in cond.values.items() if k != "offset")
+            extra = "".join(f", {k} = {v:g}" if isinstance(v, (int, float)) else f", {k} = {v}"
+                            for k, v in cond.values.items() if k != "offset")
             jobs.append((plots.experiment_png, (reps, out / fname),
                          {"order": order, "units": scn.units,
                           "title": f"{ename} reference, condition {cond_name} (true zone "
