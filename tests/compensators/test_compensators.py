@@ -16,15 +16,11 @@ from nnbc.kernels.nn import layout, nn_step
 from nnbc.kernels.records import nn_settings
 from nnbc.model.plant import paper_model
 from nnbc.scenario.references import make_reference, time_grid
-from nnbc.scenario.spec import DEFAULTS, default
+from nnbc.scenario.spec import DEFAULTS
 from nnbc.sim.simulate import simulate
 
 SRC = str(Path(__file__).resolve().parents[2] / "src")
 
-
-@pytest.fixture(scope="module")
-def scn():
-    return default()
 
 
 def _ctx(scn):

@@ -10,7 +10,6 @@ import pytest
 from nnbc.compensators import COMPENSATORS, Context
 from nnbc.kernels.codes import Fault as FaultCause
 from nnbc.model.environment import condition_inputs
-from nnbc.scenario.spec import default
 from nnbc.sim.simulate import rngs, simulate, simulate_lanes
 
 NAMES = sorted(COMPENSATORS)
@@ -19,10 +18,6 @@ VALS = {"temperature": 30.0, "temperature_end": 110.0, "noise_std": 0.002,
         "hysteresis": 0.02, "quantization": 5e-4, "dropout_start": 0.05, "dropout_ms": 5.0,
         "spike_time": 0.12, "spike_amplitude": 0.2}
 
-
-@pytest.fixture(scope="module")
-def scn():
-    return default()
 
 
 def _ref(ts):

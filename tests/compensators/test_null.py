@@ -13,13 +13,7 @@ from nnbc.errors import InputError
 from nnbc.kernels.null import null_step
 from nnbc.kernels.records import NULL_UNITS_MAX as NK_MAX
 from nnbc.kernels.records import NUS, NUS_THETA_R
-from nnbc.scenario.spec import default
 from nnbc.studies.experiments import run_case
-
-
-@pytest.fixture(scope="module")
-def scn():
-    return default()
 
 
 def _ctx(scn):

@@ -15,13 +15,6 @@ from nnbc.sim.metrics import ESTIMATE_NAMES
 from nnbc.sim.simulate import simulate
 
 
-@pytest.fixture(scope="module")
-def scn():
-    from nnbc.scenario.spec import default
-
-    return default()
-
-
 # ------------------------------------------------------------------ stage functions
 def _fixed_points(r, h, delta):
     """Stable fixed points of rho = tanh((r + h rho)/delta), by bisection on a grid."""

@@ -390,12 +390,6 @@ def test_cli_bad_input_one_line_exit_2_nothing_written(tmp_path, case, capsys):
 
 
 # ================================================================ controller, loop
-@pytest.fixture(scope="module")
-def scn():
-    from nnbc.scenario.spec import default
-
-    return default()
-
 
 def _sequential_metrics(t, ref, y, u, ts):
     """nnbc's metrics recomputed from the traces, the running sums accumulated sample by

@@ -3,25 +3,13 @@ runs grouped into lanes only where the lanes loop pays."""
 
 import numpy as np
 import pytest
+from sim_refs import short_pulse as _ref
 
 from nnbc.compensators.classical import LeadIntegral
 from nnbc.compensators.nn import NNTracking
 from nnbc.errors import InputError
-from nnbc.scenario.references import make_reference, time_grid
-from nnbc.scenario.spec import default
 from nnbc.sim.driver import as_compensator, draw_noise
 from nnbc.sim.simulate import simulate_lanes
-
-
-@pytest.fixture(scope="module")
-def scn():
-    return default()
-
-
-def _ref(duration, ts):
-    t = time_grid(duration, ts)
-    return t, make_reference(t, "pulse", {"amplitude": 1.0, "period": 0.8, "pos_start": 0.05,
-                                          "pos_end": 0.3, "neg_start": 0.45, "neg_end": 0.7})
 
 
 def test_noise_in_chunks_equals_one_draw():

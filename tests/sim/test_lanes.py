@@ -7,6 +7,7 @@ import os
 
 import numpy as np
 import pytest
+from sim_refs import short_pulse as _ref
 
 from nnbc.compensators.baselines import AdaptiveInverse
 from nnbc.compensators.classical import ConstantBias
@@ -14,23 +15,12 @@ from nnbc.compensators.nn import NN_VARIANTS, NNPaper, NNTracking
 from nnbc.errors import InputError
 from nnbc.kernels.nn import NP
 from nnbc.model import environment as env
-from nnbc.scenario.references import make_reference, time_grid
-from nnbc.scenario.spec import default
 from nnbc.sim.lanes import Lanes
 from nnbc.sim.simulate import Loop, simulate, simulate_lanes
 
 SRC = os.path.join(os.path.dirname(__file__), "..", "..", "src")
 
 
-@pytest.fixture(scope="module")
-def scn():
-    return default()
-
-
-def _ref(duration, ts):
-    t = time_grid(duration, ts)
-    return t, make_reference(t, "pulse", {"amplitude": 1.0, "period": 0.8, "pos_start": 0.05,
-                                          "pos_end": 0.3, "neg_start": 0.45, "neg_end": 0.7})
 
 
 def assert_same(a, b):

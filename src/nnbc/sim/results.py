@@ -26,6 +26,15 @@ def clean_value(v):
     return v
 
 
+def _pandas(what: str):
+    """The pandas module, or an ImportError saying that ``what`` needs it."""
+    try:
+        import pandas as pd
+    except ImportError:
+        raise ImportError(f"{what} needs pandas: pip install pandas") from None
+    return pd
+
+
 @dataclass(frozen=True)
 class RunState:
     """Everything a run carries from its last sample to the next: give it to
@@ -141,10 +150,7 @@ class SimResult:
         ImportError
             If pandas is not installed (``pip install pandas``).
         """
-        try:
-            import pandas as pd
-        except ImportError:
-            raise ImportError("SimResult.to_pandas needs pandas: pip install pandas") from None
+        pd = _pandas("SimResult.to_pandas")
         cols = {"ref": self.ref, "y": self.y, "error": self.error, "r": self.r, "u": self.u,
                 self.diag_names[0]: self.diag[:, 0], self.diag_names[1]: self.diag[:, 1]}
         return pd.DataFrame(cols, index=pd.Index(self.t, name="t"))
@@ -213,8 +219,5 @@ class SimResults(list):
         ImportError
             If pandas is not installed (``pip install pandas``).
         """
-        try:
-            import pandas as pd
-        except ImportError:
-            raise ImportError("SimResults.to_pandas needs pandas: pip install pandas") from None
+        pd = _pandas("SimResults.to_pandas")
         return pd.DataFrame(self.records())
